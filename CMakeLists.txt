@@ -1,0 +1,44 @@
+cmake_minimum_required(VERSION 3.25)
+project(jaguar VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(JAGUAR_WERROR "Treat compiler warnings as errors (on in CI)" OFF)
+option(JAGUAR_BUILD_TESTS "Build the GoogleTest suites" ON)
+
+add_compile_options(-Wall -Wextra -Wpedantic)
+# Vulkan structs are written `VkFooInfo info{VK_STRUCTURE_TYPE_FOO_INFO};`, which
+# value-initialises the other members; -Wextra would flag every one of them.
+add_compile_options(-Wno-missing-field-initializers)
+if(JAGUAR_WERROR)
+  add_compile_options(-Werror)
+endif()
+
+# Vulkan headers only: the loader is opened at run time (runtime/loader.cpp), so that a
+# machine without libvulkan gets an actionable message instead of a dynamic-linker error.
+find_path(VULKAN_INCLUDE_DIR vulkan/vulkan.h REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
+find_package(CLI11 CONFIG REQUIRED)
+find_package(Threads REQUIRED)
+
+include(cmake/Shaders.cmake)
+
+add_subdirectory(shaders)
+add_subdirectory(runtime)
+add_subdirectory(pipeline)
+add_subdirectory(index_builder)
+add_subdirectory(host)
+add_subdirectory(tools)
+
+if(JAGUAR_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+  add_subdirectory(tests)
+endif()

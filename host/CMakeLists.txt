@@ -1,0 +1,1 @@
+# The edge server (HTTP API, scheduling, metrics) arrives with issue 6.

@@ -1,0 +1,1 @@
+# Offline training and the index file arrive with issues 4 and 5.

@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Installs every Debian package that Jaguar's build, tests and tools need.
+# This file is the one place the dependency list lives. Non-interactive; run as root
+# (or with sudo available). Safe to run again: apt-get skips what is installed.
+set -euo pipefail
+
+PACKAGES=(
+  # toolchain
+  build-essential cmake ninja-build pkg-config git
+  # Vulkan: loader + headers, lavapipe (Mesa's CPU driver), validation layers, vulkaninfo
+  libvulkan-dev mesa-vulkan-drivers vulkan-validationlayers vulkan-tools
+  # shader compiler and SPIR-V validator (build time)
+  glslang-tools spirv-tools
+  # CPU pipeline (oracle and "cloud CPU" baseline)
+  libopencv-dev libeigen3-dev libflann-dev
+  # command-line parsing for every program (--help, typed options, clear errors)
+  libcli11-dev
+  # tests
+  libgtest-dev googletest
+)
+
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then
+  if command -v sudo >/dev/null 2>&1; then SUDO="sudo"; else
+    echo "setup.sh: needs root (or sudo) to install packages" >&2; exit 1
+  fi
+fi
+
+missing=()
+for p in "${PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "setup.sh: all ${#PACKAGES[@]} packages already installed"
+  exit 0
+fi
+
+echo "setup.sh: installing ${missing[*]}"
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -q
+$SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"
