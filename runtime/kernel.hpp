@@ -1,0 +1,73 @@
+// A compute kernel: SPIR-V + descriptor layout + specialization constants -> a pipeline.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "runtime/vk.hpp"
+
+namespace jaguar {
+
+class Context;
+
+/// Workgroup counts of a dispatch.
+struct Groups {
+  uint32_t x = 1, y = 1, z = 1;
+};
+
+/// How a kernel uses a storage buffer binding; the sequence derives barriers from it.
+enum class Access { Read, Write, ReadWrite };
+
+/// Everything that makes a kernel. Conventions shared with shaders/common.glsl:
+/// specialization constant ids 0, 1, 2 are the workgroup size (local_size_{x,y,z}_id);
+/// ids 3, 4, ... are `constants` in order (items per invocation and the like). Binding i
+/// of set 0 is storage buffer i.
+struct KernelDesc {
+  std::string name;                  ///< for messages and timings
+  std::span<const uint32_t> spirv;   ///< embedded SPIR-V (jaguar::shaders::...)
+  std::vector<Access> bindings;      ///< one per storage buffer binding, in order
+  uint32_t push_constant_bytes = 0;  ///< size of the push-constant block, 0 for none
+  std::array<uint32_t, 3> local_size{64, 1, 1};
+  std::vector<uint32_t> constants;  ///< specialization constants from id 3 on
+
+  /// Identity for the pipeline cache: SPIR-V, layout and constants.
+  uint64_t hash() const;
+};
+
+/// A compute pipeline with its layouts. Made through Context::kernel(), which caches it;
+/// immutable and shareable across threads once made.
+class Kernel {
+ public:
+  /// Checks the workgroup size and push constants against the device limits
+  /// (DeviceLimitError) and compiles the pipeline.
+  Kernel(Context& context, const KernelDesc& desc);
+  ~Kernel();
+  Kernel(const Kernel&) = delete;
+  Kernel& operator=(const Kernel&) = delete;
+
+  const KernelDesc& desc() const { return desc_; }
+  const std::string& name() const { return desc_.name; }
+  VkPipeline pipeline() const { return pipeline_; }
+  VkPipelineLayout layout() const { return layout_; }
+  VkDescriptorSetLayout setLayout() const { return set_layout_; }
+
+  /// Workgroups to cover `items` along x when each invocation handles `per_invocation`.
+  uint32_t groupsFor(uint64_t items, uint32_t per_invocation = 1) const;
+  /// The same number of workgroups as a grid that fits maxComputeWorkGroupCount: {n, 1, 1}
+  /// when n fits along x, else split over y. Shaders index it with flatWorkgroupIndex()
+  /// (shaders/common.glsl) and bounds-check, since the last row may overshoot.
+  Groups gridFor(uint64_t items, uint32_t per_invocation = 1) const;
+
+ private:
+  VkDevice device_;
+  uint32_t max_groups_x_;
+  KernelDesc desc_;
+  VkDescriptorSetLayout set_layout_ = VK_NULL_HANDLE;
+  VkPipelineLayout layout_ = VK_NULL_HANDLE;
+  VkPipeline pipeline_ = VK_NULL_HANDLE;
+};
+
+}  // namespace jaguar
