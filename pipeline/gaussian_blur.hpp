@@ -1,0 +1,60 @@
+// Gaussian blur of a grayscale float image: the first stage of the SIFT pyramid, behind
+// one interface with a Vulkan and a CPU (OpenCV) implementation.
+#pragma once
+
+#include <memory>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "runtime/buffer.hpp"
+#include "runtime/context.hpp"
+#include "runtime/kernel.hpp"
+#include "runtime/sequence.hpp"
+
+namespace jaguar {
+
+/// Half-width of the kernel for a sigma: ceil(4 sigma), as OpenCV picks for float images
+/// (cv::GaussianBlur with ksize 0 on CV_32F), so both implementations use the same taps.
+int gaussianRadius(double sigma);
+/// Normalised weights w[0..radius] of the symmetric kernel (w[0] is the centre), in double
+/// so both implementations start from the same numbers.
+std::vector<double> gaussianWeights(double sigma, int radius);
+
+/// Blurs CV_32FC1 images. Implementations report the time of their last call by stage.
+class GaussianBlur {
+ public:
+  virtual ~GaussianBlur() = default;
+  /// `image`: CV_32FC1, at least 1x1. Returns a new CV_32FC1 image of the same size.
+  virtual cv::Mat blur(const cv::Mat& image, double sigma) = 0;
+  virtual std::string name() const = 0;
+  /// Stage times (ms) of the last blur(): device timestamps on Vulkan, host clock on CPU.
+  const std::vector<StageTime>& lastTimes() const { return times_; }
+
+ protected:
+  std::vector<StageTime> times_;
+};
+
+/// cv::GaussianBlur with the same kernel and BORDER_REFLECT_101.
+class CpuGaussianBlur : public GaussianBlur {
+ public:
+  cv::Mat blur(const cv::Mat& image, double sigma) override;
+  std::string name() const override { return "cpu (OpenCV)"; }
+};
+
+/// Two dispatches (rows, then columns) of shaders/image/gaussian_blur.comp.
+class VulkanGaussianBlur : public GaussianBlur {
+ public:
+  explicit VulkanGaussianBlur(Context& context);
+  cv::Mat blur(const cv::Mat& image, double sigma) override;
+  std::string name() const override { return "vulkan (" + context_.device().name + ")"; }
+
+ private:
+  void ensureCapacity(size_t pixels, size_t taps);
+  Context& context_;
+  std::shared_ptr<const Kernel> kernel_;
+  Sequence sequence_;
+  Buffer src_, tmp_, dst_, weights_;  // reused across calls; grown on demand
+};
+
+}  // namespace jaguar

@@ -1,0 +1,36 @@
+#version 450
+// One pass of a separable Gaussian blur of a float image (row-major, `width` floats per
+// row): along x when `horizontal` != 0, else along y. Borders reflect without repeating the
+// edge pixel (OpenCV's BORDER_REFLECT_101), so results match cv::GaussianBlur.
+#extension GL_GOOGLE_include_directive : require
+#include "common.glsl"
+
+layout(std430, binding = 0) readonly buffer Src { float src[]; };
+layout(std430, binding = 1) writeonly buffer Dst { float dst[]; };
+layout(std430, binding = 2) readonly buffer Weights { float weights[]; };  // [0..radius]
+layout(push_constant) uniform Params {
+  int width;
+  int height;
+  int radius;
+  int horizontal;
+};
+
+int reflect101(int i, int n) {
+  if (n == 1) return 0;
+  while (i < 0 || i >= n) i = i < 0 ? -i : 2 * n - 2 - i;
+  return i;
+}
+
+void main() {
+  const int x = int(gl_GlobalInvocationID.x), y = int(gl_GlobalInvocationID.y);
+  if (x >= width || y >= height) return;
+  float sum = weights[0] * src[y * width + x];
+  if (horizontal != 0) {
+    for (int k = 1; k <= radius; ++k)
+      sum += weights[k] * (src[y * width + reflect101(x - k, width)] + src[y * width + reflect101(x + k, width)]);
+  } else {
+    for (int k = 1; k <= radius; ++k)
+      sum += weights[k] * (src[reflect101(y - k, height) * width + x] + src[reflect101(y + k, height) * width + x]);
+  }
+  dst[y * width + x] = sum;
+}
