@@ -1,0 +1,145 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <jaguar/shaders.hpp>
+
+#include "runtime/buffer.hpp"
+#include "runtime/error.hpp"
+#include "runtime/kernel.hpp"
+#include "runtime/sequence.hpp"
+#include "tests/support/vulkan_test.hpp"
+
+namespace jaguar {
+namespace {
+
+class KernelTest : public test::VulkanTest {};
+
+struct SaxpyPush {
+  uint32_t n_vec4;
+  float a;
+};
+
+// y = a x + y through vec4 loads, for several shapes (workgroup, vec4s per invocation):
+// the result must not depend on the shape.
+TEST_F(KernelTest, Vec4SaxpyMatchesTheCpuForEveryShape) {
+  Context& ctx = context();
+  uint64_t seed = 100;
+  for (uint32_t wg : {8u, 64u, 256u})
+    for (uint32_t per : {1u, 4u, 16u})
+      for (uint32_t n_vec4 : {1u, 1000u, 65537u}) {
+        SCOPED_TRACE(testing::Message() << "wg " << wg << " per " << per << " n " << n_vec4);
+        auto x = test::randomFloats(n_vec4 * 4, seed++);
+        auto y = test::randomFloats(n_vec4 * 4, seed++);
+        const float a = 0.75f + static_cast<float>(seed % 7);
+        auto kernel = ctx.kernel({"saxpy",
+                                  shaders::runtime_saxpy,
+                                  {Access::Read, Access::ReadWrite},
+                                  sizeof(SaxpyPush),
+                                  {wg, 1, 1},
+                                  {per}});
+        Buffer bx(ctx, x.size() * 4, MemoryUsage::Device, "x"),
+            by(ctx, y.size() * 4, MemoryUsage::Device, "y");
+        upload<float>(ctx, bx, x);
+        upload<float>(ctx, by, y);
+        Sequence seq(ctx);
+        seq.begin();
+        seq.dispatch(*kernel, {bx, by}, kernel->gridFor(n_vec4, per), SaxpyPush{n_vec4, a});
+        seq.eval();
+        auto out = download<float>(ctx, by, y.size());
+        size_t bad = 0;
+        for (size_t i = 0; i < y.size(); ++i) {
+          const float want = a * x[i] + y[i];
+          if (!(std::fabs(out[i] - want) <= 1e-6f * std::max(1.0f, std::fabs(want)))) ++bad;
+        }
+        EXPECT_EQ(bad, 0u);
+      }
+}
+
+TEST_F(KernelTest, SpecializationConstantsChangeTheResult) {
+  Context& ctx = context();
+  const uint32_t n = 1000;
+  Buffer out(ctx, n * 4, MemoryUsage::Device, "pattern");
+  for (auto [scale, offset] : {std::pair{1u, 0u}, {3u, 7u}, {0u, 42u}, {1000u, 1u}}) {
+    SCOPED_TRACE(testing::Message() << "scale " << scale << " offset " << offset);
+    auto k = ctx.kernel(
+        {"affine_pattern", shaders::runtime_affine_pattern, {Access::Write}, 4, {64, 1, 1}, {scale, offset}});
+    Sequence seq(ctx);
+    seq.begin();
+    seq.fill(out, test::kPoison);
+    seq.dispatch(*k, {out}, {k->groupsFor(n)}, n);
+    seq.eval();
+    auto v = download<uint32_t>(ctx, out, n);
+    for (uint32_t i = 0; i < n; ++i) ASSERT_EQ(v[i], i * scale + offset) << "at " << i;
+  }
+}
+
+TEST_F(KernelTest, KernelsAreCachedByDescription) {
+  Context& ctx = context();
+  KernelDesc d{"affine_pattern", shaders::runtime_affine_pattern, {Access::Write}, 4, {64, 1, 1}, {2, 5}};
+  auto a = ctx.kernel(d);
+  auto b = ctx.kernel(d);
+  EXPECT_EQ(a.get(), b.get());
+  d.constants = {2, 6};
+  EXPECT_NE(ctx.kernel(d).get(), a.get());
+  d.local_size = {128, 1, 1};
+  EXPECT_NE(
+      d.hash(),
+      KernelDesc({"affine_pattern", shaders::runtime_affine_pattern, {Access::Write}, 4, {64, 1, 1}, {2, 6}})
+          .hash());
+}
+
+TEST_F(KernelTest, WorkgroupBeyondTheDeviceLimitIsRefused) {
+  Context& ctx = context();
+  const uint32_t too_many = ctx.device().max_compute_workgroup_invocations * 2;
+  try {
+    ctx.kernel(
+        {"saxpy", shaders::runtime_saxpy, {Access::Read, Access::ReadWrite}, 8, {too_many, 1, 1}, {1}});
+    FAIL() << "a workgroup of " << too_many << " was accepted";
+  } catch (const DeviceLimitError& e) {
+    EXPECT_NE(std::string(e.what()).find("saxpy"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(
+      ctx.kernel({"saxpy", shaders::runtime_saxpy, {Access::Read, Access::ReadWrite}, 256, {64, 1, 1}, {1}}),
+      DeviceLimitError);  // more push constants than any device offers
+}
+
+TEST_F(KernelTest, StorageRangeBeyondTheDeviceLimitIsAClearError) {
+  Context& ctx = context();
+  const uint64_t limit = ctx.device().max_storage_buffer_range;
+  if (limit > (512ull << 20)) GTEST_SKIP() << "device allows " << (limit >> 20) << " MiB per binding";
+  Buffer big(ctx, limit + (1 << 20), MemoryUsage::Device, "oversized");
+  Buffer small(ctx, 1 << 20, MemoryUsage::Device, "small");
+  auto k = ctx.kernel(
+      {"copy_float", shaders::runtime_copy_float, {Access::Read, Access::Write}, 4, {64, 1, 1}, {}});
+  Sequence seq(ctx);
+  seq.begin();
+  try {
+    seq.dispatch(*k, {big, small}, {1}, 1u);
+    FAIL() << "a binding over maxStorageBufferRange was accepted";
+  } catch (const DeviceLimitError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("maxStorageBufferRange"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("oversized"), std::string::npos) << msg;
+    EXPECT_NE(msg.find(std::to_string(limit >> 20) + " MiB"), std::string::npos) << msg;
+  }
+  // A chunk within the limit binds fine.
+  seq.dispatch(*k, {BufferRange(big, 0, limit / 2), small}, {1}, 1u);
+  seq.eval();
+}
+
+TEST_F(KernelTest, WrongBindingOrPushCountIsRefused) {
+  Context& ctx = context();
+  Buffer b(ctx, 64, MemoryUsage::Device, "b");
+  auto k = ctx.kernel(
+      {"copy_float", shaders::runtime_copy_float, {Access::Read, Access::Write}, 4, {64, 1, 1}, {}});
+  Sequence seq(ctx);
+  seq.begin();
+  EXPECT_THROW(seq.dispatch(*k, {b}, {1}, 1u), VulkanError);
+  EXPECT_THROW(seq.dispatch(*k, {b, b}, {1}, uint64_t{1}), VulkanError);
+  seq.submit();
+  seq.wait();
+}
+
+}  // namespace
+}  // namespace jaguar
