@@ -1,0 +1,17 @@
+if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/synth/CMakeLists.txt")
+  add_subdirectory(synth)
+endif()
+
+add_library(jaguar_tool_common STATIC common/tool_common.cpp)
+target_link_libraries(jaguar_tool_common PUBLIC jaguar_runtime CLI11::CLI11)
+
+add_executable(jaguar-info info.cpp)
+target_link_libraries(jaguar-info PRIVATE jaguar_tool_common)
+
+add_executable(jaguar-runtime-bench runtime_bench.cpp)
+target_link_libraries(jaguar-runtime-bench PRIVATE jaguar_tool_common jaguar_pipeline)
+
+add_executable(jaguar-demo demo.cpp)
+target_link_libraries(jaguar-demo PRIVATE jaguar_tool_common jaguar_pipeline jaguar_synth)
+
+install(TARGETS jaguar-info jaguar-runtime-bench jaguar-demo RUNTIME DESTINATION bin)

@@ -1,0 +1,24 @@
+// What every command-line program shares: error reporting and table printing.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "runtime/device.hpp"
+
+namespace jaguar::tools {
+
+/// Runs a program's body: exceptions become "<program>: error: <message>" and exit code 1.
+int runMain(const char* program, const std::function<int()>& body);
+
+/// Prints rows as an aligned plain-text table (first row is the header).
+void printTable(const std::vector<std::vector<std::string>>& rows);
+
+/// "12.3" with the given number of decimals.
+std::string fixed(double value, int decimals);
+
+/// "llvmpipe (LLVM 15.0.6, 256 bits), CPU, Vulkan 1.3.230"
+std::string describe(const DeviceInfo& device);
+
+}  // namespace jaguar::tools
