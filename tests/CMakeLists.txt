@@ -19,6 +19,4 @@ jaguar_add_test_suite(jaguar_runtime_tests
 jaguar_add_test_suite(jaguar_pipeline_tests
   SOURCES pipeline/test_primitives.cpp pipeline/test_gaussian_blur.cpp
   LIBS jaguar_pipeline)
-if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/synth/CMakeLists.txt")
-  add_subdirectory(synth)
-endif()
+add_subdirectory(synth)

@@ -1,6 +1,4 @@
-if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/synth/CMakeLists.txt")
-  add_subdirectory(synth)
-endif()
+add_subdirectory(synth)
 
 add_library(jaguar_tool_common STATIC common/tool_common.cpp)
 target_link_libraries(jaguar_tool_common PUBLIC jaguar_runtime CLI11::CLI11)
