@@ -7,7 +7,7 @@
 namespace jaguar {
 
 PrimitiveShape PrimitiveShape::forDevice(const DeviceInfo& device) {
-  if (device.isCpu()) return {64, 16};
+  if (device.isCpu()) return {256, 16};  // fastest copy shape on lavapipe (jaguar-runtime-bench)
   return {256, 4};
 }
 

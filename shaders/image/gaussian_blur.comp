@@ -24,13 +24,18 @@ int reflect101(int i, int n) {
 void main() {
   const int x = int(gl_GlobalInvocationID.x), y = int(gl_GlobalInvocationID.y);
   if (x >= width || y >= height) return;
-  float sum = weights[0] * src[y * width + x];
-  if (horizontal != 0) {
-    for (int k = 1; k <= radius; ++k)
-      sum += weights[k] * (src[y * width + reflect101(x - k, width)] + src[y * width + reflect101(x + k, width)]);
+  const int pos = horizontal != 0 ? x : y;
+  const int n = horizontal != 0 ? width : height;
+  const int stride = horizontal != 0 ? 1 : width;
+  const int centre = y * width + x;
+  float sum = weights[0] * src[centre];
+  if (pos >= radius && pos + radius < n) {
+    // Interior: no reflection, the common case by far.
+    for (int k = 1; k <= radius; ++k) sum += weights[k] * (src[centre - k * stride] + src[centre + k * stride]);
   } else {
+    const int line = centre - pos * stride;
     for (int k = 1; k <= radius; ++k)
-      sum += weights[k] * (src[reflect101(y - k, height) * width + x] + src[reflect101(y + k, height) * width + x]);
+      sum += weights[k] * (src[line + reflect101(pos - k, n) * stride] + src[line + reflect101(pos + k, n) * stride]);
   }
-  dst[y * width + x] = sum;
+  dst[centre] = sum;
 }
