@@ -2,8 +2,10 @@
 // backend included, fail to start on a machine without a Vulkan loader.
 #include <dlfcn.h>
 
+#include <cstdlib>
 #include <mutex>
 #include <string>
+#include <vector>
 
 #include "runtime/error.hpp"
 #include "runtime/vk.hpp"
@@ -20,15 +22,18 @@ std::once_flag g_once;
 std::string g_error;
 
 void open() {
-  for (const char* name : {"libvulkan.so.1", "libvulkan.so"}) {
-    g_library = dlopen(name, RTLD_NOW | RTLD_LOCAL);
+  // JAGUAR_VK_LOADER names another loader library (a custom build, or a missing one in tests).
+  const char* custom = std::getenv("JAGUAR_VK_LOADER");
+  std::vector<std::string> names = {"libvulkan.so.1", "libvulkan.so"};
+  if (custom && *custom) names = {custom};
+  for (const std::string& name : names) {
+    g_library = dlopen(name.c_str(), RTLD_NOW | RTLD_LOCAL);
     if (g_library) break;
   }
   if (!g_library) {
-    g_error =
-        "no Vulkan loader found (libvulkan.so.1): install libvulkan1 and "
-        "mesa-vulkan-drivers (the CPU driver) or your GPU's Vulkan driver, or set "
-        "JAGUAR_BACKEND=cpu";
+    g_error = "no Vulkan loader found (" + names.front() +
+              "): install libvulkan1 and mesa-vulkan-drivers (the CPU driver) or your GPU's Vulkan "
+              "driver, or set JAGUAR_BACKEND=cpu";
     return;
   }
   std::string missing;

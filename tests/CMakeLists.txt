@@ -20,3 +20,24 @@ jaguar_add_test_suite(jaguar_pipeline_tests
   SOURCES pipeline/test_primitives.cpp pipeline/test_gaussian_blur.cpp
   LIBS jaguar_pipeline)
 add_subdirectory(synth)
+
+# The programs as a user runs them, validation on: they fail on any validation message,
+# and jaguar-demo fails when the Vulkan and CPU blurs disagree.
+add_test(NAME tools.demo COMMAND jaguar-demo --width 200 --height 150 --repeats 2)
+add_test(NAME tools.demo_cpu_only COMMAND jaguar-demo --backend cpu --repeats 1)
+add_test(NAME tools.runtime_bench COMMAND jaguar-runtime-bench --size-mib 4 --repeats 3 --batch 10)
+add_test(NAME tools.info COMMAND jaguar-info)
+add_test(NAME tools.info_bad_device COMMAND jaguar-info)
+add_test(NAME tools.no_vulkan_loader COMMAND jaguar-demo --repeats 1)
+add_test(NAME tools.bad_option COMMAND jaguar-demo --width 3)
+set_tests_properties(tools.demo tools.demo_cpu_only tools.runtime_bench PROPERTIES
+  ENVIRONMENT "${JAGUAR_TEST_ENV}")
+set_tests_properties(tools.info PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}"
+  PASS_REGULAR_EXPRESSION "chosen: \\[[0-9]+\\]")
+set_tests_properties(tools.demo PROPERTIES PASS_REGULAR_EXPRESSION "vulkan vs cpu: max")
+set_tests_properties(tools.info_bad_device PROPERTIES
+  ENVIRONMENT "${JAGUAR_TEST_ENV};JAGUAR_VK_DEVICE=no-such-device" WILL_FAIL TRUE)
+set_tests_properties(tools.no_vulkan_loader PROPERTIES
+  ENVIRONMENT "JAGUAR_VK_LOADER=/nonexistent/libvulkan.so.1"
+  PASS_REGULAR_EXPRESSION "no Vulkan loader found.*install libvulkan1")
+set_tests_properties(tools.bad_option PROPERTIES WILL_FAIL TRUE)

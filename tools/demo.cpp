@@ -4,6 +4,7 @@
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <memory>
 #include <opencv2/imgcodecs.hpp>
@@ -33,6 +34,7 @@ int main(int argc, char** argv) {
   uint64_t seed = 1;
   double sigma = 1.6;
   std::string out_dir, backend = "both";
+  if (const char* env = std::getenv("JAGUAR_BACKEND")) backend = env;  // the variable every program honours
   app.add_option("--width", width, "frame width in pixels")
       ->capture_default_str()
       ->check(CLI::Range(16, 4096));
@@ -46,7 +48,7 @@ int main(int argc, char** argv) {
   app.add_option("--repeats", repeats, "timed runs per backend; medians are printed")
       ->capture_default_str()
       ->check(CLI::Range(1, 1000));
-  app.add_option("--backend", backend, "vulkan, cpu or both")
+  app.add_option("--backend", backend, "vulkan, cpu or both (default: JAGUAR_BACKEND, else both)")
       ->capture_default_str()
       ->check(CLI::IsMember({"vulkan", "cpu", "both"}));
   app.add_option("--out", out_dir, "write reference.png, frame.png and blurred-<backend>.png to this folder");
@@ -118,6 +120,7 @@ int main(int argc, char** argv) {
                   rel);
       if (rel > 1e-5) throw std::runtime_error("the Vulkan and CPU blurs disagree");
     }
+    if (context) tools::requireCleanValidation(*context);
     if (!out_dir.empty()) {
       cv::imwrite(out_dir + "/reference.png", pair.reference);
       cv::imwrite(out_dir + "/frame.png", pair.query);

@@ -148,6 +148,7 @@ int main(int argc, char** argv) {
     }
     bandwidth("vkCmdCopyBuffer", [&](Sequence& s) { s.copy(src, dst); });
 
+    tools::requireCleanValidation(ctx);
     std::vector<std::vector<std::string>> table = {{"measurement", "value", "unit", "how"}};
     for (const auto& r : rows)
       table.push_back({r.what, tools::fixed(r.value, r.unit == "us" ? 1 : 2), r.unit, r.note});

@@ -4,6 +4,8 @@
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
+#include <stdexcept>
+#include <string>
 
 namespace jaguar::tools {
 
@@ -14,6 +16,13 @@ int runMain(const char* program, const std::function<int()>& body) {
     std::fprintf(stderr, "%s: error: %s\n", program, e.what());
     return 1;
   }
+}
+
+void requireCleanValidation(Context& context) {
+  const size_t n = context.validationLog().count();
+  if (context.validation() && n > 0)
+    throw std::runtime_error("the Vulkan validation layer reported " + std::to_string(n) +
+                             " message(s) (printed above)");
 }
 
 void printTable(const std::vector<std::vector<std::string>>& rows) {

@@ -5,12 +5,17 @@
 #include <string>
 #include <vector>
 
+#include "runtime/context.hpp"
 #include "runtime/device.hpp"
 
 namespace jaguar::tools {
 
 /// Runs a program's body: exceptions become "<program>: error: <message>" and exit code 1.
 int runMain(const char* program, const std::function<int()>& body);
+
+/// Throws when validation is on and the layer reported anything: a program run under
+/// JAGUAR_VK_VALIDATION=1 (as the tests do) must be clean.
+void requireCleanValidation(Context& context);
 
 /// Prints rows as an aligned plain-text table (first row is the header).
 void printTable(const std::vector<std::vector<std::string>>& rows);
