@@ -17,12 +17,7 @@
 
 using namespace jaguar;
 
-namespace {
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : v[v.size() / 2];
-}
-}  // namespace
+namespace {}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{
@@ -101,7 +96,7 @@ int main(int argc, char** argv) {
       }
       const bool device = dynamic_cast<VulkanGaussianBlur*>(b.get()) != nullptr;
       for (size_t i = 0; i < labels.size(); ++i)
-        table.push_back({b->name(), labels[i], tools::fixed(median(stage_ms[i]), 3),
+        table.push_back({b->name(), labels[i], tools::fixed(tools::median(stage_ms[i]), 3),
                          device ? "device timestamps" : "host clock"});
       results.push_back(result);
       if (!out_dir.empty()) {

@@ -17,11 +17,6 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : (v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]));
-}
-
 double sinceUs(Clock::time_point t0) {
   return std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
 }
@@ -99,12 +94,12 @@ int main(int argc, char** argv) {
       per_dispatch_us.push_back(sinceUs(t0) / batch);
       per_dispatch_dev_us.push_back(seq.stageTimes()[0].ms * 1000 / batch);
     }
-    rows.push_back({"empty submit + wait", median(empty_us), "us", "host clock"});
-    rows.push_back({"1 dispatch: record + submit + wait", median(one_us), "us", "host clock"});
-    rows.push_back({"dispatch + barrier in a batch of " + std::to_string(batch), median(per_dispatch_us),
-                    "us", "host clock, per dispatch"});
-    rows.push_back({"dispatch + barrier in a batch of " + std::to_string(batch), median(per_dispatch_dev_us),
-                    "us", "device timestamps, per dispatch"});
+    rows.push_back({"empty submit + wait", tools::median(empty_us), "us", "host clock"});
+    rows.push_back({"1 dispatch: record + submit + wait", tools::median(one_us), "us", "host clock"});
+    rows.push_back({"dispatch + barrier in a batch of " + std::to_string(batch),
+                    tools::median(per_dispatch_us), "us", "host clock, per dispatch"});
+    rows.push_back({"dispatch + barrier in a batch of " + std::to_string(batch),
+                    tools::median(per_dispatch_dev_us), "us", "device timestamps, per dispatch"});
 
     // --- copy bandwidth ---------------------------------------------------------------------
     const uint64_t bytes = std::min<uint64_t>(uint64_t(size_mib) << 20, dev.max_storage_buffer_range);
@@ -126,7 +121,7 @@ int main(int argc, char** argv) {
         seq.eval();
         if (r > 0) ms.push_back(seq.stageTimes()[0].ms);  // the first run warms caches and pages
       }
-      const double gbs = 2.0 * bytes / (median(ms) * 1e-3) / 1e9;
+      const double gbs = 2.0 * bytes / (tools::median(ms) * 1e-3) / 1e9;
       rows.push_back({label, gbs, "GB/s", "read + write, " + std::to_string(bytes >> 20) + " MiB"});
     };
     for (uint32_t wg : workgroups) {

@@ -20,6 +20,9 @@ void requireCleanValidation(Context& context);
 /// Prints rows as an aligned plain-text table (first row is the header).
 void printTable(const std::vector<std::vector<std::string>>& rows);
 
+/// Median of a sample (the mean of the two middle values for an even count; 0 if empty).
+double median(std::vector<double> values);
+
 /// "12.3" with the given number of decimals.
 std::string fixed(double value, int decimals);
 
