@@ -1,3 +1,5 @@
-add_library(jaguar_pipeline STATIC gaussian_blur.cpp primitives.cpp)
+# Every pipeline/*.cpp is part of the library: a new stage needs no edit here.
+file(GLOB JAGUAR_PIPELINE_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/*.cpp")
+add_library(jaguar_pipeline STATIC ${JAGUAR_PIPELINE_SOURCES})
 target_link_libraries(jaguar_pipeline PUBLIC jaguar_runtime jaguar_shaders ${OpenCV_LIBS})
 target_include_directories(jaguar_pipeline PUBLIC ${OpenCV_INCLUDE_DIRS})

@@ -12,13 +12,11 @@ function(jaguar_add_test_suite name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}")
 endfunction()
 
-jaguar_add_test_suite(jaguar_runtime_tests
-  SOURCES runtime/test_memory.cpp runtime/test_device_selection.cpp runtime/test_context.cpp
-          runtime/test_kernels.cpp runtime/test_sequence.cpp
-  LIBS jaguar_pipeline)
-jaguar_add_test_suite(jaguar_pipeline_tests
-  SOURCES pipeline/test_primitives.cpp pipeline/test_gaussian_blur.cpp
-  LIBS jaguar_pipeline)
+# One executable per folder, from every test_*.cpp in it.
+file(GLOB JAGUAR_RUNTIME_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/runtime/test_*.cpp")
+file(GLOB JAGUAR_PIPELINE_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/pipeline/test_*.cpp")
+jaguar_add_test_suite(jaguar_runtime_tests SOURCES ${JAGUAR_RUNTIME_TEST_SOURCES} LIBS jaguar_pipeline)
+jaguar_add_test_suite(jaguar_pipeline_tests SOURCES ${JAGUAR_PIPELINE_TEST_SOURCES} LIBS jaguar_pipeline jaguar_synth)
 add_subdirectory(synth)
 
 # The programs as a user runs them, validation on: they fail on any validation message,
