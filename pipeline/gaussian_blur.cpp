@@ -10,7 +10,7 @@ namespace jaguar {
 
 int gaussianRadius(double sigma) {
   if (!(sigma > 0)) throw std::invalid_argument("Gaussian sigma must be positive");
-  return static_cast<int>(std::ceil(4.0 * sigma));
+  return (static_cast<int>(std::lrint(sigma * 8.0 + 1.0)) | 1) / 2;
 }
 
 std::vector<double> gaussianWeights(double sigma, int radius) {
@@ -45,54 +45,64 @@ cv::Mat CpuGaussianBlur::blur(const cv::Mat& image, double sigma) {
   return out;
 }
 
-VulkanGaussianBlur::VulkanGaussianBlur(Context& context)
-    : context_(context),
-      kernel_(context.kernel({"gaussian_blur",
-                              shaders::image_gaussian_blur,
-                              {Access::Read, Access::Write, Access::Read},
-                              16,
-                              {16, 16, 1},
-                              {}})),
-      sequence_(context) {}
+std::shared_ptr<const Kernel> gaussianBlurKernel(Context& context) {
+  return context.kernel({"gaussian_blur",
+                         shaders::image_gaussian_blur,
+                         {Access::Read, Access::Write},
+                         sizeof(int32_t) * 4 + sizeof(float) * (kMaxBlurRadius + 1),
+                         {16, 16, 1},
+                         {}});
+}
 
-void VulkanGaussianBlur::ensureCapacity(size_t pixels, size_t taps) {
+void recordGaussianBlur(Sequence& seq, const Kernel& kernel, BufferRange src, BufferRange tmp,
+                        BufferRange dst, int width, int height, double sigma) {
+  const int radius = gaussianRadius(sigma);
+  if (radius > kMaxBlurRadius)
+    throw std::invalid_argument("Gaussian sigma " + std::to_string(sigma) + " needs radius " +
+                                std::to_string(radius) + "; the device blur takes at most " +
+                                std::to_string(kMaxBlurRadius));
+  struct {
+    int32_t width, height, radius, horizontal;
+    float weights[kMaxBlurRadius + 1];
+  } push{width, height, radius, 1, {}};
+  const std::vector<double> w = gaussianWeights(sigma, radius);
+  for (int k = 0; k <= radius; ++k) push.weights[k] = static_cast<float>(w[k]);
+  const Groups groups{(static_cast<uint32_t>(width) + 15) / 16, (static_cast<uint32_t>(height) + 15) / 16, 1};
+  seq.dispatch(kernel, {src, tmp}, groups, push);
+  push.horizontal = 0;
+  seq.dispatch(kernel, {tmp, dst}, groups, push);
+}
+
+VulkanGaussianBlur::VulkanGaussianBlur(Context& context)
+    : context_(context), kernel_(gaussianBlurKernel(context)), sequence_(context) {}
+
+void VulkanGaussianBlur::ensureCapacity(size_t pixels) {
   const uint64_t bytes = pixels * sizeof(float);
   if (!src_ || src_.size() < bytes) {
     src_ = Buffer(context_, bytes, MemoryUsage::Device, "blur input");
     tmp_ = Buffer(context_, bytes, MemoryUsage::Device, "blur rows");
     dst_ = Buffer(context_, bytes, MemoryUsage::Device, "blur output");
   }
-  if (!weights_ || weights_.size() < taps * sizeof(float))
-    weights_ = Buffer(context_, taps * sizeof(float), MemoryUsage::Device, "blur weights");
 }
 
 cv::Mat VulkanGaussianBlur::blur(const cv::Mat& image, double sigma) {
   requireFloatImage(image);
-  const int radius = gaussianRadius(sigma);
-  const std::vector<double> w64 = gaussianWeights(sigma, radius);
-  const std::vector<float> w(w64.begin(), w64.end());
+  gaussianRadius(sigma);  // validates sigma before any work
   const cv::Mat src = image.isContinuous() ? image : image.clone();
   const size_t pixels = src.total();
-  ensureCapacity(pixels, w.size());
-  upload(context_, src_, src.ptr<float>(), pixels * sizeof(float));
-  upload<float>(context_, weights_, w);
-
-  struct {
-    int32_t width, height, radius, horizontal;
-  } rows{src.cols, src.rows, radius, 1}, cols{src.cols, src.rows, radius, 0};
-  const Groups groups{(static_cast<uint32_t>(src.cols) + 15) / 16,
-                      (static_cast<uint32_t>(src.rows) + 15) / 16, 1};
+  ensureCapacity(pixels);
+  const uint64_t bytes = pixels * sizeof(float);
+  upload(context_, src_, src.ptr<float>(), bytes);
   sequence_.begin();
   sequence_.timestamp("start");
-  sequence_.dispatch(*kernel_, {src_, tmp_, weights_}, groups, rows);
-  sequence_.timestamp("blur rows");
-  sequence_.dispatch(*kernel_, {tmp_, dst_, weights_}, groups, cols);
-  sequence_.timestamp("blur columns");
+  recordGaussianBlur(sequence_, *kernel_, BufferRange(src_, 0, bytes), BufferRange(tmp_, 0, bytes),
+                     BufferRange(dst_, 0, bytes), src.cols, src.rows, sigma);
+  sequence_.timestamp("blur");
   sequence_.eval();
   times_ = sequence_.stageTimes();
 
   cv::Mat out(src.size(), CV_32FC1);
-  download(context_, dst_, out.ptr<float>(), pixels * sizeof(float));
+  download(context_, dst_, out.ptr<float>(), bytes);
   return out;
 }
 

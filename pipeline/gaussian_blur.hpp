@@ -14,12 +14,23 @@
 
 namespace jaguar {
 
-/// Half-width of the kernel for a sigma: ceil(4 sigma), as OpenCV picks for float images
-/// (cv::GaussianBlur with ksize 0 on CV_32F), so both implementations use the same taps.
+/// Half-width of the kernel for a sigma, as cv::GaussianBlur picks it for float images with
+/// ksize 0: ksize = round(8 sigma + 1) | 1. Both implementations use the same taps.
 int gaussianRadius(double sigma);
+/// The largest radius the device kernel takes (its weights travel as push constants).
+inline constexpr int kMaxBlurRadius = 27;
 /// Normalised weights w[0..radius] of the symmetric kernel (w[0] is the centre), in double
 /// so both implementations start from the same numbers.
 std::vector<double> gaussianWeights(double sigma, int radius);
+
+/// The device blur kernel (shaders/image/gaussian_blur.comp), 16x16 workgroups.
+std::shared_ptr<const Kernel> gaussianBlurKernel(Context& context);
+
+/// Records both passes of a blur of a width x height float image: src -> tmp (rows), tmp ->
+/// dst (columns). src and dst may be the same range. Throws std::invalid_argument when the
+/// radius exceeds kMaxBlurRadius.
+void recordGaussianBlur(Sequence& seq, const Kernel& kernel, BufferRange src, BufferRange tmp,
+                        BufferRange dst, int width, int height, double sigma);
 
 /// Blurs CV_32FC1 images. Implementations report the time of their last call by stage.
 class GaussianBlur {
@@ -50,11 +61,11 @@ class VulkanGaussianBlur : public GaussianBlur {
   std::string name() const override { return "vulkan (" + context_.device().name + ")"; }
 
  private:
-  void ensureCapacity(size_t pixels, size_t taps);
+  void ensureCapacity(size_t pixels);
   Context& context_;
   std::shared_ptr<const Kernel> kernel_;
   Sequence sequence_;
-  Buffer src_, tmp_, dst_, weights_;  // reused across calls; grown on demand
+  Buffer src_, tmp_, dst_;  // reused across calls; grown on demand
 };
 
 }  // namespace jaguar

@@ -1,18 +1,19 @@
 #version 450
 // One pass of a separable Gaussian blur of a float image (row-major, `width` floats per
-// row): along x when `horizontal` != 0, else along y. Borders reflect without repeating the
-// edge pixel (OpenCV's BORDER_REFLECT_101), so results match cv::GaussianBlur.
+// row): along x when `horizontal` != 0, else along y. Weights travel as push constants
+// (centre first, radius <= 27). Borders reflect without repeating the edge pixel (OpenCV's
+// BORDER_REFLECT_101), so results match cv::GaussianBlur.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
 layout(std430, binding = 0) readonly buffer Src { float src[]; };
 layout(std430, binding = 1) writeonly buffer Dst { float dst[]; };
-layout(std430, binding = 2) readonly buffer Weights { float weights[]; };  // [0..radius]
 layout(push_constant) uniform Params {
   int width;
   int height;
   int radius;
   int horizontal;
+  float weights[28];
 };
 
 int reflect101(int i, int n) {

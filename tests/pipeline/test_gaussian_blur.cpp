@@ -27,6 +27,11 @@ TEST(GaussianWeights, AreNormalisedAndSymmetric) {
     EXPECT_NEAR(total, 1.0, 1e-12);
   }
   EXPECT_THROW(gaussianRadius(0.0), std::invalid_argument);
+  // OpenCV's rule for float images: ksize = round(8 sigma + 1) | 1.
+  EXPECT_EQ(gaussianRadius(1.6), 7);
+  EXPECT_EQ(gaussianRadius(1.2263), 5);
+  EXPECT_EQ(gaussianRadius(1.5450), 6);  // ceil(4 sigma) would say 7
+  EXPECT_EQ(gaussianRadius(3.0887), 13);
 }
 
 TEST(CpuGaussianBlur, MatchesOpenCvGaussianBlur) {
@@ -52,7 +57,7 @@ TEST_F(GaussianBlurTest, VulkanMatchesCpu) {
       const double err = cv::norm(a, b, cv::NORM_L2) / std::max(1e-9, cv::norm(b, cv::NORM_L2));
       EXPECT_LT(err, 1e-5);
       EXPECT_TRUE(cv::checkRange(a, true, nullptr, -1e6, 1e6)) << "NaN or garbage in the output";
-      ASSERT_EQ(gpu.lastTimes().size(), 2u);
+      ASSERT_EQ(gpu.lastTimes().size(), 1u);
     }
 }
 
@@ -61,6 +66,7 @@ TEST_F(GaussianBlurTest, RejectsWrongInput) {
   EXPECT_THROW(gpu.blur(cv::Mat(), 1.0), std::invalid_argument);
   EXPECT_THROW(gpu.blur(cv::Mat(4, 4, CV_8UC1, cv::Scalar(0)), 1.0), std::invalid_argument);
   EXPECT_THROW(gpu.blur(cv::Mat(4, 4, CV_32FC1, cv::Scalar(0)), -1.0), std::invalid_argument);
+  EXPECT_THROW(gpu.blur(cv::Mat(4, 4, CV_32FC1, cv::Scalar(0)), 8.0), std::invalid_argument);  // radius 32
 }
 
 }  // namespace
