@@ -1,0 +1,311 @@
+#include "pipeline/vulkan_sift.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <jaguar/shaders.hpp>
+#include <stdexcept>
+
+#include "pipeline/gaussian_blur.hpp"
+#include "runtime/error.hpp"
+
+namespace jaguar {
+
+namespace {
+
+constexpr int kMaxOctaves = 16;  // SIFT_MAX_OCTAVES in shaders/sift/control.glsl
+constexpr uint32_t kKeypointWorkgroup = 64;
+
+// Mirrors SiftKeypoint in shaders/sift/sift_common.glsl.
+struct DeviceKeypoint {
+  float x, y, size, response, angle;
+  int32_t octave, level_octave, layer;
+  float ox, oy;
+  int32_t ix, iy;
+  float scale, pad0, pad1, pad2;
+};
+static_assert(sizeof(DeviceKeypoint) == 64);
+
+// Mirrors SiftControl in shaders/sift/control.glsl.
+struct Control {
+  uint32_t candidate_total, oriented_total, pad0, pad1;
+  uint32_t candidate_count[kMaxOctaves], oriented_count[kMaxOctaves];
+  uint32_t candidate_start[kMaxOctaves], oriented_start[kMaxOctaves];
+  uint32_t candidate_args[kMaxOctaves * 3], oriented_args[kMaxOctaves * 3];
+};
+
+struct ExtremaPush {
+  int32_t width, height, octave, first_octave;
+  float threshold, contrast_threshold, edge_threshold, sigma;
+  uint32_t capacity;
+};
+struct KeypointPush {
+  int32_t width, height, octave;
+  uint32_t capacity;
+};
+struct ArgsPush {
+  uint32_t octaves, capacity;
+};
+
+uint64_t alignUp(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
+
+Groups imageGroups(int w, int h) {
+  return {(static_cast<uint32_t>(w) + 15) / 16, (static_cast<uint32_t>(h) + 15) / 16, 1};
+}
+
+// OpenCV's KeyPoint_LessThan (used by removeDuplicatedSorted).
+bool keypointLess(const Keypoint& a, const Keypoint& b) {
+  if (a.x != b.x) return a.x < b.x;
+  if (a.y != b.y) return a.y < b.y;
+  if (a.size != b.size) return a.size > b.size;
+  if (a.angle != b.angle) return a.angle < b.angle;
+  if (a.response != b.response) return a.response > b.response;
+  return a.octave > b.octave;
+}
+
+}  // namespace
+
+VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t capacity)
+    : context_(context), options_(options), capacity_(capacity), sequence_(context, 16) {
+  options.check();
+  if (options.octave_layers > 3)
+    throw std::invalid_argument("VulkanSift supports octave_layers up to 3 (got " +
+                                std::to_string(options.octave_layers) + ")");
+  if (capacity == 0) throw std::invalid_argument("VulkanSift capacity must be positive");
+
+  // The blurs between levels, as OpenCV's buildGaussianPyramid computes them.
+  const int L = options.octave_layers;
+  level_sigmas_.assign(L + 3, 0.0);
+  level_sigmas_[0] = options.sigma;
+  const double k = std::pow(2.0, 1.0 / L);
+  for (int i = 1; i < L + 3; ++i) {
+    const double prev = std::pow(k, i - 1) * options.sigma, total = prev * k;
+    level_sigmas_[i] = std::sqrt(total * total - prev * prev);
+  }
+  // createInitialImage: float arithmetic, as there.
+  const float s = static_cast<float>(options.sigma), init = static_cast<float>(options.input_blur);
+  base_sigma_ = std::sqrt(std::max(s * s - init * init * (options.upsample ? 4.0f : 1.0f), 0.01f));
+  for (double sigma : level_sigmas_) gaussianRadius(sigma);
+  if (gaussianRadius(level_sigmas_.back()) > kMaxBlurRadius)
+    throw std::invalid_argument("SIFT sigma too large for the device blur");
+
+  const std::array<uint32_t, 3> image_wg{16, 16, 1}, list_wg{kKeypointWorkgroup, 1, 1};
+  const uint32_t layers = static_cast<uint32_t>(L);
+  init_ = context.kernel({"sift_init", shaders::sift_init, {Access::Read, Access::Write}, 8, image_wg,
+                          {options.upsample ? 1u : 0u}});
+  blur_ = gaussianBlurKernel(context);
+  downsample_ = context.kernel({"sift_downsample", shaders::sift_downsample, {Access::Read, Access::Write}, 12,
+                                image_wg, {}});
+  extrema_ = context.kernel({"sift_extrema",
+                             shaders::sift_extrema,
+                             {Access::Read, Access::Read, Access::Read, Access::Read, Access::Read, Access::Read,
+                              Access::Write, Access::ReadWrite},
+                             sizeof(ExtremaPush),
+                             {16, 16, 1},
+                             {layers}});
+  orientation_ = context.kernel({"sift_orientation",
+                                 shaders::sift_orientation,
+                                 {Access::Read, Access::Read, Access::Read, Access::Read, Access::Write,
+                                  Access::ReadWrite},
+                                 sizeof(KeypointPush),
+                                 list_wg,
+                                 {}});
+  descriptor_ = context.kernel({"sift_descriptor",
+                                shaders::sift_descriptor,
+                                {Access::Read, Access::Read, Access::Read, Access::Read, Access::Write, Access::Read},
+                                sizeof(KeypointPush),
+                                list_wg,
+                                {}});
+  args_candidates_ = context.kernel({"sift_dispatch_args", shaders::sift_dispatch_args, {Access::ReadWrite},
+                                     sizeof(ArgsPush), {1, 1, 1}, {0u, kKeypointWorkgroup}});
+  args_oriented_ = context.kernel({"sift_dispatch_args", shaders::sift_dispatch_args, {Access::ReadWrite},
+                                   sizeof(ArgsPush), {1, 1, 1}, {1u, kKeypointWorkgroup}});
+
+  candidates_ = Buffer(context, uint64_t(capacity) * sizeof(DeviceKeypoint), MemoryUsage::Device, "sift candidates");
+  oriented_ = Buffer(context, uint64_t(capacity) * sizeof(DeviceKeypoint), MemoryUsage::Device, "sift keypoints");
+  descriptors_ = Buffer(context, uint64_t(capacity) * 128 * sizeof(float), MemoryUsage::Device, "sift descriptors");
+  control_ = Buffer(context, sizeof(Control), MemoryUsage::Device, "sift control");
+}
+
+VulkanSift::~VulkanSift() = default;
+
+void VulkanSift::prepare(int width, int height) {
+  if (width == prepared_width_ && height == prepared_height_) return;
+  const DeviceInfo& dev = context_.device();
+  const int base_w = options_.upsample ? width * 2 : width, base_h = options_.upsample ? height * 2 : height;
+  const int first_octave = options_.upsample ? -1 : 0;
+  const int n_octaves = std::min(
+      kMaxOctaves,
+      static_cast<int>(std::lrint(std::log(static_cast<double>(std::min(base_w, base_h))) / std::log(2.0) - 2)) -
+          first_octave);
+  const int L = options_.octave_layers;
+  const uint64_t align = std::max<uint64_t>(256, dev.min_storage_buffer_offset_alignment);
+  const uint64_t base_bytes = uint64_t(base_w) * base_h * sizeof(float);
+  if (base_bytes > dev.max_storage_buffer_range)
+    throw DeviceLimitError("a " + std::to_string(width) + "x" + std::to_string(height) + " image needs pyramid levels of " +
+                           std::to_string(base_bytes >> 20) + " MiB, over the device's maxStorageBufferRange of " +
+                           std::to_string(dev.max_storage_buffer_range >> 20) +
+                           " MiB; downscale it or turn off upsampling");
+  octaves_.clear();
+  int w = base_w, h = base_h;
+  for (int o = 0; o < n_octaves; ++o) {
+    Octave oct;
+    oct.width = w;
+    oct.height = h;
+    oct.level_bytes = uint64_t(w) * h * sizeof(float);
+    uint64_t offset = 0;
+    for (int i = 0; i < L + 3; ++i) {
+      oct.level_offsets.push_back(offset);
+      offset = alignUp(offset + oct.level_bytes, align);
+    }
+    oct.levels = Buffer(context_, offset, MemoryUsage::Device, "sift octave " + std::to_string(o));
+    octaves_.push_back(std::move(oct));
+    w = std::max(1, w / 2);
+    h = std::max(1, h / 2);
+  }
+  input_ = Buffer(context_, alignUp(uint64_t(width) * height, 4), MemoryUsage::Device, "sift input");
+  if (!input_.mapped())
+    staging_ = Buffer(context_, input_.size(), MemoryUsage::Upload, "sift input staging");
+  tmp_ = Buffer(context_, base_bytes, MemoryUsage::Device, "sift blur rows");
+  prepared_width_ = width;
+  prepared_height_ = height;
+}
+
+void VulkanSift::record(int width, int height) {
+  Sequence& seq = sequence_;
+  const int L = options_.octave_layers;
+  const int first_octave = options_.upsample ? -1 : 0;
+  const uint32_t n_octaves = static_cast<uint32_t>(octaves_.size());
+  const uint64_t image_bytes = uint64_t(width) * height;
+
+  seq.begin();
+  seq.timestamp("start");
+  if (staging_) seq.copy(BufferRange(staging_, 0, input_.size()), input_);
+  seq.fill(control_, 0);
+
+  // Gaussian pyramid.
+  const Octave& o0 = octaves_[0];
+  seq.dispatch(*init_, {BufferRange(input_, 0, alignUp(image_bytes, 4)), o0.level(0)}, imageGroups(o0.width, o0.height),
+               std::array<int32_t, 2>{width, height});
+  recordGaussianBlur(seq, *blur_, o0.level(0), BufferRange(tmp_, 0, o0.level_bytes), o0.level(0), o0.width, o0.height,
+                     base_sigma_);
+  for (uint32_t o = 0; o < n_octaves; ++o) {
+    const Octave& oct = octaves_[o];
+    if (o > 0) {
+      const Octave& prev = octaves_[o - 1];
+      seq.dispatch(*downsample_, {prev.level(L), oct.level(0)}, imageGroups(oct.width, oct.height),
+                   std::array<int32_t, 3>{prev.width, oct.width, oct.height});
+    }
+    for (int i = 1; i < L + 3; ++i)
+      recordGaussianBlur(seq, *blur_, oct.level(i - 1), BufferRange(tmp_, 0, oct.level_bytes), oct.level(i), oct.width,
+                         oct.height, level_sigmas_[i]);
+  }
+  seq.timestamp("pyramid");
+
+  // Extrema, octave after octave so that each octave's candidates are one segment.
+  const float threshold = std::floor(0.5 * options_.contrast_threshold / L * 255);
+  for (uint32_t o = 0; o < n_octaves; ++o) {
+    const Octave& oct = octaves_[o];
+    if (oct.width <= 10 || oct.height <= 10) continue;  // nothing inside the 5-pixel border
+    auto lv = [&](int i) { return oct.level(std::min(i, L + 2)); };
+    ExtremaPush push{oct.width,
+                     oct.height,
+                     static_cast<int32_t>(o),
+                     first_octave,
+                     threshold,
+                     static_cast<float>(options_.contrast_threshold),
+                     static_cast<float>(options_.edge_threshold),
+                     static_cast<float>(options_.sigma),
+                     capacity_};
+    Groups g = imageGroups(oct.width, oct.height);
+    g.z = static_cast<uint32_t>(L);
+    seq.dispatch(*extrema_, {lv(0), lv(1), lv(2), lv(3), lv(4), lv(5), candidates_, control_}, g, push);
+  }
+  seq.timestamp("extrema");
+
+  seq.dispatch(*args_candidates_, {control_}, {1}, ArgsPush{n_octaves, capacity_});
+  for (uint32_t o = 0; o < n_octaves; ++o) {
+    const Octave& oct = octaves_[o];
+    KeypointPush push{oct.width, oct.height, static_cast<int32_t>(o), capacity_};
+    seq.dispatchIndirect(*orientation_, {oct.level(1), oct.level(2), oct.level(3), candidates_, oriented_, control_},
+                         BufferRange(control_, offsetof(Control, candidate_args) + o * 12, 12), push);
+  }
+  seq.timestamp("orientation");
+
+  seq.dispatch(*args_oriented_, {control_}, {1}, ArgsPush{n_octaves, capacity_});
+  for (uint32_t o = 0; o < n_octaves; ++o) {
+    const Octave& oct = octaves_[o];
+    KeypointPush push{oct.width, oct.height, static_cast<int32_t>(o), capacity_};
+    seq.dispatchIndirect(*descriptor_, {oct.level(1), oct.level(2), oct.level(3), oriented_, descriptors_, control_},
+                         BufferRange(control_, offsetof(Control, oriented_args) + o * 12, 12), push);
+  }
+  seq.timestamp("descriptors");
+  seq.submit();
+}
+
+Features VulkanSift::extract(const cv::Mat& image) {
+  const cv::Mat gray = toGray8(image);
+  const auto t0 = std::chrono::steady_clock::now();
+  prepare(gray.cols, gray.rows);
+
+  // Pixels go up packed, four to a word; the kernel unpacks them.
+  const Buffer& upload_to = staging_ ? staging_ : input_;
+  auto* dst = static_cast<uint8_t*>(upload_to.mapped());
+  for (int y = 0; y < gray.rows; ++y) std::memcpy(dst + size_t(y) * gray.cols, gray.ptr(y), gray.cols);
+  record(gray.cols, gray.rows);
+  sequence_.wait();
+  times_ = sequence_.stageTimes();
+
+  Control control{};
+  download(context_, control_, &control, sizeof(control));
+  const uint32_t stored = std::min(control.oriented_total, capacity_);
+  dropped_ = (control.candidate_total > capacity_ ? control.candidate_total - capacity_ : 0) +
+             (control.oriented_total - stored);
+  std::vector<DeviceKeypoint> raw = download<DeviceKeypoint>(context_, oriented_, stored);
+  cv::Mat all_descriptors(static_cast<int>(stored), 128, CV_32F);
+  if (stored) download(context_, descriptors_, all_descriptors.ptr<float>(), uint64_t(stored) * 128 * sizeof(float));
+
+  // As detectAndCompute: drop exact duplicates, then keep the strongest (with ties).
+  std::vector<Keypoint> keypoints(stored);
+  for (uint32_t i = 0; i < stored; ++i)
+    keypoints[i] = {raw[i].x, raw[i].y, raw[i].size, raw[i].angle, raw[i].response, raw[i].octave};
+  std::vector<uint32_t> order(stored);
+  for (uint32_t i = 0; i < stored; ++i) order[i] = i;
+  std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) {
+    if (keypointLess(keypoints[a], keypoints[b])) return true;
+    if (keypointLess(keypoints[b], keypoints[a])) return false;
+    return a < b;
+  });
+  std::vector<uint32_t> unique;
+  for (uint32_t i : order) {
+    if (!unique.empty()) {
+      const Keypoint &p = keypoints[unique.back()], &q = keypoints[i];
+      if (p.x == q.x && p.y == q.y && p.size == q.size && p.angle == q.angle) continue;
+    }
+    unique.push_back(i);
+  }
+  std::stable_sort(unique.begin(), unique.end(),
+                   [&](uint32_t a, uint32_t b) { return keypoints[a].response > keypoints[b].response; });
+  if (options_.max_features > 0 && unique.size() > size_t(options_.max_features)) {
+    const float boundary = keypoints[unique[options_.max_features - 1]].response;
+    size_t keep = options_.max_features;
+    while (keep < unique.size() && keypoints[unique[keep]].response >= boundary) ++keep;
+    unique.resize(keep);
+  }
+
+  Features f;
+  f.image_width = gray.cols;
+  f.image_height = gray.rows;
+  f.descriptors = cv::Mat(static_cast<int>(unique.size()), 128, CV_32F);
+  f.keypoints.reserve(unique.size());
+  for (size_t r = 0; r < unique.size(); ++r) {
+    f.keypoints.push_back(keypoints[unique[r]]);
+    all_descriptors.row(static_cast<int>(unique[r])).copyTo(f.descriptors.row(static_cast<int>(r)));
+  }
+  times_.push_back(
+      {"total (host clock)", std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count()});
+  return f;
+}
+
+}  // namespace jaguar

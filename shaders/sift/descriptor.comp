@@ -1,0 +1,127 @@
+#version 450
+// SIFT descriptors of one octave's oriented keypoints (OpenCV's calcSIFTDescriptor): 4x4
+// spatial x 8 orientation bins of Gaussian-weighted gradients, trilinear interpolation,
+// clipped at 0.2, renormalised and scaled by 512 with saturation to 0..255 (integer values
+// as OpenCV stores them, also in its float descriptors). One invocation per keypoint.
+#extension GL_GOOGLE_include_directive : require
+#include "common.glsl"
+#include "sift/sift_common.glsl"
+#include "sift/control.glsl"
+
+layout(std430, binding = 0) readonly buffer G1 { float g1[]; };
+layout(std430, binding = 1) readonly buffer G2 { float g2[]; };
+layout(std430, binding = 2) readonly buffer G3 { float g3[]; };
+layout(std430, binding = 3) readonly buffer Oriented { SiftKeypoint oriented[]; };
+layout(std430, binding = 4) writeonly buffer Descriptors { float descriptors[]; };  // 128 per keypoint
+layout(std430, binding = 5) readonly buffer Control { SiftControl control; };
+layout(push_constant) uniform Params {
+  int width;
+  int height;
+  int octave;
+  uint capacity;
+};
+
+const int D = 4;                     // SIFT_DESCR_WIDTH
+const int N = 8;                     // SIFT_DESCR_HIST_BINS
+const float SCL_FCTR = 3.0;          // SIFT_DESCR_SCL_FCTR
+const float MAG_THR = 0.2;           // SIFT_DESCR_MAG_THR
+const float INT_DESCR_FCTR = 512.0;  // SIFT_INT_DESCR_FCTR
+const int HIST = (D + 2) * (D + 2) * (N + 2);
+
+float gauss(int layer, int i) {
+  if (layer == 1) return g1[i];
+  if (layer == 2) return g2[i];
+  return g3[i];
+}
+
+void main() {
+  const uint i = gl_GlobalInvocationID.x;
+  const uint count = control.oriented_count[octave];
+  const uint index = control.oriented_start[octave] + i;
+  if (i >= count || index >= capacity) return;
+  const SiftKeypoint k = oriented[index];
+
+  // As calcDescriptors: the descriptor is computed at (360 - angle) on the keypoint's layer,
+  // at its refined position rounded to the pixel.
+  float ori = 360.0 - k.angle;
+  if (abs(ori - 360.0) < 1.1920929e-07) ori = 0.0;
+  const int px = cvRound(k.ox), py = cvRound(k.oy);
+  const float scl = k.scale;
+  float cos_t = cos(ori * (3.14159265358979323846 / 180.0));
+  float sin_t = sin(ori * (3.14159265358979323846 / 180.0));
+  const float bins_per_rad = float(N) / 360.0;
+  const float exp_scale = -1.0 / (float(D * D) * 0.5);
+  const float hist_width = SCL_FCTR * scl;
+  int radius = cvRound(hist_width * 1.4142135623730951 * float(D + 1) * 0.5);
+  radius = min(radius, int(sqrt(float(width) * float(width) + float(height) * float(height))));
+  cos_t /= hist_width;
+  sin_t /= hist_width;
+
+  float hist[HIST];
+  for (int h = 0; h < HIST; ++h) hist[h] = 0.0;
+  for (int dy = -radius; dy <= radius; ++dy) {
+    for (int dx = -radius; dx <= radius; ++dx) {
+      const float c_rot = float(dx) * cos_t - float(dy) * sin_t;
+      const float r_rot = float(dx) * sin_t + float(dy) * cos_t;
+      float rbin = r_rot + float(D / 2) - 0.5;
+      float cbin = c_rot + float(D / 2) - 0.5;
+      const int r = py + dy, c = px + dx;
+      if (!(rbin > -1.0 && rbin < float(D) && cbin > -1.0 && cbin < float(D) && r > 0 && r < height - 1 && c > 0 &&
+            c < width - 1))
+        continue;
+      const int p = r * width + c;
+      const float gx = gauss(k.layer, p + 1) - gauss(k.layer, p - 1);
+      const float gy = gauss(k.layer, p - width) - gauss(k.layer, p + width);
+      const float w = exp((c_rot * c_rot + r_rot * r_rot) * exp_scale);
+      float obin = (fastAtan2Deg(gy, gx) - ori) * bins_per_rad;
+      const float mag = sqrt(gx * gx + gy * gy) * w;
+      const int r0 = int(floor(rbin)), c0 = int(floor(cbin));
+      int o0 = int(floor(obin));
+      rbin -= float(r0);
+      cbin -= float(c0);
+      obin -= float(o0);
+      if (o0 < 0) o0 += N;
+      if (o0 >= N) o0 -= N;
+      const float v_r1 = mag * rbin, v_r0 = mag - v_r1;
+      const float v_rc11 = v_r1 * cbin, v_rc10 = v_r1 - v_rc11;
+      const float v_rc01 = v_r0 * cbin, v_rc00 = v_r0 - v_rc01;
+      const float v_rco111 = v_rc11 * obin, v_rco110 = v_rc11 - v_rco111;
+      const float v_rco101 = v_rc10 * obin, v_rco100 = v_rc10 - v_rco101;
+      const float v_rco011 = v_rc01 * obin, v_rco010 = v_rc01 - v_rco011;
+      const float v_rco001 = v_rc00 * obin, v_rco000 = v_rc00 - v_rco001;
+      const int idx = ((r0 + 1) * (D + 2) + c0 + 1) * (N + 2) + o0;
+      hist[idx] += v_rco000;
+      hist[idx + 1] += v_rco001;
+      hist[idx + (N + 2)] += v_rco010;
+      hist[idx + (N + 3)] += v_rco011;
+      hist[idx + (D + 2) * (N + 2)] += v_rco100;
+      hist[idx + (D + 2) * (N + 2) + 1] += v_rco101;
+      hist[idx + (D + 3) * (N + 2)] += v_rco110;
+      hist[idx + (D + 3) * (N + 2) + 1] += v_rco111;
+    }
+  }
+
+  float raw[D * D * N];
+  float nrm2 = 0.0;
+  for (int a = 0; a < D; ++a)
+    for (int b = 0; b < D; ++b) {
+      const int idx = ((a + 1) * (D + 2) + (b + 1)) * (N + 2);
+      hist[idx] += hist[idx + N];
+      hist[idx + 1] += hist[idx + N + 1];
+      for (int o = 0; o < N; ++o) {
+        const float v = hist[idx + o];
+        raw[(a * D + b) * N + o] = v;
+        nrm2 += v * v;
+      }
+    }
+  const float thr = sqrt(nrm2) * MAG_THR;
+  nrm2 = 0.0;
+  for (int j = 0; j < D * D * N; ++j) {
+    const float v = min(raw[j], thr);
+    raw[j] = v;
+    nrm2 += v * v;
+  }
+  const float scale = INT_DESCR_FCTR / max(sqrt(nrm2), 1.1920929e-07);
+  for (int j = 0; j < D * D * N; ++j)
+    descriptors[index * 128u + uint(j)] = clamp(roundEven(raw[j] * scale), 0.0, 255.0);
+}

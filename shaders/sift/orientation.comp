@@ -1,0 +1,88 @@
+#version 450
+// Dominant orientations of one octave's candidates (OpenCV's calcOrientationHist and the
+// peak search after it): a 36-bin histogram of Gaussian-weighted gradients, smoothed, and one
+// keypoint per peak >= 0.8 of the maximum, appended to the oriented list. One invocation per
+// candidate; dispatched indirectly with the octave's candidate count.
+#extension GL_GOOGLE_include_directive : require
+#include "common.glsl"
+#include "sift/sift_common.glsl"
+#include "sift/control.glsl"
+
+layout(std430, binding = 0) readonly buffer G1 { float g1[]; };
+layout(std430, binding = 1) readonly buffer G2 { float g2[]; };
+layout(std430, binding = 2) readonly buffer G3 { float g3[]; };
+layout(std430, binding = 3) readonly buffer Candidates { SiftKeypoint candidates[]; };
+layout(std430, binding = 4) writeonly buffer Oriented { SiftKeypoint oriented[]; };
+layout(std430, binding = 5) buffer Control { SiftControl control; };
+layout(push_constant) uniform Params {
+  int width;
+  int height;
+  int octave;
+  uint capacity;
+};
+
+const int BINS = 36;
+const float ORI_RADIUS = 3.0 * 1.5;  // SIFT_ORI_RADIUS
+const float ORI_SIG = 1.5;           // SIFT_ORI_SIG_FCTR
+const float PEAK_RATIO = 0.8;        // SIFT_ORI_PEAK_RATIO
+
+float gauss(int layer, int i) {
+  if (layer == 1) return g1[i];
+  if (layer == 2) return g2[i];
+  return g3[i];
+}
+
+void main() {
+  const uint i = gl_GlobalInvocationID.x;
+  const uint count = min(control.candidate_count[octave], capacity);
+  if (i >= count) return;
+  const uint index = control.candidate_start[octave] + i;
+  if (index >= capacity) return;
+  SiftKeypoint k = candidates[index];
+
+  const float sigma = ORI_SIG * k.scale;
+  const int radius = cvRound(ORI_RADIUS * k.scale);
+  const float expf_scale = -1.0 / (2.0 * sigma * sigma);
+  float temphist[BINS];
+  for (int b = 0; b < BINS; ++b) temphist[b] = 0.0;
+  for (int dy = -radius; dy <= radius; ++dy) {
+    const int y = k.iy + dy;
+    if (y <= 0 || y >= height - 1) continue;
+    for (int dx = -radius; dx <= radius; ++dx) {
+      const int x = k.ix + dx;
+      if (x <= 0 || x >= width - 1) continue;
+      const int p = y * width + x;
+      const float gx = gauss(k.layer, p + 1) - gauss(k.layer, p - 1);
+      const float gy = gauss(k.layer, p - width) - gauss(k.layer, p + width);
+      const float w = exp(float(dx * dx + dy * dy) * expf_scale);
+      const float ori = fastAtan2Deg(gy, gx);
+      int bin = cvRound(float(BINS) / 360.0 * ori);
+      if (bin >= BINS) bin -= BINS;
+      if (bin < 0) bin += BINS;
+      temphist[bin] += w * sqrt(gx * gx + gy * gy);
+    }
+  }
+  float hist[BINS];
+  float maxval = 0.0;
+  for (int b = 0; b < BINS; ++b) {
+    const float m2 = temphist[(b + BINS - 2) % BINS], m1 = temphist[(b + BINS - 1) % BINS];
+    const float p1 = temphist[(b + 1) % BINS], p2 = temphist[(b + 2) % BINS];
+    hist[b] = (m2 + p2) * (1.0 / 16.0) + (m1 + p1) * (4.0 / 16.0) + temphist[b] * (6.0 / 16.0);
+    maxval = max(maxval, hist[b]);
+  }
+  const float mag_thr = maxval * PEAK_RATIO;
+  for (int j = 0; j < BINS; ++j) {
+    const int l = j > 0 ? j - 1 : BINS - 1;
+    const int r2 = j < BINS - 1 ? j + 1 : 0;
+    if (hist[j] > hist[l] && hist[j] > hist[r2] && hist[j] >= mag_thr) {
+      float bin = float(j) + 0.5 * (hist[l] - hist[r2]) / (hist[l] - 2.0 * hist[j] + hist[r2]);
+      bin = bin < 0.0 ? float(BINS) + bin : bin >= float(BINS) ? bin - float(BINS) : bin;
+      float angle = 360.0 - (360.0 / float(BINS)) * bin;
+      if (abs(angle - 360.0) < 1.1920929e-07) angle = 0.0;
+      k.angle = angle;
+      const uint slot = atomicAdd(control.oriented_total, 1u);
+      atomicAdd(control.oriented_count[octave], 1u);
+      if (slot < capacity) oriented[slot] = k;
+    }
+  }
+}
