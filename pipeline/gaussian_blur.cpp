@@ -45,36 +45,44 @@ cv::Mat CpuGaussianBlur::blur(const cv::Mat& image, double sigma) {
   return out;
 }
 
-std::shared_ptr<const Kernel> gaussianBlurKernel(Context& context) {
-  return context.kernel({"gaussian_blur",
+DeviceBlur::DeviceBlur(Context& context) : context_(context), outputs_(context.device().isCpu() ? 16 : 4) {}
+
+const Kernel& DeviceBlur::kernel(int radius, bool horizontal, bool dog) {
+  const int key = radius * 4 + (horizontal ? 2 : 0) + (dog ? 1 : 0);
+  auto& k = kernels_[key];
+  if (!k)
+    k = context_.kernel({"gaussian_blur",
                          shaders::image_gaussian_blur,
-                         {Access::Read, Access::Write},
+                         {Access::Read, Access::Write, Access::Read, Access::Write},
                          sizeof(int32_t) * 4 + sizeof(float) * (kMaxBlurRadius + 1),
-                         {16, 16, 1},
-                         {}});
+                         {64, 1, 1},
+                         {static_cast<uint32_t>(radius), outputs_, horizontal ? 1u : 0u, dog ? 1u : 0u}});
+  return *k;
 }
 
-void recordGaussianBlur(Sequence& seq, const Kernel& kernel, BufferRange src, BufferRange tmp,
-                        BufferRange dst, int width, int height, double sigma) {
+void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferRange dst, int width, int height,
+                        double sigma, BufferRange prev, BufferRange dog) {
   const int radius = gaussianRadius(sigma);
   if (radius > kMaxBlurRadius)
-    throw std::invalid_argument("Gaussian sigma " + std::to_string(sigma) + " needs radius " +
-                                std::to_string(radius) + "; the device blur takes at most " +
-                                std::to_string(kMaxBlurRadius));
+    throw std::invalid_argument("Gaussian sigma " + std::to_string(sigma) + " needs radius " + std::to_string(radius) +
+                                "; the device blur takes at most " + std::to_string(kMaxBlurRadius));
   struct {
     int32_t width, height, radius, horizontal;
     float weights[kMaxBlurRadius + 1];
   } push{width, height, radius, 1, {}};
   const std::vector<double> w = gaussianWeights(sigma, radius);
   for (int k = 0; k <= radius; ++k) push.weights[k] = static_cast<float>(w[k]);
-  const Groups groups{(static_cast<uint32_t>(width) + 15) / 16, (static_cast<uint32_t>(height) + 15) / 16, 1};
-  seq.dispatch(kernel, {src, tmp}, groups, push);
-  push.horizontal = 0;
-  seq.dispatch(kernel, {tmp, dst}, groups, push);
+  const uint32_t W = static_cast<uint32_t>(width), H = static_cast<uint32_t>(height);
+  // Unused DoG bindings alias the pass's own ranges; the kernel never touches them.
+  seq.dispatch(kernel(radius, true, false), {src, tmp, src, tmp}, {(H + 63) / 64, (W + outputs_ - 1) / outputs_, 1},
+               push);
+  const bool with_dog = dog.buffer != nullptr;
+  seq.dispatch(kernel(radius, false, with_dog), {tmp, dst, with_dog ? prev : tmp, with_dog ? dog : dst},
+               {(W + 63) / 64, (H + outputs_ - 1) / outputs_, 1}, push);
 }
 
 VulkanGaussianBlur::VulkanGaussianBlur(Context& context)
-    : context_(context), kernel_(gaussianBlurKernel(context)), sequence_(context) {}
+    : context_(context), blur_(context), sequence_(context) {}
 
 void VulkanGaussianBlur::ensureCapacity(size_t pixels) {
   const uint64_t bytes = pixels * sizeof(float);
@@ -95,8 +103,8 @@ cv::Mat VulkanGaussianBlur::blur(const cv::Mat& image, double sigma) {
   upload(context_, src_, src.ptr<float>(), bytes);
   sequence_.begin();
   sequence_.timestamp("start");
-  recordGaussianBlur(sequence_, *kernel_, BufferRange(src_, 0, bytes), BufferRange(tmp_, 0, bytes),
-                     BufferRange(dst_, 0, bytes), src.cols, src.rows, sigma);
+  blur_.record(sequence_, BufferRange(src_, 0, bytes), BufferRange(tmp_, 0, bytes), BufferRange(dst_, 0, bytes),
+               src.cols, src.rows, sigma);
   sequence_.timestamp("blur");
   sequence_.eval();
   times_ = sequence_.stageTimes();

@@ -2,6 +2,7 @@
 // one interface with a Vulkan and a CPU (OpenCV) implementation.
 #pragma once
 
+#include <map>
 #include <memory>
 #include <opencv2/core.hpp>
 #include <string>
@@ -23,14 +24,25 @@ inline constexpr int kMaxBlurRadius = 27;
 /// so both implementations start from the same numbers.
 std::vector<double> gaussianWeights(double sigma, int radius);
 
-/// The device blur kernel (shaders/image/gaussian_blur.comp), 16x16 workgroups.
-std::shared_ptr<const Kernel> gaussianBlurKernel(Context& context);
+/// Records separable Gaussian blurs on the device (shaders/image/gaussian_blur.comp). One
+/// pipeline per (radius, direction, DoG output), made on first use.
+class DeviceBlur {
+ public:
+  /// Outputs per invocation: 16 on CPU devices (loads are gathers there), 4 on GPUs.
+  explicit DeviceBlur(Context& context);
+  /// Both passes of a blur of a width x height float image: src -> tmp (rows), tmp -> dst
+  /// (columns). With `dog`, the column pass also writes dog = dst - prev. Throws
+  /// std::invalid_argument when the radius exceeds kMaxBlurRadius.
+  void record(Sequence& seq, BufferRange src, BufferRange tmp, BufferRange dst, int width, int height, double sigma,
+              BufferRange prev = {}, BufferRange dog = {});
+  uint32_t outputsPerInvocation() const { return outputs_; }
 
-/// Records both passes of a blur of a width x height float image: src -> tmp (rows), tmp ->
-/// dst (columns). src and dst may be the same range. Throws std::invalid_argument when the
-/// radius exceeds kMaxBlurRadius.
-void recordGaussianBlur(Sequence& seq, const Kernel& kernel, BufferRange src, BufferRange tmp,
-                        BufferRange dst, int width, int height, double sigma);
+ private:
+  const Kernel& kernel(int radius, bool horizontal, bool dog);
+  Context& context_;
+  uint32_t outputs_;
+  std::map<int, std::shared_ptr<const Kernel>> kernels_;
+};
 
 /// Blurs CV_32FC1 images. Implementations report the time of their last call by stage.
 class GaussianBlur {
@@ -63,7 +75,7 @@ class VulkanGaussianBlur : public GaussianBlur {
  private:
   void ensureCapacity(size_t pixels);
   Context& context_;
-  std::shared_ptr<const Kernel> kernel_;
+  DeviceBlur blur_;
   Sequence sequence_;
   Buffer src_, tmp_, dst_;  // reused across calls; grown on demand
 };

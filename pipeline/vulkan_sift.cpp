@@ -27,17 +27,29 @@ struct DeviceKeypoint {
 };
 static_assert(sizeof(DeviceKeypoint) == 64);
 
-// Mirrors SiftControl in shaders/sift/control.glsl.
-struct Control {
-  uint32_t candidate_total, oriented_total, pad0, pad1;
-  uint32_t candidate_count[kMaxOctaves], oriented_count[kMaxOctaves];
-  uint32_t candidate_start[kMaxOctaves], oriented_start[kMaxOctaves];
-  uint32_t candidate_args[kMaxOctaves * 3], oriented_args[kMaxOctaves * 3];
+// Mirrors SiftList and SiftControl in shaders/sift/control.glsl.
+struct List {
+  uint32_t total, pad[3];
+  uint32_t count[kMaxOctaves], start[kMaxOctaves], args[kMaxOctaves * 3];
 };
+enum ListId { kDetected = 0, kRefined = 1, kOriented = 2 };
+struct Control {
+  List lists[3];
+};
+uint64_t argsOffset(ListId list, uint32_t octave) {
+  return offsetof(Control, lists) + sizeof(List) * list + offsetof(List, args) + octave * 12;
+}
 
-struct ExtremaPush {
+constexpr uint32_t kDetectPixels = 8;  // pixels per invocation of detect.comp
+
+struct DetectPush {
+  int32_t width, height, octave, layer;
+  float threshold;
+  uint32_t capacity;
+};
+struct RefinePush {
   int32_t width, height, octave, first_octave;
-  float threshold, contrast_threshold, edge_threshold, sigma;
+  float contrast_threshold, edge_threshold, sigma;
   uint32_t capacity;
 };
 struct KeypointPush {
@@ -67,7 +79,7 @@ bool keypointLess(const Keypoint& a, const Keypoint& b) {
 }  // namespace
 
 VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t capacity)
-    : context_(context), options_(options), capacity_(capacity), sequence_(context, 16) {
+    : context_(context), options_(options), capacity_(capacity), blur_(context), sequence_(context, 16) {
   options.check();
   if (options.octave_layers > 3)
     throw std::invalid_argument("VulkanSift supports octave_layers up to 3 (got " +
@@ -92,39 +104,56 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
 
   const std::array<uint32_t, 3> image_wg{16, 16, 1}, list_wg{kKeypointWorkgroup, 1, 1};
   const uint32_t layers = static_cast<uint32_t>(L);
-  init_ = context.kernel({"sift_init", shaders::sift_init, {Access::Read, Access::Write}, 8, image_wg,
+  init_ = context.kernel({"sift_init",
+                          shaders::sift_init,
+                          {Access::Read, Access::Write},
+                          8,
+                          image_wg,
                           {options.upsample ? 1u : 0u}});
-  blur_ = gaussianBlurKernel(context);
-  downsample_ = context.kernel({"sift_downsample", shaders::sift_downsample, {Access::Read, Access::Write}, 12,
-                                image_wg, {}});
-  extrema_ = context.kernel({"sift_extrema",
-                             shaders::sift_extrema,
-                             {Access::Read, Access::Read, Access::Read, Access::Read, Access::Read, Access::Read,
-                              Access::Write, Access::ReadWrite},
-                             sizeof(ExtremaPush),
-                             {16, 16, 1},
-                             {layers}});
-  orientation_ = context.kernel({"sift_orientation",
-                                 shaders::sift_orientation,
-                                 {Access::Read, Access::Read, Access::Read, Access::Read, Access::Write,
-                                  Access::ReadWrite},
-                                 sizeof(KeypointPush),
-                                 list_wg,
-                                 {}});
-  descriptor_ = context.kernel({"sift_descriptor",
-                                shaders::sift_descriptor,
-                                {Access::Read, Access::Read, Access::Read, Access::Read, Access::Write, Access::Read},
-                                sizeof(KeypointPush),
-                                list_wg,
-                                {}});
-  args_candidates_ = context.kernel({"sift_dispatch_args", shaders::sift_dispatch_args, {Access::ReadWrite},
-                                     sizeof(ArgsPush), {1, 1, 1}, {0u, kKeypointWorkgroup}});
-  args_oriented_ = context.kernel({"sift_dispatch_args", shaders::sift_dispatch_args, {Access::ReadWrite},
-                                   sizeof(ArgsPush), {1, 1, 1}, {1u, kKeypointWorkgroup}});
+  downsample_ = context.kernel(
+      {"sift_downsample", shaders::sift_downsample, {Access::Read, Access::Write}, 12, image_wg, {}});
+  detect_ = context.kernel({"sift_detect",
+                            shaders::sift_detect,
+                            {Access::Read, Access::Read, Access::Read, Access::Write, Access::ReadWrite},
+                            sizeof(DetectPush),
+                            list_wg,
+                            {kDetectPixels}});
+  refine_ = context.kernel({"sift_refine",
+                            shaders::sift_refine,
+                            {Access::Read, Access::Read, Access::Read, Access::Read, Access::Read,
+                             Access::Read, Access::Write, Access::ReadWrite},
+                            sizeof(RefinePush),
+                            list_wg,
+                            {layers}});
+  orientation_ = context.kernel(
+      {"sift_orientation",
+       shaders::sift_orientation,
+       {Access::Read, Access::Read, Access::Read, Access::Read, Access::Write, Access::ReadWrite},
+       sizeof(KeypointPush),
+       list_wg,
+       {}});
+  descriptor_ =
+      context.kernel({"sift_descriptor",
+                      shaders::sift_descriptor,
+                      {Access::Read, Access::Read, Access::Read, Access::Read, Access::Write, Access::Read},
+                      sizeof(KeypointPush),
+                      list_wg,
+                      {}});
+  for (uint32_t list = 0; list < 3; ++list)
+    args_[list] = context.kernel({"sift_dispatch_args",
+                                  shaders::sift_dispatch_args,
+                                  {Access::ReadWrite},
+                                  sizeof(ArgsPush),
+                                  {1, 1, 1},
+                                  {list, kKeypointWorkgroup}});
 
-  candidates_ = Buffer(context, uint64_t(capacity) * sizeof(DeviceKeypoint), MemoryUsage::Device, "sift candidates");
-  oriented_ = Buffer(context, uint64_t(capacity) * sizeof(DeviceKeypoint), MemoryUsage::Device, "sift keypoints");
-  descriptors_ = Buffer(context, uint64_t(capacity) * 128 * sizeof(float), MemoryUsage::Device, "sift descriptors");
+  detected_ = Buffer(context, uint64_t(capacity) * sizeof(uint32_t), MemoryUsage::Device, "sift detections");
+  refined_ =
+      Buffer(context, uint64_t(capacity) * sizeof(DeviceKeypoint), MemoryUsage::Device, "sift extrema");
+  oriented_ =
+      Buffer(context, uint64_t(capacity) * sizeof(DeviceKeypoint), MemoryUsage::Device, "sift keypoints");
+  descriptors_ =
+      Buffer(context, uint64_t(capacity) * 128 * sizeof(float), MemoryUsage::Device, "sift descriptors");
   control_ = Buffer(context, sizeof(Control), MemoryUsage::Device, "sift control");
 }
 
@@ -136,17 +165,17 @@ void VulkanSift::prepare(int width, int height) {
   const int base_w = options_.upsample ? width * 2 : width, base_h = options_.upsample ? height * 2 : height;
   const int first_octave = options_.upsample ? -1 : 0;
   const int n_octaves = std::min(
-      kMaxOctaves,
-      static_cast<int>(std::lrint(std::log(static_cast<double>(std::min(base_w, base_h))) / std::log(2.0) - 2)) -
-          first_octave);
+      kMaxOctaves, static_cast<int>(std::lrint(
+                       std::log(static_cast<double>(std::min(base_w, base_h))) / std::log(2.0) - 2)) -
+                       first_octave);
   const int L = options_.octave_layers;
   const uint64_t align = std::max<uint64_t>(256, dev.min_storage_buffer_offset_alignment);
   const uint64_t base_bytes = uint64_t(base_w) * base_h * sizeof(float);
   if (base_bytes > dev.max_storage_buffer_range)
-    throw DeviceLimitError("a " + std::to_string(width) + "x" + std::to_string(height) + " image needs pyramid levels of " +
-                           std::to_string(base_bytes >> 20) + " MiB, over the device's maxStorageBufferRange of " +
-                           std::to_string(dev.max_storage_buffer_range >> 20) +
-                           " MiB; downscale it or turn off upsampling");
+    throw DeviceLimitError(
+        "a " + std::to_string(width) + "x" + std::to_string(height) + " image needs pyramid levels of " +
+        std::to_string(base_bytes >> 20) + " MiB, over the device's maxStorageBufferRange of " +
+        std::to_string(dev.max_storage_buffer_range >> 20) + " MiB; downscale it or turn off upsampling");
   octaves_.clear();
   int w = base_w, h = base_h;
   for (int o = 0; o < n_octaves; ++o) {
@@ -154,19 +183,17 @@ void VulkanSift::prepare(int width, int height) {
     oct.width = w;
     oct.height = h;
     oct.level_bytes = uint64_t(w) * h * sizeof(float);
-    uint64_t offset = 0;
-    for (int i = 0; i < L + 3; ++i) {
-      oct.level_offsets.push_back(offset);
-      offset = alignUp(offset + oct.level_bytes, align);
-    }
-    oct.levels = Buffer(context_, offset, MemoryUsage::Device, "sift octave " + std::to_string(o));
+    oct.level_stride = alignUp(oct.level_bytes, align);
+    oct.levels =
+        Buffer(context_, oct.level_stride * (L + 3), MemoryUsage::Device, "sift octave " + std::to_string(o));
+    oct.dogs =
+        Buffer(context_, oct.level_stride * (L + 2), MemoryUsage::Device, "sift dog " + std::to_string(o));
     octaves_.push_back(std::move(oct));
     w = std::max(1, w / 2);
     h = std::max(1, h / 2);
   }
   input_ = Buffer(context_, alignUp(uint64_t(width) * height, 4), MemoryUsage::Device, "sift input");
-  if (!input_.mapped())
-    staging_ = Buffer(context_, input_.size(), MemoryUsage::Upload, "sift input staging");
+  if (!input_.mapped()) staging_ = Buffer(context_, input_.size(), MemoryUsage::Upload, "sift input staging");
   tmp_ = Buffer(context_, base_bytes, MemoryUsage::Device, "sift blur rows");
   prepared_width_ = width;
   prepared_height_ = height;
@@ -186,10 +213,10 @@ void VulkanSift::record(int width, int height) {
 
   // Gaussian pyramid.
   const Octave& o0 = octaves_[0];
-  seq.dispatch(*init_, {BufferRange(input_, 0, alignUp(image_bytes, 4)), o0.level(0)}, imageGroups(o0.width, o0.height),
-               std::array<int32_t, 2>{width, height});
-  recordGaussianBlur(seq, *blur_, o0.level(0), BufferRange(tmp_, 0, o0.level_bytes), o0.level(0), o0.width, o0.height,
-                     base_sigma_);
+  seq.dispatch(*init_, {BufferRange(input_, 0, alignUp(image_bytes, 4)), o0.level(0)},
+               imageGroups(o0.width, o0.height), std::array<int32_t, 2>{width, height});
+  blur_.record(seq, o0.level(0), BufferRange(tmp_, 0, o0.level_bytes), o0.level(0), o0.width, o0.height,
+               base_sigma_);
   for (uint32_t o = 0; o < n_octaves; ++o) {
     const Octave& oct = octaves_[o];
     if (o > 0) {
@@ -198,47 +225,63 @@ void VulkanSift::record(int width, int height) {
                    std::array<int32_t, 3>{prev.width, oct.width, oct.height});
     }
     for (int i = 1; i < L + 3; ++i)
-      recordGaussianBlur(seq, *blur_, oct.level(i - 1), BufferRange(tmp_, 0, oct.level_bytes), oct.level(i), oct.width,
-                         oct.height, level_sigmas_[i]);
+      blur_.record(seq, oct.level(i - 1), BufferRange(tmp_, 0, oct.level_bytes), oct.level(i), oct.width,
+                   oct.height, level_sigmas_[i], oct.level(i - 1), oct.dog(i - 1));
   }
   seq.timestamp("pyramid");
 
-  // Extrema, octave after octave so that each octave's candidates are one segment.
+  // Extrema, octave after octave so that each octave's detections are one segment.
   const float threshold = std::floor(0.5 * options_.contrast_threshold / L * 255);
   for (uint32_t o = 0; o < n_octaves; ++o) {
     const Octave& oct = octaves_[o];
     if (oct.width <= 10 || oct.height <= 10) continue;  // nothing inside the 5-pixel border
-    auto lv = [&](int i) { return oct.level(std::min(i, L + 2)); };
-    ExtremaPush push{oct.width,
-                     oct.height,
-                     static_cast<int32_t>(o),
-                     first_octave,
-                     threshold,
-                     static_cast<float>(options_.contrast_threshold),
-                     static_cast<float>(options_.edge_threshold),
-                     static_cast<float>(options_.sigma),
-                     capacity_};
-    Groups g = imageGroups(oct.width, oct.height);
-    g.z = static_cast<uint32_t>(L);
-    seq.dispatch(*extrema_, {lv(0), lv(1), lv(2), lv(3), lv(4), lv(5), candidates_, control_}, g, push);
+    const uint32_t inner_w = static_cast<uint32_t>(oct.width - 10),
+                   inner_h = static_cast<uint32_t>(oct.height - 10);
+    const uint32_t per_row = (inner_w + kDetectPixels - 1) / kDetectPixels;
+    for (int layer = 1; layer <= L; ++layer)
+      seq.dispatch(*detect_, {oct.dog(layer - 1), oct.dog(layer), oct.dog(layer + 1), detected_, control_},
+                   {(per_row + kKeypointWorkgroup - 1) / kKeypointWorkgroup, inner_h, 1},
+                   DetectPush{oct.width, oct.height, static_cast<int32_t>(o), layer, threshold, capacity_});
   }
-  seq.timestamp("extrema");
+  seq.timestamp("detect");
 
-  seq.dispatch(*args_candidates_, {control_}, {1}, ArgsPush{n_octaves, capacity_});
+  // Each later stage: arguments from the previous list's counts, then one indirect dispatch
+  // per octave over that octave's segment.
+  const ArgsPush args_push{n_octaves, capacity_};
+  seq.dispatch(*args_[kDetected], {control_}, {1}, args_push);
+  for (uint32_t o = 0; o < n_octaves; ++o) {
+    const Octave& oct = octaves_[o];
+    auto dv = [&](int i) { return oct.dog(std::min(i, L + 1)); };
+    RefinePush push{oct.width,
+                    oct.height,
+                    static_cast<int32_t>(o),
+                    first_octave,
+                    static_cast<float>(options_.contrast_threshold),
+                    static_cast<float>(options_.edge_threshold),
+                    static_cast<float>(options_.sigma),
+                    capacity_};
+    seq.dispatchIndirect(*refine_, {dv(0), dv(1), dv(2), dv(3), dv(4), detected_, refined_, control_},
+                         BufferRange(control_, argsOffset(kDetected, o), 12), push);
+  }
+  seq.timestamp("refine");
+
+  seq.dispatch(*args_[kRefined], {control_}, {1}, args_push);
   for (uint32_t o = 0; o < n_octaves; ++o) {
     const Octave& oct = octaves_[o];
     KeypointPush push{oct.width, oct.height, static_cast<int32_t>(o), capacity_};
-    seq.dispatchIndirect(*orientation_, {oct.level(1), oct.level(2), oct.level(3), candidates_, oriented_, control_},
-                         BufferRange(control_, offsetof(Control, candidate_args) + o * 12, 12), push);
+    seq.dispatchIndirect(*orientation_,
+                         {oct.level(1), oct.level(2), oct.level(3), refined_, oriented_, control_},
+                         BufferRange(control_, argsOffset(kRefined, o), 12), push);
   }
   seq.timestamp("orientation");
 
-  seq.dispatch(*args_oriented_, {control_}, {1}, ArgsPush{n_octaves, capacity_});
+  seq.dispatch(*args_[kOriented], {control_}, {1}, args_push);
   for (uint32_t o = 0; o < n_octaves; ++o) {
     const Octave& oct = octaves_[o];
     KeypointPush push{oct.width, oct.height, static_cast<int32_t>(o), capacity_};
-    seq.dispatchIndirect(*descriptor_, {oct.level(1), oct.level(2), oct.level(3), oriented_, descriptors_, control_},
-                         BufferRange(control_, offsetof(Control, oriented_args) + o * 12, 12), push);
+    seq.dispatchIndirect(*descriptor_,
+                         {oct.level(1), oct.level(2), oct.level(3), oriented_, descriptors_, control_},
+                         BufferRange(control_, argsOffset(kOriented, o), 12), push);
   }
   seq.timestamp("descriptors");
   seq.submit();
@@ -259,12 +302,13 @@ Features VulkanSift::extract(const cv::Mat& image) {
 
   Control control{};
   download(context_, control_, &control, sizeof(control));
-  const uint32_t stored = std::min(control.oriented_total, capacity_);
-  dropped_ = (control.candidate_total > capacity_ ? control.candidate_total - capacity_ : 0) +
-             (control.oriented_total - stored);
+  const uint32_t stored = std::min(control.lists[kOriented].total, capacity_);
+  dropped_ = 0;
+  for (const List& list : control.lists) dropped_ += list.total > capacity_ ? list.total - capacity_ : 0;
   std::vector<DeviceKeypoint> raw = download<DeviceKeypoint>(context_, oriented_, stored);
   cv::Mat all_descriptors(static_cast<int>(stored), 128, CV_32F);
-  if (stored) download(context_, descriptors_, all_descriptors.ptr<float>(), uint64_t(stored) * 128 * sizeof(float));
+  if (stored)
+    download(context_, descriptors_, all_descriptors.ptr<float>(), uint64_t(stored) * 128 * sizeof(float));
 
   // As detectAndCompute: drop exact duplicates, then keep the strongest (with ties).
   std::vector<Keypoint> keypoints(stored);
@@ -304,7 +348,8 @@ Features VulkanSift::extract(const cv::Mat& image) {
     all_descriptors.row(static_cast<int>(unique[r])).copyTo(f.descriptors.row(static_cast<int>(r)));
   }
   times_.push_back(
-      {"total (host clock)", std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count()});
+      {"total (host clock)",
+       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count()});
   return f;
 }
 

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "pipeline/features.hpp"
+#include "pipeline/gaussian_blur.hpp"
 #include "runtime/buffer.hpp"
 #include "runtime/context.hpp"
 #include "runtime/kernel.hpp"
@@ -18,8 +19,8 @@ namespace jaguar {
 /// maxStorageBufferRange (lavapipe, 128 MiB: up to 2896x2896 with upsampling).
 class VulkanSift : public FeatureExtractor {
  public:
-  /// `capacity`: keypoints the device lists hold before orientation and after it; more are
-  /// counted and dropped (Features then has fewer than found, and lastDropped() says how many).
+  /// `capacity`: entries of each device list (detections, refined extrema, oriented
+  /// keypoints); more are counted and dropped (lastDropped() says how many).
   explicit VulkanSift(Context& context, const SiftOptions& options = {}, uint32_t capacity = 32768);
   ~VulkanSift() override;
 
@@ -32,10 +33,11 @@ class VulkanSift : public FeatureExtractor {
  private:
   struct Octave {
     int width = 0, height = 0;
-    Buffer levels;                        // octave_layers + 3 Gaussian levels at aligned offsets
-    std::vector<uint64_t> level_offsets;  // byte offset of each level
-    uint64_t level_bytes = 0;
-    BufferRange level(int i) const { return BufferRange(levels, level_offsets[i], level_bytes); }
+    Buffer levels;  // octave_layers + 3 Gaussian levels, each at a multiple of level_stride
+    Buffer dogs;    // octave_layers + 2 differences of Gaussians, likewise
+    uint64_t level_bytes = 0, level_stride = 0;
+    BufferRange level(int i) const { return BufferRange(levels, i * level_stride, level_bytes); }
+    BufferRange dog(int i) const { return BufferRange(dogs, i * level_stride, level_bytes); }
   };
   void prepare(int width, int height);
   void record(int width, int height);
@@ -45,12 +47,13 @@ class VulkanSift : public FeatureExtractor {
   uint32_t capacity_;
   std::vector<double> level_sigmas_;  // blur from level i-1 to level i (OpenCV's sig[i])
   double base_sigma_ = 0;             // blur of the (doubled) input to reach sigma
-  std::shared_ptr<const Kernel> init_, blur_, downsample_, extrema_, orientation_, descriptor_;
-  std::shared_ptr<const Kernel> args_candidates_, args_oriented_;
+  DeviceBlur blur_;
+  std::shared_ptr<const Kernel> init_, downsample_, detect_, refine_, orientation_, descriptor_;
+  std::shared_ptr<const Kernel> args_[3];  // per list: detected, refined, oriented
   Sequence sequence_;
   int prepared_width_ = 0, prepared_height_ = 0;
   std::vector<Octave> octaves_;
-  Buffer input_, staging_, tmp_, candidates_, oriented_, descriptors_, control_;
+  Buffer input_, staging_, tmp_, detected_, refined_, oriented_, descriptors_, control_;
   uint32_t dropped_ = 0;
 };
 

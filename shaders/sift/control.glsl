@@ -5,18 +5,22 @@
 
 #define SIFT_MAX_OCTAVES 16
 
-// Keypoints are appended per octave, one octave's dispatch after the other, so each
-// octave's keypoints form one contiguous segment: start[o] = sum of count[p < o].
+// A list filled by appending, octave after octave (each octave's dispatch after the last),
+// so each octave's items form one contiguous segment: start[o] = sum of count[p < o].
+struct SiftList {
+  uint total;  // items appended, including any past the capacity (counted, not stored)
+  uint pad0, pad1, pad2;
+  uint count[SIFT_MAX_OCTAVES];
+  uint start[SIFT_MAX_OCTAVES];
+  uint args[SIFT_MAX_OCTAVES * 3];  // VkDispatchIndirectCommand per octave
+};
+
+#define SIFT_DETECTED 0   // pixels that passed the 26-neighbour test
+#define SIFT_REFINED 1    // extrema that passed refinement, contrast and edge tests
+#define SIFT_ORIENTED 2   // keypoints with an orientation (one extremum may give several)
+
 struct SiftControl {
-  uint candidate_total;   // extrema that passed refinement (all octaves)
-  uint oriented_total;    // keypoints with an orientation (one extremum may give several)
-  uint pad0, pad1;
-  uint candidate_count[SIFT_MAX_OCTAVES];
-  uint oriented_count[SIFT_MAX_OCTAVES];
-  uint candidate_start[SIFT_MAX_OCTAVES];
-  uint oriented_start[SIFT_MAX_OCTAVES];
-  uint candidate_args[SIFT_MAX_OCTAVES * 3];  // VkDispatchIndirectCommand per octave
-  uint oriented_args[SIFT_MAX_OCTAVES * 3];
+  SiftList lists[3];
 };
 
 #endif

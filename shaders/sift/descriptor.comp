@@ -36,9 +36,8 @@ float gauss(int layer, int i) {
 
 void main() {
   const uint i = gl_GlobalInvocationID.x;
-  const uint count = control.oriented_count[octave];
-  const uint index = control.oriented_start[octave] + i;
-  if (i >= count || index >= capacity) return;
+  const uint index = control.lists[SIFT_ORIENTED].start[octave] + i;
+  if (i >= control.lists[SIFT_ORIENTED].count[octave] || index >= capacity) return;
   const SiftKeypoint k = oriented[index];
 
   // As calcDescriptors: the descriptor is computed at (360 - angle) on the keypoint's layer,

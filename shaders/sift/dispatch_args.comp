@@ -1,7 +1,7 @@
 #version 450
-// Segment starts and indirect-dispatch arguments per octave, from the per-octave counts:
-// MODE 0 for the candidates (before orientation), 1 for the oriented keypoints (before
-// descriptors). One invocation: there are at most SIFT_MAX_OCTAVES numbers to add.
+// Segment starts and indirect-dispatch arguments per octave of one list (MODE: SIFT_DETECTED,
+// SIFT_REFINED or SIFT_ORIENTED), from its per-octave counts. One invocation: there are at
+// most SIFT_MAX_OCTAVES numbers to add.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 #include "sift/control.glsl"
@@ -19,21 +19,13 @@ void main() {
   if (gl_GlobalInvocationID.x != 0) return;
   uint start = 0;
   for (uint o = 0; o < SIFT_MAX_OCTAVES; ++o) {
-    const uint n = o < octaves ? (MODE == 0 ? control.candidate_count[o] : control.oriented_count[o]) : 0;
+    const uint n = o < octaves ? control.lists[MODE].count[o] : 0;
     // Items past the capacity were counted but not stored.
     const uint stored = start >= capacity ? 0 : min(n, capacity - start);
-    const uint groups = (stored + ITEMS_PER_GROUP - 1) / ITEMS_PER_GROUP;
-    if (MODE == 0) {
-      control.candidate_start[o] = start;
-      control.candidate_args[o * 3 + 0] = groups;
-      control.candidate_args[o * 3 + 1] = 1;
-      control.candidate_args[o * 3 + 2] = 1;
-    } else {
-      control.oriented_start[o] = start;
-      control.oriented_args[o * 3 + 0] = groups;
-      control.oriented_args[o * 3 + 1] = 1;
-      control.oriented_args[o * 3 + 2] = 1;
-    }
+    control.lists[MODE].start[o] = start;
+    control.lists[MODE].args[o * 3 + 0] = (stored + ITEMS_PER_GROUP - 1) / ITEMS_PER_GROUP;
+    control.lists[MODE].args[o * 3 + 1] = 1;
+    control.lists[MODE].args[o * 3 + 2] = 1;
     start += n;
   }
 }

@@ -1,8 +1,8 @@
 #version 450
-// Dominant orientations of one octave's candidates (OpenCV's calcOrientationHist and the
+// Dominant orientations of one octave's refined extrema (OpenCV's calcOrientationHist and the
 // peak search after it): a 36-bin histogram of Gaussian-weighted gradients, smoothed, and one
 // keypoint per peak >= 0.8 of the maximum, appended to the oriented list. One invocation per
-// candidate; dispatched indirectly with the octave's candidate count.
+// extremum; dispatched indirectly with the octave's count.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 #include "sift/sift_common.glsl"
@@ -11,7 +11,7 @@
 layout(std430, binding = 0) readonly buffer G1 { float g1[]; };
 layout(std430, binding = 1) readonly buffer G2 { float g2[]; };
 layout(std430, binding = 2) readonly buffer G3 { float g3[]; };
-layout(std430, binding = 3) readonly buffer Candidates { SiftKeypoint candidates[]; };
+layout(std430, binding = 3) readonly buffer Refined { SiftKeypoint refined[]; };
 layout(std430, binding = 4) writeonly buffer Oriented { SiftKeypoint oriented[]; };
 layout(std430, binding = 5) buffer Control { SiftControl control; };
 layout(push_constant) uniform Params {
@@ -34,11 +34,9 @@ float gauss(int layer, int i) {
 
 void main() {
   const uint i = gl_GlobalInvocationID.x;
-  const uint count = min(control.candidate_count[octave], capacity);
-  if (i >= count) return;
-  const uint index = control.candidate_start[octave] + i;
-  if (index >= capacity) return;
-  SiftKeypoint k = candidates[index];
+  const uint index = control.lists[SIFT_REFINED].start[octave] + i;
+  if (i >= control.lists[SIFT_REFINED].count[octave] || index >= capacity) return;
+  SiftKeypoint k = refined[index];
 
   const float sigma = ORI_SIG * k.scale;
   const int radius = cvRound(ORI_RADIUS * k.scale);
@@ -80,8 +78,8 @@ void main() {
       float angle = 360.0 - (360.0 / float(BINS)) * bin;
       if (abs(angle - 360.0) < 1.1920929e-07) angle = 0.0;
       k.angle = angle;
-      const uint slot = atomicAdd(control.oriented_total, 1u);
-      atomicAdd(control.oriented_count[octave], 1u);
+      const uint slot = atomicAdd(control.lists[SIFT_ORIENTED].total, 1u);
+      atomicAdd(control.lists[SIFT_ORIENTED].count[octave], 1u);
       if (slot < capacity) oriented[slot] = k;
     }
   }

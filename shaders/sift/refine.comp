@@ -1,29 +1,28 @@
 #version 450
-// Scale-space extrema of one octave: DoG layers from the Gaussian levels, 26-neighbour
-// extremum test, sub-pixel refinement, contrast and edge tests (OpenCV's
-// findScaleSpaceExtrema and adjustLocalExtrema, step by step). Survivors are appended to
-// the candidate list. Invocation (x, y, z) tests pixel (x, y) of DoG layer z + 1.
+// Sub-pixel refinement, contrast and edge tests of one octave's detected extrema (OpenCV's
+// adjustLocalExtrema, step by step). Survivors are appended to the refined list as
+// keypoints. One invocation per detection; dispatched indirectly with the octave's count.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 #include "sift/sift_common.glsl"
 #include "sift/control.glsl"
 
-layout(constant_id = 3) const int LAYERS = 3;  // octave layers (at most 3: six Gaussian levels)
+layout(constant_id = 3) const int LAYERS = 3;  // octave layers (at most 3: five DoG layers)
 
-layout(std430, binding = 0) readonly buffer G0 { float g0[]; };
-layout(std430, binding = 1) readonly buffer G1 { float g1[]; };
-layout(std430, binding = 2) readonly buffer G2 { float g2[]; };
-layout(std430, binding = 3) readonly buffer G3 { float g3[]; };
-layout(std430, binding = 4) readonly buffer G4 { float g4[]; };
-layout(std430, binding = 5) readonly buffer G5 { float g5[]; };
-layout(std430, binding = 6) writeonly buffer Candidates { SiftKeypoint candidates[]; };
+// DoG layers 0 .. LAYERS + 1 of the octave: G[l+1] - G[l], as OpenCV stores them.
+layout(std430, binding = 0) readonly buffer D0 { float d0[]; };
+layout(std430, binding = 1) readonly buffer D1 { float d1[]; };
+layout(std430, binding = 2) readonly buffer D2 { float d2[]; };
+layout(std430, binding = 3) readonly buffer D3 { float d3[]; };
+layout(std430, binding = 4) readonly buffer D4 { float d4[]; };
+layout(std430, binding = 5) readonly buffer Detected { uint detected[]; };  // x | y << 13 | layer << 26
+layout(std430, binding = 6) writeonly buffer Refined { SiftKeypoint refined[]; };
 layout(std430, binding = 7) buffer Control { SiftControl control; };
 layout(push_constant) uniform Params {
   int width;
   int height;
   int octave;        // pyramid octave index
   int first_octave;  // -1 when the image was doubled, else 0
-  float threshold;   // floor(0.5 * contrast_threshold / LAYERS * 255)
   float contrast_threshold;
   float edge_threshold;
   float sigma;
@@ -33,75 +32,38 @@ layout(push_constant) uniform Params {
 const int BORDER = 5;       // SIFT_IMG_BORDER
 const int MAX_STEPS = 5;    // SIFT_MAX_INTERP_STEPS
 
-float gauss(int level, int i) {
-  switch (level) {
-    case 0: return g0[i];
-    case 1: return g1[i];
-    case 2: return g2[i];
-    case 3: return g3[i];
-    case 4: return g4[i];
-    default: return g5[i];
-  }
-}
-
-// DoG layer l (0 .. LAYERS + 1) at (x, y), computed as OpenCV stores it: G[l+1] - G[l].
 float dog(int l, int x, int y) {
   const int i = y * width + x;
-  return gauss(l + 1, i) - gauss(l, i);
+  switch (l) {
+    case 0: return d0[i];
+    case 1: return d1[i];
+    case 2: return d2[i];
+    case 3: return d3[i];
+    default: return d4[i];
+  }
 }
 
-// OpenCV's LU with partial pivoting on the 3x3 Hessian; false when singular.
-bool solve3(inout float A[9], inout float b[3]) {
-  const float eps = 1.1920929e-07 * 10.0;
-  for (int i = 0; i < 3; ++i) {
-    int k = i;
-    for (int j = i + 1; j < 3; ++j)
-      if (abs(A[j * 3 + i]) > abs(A[k * 3 + i])) k = j;
-    if (abs(A[k * 3 + i]) < eps) return false;
-    if (k != i) {
-      for (int j = i; j < 3; ++j) {
-        const float t = A[i * 3 + j];
-        A[i * 3 + j] = A[k * 3 + j];
-        A[k * 3 + j] = t;
-      }
-      const float t = b[i];
-      b[i] = b[k];
-      b[k] = t;
-    }
-    const float d = -1.0 / A[i * 3 + i];
-    for (int j = i + 1; j < 3; ++j) {
-      const float alpha = A[j * 3 + i] * d;
-      for (int c = i + 1; c < 3; ++c) A[j * 3 + c] += alpha * A[i * 3 + c];
-      b[j] += alpha * b[i];
-    }
-  }
-  for (int i = 2; i >= 0; --i) {
-    float s = b[i];
-    for (int k = i + 1; k < 3; ++k) s -= A[i * 3 + k] * b[k];
-    b[i] = s / A[i * 3 + i];
-  }
-  return true;
+// cv::Matx<float, 3, 3>::solve with DECOMP_LU, which OpenCV does by Cramer's rule for 3x3
+// (Matx_FastSolveOp<float, 3, 1>): zeros when the determinant is exactly 0. Plain scalars
+// throughout: CPU drivers put indexed local arrays in scratch memory, paid by every
+// invocation of the kernel.
+vec3 solve3(float a00, float a01, float a02, float a10, float a11, float a12, float a20, float a21, float a22,
+            vec3 b) {
+  float d = a00 * (a11 * a22 - a21 * a12) - a01 * (a10 * a22 - a20 * a12) + a02 * (a10 * a21 - a20 * a11);
+  if (d == 0.0) return vec3(0.0);
+  d = 1.0 / d;
+  const float x0 = d * (b.x * (a11 * a22 - a12 * a21) - a01 * (b.y * a22 - a12 * b.z) + a02 * (b.y * a21 - a11 * b.z));
+  const float x1 = d * (a00 * (b.y * a22 - a12 * b.z) - b.x * (a10 * a22 - a12 * a20) + a02 * (a10 * b.z - b.y * a20));
+  const float x2 = d * (a00 * (a11 * b.z - b.y * a21) - a01 * (a10 * b.z - b.y * a20) + b.x * (a10 * a21 - a11 * a20));
+  return vec3(x0, x1, x2);
 }
 
 void main() {
-  const int c0 = int(gl_GlobalInvocationID.x), r0 = int(gl_GlobalInvocationID.y);
-  const int layer0 = int(gl_GlobalInvocationID.z) + 1;
-  if (c0 < BORDER || c0 >= width - BORDER || r0 < BORDER || r0 >= height - BORDER || layer0 > LAYERS) return;
-
-  const float val = dog(layer0, c0, r0);
-  if (!(abs(val) > threshold)) return;
-  bool extremum = true;
-  for (int dl = -1; dl <= 1 && extremum; ++dl)
-    for (int dy = -1; dy <= 1 && extremum; ++dy)
-      for (int dx = -1; dx <= 1; ++dx) {
-        if (dl == 0 && dy == 0 && dx == 0) continue;
-        const float n = dog(layer0 + dl, c0 + dx, r0 + dy);
-        if (val > 0.0 ? !(val >= n) : !(val <= n)) {
-          extremum = false;
-          break;
-        }
-      }
-  if (!extremum) return;
+  const uint i = gl_GlobalInvocationID.x;
+  const uint index = control.lists[SIFT_DETECTED].start[octave] + i;
+  if (i >= control.lists[SIFT_DETECTED].count[octave] || index >= capacity) return;
+  const uint packed = detected[index];
+  const int c0 = int(packed & 0x1fffu), r0 = int((packed >> 13) & 0x1fffu), layer0 = int(packed >> 26);
 
   // Sub-pixel refinement (adjustLocalExtrema).
   const float img_scale = 1.0 / 255.0;
@@ -113,9 +75,9 @@ void main() {
   int step = 0;
   for (; step < MAX_STEPS; ++step) {
     const float v = dog(layer, c, r);
-    const float dD[3] = float[3]((dog(layer, c + 1, r) - dog(layer, c - 1, r)) * deriv_scale,
-                                 (dog(layer, c, r + 1) - dog(layer, c, r - 1)) * deriv_scale,
-                                 (dog(layer + 1, c, r) - dog(layer - 1, c, r)) * deriv_scale);
+    const vec3 dD = vec3((dog(layer, c + 1, r) - dog(layer, c - 1, r)) * deriv_scale,
+                         (dog(layer, c, r + 1) - dog(layer, c, r - 1)) * deriv_scale,
+                         (dog(layer + 1, c, r) - dog(layer - 1, c, r)) * deriv_scale);
     const float v2 = v * 2.0;
     const float dxx = (dog(layer, c + 1, r) + dog(layer, c - 1, r) - v2) * second_deriv_scale;
     const float dyy = (dog(layer, c, r + 1) + dog(layer, c, r - 1) - v2) * second_deriv_scale;
@@ -126,12 +88,10 @@ void main() {
                        dog(layer - 1, c - 1, r)) * cross_deriv_scale;
     const float dys = (dog(layer + 1, c, r + 1) - dog(layer + 1, c, r - 1) - dog(layer - 1, c, r + 1) +
                        dog(layer - 1, c, r - 1)) * cross_deriv_scale;
-    float H[9] = float[9](dxx, dxy, dxs, dxy, dyy, dys, dxs, dys, dss);
-    float X[3] = dD;
-    if (!solve3(H, X)) X = float[3](0.0, 0.0, 0.0);  // cv::Matx::solve gives zeros when singular
-    xi = -X[2];
-    xr = -X[1];
-    xc = -X[0];
+    const vec3 X = solve3(dxx, dxy, dxs, dxy, dyy, dys, dxs, dys, dss, dD);
+    xi = -X.z;
+    xr = -X.y;
+    xc = -X.x;
     if (abs(xi) < 0.5 && abs(xr) < 0.5 && abs(xc) < 0.5) break;
     if (abs(xi) > 715827882.0 || abs(xr) > 715827882.0 || abs(xc) > 715827882.0) return;  // INT_MAX / 3
     c += cvRound(xc);
@@ -175,7 +135,7 @@ void main() {
   k.pad0 = 0.0;
   k.pad1 = 0.0;
   k.pad2 = 0.0;
-  const uint slot = atomicAdd(control.candidate_total, 1u);
-  atomicAdd(control.candidate_count[octave], 1u);
-  if (slot < capacity) candidates[slot] = k;
+  const uint slot = atomicAdd(control.lists[SIFT_REFINED].total, 1u);
+  atomicAdd(control.lists[SIFT_REFINED].count[octave], 1u);
+  if (slot < capacity) refined[slot] = k;
 }
