@@ -47,8 +47,8 @@ cv::Mat CpuGaussianBlur::blur(const cv::Mat& image, double sigma) {
 
 DeviceBlur::DeviceBlur(Context& context) : context_(context), outputs_(context.device().isCpu() ? 16 : 4) {}
 
-const Kernel& DeviceBlur::kernel(int radius, bool horizontal, bool dog) {
-  const int key = radius * 4 + (horizontal ? 2 : 0) + (dog ? 1 : 0);
+const Kernel& DeviceBlur::kernel(int radius, bool horizontal, bool dog, bool short_lines) {
+  const int key = radius * 8 + (horizontal ? 4 : 0) + (dog ? 2 : 0) + (short_lines ? 1 : 0);
   auto& k = kernels_[key];
   if (!k)
     k = context_.kernel({"gaussian_blur",
@@ -56,7 +56,8 @@ const Kernel& DeviceBlur::kernel(int radius, bool horizontal, bool dog) {
                          {Access::Read, Access::Write, Access::Read, Access::Write},
                          sizeof(int32_t) * 4 + sizeof(float) * (kMaxBlurRadius + 1),
                          {64, 1, 1},
-                         {static_cast<uint32_t>(radius), outputs_, horizontal ? 1u : 0u, dog ? 1u : 0u}});
+                         {static_cast<uint32_t>(radius), outputs_, horizontal ? 1u : 0u, dog ? 1u : 0u,
+                          short_lines ? 1u : 0u}});
   return *k;
 }
 
@@ -74,10 +75,10 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
   for (int k = 0; k <= radius; ++k) push.weights[k] = static_cast<float>(w[k]);
   const uint32_t W = static_cast<uint32_t>(width), H = static_cast<uint32_t>(height);
   // Unused DoG bindings alias the pass's own ranges; the kernel never touches them.
-  seq.dispatch(kernel(radius, true, false), {src, tmp, src, tmp}, {(H + 63) / 64, (W + outputs_ - 1) / outputs_, 1},
+  seq.dispatch(kernel(radius, true, false, width <= radius), {src, tmp, src, tmp}, {(H + 63) / 64, (W + outputs_ - 1) / outputs_, 1},
                push);
   const bool with_dog = dog.buffer != nullptr;
-  seq.dispatch(kernel(radius, false, with_dog), {tmp, dst, with_dog ? prev : tmp, with_dog ? dog : dst},
+  seq.dispatch(kernel(radius, false, with_dog, height <= radius), {tmp, dst, with_dog ? prev : tmp, with_dog ? dog : dst},
                {(W + 63) / 64, (H + outputs_ - 1) / outputs_, 1}, push);
 }
 

@@ -38,7 +38,7 @@ class DeviceBlur {
   uint32_t outputsPerInvocation() const { return outputs_; }
 
  private:
-  const Kernel& kernel(int radius, bool horizontal, bool dog);
+  const Kernel& kernel(int radius, bool horizontal, bool dog, bool short_lines);
   Context& context_;
   uint32_t outputs_;
   std::map<int, std::shared_ptr<const Kernel>> kernels_;

@@ -18,6 +18,8 @@ layout(constant_id = 3) const int RADIUS = 7;
 layout(constant_id = 4) const int OUTPUTS = 16;
 layout(constant_id = 5) const bool HORIZONTAL = true;
 layout(constant_id = 6) const bool WRITE_DOG = false;
+// Lines shorter than RADIUS + 1 reflect more than once: the general (slower) formula.
+layout(constant_id = 7) const bool SHORT_LINES = false;
 
 layout(std430, binding = 0) readonly buffer Src { float src[]; };
 layout(std430, binding = 1) writeonly buffer Dst { float dst[]; };
@@ -31,10 +33,16 @@ layout(push_constant) uniform Params {
   float weights[28];
 };
 
+// BORDER_REFLECT_101 without branches: CPU drivers execute both sides of a branch for every
+// lane, so one arithmetic path for all pixels beats an interior fast path plus a border path.
 int reflect101(int i, int n) {
-  if (n == 1) return 0;
-  while (i < 0 || i >= n) i = i < 0 ? -i : 2 * n - 2 - i;
-  return i;
+  if (SHORT_LINES) {  // periodic with period 2 (n - 1)
+    if (n == 1) return 0;
+    const int period = 2 * (n - 1);
+    const int m = ((i % period) + period) % period;
+    return m < n ? m : period - m;
+  }
+  return (n - 1) - abs((n - 1) - abs(i));  // one reflection at each end: RADIUS < n
 }
 
 void main() {
@@ -47,11 +55,7 @@ void main() {
   const int base = HORIZONTAL ? line * width : line;
 
   float window[OUTPUTS + 2 * RADIUS];
-  if (first - RADIUS >= 0 && first + OUTPUTS + RADIUS <= n) {
-    for (int k = 0; k < OUTPUTS + 2 * RADIUS; ++k) window[k] = src[base + (first - RADIUS + k) * stride];
-  } else {
-    for (int k = 0; k < OUTPUTS + 2 * RADIUS; ++k) window[k] = src[base + reflect101(first - RADIUS + k, n) * stride];
-  }
+  for (int k = 0; k < OUTPUTS + 2 * RADIUS; ++k) window[k] = src[base + reflect101(first - RADIUS + k, n) * stride];
   for (int j = 0; j < OUTPUTS; ++j) {
     if (first + j >= n) break;
     float sum = weights[0] * window[j + RADIUS];

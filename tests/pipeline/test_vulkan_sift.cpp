@@ -23,8 +23,8 @@ cv::Mat testImage(uint64_t seed, int w = 375, int h = 500) {
 }
 
 struct Agreement {
-  double found = 0;              // fraction of OpenCV keypoints with a Vulkan one at the same place
-  double median_distance = 0;    // between unit-normalised descriptors of those pairs
+  double found = 0;            // fraction of OpenCV keypoints with a Vulkan one at the same place
+  double median_distance = 0;  // between unit-normalised descriptors of those pairs
   size_t pairs = 0;
 };
 
@@ -70,12 +70,174 @@ TEST_F(VulkanSiftTest, AgreesWithOpenCvOnTheSameImage) {
     cv::Mat img = testImage(seed);
     Features a = cpu.extract(img), b = gpu.extract(img);
     Agreement ag = compare(a, b);
-    std::printf("seed %llu: opencv %zu, vulkan %zu keypoints; %.1f%% of opencv's found, median descriptor distance %.4f\n",
-                static_cast<unsigned long long>(seed), a.size(), b.size(), 100 * ag.found, ag.median_distance);
+    std::printf(
+        "seed %llu: opencv %zu, vulkan %zu keypoints; %.1f%% of opencv's found, median descriptor distance "
+        "%.4f\n",
+        static_cast<unsigned long long>(seed), a.size(), b.size(), 100 * ag.found, ag.median_distance);
     EXPECT_EQ(b.descriptors.rows, static_cast<int>(b.size()));
     EXPECT_GT(ag.found, 0.9);
     EXPECT_LT(ag.median_distance, 0.05);
   }
+}
+
+// Fraction of `a`'s keypoints (those that land inside `b`'s image under H) with a keypoint of
+// `b` within 2 px of their mapped position.
+double repeatability(const Features& a, const Features& b, const cv::Matx33d& H) {
+  size_t visible = 0, repeated = 0;
+  for (const Keypoint& k : a.keypoints) {
+    const cv::Point2d p = synth::applyHomography(H, {k.x, k.y});
+    if (p.x < 0 || p.y < 0 || p.x >= b.image_width || p.y >= b.image_height) continue;
+    ++visible;
+    for (const Keypoint& q : b.keypoints)
+      if (std::hypot(q.x - p.x, q.y - p.y) <= 2.0) {
+        ++repeated;
+        break;
+      }
+  }
+  return visible ? double(repeated) / visible : 0;
+}
+
+// Largest distance, in query pixels, between the reference's corners mapped by the true H and
+// by the H that ratio matching + RANSAC recovers from the two feature sets (infinity when none
+// is found). When the object overfills the frame (zoomed in), its corners lie outside and the
+// error is taken at the frame's corners instead: where the object is seen.
+double cornerError(const Features& ref, const Features& query, const cv::Matx33d& H, cv::Size ref_size) {
+  std::vector<cv::Point2d> corners = {{0, 0},
+                                      {ref_size.width - 1.0, 0},
+                                      {ref_size.width - 1.0, ref_size.height - 1.0},
+                                      {0, ref_size.height - 1.0}};
+  const double qw = query.image_width - 1.0, qh = query.image_height - 1.0;
+  for (const auto& c : corners) {
+    const cv::Point2d p = synth::applyHomography(H, c);
+    if (p.x < 0 || p.y < 0 || p.x > qw || p.y > qh) {
+      corners.clear();
+      for (cv::Point2d f : {cv::Point2d(0, 0), cv::Point2d(qw, 0), cv::Point2d(qw, qh), cv::Point2d(0, qh)})
+        corners.push_back(synth::applyHomography(H.inv(), f));
+      break;
+    }
+  }
+  if (ref.size() < 4 || query.size() < 4) return INFINITY;
+  cv::BFMatcher matcher(cv::NORM_L2);
+  std::vector<std::vector<cv::DMatch>> knn;
+  matcher.knnMatch(query.descriptors, ref.descriptors, knn, 2);
+  std::vector<cv::Point2f> src, dst;
+  for (const auto& m : knn)
+    if (m.size() == 2 && m[0].distance < 0.8f * m[1].distance) {
+      const Keypoint& r = ref.keypoints[m[0].trainIdx];
+      const Keypoint& q = query.keypoints[m[0].queryIdx];
+      src.emplace_back(r.x, r.y);
+      dst.emplace_back(q.x, q.y);
+    }
+  if (src.size() < 4) return INFINITY;
+  // MAGSAC++ (OpenCV's USAC): far less sensitive to the threshold and the draw than plain RANSAC.
+  cv::Mat found = cv::findHomography(src, dst, cv::USAC_MAGSAC, 3.0);
+  if (found.empty()) return INFINITY;
+  const cv::Matx33d F(found);
+  double worst = 0;
+  for (cv::Point2d c :
+       {cv::Point2d(0, 0), cv::Point2d(ref_size.width - 1, 0),
+        cv::Point2d(ref_size.width - 1, ref_size.height - 1), cv::Point2d(0, ref_size.height - 1)})
+    worst = std::max(worst, cv::norm(synth::applyHomography(F, c) - synth::applyHomography(H, c)));
+  return worst;
+}
+
+TEST_F(VulkanSiftTest, RepeatabilityAndHomographyUnderWarpsMatchOpenCv) {
+  VulkanSift gpu(context());
+  OpenCvSift cpu;
+  uint64_t seed = 20;
+  // Rotation, scale 0.5-2 and perspective, as the issue asks.
+  for (auto [scale, tilt] : {std::pair{0.5, 0.0}, {1.0, 0.3}, {2.0, 0.15}, {0.8, 0.4}}) {
+    SCOPED_TRACE(testing::Message() << "scale " << scale << " tilt " << tilt);
+    synth::TextureOptions t;
+    t.seed = seed;
+    synth::WarpOptions w;
+    w.seed = seed++;
+    w.min_scale = w.max_scale = scale;
+    w.max_perspective = tilt;
+    w.out_width = 640;
+    w.out_height = 480;
+    synth::Degradation d;
+    d.noise_sigma = 2;
+    d.jpeg_quality = 90;
+    d.seed = seed;
+    synth::WarpedPair pair = synth::makeWarpedPair(t, w, d);
+    Features cr = cpu.extract(pair.reference), cq = cpu.extract(pair.query);
+    Features gr = gpu.extract(pair.reference), gq = gpu.extract(pair.query);
+    const double rep_cpu = repeatability(cr, cq, pair.H), rep_gpu = repeatability(gr, gq, pair.H);
+    const double err_cpu = cornerError(cr, cq, pair.H, pair.reference.size());
+    const double err_gpu = cornerError(gr, gq, pair.H, pair.reference.size());
+    std::printf(
+        "scale %.1f tilt %.2f: repeatability opencv %.3f vulkan %.3f, corner error opencv %.2f vulkan %.2f "
+        "px\n",
+        scale, tilt, rep_cpu, rep_gpu, err_cpu, err_gpu);
+    EXPECT_NEAR(rep_gpu, rep_cpu, 0.05);
+    EXPECT_GT(rep_gpu, 0.2);
+    EXPECT_LT(err_gpu, 2.0);
+    // Interchangeable descriptors: OpenCV's reference features against Vulkan's query ones.
+    EXPECT_LT(cornerError(cr, gq, pair.H, pair.reference.size()), 2.0);
+  }
+}
+
+TEST_F(VulkanSiftTest, RotatedAndUpsideDownViewsAreRecognised) {
+  VulkanSift gpu(context());
+  cv::Mat ref = testImage(31);
+  Features fr = gpu.extract(ref);
+  const double w = ref.cols, h = ref.rows;
+  const struct {
+    int code;
+    cv::Matx33d H;  // reference pixel -> rotated pixel
+  } cases[] = {
+      {cv::ROTATE_90_CLOCKWISE, {0, -1, h - 1, 1, 0, 0, 0, 0, 1}},
+      {cv::ROTATE_180, {-1, 0, w - 1, 0, -1, h - 1, 0, 0, 1}},  // upside down
+      {cv::ROTATE_90_COUNTERCLOCKWISE, {0, 1, 0, -1, 0, w - 1, 0, 0, 1}},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(testing::Message() << "rotation code " << c.code);
+    cv::Mat rotated;
+    cv::rotate(ref, rotated, c.code);
+    Features fq = gpu.extract(rotated);
+    EXPECT_GT(repeatability(fr, fq, c.H), 0.6);
+    EXPECT_LT(cornerError(fr, fq, c.H, ref.size()), 2.0);
+  }
+}
+
+TEST_F(VulkanSiftTest, BadImagesAreClearErrors) {
+  VulkanSift gpu(context());
+  EXPECT_THROW(gpu.extract(cv::Mat()), std::invalid_argument);
+  EXPECT_THROW(gpu.extract(cv::Mat(15, 200, CV_8UC1, cv::Scalar(0))), std::invalid_argument);
+  EXPECT_THROW(gpu.extract(cv::Mat(64, 64, CV_16UC1, cv::Scalar(0))), std::invalid_argument);
+  // A flat image: no features, a well-formed empty result.
+  Features f = gpu.extract(cv::Mat(64, 64, CV_8UC1, cv::Scalar(90)));
+  EXPECT_EQ(f.size(), 0u);
+  EXPECT_EQ(f.descriptors.rows, 0);
+  EXPECT_EQ(f.descriptors.cols, 128);
+}
+
+TEST_F(VulkanSiftTest, AnyAspectRatioAndSizeChangesBetweenCalls) {
+  VulkanSift gpu(context());
+  OpenCvSift cpu;
+  for (auto [w, h] : {std::pair{16, 16}, {600, 40}, {40, 300}, {333, 251}}) {
+    SCOPED_TRACE(testing::Message() << w << "x" << h);
+    cv::Mat img = testImage(40 + w, w, h);
+    Features a = cpu.extract(img), b = gpu.extract(img);
+    EXPECT_EQ(b.size(), a.size());
+    if (a.size()) {
+      EXPECT_GT(compare(a, b).found, 0.95);
+    }
+  }
+}
+
+TEST_F(VulkanSiftTest, WithoutUpsamplingFindsFewerLargerFeatures) {
+  SiftOptions o;
+  o.upsample = false;
+  VulkanSift plain(context(), o), doubled(context());
+  cv::Mat img = testImage(50);
+  Features a = plain.extract(img), b = doubled.extract(img);
+  EXPECT_GT(a.size(), 50u);
+  double mean_a = 0, mean_b = 0;
+  for (const auto& k : a.keypoints) mean_a += k.size / a.size();
+  for (const auto& k : b.keypoints) mean_b += k.size / b.size();
+  EXPECT_GT(mean_a, mean_b);
 }
 
 }  // namespace
