@@ -47,8 +47,8 @@ cv::Mat CpuGaussianBlur::blur(const cv::Mat& image, double sigma) {
 
 DeviceBlur::DeviceBlur(Context& context) : context_(context), outputs_(context.device().isCpu() ? 16 : 4) {}
 
-const Kernel& DeviceBlur::kernel(int radius, bool horizontal, bool dog, bool short_lines) {
-  const int key = radius * 8 + (horizontal ? 4 : 0) + (dog ? 2 : 0) + (short_lines ? 1 : 0);
+const Kernel& DeviceBlur::kernel(int radius, bool horizontal, bool dog) {
+  const int key = radius * 4 + (horizontal ? 2 : 0) + (dog ? 1 : 0);
   auto& k = kernels_[key];
   if (!k)
     k = context_.kernel({"gaussian_blur",
@@ -56,30 +56,34 @@ const Kernel& DeviceBlur::kernel(int radius, bool horizontal, bool dog, bool sho
                          {Access::Read, Access::Write, Access::Read, Access::Write},
                          sizeof(int32_t) * 4 + sizeof(float) * (kMaxBlurRadius + 1),
                          {64, 1, 1},
-                         {static_cast<uint32_t>(radius), outputs_, horizontal ? 1u : 0u, dog ? 1u : 0u,
-                          short_lines ? 1u : 0u}});
+                         {static_cast<uint32_t>(radius), outputs_, horizontal ? 1u : 0u, dog ? 1u : 0u}});
   return *k;
 }
 
-void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferRange dst, int width, int height,
-                        double sigma, BufferRange prev, BufferRange dog) {
+void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferRange dst, int width,
+                        int height, int pitch, double sigma, BufferRange prev, BufferRange dog) {
   const int radius = gaussianRadius(sigma);
   if (radius > kMaxBlurRadius)
-    throw std::invalid_argument("Gaussian sigma " + std::to_string(sigma) + " needs radius " + std::to_string(radius) +
-                                "; the device blur takes at most " + std::to_string(kMaxBlurRadius));
+    throw std::invalid_argument("Gaussian sigma " + std::to_string(sigma) + " needs radius " +
+                                std::to_string(radius) + "; the device blur takes at most " +
+                                std::to_string(kMaxBlurRadius));
+  if (pitch < width || pitch % 4)
+    throw std::invalid_argument("blur pitch " + std::to_string(pitch) +
+                                " must be a multiple of 4 and >= the width");
   struct {
-    int32_t width, height, radius, horizontal;
+    int32_t width, height, pitch, unused;
     float weights[kMaxBlurRadius + 1];
-  } push{width, height, radius, 1, {}};
+  } push{width, height, pitch, 0, {}};
   const std::vector<double> w = gaussianWeights(sigma, radius);
   for (int k = 0; k <= radius; ++k) push.weights[k] = static_cast<float>(w[k]);
   const uint32_t W = static_cast<uint32_t>(width), H = static_cast<uint32_t>(height);
   // Unused DoG bindings alias the pass's own ranges; the kernel never touches them.
-  seq.dispatch(kernel(radius, true, false, width <= radius), {src, tmp, src, tmp}, {(H + 63) / 64, (W + outputs_ - 1) / outputs_, 1},
-               push);
+  seq.dispatch(kernel(radius, true, false), {src, tmp, src, tmp},
+               {(H + 63) / 64, (W + outputs_ - 1) / outputs_, 1}, push);
   const bool with_dog = dog.buffer != nullptr;
-  seq.dispatch(kernel(radius, false, with_dog, height <= radius), {tmp, dst, with_dog ? prev : tmp, with_dog ? dog : dst},
-               {(W + 63) / 64, (H + outputs_ - 1) / outputs_, 1}, push);
+  const uint32_t column_groups = (W + 3) / 4;
+  seq.dispatch(kernel(radius, false, with_dog), {tmp, dst, with_dog ? prev : tmp, with_dog ? dog : dst},
+               {(column_groups + 63) / 64, (H + outputs_ - 1) / outputs_, 1}, push);
 }
 
 VulkanGaussianBlur::VulkanGaussianBlur(Context& context)
@@ -97,22 +101,21 @@ void VulkanGaussianBlur::ensureCapacity(size_t pixels) {
 cv::Mat VulkanGaussianBlur::blur(const cv::Mat& image, double sigma) {
   requireFloatImage(image);
   gaussianRadius(sigma);  // validates sigma before any work
-  const cv::Mat src = image.isContinuous() ? image : image.clone();
-  const size_t pixels = src.total();
-  ensureCapacity(pixels);
-  const uint64_t bytes = pixels * sizeof(float);
-  upload(context_, src_, src.ptr<float>(), bytes);
+  const int pitch = DeviceBlur::pitchFor(image.cols);
+  cv::Mat padded(image.rows, pitch, CV_32FC1, cv::Scalar(0));
+  image.copyTo(padded(cv::Rect(0, 0, image.cols, image.rows)));
+  const uint64_t bytes = padded.total() * sizeof(float);
+  ensureCapacity(padded.total());
+  upload(context_, src_, padded.ptr<float>(), bytes);
   sequence_.begin();
   sequence_.timestamp("start");
-  blur_.record(sequence_, BufferRange(src_, 0, bytes), BufferRange(tmp_, 0, bytes), BufferRange(dst_, 0, bytes),
-               src.cols, src.rows, sigma);
+  blur_.record(sequence_, BufferRange(src_, 0, bytes), BufferRange(tmp_, 0, bytes),
+               BufferRange(dst_, 0, bytes), image.cols, image.rows, pitch, sigma);
   sequence_.timestamp("blur");
   sequence_.eval();
   times_ = sequence_.stageTimes();
-
-  cv::Mat out(src.size(), CV_32FC1);
-  download(context_, dst_, out.ptr<float>(), bytes);
-  return out;
+  download(context_, dst_, padded.ptr<float>(), bytes);
+  return padded(cv::Rect(0, 0, image.cols, image.rows)).clone();
 }
 
 }  // namespace jaguar

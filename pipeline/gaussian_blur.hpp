@@ -30,15 +30,18 @@ class DeviceBlur {
  public:
   /// Outputs per invocation: 16 on CPU devices (loads are gathers there), 4 on GPUs.
   explicit DeviceBlur(Context& context);
-  /// Both passes of a blur of a width x height float image: src -> tmp (rows), tmp -> dst
-  /// (columns). With `dog`, the column pass also writes dog = dst - prev. Throws
-  /// std::invalid_argument when the radius exceeds kMaxBlurRadius.
-  void record(Sequence& seq, BufferRange src, BufferRange tmp, BufferRange dst, int width, int height, double sigma,
-              BufferRange prev = {}, BufferRange dog = {});
+  /// Both passes of a blur of a width x height float image whose rows are `pitch` floats
+  /// apart (pitch: a multiple of 4, at least width; see pitchFor): src -> tmp (rows), tmp ->
+  /// dst (columns). With `dog`, the column pass also writes dog = dst - prev. Throws
+  /// std::invalid_argument when the radius exceeds kMaxBlurRadius or the pitch is wrong.
+  void record(Sequence& seq, BufferRange src, BufferRange tmp, BufferRange dst, int width, int height,
+              int pitch, double sigma, BufferRange prev = {}, BufferRange dog = {});
+  /// The pitch images blurred here need: width rounded up to a multiple of 4.
+  static int pitchFor(int width) { return (width + 3) / 4 * 4; }
   uint32_t outputsPerInvocation() const { return outputs_; }
 
  private:
-  const Kernel& kernel(int radius, bool horizontal, bool dog, bool short_lines);
+  const Kernel& kernel(int radius, bool horizontal, bool dog);
   Context& context_;
   uint32_t outputs_;
   std::map<int, std::shared_ptr<const Kernel>> kernels_;

@@ -43,17 +43,17 @@ uint64_t argsOffset(ListId list, uint32_t octave) {
 constexpr uint32_t kDetectPixels = 8;  // pixels per invocation of detect.comp
 
 struct DetectPush {
-  int32_t width, height, octave, layer;
+  int32_t width, height, pitch, octave, layer;
   float threshold;
   uint32_t capacity;
 };
 struct RefinePush {
-  int32_t width, height, octave, first_octave;
+  int32_t width, height, pitch, octave, first_octave;
   float contrast_threshold, edge_threshold, sigma;
   uint32_t capacity;
 };
 struct KeypointPush {
-  int32_t width, height, octave;
+  int32_t width, height, pitch, octave;
   uint32_t capacity;
 };
 struct ArgsPush {
@@ -107,11 +107,11 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
   init_ = context.kernel({"sift_init",
                           shaders::sift_init,
                           {Access::Read, Access::Write},
-                          8,
+                          12,
                           image_wg,
                           {options.upsample ? 1u : 0u}});
   downsample_ = context.kernel(
-      {"sift_downsample", shaders::sift_downsample, {Access::Read, Access::Write}, 12, image_wg, {}});
+      {"sift_downsample", shaders::sift_downsample, {Access::Read, Access::Write}, 16, image_wg, {}});
   detect_ = context.kernel({"sift_detect",
                             shaders::sift_detect,
                             {Access::Read, Access::Read, Access::Read, Access::Write, Access::ReadWrite},
@@ -170,7 +170,7 @@ void VulkanSift::prepare(int width, int height) {
                        first_octave);
   const int L = options_.octave_layers;
   const uint64_t align = std::max<uint64_t>(256, dev.min_storage_buffer_offset_alignment);
-  const uint64_t base_bytes = uint64_t(base_w) * base_h * sizeof(float);
+  const uint64_t base_bytes = uint64_t(DeviceBlur::pitchFor(base_w)) * base_h * sizeof(float);
   if (base_bytes > dev.max_storage_buffer_range)
     throw DeviceLimitError(
         "a " + std::to_string(width) + "x" + std::to_string(height) + " image needs pyramid levels of " +
@@ -182,7 +182,8 @@ void VulkanSift::prepare(int width, int height) {
     Octave oct;
     oct.width = w;
     oct.height = h;
-    oct.level_bytes = uint64_t(w) * h * sizeof(float);
+    oct.pitch = DeviceBlur::pitchFor(w);
+    oct.level_bytes = uint64_t(oct.pitch) * h * sizeof(float);
     oct.level_stride = alignUp(oct.level_bytes, align);
     oct.levels =
         Buffer(context_, oct.level_stride * (L + 3), MemoryUsage::Device, "sift octave " + std::to_string(o));
@@ -214,19 +215,19 @@ void VulkanSift::record(int width, int height) {
   // Gaussian pyramid.
   const Octave& o0 = octaves_[0];
   seq.dispatch(*init_, {BufferRange(input_, 0, alignUp(image_bytes, 4)), o0.level(0)},
-               imageGroups(o0.width, o0.height), std::array<int32_t, 2>{width, height});
+               imageGroups(o0.width, o0.height), std::array<int32_t, 3>{width, height, o0.pitch});
   blur_.record(seq, o0.level(0), BufferRange(tmp_, 0, o0.level_bytes), o0.level(0), o0.width, o0.height,
-               base_sigma_);
+               o0.pitch, base_sigma_);
   for (uint32_t o = 0; o < n_octaves; ++o) {
     const Octave& oct = octaves_[o];
     if (o > 0) {
       const Octave& prev = octaves_[o - 1];
       seq.dispatch(*downsample_, {prev.level(L), oct.level(0)}, imageGroups(oct.width, oct.height),
-                   std::array<int32_t, 3>{prev.width, oct.width, oct.height});
+                   std::array<int32_t, 4>{prev.pitch, oct.width, oct.height, oct.pitch});
     }
     for (int i = 1; i < L + 3; ++i)
       blur_.record(seq, oct.level(i - 1), BufferRange(tmp_, 0, oct.level_bytes), oct.level(i), oct.width,
-                   oct.height, level_sigmas_[i], oct.level(i - 1), oct.dog(i - 1));
+                   oct.height, oct.pitch, level_sigmas_[i], oct.level(i - 1), oct.dog(i - 1));
   }
   seq.timestamp("pyramid");
 
@@ -239,9 +240,10 @@ void VulkanSift::record(int width, int height) {
                    inner_h = static_cast<uint32_t>(oct.height - 10);
     const uint32_t per_row = (inner_w + kDetectPixels - 1) / kDetectPixels;
     for (int layer = 1; layer <= L; ++layer)
-      seq.dispatch(*detect_, {oct.dog(layer - 1), oct.dog(layer), oct.dog(layer + 1), detected_, control_},
-                   {(per_row + kKeypointWorkgroup - 1) / kKeypointWorkgroup, inner_h, 1},
-                   DetectPush{oct.width, oct.height, static_cast<int32_t>(o), layer, threshold, capacity_});
+      seq.dispatch(
+          *detect_, {oct.dog(layer - 1), oct.dog(layer), oct.dog(layer + 1), detected_, control_},
+          {(per_row + kKeypointWorkgroup - 1) / kKeypointWorkgroup, inner_h, 1},
+          DetectPush{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), layer, threshold, capacity_});
   }
   seq.timestamp("detect");
 
@@ -254,6 +256,7 @@ void VulkanSift::record(int width, int height) {
     auto dv = [&](int i) { return oct.dog(std::min(i, L + 1)); };
     RefinePush push{oct.width,
                     oct.height,
+                    oct.pitch,
                     static_cast<int32_t>(o),
                     first_octave,
                     static_cast<float>(options_.contrast_threshold),
@@ -268,7 +271,7 @@ void VulkanSift::record(int width, int height) {
   seq.dispatch(*args_[kRefined], {control_}, {1}, args_push);
   for (uint32_t o = 0; o < n_octaves; ++o) {
     const Octave& oct = octaves_[o];
-    KeypointPush push{oct.width, oct.height, static_cast<int32_t>(o), capacity_};
+    KeypointPush push{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), capacity_};
     seq.dispatchIndirect(*orientation_,
                          {oct.level(1), oct.level(2), oct.level(3), refined_, oriented_, control_},
                          BufferRange(control_, argsOffset(kRefined, o), 12), push);
@@ -278,7 +281,7 @@ void VulkanSift::record(int width, int height) {
   seq.dispatch(*args_[kOriented], {control_}, {1}, args_push);
   for (uint32_t o = 0; o < n_octaves; ++o) {
     const Octave& oct = octaves_[o];
-    KeypointPush push{oct.width, oct.height, static_cast<int32_t>(o), capacity_};
+    KeypointPush push{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), capacity_};
     seq.dispatchIndirect(*descriptor_,
                          {oct.level(1), oct.level(2), oct.level(3), oriented_, descriptors_, control_},
                          BufferRange(control_, argsOffset(kOriented, o), 12), push);

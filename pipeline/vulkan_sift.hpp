@@ -32,7 +32,7 @@ class VulkanSift : public FeatureExtractor {
 
  private:
   struct Octave {
-    int width = 0, height = 0;
+    int width = 0, height = 0, pitch = 0;  // pitch: floats per row, a multiple of 4
     Buffer levels;  // octave_layers + 3 Gaussian levels, each at a multiple of level_stride
     Buffer dogs;    // octave_layers + 2 differences of Gaussians, likewise
     uint64_t level_bytes = 0, level_stride = 0;

@@ -17,6 +17,7 @@ layout(std430, binding = 5) readonly buffer Control { SiftControl control; };
 layout(push_constant) uniform Params {
   int width;
   int height;
+  int pitch;
   int octave;
   uint capacity;
 };
@@ -68,9 +69,9 @@ void main() {
       if (!(rbin > -1.0 && rbin < float(D) && cbin > -1.0 && cbin < float(D) && r > 0 && r < height - 1 && c > 0 &&
             c < width - 1))
         continue;
-      const int p = r * width + c;
+      const int p = r * pitch + c;
       const float gx = gauss(k.layer, p + 1) - gauss(k.layer, p - 1);
-      const float gy = gauss(k.layer, p - width) - gauss(k.layer, p + width);
+      const float gy = gauss(k.layer, p - pitch) - gauss(k.layer, p + pitch);
       const float w = exp((c_rot * c_rot + r_rot * r_rot) * exp_scale);
       float obin = (fastAtan2Deg(gy, gx) - ori) * bins_per_rad;
       const float mag = sqrt(gx * gx + gy * gy) * w;

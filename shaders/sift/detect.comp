@@ -20,6 +20,7 @@ layout(std430, binding = 4) buffer Control { SiftControl control; };
 layout(push_constant) uniform Params {
   int width;
   int height;
+  int pitch;
   int octave;
   int layer;
   float threshold;
@@ -33,9 +34,9 @@ struct Column {
 };
 
 Column load(int x, int y) {
-  const int p = y * width + x;
-  return Column(below[p - width], below[p], below[p + width], here[p - width], here[p], here[p + width],
-                above[p - width], above[p], above[p + width]);
+  const int p = y * pitch + x;
+  return Column(below[p - pitch], below[p], below[p + pitch], here[p - pitch], here[p], here[p + pitch],
+                above[p - pitch], above[p], above[p + pitch]);
 }
 
 bool isMax(float v, Column c) {

@@ -7,13 +7,14 @@
 layout(std430, binding = 0) readonly buffer Src { float src[]; };
 layout(std430, binding = 1) writeonly buffer Dst { float dst[]; };
 layout(push_constant) uniform Params {
-  int src_width;
+  int src_pitch;
   int dst_width;
   int dst_height;
+  int dst_pitch;
 };
 
 void main() {
   const int x = int(gl_GlobalInvocationID.x), y = int(gl_GlobalInvocationID.y);
   if (x >= dst_width || y >= dst_height) return;
-  dst[y * dst_width + x] = src[(2 * y) * src_width + 2 * x];
+  dst[y * dst_pitch + x] = src[(2 * y) * src_pitch + 2 * x];
 }

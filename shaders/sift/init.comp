@@ -12,6 +12,7 @@ layout(std430, binding = 1) writeonly buffer Dst { float dst[]; };
 layout(push_constant) uniform Params {
   int src_width;
   int src_height;
+  int pitch;  // floats per output row (a multiple of 4)
 };
 
 float pixel(int x, int y) {
@@ -25,7 +26,7 @@ void main() {
   const int x = int(gl_GlobalInvocationID.x), y = int(gl_GlobalInvocationID.y);
   if (x >= w || y >= h) return;
   if (!UPSAMPLE) {
-    dst[y * w + x] = pixel(x, y);
+    dst[y * pitch + x] = pixel(x, y);
     return;
   }
   // Even outputs sit 1/4 pixel left of a source pixel, odd ones 1/4 right.
@@ -36,5 +37,5 @@ void main() {
   const int ya = clamp(y0, 0, src_height - 1), yb = clamp(y0 + 1, 0, src_height - 1);
   const float top = pixel(xa, ya) * (1.0 - fx) + pixel(xb, ya) * fx;
   const float bottom = pixel(xa, yb) * (1.0 - fx) + pixel(xb, yb) * fx;
-  dst[y * w + x] = top * (1.0 - fy) + bottom * fy;
+  dst[y * pitch + x] = top * (1.0 - fy) + bottom * fy;
 }

@@ -17,6 +17,7 @@ layout(std430, binding = 5) buffer Control { SiftControl control; };
 layout(push_constant) uniform Params {
   int width;
   int height;
+  int pitch;
   int octave;
   uint capacity;
 };
@@ -49,9 +50,9 @@ void main() {
     for (int dx = -radius; dx <= radius; ++dx) {
       const int x = k.ix + dx;
       if (x <= 0 || x >= width - 1) continue;
-      const int p = y * width + x;
+      const int p = y * pitch + x;
       const float gx = gauss(k.layer, p + 1) - gauss(k.layer, p - 1);
-      const float gy = gauss(k.layer, p - width) - gauss(k.layer, p + width);
+      const float gy = gauss(k.layer, p - pitch) - gauss(k.layer, p + pitch);
       const float w = exp(float(dx * dx + dy * dy) * expf_scale);
       const float ori = fastAtan2Deg(gy, gx);
       int bin = cvRound(float(BINS) / 360.0 * ori);

@@ -21,6 +21,7 @@ layout(std430, binding = 7) buffer Control { SiftControl control; };
 layout(push_constant) uniform Params {
   int width;
   int height;
+  int pitch;
   int octave;        // pyramid octave index
   int first_octave;  // -1 when the image was doubled, else 0
   float contrast_threshold;
@@ -33,7 +34,7 @@ const int BORDER = 5;       // SIFT_IMG_BORDER
 const int MAX_STEPS = 5;    // SIFT_MAX_INTERP_STEPS
 
 float dog(int l, int x, int y) {
-  const int i = y * width + x;
+  const int i = y * pitch + x;
   switch (l) {
     case 0: return d0[i];
     case 1: return d1[i];
