@@ -32,9 +32,9 @@ struct List {
   uint32_t total, pad[3];
   uint32_t count[kMaxOctaves], start[kMaxOctaves], args[kMaxOctaves * 3];
 };
-enum ListId { kDetected = 0, kRefined = 1, kOriented = 2 };
+enum ListId { kDetected = 0, kRefined = 1, kOriented = 2, kSelected = 3 };
 struct Control {
-  List lists[3];
+  List lists[4];
 };
 uint64_t argsOffset(ListId list, uint32_t octave) {
   return offsetof(Control, lists) + sizeof(List) * list + offsetof(List, args) + octave * 12;
@@ -58,6 +58,9 @@ struct KeypointPush {
 };
 struct ArgsPush {
   uint32_t octaves, capacity;
+};
+struct SelectPush {
+  uint32_t octaves, capacity, max_features;
 };
 
 uint64_t alignUp(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
@@ -139,7 +142,13 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
                       sizeof(KeypointPush),
                       list_wg,
                       {}});
-  for (uint32_t list = 0; list < 3; ++list)
+  select_ = context.kernel({"sift_select",
+                            shaders::sift_select,
+                            {Access::Read, Access::Write, Access::ReadWrite},
+                            sizeof(SelectPush),
+                            {256, 1, 1},
+                            {}});
+  for (uint32_t list = 0; list < 4; ++list)
     args_[list] = context.kernel({"sift_dispatch_args",
                                   shaders::sift_dispatch_args,
                                   {Access::ReadWrite},
@@ -152,6 +161,8 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
       Buffer(context, uint64_t(capacity) * sizeof(DeviceKeypoint), MemoryUsage::Device, "sift extrema");
   oriented_ =
       Buffer(context, uint64_t(capacity) * sizeof(DeviceKeypoint), MemoryUsage::Device, "sift keypoints");
+  selected_ =
+      Buffer(context, uint64_t(capacity) * sizeof(DeviceKeypoint), MemoryUsage::Device, "sift selected");
   descriptors_ =
       Buffer(context, uint64_t(capacity) * 128 * sizeof(float), MemoryUsage::Device, "sift descriptors");
   control_ = Buffer(context, sizeof(Control), MemoryUsage::Device, "sift control");
@@ -279,12 +290,21 @@ void VulkanSift::record(int width, int height) {
   seq.timestamp("orientation");
 
   seq.dispatch(*args_[kOriented], {control_}, {1}, args_push);
+  // OpenCV drops exact duplicates (two detections refined to the same point, a few percent)
+  // before keeping the strongest; the host does that on what the device keeps, so the device
+  // keeps a margin more and the final count is OpenCV's.
+  const uint32_t keep = options_.max_features > 0
+                            ? static_cast<uint32_t>(options_.max_features + options_.max_features / 8 + 16)
+                            : 0u;
+  seq.dispatch(*select_, {oriented_, selected_, control_}, {1}, SelectPush{n_octaves, capacity_, keep});
+  seq.dispatch(*args_[kSelected], {control_}, {1}, args_push);
+  seq.timestamp("select");
   for (uint32_t o = 0; o < n_octaves; ++o) {
     const Octave& oct = octaves_[o];
     KeypointPush push{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), capacity_};
     seq.dispatchIndirect(*descriptor_,
-                         {oct.level(1), oct.level(2), oct.level(3), oriented_, descriptors_, control_},
-                         BufferRange(control_, argsOffset(kOriented, o), 12), push);
+                         {oct.level(1), oct.level(2), oct.level(3), selected_, descriptors_, control_},
+                         BufferRange(control_, argsOffset(kSelected, o), 12), push);
   }
   seq.timestamp("descriptors");
   seq.submit();
@@ -305,15 +325,17 @@ Features VulkanSift::extract(const cv::Mat& image) {
 
   Control control{};
   download(context_, control_, &control, sizeof(control));
-  const uint32_t stored = std::min(control.lists[kOriented].total, capacity_);
+  const uint32_t stored = std::min(control.lists[kSelected].total, capacity_);
   dropped_ = 0;
-  for (const List& list : control.lists) dropped_ += list.total > capacity_ ? list.total - capacity_ : 0;
-  std::vector<DeviceKeypoint> raw = download<DeviceKeypoint>(context_, oriented_, stored);
+  for (int list = kDetected; list <= kOriented; ++list)
+    dropped_ += control.lists[list].total > capacity_ ? control.lists[list].total - capacity_ : 0;
+  std::vector<DeviceKeypoint> raw = download<DeviceKeypoint>(context_, selected_, stored);
   cv::Mat all_descriptors(static_cast<int>(stored), 128, CV_32F);
   if (stored)
     download(context_, descriptors_, all_descriptors.ptr<float>(), uint64_t(stored) * 128 * sizeof(float));
 
-  // As detectAndCompute: drop exact duplicates, then keep the strongest (with ties).
+  // As detectAndCompute: drop exact duplicates, then keep the strongest (with ties). The
+  // device has already kept the strongest; this finishes the job on a list of that size.
   std::vector<Keypoint> keypoints(stored);
   for (uint32_t i = 0; i < stored; ++i)
     keypoints[i] = {raw[i].x, raw[i].y, raw[i].size, raw[i].angle, raw[i].response, raw[i].octave};

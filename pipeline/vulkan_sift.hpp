@@ -48,12 +48,12 @@ class VulkanSift : public FeatureExtractor {
   std::vector<double> level_sigmas_;  // blur from level i-1 to level i (OpenCV's sig[i])
   double base_sigma_ = 0;             // blur of the (doubled) input to reach sigma
   DeviceBlur blur_;
-  std::shared_ptr<const Kernel> init_, downsample_, detect_, refine_, orientation_, descriptor_;
-  std::shared_ptr<const Kernel> args_[3];  // per list: detected, refined, oriented
+  std::shared_ptr<const Kernel> init_, downsample_, detect_, refine_, orientation_, select_, descriptor_;
+  std::shared_ptr<const Kernel> args_[4];  // per list: detected, refined, oriented, selected
   Sequence sequence_;
   int prepared_width_ = 0, prepared_height_ = 0;
   std::vector<Octave> octaves_;
-  Buffer input_, staging_, tmp_, detected_, refined_, oriented_, descriptors_, control_;
+  Buffer input_, staging_, tmp_, detected_, refined_, oriented_, selected_, descriptors_, control_;
   uint32_t dropped_ = 0;
 };
 

@@ -18,9 +18,10 @@ struct SiftList {
 #define SIFT_DETECTED 0   // pixels that passed the 26-neighbour test
 #define SIFT_REFINED 1    // extrema that passed refinement, contrast and edge tests
 #define SIFT_ORIENTED 2   // keypoints with an orientation (one extremum may give several)
+#define SIFT_SELECTED 3   // the strongest max_features of them (with ties), to describe
 
 struct SiftControl {
-  SiftList lists[3];
+  SiftList lists[4];
 };
 
 #endif

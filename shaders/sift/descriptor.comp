@@ -1,5 +1,5 @@
 #version 450
-// SIFT descriptors of one octave's oriented keypoints (OpenCV's calcSIFTDescriptor): 4x4
+// SIFT descriptors of one octave's selected keypoints (OpenCV's calcSIFTDescriptor): 4x4
 // spatial x 8 orientation bins of Gaussian-weighted gradients, trilinear interpolation,
 // clipped at 0.2, renormalised and scaled by 512 with saturation to 0..255 (integer values
 // as OpenCV stores them, also in its float descriptors). One invocation per keypoint.
@@ -11,7 +11,7 @@
 layout(std430, binding = 0) readonly buffer G1 { float g1[]; };
 layout(std430, binding = 1) readonly buffer G2 { float g2[]; };
 layout(std430, binding = 2) readonly buffer G3 { float g3[]; };
-layout(std430, binding = 3) readonly buffer Oriented { SiftKeypoint oriented[]; };
+layout(std430, binding = 3) readonly buffer Selected { SiftKeypoint selected[]; };
 layout(std430, binding = 4) writeonly buffer Descriptors { float descriptors[]; };  // 128 per keypoint
 layout(std430, binding = 5) readonly buffer Control { SiftControl control; };
 layout(push_constant) uniform Params {
@@ -37,9 +37,9 @@ float gauss(int layer, int i) {
 
 void main() {
   const uint i = gl_GlobalInvocationID.x;
-  const uint index = control.lists[SIFT_ORIENTED].start[octave] + i;
-  if (i >= control.lists[SIFT_ORIENTED].count[octave] || index >= capacity) return;
-  const SiftKeypoint k = oriented[index];
+  const uint index = control.lists[SIFT_SELECTED].start[octave] + i;
+  if (i >= control.lists[SIFT_SELECTED].count[octave] || index >= capacity) return;
+  const SiftKeypoint k = selected[index];
 
   // As calcDescriptors: the descriptor is computed at (360 - angle) on the keypoint's layer,
   // at its refined position rounded to the pixel.
