@@ -39,3 +39,5 @@ set_tests_properties(tools.no_vulkan_loader PROPERTIES
   ENVIRONMENT "JAGUAR_VK_LOADER=/nonexistent/libvulkan.so.1"
   PASS_REGULAR_EXPRESSION "no Vulkan loader found.*install libvulkan1")
 set_tests_properties(tools.bad_option PROPERTIES WILL_FAIL TRUE)
+add_test(NAME tools.bench_match COMMAND jaguar-bench match --queries 200 --train 200 --repeats 2)
+set_tests_properties(tools.bench_match PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}")

@@ -12,4 +12,11 @@ target_link_libraries(jaguar-runtime-bench PRIVATE jaguar_tool_common jaguar_pip
 add_executable(jaguar-demo demo.cpp)
 target_link_libraries(jaguar-demo PRIVATE jaguar_tool_common jaguar_pipeline jaguar_synth)
 
-install(TARGETS jaguar-info jaguar-runtime-bench jaguar-demo RUNTIME DESTINATION bin)
+add_executable(jaguar-bench bench.cpp)
+target_link_libraries(jaguar-bench PRIVATE jaguar_tool_common jaguar_pipeline jaguar_synth)
+
+install(TARGETS jaguar-info jaguar-runtime-bench jaguar-demo jaguar-bench RUNTIME DESTINATION bin)
+
+add_executable(jaguar-eval-features eval_features.cpp)
+target_link_libraries(jaguar-eval-features PRIVATE jaguar_tool_common jaguar_pipeline)
+install(TARGETS jaguar-eval-features RUNTIME DESTINATION bin)

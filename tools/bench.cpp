@@ -1,0 +1,246 @@
+// jaguar-bench: benchmarks of the pipeline stages, Vulkan against the OpenCV baseline, one
+// subcommand per stage (STYLE.md: benchmarks are programs that print tables).
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <random>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "pipeline/matcher.hpp"
+#include "runtime/context.hpp"
+#include "tools/common/tool_common.hpp"
+#include "tools/synth/synthetic_image.hpp"
+
+using namespace jaguar;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+/// One row of a benchmark's --json output.
+struct JsonRow {
+  std::string impl;
+  int queries = 0, train = 0;
+  double ms_median = 0;
+  size_t matches = 0;
+  double ratio_vs_opencv = 0;
+};
+
+std::string jsonString(const std::string& s) {
+  std::string out = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += c;
+    } else if (static_cast<unsigned char>(c) < 0x20) {
+      char buf[8];
+      std::snprintf(buf, sizeof buf, "\\u%04x", c);
+      out += buf;
+    } else {
+      out += c;
+    }
+  }
+  return out + "\"";
+}
+
+void writeJson(const std::string& path, const std::vector<JsonRow>& rows) {
+  std::ofstream out(path);
+  if (!out) throw std::runtime_error("cannot write " + path);
+  out << "[\n";
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const JsonRow& r = rows[i];
+    out << "  {\"impl\": " << jsonString(r.impl) << ", \"queries\": " << r.queries
+        << ", \"train\": " << r.train << ", \"ms_median\": " << tools::fixed(r.ms_median, 4)
+        << ", \"matches\": " << r.matches << ", \"ratio_vs_opencv\": " << tools::fixed(r.ratio_vs_opencv, 4)
+        << "}" << (i + 1 < rows.size() ? "," : "") << "\n";
+  }
+  out << "]\n";
+  if (!out) throw std::runtime_error("failed writing " + path);
+}
+
+double msSince(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+// --- match ----------------------------------------------------------------------------------
+
+struct MatchArgs {
+  int queries = 1000;
+  int train = 1000;
+  int repeats = 20;
+  uint64_t seed = 1;
+  float ratio = MatchOptions{}.ratio;
+  std::string json;
+  // 0 / -1: the device's default shape (MatcherShape::forDevice).
+  uint32_t workgroup = 0, queries_per_invocation = 0;
+  int tile_rows = -1;
+};
+
+CLI::App* addMatchCommand(CLI::App& app, MatchArgs& a) {
+  CLI::App* cmd = app.add_subcommand(
+      "match",
+      "brute-force 2-NN descriptor matching with Lowe's ratio test: VulkanMatcher vs OpenCV BFMatcher");
+  cmd->footer(
+      "Descriptors are integer-valued like SIFT's: train rows uniform in 0..255; every other query is a "
+      "random train row plus noise of +-12 (about that many pass the ratio test), the rest are unrelated. "
+      "Times are host wall clock per match() call with uploads and readback, medians after one warm-up "
+      "call; 'device ms' is the sum of the Vulkan device timestamps. Where the device's default kernel "
+      "is the byte kernel, a second Vulkan row runs the float kernel (for descriptors that are not "
+      "integers 0..255). Fails when a Vulkan result differs from OpenCV's.");
+  cmd->add_option("--queries", a.queries, "query descriptors")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1000000));
+  cmd->add_option("--train", a.train, "train descriptors")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1000000));
+  cmd->add_option("--repeats", a.repeats, "timed calls per implementation")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 10000));
+  cmd->add_option("--seed", a.seed, "seed of the generated descriptors")->capture_default_str();
+  cmd->add_option("--ratio", a.ratio, "Lowe's ratio")->capture_default_str()->check(CLI::Range(0.01, 1.0));
+  cmd->add_option(
+      "--json", a.json,
+      "also write the rows as JSON: [{impl, queries, train, ms_median, matches, ratio_vs_opencv}]");
+  cmd->add_option("--workgroup", a.workgroup,
+                  "Vulkan kernel: invocations per workgroup (default: per device)")
+      ->check(CLI::Range(1, 1024));
+  cmd->add_option("--queries-per-invocation", a.queries_per_invocation,
+                  "Vulkan kernel: query descriptors per invocation (default: per device)")
+      ->check(CLI::Range(1, 16));
+  cmd->add_option("--tile-rows", a.tile_rows,
+                  "Vulkan kernel: train rows staged through shared memory, 0 = none (default: per device)")
+      ->check(CLI::Range(0, 64));
+  return cmd;
+}
+
+// Integer-valued descriptors: train uniform in 0..255; the first half of the queries are
+// noisy copies of random train rows, the rest unrelated.
+void makeDescriptors(const MatchArgs& a, cv::Mat& query, cv::Mat& train) {
+  synth::Rng rng(a.seed);
+  train.create(a.train, kDescriptorLength, CV_32F);
+  query.create(a.queries, kDescriptorLength, CV_32F);
+  for (int r = 0; r < train.rows; ++r)
+    for (int c = 0; c < kDescriptorLength; ++c) train.at<float>(r, c) = float(rng.uniformInt(0, 255));
+  for (int r = 0; r < query.rows; ++r) {
+    const bool copy = r < query.rows / 2 && train.rows > 0;
+    const int src = copy ? int(rng.uniformInt(0, train.rows - 1)) : 0;
+    for (int c = 0; c < kDescriptorLength; ++c) {
+      const int64_t v =
+          copy ? int64_t(train.at<float>(src, c)) + rng.uniformInt(-12, 12) : rng.uniformInt(0, 255);
+      query.at<float>(r, c) = float(std::clamp<int64_t>(v, 0, 255));
+    }
+  }
+}
+
+int runMatch(const MatchArgs& a) {
+  cv::Mat query, train;
+  makeDescriptors(a, query, train);
+  const MatchOptions options{a.ratio};
+  std::printf(
+      "match: %d queries x %d train descriptors (integer-valued, seed %llu), ratio %.2f, %d repeats\n",
+      a.queries, a.train, static_cast<unsigned long long>(a.seed), a.ratio, a.repeats);
+
+  Context context;
+  std::printf("device: %s\n", tools::describe(context.device()).c_str());
+  MatcherShape shape = MatcherShape::forDevice(context.device());
+  if (a.workgroup) shape.workgroup = a.workgroup;
+  if (a.queries_per_invocation) shape.queries_per_invocation = a.queries_per_invocation;
+  if (a.tile_rows >= 0) shape.tile_rows = static_cast<uint32_t>(a.tile_rows);
+  std::printf("Vulkan kernel: workgroup %u, %u queries per invocation, %s\n", shape.workgroup,
+              shape.queries_per_invocation,
+              shape.tile_rows
+                  ? ("train tiles of " + std::to_string(shape.tile_rows) + " rows in shared memory").c_str()
+                  : "train rows read from the buffer");
+  std::fflush(stdout);
+
+  std::vector<std::unique_ptr<DescriptorMatcher>> matchers;
+  const std::string device = context.device().name;
+  std::vector<std::string> labels = {"opencv BFMatcher", "vulkan (" + device + ")"};
+  matchers.push_back(std::make_unique<CpuMatcher>());  // first: the baseline of the ratios
+  matchers.push_back(std::make_unique<VulkanMatcher>(context, shape));
+  if (shape.byte_kernel) {
+    MatcherShape float_shape = shape;
+    float_shape.byte_kernel = false;
+    matchers.push_back(std::make_unique<VulkanMatcher>(context, float_shape));
+    labels.push_back("vulkan float kernel (" + device + ")");
+  }
+
+  struct Result {
+    std::string impl;
+    double ms = 0, device_ms = -1;
+    std::vector<cv::DMatch> matches;
+  };
+  std::vector<Result> results;
+  for (size_t k = 0; k < matchers.size(); ++k) {
+    DescriptorMatcher* m = matchers[k].get();
+    Result r{labels[k], 0, -1, m->match(query, train, options)};  // warm-up: pipelines, buffers
+    std::vector<double> host_ms, device_ms;
+    for (int i = 0; i < a.repeats; ++i) {
+      const auto t0 = Clock::now();
+      r.matches = m->match(query, train, options);
+      host_ms.push_back(msSince(t0));
+      double dev = 0;
+      for (const StageTime& t : m->lastTimes()) dev += t.ms;
+      device_ms.push_back(dev);
+    }
+    r.ms = tools::median(host_ms);
+    if (k > 0 && !m->lastTimes().empty()) r.device_ms = tools::median(device_ms);
+    results.push_back(std::move(r));
+  }
+
+  std::vector<std::vector<std::string>> table = {
+      {"impl", "ms median", "device ms", "matches", "ratio vs OpenCV"}};
+  std::vector<JsonRow> json;
+  const double base = results.front().ms;
+  for (const Result& r : results) {
+    const double ratio = base > 0 ? r.ms / base : 0;
+    table.push_back({r.impl, tools::fixed(r.ms, 3), r.device_ms >= 0 ? tools::fixed(r.device_ms, 3) : "-",
+                     std::to_string(r.matches.size()), tools::fixed(ratio, 2)});
+    json.push_back({r.impl, a.queries, a.train, r.ms, r.matches.size(), ratio});
+  }
+  std::printf("\n");
+  tools::printTable(table);
+  std::printf("(ratio: time / OpenCV's time; device ms: sum of the Vulkan device timestamps)\n");
+
+  // The Vulkan matches must be OpenCV's: same pairs, same distances (exact for integers).
+  const auto& want = results.front().matches;
+  for (size_t k = 1; k < results.size(); ++k) {
+    const auto& got = results[k].matches;
+    bool same = got.size() == want.size();
+    for (size_t i = 0; same && i < want.size(); ++i)
+      same = want[i].queryIdx == got[i].queryIdx && want[i].trainIdx == got[i].trainIdx &&
+             std::abs(want[i].distance - got[i].distance) <= 1e-3f * std::max(1.0f, want[i].distance);
+    if (!same) throw std::runtime_error(results[k].impl + ": the matches differ from OpenCV's");
+  }
+  std::printf("vulkan vs opencv: identical matches (%zu)\n", want.size());
+
+  tools::requireCleanValidation(context);
+  if (!a.json.empty()) {
+    writeJson(a.json, json);
+    std::printf("rows written to %s\n", a.json.c_str());
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "jaguar-bench: benchmarks of pipeline stages on the chosen Vulkan device against the OpenCV "
+      "baseline; one subcommand per stage, each prints a table (and writes JSON with --json).\n"
+      "Device: JAGUAR_VK_DEVICE (index or name); validation: JAGUAR_VK_VALIDATION=1."};
+  app.require_subcommand(1);
+  MatchArgs match_args;
+  CLI::App* match = addMatchCommand(app, match_args);
+  CLI11_PARSE(app, argc, argv);
+
+  return tools::runMain("jaguar-bench", [&] {
+    if (*match) return runMatch(match_args);
+    return 1;
+  });
+}
