@@ -6,13 +6,19 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <map>
 #include <memory>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <random>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
+#include "pipeline/features.hpp"
 #include "pipeline/matcher.hpp"
+#include "pipeline/vulkan_sift.hpp"
 #include "runtime/context.hpp"
 #include "tools/common/tool_common.hpp"
 #include "tools/synth/synthetic_image.hpp"
@@ -227,6 +233,139 @@ int runMatch(const MatchArgs& a) {
   return 0;
 }
 
+// --- sift -----------------------------------------------------------------------------------
+
+struct SiftArgs {
+  std::vector<std::string> images;
+  std::vector<std::string> resolutions = {"400x533", "800x1066", "1536x1024"};
+  int repeats = 10;
+  int max_features = SiftOptions{}.max_features;
+  std::string json;
+};
+
+CLI::App* addSiftCommand(CLI::App& app, SiftArgs& a) {
+  CLI::App* cmd = app.add_subcommand("sift", "SIFT feature extraction: VulkanSift vs OpenCV's cv::SIFT");
+  cmd->footer(
+      "Without IMAGES, generated textured covers of each resolution are used. An image is resized so that "
+      "its pixel count equals the resolution's, keeping its aspect ratio (../shared/data/README.md). Times "
+      "are host wall clock per extract() call (upload, all kernels, readback), medians over all images and "
+      "repeats after one warm-up call per image; the Vulkan stage table gives device timestamps.");
+  cmd->add_option("images", a.images, "images to extract from (any format OpenCV reads)")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--resolutions", a.resolutions, "WxH sizes to run at")
+      ->delimiter(',')
+      ->capture_default_str();
+  cmd->add_option("--repeats", a.repeats, "timed calls per image and implementation")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1000));
+  cmd->add_option("--max-features", a.max_features, "keypoints kept per image (0 = all)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 100000));
+  cmd->add_option("--json", a.json,
+                  "also write the rows as JSON: [{resolution, impl, ms_median, features, ratio_vs_opencv}]");
+  return cmd;
+}
+
+cv::Size parseResolution(const std::string& text) {
+  int w = 0, h = 0;
+  char x = 0;
+  std::istringstream in(text);
+  if (!(in >> w >> x >> h) || x != 'x' || w < 16 || h < 16 || w > 4096 || h > 4096)
+    throw std::runtime_error("resolution \"" + text + "\" is not WxH with sides in 16..4096");
+  return {w, h};
+}
+
+// Same pixel count as `target`, same aspect ratio as the image.
+cv::Mat resizeToPixelCount(const cv::Mat& image, cv::Size target) {
+  const double scale = std::sqrt(double(target.area()) / image.total());
+  cv::Mat out;
+  cv::resize(image, out,
+             cv::Size(std::max(16, int(std::lround(image.cols * scale))),
+                      std::max(16, int(std::lround(image.rows * scale)))),
+             0, 0, cv::INTER_AREA);
+  return out;
+}
+
+int runSift(const SiftArgs& a) {
+  std::vector<cv::Mat> sources;
+  for (const auto& path : a.images) {
+    cv::Mat img = cv::imread(path, cv::IMREAD_GRAYSCALE);
+    if (img.empty()) throw std::runtime_error("cannot decode " + path);
+    sources.push_back(img);
+  }
+  Context context;
+  std::printf("sift: %s, %d repeats, at most %d features\ndevice: %s\n",
+              a.images.empty() ? "generated covers" : (std::to_string(a.images.size()) + " image(s)").c_str(),
+              a.repeats, a.max_features, tools::describe(context.device()).c_str());
+  std::fflush(stdout);
+  SiftOptions options;
+  options.max_features = a.max_features;
+  OpenCvSift opencv(options);
+  VulkanSift vulkan(context, options);
+  FeatureExtractor* impls[2] = {&opencv, &vulkan};
+
+  std::vector<std::vector<std::string>> table = {
+      {"resolution", "impl", "ms median", "features", "ratio vs OpenCV"}};
+  std::vector<std::vector<std::string>> stages = {{"resolution", "stage", "device ms median"}};
+  std::ostringstream json;
+  for (const std::string& res : a.resolutions) {
+    const cv::Size size = parseResolution(res);
+    std::vector<cv::Mat> images;
+    if (sources.empty()) {
+      for (uint64_t seed = 1; seed <= 3; ++seed) {
+        synth::TextureOptions t;
+        t.width = size.width;
+        t.height = size.height;
+        t.seed = seed;
+        t.shapes = std::max(60, size.area() / 3000);  // texture density like a 375x500 cover
+        images.push_back(synth::toGray(synth::makeTexturedImage(t)));
+      }
+    } else {
+      for (const cv::Mat& s : sources) images.push_back(resizeToPixelCount(s, size));
+    }
+    double base_ms = 0;
+    for (FeatureExtractor* impl : impls) {
+      std::vector<double> ms, features;
+      std::map<std::string, std::vector<double>> stage_ms;
+      for (const cv::Mat& img : images) {
+        impl->extract(img);  // warm-up: pipelines, buffers sized for this image
+        for (int r = 0; r < a.repeats; ++r) {
+          const auto t0 = Clock::now();
+          const Features f = impl->extract(img);
+          ms.push_back(msSince(t0));
+          features.push_back(double(f.size()));
+          if (impl == &vulkan)
+            for (const StageTime& t : impl->lastTimes()) stage_ms[t.label].push_back(t.ms);
+        }
+      }
+      const double median_ms = tools::median(ms);
+      if (impl == &opencv) base_ms = median_ms;
+      const double ratio = base_ms > 0 ? median_ms / base_ms : 0;
+      table.push_back({res, impl->name(), tools::fixed(median_ms, 1),
+                       tools::fixed(tools::median(features), 0), tools::fixed(ratio, 2)});
+      json << (json.tellp() > 0 ? ",\n" : "") << "  {\"resolution\": \"" << res << "\", \"impl\": \""
+           << impl->name() << "\", \"ms_median\": " << tools::fixed(median_ms, 3)
+           << ", \"features\": " << tools::median(features)
+           << ", \"ratio_vs_opencv\": " << tools::fixed(ratio, 4) << "}";
+      for (const auto& label : {"pyramid", "detect", "refine", "orientation", "select", "descriptors"})
+        if (stage_ms.count(label))
+          stages.push_back({res, label, tools::fixed(tools::median(stage_ms[label]), 2)});
+    }
+  }
+  std::printf("\n");
+  tools::printTable(table);
+  std::printf("\nVulkan device time by stage:\n");
+  tools::printTable(stages);
+  tools::requireCleanValidation(context);
+  if (!a.json.empty()) {
+    std::ofstream out(a.json);
+    if (!out) throw std::runtime_error("cannot write " + a.json);
+    out << "[\n" << json.str() << "\n]\n";
+    std::printf("rows written to %s\n", a.json.c_str());
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -237,10 +376,13 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   MatchArgs match_args;
   CLI::App* match = addMatchCommand(app, match_args);
+  SiftArgs sift_args;
+  CLI::App* sift = addSiftCommand(app, sift_args);
   CLI11_PARSE(app, argc, argv);
 
   return tools::runMain("jaguar-bench", [&] {
     if (*match) return runMatch(match_args);
+    if (*sift) return runSift(sift_args);
     return 1;
   });
 }
