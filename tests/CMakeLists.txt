@@ -30,9 +30,8 @@ add_test(NAME tools.no_vulkan_loader COMMAND jaguar-demo --repeats 1)
 add_test(NAME tools.bad_option COMMAND jaguar-demo --width 3)
 set_tests_properties(tools.demo tools.demo_cpu_only tools.runtime_bench PROPERTIES
   ENVIRONMENT "${JAGUAR_TEST_ENV}")
-set_tests_properties(tools.info PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}"
-  PASS_REGULAR_EXPRESSION "chosen: \\[[0-9]+\\]")
-set_tests_properties(tools.demo PROPERTIES PASS_REGULAR_EXPRESSION "vulkan vs cpu: max")
+# Judged by exit code: a PASS_REGULAR_EXPRESSION would make CTest ignore it.
+set_tests_properties(tools.info PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}")
 set_tests_properties(tools.info_bad_device PROPERTIES
   ENVIRONMENT "${JAGUAR_TEST_ENV};JAGUAR_VK_DEVICE=no-such-device" WILL_FAIL TRUE)
 set_tests_properties(tools.no_vulkan_loader PROPERTIES
@@ -41,3 +40,9 @@ set_tests_properties(tools.no_vulkan_loader PROPERTIES
 set_tests_properties(tools.bad_option PROPERTIES WILL_FAIL TRUE)
 add_test(NAME tools.bench_match COMMAND jaguar-bench match --queries 200 --train 200 --repeats 2)
 set_tests_properties(tools.bench_match PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}")
+add_test(NAME tools.bench_sift COMMAND jaguar-bench sift --resolutions 160x213 --repeats 1)
+set_tests_properties(tools.bench_sift PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}")
+# Evaluation programs read ../shared/data, which tests never need: only the error path here.
+add_test(NAME tools.eval_features_without_data COMMAND jaguar-eval-features --data /nonexistent/homography)
+set_tests_properties(tools.eval_features_without_data PROPERTIES
+  PASS_REGULAR_EXPRESSION "no folder /nonexistent/homography")
