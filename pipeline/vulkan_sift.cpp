@@ -140,7 +140,7 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
                       shaders::sift_descriptor,
                       {Access::Read, Access::Read, Access::Read, Access::Read, Access::Write, Access::Read},
                       sizeof(KeypointPush),
-                      list_wg,
+                      {std::max(1u, context.device().subgroup_size), 1, 1},  // one subgroup per keypoint
                       {}});
   select_ = context.kernel({"sift_select",
                             shaders::sift_select,
@@ -148,13 +148,14 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
                             sizeof(SelectPush),
                             {256, 1, 1},
                             {}});
+  // Descriptors run one workgroup per selected keypoint; the other stages one invocation each.
   for (uint32_t list = 0; list < 4; ++list)
     args_[list] = context.kernel({"sift_dispatch_args",
                                   shaders::sift_dispatch_args,
                                   {Access::ReadWrite},
                                   sizeof(ArgsPush),
                                   {1, 1, 1},
-                                  {list, kKeypointWorkgroup}});
+                                  {list, list == kSelected ? 1u : kKeypointWorkgroup}});
 
   detected_ = Buffer(context, uint64_t(capacity) * sizeof(uint32_t), MemoryUsage::Device, "sift detections");
   refined_ =

@@ -237,7 +237,7 @@ int runMatch(const MatchArgs& a) {
 
 struct SiftArgs {
   std::vector<std::string> images;
-  std::vector<std::string> resolutions = {"400x533", "800x1066", "1536x1024"};
+  std::string resolutions = "400x533,800x1066,1536x1024";
   int repeats = 10;
   int max_features = SiftOptions{}.max_features;
   std::string json;
@@ -252,8 +252,8 @@ CLI::App* addSiftCommand(CLI::App& app, SiftArgs& a) {
       "repeats after one warm-up call per image; the Vulkan stage table gives device timestamps.");
   cmd->add_option("images", a.images, "images to extract from (any format OpenCV reads)")
       ->check(CLI::ExistingFile);
-  cmd->add_option("--resolutions", a.resolutions, "WxH sizes to run at")
-      ->delimiter(',')
+  // One comma-separated string, split later: a vector option would swallow the image paths.
+  cmd->add_option("--resolutions", a.resolutions, "WxH sizes to run at, comma-separated")
       ->capture_default_str();
   cmd->add_option("--repeats", a.repeats, "timed calls per image and implementation")
       ->capture_default_str()
@@ -308,7 +308,11 @@ int runSift(const SiftArgs& a) {
       {"resolution", "impl", "ms median", "features", "ratio vs OpenCV"}};
   std::vector<std::vector<std::string>> stages = {{"resolution", "stage", "device ms median"}};
   std::ostringstream json;
-  for (const std::string& res : a.resolutions) {
+  std::vector<std::string> resolutions;
+  std::istringstream list(a.resolutions);
+  for (std::string r; std::getline(list, r, ',');)
+    if (!r.empty()) resolutions.push_back(r);
+  for (const std::string& res : resolutions) {
     const cv::Size size = parseResolution(res);
     std::vector<cv::Mat> images;
     if (sources.empty()) {

@@ -2,8 +2,14 @@
 // SIFT descriptors of one octave's selected keypoints (OpenCV's calcSIFTDescriptor): 4x4
 // spatial x 8 orientation bins of Gaussian-weighted gradients, trilinear interpolation,
 // clipped at 0.2, renormalised and scaled by 512 with saturation to 0..255 (integer values
-// as OpenCV stores them, also in its float descriptors). One invocation per keypoint.
+// as OpenCV stores them, also in its float descriptors).
+//
+// One workgroup per keypoint, of exactly one subgroup: the lanes share the patch's rows and
+// their histograms are summed with subgroupAdd. (One lane per keypoint left most lanes idle
+// behind the largest patch of their group, and CPU drivers run masked lanes all the same.)
 #extension GL_GOOGLE_include_directive : require
+#extension GL_KHR_shader_subgroup_basic : require
+#extension GL_KHR_shader_subgroup_arithmetic : require
 #include "common.glsl"
 #include "sift/sift_common.glsl"
 #include "sift/control.glsl"
@@ -36,7 +42,8 @@ float gauss(int layer, int i) {
 }
 
 void main() {
-  const uint i = gl_GlobalInvocationID.x;
+  const uint i = gl_WorkGroupID.x;
+  const int lane = int(gl_SubgroupInvocationID), lanes = int(gl_SubgroupSize);
   const uint index = control.lists[SIFT_SELECTED].start[octave] + i;
   if (i >= control.lists[SIFT_SELECTED].count[octave] || index >= capacity) return;
   const SiftKeypoint k = selected[index];
@@ -59,7 +66,7 @@ void main() {
 
   float hist[HIST];
   for (int h = 0; h < HIST; ++h) hist[h] = 0.0;
-  for (int dy = -radius; dy <= radius; ++dy) {
+  for (int dy = -radius + lane; dy <= radius; dy += lanes) {
     for (int dx = -radius; dx <= radius; ++dx) {
       const float c_rot = float(dx) * cos_t - float(dy) * sin_t;
       const float r_rot = float(dx) * sin_t + float(dy) * cos_t;
@@ -101,6 +108,8 @@ void main() {
     }
   }
 
+  for (int h = 0; h < HIST; ++h) hist[h] = subgroupAdd(hist[h]);
+
   float raw[D * D * N];
   float nrm2 = 0.0;
   for (int a = 0; a < D; ++a)
@@ -122,6 +131,6 @@ void main() {
     nrm2 += v * v;
   }
   const float scale = INT_DESCR_FCTR / max(sqrt(nrm2), 1.1920929e-07);
-  for (int j = 0; j < D * D * N; ++j)
+  for (int j = lane; j < D * D * N; j += lanes)
     descriptors[index * 128u + uint(j)] = clamp(roundEven(raw[j] * scale), 0.0, 255.0);
 }

@@ -6,6 +6,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "pipeline/vulkan_sift.hpp"
+#include "runtime/error.hpp"
 #include "tests/support/vulkan_test.hpp"
 #include "tools/synth/synthetic_image.hpp"
 
@@ -211,6 +212,34 @@ TEST_F(VulkanSiftTest, BadImagesAreClearErrors) {
   EXPECT_EQ(f.size(), 0u);
   EXPECT_EQ(f.descriptors.rows, 0);
   EXPECT_EQ(f.descriptors.cols, 128);
+}
+
+TEST_F(VulkanSiftTest, FullListsDropKeypointsAndSaySo) {
+  VulkanSift small(context(), SiftOptions{}, 64);
+  Features f = small.extract(testImage(60));
+  EXPECT_GT(small.lastDropped(), 0u);
+  EXPECT_LE(f.size(), 64u);
+  EXPECT_EQ(f.descriptors.rows, static_cast<int>(f.size()));
+  VulkanSift roomy(context());
+  roomy.extract(testImage(60));
+  EXPECT_EQ(roomy.lastDropped(), 0u);
+}
+
+TEST_F(VulkanSiftTest, LevelsOverTheBindingLimitAreAClearError) {
+  const uint64_t limit = context().device().max_storage_buffer_range;
+  if (limit > (256ull << 20)) GTEST_SKIP() << "device binds " << (limit >> 20) << " MiB";
+  // Doubled, this image's first level is 6000 x 6000 floats: 137 MB.
+  VulkanSift gpu(context());
+  try {
+    gpu.extract(cv::Mat(3000, 3000, CV_8UC1, cv::Scalar(7)));
+    FAIL() << "a pyramid level over maxStorageBufferRange was accepted";
+  } catch (const DeviceLimitError& e) {
+    EXPECT_NE(std::string(e.what()).find("maxStorageBufferRange"), std::string::npos) << e.what();
+  }
+  SiftOptions o;
+  o.upsample = false;  // the advice in the message works
+  VulkanSift plain(context(), o);
+  EXPECT_NO_THROW(plain.extract(cv::Mat(3000, 3000, CV_8UC1, cv::Scalar(7))));
 }
 
 TEST_F(VulkanSiftTest, AnyAspectRatioAndSizeChangesBetweenCalls) {
