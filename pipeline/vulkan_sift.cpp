@@ -43,7 +43,7 @@ uint64_t argsOffset(ListId list, uint32_t octave) {
 constexpr uint32_t kDetectPixels = 8;  // pixels per invocation of detect.comp
 
 struct DetectPush {
-  int32_t width, height, pitch, octave, layer;
+  int32_t width, height, pitch, octave;
   float threshold;
   uint32_t capacity;
 };
@@ -117,10 +117,11 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
       {"sift_downsample", shaders::sift_downsample, {Access::Read, Access::Write}, 16, image_wg, {}});
   detect_ = context.kernel({"sift_detect",
                             shaders::sift_detect,
-                            {Access::Read, Access::Read, Access::Read, Access::Write, Access::ReadWrite},
+                            {Access::Read, Access::Read, Access::Read, Access::Read, Access::Read,
+                             Access::Write, Access::ReadWrite},
                             sizeof(DetectPush),
                             list_wg,
-                            {kDetectPixels}});
+                            {kDetectPixels, layers}});
   refine_ = context.kernel({"sift_refine",
                             shaders::sift_refine,
                             {Access::Read, Access::Read, Access::Read, Access::Read, Access::Read,
@@ -251,11 +252,10 @@ void VulkanSift::record(int width, int height) {
     const uint32_t inner_w = static_cast<uint32_t>(oct.width - 10),
                    inner_h = static_cast<uint32_t>(oct.height - 10);
     const uint32_t per_row = (inner_w + kDetectPixels - 1) / kDetectPixels;
-    for (int layer = 1; layer <= L; ++layer)
-      seq.dispatch(
-          *detect_, {oct.dog(layer - 1), oct.dog(layer), oct.dog(layer + 1), detected_, control_},
-          {(per_row + kKeypointWorkgroup - 1) / kKeypointWorkgroup, inner_h, 1},
-          DetectPush{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), layer, threshold, capacity_});
+    auto dv = [&](int i) { return oct.dog(std::min(i, L + 1)); };
+    seq.dispatch(*detect_, {dv(0), dv(1), dv(2), dv(3), dv(4), detected_, control_},
+                 {(per_row + kKeypointWorkgroup - 1) / kKeypointWorkgroup, inner_h, 1},
+                 DetectPush{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), threshold, capacity_});
   }
   seq.timestamp("detect");
 
