@@ -249,7 +249,9 @@ CLI::App* addSiftCommand(CLI::App& app, SiftArgs& a) {
       "Without IMAGES, generated textured covers of each resolution are used. An image is resized so that "
       "its pixel count equals the resolution's, keeping its aspect ratio (../shared/data/README.md). Times "
       "are host wall clock per extract() call (upload, all kernels, readback), medians over all images and "
-      "repeats after one warm-up call per image; the Vulkan stage table gives device timestamps.");
+      "repeats after one warm-up call per image, the two implementations taking turns; the Vulkan stage "
+      "table "
+      "gives device timestamps.");
   cmd->add_option("images", a.images, "images to extract from (any format OpenCV reads)")
       ->check(CLI::ExistingFile);
   // One comma-separated string, split later: a vector option would swallow the image paths.
@@ -327,34 +329,37 @@ int runSift(const SiftArgs& a) {
     } else {
       for (const cv::Mat& s : sources) images.push_back(resizeToPixelCount(s, size));
     }
-    double base_ms = 0;
-    for (FeatureExtractor* impl : impls) {
-      std::vector<double> ms, features;
-      std::map<std::string, std::vector<double>> stage_ms;
-      for (const cv::Mat& img : images) {
-        impl->extract(img);  // warm-up: pipelines, buffers sized for this image
-        for (int r = 0; r < a.repeats; ++r) {
+    // The implementations take turns on each image, so that both see the same machine: the
+    // shared 2-core VMs drift by 2x within a minute, and the ratio is what is compared.
+    constexpr int kImpls = 2;
+    std::vector<double> ms[kImpls], features[kImpls];
+    std::map<std::string, std::vector<double>> stage_ms;
+    for (const cv::Mat& img : images) {
+      for (FeatureExtractor* impl : impls) impl->extract(img);  // warm-up: pipelines, buffers
+      for (int r = 0; r < a.repeats; ++r)
+        for (int k = 0; k < kImpls; ++k) {
           const auto t0 = Clock::now();
-          const Features f = impl->extract(img);
-          ms.push_back(msSince(t0));
-          features.push_back(double(f.size()));
-          if (impl == &vulkan)
-            for (const StageTime& t : impl->lastTimes()) stage_ms[t.label].push_back(t.ms);
+          const Features f = impls[k]->extract(img);
+          ms[k].push_back(msSince(t0));
+          features[k].push_back(double(f.size()));
+          if (impls[k] == &vulkan)
+            for (const StageTime& t : impls[k]->lastTimes()) stage_ms[t.label].push_back(t.ms);
         }
-      }
-      const double median_ms = tools::median(ms);
-      if (impl == &opencv) base_ms = median_ms;
-      const double ratio = base_ms > 0 ? median_ms / base_ms : 0;
-      table.push_back({res, impl->name(), tools::fixed(median_ms, 1),
-                       tools::fixed(tools::median(features), 0), tools::fixed(ratio, 2)});
-      json << (json.tellp() > 0 ? ",\n" : "") << "  {\"resolution\": \"" << res << "\", \"impl\": \""
-           << impl->name() << "\", \"ms_median\": " << tools::fixed(median_ms, 3)
-           << ", \"features\": " << tools::median(features)
-           << ", \"ratio_vs_opencv\": " << tools::fixed(ratio, 4) << "}";
-      for (const auto& label : {"pyramid", "detect", "refine", "orientation", "select", "descriptors"})
-        if (stage_ms.count(label))
-          stages.push_back({res, label, tools::fixed(tools::median(stage_ms[label]), 2)});
     }
+    const double base_ms = tools::median(ms[0]);
+    for (int k = 0; k < kImpls; ++k) {
+      const double median_ms = tools::median(ms[k]);
+      const double ratio = base_ms > 0 ? median_ms / base_ms : 0;
+      table.push_back({res, impls[k]->name(), tools::fixed(median_ms, 1),
+                       tools::fixed(tools::median(features[k]), 0), tools::fixed(ratio, 2)});
+      json << (json.tellp() > 0 ? ",\n" : "") << "  {\"resolution\": \"" << res << "\", \"impl\": \""
+           << impls[k]->name() << "\", \"ms_median\": " << tools::fixed(median_ms, 3)
+           << ", \"features\": " << tools::median(features[k])
+           << ", \"ratio_vs_opencv\": " << tools::fixed(ratio, 4) << "}";
+    }
+    for (const auto& label : {"pyramid", "detect", "refine", "orientation", "select", "descriptors"})
+      if (stage_ms.count(label))
+        stages.push_back({res, label, tools::fixed(tools::median(stage_ms[label]), 2)});
   }
   std::printf("\n");
   tools::printTable(table);
