@@ -280,14 +280,18 @@ void VulkanSift::record(int width, int height) {
   }
   seq.timestamp("refine");
 
+  // Orientation and descriptors: per octave, over that octave's segment of `list`, with the
+  // octave's Gaussian layers 1..3 (where keypoints live) bound first.
+  auto overKeypoints = [&](const Kernel& kernel, const Buffer& in, const Buffer& out, ListId list) {
+    for (uint32_t o = 0; o < n_octaves; ++o) {
+      const Octave& oct = octaves_[o];
+      KeypointPush push{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), capacity_};
+      seq.dispatchIndirect(kernel, {oct.level(1), oct.level(2), oct.level(3), in, out, control_},
+                           BufferRange(control_, argsOffset(list, o), 12), push);
+    }
+  };
   seq.dispatch(*args_[kRefined], {control_}, {1}, args_push);
-  for (uint32_t o = 0; o < n_octaves; ++o) {
-    const Octave& oct = octaves_[o];
-    KeypointPush push{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), capacity_};
-    seq.dispatchIndirect(*orientation_,
-                         {oct.level(1), oct.level(2), oct.level(3), refined_, oriented_, control_},
-                         BufferRange(control_, argsOffset(kRefined, o), 12), push);
-  }
+  overKeypoints(*orientation_, refined_, oriented_, kRefined);
   seq.timestamp("orientation");
 
   seq.dispatch(*args_[kOriented], {control_}, {1}, args_push);
@@ -300,13 +304,7 @@ void VulkanSift::record(int width, int height) {
   seq.dispatch(*select_, {oriented_, selected_, control_}, {1}, SelectPush{n_octaves, capacity_, keep});
   seq.dispatch(*args_[kSelected], {control_}, {1}, args_push);
   seq.timestamp("select");
-  for (uint32_t o = 0; o < n_octaves; ++o) {
-    const Octave& oct = octaves_[o];
-    KeypointPush push{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), capacity_};
-    seq.dispatchIndirect(*descriptor_,
-                         {oct.level(1), oct.level(2), oct.level(3), selected_, descriptors_, control_},
-                         BufferRange(control_, argsOffset(kSelected, o), 12), push);
-  }
+  overKeypoints(*descriptor_, selected_, descriptors_, kSelected);
   seq.timestamp("descriptors");
   seq.submit();
 }
