@@ -45,18 +45,20 @@ cv::Mat CpuGaussianBlur::blur(const cv::Mat& image, double sigma) {
   return out;
 }
 
-DeviceBlur::DeviceBlur(Context& context) : context_(context), outputs_(context.device().isCpu() ? 16 : 4) {}
+DeviceBlur::DeviceBlur(Context& context, BlurStorage storage)
+    : context_(context), storage_(storage), outputs_(context.device().isCpu() ? 16 : 4) {}
 
 const Kernel& DeviceBlur::kernel(int radius, bool horizontal, bool dog) {
   const int key = radius * 4 + (horizontal ? 2 : 0) + (dog ? 1 : 0);
   auto& k = kernels_[key];
   if (!k)
-    k = context_.kernel({"gaussian_blur",
-                         shaders::image_gaussian_blur,
-                         {Access::Read, Access::Write, Access::Read, Access::Write},
-                         sizeof(int32_t) * 4 + sizeof(float) * (kMaxBlurRadius + 1),
-                         {64, 1, 1},
-                         {static_cast<uint32_t>(radius), outputs_, horizontal ? 1u : 0u, dog ? 1u : 0u}});
+    k = context_.kernel(
+        {storage_ == BlurStorage::Fixed16 ? "gaussian_blur16" : "gaussian_blur",
+         storage_ == BlurStorage::Fixed16 ? shaders::image_gaussian_blur16 : shaders::image_gaussian_blur,
+         {Access::Read, Access::Write, Access::Read, Access::Write},
+         sizeof(int32_t) * 4 + sizeof(float) * (kMaxBlurRadius + 1),
+         {64, 1, 1},
+         {static_cast<uint32_t>(radius), outputs_, horizontal ? 1u : 0u, dog ? 1u : 0u}});
   return *k;
 }
 

@@ -24,12 +24,23 @@ inline constexpr int kMaxBlurRadius = 27;
 /// so both implementations start from the same numbers.
 std::vector<double> gaussianWeights(double sigma, int radius);
 
-/// Records separable Gaussian blurs on the device (shaders/image/gaussian_blur.comp). One
-/// pipeline per (radius, direction, DoG output), made on first use.
+/// How images are stored for DeviceBlur.
+enum class BlurStorage {
+  Float32,  ///< one float per pixel (shaders/image/gaussian_blur.comp)
+  Fixed16,  ///< round(value * 256) in 16 bits, values 0 .. 255.996 (gaussian_blur16.comp): half
+            ///< the memory traffic, for pyramids of 8-bit images; the DoG output stays float
+};
+
+/// Records separable Gaussian blurs on the device. One pipeline per (radius, direction, DoG
+/// output), made on first use.
 class DeviceBlur {
  public:
   /// Outputs per invocation: 16 on CPU devices (loads are gathers there), 4 on GPUs.
-  explicit DeviceBlur(Context& context);
+  explicit DeviceBlur(Context& context, BlurStorage storage = BlurStorage::Float32);
+  /// Bytes of a width x height image with this pitch in this storage.
+  uint64_t imageBytes(int pitch, int height) const {
+    return uint64_t(pitch) * height * (storage_ == BlurStorage::Fixed16 ? 2 : 4);
+  }
   /// Both passes of a blur of a width x height float image whose rows are `pitch` floats
   /// apart (pitch: a multiple of 4, at least width; see pitchFor): src -> tmp (rows), tmp ->
   /// dst (columns). With `dog`, the column pass also writes dog = dst - prev. Throws
@@ -43,6 +54,7 @@ class DeviceBlur {
  private:
   const Kernel& kernel(int radius, bool horizontal, bool dog);
   Context& context_;
+  BlurStorage storage_;
   uint32_t outputs_;
   std::map<int, std::shared_ptr<const Kernel>> kernels_;
 };

@@ -82,7 +82,11 @@ bool keypointLess(const Keypoint& a, const Keypoint& b) {
 }  // namespace
 
 VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t capacity)
-    : context_(context), options_(options), capacity_(capacity), blur_(context), sequence_(context, 16) {
+    : context_(context),
+      options_(options),
+      capacity_(capacity),
+      blur_(context, BlurStorage::Fixed16),
+      sequence_(context, 16) {
   options.check();
   if (options.octave_layers > 3)
     throw std::invalid_argument("VulkanSift supports octave_layers up to 3 (got " +
@@ -196,19 +200,22 @@ void VulkanSift::prepare(int width, int height) {
     oct.width = w;
     oct.height = h;
     oct.pitch = DeviceBlur::pitchFor(w);
-    oct.level_bytes = uint64_t(oct.pitch) * h * sizeof(float);
+    oct.level_bytes = blur_.imageBytes(oct.pitch, h);
     oct.level_stride = alignUp(oct.level_bytes, align);
+    oct.dog_bytes = uint64_t(oct.pitch) * h * sizeof(float);
+    oct.dog_stride = alignUp(oct.dog_bytes, align);
     oct.levels =
         Buffer(context_, oct.level_stride * (L + 3), MemoryUsage::Device, "sift octave " + std::to_string(o));
     oct.dogs =
-        Buffer(context_, oct.level_stride * (L + 2), MemoryUsage::Device, "sift dog " + std::to_string(o));
+        Buffer(context_, oct.dog_stride * (L + 2), MemoryUsage::Device, "sift dog " + std::to_string(o));
     octaves_.push_back(std::move(oct));
     w = std::max(1, w / 2);
     h = std::max(1, h / 2);
   }
   input_ = Buffer(context_, alignUp(uint64_t(width) * height, 4), MemoryUsage::Device, "sift input");
   if (!input_.mapped()) staging_ = Buffer(context_, input_.size(), MemoryUsage::Upload, "sift input staging");
-  tmp_ = Buffer(context_, base_bytes, MemoryUsage::Device, "sift blur rows");
+  tmp_ = Buffer(context_, blur_.imageBytes(DeviceBlur::pitchFor(base_w), base_h), MemoryUsage::Device,
+                "sift blur rows");
   prepared_width_ = width;
   prepared_height_ = height;
 }
@@ -228,14 +235,14 @@ void VulkanSift::record(int width, int height) {
   // Gaussian pyramid.
   const Octave& o0 = octaves_[0];
   seq.dispatch(*init_, {BufferRange(input_, 0, alignUp(image_bytes, 4)), o0.level(0)},
-               imageGroups(o0.width, o0.height), std::array<int32_t, 3>{width, height, o0.pitch});
+               imageGroups((o0.width + 3) / 4, o0.height), std::array<int32_t, 3>{width, height, o0.pitch});
   blur_.record(seq, o0.level(0), BufferRange(tmp_, 0, o0.level_bytes), o0.level(0), o0.width, o0.height,
                o0.pitch, base_sigma_);
   for (uint32_t o = 0; o < n_octaves; ++o) {
     const Octave& oct = octaves_[o];
     if (o > 0) {
       const Octave& prev = octaves_[o - 1];
-      seq.dispatch(*downsample_, {prev.level(L), oct.level(0)}, imageGroups(oct.width, oct.height),
+      seq.dispatch(*downsample_, {prev.level(L), oct.level(0)}, imageGroups((oct.width + 3) / 4, oct.height),
                    std::array<int32_t, 4>{prev.pitch, oct.width, oct.height, oct.pitch});
     }
     for (int i = 1; i < L + 3; ++i)

@@ -33,11 +33,11 @@ class VulkanSift : public FeatureExtractor {
  private:
   struct Octave {
     int width = 0, height = 0, pitch = 0;  // pitch: floats per row, a multiple of 4
-    Buffer levels;  // octave_layers + 3 Gaussian levels, each at a multiple of level_stride
-    Buffer dogs;    // octave_layers + 2 differences of Gaussians, likewise
-    uint64_t level_bytes = 0, level_stride = 0;
+    Buffer levels;  // octave_layers + 3 Gaussian levels (16-bit fixed point), level_stride apart
+    Buffer dogs;    // octave_layers + 2 differences of Gaussians (float), dog_stride apart
+    uint64_t level_bytes = 0, level_stride = 0, dog_bytes = 0, dog_stride = 0;
     BufferRange level(int i) const { return BufferRange(levels, i * level_stride, level_bytes); }
-    BufferRange dog(int i) const { return BufferRange(dogs, i * level_stride, level_bytes); }
+    BufferRange dog(int i) const { return BufferRange(dogs, i * dog_stride, dog_bytes); }
   };
   void prepare(int width, int height);
   void record(int width, int height);

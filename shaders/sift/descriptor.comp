@@ -13,10 +13,12 @@
 #include "common.glsl"
 #include "sift/sift_common.glsl"
 #include "sift/control.glsl"
+#include "sift/fixed16.glsl"
 
-layout(std430, binding = 0) readonly buffer G1 { float g1[]; };
-layout(std430, binding = 1) readonly buffer G2 { float g2[]; };
-layout(std430, binding = 2) readonly buffer G3 { float g3[]; };
+// Gaussian layers 1..3 of the octave, 16-bit fixed point, two pixels per uint.
+layout(std430, binding = 0) readonly buffer G1 { uint g1[]; };
+layout(std430, binding = 1) readonly buffer G2 { uint g2[]; };
+layout(std430, binding = 2) readonly buffer G3 { uint g3[]; };
 layout(std430, binding = 3) readonly buffer Selected { SiftKeypoint selected[]; };
 layout(std430, binding = 4) writeonly buffer Descriptors { float descriptors[]; };  // 128 per keypoint
 layout(std430, binding = 5) readonly buffer Control { SiftControl control; };
@@ -36,9 +38,9 @@ const float INT_DESCR_FCTR = 512.0;  // SIFT_INT_DESCR_FCTR
 const int HIST = (D + 2) * (D + 2) * (N + 2);
 
 float gauss(int layer, int i) {
-  if (layer == 1) return g1[i];
-  if (layer == 2) return g2[i];
-  return g3[i];
+  if (layer == 1) return pixel16(g1[i >> 1], i);
+  if (layer == 2) return pixel16(g2[i >> 1], i);
+  return pixel16(g3[i >> 1], i);
 }
 
 void main() {

@@ -4,8 +4,8 @@
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
-layout(std430, binding = 0) readonly buffer Src { float src[]; };
-layout(std430, binding = 1) writeonly buffer Dst { float dst[]; };
+layout(std430, binding = 0) readonly buffer Src { uvec2 src[]; };  // 16-bit fixed point, 4 pixels each
+layout(std430, binding = 1) writeonly buffer Dst { uvec2 dst[]; };
 layout(push_constant) uniform Params {
   int src_pitch;
   int dst_width;
@@ -13,8 +13,14 @@ layout(push_constant) uniform Params {
   int dst_pitch;
 };
 
+#include "sift/fixed16.glsl"
+
+// Invocation (x, y) writes pixels 4x .. 4x+3 of row y, from pixels 8x, 8x+2, ... of row 2y.
 void main() {
-  const int x = int(gl_GlobalInvocationID.x), y = int(gl_GlobalInvocationID.y);
-  if (x >= dst_width || y >= dst_height) return;
-  dst[y * dst_pitch + x] = src[(2 * y) * src_pitch + 2 * x];
+  const int x0 = int(gl_GlobalInvocationID.x) * 4, y = int(gl_GlobalInvocationID.y);
+  if (x0 >= dst_width || y >= dst_height) return;
+  const int s0 = (2 * y * src_pitch + 2 * x0) >> 2;
+  const vec4 a = unpack4(src[s0]);
+  const vec4 b = x0 + 2 < dst_width ? unpack4(src[s0 + 1]) : vec4(0.0);
+  dst[(y * dst_pitch + x0) >> 2] = pack4(vec4(a.x, a.z, b.x, b.z));
 }

@@ -7,10 +7,12 @@
 #include "common.glsl"
 #include "sift/sift_common.glsl"
 #include "sift/control.glsl"
+#include "sift/fixed16.glsl"
 
-layout(std430, binding = 0) readonly buffer G1 { float g1[]; };
-layout(std430, binding = 1) readonly buffer G2 { float g2[]; };
-layout(std430, binding = 2) readonly buffer G3 { float g3[]; };
+// Gaussian layers 1..3 of the octave, 16-bit fixed point, two pixels per uint.
+layout(std430, binding = 0) readonly buffer G1 { uint g1[]; };
+layout(std430, binding = 1) readonly buffer G2 { uint g2[]; };
+layout(std430, binding = 2) readonly buffer G3 { uint g3[]; };
 layout(std430, binding = 3) readonly buffer Refined { SiftKeypoint refined[]; };
 layout(std430, binding = 4) writeonly buffer Oriented { SiftKeypoint oriented[]; };
 layout(std430, binding = 5) buffer Control { SiftControl control; };
@@ -28,9 +30,9 @@ const float ORI_SIG = 1.5;           // SIFT_ORI_SIG_FCTR
 const float PEAK_RATIO = 0.8;        // SIFT_ORI_PEAK_RATIO
 
 float gauss(int layer, int i) {
-  if (layer == 1) return g1[i];
-  if (layer == 2) return g2[i];
-  return g3[i];
+  if (layer == 1) return pixel16(g1[i >> 1], i);
+  if (layer == 2) return pixel16(g2[i >> 1], i);
+  return pixel16(g3[i >> 1], i);
 }
 
 void main() {

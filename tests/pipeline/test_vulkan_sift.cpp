@@ -249,7 +249,8 @@ TEST_F(VulkanSiftTest, AnyAspectRatioAndSizeChangesBetweenCalls) {
     SCOPED_TRACE(testing::Message() << w << "x" << h);
     cv::Mat img = testImage(40 + w, w, h);
     Features a = cpu.extract(img), b = gpu.extract(img);
-    EXPECT_EQ(b.size(), a.size());
+    // The pyramid's 16-bit levels move a few near-threshold extrema.
+    EXPECT_NEAR(double(b.size()), double(a.size()), 0.03 * a.size() + 1);
     if (a.size()) {
       EXPECT_GT(compare(a, b).found, 0.95);
     }

@@ -1,0 +1,37 @@
+#version 450
+// gaussian_blur.comp over 16-bit fixed-point images: each pixel is round(value * 256) in a
+// uint16, two to a uint, four to a uvec2 (values 0 .. 255.996 in steps of 1/256, enough for a
+// SIFT pyramid of 8-bit input). Arithmetic stays float; only storage is narrow, which halves
+// the loaded components, the cost that dominates on CPU drivers. The DoG output stays float:
+// dst - prev as stored.
+#extension GL_GOOGLE_include_directive : require
+#include "common.glsl"
+
+layout(constant_id = 3) const int RADIUS = 7;
+layout(constant_id = 4) const int OUTPUTS = 16;
+layout(constant_id = 5) const bool HORIZONTAL = true;
+layout(constant_id = 6) const bool WRITE_DOG = false;
+
+layout(std430, binding = 0) readonly buffer Src { uvec2 src[]; };
+layout(std430, binding = 1) writeonly buffer Dst { uvec2 dst[]; };
+layout(std430, binding = 2) readonly buffer Prev { uvec2 prev_level[]; };  // WRITE_DOG only
+layout(std430, binding = 3) writeonly buffer Dog { vec4 dog[]; };           // WRITE_DOG only
+layout(push_constant) uniform Params {
+  int width;
+  int height;
+  int pitch;  // pixels from one row to the next; a multiple of 4
+  int unused;
+  float weights[28];
+};
+
+#include "sift/fixed16.glsl"
+
+vec4 LOAD4(int i) { return unpack4(src[i]); }
+vec4 STORE4(int i, vec4 v) {
+  const uvec2 q = pack4(v);
+  dst[i] = q;
+  return unpack4(q);
+}
+vec4 LOAD_PREV4(int i) { return unpack4(prev_level[i]); }
+
+#include "image/gaussian_blur.glsl"
