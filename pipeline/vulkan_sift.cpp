@@ -54,7 +54,7 @@ struct RefinePush {
 };
 struct KeypointPush {
   int32_t width, height, pitch, octave;
-  uint32_t capacity;
+  uint32_t capacity, layer_words;
 };
 struct ArgsPush {
   uint32_t octaves, capacity;
@@ -133,20 +133,24 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
                             sizeof(RefinePush),
                             list_wg,
                             {layers}});
-  orientation_ = context.kernel(
-      {"sift_orientation",
-       shaders::sift_orientation,
-       {Access::Read, Access::Read, Access::Read, Access::Read, Access::Write, Access::ReadWrite},
-       sizeof(KeypointPush),
-       list_wg,
-       {}});
-  descriptor_ =
-      context.kernel({"sift_descriptor",
-                      shaders::sift_descriptor,
-                      {Access::Read, Access::Read, Access::Read, Access::Read, Access::Write, Access::Read},
-                      sizeof(KeypointPush),
-                      {std::max(1u, context.device().subgroup_size), 1, 1},  // one subgroup per keypoint
-                      {}});
+  // Two variants each: Gaussian layers 1..3 in one binding (the fast path) or one binding
+  // per layer, for octaves whose three layers exceed maxStorageBufferRange.
+  for (uint32_t one_range : {0u, 1u}) {
+    orientation_[one_range] = context.kernel(
+        {"sift_orientation",
+         shaders::sift_orientation,
+         {Access::Read, Access::Read, Access::Read, Access::Read, Access::Write, Access::ReadWrite},
+         sizeof(KeypointPush),
+         list_wg,
+         {one_range}});
+    descriptor_[one_range] =
+        context.kernel({"sift_descriptor",
+                        shaders::sift_descriptor,
+                        {Access::Read, Access::Read, Access::Read, Access::Read, Access::Write, Access::Read},
+                        sizeof(KeypointPush),
+                        {std::max(1u, context.device().subgroup_size), 1, 1},  // one subgroup per keypoint
+                        {one_range}});
+  }
   select_ = context.kernel({"sift_select",
                             shaders::sift_select,
                             {Access::Read, Access::Write, Access::ReadWrite},
@@ -289,16 +293,23 @@ void VulkanSift::record(int width, int height) {
 
   // Orientation and descriptors: per octave, over that octave's segment of `list`, with the
   // octave's Gaussian layers 1..3 (where keypoints live) bound first.
-  auto overKeypoints = [&](const Kernel& kernel, const Buffer& in, const Buffer& out, ListId list) {
+  const uint64_t range_limit = std::min<uint64_t>(context_.device().max_storage_buffer_range, binding_limit_);
+  auto overKeypoints = [&](const std::shared_ptr<const Kernel>* variants, const Buffer& in, const Buffer& out,
+                           ListId list) {
     for (uint32_t o = 0; o < n_octaves; ++o) {
       const Octave& oct = octaves_[o];
-      KeypointPush push{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), capacity_};
-      seq.dispatchIndirect(kernel, {oct.level(1), oct.level(2), oct.level(3), in, out, control_},
+      const BufferRange layers(oct.levels, oct.level_stride, 2 * oct.level_stride + oct.level_bytes);
+      const bool one_range = layers.bytes() <= range_limit;
+      KeypointPush push{oct.width, oct.height,
+                        oct.pitch, static_cast<int32_t>(o),
+                        capacity_, static_cast<uint32_t>(oct.level_stride / 4)};
+      seq.dispatchIndirect(*variants[one_range ? 1 : 0],
+                           {one_range ? layers : oct.level(1), oct.level(2), oct.level(3), in, out, control_},
                            BufferRange(control_, argsOffset(list, o), 12), push);
     }
   };
   seq.dispatch(*args_[kRefined], {control_}, {1}, args_push);
-  overKeypoints(*orientation_, refined_, oriented_, kRefined);
+  overKeypoints(orientation_, refined_, oriented_, kRefined);
   seq.timestamp("orientation");
 
   seq.dispatch(*args_[kOriented], {control_}, {1}, args_push);
@@ -311,7 +322,7 @@ void VulkanSift::record(int width, int height) {
   seq.dispatch(*select_, {oriented_, selected_, control_}, {1}, SelectPush{n_octaves, capacity_, keep});
   seq.dispatch(*args_[kSelected], {control_}, {1}, args_push);
   seq.timestamp("select");
-  overKeypoints(*descriptor_, selected_, descriptors_, kSelected);
+  overKeypoints(descriptor_, selected_, descriptors_, kSelected);
   seq.timestamp("descriptors");
   seq.submit();
 }

@@ -29,6 +29,9 @@ class VulkanSift : public FeatureExtractor {
   const SiftOptions& options() const override { return options_; }
   /// Keypoints the last extract() lost to the capacity (0 normally).
   uint32_t lastDropped() const { return dropped_; }
+  /// Pretend the device binds at most `bytes` per storage buffer when choosing between the
+  /// one-binding and per-layer kernels (tests exercise the per-layer path with it).
+  void limitBindingRange(uint64_t bytes) { binding_limit_ = bytes; }
 
  private:
   struct Octave {
@@ -48,13 +51,15 @@ class VulkanSift : public FeatureExtractor {
   std::vector<double> level_sigmas_;  // blur from level i-1 to level i (OpenCV's sig[i])
   double base_sigma_ = 0;             // blur of the (doubled) input to reach sigma
   DeviceBlur blur_;
-  std::shared_ptr<const Kernel> init_, downsample_, detect_, refine_, orientation_, select_, descriptor_;
+  std::shared_ptr<const Kernel> init_, downsample_, detect_, refine_, select_;
+  std::shared_ptr<const Kernel> orientation_[2], descriptor_[2];  // [1]: layers 1..3 in one binding
   std::shared_ptr<const Kernel> args_[4];  // per list: detected, refined, oriented, selected
   Sequence sequence_;
   int prepared_width_ = 0, prepared_height_ = 0;
   std::vector<Octave> octaves_;
   Buffer input_, staging_, tmp_, detected_, refined_, oriented_, selected_, descriptors_, control_;
   uint32_t dropped_ = 0;
+  uint64_t binding_limit_ = ~0ull;
 };
 
 }  // namespace jaguar

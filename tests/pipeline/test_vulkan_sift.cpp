@@ -225,6 +225,20 @@ TEST_F(VulkanSiftTest, FullListsDropKeypointsAndSaySo) {
   EXPECT_EQ(roomy.lastDropped(), 0u);
 }
 
+TEST_F(VulkanSiftTest, PerLayerBindingsGiveTheSameResult) {
+  cv::Mat img = testImage(70);
+  VulkanSift one(context()), split(context());
+  split.limitBindingRange(1);  // every octave takes the one-binding-per-layer kernels
+  Features a = one.extract(img), b = split.extract(img);
+  ASSERT_EQ(a.size(), b.size());
+  ASSERT_GT(a.size(), 100u);
+  for (size_t i = 0; i < a.size(); ++i) {
+    ASSERT_EQ(a.keypoints[i].x, b.keypoints[i].x);
+    ASSERT_EQ(a.keypoints[i].angle, b.keypoints[i].angle);
+  }
+  EXPECT_EQ(cv::norm(a.descriptors, b.descriptors, cv::NORM_INF), 0.0);
+}
+
 TEST_F(VulkanSiftTest, LevelsOverTheBindingLimitAreAClearError) {
   const uint64_t limit = context().device().max_storage_buffer_range;
   if (limit > (256ull << 20)) GTEST_SKIP() << "device binds " << (limit >> 20) << " MiB";
