@@ -8,6 +8,10 @@
 
 namespace jaguar {
 
+namespace {
+constexpr uint32_t kBlurWorkgroup = 64;  // lines per workgroup
+}  // namespace
+
 int gaussianRadius(double sigma) {
   if (!(sigma > 0)) throw std::invalid_argument("Gaussian sigma must be positive");
   return (static_cast<int>(std::lrint(sigma * 8.0 + 1.0)) | 1) / 2;
@@ -57,7 +61,7 @@ const Kernel& DeviceBlur::kernel(int radius, bool horizontal, bool dog) {
          storage_ == BlurStorage::Fixed16 ? shaders::image_gaussian_blur16 : shaders::image_gaussian_blur,
          {Access::Read, Access::Write, Access::Read, Access::Write},
          sizeof(int32_t) * 4 + sizeof(float) * (kMaxBlurRadius + 1),
-         {64, 1, 1},
+         {kBlurWorkgroup, 1, 1},
          {static_cast<uint32_t>(radius), outputs_, horizontal ? 1u : 0u, dog ? 1u : 0u}});
   return *k;
 }
@@ -81,11 +85,12 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
   const uint32_t W = static_cast<uint32_t>(width), H = static_cast<uint32_t>(height);
   // Unused DoG bindings alias the pass's own ranges; the kernel never touches them.
   seq.dispatch(kernel(radius, true, false), {src, tmp, src, tmp},
-               {(H + 63) / 64, (W + outputs_ - 1) / outputs_, 1}, push);
+               {(H + kBlurWorkgroup - 1) / kBlurWorkgroup, (W + outputs_ - 1) / outputs_, 1}, push);
   const bool with_dog = dog.buffer != nullptr;
   const uint32_t column_groups = (W + 3) / 4;
   seq.dispatch(kernel(radius, false, with_dog), {tmp, dst, with_dog ? prev : tmp, with_dog ? dog : dst},
-               {(column_groups + 63) / 64, (H + outputs_ - 1) / outputs_, 1}, push);
+               {(column_groups + kBlurWorkgroup - 1) / kBlurWorkgroup, (H + outputs_ - 1) / outputs_, 1},
+               push);
 }
 
 VulkanGaussianBlur::VulkanGaussianBlur(Context& context)
