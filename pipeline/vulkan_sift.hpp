@@ -14,9 +14,11 @@
 
 namespace jaguar {
 
-/// OpenCV's SIFT, step for step, on the device. Descriptors are interchangeable with
-/// OpenCvSift's. Limits: octave_layers <= 3; every pyramid level must fit the device's
-/// maxStorageBufferRange (lavapipe, 128 MiB: up to 2896x2896 with upsampling).
+/// OpenCV's SIFT, step for step, on the device. Gaussian levels are kept in 16-bit fixed point
+/// (value x 256), which moves a few near-threshold extrema (97-99% of OpenCV's keypoints are
+/// the same); descriptors are interchangeable with OpenCvSift's. Limits: octave_layers <= 3;
+/// every DoG level (float) must fit the device's maxStorageBufferRange (lavapipe, 128 MiB: up
+/// to 2896x2896 with upsampling). One extract() at a time: not thread-safe.
 class VulkanSift : public FeatureExtractor {
  public:
   /// `capacity`: entries of each device list (detections, refined extrema, oriented
@@ -35,7 +37,7 @@ class VulkanSift : public FeatureExtractor {
 
  private:
   struct Octave {
-    int width = 0, height = 0, pitch = 0;  // pitch: floats per row, a multiple of 4
+    int width = 0, height = 0, pitch = 0;  // pitch: pixels per row, a multiple of 4
     Buffer levels;  // octave_layers + 3 Gaussian levels (16-bit fixed point), level_stride apart
     Buffer dogs;    // octave_layers + 2 differences of Gaussians (float), dog_stride apart
     uint64_t level_bytes = 0, level_stride = 0, dog_bytes = 0, dog_stride = 0;
