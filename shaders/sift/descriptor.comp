@@ -49,6 +49,23 @@ float gauss(int layer, int i) {
   return pixel16(g3[i >> 1], i);
 }
 
+// Narrows [lo, hi] to the integers dx with a * dx in (below, above), widened by one column
+// on each side against rounding.
+void columnRange(float a, float below, float above, inout int lo, inout int hi) {
+  if (abs(a) < 1e-6) {
+    if (!(below < 0.0 && 0.0 < above)) hi = lo - 1;  // no column satisfies it
+    return;
+  }
+  float x0 = below / a, x1 = above / a;
+  if (x0 > x1) {
+    const float t = x0;
+    x0 = x1;
+    x1 = t;
+  }
+  lo = max(lo, int(floor(x0)) - 1);
+  hi = min(hi, int(ceil(x1)) + 1);
+}
+
 void main() {
   const uint i = gl_WorkGroupID.x;
   const int lane = int(gl_SubgroupInvocationID), lanes = int(gl_SubgroupSize);
@@ -75,7 +92,15 @@ void main() {
   float hist[HIST];
   for (int h = 0; h < HIST; ++h) hist[h] = 0.0;
   for (int dy = -radius + lane; dy <= radius; dy += lanes) {
-    for (int dx = -radius; dx <= radius; ++dx) {
+    // Only about half of the square lies in the rotated window; visit, per row, the columns
+    // where it can (plus a margin), and keep OpenCV's exact test below, so the same pixels
+    // count. CPU drivers pay for skipped lanes anyway, so skipping iterations is what saves.
+    int lo = -radius, hi = radius;
+    // rbin, cbin in (-1, D) <=> r_rot, c_rot in (-(D + 1) / 2, (D + 1) / 2).
+    const float half_window = (float(D) + 1.0) * 0.5;
+    columnRange(sin_t, -half_window - float(dy) * cos_t, half_window - float(dy) * cos_t, lo, hi);
+    columnRange(cos_t, -half_window + float(dy) * sin_t, half_window + float(dy) * sin_t, lo, hi);
+    for (int dx = lo; dx <= hi; ++dx) {
       const float c_rot = float(dx) * cos_t - float(dy) * sin_t;
       const float r_rot = float(dx) * sin_t + float(dy) * cos_t;
       float rbin = r_rot + float(D / 2) - 0.5;
