@@ -70,10 +70,6 @@ MemoryAllocator::~MemoryAllocator() {
   for (auto& b : blocks_) vkFreeMemory(device_, b->memory, nullptr);
 }
 
-bool MemoryAllocator::hostVisible(MemoryUsage usage) const {
-  return usage != MemoryUsage::Device || unified_;
-}
-
 uint32_t MemoryAllocator::chooseType(uint32_t type_bits, MemoryUsage usage) const {
   using F = VkMemoryPropertyFlags;
   const F local = VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT;

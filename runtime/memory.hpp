@@ -65,8 +65,6 @@ class MemoryAllocator {
 
   /// Live vkAllocateMemory objects, for tests and diagnostics.
   size_t deviceMemoryObjects() const;
-  /// Whether memory of this usage is host-mapped.
-  bool hostVisible(MemoryUsage usage) const;
 
  private:
   uint32_t chooseType(uint32_t type_bits, MemoryUsage usage) const;

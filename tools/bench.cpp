@@ -37,30 +37,13 @@ struct JsonRow {
   double ratio_vs_opencv = 0;
 };
 
-std::string jsonString(const std::string& s) {
-  std::string out = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') {
-      out += '\\';
-      out += c;
-    } else if (static_cast<unsigned char>(c) < 0x20) {
-      char buf[8];
-      std::snprintf(buf, sizeof buf, "\\u%04x", c);
-      out += buf;
-    } else {
-      out += c;
-    }
-  }
-  return out + "\"";
-}
-
 void writeJson(const std::string& path, const std::vector<JsonRow>& rows) {
   std::ofstream out(path);
   if (!out) throw std::runtime_error("cannot write " + path);
   out << "[\n";
   for (size_t i = 0; i < rows.size(); ++i) {
     const JsonRow& r = rows[i];
-    out << "  {\"impl\": " << jsonString(r.impl) << ", \"queries\": " << r.queries
+    out << "  {\"impl\": " << tools::jsonString(r.impl) << ", \"queries\": " << r.queries
         << ", \"train\": " << r.train << ", \"ms_median\": " << tools::fixed(r.ms_median, 4)
         << ", \"matches\": " << r.matches << ", \"ratio_vs_opencv\": " << tools::fixed(r.ratio_vs_opencv, 4)
         << "}" << (i + 1 < rows.size() ? "," : "") << "\n";
@@ -352,8 +335,9 @@ int runSift(const SiftArgs& a) {
       const double ratio = base_ms > 0 ? median_ms / base_ms : 0;
       table.push_back({res, impls[k]->name(), tools::fixed(median_ms, 1),
                        tools::fixed(tools::median(features[k]), 0), tools::fixed(ratio, 2)});
-      json << (json.tellp() > 0 ? ",\n" : "") << "  {\"resolution\": \"" << res << "\", \"impl\": \""
-           << impls[k]->name() << "\", \"ms_median\": " << tools::fixed(median_ms, 3)
+      json << (json.tellp() > 0 ? ",\n" : "") << "  {\"resolution\": " << tools::jsonString(res)
+           << ", \"impl\": " << tools::jsonString(impls[k]->name())
+           << ", \"ms_median\": " << tools::fixed(median_ms, 3)
            << ", \"features\": " << tools::median(features[k])
            << ", \"ratio_vs_opencv\": " << tools::fixed(ratio, 4) << "}";
     }

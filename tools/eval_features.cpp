@@ -165,9 +165,9 @@ int main(int argc, char** argv) {
                          tools::fixed(rep, 3), std::to_string(s.matches), tools::fixed(score, 3),
                          std::isfinite(s.corner_error) ? tools::fixed(s.corner_error, 2) : "none",
                          tools::fixed(s.ms, 1)});
-        rows << (rows.tellp() > 0 ? ",\n" : "") << "    {\"pair\": \"" << p.name << "\", \"impl\": \""
-             << impl->name() << "\", \"keypoints\": [" << s.keypoints1 << ", " << s.keypoints2
-             << "], \"repeatability\": " << rep << ", \"matches\": " << s.matches
+        rows << (rows.tellp() > 0 ? ",\n" : "") << "    {\"pair\": " << tools::jsonString(p.name)
+             << ", \"impl\": " << tools::jsonString(impl->name()) << ", \"keypoints\": [" << s.keypoints1
+             << ", " << s.keypoints2 << "], \"repeatability\": " << rep << ", \"matches\": " << s.matches
              << ", \"matching_score\": " << score
              << ", \"corner_error_px\": " << (std::isfinite(s.corner_error) ? s.corner_error : -1)
              << ", \"ms_per_image\": " << s.ms << "}";
@@ -179,8 +179,8 @@ int main(int argc, char** argv) {
     if (!json.empty()) {
       std::ofstream out(json);
       if (!out) throw std::runtime_error("cannot write " + json);
-      out << "{\n  \"device\": \"" << (context ? context->device().name : std::string("cpu"))
-          << "\",\n  \"rows\": [\n"
+      out << "{\n  \"device\": " << tools::jsonString(context ? context->device().name : std::string("cpu"))
+          << ",\n  \"rows\": [\n"
           << rows.str() << "\n  ]\n}\n";
     }
     return 0;

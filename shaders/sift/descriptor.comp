@@ -13,16 +13,7 @@
 #include "common.glsl"
 #include "sift/sift_common.glsl"
 #include "sift/control.glsl"
-#include "sift/fixed16.glsl"
 
-// With ONE_RANGE, binding 0 spans Gaussian layers 1..3 of the octave and a layer is an
-// offset into it: CPU drivers run every side of a branch, so choosing among three bindings
-// per pixel cost three loads. Without it (layers too large for one binding), one per layer.
-// 16-bit fixed point, two pixels per uint.
-layout(constant_id = 3) const bool ONE_RANGE = true;
-layout(std430, binding = 0) readonly buffer G1 { uint g1[]; };
-layout(std430, binding = 1) readonly buffer G2 { uint g2[]; };
-layout(std430, binding = 2) readonly buffer G3 { uint g3[]; };
 layout(std430, binding = 3) readonly buffer Selected { SiftKeypoint selected[]; };
 layout(std430, binding = 4) writeonly buffer Descriptors { float descriptors[]; };  // 128 per keypoint
 layout(std430, binding = 5) readonly buffer Control { SiftControl control; };
@@ -42,12 +33,7 @@ const float MAG_THR = 0.2;           // SIFT_DESCR_MAG_THR
 const float INT_DESCR_FCTR = 512.0;  // SIFT_INT_DESCR_FCTR
 const int HIST = (D + 2) * (D + 2) * (N + 2);
 
-float gauss(int layer, int i) {
-  if (ONE_RANGE) return pixel16(g1[uint(layer - 1) * layer_words + uint(i >> 1)], i);
-  if (layer == 1) return pixel16(g1[i >> 1], i);
-  if (layer == 2) return pixel16(g2[i >> 1], i);
-  return pixel16(g3[i >> 1], i);
-}
+#include "sift/layers.glsl"
 
 // Narrows [lo, hi] to the integers dx with a * dx in (below, above), widened by one column
 // on each side against rounding.

@@ -7,16 +7,7 @@
 #include "common.glsl"
 #include "sift/sift_common.glsl"
 #include "sift/control.glsl"
-#include "sift/fixed16.glsl"
 
-// With ONE_RANGE, binding 0 spans Gaussian layers 1..3 of the octave and a layer is an
-// offset into it: CPU drivers run every side of a branch, so choosing among three bindings
-// per pixel cost three loads. Without it (layers too large for one binding), one per layer.
-// 16-bit fixed point, two pixels per uint.
-layout(constant_id = 3) const bool ONE_RANGE = true;
-layout(std430, binding = 0) readonly buffer G1 { uint g1[]; };
-layout(std430, binding = 1) readonly buffer G2 { uint g2[]; };
-layout(std430, binding = 2) readonly buffer G3 { uint g3[]; };
 layout(std430, binding = 3) readonly buffer Refined { SiftKeypoint refined[]; };
 layout(std430, binding = 4) writeonly buffer Oriented { SiftKeypoint oriented[]; };
 layout(std430, binding = 5) buffer Control { SiftControl control; };
@@ -34,12 +25,7 @@ const float ORI_RADIUS = 3.0 * 1.5;  // SIFT_ORI_RADIUS
 const float ORI_SIG = 1.5;           // SIFT_ORI_SIG_FCTR
 const float PEAK_RATIO = 0.8;        // SIFT_ORI_PEAK_RATIO
 
-float gauss(int layer, int i) {
-  if (ONE_RANGE) return pixel16(g1[uint(layer - 1) * layer_words + uint(i >> 1)], i);
-  if (layer == 1) return pixel16(g1[i >> 1], i);
-  if (layer == 2) return pixel16(g2[i >> 1], i);
-  return pixel16(g3[i >> 1], i);
-}
+#include "sift/layers.glsl"
 
 void main() {
   const uint i = gl_GlobalInvocationID.x;

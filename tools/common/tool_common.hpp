@@ -23,6 +23,9 @@ void printTable(const std::vector<std::vector<std::string>>& rows);
 /// Median of a sample (the mean of the two middle values for an even count; 0 if empty).
 double median(std::vector<double> values);
 
+/// A JSON string literal: quoted, with quotes, backslashes and control characters escaped.
+std::string jsonString(const std::string& s);
+
 /// "12.3" with the given number of decimals.
 std::string fixed(double value, int decimals);
 
