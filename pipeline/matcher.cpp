@@ -51,18 +51,6 @@ std::string describeMat(const cv::Mat& m) {
   return std::to_string(m.rows) + "x" + std::to_string(m.cols) + " " + cv::typeToString(m.type());
 }
 
-// Adds up stage times of the same label, in first-seen order.
-void accumulate(std::vector<StageTime>& total, const std::vector<StageTime>& add) {
-  for (const StageTime& t : add) {
-    auto it =
-        std::find_if(total.begin(), total.end(), [&](const StageTime& s) { return s.label == t.label; });
-    if (it == total.end())
-      total.push_back(t);
-    else
-      it->ms += t.ms;
-  }
-}
-
 // The descriptors as bytes when every value is an integer in 0..255 (the byte kernel's exact
 // domain): a conversion and a comparison with its round trip, both vectorised by OpenCV.
 bool asBytes(const cv::Mat& f, cv::Mat& bytes) {
@@ -120,7 +108,7 @@ std::vector<std::vector<NearestTwo>> DescriptorMatcher::nearestTwoBatch(const cv
   std::vector<StageTime> total;
   for (const cv::Mat& train : trains) {
     out.push_back(nearestTwo(query, train));
-    accumulate(total, times_);
+    accumulateStageTimes(total, times_);
   }
   times_ = total;
   return out;

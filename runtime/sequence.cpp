@@ -7,6 +7,17 @@
 
 namespace jaguar {
 
+void accumulateStageTimes(std::vector<StageTime>& total, const std::vector<StageTime>& add) {
+  for (const StageTime& t : add) {
+    auto it =
+        std::find_if(total.begin(), total.end(), [&](const StageTime& s) { return s.label == t.label; });
+    if (it == total.end())
+      total.push_back(t);
+    else
+      it->ms += t.ms;
+  }
+}
+
 using namespace vk;
 
 // ---------------------------------------------------------------------------------------

@@ -23,6 +23,10 @@ struct StageTime {
   double ms = 0;
 };
 
+/// Adds `add` into `total` by label (new labels appended, in first-seen order): the times of
+/// a call made of several submissions.
+void accumulateStageTimes(std::vector<StageTime>& total, const std::vector<StageTime>& add);
+
 /// Inserts the pipeline barriers a sequence of commands needs, from what each command reads
 /// and writes. Whole buffers are tracked; one global memory barrier covers each hazard.
 class BarrierTracker {
