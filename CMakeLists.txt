@@ -24,10 +24,21 @@ endif()
 # machine without libvulkan gets an actionable message instead of a dynamic-linker error.
 find_path(VULKAN_INCLUDE_DIR vulkan/vulkan.h REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
+find_package(Eigen3 3.3 CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(Threads REQUIRED)
 
 include(cmake/Shaders.cmake)
+
+# VLFeat (Debian libvlfeat-dev): the reference the tests compare our GMM and Fisher vectors
+# with, and a column of jaguar-bench encode. Not used by any library or program otherwise.
+find_path(VLFEAT_INCLUDE_DIR vl/fisher.h)
+find_library(VLFEAT_LIBRARY vl)
+if(VLFEAT_INCLUDE_DIR AND VLFEAT_LIBRARY)
+  add_library(VLFeat::vl UNKNOWN IMPORTED)
+  set_target_properties(VLFeat::vl PROPERTIES IMPORTED_LOCATION "${VLFEAT_LIBRARY}"
+    INTERFACE_INCLUDE_DIRECTORIES "${VLFEAT_INCLUDE_DIR}")
+endif()
 
 add_subdirectory(shaders)
 add_subdirectory(runtime)
@@ -39,6 +50,9 @@ add_subdirectory(tools)
 if(JAGUAR_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
+  if(NOT TARGET VLFeat::vl)
+    message(FATAL_ERROR "the tests compare with VLFeat: install libvlfeat-dev (scripts/setup.sh does)")
+  endif()
   include(GoogleTest)
   add_subdirectory(tests)
 endif()

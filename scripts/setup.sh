@@ -15,8 +15,8 @@ PACKAGES=(
   libopencv-dev libeigen3-dev libflann-dev
   # command-line parsing for every program (--help, typed options, clear errors)
   libcli11-dev
-  # tests
-  libgtest-dev googletest
+  # tests (VLFeat: the reference our GMM and Fisher vectors are compared with)
+  libgtest-dev googletest libvlfeat-dev
 )
 
 SUDO=""

@@ -16,7 +16,10 @@ endfunction()
 file(GLOB JAGUAR_RUNTIME_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/runtime/test_*.cpp")
 file(GLOB JAGUAR_PIPELINE_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/pipeline/test_*.cpp")
 jaguar_add_test_suite(jaguar_runtime_tests SOURCES ${JAGUAR_RUNTIME_TEST_SOURCES} LIBS jaguar_pipeline)
-jaguar_add_test_suite(jaguar_pipeline_tests SOURCES ${JAGUAR_PIPELINE_TEST_SOURCES} LIBS jaguar_pipeline jaguar_synth)
+jaguar_add_test_suite(jaguar_pipeline_tests SOURCES ${JAGUAR_PIPELINE_TEST_SOURCES} LIBS jaguar_pipeline jaguar_synth VLFeat::vl)
+file(GLOB JAGUAR_INDEX_BUILDER_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/index_builder/test_*.cpp")
+jaguar_add_test_suite(jaguar_index_builder_tests SOURCES ${JAGUAR_INDEX_BUILDER_TEST_SOURCES}
+  LIBS jaguar_index_builder VLFeat::vl)
 add_subdirectory(synth)
 
 # The programs as a user runs them, validation on: they fail on any validation message,
