@@ -45,6 +45,9 @@ add_test(NAME tools.bench_match COMMAND jaguar-bench match --queries 200 --train
 set_tests_properties(tools.bench_match PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}")
 add_test(NAME tools.bench_sift COMMAND jaguar-bench sift --resolutions 160x213 --repeats 1)
 set_tests_properties(tools.bench_sift PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}")
+add_test(NAME tools.bench_encode COMMAND jaguar-bench encode --generated 5 --queries 1 --repeats 1 --dims 16 --components 4)
+add_test(NAME tools.bench_gmm COMMAND jaguar-bench gmm --rows 3000 --dims 8 --components 4 --iterations 3)
+set_tests_properties(tools.bench_encode PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}")
 # Evaluation programs read ../shared/data, which tests never need: only the error path here.
 add_test(NAME tools.eval_features_without_data COMMAND jaguar-eval-features --data /nonexistent/homography)
 set_tests_properties(tools.eval_features_without_data PROPERTIES

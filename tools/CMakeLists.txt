@@ -12,8 +12,13 @@ target_link_libraries(jaguar-runtime-bench PRIVATE jaguar_tool_common jaguar_pip
 add_executable(jaguar-demo demo.cpp)
 target_link_libraries(jaguar-demo PRIVATE jaguar_tool_common jaguar_pipeline jaguar_synth)
 
-add_executable(jaguar-bench bench.cpp)
-target_link_libraries(jaguar-bench PRIVATE jaguar_tool_common jaguar_pipeline jaguar_synth)
+add_executable(jaguar-bench bench.cpp bench_encode.cpp)
+target_link_libraries(jaguar-bench PRIVATE jaguar_tool_common jaguar_pipeline jaguar_index_builder jaguar_synth)
+# VLFeat is a column of `jaguar-bench encode` and `gmm` where it is installed; optional.
+if(TARGET VLFeat::vl)
+  target_link_libraries(jaguar-bench PRIVATE VLFeat::vl)
+  target_compile_definitions(jaguar-bench PRIVATE JAGUAR_HAVE_VLFEAT)
+endif()
 
 install(TARGETS jaguar-info jaguar-runtime-bench jaguar-demo jaguar-bench RUNTIME DESTINATION bin)
 

@@ -20,6 +20,7 @@
 #include "pipeline/matcher.hpp"
 #include "pipeline/vulkan_sift.hpp"
 #include "runtime/context.hpp"
+#include "tools/bench_encode.hpp"
 #include "tools/common/tool_common.hpp"
 #include "tools/synth/synthetic_image.hpp"
 
@@ -371,11 +372,17 @@ int main(int argc, char** argv) {
   CLI::App* match = addMatchCommand(app, match_args);
   SiftArgs sift_args;
   CLI::App* sift = addSiftCommand(app, sift_args);
+  bench::EncodeArgs encode_args;
+  CLI::App* encode = bench::addEncodeCommand(app, encode_args);
+  bench::GmmArgs gmm_args;
+  CLI::App* gmm = bench::addGmmCommand(app, gmm_args);
   CLI11_PARSE(app, argc, argv);
 
   return tools::runMain("jaguar-bench", [&] {
     if (*match) return runMatch(match_args);
     if (*sift) return runSift(sift_args);
+    if (*encode) return bench::runEncode(encode_args);
+    if (*gmm) return bench::runGmm(gmm_args);
     return 1;
   });
 }
