@@ -11,6 +11,7 @@ extern "C" {
 #include "pipeline/encoding.hpp"
 #include "pipeline/matcher.hpp"
 #include "runtime/error.hpp"
+#include "tests/support/descriptors.hpp"
 #include "tests/support/vulkan_test.hpp"
 
 namespace jaguar {
@@ -18,13 +19,7 @@ namespace {
 
 class VulkanEncoderTest : public test::VulkanTest {};
 
-// Integer-valued descriptors in 0..255, as SIFT's: fresh for every seed.
-cv::Mat randomDescriptors(int rows, uint64_t seed) {
-  const auto v = test::randomUints(size_t(rows) * kDescriptorLength, seed, 255);
-  cv::Mat m(rows, kDescriptorLength, CV_32F);
-  for (size_t i = 0; i < v.size(); ++i) m.ptr<float>()[i] = float(v[i]);
-  return m;
-}
+using test::randomDescriptors;
 
 Eigen::Map<const RowMatrixF> asMatrix(const cv::Mat& m) { return {m.ptr<float>(), m.rows, m.cols}; }
 

@@ -6,6 +6,7 @@
 
 #include "pipeline/features.hpp"
 #include "pipeline/matcher.hpp"
+#include "tests/support/descriptors.hpp"
 #include "tests/support/vulkan_test.hpp"
 #include "tools/synth/synthetic_image.hpp"
 
@@ -16,13 +17,7 @@ constexpr float kInf = std::numeric_limits<float>::infinity();
 
 class VulkanMatcherTest : public test::VulkanTest {};
 
-// Integer-valued descriptors in 0..255, as SIFT's: fresh for every seed.
-cv::Mat randomDescriptors(int rows, uint64_t seed) {
-  const auto v = test::randomUints(size_t(rows) * kDescriptorLength, seed, 255);
-  cv::Mat m(rows, kDescriptorLength, CV_32F);
-  for (size_t i = 0; i < v.size(); ++i) m.ptr<float>()[i] = float(v[i]);
-  return m;
-}
+using test::randomDescriptors;
 
 // Queries of which every other one is a train row plus noise of +-10, so that about half pass
 // the ratio test and the matches compared are not just the empty set.
