@@ -1,0 +1,487 @@
+#include "index_builder/index_file.hpp"
+
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
+#include <stdexcept>
+#include <type_traits>
+
+namespace jaguar {
+namespace {
+
+constexpr char kMagic[8] = {'J', 'A', 'G', 'U', 'A', 'R', 'I', 'X'};
+constexpr uint32_t kFormatVersion = 1;
+constexpr uint64_t kHeaderBytes = 64;
+constexpr uint64_t kAlign = 64;
+constexpr uint64_t kTableEntryBytes = 32;  // name[8], offset, length, checksum
+const char* const kSectionNames[] = {"encoding", "refs", "fisher", "lsh", "keypts", "descs"};
+constexpr uint32_t kFlagSearchable = 1;
+
+static_assert(std::is_trivially_copyable_v<Keypoint> && sizeof(Keypoint) == 24,
+              "keypoints are stored as their in-memory records");
+
+uint64_t alignUp(uint64_t v) { return (v + kAlign - 1) / kAlign * kAlign; }
+
+std::string sysError(const std::string& what) { return what + ": " + std::strerror(errno); }
+
+// --- byte building -------------------------------------------------------------------------
+
+class Bytes {
+ public:
+  template <class T>
+  void put(const T& v) {
+    static_assert(std::is_trivially_copyable_v<T>);
+    const auto* p = reinterpret_cast<const uint8_t*>(&v);
+    data.insert(data.end(), p, p + sizeof(T));
+  }
+  void putString(const std::string& s) {
+    put(uint32_t(s.size()));
+    data.insert(data.end(), s.begin(), s.end());
+  }
+  std::vector<uint8_t> data;
+};
+
+class Parser {
+ public:
+  Parser(std::span<const uint8_t> b, std::string where) : bytes(b), where_(std::move(where)) {}
+  template <class T>
+  T get() {
+    need(sizeof(T));
+    T v;
+    std::memcpy(&v, bytes.data() + at, sizeof(T));
+    at += sizeof(T);
+    return v;
+  }
+  std::string getString() {
+    const uint32_t n = get<uint32_t>();
+    need(n);
+    std::string s(reinterpret_cast<const char*>(bytes.data() + at), n);
+    at += n;
+    return s;
+  }
+  void need(uint64_t n) const {
+    if (bytes.size() - at < n) fail("ends early");
+  }
+  [[noreturn]] void fail(const std::string& problem) const {
+    throw std::runtime_error(where_ + ": " + problem);
+  }
+  std::span<const uint8_t> bytes;
+  size_t at = 0;
+
+ private:
+  std::string where_;
+};
+
+// --- writing -------------------------------------------------------------------------------
+
+// A file written through one descriptor, counting bytes (for the test hook).
+class Output {
+ public:
+  Output(const std::string& path, const IndexWriteOptions& options) : path_(path), options_(options) {
+    fd_ = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (fd_ < 0) throw std::runtime_error(sysError("cannot create " + path));
+  }
+  ~Output() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+  void write(const void* data, uint64_t bytes) {
+    const auto* p = static_cast<const uint8_t*>(data);
+    while (bytes > 0) {
+      uint64_t n = std::min<uint64_t>(bytes, 1 << 24);
+      if (options_.fail_after_bytes) {
+        if (written_ >= options_.fail_after_bytes)
+          throw std::runtime_error("writing " + path_ + ": interrupted after " + std::to_string(written_) +
+                                   " bytes (IndexWriteOptions::fail_after_bytes)");
+        n = std::min(n, options_.fail_after_bytes - written_);
+      }
+      const ssize_t w = ::write(fd_, p, n);
+      if (w < 0) {
+        if (errno == EINTR) continue;
+        throw std::runtime_error(sysError("writing " + path_));
+      }
+      p += w;
+      bytes -= uint64_t(w);
+      written_ += uint64_t(w);
+    }
+  }
+  void padTo(uint64_t offset) {
+    static const uint8_t zeros[kAlign] = {};
+    if (offset > written_) write(zeros, offset - written_);
+  }
+  uint64_t written() const { return written_; }
+  void syncAndClose() {
+    if (::fsync(fd_) != 0) throw std::runtime_error(sysError("flushing " + path_));
+    const int fd = fd_;
+    fd_ = -1;
+    if (::close(fd) != 0) throw std::runtime_error(sysError("closing " + path_));
+  }
+
+ private:
+  std::string path_;
+  IndexWriteOptions options_;
+  int fd_ = -1;
+  uint64_t written_ = 0;
+};
+
+// Descriptors of an entry as contiguous bytes.
+cv::Mat descriptorBytes(const ReferenceEntry& e) {
+  const cv::Mat& d = e.descriptors;
+  if (d.empty()) return cv::Mat(0, 128, CV_8U);
+  if (d.cols != 128 || (d.type() != CV_8UC1 && d.type() != CV_32FC1))
+    throw std::invalid_argument("reference " + e.info.id +
+                                ": descriptors must be CV_8U or CV_32F with 128 columns");
+  if (size_t(d.rows) != e.keypoints.size())
+    throw std::invalid_argument("reference " + e.info.id + ": " + std::to_string(d.rows) +
+                                " descriptors for " + std::to_string(e.keypoints.size()) + " keypoints");
+  cv::Mat b;
+  d.convertTo(b, CV_8U);  // SIFT descriptors are integers 0..255: exact
+  return b.isContinuous() ? b : b.clone();
+}
+
+}  // namespace
+
+namespace {
+
+// checksum64 over bytes that arrive in pieces: multiply-xorshift over 64-bit words, then the
+// tail and the length.
+class Checksum {
+ public:
+  void add(std::span<const uint8_t> bytes) {
+    size_t i = 0;
+    if (pending_ > 0) {  // complete a word split between pieces
+      const size_t take = std::min(8 - pending_, bytes.size());
+      std::memcpy(word_bytes_ + pending_, bytes.data(), take);
+      pending_ += take;
+      i = take;
+      if (pending_ == 8) {
+        mix(word());
+        pending_ = 0;
+      }
+    }
+    for (; i + 8 <= bytes.size(); i += 8) {
+      uint64_t w;
+      std::memcpy(&w, bytes.data() + i, 8);
+      mix(w);
+    }
+    if (i < bytes.size()) {  // fewer than 8 left, and pending_ is 0 here
+      pending_ = bytes.size() - i;
+      std::memcpy(word_bytes_, bytes.data() + i, pending_ & 7);
+    }
+    length_ += bytes.size();
+  }
+  uint64_t finish() const {
+    uint64_t tail = 0;
+    std::memcpy(&tail, word_bytes_, pending_);
+    uint64_t h = (h_ ^ tail ^ (length_ << 56)) * kMul;
+    return h ^ (h >> 32);
+  }
+
+ private:
+  static constexpr uint64_t kMul = 0x9E3779B97F4A7C15ull;
+  void mix(uint64_t w) {
+    h_ = (h_ ^ w) * kMul;
+    h_ ^= h_ >> 29;
+  }
+  uint64_t word() const {
+    uint64_t w;
+    std::memcpy(&w, word_bytes_, 8);
+    return w;
+  }
+  uint64_t h_ = 0x243F6A8885A308D3ull, length_ = 0;
+  uint8_t word_bytes_[8] = {};
+  size_t pending_ = 0;
+};
+
+}  // namespace
+
+uint64_t checksum64(std::span<const uint8_t> bytes) {
+  Checksum c;
+  c.add(bytes);
+  return c.finish();
+}
+
+void writeIndex(const std::string& path, const IndexContents& c, const IndexWriteOptions& options) {
+  c.model.check();
+  const size_t n = c.references.size();
+  const int dims = c.model.fisherDims();
+  if (size_t(c.fisher.rows()) != n || (n > 0 && c.fisher.cols() != dims))
+    throw std::invalid_argument("writeIndex: " + std::to_string(c.fisher.rows()) + " x " +
+                                std::to_string(c.fisher.cols()) + " Fisher vectors for " + std::to_string(n) +
+                                " references of " + std::to_string(dims) + " dims");
+  {
+    std::vector<std::string> ids;
+    for (const ReferenceEntry& e : c.references) ids.push_back(e.info.id);
+    std::sort(ids.begin(), ids.end());
+    const auto dup = std::adjacent_find(ids.begin(), ids.end());
+    if (dup != ids.end()) throw std::invalid_argument("writeIndex: duplicate reference id \"" + *dup + "\"");
+  }
+
+  // Small sections in memory; the large ones stream from their sources.
+  const std::vector<uint8_t> encoding = c.model.serialize();
+  Bytes refs;
+  refs.put(uint64_t(n));
+  uint64_t first = 0;
+  std::vector<cv::Mat> descs(n);
+  for (size_t i = 0; i < n; ++i) {
+    const ReferenceEntry& e = c.references[i];
+    descs[i] = descriptorBytes(e);
+    refs.putString(e.info.id);
+    refs.putString(e.info.name);
+    refs.put(int32_t(e.info.width));
+    refs.put(int32_t(e.info.height));
+    refs.put(first);
+    refs.put(uint64_t(e.keypoints.size()));
+    refs.put(uint32_t(e.info.searchable ? kFlagSearchable : 0));
+    first += e.keypoints.size();
+  }
+  const uint64_t total_features = first;
+
+  struct Pending {
+    const char* name;
+    uint64_t length;
+    uint64_t checksum = 0;
+    uint64_t offset = 0;
+  };
+  const std::span<const uint8_t> fisher_bytes(reinterpret_cast<const uint8_t*>(c.fisher.data()),
+                                              size_t(c.fisher.size()) * sizeof(float));
+  // The feature sections stream from the entries (a 10k index holds ~1.3 GB of descriptors:
+  // no second copy in memory); their checksums are computed in a first pass.
+  auto keypointBytes = [&](size_t i) {
+    return std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(c.references[i].keypoints.data()),
+                                    c.references[i].keypoints.size() * sizeof(Keypoint));
+  };
+  auto descBytes = [&](size_t i) { return std::span<const uint8_t>(descs[i].data, descs[i].total()); };
+  Checksum keypts_sum, descs_sum;
+  for (size_t i = 0; i < n; ++i) {
+    keypts_sum.add(keypointBytes(i));
+    descs_sum.add(descBytes(i));
+  }
+  const std::span<const uint8_t> bodies[] = {encoding, refs.data, fisher_bytes, c.lsh};
+  const uint64_t lengths[] = {encoding.size(),
+                              refs.data.size(),
+                              fisher_bytes.size(),
+                              c.lsh.size(),
+                              total_features * sizeof(Keypoint),
+                              total_features * 128};
+  std::vector<Pending> table;
+  uint64_t offset = alignUp(kHeaderBytes + std::size(kSectionNames) * kTableEntryBytes);
+  for (size_t s = 0; s < std::size(kSectionNames); ++s) {
+    const uint64_t sum = s < 4 ? checksum64(bodies[s]) : (s == 4 ? keypts_sum : descs_sum).finish();
+    table.push_back({kSectionNames[s], lengths[s], sum, offset});
+    offset = alignUp(offset + lengths[s]);
+  }
+
+  Bytes head;
+  for (char ch : kMagic) head.put(ch);
+  head.put(kFormatVersion);
+  head.put(uint32_t(table.size()));
+  Bytes entries;
+  for (const Pending& p : table) {
+    char name[8] = {};
+    std::memcpy(name, p.name, std::min<size_t>(8, std::strlen(p.name)));
+    for (char ch : name) entries.put(ch);
+    entries.put(p.offset);
+    entries.put(p.length);
+    entries.put(p.checksum);
+  }
+  head.put(checksum64(entries.data));
+  head.data.resize(kHeaderBytes, 0);
+
+  namespace fs = std::filesystem;
+  const fs::path target(path);
+  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
+  std::string temp_name = ".";  // built by appends: GCC 12 warns falsely on "x" + std::string
+  temp_name.append(target.filename().string()).append(".tmp.").append(std::to_string(::getpid()));
+  const std::string temp = (dir / temp_name).string();
+  try {
+    Output out(temp, options);
+    out.write(head.data.data(), head.data.size());
+    out.write(entries.data.data(), entries.data.size());
+    for (size_t s = 0; s < 4; ++s) {
+      out.padTo(table[s].offset);
+      out.write(bodies[s].data(), bodies[s].size());
+    }
+    out.padTo(table[4].offset);
+    for (size_t i = 0; i < n; ++i) out.write(keypointBytes(i).data(), keypointBytes(i).size());
+    out.padTo(table[5].offset);
+    for (size_t i = 0; i < n; ++i) out.write(descBytes(i).data(), descBytes(i).size());
+    out.syncAndClose();
+    fs::rename(temp, target);  // atomic on POSIX: readers see the old file or the new one
+  } catch (...) {
+    std::error_code ignored;
+    fs::remove(temp, ignored);
+    throw;
+  }
+  // Make the rename itself durable.
+  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd >= 0) {
+    ::fsync(dfd);
+    ::close(dfd);
+  }
+}
+
+// --- reading -------------------------------------------------------------------------------
+
+struct IndexFile::Mapping {
+  const uint8_t* data = nullptr;
+  uint64_t size = 0;
+  ~Mapping() {
+    if (data) ::munmap(const_cast<uint8_t*>(data), size);
+  }
+};
+
+IndexFile IndexFile::open(const std::string& path, bool verify_checksums) {
+  IndexFile f;
+  f.path_ = path;
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw std::runtime_error(sysError("cannot open index " + path));
+  struct stat st {};
+  if (::fstat(fd, &st) != 0) {
+    ::close(fd);
+    throw std::runtime_error(sysError("cannot stat " + path));
+  }
+  auto map = std::make_shared<Mapping>();
+  map->size = uint64_t(st.st_size);
+  if (map->size < kHeaderBytes) {
+    ::close(fd);
+    throw std::runtime_error(path + ": not a Jaguar index (" + std::to_string(map->size) +
+                             " bytes, truncated?)");
+  }
+  void* p = ::mmap(nullptr, map->size, PROT_READ, MAP_SHARED, fd, 0);
+  ::close(fd);
+  if (p == MAP_FAILED) throw std::runtime_error(sysError("cannot map " + path));
+  map->data = static_cast<const uint8_t*>(p);
+  f.map_ = map;
+
+  const std::span<const uint8_t> all(map->data, map->size);
+  Parser head(all.first(kHeaderBytes), path + ", header");
+  for (char ch : kMagic)
+    if (head.get<char>() != ch) head.fail("bad magic: not a Jaguar index file");
+  const auto version = head.get<uint32_t>();
+  if (version != kFormatVersion)
+    head.fail("format version " + std::to_string(version) + "; this build reads version " +
+              std::to_string(kFormatVersion) + " (rebuild the index with this jaguar-index)");
+  const auto count = head.get<uint32_t>();
+  const auto table_sum = head.get<uint64_t>();
+  if (count < 1 || count > 64) head.fail(std::to_string(count) + " sections is not plausible");
+  if (kHeaderBytes + count * kTableEntryBytes > map->size) head.fail("the section table is truncated");
+  const auto table_bytes = all.subspan(kHeaderBytes, count * kTableEntryBytes);
+  if (checksum64(table_bytes) != table_sum) head.fail("the section table is corrupted (checksum mismatch)");
+  Parser table(table_bytes, path + ", section table");
+  for (uint32_t s = 0; s < count; ++s) {
+    char name[9] = {};
+    for (int i = 0; i < 8; ++i) name[i] = table.get<char>();
+    SectionInfo info{name, table.get<uint64_t>(), table.get<uint64_t>(), table.get<uint64_t>()};
+    if (info.offset > map->size || info.length > map->size - info.offset)
+      throw std::runtime_error(path + ", section " + info.name + ": extends past the end of the file (" +
+                               std::to_string(map->size) + " bytes): truncated");
+    f.sections_.push_back(info);
+  }
+  for (const char* required : kSectionNames)
+    if (std::none_of(f.sections_.begin(), f.sections_.end(),
+                     [&](const SectionInfo& s) { return s.name == required; }))
+      throw std::runtime_error(path + ": section " + std::string(required) + " is missing");
+  // Small sections always; the large ones unless the caller trusts the file.
+  for (const SectionInfo& s : f.sections_) {
+    const bool small = s.name == "encoding" || s.name == "refs";
+    if ((small || verify_checksums) && checksum64(all.subspan(s.offset, s.length)) != s.checksum)
+      throw std::runtime_error(path + ", section " + s.name + ": corrupted (checksum mismatch)");
+  }
+
+  try {
+    f.model_ = EncodingModel::deserialize(f.section("encoding"));
+  } catch (const std::exception& e) {
+    throw std::runtime_error(path + ", section encoding: " + e.what());
+  }
+  Parser refs(f.section("refs"), path + ", section refs");
+  const auto n = refs.get<uint64_t>();
+  if (n > refs.bytes.size()) refs.fail("claims " + std::to_string(n) + " references");
+  f.first_feature_.push_back(0);
+  for (uint64_t i = 0; i < n; ++i) {
+    ReferenceInfo r;
+    r.id = refs.getString();
+    r.name = refs.getString();
+    r.width = refs.get<int32_t>();
+    r.height = refs.get<int32_t>();
+    const auto first = refs.get<uint64_t>(), features = refs.get<uint64_t>();
+    r.searchable = (refs.get<uint32_t>() & kFlagSearchable) != 0;
+    if (first != f.first_feature_.back()) refs.fail("reference " + r.id + ": features out of order");
+    f.first_feature_.push_back(first + features);
+    f.references_.push_back(std::move(r));
+  }
+  if (refs.at != refs.bytes.size()) refs.fail("unexpected trailing bytes");
+  const uint64_t features = f.first_feature_.back();
+  auto expect = [&](const char* name, uint64_t bytes) {
+    if (f.section(name).size() != bytes)
+      throw std::runtime_error(path + ", section " + name + ": " + std::to_string(f.section(name).size()) +
+                               " bytes where " + std::to_string(n) + " references need " +
+                               std::to_string(bytes));
+  };
+  expect("fisher", n * uint64_t(f.model_.fisherDims()) * sizeof(float));
+  expect("keypts", features * sizeof(Keypoint));
+  expect("descs", features * 128);
+  return f;
+}
+
+void IndexFile::verify() const {
+  const std::span<const uint8_t> all(map_->data, map_->size);
+  for (const SectionInfo& s : sections_)
+    if (checksum64(all.subspan(s.offset, s.length)) != s.checksum)
+      throw std::runtime_error(path_ + ", section " + s.name + ": corrupted (checksum mismatch)");
+}
+
+uint32_t IndexFile::formatVersion() const { return kFormatVersion; }
+uint64_t IndexFile::fileSize() const { return map_->size; }
+
+std::span<const uint8_t> IndexFile::section(const std::string& name) const {
+  for (const SectionInfo& s : sections_)
+    if (s.name == name) return {map_->data + s.offset, s.length};
+  throw std::logic_error("IndexFile: no section " + name);
+}
+
+int64_t IndexFile::find(const std::string& id) const {
+  for (size_t i = 0; i < references_.size(); ++i)
+    if (references_[i].id == id) return int64_t(i);
+  return -1;
+}
+
+VectorSet IndexFile::fisherVectors() const {
+  return {reinterpret_cast<const float*>(section("fisher").data()), int64_t(size()), model_.fisherDims()};
+}
+
+std::span<const uint8_t> IndexFile::lshBytes() const { return section("lsh"); }
+
+std::span<const Keypoint> IndexFile::keypoints(size_t i) const {
+  const auto bytes = section("keypts");
+  const auto* all = reinterpret_cast<const Keypoint*>(bytes.data());
+  return {all + first_feature_.at(i), all + first_feature_.at(i + 1)};
+}
+
+cv::Mat IndexFile::descriptors(size_t i) const {
+  const auto bytes = section("descs");
+  const uint64_t a = first_feature_.at(i), b = first_feature_.at(i + 1);
+  return cv::Mat(int(b - a), 128, CV_8U, const_cast<uint8_t*>(bytes.data() + a * 128));
+}
+
+IndexContents IndexFile::load() const {
+  IndexContents c;
+  c.model = model_;
+  const VectorSet v = fisherVectors();
+  c.fisher = Eigen::Map<const RowMatrixF>(v.data, v.rows, v.dims);
+  const auto lsh = lshBytes();
+  c.lsh.assign(lsh.begin(), lsh.end());
+  for (size_t i = 0; i < size(); ++i) {
+    const auto k = keypoints(i);
+    c.references.push_back(
+        {references_[i], std::vector<Keypoint>(k.begin(), k.end()), descriptors(i).clone()});
+  }
+  return c;
+}
+
+}  // namespace jaguar

@@ -1,0 +1,118 @@
+// The reference index file: everything online recognition needs, in one file that is
+// memory-mapped (fast start, one copy in memory for every server process on the machine).
+//
+// Layout (little-endian): a 64-byte header (magic "JAGUARIX", format version, section count,
+// checksum of the section table), the section table (per section: an 8-byte name, offset,
+// length, checksum), then the sections, each 64-byte aligned:
+//   encoding  EncodingModel::serialize(): feature settings, PCA, GMM
+//   refs      per reference: id, name, width, height, its slice of the feature arrays, flags
+//   fisher    references x fisherDims float32 Fisher vectors (row r = reference r)
+//   lsh       the LSH index's tables (pipeline/lsh.hpp)
+//   keypts    every reference's keypoints (pipeline Keypoint records), one after another
+//   descs     their descriptors as uint8, 128 per keypoint
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <opencv2/core.hpp>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "pipeline/encoding.hpp"
+#include "pipeline/features.hpp"
+#include "pipeline/search.hpp"
+
+namespace jaguar {
+
+/// What the index knows of a reference besides its features.
+struct ReferenceInfo {
+  std::string id;    ///< unique; what recognition answers
+  std::string name;  ///< for people (a file name, a title)
+  int width = 0, height = 0;
+  /// False for a reference without features (e.g. a flat colour): its Fisher vector is zero,
+  /// near every query under L2, so searches must never return it.
+  bool searchable = true;
+};
+
+/// One reference's data for writing.
+struct ReferenceEntry {
+  ReferenceInfo info;
+  std::vector<Keypoint> keypoints;
+  cv::Mat descriptors;  ///< CV_8U (or CV_32F with integer values 0..255), keypoints x 128
+};
+
+/// The whole content of an index, in memory: what the builder writes.
+struct IndexContents {
+  EncodingModel model;
+  std::vector<ReferenceEntry> references;
+  RowMatrixF fisher;         ///< references x model.fisherDims()
+  std::vector<uint8_t> lsh;  ///< the LSH tables, serialised
+};
+
+struct SectionInfo {
+  std::string name;
+  uint64_t offset = 0, length = 0, checksum = 0;
+};
+
+struct IndexWriteOptions {
+  /// For tests: throw std::runtime_error after writing this many bytes (0: never), as a full
+  /// disk or a crash would interrupt the write.
+  uint64_t fail_after_bytes = 0;
+};
+
+/// Writes `contents` to `path` atomically: into a temporary file beside it, flushed to disk,
+/// then renamed over `path`. Whatever interrupts the write, `path` keeps its old content (and
+/// the temporary file is removed when the interruption is an exception).
+void writeIndex(const std::string& path, const IndexContents& contents,
+                const IndexWriteOptions& options = {});
+
+/// A 64-bit checksum of bytes (8 at a time; not cryptographic: it catches corruption).
+uint64_t checksum64(std::span<const uint8_t> bytes);
+
+/// A read-only, memory-mapped index. Views (vectors, keypoints, descriptors) borrow the mapping
+/// and stay valid while any copy of this IndexFile lives.
+class IndexFile {
+ public:
+  /// Maps and checks the file: magic, version, the section table, every section's bounds and
+  /// checksum (verify_checksums = false skips the large sections' checksums for a faster
+  /// start), and the consistency of counts between sections. Throws std::runtime_error naming
+  /// the file, the section and the problem.
+  static IndexFile open(const std::string& path, bool verify_checksums = true);
+
+  /// Recomputes every section's checksum; throws as open() does on a mismatch.
+  void verify() const;
+
+  const std::string& path() const { return path_; }
+  uint32_t formatVersion() const;
+  uint64_t fileSize() const;
+  const std::vector<SectionInfo>& sections() const { return sections_; }
+
+  const EncodingModel& model() const { return model_; }
+  size_t size() const { return references_.size(); }
+  const ReferenceInfo& reference(size_t i) const { return references_.at(i); }
+  /// Row of the reference with this id, or -1.
+  int64_t find(const std::string& id) const;
+
+  /// The Fisher vectors, row r = reference r (borrowed from the mapping).
+  VectorSet fisherVectors() const;
+  std::span<const uint8_t> lshBytes() const;
+  std::span<const Keypoint> keypoints(size_t i) const;
+  /// keypoints(i).size() x 128, CV_8U, a header over the mapping (no copy).
+  cv::Mat descriptors(size_t i) const;
+  /// Everything copied out, for rewriting the index (jaguar-index add/remove).
+  IndexContents load() const;
+
+ private:
+  struct Mapping;
+  std::span<const uint8_t> section(const std::string& name) const;
+
+  std::shared_ptr<const Mapping> map_;
+  std::string path_;
+  std::vector<SectionInfo> sections_;
+  EncodingModel model_;
+  std::vector<ReferenceInfo> references_;
+  std::vector<uint64_t> first_feature_;  // references + 1 entries: slices of keypts/descs
+};
+
+}  // namespace jaguar
