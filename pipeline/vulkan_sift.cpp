@@ -197,6 +197,13 @@ void VulkanSift::prepare(int width, int height) {
         "a " + std::to_string(width) + "x" + std::to_string(height) + " image needs pyramid levels of " +
         std::to_string(base_bytes >> 20) + " MiB, over the device's maxStorageBufferRange of " +
         std::to_string(dev.max_storage_buffer_range >> 20) + " MiB; downscale it or turn off upsampling");
+  // Buffers are kept and reused while big enough: an index build feeds images of every size,
+  // and fresh device memory costs an allocation and first-touch page faults each time.
+  auto reuse = [&](Buffer&& old, uint64_t bytes, MemoryUsage usage, const std::string& name) {
+    return old && old.size() >= bytes ? std::move(old) : Buffer(context_, bytes, usage, name);
+  };
+  std::vector<Octave> old = std::move(octaves_);
+  old.resize(std::max<size_t>(old.size(), size_t(n_octaves)));
   octaves_.clear();
   int w = base_w, h = base_h;
   for (int o = 0; o < n_octaves; ++o) {
@@ -208,18 +215,19 @@ void VulkanSift::prepare(int width, int height) {
     oct.level_stride = alignUp(oct.level_bytes, align);
     oct.dog_bytes = uint64_t(oct.pitch) * h * sizeof(float);
     oct.dog_stride = alignUp(oct.dog_bytes, align);
-    oct.levels =
-        Buffer(context_, oct.level_stride * (L + 3), MemoryUsage::Device, "sift octave " + std::to_string(o));
-    oct.dogs =
-        Buffer(context_, oct.dog_stride * (L + 2), MemoryUsage::Device, "sift dog " + std::to_string(o));
+    oct.levels = reuse(std::move(old[o].levels), oct.level_stride * (L + 3), MemoryUsage::Device,
+                       "sift octave " + std::to_string(o));
+    oct.dogs = reuse(std::move(old[o].dogs), oct.dog_stride * (L + 2), MemoryUsage::Device,
+                     "sift dog " + std::to_string(o));
     octaves_.push_back(std::move(oct));
     w = std::max(1, w / 2);
     h = std::max(1, h / 2);
   }
-  input_ = Buffer(context_, alignUp(uint64_t(width) * height, 4), MemoryUsage::Device, "sift input");
-  if (!input_.mapped()) staging_ = Buffer(context_, input_.size(), MemoryUsage::Upload, "sift input staging");
-  tmp_ = Buffer(context_, blur_.imageBytes(DeviceBlur::pitchFor(base_w), base_h), MemoryUsage::Device,
-                "sift blur rows");
+  input_ = reuse(std::move(input_), alignUp(uint64_t(width) * height, 4), MemoryUsage::Device, "sift input");
+  if (!input_.mapped())
+    staging_ = reuse(std::move(staging_), input_.size(), MemoryUsage::Upload, "sift input staging");
+  tmp_ = reuse(std::move(tmp_), blur_.imageBytes(DeviceBlur::pitchFor(base_w), base_h), MemoryUsage::Device,
+               "sift blur rows");
   prepared_width_ = width;
   prepared_height_ = height;
 }
