@@ -12,8 +12,15 @@ target_link_libraries(jaguar-runtime-bench PRIVATE jaguar_tool_common jaguar_pip
 add_executable(jaguar-demo demo.cpp)
 target_link_libraries(jaguar-demo PRIVATE jaguar_tool_common jaguar_pipeline jaguar_synth)
 
-add_executable(jaguar-bench bench.cpp bench_encode.cpp)
+add_executable(jaguar-bench bench.cpp bench_encode.cpp bench_search.cpp)
 target_link_libraries(jaguar-bench PRIVATE jaguar_tool_common jaguar_pipeline jaguar_index_builder jaguar_synth)
+# FLANN (Debian libflann-dev) is a column of `jaguar-bench search`: its C++ API is header-only but
+# includes LZ4's headers (index serialisation), so LZ4 is linked too.
+find_path(FLANN_INCLUDE_DIR flann/flann.hpp REQUIRED)
+find_path(LZ4_INCLUDE_DIR lz4.h REQUIRED)
+find_library(LZ4_LIBRARY lz4 REQUIRED)
+target_include_directories(jaguar-bench SYSTEM PRIVATE ${FLANN_INCLUDE_DIR} ${LZ4_INCLUDE_DIR})
+target_link_libraries(jaguar-bench PRIVATE ${LZ4_LIBRARY})
 # VLFeat is a column of `jaguar-bench encode` and `gmm` where it is installed; optional.
 if(TARGET VLFeat::vl)
   target_link_libraries(jaguar-bench PRIVATE VLFeat::vl)

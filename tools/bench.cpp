@@ -21,6 +21,7 @@
 #include "pipeline/vulkan_sift.hpp"
 #include "runtime/context.hpp"
 #include "tools/bench_encode.hpp"
+#include "tools/bench_search.hpp"
 #include "tools/common/tool_common.hpp"
 #include "tools/synth/synthetic_image.hpp"
 
@@ -376,6 +377,8 @@ int main(int argc, char** argv) {
   CLI::App* encode = bench::addEncodeCommand(app, encode_args);
   bench::GmmArgs gmm_args;
   CLI::App* gmm = bench::addGmmCommand(app, gmm_args);
+  bench::SearchArgs search_args;
+  CLI::App* search = bench::addSearchCommand(app, search_args);
   CLI11_PARSE(app, argc, argv);
 
   return tools::runMain("jaguar-bench", [&] {
@@ -383,6 +386,7 @@ int main(int argc, char** argv) {
     if (*sift) return runSift(sift_args);
     if (*encode) return bench::runEncode(encode_args);
     if (*gmm) return bench::runGmm(gmm_args);
+    if (*search) return bench::runSearch(search_args);
     return 1;
   });
 }
