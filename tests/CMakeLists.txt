@@ -19,7 +19,7 @@ jaguar_add_test_suite(jaguar_runtime_tests SOURCES ${JAGUAR_RUNTIME_TEST_SOURCES
 jaguar_add_test_suite(jaguar_pipeline_tests SOURCES ${JAGUAR_PIPELINE_TEST_SOURCES} LIBS jaguar_pipeline jaguar_synth VLFeat::vl)
 file(GLOB JAGUAR_INDEX_BUILDER_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/index_builder/test_*.cpp")
 jaguar_add_test_suite(jaguar_index_builder_tests SOURCES ${JAGUAR_INDEX_BUILDER_TEST_SOURCES}
-  LIBS jaguar_index_builder VLFeat::vl)
+  LIBS jaguar_index_builder jaguar_synth VLFeat::vl)
 add_subdirectory(synth)
 
 # The programs as a user runs them, validation on: they fail on any validation message,
@@ -48,6 +48,40 @@ set_tests_properties(tools.bench_sift PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}
 add_test(NAME tools.bench_encode COMMAND jaguar-bench encode --generated 5 --queries 1 --repeats 1 --dims 16 --components 4)
 add_test(NAME tools.bench_gmm COMMAND jaguar-bench gmm --rows 3000 --dims 8 --components 4 --iterations 3)
 set_tests_properties(tools.bench_encode PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}")
+add_test(NAME tools.bench_search COMMAND jaguar-bench search --sizes 300,1000 --queries 20 --dims 64
+  --exact-queries 2 --flann-checks 32)
+set_tests_properties(tools.bench_search PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}")
+# jaguar-index as a user runs it, on images jaguar-demo writes: build (device), info, verify,
+# remove, add back, and the refusals (duplicate id, unknown id, missing folder).
+set(JAGUAR_INDEX_TEST_DIR "${CMAKE_BINARY_DIR}/index-test")
+add_test(NAME tools.index_images COMMAND jaguar-demo --width 320 --height 240 --repeats 1
+  --out ${JAGUAR_INDEX_TEST_DIR}/images)
+add_test(NAME tools.index_build COMMAND jaguar-index build --images ${JAGUAR_INDEX_TEST_DIR}/images
+  --out ${JAGUAR_INDEX_TEST_DIR}/test.jgi --pca-dims 16 --components 4 --lsh-tables 4)
+add_test(NAME tools.index_info COMMAND jaguar-index info ${JAGUAR_INDEX_TEST_DIR}/test.jgi)
+add_test(NAME tools.index_verify COMMAND jaguar-index verify ${JAGUAR_INDEX_TEST_DIR}/test.jgi)
+add_test(NAME tools.index_add_duplicate COMMAND jaguar-index add ${JAGUAR_INDEX_TEST_DIR}/test.jgi
+  ${JAGUAR_INDEX_TEST_DIR}/images/frame.png)
+add_test(NAME tools.index_remove COMMAND jaguar-index remove ${JAGUAR_INDEX_TEST_DIR}/test.jgi frame)
+add_test(NAME tools.index_remove_unknown COMMAND jaguar-index remove ${JAGUAR_INDEX_TEST_DIR}/test.jgi frame)
+add_test(NAME tools.index_add COMMAND jaguar-index add ${JAGUAR_INDEX_TEST_DIR}/test.jgi
+  ${JAGUAR_INDEX_TEST_DIR}/images/frame.png)
+add_test(NAME tools.index_verify_after_updates COMMAND jaguar-index verify ${JAGUAR_INDEX_TEST_DIR}/test.jgi)
+add_test(NAME tools.index_missing_folder COMMAND jaguar-index build --images /nonexistent/folder --out x.jgi)
+set_tests_properties(tools.index_images PROPERTIES FIXTURES_SETUP index_images ENVIRONMENT "${JAGUAR_TEST_ENV}")
+set_tests_properties(tools.index_build PROPERTIES FIXTURES_REQUIRED index_images FIXTURES_SETUP index_file
+  ENVIRONMENT "${JAGUAR_TEST_ENV}")
+set_tests_properties(tools.index_info tools.index_verify tools.index_add_duplicate PROPERTIES
+  FIXTURES_REQUIRED index_file)
+set_tests_properties(tools.index_add_duplicate tools.index_remove_unknown tools.index_missing_folder
+  PROPERTIES WILL_FAIL TRUE)
+set_tests_properties(tools.index_remove PROPERTIES FIXTURES_REQUIRED index_file
+  DEPENDS "tools.index_info;tools.index_verify;tools.index_add_duplicate")
+set_tests_properties(tools.index_remove_unknown PROPERTIES FIXTURES_REQUIRED index_file DEPENDS tools.index_remove)
+set_tests_properties(tools.index_add PROPERTIES FIXTURES_REQUIRED index_file DEPENDS tools.index_remove_unknown
+  ENVIRONMENT "${JAGUAR_TEST_ENV}")
+set_tests_properties(tools.index_verify_after_updates PROPERTIES FIXTURES_REQUIRED index_file
+  DEPENDS tools.index_add)
 # Evaluation programs read ../shared/data, which tests never need: only the error path here.
 add_test(NAME tools.eval_features_without_data COMMAND jaguar-eval-features --data /nonexistent/homography)
 set_tests_properties(tools.eval_features_without_data PROPERTIES

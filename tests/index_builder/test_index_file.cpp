@@ -6,25 +6,14 @@
 
 #include "index_builder/index_file.hpp"
 #include "index_builder/training.hpp"
+#include "tests/support/temp_folder.hpp"
 
 namespace jaguar {
 namespace {
 
 namespace fs = std::filesystem;
 
-// A fresh temporary folder per test.
-class IndexFileTest : public ::testing::Test {
- protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("jaguar_index_test_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string path(const std::string& name) const { return (dir_ / name).string(); }
-  fs::path dir_;
-};
+class IndexFileTest : public test::TempFolderTest {};
 
 // A small but real index: a model trained on random descriptors, references with random
 // keypoints and descriptors, arbitrary Fisher vectors and LSH bytes.

@@ -1,0 +1,333 @@
+#include "index_builder/builder.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <condition_variable>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <mutex>
+#include <opencv2/imgcodecs.hpp>
+#include <set>
+#include <stdexcept>
+#include <thread>
+
+#include "pipeline/vulkan_sift.hpp"
+
+namespace jaguar {
+namespace fs = std::filesystem;
+
+namespace {
+
+bool isImageFile(const fs::path& p) {
+  std::string ext = p.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+  static const std::set<std::string> known = {".jpg",  ".jpeg", ".png", ".bmp", ".tif",
+                                              ".tiff", ".webp", ".ppm", ".pgm"};
+  return known.count(ext) > 0;
+}
+
+// One CSV record (RFC 4180 subset: commas, double quotes, "" inside quotes); false if malformed.
+bool splitCsv(const std::string& line, std::vector<std::string>& fields) {
+  fields.assign(1, "");
+  bool quoted = false;
+  for (size_t i = 0; i < line.size(); ++i) {
+    const char c = line[i];
+    if (quoted) {
+      if (c == '"' && i + 1 < line.size() && line[i + 1] == '"') {
+        fields.back() += '"';
+        ++i;
+      } else if (c == '"') {
+        quoted = false;
+      } else {
+        fields.back() += c;
+      }
+    } else if (c == '"' && fields.back().empty()) {
+      quoted = true;
+    } else if (c == ',') {
+      fields.emplace_back();
+    } else {
+      fields.back() += c;
+    }
+  }
+  return !quoted;
+}
+
+}  // namespace
+
+void requireUniqueIds(const std::vector<ImageSource>& sources, const std::vector<std::string>& existing) {
+  std::set<std::string> seen(existing.begin(), existing.end());
+  if (seen.size() != existing.size()) throw std::invalid_argument("the index itself has duplicate ids");
+  for (const ImageSource& s : sources) {
+    if (s.id.empty()) throw std::invalid_argument("empty id for " + s.path);
+    if (!seen.insert(s.id).second)
+      throw std::invalid_argument("duplicate id \"" + s.id + "\" (" + s.path + "); ids must be unique");
+  }
+}
+
+std::vector<ImageSource> listImages(const std::string& source) {
+  const fs::path root(source);
+  std::vector<ImageSource> out;
+  if (fs::is_directory(root)) {
+    std::vector<fs::path> files;
+    for (const auto& e :
+         fs::recursive_directory_iterator(root, fs::directory_options::follow_directory_symlink))
+      if (e.is_regular_file() && isImageFile(e.path())) files.push_back(e.path());
+    std::sort(files.begin(), files.end());
+    for (const fs::path& f : files) {
+      fs::path rel = fs::relative(f, root);
+      rel.replace_extension();
+      out.push_back({rel.generic_string(), f.filename().string(), f.string()});
+    }
+  } else if (fs::is_regular_file(root)) {
+    std::ifstream in(root);
+    if (!in) throw std::invalid_argument("cannot read " + source);
+    const fs::path base = root.has_parent_path() ? root.parent_path() : fs::path(".");
+    std::string line;
+    std::vector<std::string> fields;
+    for (int number = 1; std::getline(in, line); ++number) {
+      if (!line.empty() && line.back() == '\r') line.pop_back();
+      if (number == 1 && line.size() >= 3 && line.compare(0, 3, "\xEF\xBB\xBF") == 0)
+        line.erase(0, 3);  // BOM
+      if (line.empty()) continue;
+      if (!splitCsv(line, fields) || fields.size() != 3)
+        throw std::invalid_argument(source + ", line " + std::to_string(number) +
+                                    ": expected 3 fields id,name,path: \"" + line + "\"");
+      if (number == 1 && fields[0] == "id" && fields[1] == "name" && fields[2] == "path") continue;
+      const fs::path p = fs::path(fields[2]).is_absolute() ? fs::path(fields[2]) : base / fields[2];
+      out.push_back({fields[0], fields[1], p.string()});
+    }
+  } else {
+    throw std::invalid_argument("no folder or CSV file " + source);
+  }
+  requireUniqueIds(out);
+  return out;
+}
+
+std::vector<ReferenceEntry> extractReferences(const std::vector<ImageSource>& sources,
+                                              FeatureExtractor& extractor, int decode_threads,
+                                              const ProgressFn& progress,
+                                              std::vector<std::string>& problems) {
+  const size_t n = sources.size();
+  const size_t threads =
+      decode_threads > 0 ? size_t(decode_threads) : std::max<size_t>(1, std::thread::hardware_concurrency());
+  const size_t window = 2 * threads + 2;  // decoded images waiting at most: bounded memory
+  struct Slot {
+    cv::Mat image;
+    std::string error;
+    bool ready = false;
+  };
+  std::vector<Slot> slots(n);
+  std::mutex mutex;
+  std::condition_variable changed;
+  size_t next = 0, consumed = 0;
+  bool stop = false;
+
+  auto worker = [&] {
+    for (;;) {
+      size_t i;
+      {
+        std::unique_lock lock(mutex);
+        changed.wait(lock, [&] { return stop || next >= n || next < consumed + window; });
+        if (stop || next >= n) return;
+        i = next++;
+      }
+      Slot s;
+      try {
+        s.image = cv::imread(sources[i].path, cv::IMREAD_UNCHANGED);
+        if (s.image.empty()) s.error = fs::exists(sources[i].path) ? "cannot decode" : "no such file";
+      } catch (const std::exception& e) {
+        s.error = std::string("cannot decode: ") + e.what();
+      }
+      {
+        std::lock_guard lock(mutex);
+        slots[i].image = std::move(s.image);
+        slots[i].error = std::move(s.error);
+        slots[i].ready = true;
+      }
+      changed.notify_all();
+    }
+  };
+  std::vector<std::thread> pool;
+  for (size_t t = 0; t < std::min(threads, n); ++t) pool.emplace_back(worker);
+  auto join = [&] {
+    {
+      std::lock_guard lock(mutex);
+      stop = true;
+    }
+    changed.notify_all();
+    for (std::thread& t : pool) t.join();
+  };
+
+  std::vector<ReferenceEntry> out;
+  try {
+    for (size_t i = 0; i < n; ++i) {
+      Slot slot;
+      {
+        std::unique_lock lock(mutex);
+        changed.wait(lock, [&] { return slots[i].ready; });
+        slot = std::move(slots[i]);
+        consumed = i + 1;
+      }
+      changed.notify_all();
+      const ImageSource& src = sources[i];
+      if (!slot.error.empty()) {
+        problems.push_back(src.path + ": " + slot.error + "; skipped");
+      } else {
+        try {
+          if (slot.image.depth() != CV_8U) {  // 16-bit PNG/TIFF: scale to 8 bits
+            cv::Mat eight;
+            slot.image.convertTo(eight, CV_8U, slot.image.depth() == CV_16U ? 1.0 / 257 : 1.0);
+            slot.image = eight;
+          }
+          Features f = extractor.extract(slot.image);
+          const bool any = f.size() > 0;
+          ReferenceEntry e;
+          e.info = {src.id, src.name, slot.image.cols, slot.image.rows, any};
+          e.keypoints = std::move(f.keypoints);
+          e.descriptors = f.descriptors;
+          if (!any)
+            problems.push_back(src.path +
+                               ": no features (a flat image?); kept but never returned by a search");
+          out.push_back(std::move(e));
+        } catch (const std::invalid_argument& e) {
+          problems.push_back(src.path + ": " + e.what() + "; skipped");
+        }
+      }
+      if (progress) progress(i + 1, n);
+    }
+  } catch (...) {
+    join();
+    throw;
+  }
+  join();
+  return out;
+}
+
+void IndexBuildOptions::check() const {
+  if (backend != "vulkan" && backend != "cpu")
+    throw std::invalid_argument("backend must be vulkan or cpu, got \"" + backend + "\"");
+  sift.check();
+  training.gmm.check();
+  lsh.check();
+  if (decode_threads < 0) throw std::invalid_argument("decode_threads must be >= 0");
+}
+
+IndexBackend::IndexBackend(const std::string& backend, const SiftOptions& sift) : backend_(backend) {
+  if (backend == "vulkan") {
+    context_ = std::make_unique<Context>();
+    extractor_ = std::make_unique<VulkanSift>(*context_, sift);
+  } else if (backend == "cpu") {
+    extractor_ = std::make_unique<OpenCvSift>(sift);
+  } else {
+    throw std::invalid_argument("backend must be vulkan or cpu, got \"" + backend + "\"");
+  }
+}
+
+IndexBackend::~IndexBackend() = default;
+
+std::unique_ptr<FisherEncoder> IndexBackend::encoder(const EncodingModel& model) {
+  if (context_) return std::make_unique<VulkanFisherEncoder>(*context_, model);
+  return std::make_unique<CpuFisherEncoder>(model);
+}
+
+RowMatrixF encodeReferences(FisherEncoder& encoder, const std::vector<ReferenceEntry>& entries,
+                            const ProgressFn& progress) {
+  RowMatrixF out(Eigen::Index(entries.size()), encoder.model().fisherDims());
+  constexpr size_t kBatch = 64;
+  for (size_t b = 0; b < entries.size(); b += kBatch) {
+    const size_t e = std::min(entries.size(), b + kBatch);
+    std::vector<cv::Mat> sets;
+    for (size_t i = b; i < e; ++i) sets.push_back(entries[i].descriptors);
+    out.middleRows(Eigen::Index(b), Eigen::Index(e - b)) = encoder.encodeBatch(sets);
+    if (progress) progress(e, entries.size());
+  }
+  return out;
+}
+
+std::vector<uint8_t> buildLshTables(const RowMatrixF& fisher, const std::vector<ReferenceEntry>& entries,
+                                    const LshParams& options) {
+  // Rows without features are zero vectors; the searchers skip zero rows (pipeline/search.hpp).
+  (void)entries;
+  const VectorSet vectors{fisher.data(), fisher.rows(), int(fisher.cols())};
+  return LshIndex(vectors, options).serialize();
+}
+
+IndexContents buildIndex(const std::vector<ImageSource>& sources, const IndexBuildOptions& options,
+                         IndexBackend& backend, const ProgressFn& progress,
+                         const std::function<void(const std::string&)>& log) {
+  options.check();
+  requireUniqueIds(sources);
+  std::vector<std::string> problems;
+  IndexContents index;
+  auto t0 = std::chrono::steady_clock::now();
+  auto phase = [&](const std::string& what) {  // "what took N s", and restart the clock
+    const auto now = std::chrono::steady_clock::now();
+    char s[32];
+    std::snprintf(s, sizeof s, " in %.1f s", std::chrono::duration<double>(now - t0).count());
+    t0 = now;
+    log(what + s);
+  };
+  index.references =
+      extractReferences(sources, backend.extractor(), options.decode_threads, progress, problems);
+  for (const std::string& p : problems) log(p);
+  size_t features = 0;
+  std::vector<cv::Mat> descriptors;
+  for (const ReferenceEntry& e : index.references) {
+    descriptors.push_back(e.descriptors);
+    features += e.keypoints.size();
+  }
+  phase("extracted " + std::to_string(features) + " features of " + std::to_string(index.references.size()) +
+        " references");
+  index.model = trainEncodingModel(descriptors, FeatureSettings::of(backend.extractor()), options.training);
+  phase("trained PCA and GMM");
+  index.fisher = encodeReferences(*backend.encoder(index.model), index.references);
+  phase("encoded Fisher vectors");
+  index.lsh = buildLshTables(index.fisher, index.references, options.lsh);
+  phase("built LSH tables");
+  return index;
+}
+
+void addReferences(IndexContents& index, std::vector<ReferenceEntry> entries, FisherEncoder& encoder) {
+  std::vector<std::string> existing;
+  for (const ReferenceEntry& e : index.references) existing.push_back(e.info.id);
+  std::vector<ImageSource> added;
+  for (const ReferenceEntry& e : entries) added.push_back({e.info.id, e.info.name, e.info.id});
+  requireUniqueIds(added, existing);
+  const RowMatrixF fv = encodeReferences(encoder, entries);
+  const Eigen::Index old_rows = index.fisher.rows();
+  RowMatrixF all(old_rows + fv.rows(), index.model.fisherDims());
+  if (old_rows > 0) all.topRows(old_rows) = index.fisher;
+  if (fv.rows() > 0) all.bottomRows(fv.rows()) = fv;
+  index.fisher = std::move(all);
+  for (ReferenceEntry& e : entries) index.references.push_back(std::move(e));
+  LshIndex lsh = LshIndex::borrow(index.lsh, {index.fisher.data(), old_rows, int(index.fisher.cols())});
+  lsh.append({index.fisher.data(), index.fisher.rows(), int(index.fisher.cols())});
+  index.lsh = lsh.serialize();
+}
+
+void removeReferences(IndexContents& index, const std::vector<std::string>& ids) {
+  std::set<int64_t> rows;
+  for (const std::string& id : ids) {
+    const auto it = std::find_if(index.references.begin(), index.references.end(),
+                                 [&](const ReferenceEntry& e) { return e.info.id == id; });
+    if (it == index.references.end()) throw std::invalid_argument("no reference with id \"" + id + "\"");
+    rows.insert(it - index.references.begin());
+  }
+  const std::vector<int64_t> removed(rows.begin(), rows.end());
+  const Eigen::Index old_rows = index.fisher.rows();
+  LshIndex lsh = LshIndex::borrow(index.lsh, {index.fisher.data(), old_rows, int(index.fisher.cols())});
+  RowMatrixF kept(old_rows - Eigen::Index(removed.size()), index.model.fisherDims());
+  std::vector<ReferenceEntry> refs;
+  for (Eigen::Index r = 0, k = 0; r < old_rows; ++r)
+    if (!rows.count(r)) {
+      kept.row(k++) = index.fisher.row(r);
+      refs.push_back(std::move(index.references[size_t(r)]));
+    }
+  lsh.removeRows(removed, {kept.data(), kept.rows(), int(kept.cols())});
+  index.lsh = lsh.serialize();
+  index.fisher = std::move(kept);
+  index.references = std::move(refs);
+}
+
+}  // namespace jaguar

@@ -1,0 +1,94 @@
+// Building and updating a reference index: listing the images, decoding (threads) overlapped
+// with feature extraction, training the encoding model, Fisher vectors, LSH tables.
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "index_builder/index_file.hpp"
+#include "index_builder/training.hpp"
+#include "pipeline/lsh.hpp"
+#include "runtime/context.hpp"
+
+namespace jaguar {
+
+/// One image to index.
+struct ImageSource {
+  std::string id, name, path;
+};
+
+/// The images of a folder (searched recursively; files OpenCV can decode by extension: jpg,
+/// jpeg, png, bmp, tif, tiff, webp, ppm, pgm; id = path relative to the folder without the
+/// extension, '/'-separated; name = file name), in path order, or of a CSV file with the columns
+/// id,name,path (UTF-8; an optional header row "id,name,path"; fields may be double-quoted;
+/// paths relative to the CSV's folder). Throws std::invalid_argument for a missing source, a
+/// malformed CSV line (naming it) or duplicate ids (naming them), before any image is read.
+std::vector<ImageSource> listImages(const std::string& dir_or_csv);
+
+/// Throws std::invalid_argument naming the first id that occurs twice in `sources` or in
+/// `existing`.
+void requireUniqueIds(const std::vector<ImageSource>& sources, const std::vector<std::string>& existing = {});
+
+/// Called as images finish: (done, total).
+using ProgressFn = std::function<void(size_t, size_t)>;
+
+/// Decodes `sources` on `decode_threads` threads (0 = all cores) while `extractor` runs on the
+/// calling thread, in input order. An image that cannot be read or decoded, or that the
+/// extractor refuses (too small, too large), is skipped with a line in `problems` naming it.
+/// An image without features is kept, marked not searchable, with a line in `problems`.
+std::vector<ReferenceEntry> extractReferences(const std::vector<ImageSource>& sources,
+                                              FeatureExtractor& extractor, int decode_threads,
+                                              const ProgressFn& progress, std::vector<std::string>& problems);
+
+struct IndexBuildOptions {
+  /// "vulkan" (VulkanSift and VulkanFisherEncoder) or "cpu" (OpenCV SIFT and Eigen).
+  std::string backend = "vulkan";
+  SiftOptions sift;
+  EncodingTrainingOptions training;
+  LshParams lsh;
+  int decode_threads = 0;
+  /// Throws std::invalid_argument naming the first bad field.
+  void check() const;
+};
+
+/// The device-backed or CPU parts a build or update uses, made once.
+class IndexBackend {
+ public:
+  /// `backend` "vulkan" makes a Context (throws when there is no device); "cpu" needs none.
+  IndexBackend(const std::string& backend, const SiftOptions& sift);
+  ~IndexBackend();
+  FeatureExtractor& extractor() { return *extractor_; }
+  std::unique_ptr<FisherEncoder> encoder(const EncodingModel& model);
+  const std::string& backend() const { return backend_; }
+
+ private:
+  std::string backend_;
+  std::unique_ptr<Context> context_;
+  std::unique_ptr<FeatureExtractor> extractor_;
+};
+
+/// Fisher vectors of the entries (zero rows for entries without features), in batches.
+RowMatrixF encodeReferences(FisherEncoder& encoder, const std::vector<ReferenceEntry>& entries,
+                            const ProgressFn& progress = {});
+
+/// LSH tables over the searchable references' Fisher vectors, serialised for the index file.
+std::vector<uint8_t> buildLshTables(const RowMatrixF& fisher, const std::vector<ReferenceEntry>& entries,
+                                    const LshParams& options);
+
+/// The whole build: extract, train (on all references' descriptors), encode, hash.
+/// `log` receives one line per phase and per problem.
+IndexContents buildIndex(const std::vector<ImageSource>& sources, const IndexBuildOptions& options,
+                         IndexBackend& backend, const ProgressFn& progress,
+                         const std::function<void(const std::string&)>& log);
+
+/// Adds `entries` (already extracted with settings compatible with the index's model) to
+/// `index`, encoding them with `encoder` and re-hashing: the same tables a rebuild would give.
+void addReferences(IndexContents& index, std::vector<ReferenceEntry> entries, FisherEncoder& encoder);
+
+/// Removes the references with these ids; throws std::invalid_argument (changing nothing) for
+/// an unknown id.
+void removeReferences(IndexContents& index, const std::vector<std::string>& ids);
+
+}  // namespace jaguar

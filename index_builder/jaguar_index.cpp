@@ -1,0 +1,213 @@
+// jaguar-index: builds, inspects, verifies and updates reference index files.
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <sstream>
+
+#include "index_builder/builder.hpp"
+#include "index_builder/index_file.hpp"
+#include "runtime/error.hpp"
+
+using namespace jaguar;
+namespace fs = std::filesystem;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// A progress bar with rate and ETA on a terminal; plain lines (every 10%) otherwise.
+class ProgressBar {
+ public:
+  explicit ProgressBar(std::string what) : what_(std::move(what)), tty_(::isatty(STDERR_FILENO)) {}
+  void operator()(size_t done, size_t total) {
+    const double s = std::chrono::duration<double>(Clock::now() - start_).count();
+    const double rate = s > 0 ? double(done) / s : 0;
+    const double eta = rate > 0 ? double(total - done) / rate : 0;
+    if (tty_) {
+      const int width = 30, filled = total ? int(width * done / total) : width;
+      std::fprintf(stderr, "\r%s [%s%s] %zu/%zu  %.1f images/s  ETA %.0f s ", what_.c_str(),
+                   std::string(size_t(filled), '#').c_str(), std::string(size_t(width - filled), '.').c_str(),
+                   done, total, rate, eta);
+      if (done == total) std::fprintf(stderr, "\n");
+    } else {
+      const size_t step = std::max<size_t>(1, total / 10);
+      if (done % step == 0 || done == total)
+        std::fprintf(stderr, "%s: %zu/%zu (%.1f images/s, ETA %.0f s)\n", what_.c_str(), done, total, rate,
+                     eta);
+    }
+    std::fflush(stderr);
+  }
+
+ private:
+  std::string what_;
+  bool tty_;
+  Clock::time_point start_ = Clock::now();
+};
+
+void logLine(const std::string& line) { std::fprintf(stderr, "jaguar-index: %s\n", line.c_str()); }
+
+std::string megabytes(uint64_t bytes) {
+  std::ostringstream s;
+  s.precision(bytes >= 10'000'000 ? 0 : 2);
+  s << std::fixed << double(bytes) / 1e6 << " MB";
+  return s.str();
+}
+
+int runInfo(const std::string& path) {
+  const IndexFile f = IndexFile::open(path, /*verify_checksums=*/false);
+  size_t searchable = 0, features = 0;
+  for (size_t i = 0; i < f.size(); ++i) {
+    searchable += f.reference(i).searchable;
+    features += f.keypoints(i).size();
+  }
+  const EncodingModel& m = f.model();
+  std::printf("%s: Jaguar index, format %u, %s\n", path.c_str(), f.formatVersion(),
+              megabytes(f.fileSize()).c_str());
+  std::printf("references: %zu (%zu searchable), %zu features (%.0f per reference)\n", f.size(), searchable,
+              features, f.size() ? double(features) / double(f.size()) : 0.0);
+  std::printf("features: %s\n", m.features.describe().c_str());
+  std::printf("encoding: PCA %d -> %d, GMM %d components, Fisher vectors of %d dims\n", m.pca.inputDims(),
+              m.pca.outputDims(), m.gmm.components(), m.fisherDims());
+  std::printf("%-10s %14s %14s  %s\n", "section", "offset", "bytes", "checksum");
+  for (const SectionInfo& s : f.sections())
+    std::printf("%-10s %14llu %14llu  %016llx\n", s.name.c_str(), (unsigned long long)s.offset,
+                (unsigned long long)s.length, (unsigned long long)s.checksum);
+  return 0;
+}
+
+int runVerify(const std::string& path) {
+  const auto t0 = Clock::now();
+  const IndexFile f = IndexFile::open(path, /*verify_checksums=*/true);
+  std::printf("%s: ok (%zu sections, %zu references, %s, checked in %.2f s)\n", path.c_str(),
+              f.sections().size(), f.size(), megabytes(f.fileSize()).c_str(),
+              std::chrono::duration<double>(Clock::now() - t0).count());
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "jaguar-index: builds and maintains reference index files, which recognition memory-maps.\n"
+      "Device: JAGUAR_VK_DEVICE (index or name); validation: JAGUAR_VK_VALIDATION=1."};
+  app.require_subcommand(1);
+
+  IndexBuildOptions build;
+  std::string images, out;
+  CLI::App* cmd_build =
+      app.add_subcommand("build", "extract, train PCA and GMM, encode and hash every image");
+  cmd_build->add_option("--images", images, "a folder of images (searched recursively) or a CSV id,name,path")
+      ->required();
+  cmd_build->add_option("--out", out, "the index file to write (replaced atomically)")->required();
+  cmd_build->add_option("--backend", build.backend, "vulkan (the device) or cpu (OpenCV SIFT, Eigen)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"vulkan", "cpu"}));
+  cmd_build->add_option("--max-features", build.sift.max_features, "SIFT features kept per image")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
+  cmd_build->add_option("--pca-dims", build.training.pca_dims, "PCA output dims")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 128));
+  cmd_build->add_option("--components", build.training.gmm.components, "GMM components")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1024));
+  cmd_build
+      ->add_option("--max-samples", build.training.max_samples, "descriptors sampled to train PCA and GMM")
+      ->capture_default_str();
+  cmd_build->add_option("--seed", build.training.seed, "seed of the sampling")->capture_default_str();
+  cmd_build->add_option("--lsh-tables", build.lsh.tables, "LSH hash tables")->capture_default_str();
+  cmd_build->add_option("--lsh-bits", build.lsh.bits, "bits of each table's hash")->capture_default_str();
+  cmd_build->add_option("--decode-threads", build.decode_threads, "image decoding threads (0 = all cores)")
+      ->capture_default_str();
+
+  std::string info_path, verify_path, add_path, remove_path;
+  CLI::App* cmd_info = app.add_subcommand("info", "counts, settings, section sizes and checksums");
+  cmd_info->add_option("file", info_path, "index file")->required();
+  CLI::App* cmd_verify = app.add_subcommand("verify", "recompute every section's checksum");
+  cmd_verify->add_option("file", verify_path, "index file")->required();
+
+  std::vector<std::string> add_images;
+  std::string add_backend = "vulkan";
+  bool allow_other = false;
+  CLI::App* cmd_add = app.add_subcommand(
+      "add", "encode more images with the index's PCA and GMM (no retraining) and update its tables");
+  cmd_add->add_option("file", add_path, "index file")->required();
+  cmd_add->add_option("images", add_images, "image files (id = file name without extension), folders or CSVs")
+      ->required();
+  cmd_add->add_option("--backend", add_backend, "vulkan or cpu")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"vulkan", "cpu"}));
+  cmd_add->add_flag("--allow-other-extractor", allow_other,
+                    "accept descriptors of the other SIFT implementation than the index was trained on");
+  std::vector<std::string> remove_ids;
+  CLI::App* cmd_remove = app.add_subcommand("remove", "remove references by id and update the tables");
+  cmd_remove->add_option("file", remove_path, "index file")->required();
+  cmd_remove->add_option("ids", remove_ids, "reference ids")->required();
+
+  CLI11_PARSE(app, argc, argv);
+  try {
+    if (*cmd_info) return runInfo(info_path);
+    if (*cmd_verify) return runVerify(verify_path);
+    if (*cmd_build) {
+      const auto t0 = Clock::now();
+      const std::vector<ImageSource> sources = listImages(images);  // duplicate ids fail here
+      if (sources.empty()) throw std::invalid_argument("no images in " + images);
+      logLine(std::to_string(sources.size()) + " images from " + images + ", backend " + build.backend);
+      IndexBackend backend(build.backend, build.sift);
+      ProgressBar bar("extracting");
+      const IndexContents index = buildIndex(sources, build, backend, std::ref(bar), logLine);
+      writeIndex(out, index);
+      const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+      char rate[64];
+      std::snprintf(rate, sizeof rate, " s (%.1f images/s)", double(sources.size()) / s);
+      logLine("wrote " + out + ": " + std::to_string(index.references.size()) + " references in " +
+              std::to_string(int(s + 0.5)) + rate);
+      return index.references.empty() ? 1 : 0;
+    }
+    if (*cmd_add) {
+      const IndexFile f = IndexFile::open(add_path);
+      IndexContents index = f.load();
+      std::vector<ImageSource> sources;
+      for (const std::string& a : add_images) {
+        if (fs::is_directory(a) || fs::path(a).extension() == ".csv") {
+          for (ImageSource& s : listImages(a)) sources.push_back(std::move(s));
+        } else {
+          sources.push_back({fs::path(a).stem().string(), fs::path(a).filename().string(), a});
+        }
+      }
+      std::vector<std::string> existing;
+      for (const ReferenceEntry& e : index.references) existing.push_back(e.info.id);
+      requireUniqueIds(sources, existing);  // before any work
+      IndexBackend backend(add_backend, index.model.features.sift);
+      requireCompatible(index.model.features, FeatureSettings::of(backend.extractor()),
+                        allow_other ? ExtractorPolicy::AllowOther : ExtractorPolicy::RequireSame);
+      std::vector<std::string> problems;
+      ProgressBar bar("extracting");
+      std::vector<ReferenceEntry> entries =
+          extractReferences(sources, backend.extractor(), 0, std::ref(bar), problems);
+      for (const std::string& p : problems) logLine(p);
+      const size_t added = entries.size();
+      addReferences(index, std::move(entries), *backend.encoder(index.model));
+      writeIndex(add_path, index);
+      logLine("added " + std::to_string(added) + " references; " + add_path + " now has " +
+              std::to_string(index.references.size()));
+      return added == sources.size() ? 0 : 1;
+    }
+    if (*cmd_remove) {
+      IndexContents index = IndexFile::open(remove_path).load();
+      removeReferences(index, remove_ids);
+      writeIndex(remove_path, index);
+      logLine("removed " + std::to_string(remove_ids.size()) + " references; " + remove_path + " now has " +
+              std::to_string(index.references.size()));
+      return 0;
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "jaguar-index: error: %s\n", e.what());
+    return 1;
+  }
+  return 1;
+}

@@ -1,0 +1,195 @@
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+
+#include "index_builder/builder.hpp"
+#include "pipeline/search.hpp"
+#include "tests/support/temp_folder.hpp"
+#include "tools/synth/synthetic_image.hpp"
+
+namespace jaguar {
+namespace {
+
+namespace fs = std::filesystem;
+
+class BuilderTest : public test::TempFolderTest {
+ protected:
+  static synth::TextureOptions cover(uint64_t seed) {
+    synth::TextureOptions t;
+    t.width = 240;
+    t.height = 320;
+    t.seed = seed;
+    t.shapes = 120;
+    return t;
+  }
+  // A generated cover (distinct per seed) written as an image file.
+  std::string writeCover(const std::string& name, uint64_t seed) const {
+    const synth::TextureOptions t = cover(seed);
+    const std::string p = path(name);
+    fs::create_directories(fs::path(p).parent_path());
+    EXPECT_TRUE(cv::imwrite(p, synth::makeTexturedImage(t)));
+    return p;
+  }
+};
+
+TEST_F(BuilderTest, ListsAFolderRecursivelyWithRelativeIds) {
+  writeCover("covers/a.jpg", 1);
+  writeCover("covers/sub/b.png", 2);
+  std::ofstream(path("covers/notes.txt")) << "not an image";
+  const auto list = listImages(path("covers"));
+  ASSERT_EQ(list.size(), 2u);
+  EXPECT_EQ(list[0].id, "a");
+  EXPECT_EQ(list[0].name, "a.jpg");
+  EXPECT_EQ(list[1].id, "sub/b");
+  EXPECT_EQ(list[1].name, "b.png");
+  EXPECT_THROW(listImages(path("nowhere")), std::invalid_argument);
+}
+
+TEST_F(BuilderTest, ReadsACsvWithHeaderQuotesAndRelativePaths) {
+  writeCover("set/img/x.jpg", 3);
+  std::ofstream(path("set/list.csv")) << "id,name,path\r\n"
+                                         "x1,\"Title, with comma\",img/x.jpg\n"
+                                         "x2,\"Say \"\"hi\"\"\",img/x.jpg\n";
+  const auto list = listImages(path("set/list.csv"));
+  ASSERT_EQ(list.size(), 2u);
+  EXPECT_EQ(list[0].id, "x1");
+  EXPECT_EQ(list[0].name, "Title, with comma");
+  EXPECT_EQ(list[1].name, "Say \"hi\"");
+  EXPECT_EQ(fs::path(list[0].path), fs::path(path("set")) / "img/x.jpg");
+
+  std::ofstream(path("set/dup.csv")) << "a,A,img/x.jpg\na,B,img/x.jpg\n";
+  try {
+    listImages(path("set/dup.csv"));
+    FAIL() << "duplicate ids accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("duplicate id \"a\""), std::string::npos) << e.what();
+  }
+  std::ofstream(path("set/bad.csv")) << "a,A\n";
+  EXPECT_THROW(listImages(path("set/bad.csv")), std::invalid_argument);
+}
+
+TEST_F(BuilderTest, SkipsUnreadableImagesAndKeepsFeaturelessOnesUnsearchable) {
+  std::vector<ImageSource> sources = {{"good", "good.jpg", writeCover("good.jpg", 104)},
+                                      {"missing", "missing.jpg", path("missing.jpg")},
+                                      {"broken", "broken.jpg", path("broken.jpg")},
+                                      {"flat", "flat.png", path("flat.png")},
+                                      {"tiny", "tiny.png", path("tiny.png")}};
+  std::ofstream(path("broken.jpg")) << "this is not a JPEG";
+  cv::imwrite(path("flat.png"), cv::Mat(200, 200, CV_8UC3, cv::Scalar(90, 120, 30)));
+  cv::imwrite(path("tiny.png"), cv::Mat(8, 8, CV_8UC1, cv::Scalar(3)));
+  OpenCvSift sift;
+  std::vector<std::string> problems;
+  size_t last_done = 0;
+  const auto entries = extractReferences(
+      sources, sift, 2, [&](size_t d, size_t) { last_done = d; }, problems);
+  EXPECT_EQ(last_done, sources.size());
+  ASSERT_EQ(entries.size(), 2u);
+  EXPECT_EQ(entries[0].info.id, "good");
+  EXPECT_TRUE(entries[0].info.searchable);
+  EXPECT_GT(entries[0].keypoints.size(), 50u);
+  EXPECT_EQ(entries[0].info.width, 240);
+  EXPECT_EQ(entries[1].info.id, "flat");
+  EXPECT_FALSE(entries[1].info.searchable);
+  ASSERT_EQ(problems.size(), 4u) << ::testing::PrintToString(problems);
+  for (const char* name : {"missing.jpg", "broken.jpg", "flat.png", "tiny.png"}) {
+    EXPECT_TRUE(std::any_of(problems.begin(), problems.end(), [&](const std::string& p) {
+      return p.find(name) != std::string::npos;
+    })) << name;
+  }
+}
+
+// Build -> save -> load -> search: every reference, photographed (warped), finds itself.
+TEST_F(BuilderTest, BuildSaveLoadSearchRoundTrip) {
+  std::vector<ImageSource> sources;
+  for (int i = 0; i < 12; ++i)
+    sources.push_back(
+        {"cover" + std::to_string(i), "c.jpg", writeCover("c" + std::to_string(i) + ".jpg", 100 + i)});
+  IndexBuildOptions options;
+  options.backend = "cpu";
+  options.training.pca_dims = 32;
+  options.training.gmm.components = 8;
+  options.lsh.tables = 16;  // few references: short hashes, so that a photo shares buckets
+  options.lsh.bits = 2;
+  IndexBackend backend("cpu", options.sift);
+  std::vector<std::string> log;
+  const IndexContents built =
+      buildIndex(sources, options, backend, {}, [&](const std::string& line) { log.push_back(line); });
+  ASSERT_EQ(built.references.size(), sources.size());
+  writeIndex(path("index.jgi"), built);
+  const IndexFile f = IndexFile::open(path("index.jgi"));
+  ASSERT_EQ(f.size(), sources.size());
+  EXPECT_EQ(f.model().features.extractor, "opencv-sift");
+
+  CpuFisherEncoder encoder(f.model());
+  OpenCvSift sift;
+  CpuExactSearch exact(f.fisherVectors());
+  LshIndex lsh = LshIndex::borrow(f.lshBytes(), f.fisherVectors());
+  for (int i = 0; i < 12; ++i) {
+    synth::WarpOptions warp;
+    warp.min_scale = 0.8;
+    warp.max_scale = 1.25;
+    warp.seed = 200 + uint64_t(i);
+    const synth::WarpedPair pair = synth::makeWarpedPair(cover(100 + uint64_t(i)), warp, {});
+    const std::vector<float> q = encoder.encode(sift.extract(pair.query).descriptors);
+    const Eigen::Map<const RowMatrixF> query(q.data(), 1, Eigen::Index(q.size()));
+    EXPECT_EQ(exact.search(query, 1).row(0, 0), i) << "exact, cover " << i;
+    EXPECT_EQ(lsh.search(query, 1).row(0, 0), i) << "lsh, cover " << i;
+  }
+}
+
+// add and remove give the same index (vectors, tables, search results) as a rebuild.
+TEST_F(BuilderTest, AddAndRemoveEqualARebuild) {
+  OpenCvSift sift;
+  std::vector<ImageSource> sources;
+  for (int i = 0; i < 10; ++i)
+    sources.push_back({"r" + std::to_string(i), "r", writeCover("r" + std::to_string(i) + ".jpg", 300 + i)});
+  std::vector<std::string> problems;
+  const std::vector<ReferenceEntry> all = extractReferences(sources, sift, 1, {}, problems);
+  ASSERT_EQ(all.size(), 10u);
+  std::vector<cv::Mat> descriptors;
+  for (const ReferenceEntry& e : all) descriptors.push_back(e.descriptors);
+  EncodingTrainingOptions training;
+  training.pca_dims = 16;
+  training.gmm.components = 4;
+  const EncodingModel model = trainEncodingModel(descriptors, FeatureSettings::of(sift), training);
+  CpuFisherEncoder encoder(model);
+  LshParams lsh;
+  lsh.tables = 6;
+
+  // A rebuild of the tables keeps the centre the index was first hashed around (updates do not
+  // move it: pipeline/lsh.hpp).
+  std::vector<float> centre;
+  auto make = [&](const std::vector<size_t>& which) {
+    IndexContents c;
+    c.model = model;
+    for (size_t i : which) c.references.push_back(all[i]);
+    c.fisher = encodeReferences(encoder, c.references);
+    const VectorSet v{c.fisher.data(), c.fisher.rows(), int(c.fisher.cols())};
+    if (centre.empty()) {
+      c.lsh = buildLshTables(c.fisher, c.references, lsh);
+      const auto kept = LshIndex::borrow(c.lsh, v).center();
+      centre.assign(kept.begin(), kept.end());
+    } else {
+      c.lsh = LshIndex(v, lsh, centre).serialize();
+    }
+    return c;
+  };
+  IndexContents updated = make({0, 1, 2, 3, 4, 5});
+  std::vector<ReferenceEntry> more(all.begin() + 6, all.end());
+  addReferences(updated, more, encoder);
+  removeReferences(updated, {"r1", "r4"});
+  const IndexContents rebuilt = make({0, 2, 3, 5, 6, 7, 8, 9});
+  ASSERT_EQ(updated.references.size(), rebuilt.references.size());
+  for (size_t i = 0; i < rebuilt.references.size(); ++i)
+    EXPECT_EQ(updated.references[i].info.id, rebuilt.references[i].info.id);
+  EXPECT_EQ((updated.fisher - rebuilt.fisher).norm(), 0.0f);
+  EXPECT_EQ(updated.lsh, rebuilt.lsh);
+  EXPECT_THROW(removeReferences(updated, {"no-such-id"}), std::invalid_argument);
+  EXPECT_THROW(addReferences(updated, {all[0]}, encoder), std::invalid_argument);  // id r0 exists
+  EXPECT_EQ(updated.references.size(), rebuilt.references.size());
+}
+
+}  // namespace
+}  // namespace jaguar
