@@ -21,19 +21,10 @@
 
 #include "pipeline/encoding.hpp"
 #include "pipeline/features.hpp"
+#include "pipeline/references.hpp"
 #include "pipeline/search.hpp"
 
 namespace jaguar {
-
-/// What the index knows of a reference besides its features.
-struct ReferenceInfo {
-  std::string id;    ///< unique; what recognition answers
-  std::string name;  ///< for people (a file name, a title)
-  int width = 0, height = 0;
-  /// False for a reference without features (e.g. a flat colour): its Fisher vector is zero,
-  /// near every query under L2, so searches must never return it.
-  bool searchable = true;
-};
 
 /// One reference's data for writing.
 struct ReferenceEntry {
@@ -72,7 +63,7 @@ uint64_t checksum64(std::span<const uint8_t> bytes);
 
 /// A read-only, memory-mapped index. Views (vectors, keypoints, descriptors) borrow the mapping
 /// and stay valid while any copy of this IndexFile lives.
-class IndexFile {
+class IndexFile : public ReferenceDatabase {
  public:
   /// Maps and checks the file: magic, version, the section table, every section's bounds and
   /// checksum (verify_checksums = false skips the large sections' checksums for a faster
@@ -88,18 +79,18 @@ class IndexFile {
   uint64_t fileSize() const;
   const std::vector<SectionInfo>& sections() const { return sections_; }
 
-  const EncodingModel& model() const { return model_; }
-  size_t size() const { return references_.size(); }
-  const ReferenceInfo& reference(size_t i) const { return references_.at(i); }
+  const EncodingModel& model() const override { return model_; }
+  size_t size() const override { return references_.size(); }
+  const ReferenceInfo& reference(size_t i) const override { return references_.at(i); }
   /// Row of the reference with this id, or -1.
   int64_t find(const std::string& id) const;
 
   /// The Fisher vectors, row r = reference r (borrowed from the mapping).
-  VectorSet fisherVectors() const;
-  std::span<const uint8_t> lshBytes() const;
-  std::span<const Keypoint> keypoints(size_t i) const;
+  VectorSet fisherVectors() const override;
+  std::span<const uint8_t> lshBytes() const override;
+  std::span<const Keypoint> keypoints(size_t i) const override;
   /// keypoints(i).size() x 128, CV_8U, a header over the mapping (no copy).
-  cv::Mat descriptors(size_t i) const;
+  cv::Mat descriptors(size_t i) const override;
   /// Everything copied out, for rewriting the index (jaguar-index add/remove).
   IndexContents load() const;
 

@@ -1,0 +1,149 @@
+#include "pipeline/recognizer.hpp"
+
+#include <chrono>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <stdexcept>
+
+#include "pipeline/vulkan_sift.hpp"
+
+namespace jaguar {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double msSince(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+}  // namespace
+
+void RecognizeOptions::check() const {
+  if (k < 1 || k > 100) throw std::invalid_argument("RecognizeOptions::k must lie in [1, 100]");
+  if (min_inliers < 4)
+    throw std::invalid_argument("RecognizeOptions::min_inliers must be at least 4 (a homography)");
+  MatchOptions{ratio}.check();
+  if (!(ransac_px > 0)) throw std::invalid_argument("RecognizeOptions::ransac_px must be positive");
+}
+
+Recognizer::Recognizer(const ReferenceDatabase& database, Context* context, ExtractorPolicy policy)
+    : database_(database),
+      context_(context),
+      lsh_(LshIndex::borrow(database.lshBytes(), database.fisherVectors())) {
+  const EncodingModel& model = database.model();
+  if (context) {
+    extractor_ = std::make_unique<VulkanSift>(*context, model.features.sift);
+    encoder_ = std::make_unique<VulkanFisherEncoder>(*context, model);
+    matcher_ = std::make_unique<VulkanMatcher>(*context);
+  } else {
+    extractor_ = std::make_unique<OpenCvSift>(model.features.sift);
+    encoder_ = std::make_unique<CpuFisherEncoder>(model);
+    matcher_ = std::make_unique<CpuMatcher>();
+  }
+  requireCompatible(model.features, FeatureSettings::of(*extractor_), policy);
+}
+
+Recognizer::~Recognizer() = default;
+
+std::string Recognizer::backend() const { return context_ ? "vulkan" : "cpu"; }
+
+Recognition Recognizer::recognize(std::span<const uint8_t> encoded, const RecognizeOptions& options) {
+  const auto t0 = Clock::now();
+  if (encoded.empty()) throw std::invalid_argument("empty image");
+  const cv::Mat bytes(1, int(encoded.size()), CV_8U, const_cast<uint8_t*>(encoded.data()));
+  cv::Mat image;
+  try {
+    image = cv::imdecode(bytes, cv::IMREAD_COLOR);
+  } catch (const cv::Exception& e) {
+    throw std::invalid_argument(std::string("the image does not decode: ") + e.what());
+  }
+  if (image.empty())
+    throw std::invalid_argument("the image does not decode (not a JPEG or PNG, or truncated)");
+  return run(image, options, msSince(t0));
+}
+
+Recognition Recognizer::recognize(const cv::Mat& image, const RecognizeOptions& options) {
+  return run(image, options, 0);
+}
+
+Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& options, double decode_ms) {
+  options.check();
+  const auto start = Clock::now();
+  Recognition r;
+  r.frame_width = image.cols;
+  r.frame_height = image.rows;
+  r.times.push_back({"decode", decode_ms});
+
+  auto t = Clock::now();
+  const Features f = extractor_->extract(image);
+  r.features = int(f.size());
+  r.times.push_back({"sift", msSince(t)});
+
+  t = Clock::now();
+  const std::vector<float> fv = encoder_->encode(f.descriptors);
+  r.times.push_back({"encode", msSince(t)});
+
+  t = Clock::now();
+  std::vector<size_t> rows;
+  if (f.size() > 0) {
+    const Eigen::Map<const RowMatrixF> query(fv.data(), 1, Eigen::Index(fv.size()));
+    const SearchResult found = lsh_.search(query, options.k);
+    for (int j = 0; j < found.k; ++j)
+      if (found.row(0, j) >= 0) {
+        rows.push_back(size_t(found.row(0, j)));
+        r.candidates.push_back({size_t(found.row(0, j)), database_.reference(size_t(found.row(0, j))).id,
+                                found.distance(0, j), 0, 0});
+      }
+  }
+  r.times.push_back({"search", msSince(t)});
+
+  // Template matching: the frame's descriptors against every candidate's in one batch.
+  t = Clock::now();
+  std::vector<cv::Mat> trains;
+  for (size_t row : rows) trains.push_back(database_.descriptors(row));
+  const std::vector<std::vector<cv::DMatch>> matches =
+      rows.empty() ? std::vector<std::vector<cv::DMatch>>{}
+                   : matcher_->matchBatch(f.descriptors, trains, MatchOptions{options.ratio});
+  r.times.push_back({"match", msSince(t)});
+
+  t = Clock::now();
+  for (size_t c = 0; c < rows.size(); ++c) {
+    Recognition::Candidate& cand = r.candidates[c];
+    cand.matches = int(matches[c].size());
+    if (cand.matches < options.min_inliers) continue;  // cannot reach the threshold
+    const auto ref_keypoints = database_.keypoints(rows[c]);
+    std::vector<cv::Point2f> from, to;
+    for (const cv::DMatch& m : matches[c]) {
+      from.emplace_back(ref_keypoints[size_t(m.trainIdx)].x, ref_keypoints[size_t(m.trainIdx)].y);
+      to.emplace_back(f.keypoints[size_t(m.queryIdx)].x, f.keypoints[size_t(m.queryIdx)].y);
+    }
+    std::vector<uchar> mask;
+    const cv::Mat H = cv::findHomography(from, to, cv::RANSAC, options.ransac_px, mask, 2000, 0.995);
+    if (H.empty()) continue;
+    cand.inliers = cv::countNonZero(mask);
+    if (cand.inliers < options.min_inliers || (r.match && cand.inliers <= r.match->inliers)) continue;
+    const ReferenceInfo& info = database_.reference(rows[c]);
+    Recognition::Match m;
+    m.row = rows[c];
+    m.id = info.id;
+    m.name = info.name;
+    m.width = info.width;
+    m.height = info.height;
+    m.inliers = cand.inliers;
+    m.homography = cv::Matx33d(H);
+    // Corners of the reference's pixel area (pixel centres at integers: -0.5 .. w - 0.5).
+    const std::vector<cv::Point2f> corners = {{-0.5f, -0.5f},
+                                              {float(info.width) - 0.5f, -0.5f},
+                                              {float(info.width) - 0.5f, float(info.height) - 0.5f},
+                                              {-0.5f, float(info.height) - 0.5f}};
+    std::vector<cv::Point2f> projected;
+    cv::perspectiveTransform(corners, projected, H);
+    for (int i = 0; i < 4; ++i) m.corners[size_t(i)] = projected[size_t(i)];
+    r.match = m;
+  }
+  r.times.push_back({"ransac", msSince(t)});
+  r.times.push_back({"total", decode_ms + msSince(start)});
+  return r;
+}
+
+}  // namespace jaguar

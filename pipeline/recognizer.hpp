@@ -1,0 +1,92 @@
+// Online recognition: a camera frame -> which reference it shows and where (the paper's
+// server pipeline): decode -> SIFT -> PCA -> Fisher vector -> LSH top-K -> template matching
+// (2-NN + ratio test, RANSAC homography) against each candidate -> the best verified one.
+#pragma once
+
+#include <array>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "pipeline/encoding.hpp"
+#include "pipeline/features.hpp"
+#include "pipeline/lsh.hpp"
+#include "pipeline/matcher.hpp"
+#include "pipeline/references.hpp"
+#include "runtime/context.hpp"
+
+namespace jaguar {
+
+struct RecognizeOptions {
+  /// Candidates from the shortlist verified by template matching (the paper: 1, up to 10).
+  int k = 1;
+  /// RANSAC inliers a candidate needs to be accepted. 20 by default: on generated covers
+  /// (tests/index_builder/test_recognizer.cpp) a true reference gave at least 150 and an
+  /// unrelated one at most 11; ../shared/BASELINE.md saw unrelated real pairs reach 15-25 on
+  /// repetitive textures, so the usual 15 is too weak. Real photos: issue 7's evaluation.
+  int min_inliers = 20;
+  /// Lowe's ratio for the 2-NN matches.
+  float ratio = 0.8f;
+  /// RANSAC reprojection threshold in frame pixels.
+  double ransac_px = 5.0;
+  /// Throws std::invalid_argument naming the first bad field.
+  void check() const;
+};
+
+/// The answer for one frame.
+struct Recognition {
+  struct Match {
+    size_t row = 0;  ///< the reference's row in the database
+    std::string id, name;
+    std::array<cv::Point2f, 4> corners;  ///< the reference's corners (top-left, top-right,
+                                         ///< bottom-right, bottom-left) in frame pixels
+    int width = 0, height = 0;           ///< the reference's size in pixels
+    int inliers = 0;
+    cv::Matx33d homography;  ///< reference pixels -> frame pixels
+  };
+  struct Candidate {
+    size_t row = 0;
+    std::string id;
+    float distance = 0;  ///< squared L2 between Fisher vectors
+    int matches = 0;     ///< ratio-test matches
+    int inliers = 0;     ///< RANSAC inliers (0 when there were too few matches to try)
+  };
+  std::optional<Match> match;         ///< empty: nothing recognised (not an error)
+  std::vector<Candidate> candidates;  ///< shortlist order
+  int features = 0;                   ///< SIFT features of the frame
+  int frame_width = 0, frame_height = 0;
+  /// Per stage (ms): decode, sift, encode (PCA + FV), search, match, ransac, total. Device
+  /// timestamps are inside sift/encode/match's host times; these are host clocks.
+  std::vector<StageTime> times;
+};
+
+/// Not thread-safe: one recognize() at a time (the server runs one per in-flight pipeline).
+class Recognizer {
+ public:
+  /// `context` null: the CPU backend (OpenCV SIFT, Eigen, OpenCV matcher); otherwise every
+  /// stage that has one runs on the device. The extractor must be compatible with the model's
+  /// training features (requireCompatible, with `policy`). `database` must outlive this.
+  Recognizer(const ReferenceDatabase& database, Context* context,
+             ExtractorPolicy policy = ExtractorPolicy::RequireSame);
+  ~Recognizer();
+
+  /// JPEG or PNG bytes. Throws std::invalid_argument for bytes that do not decode.
+  Recognition recognize(std::span<const uint8_t> encoded, const RecognizeOptions& options = {});
+  /// A decoded image (colour or grey, 8-bit).
+  Recognition recognize(const cv::Mat& image, const RecognizeOptions& options = {});
+
+  std::string backend() const;
+
+ private:
+  Recognition run(const cv::Mat& image, const RecognizeOptions& options, double decode_ms);
+
+  const ReferenceDatabase& database_;
+  Context* context_;
+  std::unique_ptr<FeatureExtractor> extractor_;
+  std::unique_ptr<FisherEncoder> encoder_;
+  std::unique_ptr<DescriptorMatcher> matcher_;
+  LshIndex lsh_;
+};
+
+}  // namespace jaguar

@@ -1,0 +1,150 @@
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <opencv2/imgcodecs.hpp>
+
+#include "index_builder/builder.hpp"
+#include "pipeline/recognizer.hpp"
+#include "tests/support/vulkan_test.hpp"
+#include "tools/synth/synthetic_image.hpp"
+
+namespace jaguar {
+namespace {
+
+synth::TextureOptions cover(uint64_t seed) {
+  synth::TextureOptions t;
+  t.width = 300;
+  t.height = 400;
+  t.seed = seed;
+  t.shapes = 150;
+  return t;
+}
+
+constexpr int kCovers = 8;
+constexpr uint64_t kFirstSeed = 500;
+
+// One index of generated covers for the whole suite (building it is the slow part).
+class RecognizerTest : public test::VulkanTest {
+ protected:
+  static void SetUpTestSuite() {
+    dir = std::filesystem::temp_directory_path() / ("jaguar_recognizer_" + std::to_string(::getpid()));
+    std::filesystem::create_directories(dir);
+    std::vector<ImageSource> sources;
+    for (int i = 0; i < kCovers; ++i) {
+      const std::string p = (dir / ("cover" + std::to_string(i) + ".png")).string();
+      cv::imwrite(p, synth::makeTexturedImage(cover(kFirstSeed + uint64_t(i))));
+      sources.push_back({"cover" + std::to_string(i), "Cover " + std::to_string(i), p});
+    }
+    IndexBuildOptions options;
+    options.backend = "cpu";
+    options.training.pca_dims = 32;
+    options.training.gmm.components = 8;
+    options.lsh.tables = 16;  // few references: short hashes, so that a photo shares buckets
+    options.lsh.bits = 2;
+    IndexBackend backend("cpu", options.sift);
+    writeIndex((dir / "index.jgi").string(),
+               buildIndex(sources, options, backend, {}, [](const std::string&) {}));
+    index = std::make_unique<IndexFile>(IndexFile::open((dir / "index.jgi").string()));
+  }
+  static void TearDownTestSuite() {
+    index.reset();
+    std::filesystem::remove_all(dir);
+  }
+
+  // A photo-like view of cover `seed` and where its corners land.
+  static synth::WarpedPair photo(uint64_t seed, uint64_t warp_seed) {
+    synth::WarpOptions warp;
+    warp.min_scale = 0.7;
+    warp.max_scale = 1.3;
+    warp.seed = warp_seed;
+    synth::Degradation d;
+    d.noise_sigma = 2.0;
+    return synth::makeWarpedPair(cover(seed), warp, d);
+  }
+
+  // Recognises views of every cover; returns the fewest inliers of a correct answer.
+  static int expectEveryCoverRecognised(Recognizer& recognizer) {
+    int fewest = 1 << 30;
+    for (int i = 0; i < kCovers; ++i) {
+      const synth::WarpedPair pair = photo(kFirstSeed + uint64_t(i), 900 + uint64_t(i));
+      const Recognition r = recognizer.recognize(pair.query);
+      if (!r.match) {
+        ADD_FAILURE() << "cover " << i << " not recognised (" << r.features << " features)";
+        continue;
+      }
+      EXPECT_EQ(r.match->id, "cover" + std::to_string(i));
+      EXPECT_EQ(r.match->width, 300);
+      EXPECT_EQ(r.match->height, 400);
+      const cv::Point2d truth[4] = {{-0.5, -0.5}, {299.5, -0.5}, {299.5, 399.5}, {-0.5, 399.5}};
+      for (int c = 0; c < 4; ++c) {
+        const cv::Point2d want = synth::applyHomography(pair.H, truth[c]);
+        const cv::Point2f got = r.match->corners[size_t(c)];
+        EXPECT_LT(std::hypot(got.x - want.x, got.y - want.y), 3.0) << "cover " << i << ", corner " << c;
+      }
+      fewest = std::min(fewest, r.match->inliers);
+      EXPECT_EQ(r.times.back().label, "total");
+    }
+    return fewest;
+  }
+
+  static inline std::filesystem::path dir;
+  static inline std::unique_ptr<IndexFile> index;
+};
+
+TEST_F(RecognizerTest, CpuRecognisesWarpedViewsWithCornersWithinThreePixels) {
+  Recognizer recognizer(*index, nullptr);
+  EXPECT_EQ(recognizer.backend(), "cpu");
+  const int fewest = expectEveryCoverRecognised(recognizer);
+  EXPECT_GE(fewest, 2 * RecognizeOptions{}.min_inliers) << "the threshold leaves little margin";
+  std::printf("fewest inliers of a correct answer: %d\n", fewest);
+}
+
+TEST_F(RecognizerTest, VulkanRecognisesThemToo) {
+  // The index was built with OpenCV's SIFT: using VulkanSift's descriptors must be explicit.
+  EXPECT_THROW(Recognizer(*index, &context()), std::invalid_argument);
+  Recognizer recognizer(*index, &context(), ExtractorPolicy::AllowOther);
+  EXPECT_EQ(recognizer.backend(), "vulkan");
+  expectEveryCoverRecognised(recognizer);
+}
+
+TEST_F(RecognizerTest, AnObjectNotInTheIndexIsNoMatch) {
+  Recognizer recognizer(*index, nullptr);
+  RecognizeOptions all;
+  all.k = kCovers;  // verify every reference: none may pass
+  int most = 0;
+  for (uint64_t seed : {700u, 701u, 702u}) {
+    const Recognition r = recognizer.recognize(photo(seed, seed).query, all);
+    EXPECT_FALSE(r.match) << "cover " << seed << " matched " << r.match->id << " with " << r.match->inliers;
+    EXPECT_EQ(r.candidates.size(), size_t(kCovers));
+    for (const auto& c : r.candidates) most = std::max(most, c.inliers);
+  }
+  EXPECT_LT(most, RecognizeOptions{}.min_inliers);
+  std::printf("most inliers of an unrelated reference: %d\n", most);
+  // A flat frame has no features: no candidates, no match, no error.
+  const Recognition flat = recognizer.recognize(cv::Mat(300, 300, CV_8UC3, cv::Scalar(40, 80, 120)));
+  EXPECT_FALSE(flat.match);
+  EXPECT_EQ(flat.features, 0);
+}
+
+TEST_F(RecognizerTest, EncodedBytesAndBadBytes) {
+  Recognizer recognizer(*index, nullptr);
+  std::vector<uint8_t> jpeg;
+  cv::imencode(".jpg", photo(kFirstSeed + 3, 77).query, jpeg, {cv::IMWRITE_JPEG_QUALITY, 85});
+  const Recognition r = recognizer.recognize(std::span<const uint8_t>(jpeg));
+  ASSERT_TRUE(r.match);
+  EXPECT_EQ(r.match->id, "cover3");
+  EXPECT_GE(r.times.front().ms, 0.0);
+  EXPECT_THROW(recognizer.recognize(std::span<const uint8_t>()), std::invalid_argument);
+  const std::vector<uint8_t> garbage(1000, 0x5A);
+  EXPECT_THROW(recognizer.recognize(std::span<const uint8_t>(garbage)), std::invalid_argument);
+  const std::vector<uint8_t> truncated(jpeg.begin(), jpeg.begin() + 200);
+  EXPECT_THROW(recognizer.recognize(std::span<const uint8_t>(truncated)), std::invalid_argument);
+  RecognizeOptions bad;
+  bad.k = 0;
+  EXPECT_THROW(recognizer.recognize(photo(kFirstSeed, 1).query, bad), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace jaguar
