@@ -67,6 +67,13 @@ add_test(NAME tools.index_remove_unknown COMMAND jaguar-index remove ${JAGUAR_IN
 add_test(NAME tools.index_add COMMAND jaguar-index add ${JAGUAR_INDEX_TEST_DIR}/test.jgi
   ${JAGUAR_INDEX_TEST_DIR}/images/frame.png)
 add_test(NAME tools.index_verify_after_updates COMMAND jaguar-index verify ${JAGUAR_INDEX_TEST_DIR}/test.jgi)
+add_test(NAME tools.recognize COMMAND jaguar-recognize --index ${JAGUAR_INDEX_TEST_DIR}/test.jgi
+  ${JAGUAR_INDEX_TEST_DIR}/images/frame.png ${JAGUAR_INDEX_TEST_DIR}/images/reference.png --json)
+add_test(NAME tools.recognize_not_an_image COMMAND jaguar-recognize --index ${JAGUAR_INDEX_TEST_DIR}/test.jgi
+  ${CMAKE_CURRENT_SOURCE_DIR}/CMakeLists.txt)
+set_tests_properties(tools.recognize tools.recognize_not_an_image PROPERTIES FIXTURES_REQUIRED index_file
+  DEPENDS tools.index_verify_after_updates ENVIRONMENT "${JAGUAR_TEST_ENV}")
+set_tests_properties(tools.recognize_not_an_image PROPERTIES WILL_FAIL TRUE)
 add_test(NAME tools.index_missing_folder COMMAND jaguar-index build --images /nonexistent/folder --out x.jgi)
 set_tests_properties(tools.index_images PROPERTIES FIXTURES_SETUP index_images ENVIRONMENT "${JAGUAR_TEST_ENV}")
 set_tests_properties(tools.index_build PROPERTIES FIXTURES_REQUIRED index_images FIXTURES_SETUP index_file

@@ -32,3 +32,7 @@ install(TARGETS jaguar-info jaguar-runtime-bench jaguar-demo jaguar-bench RUNTIM
 add_executable(jaguar-eval-features eval_features.cpp)
 target_link_libraries(jaguar-eval-features PRIVATE jaguar_tool_common jaguar_pipeline)
 install(TARGETS jaguar-eval-features RUNTIME DESTINATION bin)
+
+add_executable(jaguar-recognize recognize.cpp)
+target_link_libraries(jaguar-recognize PRIVATE jaguar_tool_common jaguar_index_builder)
+install(TARGETS jaguar-recognize RUNTIME DESTINATION bin)

@@ -1,0 +1,117 @@
+// jaguar-recognize: the server's recognition pipeline on image files, from the command line.
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <fstream>
+#include <iterator>
+#include <memory>
+#include <sstream>
+
+#include "index_builder/index_file.hpp"
+#include "pipeline/recognizer.hpp"
+#include "runtime/context.hpp"
+#include "tools/common/tool_common.hpp"
+
+using namespace jaguar;
+
+namespace {
+
+std::string resultJson(const std::string& image, const Recognition& r) {
+  std::ostringstream j;
+  j << "{\"image\": " << tools::jsonString(image) << ", \"match\": ";
+  if (r.match) {
+    const auto& m = *r.match;
+    j << "{\"id\": " << tools::jsonString(m.id) << ", \"name\": " << tools::jsonString(m.name)
+      << ", \"corners\": [";
+    for (size_t c = 0; c < 4; ++c)
+      j << (c ? ", " : "") << "[" << tools::fixed(m.corners[c].x, 2) << ", "
+        << tools::fixed(m.corners[c].y, 2) << "]";
+    j << "], \"size\": [" << m.width << ", " << m.height << "], \"inliers\": " << m.inliers << "}";
+  } else {
+    j << "null";
+  }
+  j << ", \"candidates\": [";
+  for (size_t c = 0; c < r.candidates.size(); ++c)
+    j << (c ? ", " : "") << "{\"id\": " << tools::jsonString(r.candidates[c].id)
+      << ", \"distance\": " << tools::fixed(r.candidates[c].distance, 4)
+      << ", \"matches\": " << r.candidates[c].matches << ", \"inliers\": " << r.candidates[c].inliers << "}";
+  j << "], \"features\": " << r.features << ", \"timings_ms\": {";
+  for (size_t t = 0; t < r.times.size(); ++t)
+    j << (t ? ", " : "") << tools::jsonString(r.times[t].label) << ": " << tools::fixed(r.times[t].ms, 2);
+  j << "}}";
+  return j.str();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "jaguar-recognize: which reference of an index each image shows, where its corners lie, and the time "
+      "of each "
+      "stage (the server's pipeline, from the command line).\n"
+      "Device: JAGUAR_VK_DEVICE (index or name); validation: JAGUAR_VK_VALIDATION=1."};
+  std::string index_path, backend = "auto";
+  std::vector<std::string> images;
+  RecognizeOptions options;
+  bool allow_other = false, json = false;
+  app.add_option("--index", index_path, "index file (jaguar-index build)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  app.add_option("images", images, "JPEG or PNG files")->required()->check(CLI::ExistingFile);
+  app.add_option("--backend", backend,
+                 "vulkan, cpu, or auto: the extractor the index was built with where possible (vulkan needs "
+                 "a device)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"vulkan", "cpu", "auto"}));
+  app.add_option("--k", options.k, "shortlist candidates verified")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100));
+  app.add_option("--min-inliers", options.min_inliers, "RANSAC inliers to accept a match")
+      ->capture_default_str()
+      ->check(CLI::Range(4, 100000));
+  app.add_flag(
+      "--allow-other-extractor", allow_other,
+      "accept the other SIFT implementation than the index was built with (descriptors are interchangeable)");
+  app.add_flag("--json", json, "one JSON object per image (the server's response shape)");
+  CLI11_PARSE(app, argc, argv);
+
+  return tools::runMain("jaguar-recognize", [&] {
+    const IndexFile index = IndexFile::open(index_path, /*verify_checksums=*/false);
+    if (backend == "auto") backend = index.model().features.extractor == "vulkan-sift" ? "vulkan" : "cpu";
+    std::unique_ptr<Context> context;
+    if (backend == "vulkan") context = std::make_unique<Context>();
+    Recognizer recognizer(index, context.get(),
+                          allow_other ? ExtractorPolicy::AllowOther : ExtractorPolicy::RequireSame);
+    if (!json)
+      std::printf("index %s: %zu references; backend %s%s\n", index_path.c_str(), index.size(),
+                  backend.c_str(), context ? (" (" + context->device().name + ")").c_str() : "");
+    int failures = 0;
+    for (const std::string& path : images) {
+      std::ifstream in(path, std::ios::binary);
+      const std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(in)), {});
+      try {
+        const Recognition r = recognizer.recognize(std::span<const uint8_t>(bytes), options);
+        if (json) {
+          std::printf("%s\n", resultJson(path, r).c_str());
+          continue;
+        }
+        std::printf("%s: ", path.c_str());
+        if (r.match) {
+          const auto& m = *r.match;
+          std::printf("%s (%s), %d inliers, corners", m.id.c_str(), m.name.c_str(), m.inliers);
+          for (const auto& c : m.corners) std::printf(" (%.1f, %.1f)", c.x, c.y);
+          std::printf(", size %dx%d\n", m.width, m.height);
+        } else {
+          std::printf("no match (%d features, %zu candidates)\n", r.features, r.candidates.size());
+        }
+        std::printf("  ms:");
+        for (const StageTime& t : r.times) std::printf(" %s %.1f", t.label.c_str(), t.ms);
+        std::printf("\n");
+      } catch (const std::invalid_argument& e) {
+        std::fprintf(stderr, "jaguar-recognize: %s: %s\n", path.c_str(), e.what());
+        ++failures;
+      }
+    }
+    if (context) tools::requireCleanValidation(*context);
+    return failures ? 1 : 0;
+  });
+}
