@@ -87,6 +87,7 @@ class Recognizer {
   std::unique_ptr<FisherEncoder> encoder_;
   std::unique_ptr<DescriptorMatcher> matcher_;
   LshIndex lsh_;
+  CpuExactSearch exact_;  // when LSH finds fewer than k candidates (small or sparse indexes)
 };
 
 }  // namespace jaguar
