@@ -15,6 +15,8 @@ PACKAGES=(
   libopencv-dev libeigen3-dev libflann-dev
   # command-line parsing for every program (--help, typed options, clear errors)
   libcli11-dev
+  # the server: HTTP/1.1 with keep-alive, and JSON
+  libcpp-httplib-dev nlohmann-json3-dev
   # tests (VLFeat: the reference our GMM and Fisher vectors are compared with)
   libgtest-dev googletest libvlfeat-dev
 )

@@ -20,6 +20,8 @@ jaguar_add_test_suite(jaguar_pipeline_tests SOURCES ${JAGUAR_PIPELINE_TEST_SOURC
 file(GLOB JAGUAR_INDEX_BUILDER_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/index_builder/test_*.cpp")
 jaguar_add_test_suite(jaguar_index_builder_tests SOURCES ${JAGUAR_INDEX_BUILDER_TEST_SOURCES}
   LIBS jaguar_index_builder jaguar_synth VLFeat::vl)
+file(GLOB JAGUAR_HOST_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/host/test_*.cpp")
+jaguar_add_test_suite(jaguar_host_tests SOURCES ${JAGUAR_HOST_TEST_SOURCES} LIBS jaguar_host jaguar_synth)
 add_subdirectory(synth)
 
 # The programs as a user runs them, validation on: they fail on any validation message,

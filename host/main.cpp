@@ -1,0 +1,76 @@
+// jaguar-server: recognises camera frames against a reference index, over HTTP.
+#include <CLI/CLI.hpp>
+#include <csignal>
+#include <cstdio>
+#include <memory>
+
+#include "host/server.hpp"
+
+using namespace jaguar;
+
+namespace {
+volatile std::sig_atomic_t g_stop = 0;
+void onSignal(int) { g_stop = 1; }
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "jaguar-server: answers POST /v1/recognize (a JPEG or PNG body) with the reference it shows, its "
+      "corners "
+      "and size; GET /v1/images, /v1/images/{id}, /healthz.\n"
+      "Device: JAGUAR_VK_DEVICE (index or name); validation: JAGUAR_VK_VALIDATION=1."};
+  std::string index_path, backend = "auto";
+  ServerOptions o;
+  bool allow_other = false;
+  app.add_option("--index", index_path, "index file (jaguar-index build)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  app.add_option("--host", o.host, "address to listen on")->capture_default_str();
+  app.add_option("--port", o.port, "port (0: any free one)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 65535));
+  app.add_option("--backend", backend, "vulkan, cpu, or auto (vulkan when a device exists)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"vulkan", "cpu", "auto"}));
+  app.add_option("--pipelines", o.pipelines, "recognitions at once (0: one per core)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 64));
+  app.add_option("--queue", o.queue, "requests waiting for a pipeline before 503")->capture_default_str();
+  app.add_option("--max-pixels", o.max_pixels, "largest image (width x height) accepted")
+      ->capture_default_str();
+  app.add_option("--max-body-bytes", o.max_body_bytes, "largest request body")->capture_default_str();
+  app.add_flag("--allow-other-extractor", allow_other,
+               "accept the other SIFT implementation than the index was built with");
+  app.add_flag("!--quiet", o.log_requests, "no line per request");
+  CLI11_PARSE(app, argc, argv);
+
+  try {
+    const IndexFile index = IndexFile::open(index_path);
+    std::unique_ptr<Context> context;
+    if (backend != "cpu") {
+      try {
+        context = std::make_unique<Context>();
+      } catch (const std::exception& e) {
+        if (backend == "vulkan") throw;
+        std::fprintf(stderr, "jaguar-server: no Vulkan device (%s); using the CPU backend\n", e.what());
+      }
+    }
+    // auto: the extractor the index was built with decides only whether mixing is needed.
+    const ExtractorPolicy policy =
+        allow_other || backend == "auto" ? ExtractorPolicy::AllowOther : ExtractorPolicy::RequireSame;
+    RecognitionServer server(index, context.get(), policy, o);
+    server.start();
+    std::fprintf(stderr, "jaguar-server: %zu references from %s, backend %s; listening on http://%s:%d\n",
+                 index.size(), index_path.c_str(), context ? context->device().name.c_str() : "cpu",
+                 o.host.c_str(), server.port());
+    std::signal(SIGINT, onSignal);
+    std::signal(SIGTERM, onSignal);
+    while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    std::fprintf(stderr, "jaguar-server: stopping (finishing requests in flight)\n");
+    server.stop();
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "jaguar-server: error: %s\n", e.what());
+    return 1;
+  }
+}

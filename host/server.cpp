@@ -1,0 +1,279 @@
+#include "host/server.hpp"
+
+#include <httplib.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
+
+namespace jaguar {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using nlohmann::json;
+
+void reply(httplib::Response& res, int status, const json& body) {
+  res.status = status;
+  res.set_content(body.dump(), "application/json");
+}
+
+void error(httplib::Response& res, int status, const std::string& kind, const std::string& message) {
+  reply(res, status, {{"error", {{"kind", kind}, {"message", message}}}});
+}
+
+uint32_t bigEndian(const uint8_t* p, int bytes) {
+  uint32_t v = 0;
+  for (int i = 0; i < bytes; ++i) v = (v << 8) | p[i];
+  return v;
+}
+
+json referenceJson(const ReferenceInfo& r) {
+  return {{"id", r.id}, {"name", r.name}, {"size", {r.width, r.height}}, {"searchable", r.searchable}};
+}
+
+// Whether a JPEG ends with its end-of-image marker and a PNG with its IEND chunk (within a
+// little trailing padding): decoders fill a truncated image with grey rather than fail.
+bool looksComplete(std::span<const uint8_t> b) {
+  const size_t tail = std::min<size_t>(b.size(), 4096);
+  if (b.size() >= 2 && b[0] == 0xFF && b[1] == 0xD8) {
+    for (size_t i = b.size() - tail; i + 1 < b.size(); ++i)
+      if (b[i] == 0xFF && b[i + 1] == 0xD9) return true;
+    return false;
+  }
+  static const char iend[] = "IEND";
+  return std::search(b.end() - std::ptrdiff_t(std::min<size_t>(tail, 64)), b.end(), iend, iend + 4) !=
+         b.end();
+}
+
+}  // namespace
+
+void ServerOptions::check() const {
+  if (port < 0 || port > 65535) throw std::invalid_argument("port must lie in 0..65535");
+  if (pipelines < 0 || pipelines > 64) throw std::invalid_argument("pipelines must lie in 0..64");
+  if (queue < 0) throw std::invalid_argument("queue must be >= 0");
+  if (max_body_bytes < 1024) throw std::invalid_argument("max_body_bytes must be at least 1024");
+  if (max_pixels < 256) throw std::invalid_argument("max_pixels must be at least 256");
+  if (read_timeout_s < 1) throw std::invalid_argument("read_timeout_s must be at least 1");
+}
+
+bool imageDimensions(std::span<const uint8_t> b, int64_t& width, int64_t& height) {
+  static const uint8_t png[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1A, '\n'};
+  if (b.size() >= 24 && std::equal(png, png + 8, b.begin())) {
+    if (!std::equal(b.begin() + 12, b.begin() + 16, "IHDR")) return false;
+    width = bigEndian(&b[16], 4);
+    height = bigEndian(&b[20], 4);
+    return true;
+  }
+  if (b.size() < 4 || b[0] != 0xFF || b[1] != 0xD8) return false;
+  size_t i = 2;
+  while (i + 4 <= b.size()) {
+    if (b[i] != 0xFF) return false;
+    const uint8_t marker = b[i + 1];
+    if (marker == 0xFF) {  // fill byte
+      ++i;
+      continue;
+    }
+    if (marker == 0x01 || (marker >= 0xD0 && marker <= 0xD7)) {  // no length
+      i += 2;
+      continue;
+    }
+    const size_t length = bigEndian(&b[i + 2], 2);
+    const bool sof = marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 && marker != 0xCC;
+    if (sof) {
+      if (i + 9 > b.size()) return false;
+      height = bigEndian(&b[i + 5], 2);
+      width = bigEndian(&b[i + 7], 2);
+      return true;
+    }
+    if (marker == 0xDA || length < 2) return false;  // scan data before any frame header
+    i += 2 + length;
+  }
+  return false;
+}
+
+RecognitionServer::RecognitionServer(const IndexFile& index, Context* context, ExtractorPolicy policy,
+                                     const ServerOptions& options)
+    : index_(index), context_(context), options_(options) {
+  options_.check();
+  const int n =
+      options_.pipelines > 0 ? options_.pipelines : int(std::max(1u, std::thread::hardware_concurrency()));
+  for (int i = 0; i < n; ++i) idle_.push_back(std::make_unique<Recognizer>(index, context, policy));
+  http_ = std::make_unique<httplib::Server>();
+  // Threads: every pipeline busy plus the queue waiting plus a few for cheap requests.
+  const size_t threads = size_t(n + options_.queue + 4);
+  http_->new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
+  http_->set_payload_max_length(options_.max_body_bytes);
+  http_->set_read_timeout(options_.read_timeout_s, 0);
+  http_->set_write_timeout(options_.read_timeout_s, 0);
+  http_->set_keep_alive_max_count(1000);
+  routes();
+}
+
+RecognitionServer::~RecognitionServer() { stop(); }
+
+std::unique_ptr<Recognizer> RecognitionServer::acquire(bool& overloaded) {
+  std::unique_lock lock(mutex_);
+  overloaded = false;
+  if (idle_.empty()) {
+    if (waiting_ >= options_.queue) {
+      overloaded = true;
+      return nullptr;
+    }
+    ++waiting_;
+    available_.wait(lock, [&] { return !idle_.empty(); });
+    --waiting_;
+  }
+  std::unique_ptr<Recognizer> r = std::move(idle_.back());
+  idle_.pop_back();
+  return r;
+}
+
+void RecognitionServer::release(std::unique_ptr<Recognizer> r) {
+  {
+    std::lock_guard lock(mutex_);
+    idle_.push_back(std::move(r));
+  }
+  available_.notify_one();
+}
+
+void RecognitionServer::routes() {
+  httplib::Server& s = *http_;
+  s.Post("/v1/recognize", [this](const httplib::Request& req, httplib::Response& res) {
+    const auto t0 = Clock::now();
+    const uint64_t id = next_request_++;
+    res.set_header("X-Request-Id", std::to_string(id));
+    RecognizeOptions o;
+    try {
+      if (req.has_param("k")) o.k = std::stoi(req.get_param_value("k"));
+      if (req.has_param("min_inliers")) o.min_inliers = std::stoi(req.get_param_value("min_inliers"));
+      o.check();
+    } catch (const std::exception& e) {
+      return error(res, 400, "bad_option", std::string("k / min_inliers: ") + e.what());
+    }
+    const std::span<const uint8_t> body(reinterpret_cast<const uint8_t*>(req.body.data()), req.body.size());
+    int64_t w = 0, h = 0;
+    if (body.empty()) return error(res, 400, "empty_body", "the body must be a JPEG or PNG image");
+    if (!imageDimensions(body, w, h))
+      return error(res, 400, "not_an_image", "the body is not a JPEG or PNG image");
+    if (!looksComplete(body))
+      return error(res, 400, "truncated_image", "the image is truncated (no end marker)");
+    if (w * h > options_.max_pixels || w <= 0 || h <= 0)
+      return error(res, 422, "too_many_pixels",
+                   "the image header says " + std::to_string(w) + "x" + std::to_string(h) + "; at most " +
+                       std::to_string(options_.max_pixels) + " pixels are accepted");
+    bool overloaded = false;
+    std::unique_ptr<Recognizer> recognizer = acquire(overloaded);
+    if (overloaded) {
+      res.set_header("Retry-After", "1");
+      return error(res, 503, "overloaded", "every pipeline is busy and the queue is full; retry shortly");
+    }
+    try {
+      const Recognition r = recognizer->recognize(body, o);
+      release(std::move(recognizer));
+      json out;
+      if (r.match) {
+        const auto& m = *r.match;
+        json corners = json::array();
+        for (const auto& c : m.corners) corners.push_back({c.x, c.y});
+        out["match"] = {{"id", m.id},
+                        {"name", m.name},
+                        {"corners", corners},
+                        {"size", {m.width, m.height}},
+                        {"inliers", m.inliers}};
+      } else {
+        out["match"] = nullptr;
+      }
+      out["candidates"] = json::array();
+      for (const auto& c : r.candidates)
+        out["candidates"].push_back(
+            {{"id", c.id}, {"distance", c.distance}, {"matches", c.matches}, {"inliers", c.inliers}});
+      out["features"] = r.features;
+      json times = json::object();
+      for (const StageTime& t : r.times) times[t.label] = t.ms;
+      out["timings_ms"] = times;
+      reply(res, 200, out);
+    } catch (const std::invalid_argument& e) {
+      if (recognizer) release(std::move(recognizer));
+      error(res, 400, "bad_image", e.what());
+    } catch (const std::exception& e) {
+      if (recognizer) release(std::move(recognizer));
+      error(res, 500, "internal", e.what());
+    }
+    if (options_.log_requests)
+      std::fprintf(stderr, "request %llu: POST /v1/recognize %d %.1f ms\n", (unsigned long long)id,
+                   res.status, std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+  });
+  s.Get("/v1/images", [this](const httplib::Request&, httplib::Response& res) {
+    json list = json::array();
+    for (size_t i = 0; i < index_.size(); ++i) list.push_back(referenceJson(index_.reference(i)));
+    reply(res, 200, {{"images", list}});
+  });
+  s.Get(R"(/v1/images/(.+))", [this](const httplib::Request& req, httplib::Response& res) {
+    const int64_t row = index_.find(req.matches[1]);
+    if (row < 0)
+      return error(res, 404, "not_found", "no reference with id \"" + std::string(req.matches[1]) + "\"");
+    reply(res, 200, referenceJson(index_.reference(size_t(row))));
+  });
+  s.Get("/healthz", [this](const httplib::Request&, httplib::Response& res) {
+    reply(res, 200,
+          {{"status", "ok"}, {"references", index_.size()}, {"backend", context_ ? "vulkan" : "cpu"}});
+  });
+  // Known paths with another method: 405 naming the allowed one.
+  auto wrong = [](const char* allowed) {
+    return [allowed](const httplib::Request& req, httplib::Response& res) {
+      res.set_header("Allow", allowed);
+      error(res, 405, "method_not_allowed", req.method + " " + req.path + ": use " + allowed);
+    };
+  };
+  for (const char* p : {"/v1/recognize"}) {
+    s.Get(p, wrong("POST"));
+    s.Put(p, wrong("POST"));
+    s.Delete(p, wrong("POST"));
+  }
+  for (const char* p : {"/healthz", "/v1/images"}) {
+    s.Post(p, wrong("GET"));
+    s.Put(p, wrong("GET"));
+    s.Delete(p, wrong("GET"));
+  }
+  // Everything else (unknown paths, oversize bodies) as a JSON error.
+  s.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
+    if (!res.body.empty()) return;
+    if (res.status == 404) return error(res, 404, "not_found", "no such path: " + req.path);
+    if (res.status == 413 && req.get_header_value("Content-Type") == "application/x-www-form-urlencoded")
+      return error(res, 413, "body_too_large",
+                   "a form-encoded body is limited to 8 KiB: send the image with Content-Type: image/jpeg or "
+                   "image/png (curl: -H 'Content-Type: image/jpeg')");
+    if (res.status == 413)
+      return error(res, 413, "body_too_large", "the request body is over the size limit");
+    error(res, res.status, "http", "HTTP error " + std::to_string(res.status));
+  });
+}
+
+void RecognitionServer::start() {
+  if (options_.port == 0) {
+    port_ = http_->bind_to_any_port(options_.host.c_str());
+  } else {
+    port_ = http_->bind_to_port(options_.host.c_str(), options_.port) ? options_.port : -1;
+  }
+  if (port_ <= 0)
+    throw std::runtime_error("cannot listen on " + options_.host + ":" + std::to_string(options_.port) +
+                             " (in use, or not an address of this machine)");
+  auto ended = std::make_shared<std::atomic<bool>>(false);
+  thread_ = std::thread([this, ended] {
+    http_->listen_after_bind();
+    *ended = true;
+  });
+  // The socket already listens (connections queue); wait until the loop accepts them.
+  while (!http_->is_running() && !*ended) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  if (*ended) throw std::runtime_error("the HTTP server stopped at once on port " + std::to_string(port_));
+}
+
+void RecognitionServer::stop() {
+  if (!http_) return;
+  http_->stop();  // stops accepting; the thread pool finishes the requests in flight
+  if (thread_.joinable()) thread_.join();
+}
+
+}  // namespace jaguar

@@ -1,0 +1,78 @@
+// The edge server: HTTP/1.1 (cpp-httplib) in front of a pool of recognition pipelines.
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "index_builder/index_file.hpp"
+#include "pipeline/recognizer.hpp"
+#include "runtime/context.hpp"
+
+namespace httplib {
+class Server;
+}
+
+namespace jaguar {
+
+struct ServerOptions {
+  std::string host = "127.0.0.1";
+  int port = 8080;  ///< 0: any free port (port() says which)
+  /// Recognition pipelines working at once, each with its own buffers and command buffers
+  /// (0: one per core). The device queue is shared; Context serialises submissions.
+  int pipelines = 0;
+  /// Requests that may wait for a pipeline; one more is answered 503 with Retry-After.
+  int queue = 16;
+  /// Largest request body (bytes): more is 413.
+  size_t max_body_bytes = 8u << 20;
+  /// Largest image (width x height) a header may announce: more is 422, before decoding.
+  int64_t max_pixels = 4096ll * 4096;
+  /// Seconds a client may take to send a request.
+  int read_timeout_s = 10;
+  /// Log one line per request on stderr.
+  bool log_requests = true;
+  void check() const;
+};
+
+/// Width and height from a JPEG (SOF marker) or PNG (IHDR) header, without decoding; false
+/// when the bytes are neither or the header is cut short.
+bool imageDimensions(std::span<const uint8_t> bytes, int64_t& width, int64_t& height);
+
+class RecognitionServer {
+ public:
+  /// `context` null: the CPU backend. Both must outlive the server.
+  RecognitionServer(const IndexFile& index, Context* context, ExtractorPolicy policy,
+                    const ServerOptions& options);
+  ~RecognitionServer();
+
+  /// Binds (throws std::runtime_error when it cannot) and serves on a thread of its own.
+  void start();
+  /// Stops accepting, lets requests in flight finish, joins.
+  void stop();
+  int port() const { return port_; }
+
+ private:
+  struct Lease;
+  std::unique_ptr<Recognizer> acquire(bool& overloaded);
+  void release(std::unique_ptr<Recognizer> r);
+  void routes();
+
+  const IndexFile& index_;
+  Context* context_;
+  ServerOptions options_;
+  std::unique_ptr<httplib::Server> http_;
+  std::thread thread_;
+  int port_ = 0;
+
+  std::mutex mutex_;
+  std::condition_variable available_;
+  std::vector<std::unique_ptr<Recognizer>> idle_;
+  int waiting_ = 0;
+  std::atomic<uint64_t> next_request_{1};
+};
+
+}  // namespace jaguar

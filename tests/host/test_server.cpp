@@ -1,0 +1,235 @@
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <thread>
+
+#include "host/server.hpp"
+#include "index_builder/builder.hpp"
+#include "tools/synth/synthetic_image.hpp"
+
+// After Eigen: httplib.h pulls in <resolv.h>, whose _res macro breaks Eigen's headers.
+#include <httplib.h>
+
+namespace jaguar {
+namespace {
+
+using nlohmann::json;
+
+synth::TextureOptions cover(uint64_t seed) {
+  synth::TextureOptions t;
+  t.width = 240;
+  t.height = 320;
+  t.seed = seed;
+  t.shapes = 120;
+  return t;
+}
+
+constexpr int kCovers = 6;
+constexpr uint64_t kFirstSeed = 800;
+
+// A photo-like JPEG of cover `seed` and the homography that made it.
+std::pair<std::string, cv::Matx33d> photo(uint64_t seed, uint64_t warp_seed) {
+  synth::WarpOptions warp;
+  warp.min_scale = 0.7;
+  warp.max_scale = 1.3;
+  warp.seed = warp_seed;
+  const synth::WarpedPair pair = synth::makeWarpedPair(cover(seed), warp, {});
+  std::vector<uint8_t> jpeg;
+  cv::imencode(".jpg", pair.query, jpeg, {cv::IMWRITE_JPEG_QUALITY, 90});
+  return {std::string(jpeg.begin(), jpeg.end()), pair.H};
+}
+
+// The real server (CPU backend) on an ephemeral loopback port, over a generated index.
+class ServerTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir = std::filesystem::temp_directory_path() / ("jaguar_server_" + std::to_string(::getpid()));
+    std::filesystem::create_directories(dir);
+    std::vector<ImageSource> sources;
+    for (int i = 0; i < kCovers; ++i) {
+      const std::string p = (dir / ("cover" + std::to_string(i) + ".png")).string();
+      cv::imwrite(p, synth::makeTexturedImage(cover(kFirstSeed + uint64_t(i))));
+      sources.push_back({"cover" + std::to_string(i), "Cover " + std::to_string(i), p});
+    }
+    IndexBuildOptions options;
+    options.backend = "cpu";
+    options.training.pca_dims = 32;
+    options.training.gmm.components = 8;
+    options.lsh.tables = 16;  // few references: short hashes, so that a photo shares buckets
+    options.lsh.bits = 2;
+    IndexBackend backend("cpu", options.sift);
+    writeIndex((dir / "index.jgi").string(),
+               buildIndex(sources, options, backend, {}, [](const std::string&) {}));
+    index = std::make_unique<IndexFile>(IndexFile::open((dir / "index.jgi").string()));
+  }
+  static void TearDownTestSuite() {
+    index.reset();
+    std::filesystem::remove_all(dir);
+  }
+  void start(ServerOptions o = {}) {
+    o.port = 0;
+    o.log_requests = false;
+    if (o.pipelines == 0) o.pipelines = 2;
+    server = std::make_unique<RecognitionServer>(*index, nullptr, ExtractorPolicy::RequireSame, o);
+    server->start();
+  }
+  httplib::Client client() const {
+    httplib::Client c("127.0.0.1", server->port());
+    c.set_read_timeout(30, 0);
+    return c;
+  }
+  static httplib::Result post(httplib::Client& c, const std::string& body, const char* type = "image/jpeg") {
+    return c.Post("/v1/recognize", body, type);
+  }
+
+  static inline std::filesystem::path dir;
+  static inline std::unique_ptr<IndexFile> index;
+  std::unique_ptr<RecognitionServer> server;
+};
+
+TEST_F(ServerTest, RecognisesPhotosWithCornersWithinThreePixels) {
+  start();
+  httplib::Client c = client();
+  for (int i = 0; i < kCovers; ++i) {
+    const auto [jpeg, H] = photo(kFirstSeed + uint64_t(i), 40 + uint64_t(i));
+    const auto res = post(c, jpeg);
+    ASSERT_TRUE(res);
+    ASSERT_EQ(res->status, 200) << res->body;
+    const json j = json::parse(res->body);
+    ASSERT_FALSE(j["match"].is_null()) << res->body;
+    EXPECT_EQ(j["match"]["id"], "cover" + std::to_string(i));
+    EXPECT_EQ(j["match"]["size"], json({240, 320}));
+    const cv::Point2d truth[4] = {{-0.5, -0.5}, {239.5, -0.5}, {239.5, 319.5}, {-0.5, 319.5}};
+    for (int k = 0; k < 4; ++k) {
+      const cv::Point2d want = synth::applyHomography(H, truth[k]);
+      const double x = j["match"]["corners"][k][0], y = j["match"]["corners"][k][1];
+      EXPECT_LT(std::hypot(x - want.x, y - want.y), 3.0) << "cover " << i << ", corner " << k;
+    }
+    EXPECT_GT(j["timings_ms"]["total"].get<double>(), 0.0);
+    EXPECT_TRUE(j["timings_ms"].contains("sift"));
+  }
+  // Not in the index: no match, not an error.
+  const auto res = post(c, photo(999, 1).first);
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
+  EXPECT_TRUE(json::parse(res->body)["match"].is_null()) << res->body;
+}
+
+TEST_F(ServerTest, BadInputsGetTheirStatusAndTheServerGoesOn) {
+  ServerOptions o;
+  o.max_body_bytes = 256 * 1024;
+  start(o);
+  httplib::Client c = client();
+  const std::string jpeg = photo(kFirstSeed, 3).first;
+  // A JPEG whose frame header claims 60000 x 60000 pixels.
+  std::string huge = jpeg;
+  for (size_t i = 2; i + 9 < huge.size(); ++i)
+    if (uint8_t(huge[i]) == 0xFF && uint8_t(huge[i + 1]) == 0xC0) {
+      huge[i + 5] = char(0xEA), huge[i + 6] = char(0x60), huge[i + 7] = char(0xEA), huge[i + 8] = char(0x60);
+      break;
+    }
+  const struct {
+    std::string body;
+    int status;
+    const char* kind;
+  } cases[] = {{"", 400, "empty_body"},
+               {"definitely not an image", 400, "not_an_image"},
+               {jpeg.substr(0, jpeg.size() / 3), 400, "truncated_image"},
+               {huge, 422, "too_many_pixels"},
+               {std::string(300 * 1024, 'x'), 413, "body_too_large"}};
+  for (const auto& k : cases) {
+    const auto res = post(c, k.body);
+    ASSERT_TRUE(res) << k.kind;
+    EXPECT_EQ(res->status, k.status) << k.kind << ": " << res->body;
+    EXPECT_EQ(json::parse(res->body)["error"]["kind"], k.kind) << res->body;
+  }
+  auto res = c.Get("/v1/recognize");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 405);
+  EXPECT_EQ(res->get_header_value("Allow"), "POST");
+  res = c.Get("/no/such/path");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 404);
+  EXPECT_EQ(json::parse(res->body)["error"]["kind"], "not_found");
+  res = c.Post("/v1/recognize?k=0", jpeg, "image/jpeg");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+  res = c.Post("/v1/recognize", std::string(20000, 'x'), "application/x-www-form-urlencoded");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 413);
+  EXPECT_NE(res->body.find("Content-Type: image/jpeg"), std::string::npos) << res->body;
+  // Still answering, and recognising.
+  res = c.Get("/healthz");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
+  res = post(c, jpeg);
+  ASSERT_TRUE(res);
+  EXPECT_EQ(json::parse(res->body)["match"]["id"], "cover0");
+}
+
+TEST_F(ServerTest, ListsImages) {
+  start();
+  httplib::Client c = client();
+  auto res = c.Get("/v1/images");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(json::parse(res->body)["images"].size(), size_t(kCovers));
+  res = c.Get("/v1/images/cover2");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(json::parse(res->body)["name"], "Cover 2");
+  res = c.Get("/v1/images/nope");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 404);
+}
+
+TEST_F(ServerTest, ConcurrentClientsAllGetCorrectAnswers) {
+  start();
+  constexpr int kClients = 8, kRequests = 3;
+  std::vector<std::pair<std::string, cv::Matx33d>> photos;
+  for (int i = 0; i < kCovers; ++i) photos.push_back(photo(kFirstSeed + uint64_t(i), 60 + uint64_t(i)));
+  std::atomic<int> correct{0};
+  std::vector<std::thread> threads;
+  for (int t = 0; t < kClients; ++t)
+    threads.emplace_back([&, t] {
+      httplib::Client c = client();  // one keep-alive connection per client
+      c.set_keep_alive(true);
+      for (int r = 0; r < kRequests; ++r) {
+        const int i = (t + r) % kCovers;
+        const auto res = post(c, photos[size_t(i)].first);
+        if (res && res->status == 200 && json::parse(res->body)["match"]["id"] == "cover" + std::to_string(i))
+          ++correct;
+      }
+    });
+  for (std::thread& t : threads) t.join();
+  EXPECT_EQ(correct.load(), kClients * kRequests);
+}
+
+TEST_F(ServerTest, AFullQueueAnswers503WithRetryAfter) {
+  ServerOptions o;
+  o.pipelines = 1;
+  o.queue = 0;
+  start(o);
+  const std::string jpeg = photo(kFirstSeed + 1, 5).first;
+  std::atomic<int> ok{0}, busy{0}, other{0};
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 6; ++t)
+    threads.emplace_back([&] {
+      httplib::Client c = client();
+      const auto res = post(c, jpeg);
+      if (res && res->status == 200)
+        ++ok;
+      else if (res && res->status == 503 && res->get_header_value("Retry-After") == "1")
+        ++busy;
+      else
+        ++other;
+    });
+  for (std::thread& t : threads) t.join();
+  EXPECT_GE(ok.load(), 1);
+  EXPECT_GE(busy.load(), 1);
+  EXPECT_EQ(other.load(), 0);
+}
+
+}  // namespace
+}  // namespace jaguar
