@@ -36,3 +36,7 @@ install(TARGETS jaguar-eval-features RUNTIME DESTINATION bin)
 add_executable(jaguar-recognize recognize.cpp)
 target_link_libraries(jaguar-recognize PRIVATE jaguar_tool_common jaguar_index_builder)
 install(TARGETS jaguar-recognize RUNTIME DESTINATION bin)
+
+add_executable(jaguar-demo-data demo_data.cpp)
+target_link_libraries(jaguar-demo-data PRIVATE jaguar_tool_common jaguar_synth)
+install(TARGETS jaguar-demo-data RUNTIME DESTINATION bin)
