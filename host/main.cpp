@@ -41,8 +41,12 @@ int main(int argc, char** argv) {
   app.add_option("--max-body-bytes", o.max_body_bytes, "largest request body")->capture_default_str();
   app.add_flag("--allow-other-extractor", allow_other,
                "accept the other SIFT implementation than the index was built with");
-  app.add_flag("!--quiet", o.log_requests, "no line per request");
+  std::string log_level = "info";
+  app.add_option("--log-level", log_level, "error, warn, or info (info: one line per request)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"error", "warn", "info"}));
   CLI11_PARSE(app, argc, argv);
+  o.log_requests = log_level == "info";
 
   try {
     const IndexFile index = IndexFile::open(index_path);
@@ -52,7 +56,8 @@ int main(int argc, char** argv) {
         context = std::make_unique<Context>();
       } catch (const std::exception& e) {
         if (backend == "vulkan") throw;
-        std::fprintf(stderr, "jaguar-server: no Vulkan device (%s); using the CPU backend\n", e.what());
+        if (log_level != "error")
+          std::fprintf(stderr, "jaguar-server: no Vulkan device (%s); using the CPU backend\n", e.what());
       }
     }
     // auto: the extractor the index was built with decides only whether mixing is needed.
@@ -60,13 +65,14 @@ int main(int argc, char** argv) {
         allow_other || backend == "auto" ? ExtractorPolicy::AllowOther : ExtractorPolicy::RequireSame;
     RecognitionServer server(index, context.get(), policy, o);
     server.start();
-    std::fprintf(stderr, "jaguar-server: %zu references from %s, backend %s; listening on http://%s:%d\n",
-                 index.size(), index_path.c_str(), context ? context->device().name.c_str() : "cpu",
-                 o.host.c_str(), server.port());
+    if (log_level == "info")
+      std::fprintf(stderr, "jaguar-server: %zu references from %s, backend %s; listening on http://%s:%d\n",
+                   index.size(), index_path.c_str(), context ? context->device().name.c_str() : "cpu",
+                   o.host.c_str(), server.port());
     std::signal(SIGINT, onSignal);
     std::signal(SIGTERM, onSignal);
     while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    std::fprintf(stderr, "jaguar-server: stopping (finishing requests in flight)\n");
+    if (log_level == "info") std::fprintf(stderr, "jaguar-server: stopping (finishing requests in flight)\n");
     server.stop();
     return 0;
   } catch (const std::exception& e) {

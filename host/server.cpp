@@ -21,6 +21,18 @@ void reply(httplib::Response& res, int status, const json& body) {
 
 void error(httplib::Response& res, int status, const std::string& kind, const std::string& message) {
   reply(res, status, {{"error", {{"kind", kind}, {"message", message}}}});
+  res.set_header("X-Error-Kind", kind);  // for the metrics (countRequest)
+}
+
+// Upper bounds (ms) of the latency histogram buckets.
+const double kLatencyBucketsMs[] = {1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000};
+
+// The path as a metric label: ids folded, unknown paths as "other" (bounded label values).
+std::string pathLabel(const std::string& path) {
+  if (path == "/v1/recognize" || path == "/v1/images" || path == "/healthz" || path == "/metrics")
+    return path;
+  if (path.rfind("/v1/images/", 0) == 0) return "/v1/images/{id}";
+  return "other";
 }
 
 uint32_t bigEndian(const uint8_t* p, int bytes) {
@@ -127,6 +139,7 @@ std::unique_ptr<Recognizer> RecognitionServer::acquire(bool& overloaded) {
   }
   std::unique_ptr<Recognizer> r = std::move(idle_.back());
   idle_.pop_back();
+  ++busy_;
   return r;
 }
 
@@ -134,6 +147,7 @@ void RecognitionServer::release(std::unique_ptr<Recognizer> r) {
   {
     std::lock_guard lock(mutex_);
     idle_.push_back(std::move(r));
+    --busy_;
   }
   available_.notify_one();
 }
@@ -172,6 +186,7 @@ void RecognitionServer::routes() {
     try {
       const Recognition r = recognizer->recognize(body, o);
       release(std::move(recognizer));
+      observeStages(r.times);
       json out;
       if (r.match) {
         const auto& m = *r.match;
@@ -216,6 +231,9 @@ void RecognitionServer::routes() {
       return error(res, 404, "not_found", "no reference with id \"" + std::string(req.matches[1]) + "\"");
     reply(res, 200, referenceJson(index_.reference(size_t(row))));
   });
+  s.Get("/metrics", [this](const httplib::Request&, httplib::Response& res) {
+    res.set_content(metricsText(), "text/plain; version=0.0.4");
+  });
   s.Get("/healthz", [this](const httplib::Request&, httplib::Response& res) {
     reply(res, 200,
           {{"status", "ok"}, {"references", index_.size()}, {"backend", context_ ? "vulkan" : "cpu"}});
@@ -232,11 +250,12 @@ void RecognitionServer::routes() {
     s.Put(p, wrong("POST"));
     s.Delete(p, wrong("POST"));
   }
-  for (const char* p : {"/healthz", "/v1/images"}) {
+  for (const char* p : {"/healthz", "/v1/images", "/metrics"}) {
     s.Post(p, wrong("GET"));
     s.Put(p, wrong("GET"));
     s.Delete(p, wrong("GET"));
   }
+  s.set_logger([this](const httplib::Request& req, const httplib::Response& res) { countRequest(req, res); });
   // Everything else (unknown paths, oversize bodies) as a JSON error.
   s.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
     if (!res.body.empty()) return;
@@ -249,6 +268,68 @@ void RecognitionServer::routes() {
       return error(res, 413, "body_too_large", "the request body is over the size limit");
     error(res, res.status, "http", "HTTP error " + std::to_string(res.status));
   });
+}
+
+void RecognitionServer::countRequest(const httplib::Request& req, const httplib::Response& res) {
+  std::lock_guard lock(metrics_mutex_);
+  ++requests_[{pathLabel(req.path), res.status}];
+  const std::string kind = res.get_header_value("X-Error-Kind");
+  if (!kind.empty()) ++errors_[kind];
+}
+
+void RecognitionServer::observeStages(const std::vector<StageTime>& times) {
+  std::lock_guard lock(metrics_mutex_);
+  for (const StageTime& t : times) {
+    Histogram& h = stages_[t.label];
+    h.buckets.resize(std::size(kLatencyBucketsMs), 0);
+    for (size_t b = 0; b < std::size(kLatencyBucketsMs); ++b)
+      if (t.ms <= kLatencyBucketsMs[b]) ++h.buckets[b];
+    h.sum += t.ms;
+    ++h.count;
+  }
+}
+
+std::string RecognitionServer::metricsText() {
+  int waiting = 0, busy = 0;
+  {
+    std::lock_guard lock(mutex_);
+    waiting = waiting_;
+    busy = busy_;
+  }
+  std::lock_guard lock(metrics_mutex_);
+  std::string out;
+  auto line = [&](const std::string& s) { out += s + "\n"; };
+  line("# HELP jaguar_requests_total Requests answered, by path and HTTP status.");
+  line("# TYPE jaguar_requests_total counter");
+  for (const auto& [key, n] : requests_)
+    line("jaguar_requests_total{path=\"" + key.first + "\",status=\"" + std::to_string(key.second) + "\"} " +
+         std::to_string(n));
+  line("# HELP jaguar_errors_total Error answers, by kind.");
+  line("# TYPE jaguar_errors_total counter");
+  for (const auto& [kind, n] : errors_)
+    line("jaguar_errors_total{kind=\"" + kind + "\"} " + std::to_string(n));
+  line("# HELP jaguar_stage_latency_ms Time of each recognition stage, and the total, in ms.");
+  line("# TYPE jaguar_stage_latency_ms histogram");
+  for (const auto& [stage, h] : stages_) {
+    for (size_t b = 0; b < h.buckets.size(); ++b) {
+      char le[32];
+      std::snprintf(le, sizeof le, "%g", kLatencyBucketsMs[b]);
+      line("jaguar_stage_latency_ms_bucket{stage=\"" + stage + "\",le=\"" + le + "\"} " +
+           std::to_string(h.buckets[b]));
+    }
+    line("jaguar_stage_latency_ms_bucket{stage=\"" + stage + "\",le=\"+Inf\"} " + std::to_string(h.count));
+    char sum[64];
+    std::snprintf(sum, sizeof sum, "%.3f", h.sum);
+    line("jaguar_stage_latency_ms_sum{stage=\"" + stage + "\"} " + sum);
+    line("jaguar_stage_latency_ms_count{stage=\"" + stage + "\"} " + std::to_string(h.count));
+  }
+  line("# HELP jaguar_queue_depth Recognition requests waiting for a pipeline.");
+  line("# TYPE jaguar_queue_depth gauge");
+  line("jaguar_queue_depth " + std::to_string(waiting));
+  line("# HELP jaguar_pipelines_busy Recognition pipelines at work.");
+  line("# TYPE jaguar_pipelines_busy gauge");
+  line("jaguar_pipelines_busy " + std::to_string(busy));
+  return out;
 }
 
 void RecognitionServer::start() {

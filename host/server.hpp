@@ -3,6 +3,7 @@
 
 #include <atomic>
 #include <condition_variable>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -15,7 +16,9 @@
 
 namespace httplib {
 class Server;
-}
+struct Request;
+struct Response;
+}  // namespace httplib
 
 namespace jaguar {
 
@@ -73,6 +76,21 @@ class RecognitionServer {
   std::vector<std::unique_ptr<Recognizer>> idle_;
   int waiting_ = 0;
   std::atomic<uint64_t> next_request_{1};
+
+  // Prometheus metrics (GET /metrics), under metrics_mutex_.
+  void countRequest(const httplib::Request& req, const httplib::Response& res);
+  void observeStages(const std::vector<StageTime>& times);
+  std::string metricsText();
+  std::mutex metrics_mutex_;
+  std::map<std::pair<std::string, int>, uint64_t> requests_;  // (path, status)
+  std::map<std::string, uint64_t> errors_;                    // by kind
+  struct Histogram {
+    std::vector<uint64_t> buckets;  // cumulative at the end, per kLatencyBucketsMs bound
+    double sum = 0;
+    uint64_t count = 0;
+  };
+  std::map<std::string, Histogram> stages_;
+  int busy_ = 0;  // pipelines lent out, under mutex_
 };
 
 }  // namespace jaguar

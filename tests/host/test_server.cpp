@@ -184,6 +184,27 @@ TEST_F(ServerTest, ListsImages) {
   EXPECT_EQ(res->status, 404);
 }
 
+TEST_F(ServerTest, MetricsCountRequestsErrorsAndStageTimes) {
+  start();
+  httplib::Client c = client();  // one connection: each request is counted before the next
+  c.set_keep_alive(true);
+  ASSERT_TRUE(post(c, photo(kFirstSeed + 2, 9).first));
+  ASSERT_TRUE(post(c, "not an image"));
+  ASSERT_TRUE(c.Get("/v1/images/cover1"));
+  const auto res = c.Get("/metrics");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
+  const std::string& m = res->body;
+  for (const char* want :
+       {"jaguar_requests_total{path=\"/v1/recognize\",status=\"200\"} 1\n",
+        "jaguar_requests_total{path=\"/v1/recognize\",status=\"400\"} 1\n",
+        "jaguar_requests_total{path=\"/v1/images/{id}\",status=\"200\"} 1\n",
+        "jaguar_errors_total{kind=\"not_an_image\"} 1\n", "jaguar_stage_latency_ms_count{stage=\"sift\"} 1\n",
+        "jaguar_stage_latency_ms_bucket{stage=\"total\",le=\"+Inf\"} 1\n",
+        "# TYPE jaguar_stage_latency_ms histogram\n", "jaguar_queue_depth 0\n", "jaguar_pipelines_busy 0\n"})
+    EXPECT_NE(m.find(want), std::string::npos) << want << " missing from\n" << m;
+}
+
 TEST_F(ServerTest, ConcurrentClientsAllGetCorrectAnswers) {
   start();
   constexpr int kClients = 8, kRequests = 3;
