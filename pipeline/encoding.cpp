@@ -13,10 +13,6 @@
 namespace jaguar {
 namespace {
 
-double msSince(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-}
-
 bool allFinite(const auto& m) { return m.size() == 0 || m.allFinite(); }
 
 // Posterior terms and component weights below this are skipped, as vl_fisher_encode does.

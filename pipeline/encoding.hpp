@@ -190,7 +190,6 @@ class VulkanFisherEncoder : public FisherEncoder {
   };
   // Runs the kernels over one chunk; `fisher` false stops after the projection.
   void run(const std::vector<cv::Mat>& sets, const Chunk& chunk, bool fisher);
-  void ensure(Buffer& buffer, uint64_t bytes, const char* name);
 
   Context& context_;
   EncoderShape shape_;

@@ -41,12 +41,6 @@ static_assert(sizeof(GpuNearest2) == 16 && sizeof(WorkItem) == 16 && sizeof(Merg
 // The byte kernel reads element 4w + k from byte k of uint w: a CV_8U row as it lies in memory.
 static_assert(std::endian::native == std::endian::little);
 
-uint64_t ceilDiv(uint64_t a, uint64_t b) { return (a + b - 1) / b; }
-
-double msSince(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-}
-
 std::string describeMat(const cv::Mat& m) {
   return std::to_string(m.rows) + "x" + std::to_string(m.cols) + " " + cv::typeToString(m.type());
 }
@@ -223,14 +217,6 @@ VulkanMatcher::VulkanMatcher(Context& context, const MatcherShape& shape)
                            {}});
 }
 
-void VulkanMatcher::ensure(Buffer& buffer, uint64_t bytes, const char* name) {
-  if (buffer && buffer.size() >= bytes) return;
-  // Grow by at least half again, so a slowly growing input does not reallocate every call.
-  const uint64_t grown = buffer ? std::max(bytes, buffer.size() + buffer.size() / 2) : bytes;
-  buffer = Buffer();  // free first: the new one may need the memory
-  buffer = Buffer(context_, (grown + 255) / 256 * 256, MemoryUsage::Device, name);
-}
-
 std::vector<NearestTwo> VulkanMatcher::nearestTwo(const cv::Mat& query, const cv::Mat& train) {
   return nearestTwoBatch(query, {train}).front();
 }
@@ -350,11 +336,11 @@ std::vector<std::vector<NearestTwo>> VulkanMatcher::nearestTwoBatch(const cv::Ma
   // --- buffers -----------------------------------------------------------------------------
   const uint64_t result_chunk_bytes = n_sets * chunk_pad * sizeof(GpuNearest2);
   const uint64_t partial_bytes = pieces.size() * chunk_pad * sizeof(GpuNearest2);
-  ensure(queries_, n_queries * row_bytes, "match queries");
-  ensure(train_, n_train * row_bytes, "match train");
-  ensure(plan_, (items.size() + merges.size()) * sizeof(WorkItem), "match plan");
-  ensure(result_, n_chunks * result_chunk_bytes, "match results");
-  if (!direct) ensure(partial_, partial_bytes, "match partials");
+  ensureCapacity(context_, queries_, n_queries * row_bytes, "match queries");
+  ensureCapacity(context_, train_, n_train * row_bytes, "match train");
+  ensureCapacity(context_, plan_, (items.size() + merges.size()) * sizeof(WorkItem), "match plan");
+  ensureCapacity(context_, result_, n_chunks * result_chunk_bytes, "match results");
+  if (!direct) ensureCapacity(context_, partial_, partial_bytes, "match partials");
   upload(context_, queries_, q.data, n_queries * row_bytes);
   for (uint64_t s = 0; s < n_sets; ++s)
     if (sets[s].rows > 0)

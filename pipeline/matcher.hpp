@@ -144,7 +144,6 @@ class VulkanMatcher : public DescriptorMatcher {
   const MatcherShape& shape() const { return shape_; }
 
  private:
-  void ensure(Buffer& buffer, uint64_t bytes, const char* name);
 
   Context& context_;
   MatcherShape shape_;

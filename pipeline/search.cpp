@@ -26,8 +26,6 @@ constexpr double kUnit = 0x1.0p-24;  // unit roundoff of float
 // in any order.
 double gamma(double n) { return n * kUnit / (1 - n * kUnit); }
 
-uint64_t ceilDiv(uint64_t a, uint64_t b) { return (a + b - 1) / b; }
-
 std::string megabytes(uint64_t bytes) { return std::to_string((bytes + (1 << 19)) >> 20) + " MiB"; }
 
 // Squared norm in double of every row: finite rows only.
@@ -305,13 +303,6 @@ VulkanExactSearch::VulkanExactSearch(Context& context, VectorSet vectors, const 
                                     {shape_.queries_per_invocation, shape_.rows_per_invocation}});
 }
 
-void VulkanExactSearch::ensure(Buffer& buffer, uint64_t bytes, const char* name) {
-  if (buffer && buffer.size() >= bytes) return;
-  const uint64_t grown = buffer ? std::max(bytes, buffer.size() + buffer.size() / 2) : bytes;
-  buffer = Buffer();  // free first: the new one may need the memory
-  buffer = Buffer(context_, (grown + 255) / 256 * 256, MemoryUsage::Device, name);
-}
-
 SearchResult VulkanExactSearch::search(const Eigen::Ref<const RowMatrixF>& queries, int k) {
   checkQueries(queries, dims_, k, "VulkanExactSearch");
   if (k > kMaxK)
@@ -374,10 +365,10 @@ SearchResult VulkanExactSearch::search(const Eigen::Ref<const RowMatrixF>& queri
 
   // --- buffers -----------------------------------------------------------------------------
   const uint64_t distance_bytes = chunk * m * 4, partial_bytes = chunk * pieces * uk * sizeof(GpuPair);
-  ensure(queries_, n * row_bytes, "search queries");
-  ensure(distances_, distance_bytes, "search distances");
-  if (pieces > 1) ensure(partial_, partial_bytes, "search partial top-k");
-  ensure(result_, n_chunks * result_chunk_bytes, "search results");
+  ensureCapacity(context_, queries_, n * row_bytes, "search queries");
+  ensureCapacity(context_, distances_, distance_bytes, "search distances");
+  if (pieces > 1) ensureCapacity(context_, partial_, partial_bytes, "search partial top-k");
+  ensureCapacity(context_, result_, n_chunks * result_chunk_bytes, "search results");
   if (uint32_t(dims_) == vec4_per_row_ * 4 && queries.outerStride() == dims_) {
     upload(context_, queries_, queries.data(), n * row_bytes);
   } else {

@@ -152,7 +152,6 @@ class VulkanExactSearch : public VectorSearch {
     Buffer rows;  // rows [first, first + count) of the device's (non-zero) rows
     uint64_t first = 0, count = 0;
   };
-  void ensure(Buffer& buffer, uint64_t bytes, const char* name);
 
   Context& context_;
   ExactSearchShape shape_;

@@ -20,8 +20,6 @@ constexpr uint64_t kDescriptorBytes = kDescriptorLength * sizeof(float);
 // A skipped component's log constant: exp of it minus any real one is 0, with no inf - inf.
 constexpr float kSkippedLogConst = -1e30f;
 
-uint64_t ceilDiv(uint64_t a, uint64_t b) { return (a + b - 1) / b; }
-
 }  // namespace
 
 EncoderShape EncoderShape::forDevice(const DeviceInfo& device, int components) {
@@ -130,14 +128,6 @@ VulkanFisherEncoder::VulkanFisherEncoder(Context& context, EncodingModel model, 
   upload<float>(context, gmm_scalars_, scalars);
 }
 
-void VulkanFisherEncoder::ensure(Buffer& buffer, uint64_t bytes, const char* name) {
-  bytes = std::max<uint64_t>(bytes, 256);
-  if (buffer && buffer.size() >= bytes) return;
-  const uint64_t grown = buffer ? std::max(bytes, buffer.size() + buffer.size() / 2) : bytes;
-  buffer = Buffer();  // free first: the new one may need the memory
-  buffer = Buffer(context_, ceilDiv(grown, 256) * 256, MemoryUsage::Device, name);
-}
-
 void VulkanFisherEncoder::run(const std::vector<cv::Mat>& sets, const Chunk& chunk, bool fisher) {
   const uint64_t k_count = static_cast<uint64_t>(model_.gmm.components());
   const uint64_t length = static_cast<uint64_t>(model_.fisherDims());
@@ -154,11 +144,11 @@ void VulkanFisherEncoder::run(const std::vector<cv::Mat>& sets, const Chunk& chu
     at += static_cast<uint64_t>(m.rows);
     segments[s + 1] = static_cast<uint32_t>(at);
   }
-  ensure(descriptors_, rows * kDescriptorBytes, "encoder descriptors");
-  ensure(projected_, rows * dp * sizeof(float), "encoder projections");
-  ensure(posteriors_, rows * k_count * sizeof(float), "encoder posteriors");
-  ensure(segments_, segments.size() * sizeof(uint32_t), "encoder segments");
-  ensure(fisher_, std::max<uint64_t>(chunk.sets, 1) * length * sizeof(float), "encoder fisher vectors");
+  ensureCapacity(context_, descriptors_, rows * kDescriptorBytes, "encoder descriptors");
+  ensureCapacity(context_, projected_, rows * dp * sizeof(float), "encoder projections");
+  ensureCapacity(context_, posteriors_, rows * k_count * sizeof(float), "encoder posteriors");
+  ensureCapacity(context_, segments_, segments.size() * sizeof(uint32_t), "encoder segments");
+  ensureCapacity(context_, fisher_, std::max<uint64_t>(chunk.sets, 1) * length * sizeof(float), "encoder fisher vectors");
   if (chunk.rows > 0) upload<float>(context_, descriptors_, host);
   upload<uint32_t>(context_, segments_, segments);
 

@@ -1,5 +1,7 @@
 #include "runtime/buffer.hpp"
 
+#include <algorithm>
+
 #include <utility>
 
 #include "runtime/context.hpp"
@@ -117,6 +119,13 @@ void download(Context& context, const Buffer& src, void* data, uint64_t bytes, u
   seq.copy(BufferRange(src, offset, bytes), readback);
   seq.eval();
   std::memcpy(data, readback.mapped(), bytes);
+}
+
+void ensureCapacity(Context& context, Buffer& buffer, uint64_t bytes, const char* name) {
+  if (buffer && buffer.size() >= bytes) return;
+  const uint64_t grown = buffer ? std::max(bytes, buffer.size() + buffer.size() / 2) : bytes;
+  buffer = Buffer();  // free first: the new one may need the memory
+  buffer = Buffer(context, std::max<uint64_t>((grown + 255) / 256 * 256, 256), MemoryUsage::Device, name);
 }
 
 }  // namespace jaguar

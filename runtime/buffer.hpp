@@ -53,6 +53,11 @@ class Buffer {
 };
 
 /// A part of a buffer, as bound to a kernel or copied. size 0 means "to the end".
+/// Makes `buffer` a device buffer of at least `bytes` (rounded up to 256): kept when big enough,
+/// else replaced by one at least half again as large, so that a slowly growing input does not
+/// reallocate every call. For buffers reused across calls; contents are not kept.
+void ensureCapacity(Context& context, Buffer& buffer, uint64_t bytes, const char* name);
+
 struct BufferRange {
   const Buffer* buffer = nullptr;
   uint64_t offset = 0;

@@ -13,6 +13,9 @@ namespace jaguar {
 
 class Context;
 
+/// a / b rounded up (workgroups for items, chunks for rows).
+inline uint64_t ceilDiv(uint64_t a, uint64_t b) { return (a + b - 1) / b; }
+
 /// Workgroup counts of a dispatch.
 struct Groups {
   uint32_t x = 1, y = 1, z = 1;

@@ -2,6 +2,7 @@
 // with the barriers their buffer accesses need, one submission, a fence and timestamps.
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <initializer_list>
 #include <string>
@@ -26,6 +27,11 @@ struct StageTime {
 /// Adds `add` into `total` by label (new labels appended, in first-seen order): the times of
 /// a call made of several submissions.
 void accumulateStageTimes(std::vector<StageTime>& total, const std::vector<StageTime>& add);
+
+/// Host milliseconds since t0 (the host-clock stage times).
+inline double msSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
 
 /// Inserts the pipeline barriers a sequence of commands needs, from what each command reads
 /// and writes. Whole buffers are tracked; one global memory barrier covers each hazard.

@@ -54,10 +54,6 @@ void writeJson(const std::string& path, const std::vector<JsonRow>& rows) {
   if (!out) throw std::runtime_error("failed writing " + path);
 }
 
-double msSince(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
-
 // --- match ----------------------------------------------------------------------------------
 
 struct MatchArgs {

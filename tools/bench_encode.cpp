@@ -35,10 +35,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double msSince(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
-
 double relativeError(const Eigen::Ref<const RowMatrixF>& got, const Eigen::Ref<const RowMatrixF>& want) {
   return double((got - want).norm()) / std::max<double>(want.norm(), 1e-30);
 }

@@ -30,10 +30,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double msSince(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
-
 // --- synthetic Fisher vectors ----------------------------------------------------------------
 
 uint64_t mix(uint64_t z) {
