@@ -25,8 +25,7 @@ void RecognizeOptions::check() const {
 Recognizer::Recognizer(const ReferenceDatabase& database, Context* context, ExtractorPolicy policy)
     : database_(database),
       context_(context),
-      lsh_(LshIndex::borrow(database.lshBytes(), database.fisherVectors())),
-      exact_(database.fisherVectors()) {
+      lsh_(LshIndex::borrow(database.lshBytes(), database.fisherVectors())) {
   const EncodingModel& model = database.model();
   if (context) {
     extractor_ = std::make_unique<VulkanSift>(*context, model.features.sift);
@@ -87,7 +86,10 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
     SearchResult found = lsh_.search(query, options.k);
     // Too few in the query's buckets (a small index leaves most buckets empty): exact search,
     // a few ms even at 10k references.
-    if (found.row(0, options.k - 1) < 0) found = exact_.search(query, options.k);
+    if (found.row(0, options.k - 1) < 0) {
+      if (!exact_) exact_ = std::make_unique<CpuExactSearch>(database_.fisherVectors());
+      found = exact_->search(query, options.k);
+    }
     for (int j = 0; j < found.k; ++j)
       if (found.row(0, j) >= 0) {
         rows.push_back(size_t(found.row(0, j)));

@@ -87,7 +87,9 @@ class Recognizer {
   std::unique_ptr<FisherEncoder> encoder_;
   std::unique_ptr<DescriptorMatcher> matcher_;
   LshIndex lsh_;
-  CpuExactSearch exact_;  // when LSH finds fewer than k candidates (small or sparse indexes)
+  // When LSH finds fewer than k candidates (small or sparse indexes); made on first use, since
+  // it reads every vector and a server makes one recognizer per pipeline.
+  std::unique_ptr<CpuExactSearch> exact_;
 };
 
 }  // namespace jaguar
