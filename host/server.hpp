@@ -59,7 +59,6 @@ class RecognitionServer {
   int port() const { return port_; }
 
  private:
-  struct Lease;
   std::unique_ptr<Recognizer> acquire(bool& overloaded);
   void release(std::unique_ptr<Recognizer> r);
   void routes();

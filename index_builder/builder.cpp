@@ -185,7 +185,9 @@ std::vector<ReferenceEntry> extractReferences(const std::vector<ImageSource>& so
           ReferenceEntry e;
           e.info = {src.id, src.name, slot.image.cols, slot.image.rows, any};
           e.keypoints = std::move(f.keypoints);
-          e.descriptors = f.descriptors;
+          // As bytes, exact for SIFT's integer values: a quarter of the memory for a whole
+          // reference set, and what the index file stores.
+          f.descriptors.convertTo(e.descriptors, CV_8U);
           if (!any)
             problems.push_back(src.path +
                                ": no features (a flat image?); kept but never returned by a search");
@@ -213,7 +215,7 @@ void IndexBuildOptions::check() const {
   if (decode_threads < 0) throw std::invalid_argument("decode_threads must be >= 0");
 }
 
-IndexBackend::IndexBackend(const std::string& backend, const SiftOptions& sift) : backend_(backend) {
+IndexBackend::IndexBackend(const std::string& backend, const SiftOptions& sift) {
   if (backend == "vulkan") {
     context_ = std::make_unique<Context>();
     extractor_ = std::make_unique<VulkanSift>(*context_, sift);
@@ -245,10 +247,7 @@ RowMatrixF encodeReferences(FisherEncoder& encoder, const std::vector<ReferenceE
   return out;
 }
 
-std::vector<uint8_t> buildLshTables(const RowMatrixF& fisher, const std::vector<ReferenceEntry>& entries,
-                                    const LshParams& options) {
-  // Rows without features are zero vectors; the searchers skip zero rows (pipeline/search.hpp).
-  (void)entries;
+std::vector<uint8_t> buildLshTables(const RowMatrixF& fisher, const LshParams& options) {
   const VectorSet vectors{fisher.data(), fisher.rows(), int(fisher.cols())};
   return LshIndex(vectors, options).serialize();
 }
@@ -283,7 +282,7 @@ IndexContents buildIndex(const std::vector<ImageSource>& sources, const IndexBui
   phase("trained PCA and GMM");
   index.fisher = encodeReferences(*backend.encoder(index.model), index.references);
   phase("encoded Fisher vectors");
-  index.lsh = buildLshTables(index.fisher, index.references, options.lsh);
+  index.lsh = buildLshTables(index.fisher, options.lsh);
   phase("built LSH tables");
   return index;
 }

@@ -38,6 +38,7 @@ using ProgressFn = std::function<void(size_t, size_t)>;
 /// calling thread, in input order. An image that cannot be read or decoded, or that the
 /// extractor refuses (too small, too large), is skipped with a line in `problems` naming it.
 /// An image without features is kept, marked not searchable, with a line in `problems`.
+/// Descriptors are returned as CV_8U.
 std::vector<ReferenceEntry> extractReferences(const std::vector<ImageSource>& sources,
                                               FeatureExtractor& extractor, int decode_threads,
                                               const ProgressFn& progress, std::vector<std::string>& problems);
@@ -61,10 +62,8 @@ class IndexBackend {
   ~IndexBackend();
   FeatureExtractor& extractor() { return *extractor_; }
   std::unique_ptr<FisherEncoder> encoder(const EncodingModel& model);
-  const std::string& backend() const { return backend_; }
 
  private:
-  std::string backend_;
   std::unique_ptr<Context> context_;
   std::unique_ptr<FeatureExtractor> extractor_;
 };
@@ -73,9 +72,9 @@ class IndexBackend {
 RowMatrixF encodeReferences(FisherEncoder& encoder, const std::vector<ReferenceEntry>& entries,
                             const ProgressFn& progress = {});
 
-/// LSH tables over the searchable references' Fisher vectors, serialised for the index file.
-std::vector<uint8_t> buildLshTables(const RowMatrixF& fisher, const std::vector<ReferenceEntry>& entries,
-                                    const LshParams& options);
+/// LSH tables over the Fisher vectors, serialised for the index file. Rows of references
+/// without features are zero and never hashed (pipeline/lsh.hpp).
+std::vector<uint8_t> buildLshTables(const RowMatrixF& fisher, const LshParams& options);
 
 /// The whole build: extract, train (on all references' descriptors), encode, hash.
 /// `log` receives one line per phase and per problem.

@@ -139,9 +139,10 @@ cv::Mat descriptorBytes(const ReferenceEntry& e) {
   if (size_t(d.rows) != e.keypoints.size())
     throw std::invalid_argument("reference " + e.info.id + ": " + std::to_string(d.rows) +
                                 " descriptors for " + std::to_string(e.keypoints.size()) + " keypoints");
+  if (d.type() == CV_8UC1 && d.isContinuous()) return d;  // as the builder keeps them: no copy
   cv::Mat b;
   d.convertTo(b, CV_8U);  // SIFT descriptors are integers 0..255: exact
-  return b.isContinuous() ? b : b.clone();
+  return b;
 }
 
 }  // namespace

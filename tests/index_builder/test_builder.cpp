@@ -168,7 +168,7 @@ TEST_F(BuilderTest, AddAndRemoveEqualARebuild) {
     c.fisher = encodeReferences(encoder, c.references);
     const VectorSet v{c.fisher.data(), c.fisher.rows(), int(c.fisher.cols())};
     if (centre.empty()) {
-      c.lsh = buildLshTables(c.fisher, c.references, lsh);
+      c.lsh = buildLshTables(c.fisher, lsh);
       const auto kept = LshIndex::borrow(c.lsh, v).center();
       centre.assign(kept.begin(), kept.end());
     } else {
