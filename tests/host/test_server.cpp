@@ -7,7 +7,7 @@
 #include <thread>
 
 #include "host/server.hpp"
-#include "index_builder/builder.hpp"
+#include "tests/support/generated_index.hpp"
 #include "tools/synth/synthetic_image.hpp"
 
 // After Eigen: httplib.h pulls in <resolv.h>, whose _res macro breaks Eigen's headers.
@@ -47,23 +47,7 @@ class ServerTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir = std::filesystem::temp_directory_path() / ("jaguar_server_" + std::to_string(::getpid()));
-    std::filesystem::create_directories(dir);
-    std::vector<ImageSource> sources;
-    for (int i = 0; i < kCovers; ++i) {
-      const std::string p = (dir / ("cover" + std::to_string(i) + ".png")).string();
-      cv::imwrite(p, synth::makeTexturedImage(cover(kFirstSeed + uint64_t(i))));
-      sources.push_back({"cover" + std::to_string(i), "Cover " + std::to_string(i), p});
-    }
-    IndexBuildOptions options;
-    options.backend = "cpu";
-    options.training.pca_dims = 32;
-    options.training.gmm.components = 8;
-    options.lsh.tables = 16;  // few references: short hashes, so that a photo shares buckets
-    options.lsh.bits = 2;
-    IndexBackend backend("cpu", options.sift);
-    writeIndex((dir / "index.jgi").string(),
-               buildIndex(sources, options, backend, {}, [](const std::string&) {}));
-    index = std::make_unique<IndexFile>(IndexFile::open((dir / "index.jgi").string()));
+    index = std::make_unique<IndexFile>(test::writeGeneratedIndex(dir, kCovers, kFirstSeed, cover));
   }
   static void TearDownTestSuite() {
     index.reset();

@@ -7,6 +7,7 @@
 #include "index_builder/builder.hpp"
 #include "pipeline/search.hpp"
 #include "tests/support/temp_folder.hpp"
+#include "tests/support/generated_index.hpp"
 #include "tools/synth/synthetic_image.hpp"
 
 namespace jaguar {
@@ -106,12 +107,7 @@ TEST_F(BuilderTest, BuildSaveLoadSearchRoundTrip) {
   for (int i = 0; i < 12; ++i)
     sources.push_back(
         {"cover" + std::to_string(i), "c.jpg", writeCover("c" + std::to_string(i) + ".jpg", 100 + i)});
-  IndexBuildOptions options;
-  options.backend = "cpu";
-  options.training.pca_dims = 32;
-  options.training.gmm.components = 8;
-  options.lsh.tables = 16;  // few references: short hashes, so that a photo shares buckets
-  options.lsh.bits = 2;
+  const IndexBuildOptions options = test::smallIndexOptions();
   IndexBackend backend("cpu", options.sift);
   std::vector<std::string> log;
   const IndexContents built =

@@ -1,0 +1,45 @@
+// A small index of generated covers, as the recognition and server tests need one.
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <opencv2/imgcodecs.hpp>
+#include <string>
+#include <vector>
+
+#include "index_builder/builder.hpp"
+#include "tools/synth/synthetic_image.hpp"
+
+namespace jaguar::test {
+
+/// Options for an index of a handful of covers: a small PCA and GMM, and short LSH hashes (with
+/// few references, long hashes leave a photo's buckets empty).
+inline IndexBuildOptions smallIndexOptions() {
+  IndexBuildOptions options;
+  options.backend = "cpu";
+  options.training.pca_dims = 32;
+  options.training.gmm.components = 8;
+  options.lsh.tables = 16;
+  options.lsh.bits = 2;
+  return options;
+}
+
+/// Writes cover(first_seed + i) for i < count as dir/cover<i>.png (id "cover<i>", name
+/// "Cover <i>"), builds their index with the CPU backend, writes it to dir/index.jgi, opens it.
+inline IndexFile writeGeneratedIndex(const std::filesystem::path& dir, int count, uint64_t first_seed,
+                                     const std::function<synth::TextureOptions(uint64_t)>& cover) {
+  std::filesystem::create_directories(dir);
+  std::vector<ImageSource> sources;
+  for (int i = 0; i < count; ++i) {
+    const std::string p = (dir / ("cover" + std::to_string(i) + ".png")).string();
+    cv::imwrite(p, synth::makeTexturedImage(cover(first_seed + uint64_t(i))));
+    sources.push_back({"cover" + std::to_string(i), "Cover " + std::to_string(i), p});
+  }
+  const IndexBuildOptions options = smallIndexOptions();
+  IndexBackend backend("cpu", options.sift);
+  const std::string index = (dir / "index.jgi").string();
+  writeIndex(index, buildIndex(sources, options, backend, {}, [](const std::string&) {}));
+  return IndexFile::open(index);
+}
+
+}  // namespace jaguar::test
