@@ -11,6 +11,8 @@
 #include <stdexcept>
 #include <thread>
 
+#include "pipeline/parallel.hpp"
+
 namespace jaguar {
 
 namespace {
@@ -67,30 +69,6 @@ void walshHadamard(float* x, int n) {
         x[j] = a + b;
         x[j + h] = a - b;
       }
-}
-
-// Runs body(begin, end) over [0, n) cut into one range per core.
-void parallelFor(int64_t n, const std::function<void(int64_t, int64_t)>& body) {
-  const int64_t threads =
-      std::clamp<int64_t>(std::thread::hardware_concurrency(), 1, std::max<int64_t>(1, n / 16));
-  if (threads <= 1) {
-    body(0, n);
-    return;
-  }
-  std::vector<std::thread> pool;
-  std::exception_ptr error;
-  std::mutex mutex;
-  for (int64_t t = 0; t < threads; ++t)
-    pool.emplace_back([&, t] {
-      try {
-        body(n * t / threads, n * (t + 1) / threads);
-      } catch (...) {
-        std::lock_guard lock(mutex);
-        if (!error) error = std::current_exception();
-      }
-    });
-  for (auto& th : pool) th.join();
-  if (error) std::rethrow_exception(error);
 }
 
 // Squared norm in double; throws when the row is not finite.
