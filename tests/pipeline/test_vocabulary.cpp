@@ -1,0 +1,137 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "pipeline/vocabulary.hpp"
+
+namespace jaguar {
+namespace {
+
+// n descriptors around each of `prototypes` random SIFT-like prototypes (uint8, N x 128), row
+// i belonging to prototype i % prototypes.
+cv::Mat clusteredDescriptors(int prototypes, int n, uint64_t seed, int spread = 6) {
+  std::mt19937_64 rng(seed);
+  std::vector<std::vector<int>> proto(size_t(prototypes), std::vector<int>(128));
+  for (auto& p : proto)
+    for (int& v : p) v = int(rng() % 120);
+  cv::Mat d(prototypes * n, 128, CV_8U);
+  for (int i = 0; i < d.rows; ++i)
+    for (int c = 0; c < 128; ++c) {
+      const int noise = int(rng() % uint64_t(2 * spread + 1)) - spread;
+      d.at<uint8_t>(i, c) = uint8_t(std::clamp(proto[size_t(i % prototypes)][size_t(c)] + noise, 0, 255));
+    }
+  return d;
+}
+
+VocabularyOptions smallTree(int branching, int depth) {
+  VocabularyOptions o;
+  o.branching = branching;
+  o.depth = depth;
+  o.max_samples = 100000;
+  return o;
+}
+
+TEST(Vocabulary, SeparatedClustersGetOneWordEach) {
+  const cv::Mat d = clusteredDescriptors(4, 50, 1);
+  const Vocabulary v = Vocabulary::train(d, smallTree(4, 1));
+  ASSERT_EQ(v.words(), 4u);
+  const std::vector<uint32_t> w = v.quantize(d);
+  std::vector<int> word_of(4, -1);
+  for (int i = 0; i < d.rows; ++i) {
+    int& expected = word_of[size_t(i % 4)];
+    if (expected < 0) expected = int(w[size_t(i)]);
+    EXPECT_EQ(int(w[size_t(i)]), expected) << "row " << i;
+  }
+  std::sort(word_of.begin(), word_of.end());
+  EXPECT_EQ(std::unique(word_of.begin(), word_of.end()), word_of.end()) << "two clusters share a word";
+}
+
+TEST(Vocabulary, DeterministicAndSerialisable) {
+  const cv::Mat d = clusteredDescriptors(30, 40, 2, 20);
+  const VocabularyOptions o = smallTree(3, 4);
+  const Vocabulary a = Vocabulary::train(d, o), b = Vocabulary::train(d, o);
+  EXPECT_EQ(a.serialize(), b.serialize());
+  EXPECT_GT(a.words(), 20u);
+  EXPECT_LE(a.words(), 81u);  // 3^4
+  const std::vector<uint8_t> bytes = a.serialize();
+  const Vocabulary c = Vocabulary::deserialize(bytes), borrowed = Vocabulary::deserialize(bytes, true);
+  EXPECT_EQ(c.serialize(), bytes);
+  EXPECT_EQ(a.quantize(d), c.quantize(d));
+  EXPECT_EQ(a.quantize(d), borrowed.quantize(d));
+  // Float descriptors with the same values give the same words.
+  cv::Mat f;
+  d.convertTo(f, CV_32F);
+  EXPECT_EQ(a.quantize(d), a.quantize(f));
+  VocabularyOptions other = o;
+  other.seed = 9;
+  EXPECT_NE(Vocabulary::train(d, other).serialize(), bytes);
+}
+
+TEST(Vocabulary, RejectsBadInputAndBytes) {
+  EXPECT_THROW(Vocabulary::train(clusteredDescriptors(1, 3, 3), smallTree(10, 2)), std::invalid_argument);
+  EXPECT_THROW(Vocabulary::train(cv::Mat(20, 64, CV_8U, cv::Scalar(1)), smallTree(2, 2)),
+               std::invalid_argument);
+  EXPECT_THROW(smallTree(1, 2).check(), std::invalid_argument);
+  EXPECT_THROW(smallTree(10, 9).check(), std::invalid_argument);
+  const std::vector<uint8_t> good =
+      Vocabulary::train(clusteredDescriptors(8, 10, 4), smallTree(2, 3)).serialize();
+  std::vector<uint8_t> bad = good;
+  bad[0] = 'X';
+  EXPECT_THROW(Vocabulary::deserialize(bad), std::runtime_error);
+  bad = good;
+  bad.pop_back();
+  EXPECT_THROW(Vocabulary::deserialize(bad), std::runtime_error);
+  bad = good;
+  // The last child slot pointing back at the root would make the descent loop.
+  const int32_t loop = 0;
+  std::memcpy(bad.data() + bad.size() - 4, &loop, 4);
+  EXPECT_THROW(Vocabulary::deserialize(bad), std::runtime_error);
+}
+
+TEST(InvertedFile, TfIdfCosineByHand) {
+  // Rows: 0 = {w0, w0, w1}, 1 = {w1, w2}, 2 = {} (never returned). Two rows with words: idf(w0) =
+  // idf(w2) = log 2, idf(w1) = log 1 = 0.
+  const std::vector<uint32_t> r0 = {0, 0, 1}, r1 = {1, 2}, r2 = {};
+  const std::vector<uint8_t> bytes = InvertedFile::build(3, {r0, r1, r2});
+  const InvertedFile f = InvertedFile::borrow(bytes);
+  EXPECT_EQ(f.rows(), 3u);
+  EXPECT_EQ(f.words(), 3u);
+  // {w0}: row 0's histogram (2 log2, 0, 0) is parallel to the query's: cosine 1.
+  std::vector<VoteHit> hits = f.search(std::vector<uint32_t>{0}, 5);
+  ASSERT_EQ(hits.size(), 1u);
+  EXPECT_EQ(hits[0].row, 0u);
+  EXPECT_NEAR(hits[0].score, 1.0f, 1e-6f);
+  // {w0, w2}: both rows at cosine 1/sqrt(2); the tie goes to the lower row.
+  hits = f.search(std::vector<uint32_t>{2, 0}, 5);
+  ASSERT_EQ(hits.size(), 2u);
+  EXPECT_EQ(hits[0].row, 0u);
+  EXPECT_EQ(hits[1].row, 1u);
+  EXPECT_NEAR(hits[0].score, 1 / std::sqrt(2.0f), 1e-6f);
+  EXPECT_NEAR(hits[1].score, 1 / std::sqrt(2.0f), 1e-6f);
+  EXPECT_EQ(f.search(std::vector<uint32_t>{2, 0}, 1).size(), 1u);
+  // w1 is in every row with words: no evidence.
+  EXPECT_TRUE(f.search(std::vector<uint32_t>{1, 1}, 5).empty());
+  EXPECT_TRUE(f.search(std::vector<uint32_t>{}, 5).empty());
+  EXPECT_THROW(f.search(std::vector<uint32_t>{3}, 5), std::invalid_argument);
+  EXPECT_THROW(f.search(std::vector<uint32_t>{0}, 0), std::invalid_argument);
+  EXPECT_THROW(InvertedFile::build(2, {r0, r1}), std::invalid_argument);  // w2 >= 2 words
+}
+
+TEST(InvertedFile, RejectsBadBytes) {
+  const std::vector<uint32_t> r0 = {0, 1}, r1 = {1};
+  const std::vector<uint8_t> good = InvertedFile::build(2, {r0, r1});
+  std::vector<uint8_t> bad = good;
+  bad[1] = 'x';
+  EXPECT_THROW(InvertedFile::borrow(bad), std::runtime_error);
+  bad = good;
+  bad.resize(bad.size() - 8);
+  EXPECT_THROW(InvertedFile::borrow(bad), std::runtime_error);
+  bad = good;
+  const uint32_t row = 7;  // the last posting names a row that does not exist
+  std::memcpy(bad.data() + bad.size() - 8, &row, 4);
+  EXPECT_THROW(InvertedFile::borrow(bad), std::runtime_error);
+}
+
+}  // namespace
+}  // namespace jaguar
