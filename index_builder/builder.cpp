@@ -178,6 +178,7 @@ void IndexBuildOptions::check() const {
   training.gmm.check();
   lsh.check();
   if (decode_threads < 0) throw std::invalid_argument("decode_threads must be >= 0");
+  if (voting) vocabulary.check();
 }
 
 IndexBackend::IndexBackend(const std::string& backend, const SiftOptions& sift) {
@@ -217,6 +218,27 @@ std::vector<uint8_t> buildLshTables(const RowMatrixF& fisher, const LshParams& o
   return LshIndex(vectors, options).serialize();
 }
 
+namespace {
+
+// Logs "what in N s" per phase of a long job, timing each from the end of the one before.
+class PhaseLog {
+ public:
+  explicit PhaseLog(const std::function<void(const std::string&)>& log) : log_(log) {}
+  void operator()(const std::string& what) {
+    const auto now = std::chrono::steady_clock::now();
+    char s[32];
+    std::snprintf(s, sizeof s, " in %.1f s", std::chrono::duration<double>(now - t0_).count());
+    t0_ = now;
+    if (log_) log_(what + s);
+  }
+
+ private:
+  const std::function<void(const std::string&)>& log_;
+  std::chrono::steady_clock::time_point t0_ = std::chrono::steady_clock::now();
+};
+
+}  // namespace
+
 IndexContents buildIndex(const std::vector<ImageSource>& sources, const IndexBuildOptions& options,
                          IndexBackend& backend, const ProgressFn& progress,
                          const std::function<void(const std::string&)>& log) {
@@ -224,14 +246,7 @@ IndexContents buildIndex(const std::vector<ImageSource>& sources, const IndexBui
   requireUniqueIds(sources);
   std::vector<std::string> problems;
   IndexContents index;
-  auto t0 = std::chrono::steady_clock::now();
-  auto phase = [&](const std::string& what) {  // "what took N s", and restart the clock
-    const auto now = std::chrono::steady_clock::now();
-    char s[32];
-    std::snprintf(s, sizeof s, " in %.1f s", std::chrono::duration<double>(now - t0).count());
-    t0 = now;
-    log(what + s);
-  };
+  PhaseLog phase(log);
   index.references =
       extractReferences(sources, backend.extractor(), options.decode_threads, progress, problems);
   for (const std::string& p : problems) log(p);
@@ -249,7 +264,43 @@ IndexContents buildIndex(const std::vector<ImageSource>& sources, const IndexBui
   phase("encoded Fisher vectors");
   index.lsh = buildLshTables(index.fisher, options.lsh);
   phase("built LSH tables");
+  if (options.voting) buildVocabulary(index, options.vocabulary, progress, log);
   return index;
+}
+
+namespace {
+
+// The inverted file over the entries' words.
+std::vector<uint8_t> invertedFileOf(const IndexContents& index, uint32_t words) {
+  std::vector<std::span<const uint32_t>> rows;
+  for (const ReferenceEntry& e : index.references)
+    rows.push_back(e.info.searchable ? std::span<const uint32_t>(e.words) : std::span<const uint32_t>{});
+  return InvertedFile::build(words, rows);
+}
+
+}  // namespace
+
+void buildVocabulary(IndexContents& index, const VocabularyOptions& options, const ProgressFn& progress,
+                     const std::function<void(const std::string&)>& log) {
+  options.check();
+  PhaseLog phase(log);
+  std::vector<cv::Mat> per_image;
+  for (const ReferenceEntry& e : index.references) per_image.push_back(e.descriptors);
+  RowMatrixF samples = sampleDescriptors(per_image, uint64_t(options.max_samples), options.seed);
+  const cv::Mat sample_mat(int(samples.rows()), int(samples.cols()), CV_32F, samples.data());
+  const Vocabulary vocabulary = Vocabulary::train(sample_mat, options);
+  samples.resize(0, 0);
+  phase("trained a vocabulary of " + std::to_string(vocabulary.words()) + " words on " +
+        std::to_string(sample_mat.rows) + " descriptors");
+  for (size_t i = 0; i < index.references.size(); ++i) {
+    ReferenceEntry& e = index.references[i];
+    e.words = vocabulary.quantize(e.descriptors);
+    if (progress && (i % 64 == 63 || i + 1 == index.references.size()))
+      progress(i + 1, index.references.size());
+  }
+  index.vocabulary = vocabulary.serialize();
+  index.inverted = invertedFileOf(index, vocabulary.words());
+  phase("quantised every keypoint and built the inverted file");
 }
 
 void addReferences(IndexContents& index, std::vector<ReferenceEntry> entries, FisherEncoder& encoder) {
@@ -264,7 +315,14 @@ void addReferences(IndexContents& index, std::vector<ReferenceEntry> entries, Fi
   if (old_rows > 0) all.topRows(old_rows) = index.fisher;
   if (fv.rows() > 0) all.bottomRows(fv.rows()) = fv;
   index.fisher = std::move(all);
-  for (ReferenceEntry& e : entries) index.references.push_back(std::move(e));
+  if (!index.vocabulary.empty()) {
+    const Vocabulary vocabulary = Vocabulary::deserialize(index.vocabulary);
+    for (ReferenceEntry& e : entries) e.words = vocabulary.quantize(e.descriptors);
+    for (ReferenceEntry& e : entries) index.references.push_back(std::move(e));
+    index.inverted = invertedFileOf(index, vocabulary.words());
+  } else {
+    for (ReferenceEntry& e : entries) index.references.push_back(std::move(e));
+  }
   LshIndex lsh = LshIndex::borrow(index.lsh, {index.fisher.data(), old_rows, int(index.fisher.cols())});
   lsh.append({index.fisher.data(), index.fisher.rows(), int(index.fisher.cols())});
   index.lsh = lsh.serialize();
@@ -292,6 +350,8 @@ void removeReferences(IndexContents& index, const std::vector<std::string>& ids)
   index.lsh = lsh.serialize();
   index.fisher = std::move(kept);
   index.references = std::move(refs);
+  if (!index.inverted.empty())
+    index.inverted = invertedFileOf(index, InvertedFile::borrow(index.inverted).words());
 }
 
 }  // namespace jaguar

@@ -54,6 +54,10 @@ struct IndexBuildOptions {
   SiftOptions sift;
   EncodingTrainingOptions training;
   LshParams lsh;
+  /// The visual vocabulary for descriptor-level voting (pipeline/vocabulary.hpp); `voting`
+  /// false leaves it out (recognition then has the paper's Fisher-vector shortlist only).
+  bool voting = true;
+  VocabularyOptions vocabulary;
   int decode_threads = 0;
   /// Throws std::invalid_argument naming the first bad field.
   void check() const;
@@ -81,7 +85,14 @@ RowMatrixF encodeReferences(FisherEncoder& encoder, const std::vector<ReferenceE
 /// without features are zero and never hashed (pipeline/lsh.hpp).
 std::vector<uint8_t> buildLshTables(const RowMatrixF& fisher, const LshParams& options);
 
-/// The whole build: extract, train (on all references' descriptors), encode, hash.
+/// Trains a vocabulary on the references' descriptors (sampled evenly with the seed), quantises
+/// every reference's keypoints into its `words` and builds the inverted file: what descriptor-
+/// level voting needs. Replaces a vocabulary the index had. `log` receives one line per phase.
+void buildVocabulary(IndexContents& index, const VocabularyOptions& options, const ProgressFn& progress,
+                     const std::function<void(const std::string&)>& log);
+
+/// The whole build: extract, train (on all references' descriptors), encode, hash, and the
+/// vocabulary when options.voting.
 /// `log` receives one line per phase and per problem.
 IndexContents buildIndex(const std::vector<ImageSource>& sources, const IndexBuildOptions& options,
                          IndexBackend& backend, const ProgressFn& progress,
@@ -89,6 +100,8 @@ IndexContents buildIndex(const std::vector<ImageSource>& sources, const IndexBui
 
 /// Adds `entries` (already extracted with settings compatible with the index's model) to
 /// `index`, encoding them with `encoder` and re-hashing: the same tables a rebuild would give.
+/// With a vocabulary, their keypoints are quantised and the inverted file rebuilt (the
+/// vocabulary itself is not retrained).
 void addReferences(IndexContents& index, std::vector<ReferenceEntry> entries, FisherEncoder& encoder);
 
 /// Removes the references with these ids; throws std::invalid_argument (changing nothing) for

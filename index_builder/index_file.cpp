@@ -9,6 +9,7 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <functional>
 #include <stdexcept>
 #include <type_traits>
 
@@ -246,14 +247,16 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
     refs.putString(e.info.metadata);
     first += e.keypoints.size();
   }
-  const uint64_t total_features = first;
 
-  struct Pending {
-    const char* name;
-    uint64_t length;
-    uint64_t checksum = 0;
-    uint64_t offset = 0;
-  };
+  const bool voting = !c.vocabulary.empty() || !c.inverted.empty();
+  if (voting && (c.vocabulary.empty() || c.inverted.empty()))
+    throw std::invalid_argument("writeIndex: a vocabulary needs its inverted file and the reverse");
+  if (voting)
+    for (const ReferenceEntry& e : c.references)
+      if (e.words.size() != e.keypoints.size())
+        throw std::invalid_argument("reference " + e.info.id + ": " + std::to_string(e.words.size()) +
+                                    " words for " + std::to_string(e.keypoints.size()) + " keypoints");
+
   const std::span<const uint8_t> fisher_bytes(reinterpret_cast<const uint8_t*>(c.fisher.data()),
                                               size_t(c.fisher.size()) * sizeof(float));
   // The feature sections stream from the entries (a 10k index holds ~1.3 GB of descriptors:
@@ -263,24 +266,40 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
                                     c.references[i].keypoints.size() * sizeof(Keypoint));
   };
   auto descBytes = [&](size_t i) { return std::span<const uint8_t>(descs[i].data, descs[i].total()); };
-  Checksum keypts_sum, descs_sum;
-  for (size_t i = 0; i < n; ++i) {
-    keypts_sum.add(keypointBytes(i));
-    descs_sum.add(descBytes(i));
+  auto wordBytes = [&](size_t i) {
+    return std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(c.references[i].words.data()),
+                                    c.references[i].words.size() * sizeof(uint32_t));
+  };
+  // A section: in memory (`body`), or streamed per reference (`piece`).
+  struct Pending {
+    const char* name;
+    std::span<const uint8_t> body;
+    std::function<std::span<const uint8_t>(size_t)> piece;
+    uint64_t length = 0, checksum = 0, offset = 0;
+  };
+  std::vector<Pending> table = {{"encoding", encoding, {}},    {"refs", refs.data, {}},
+                                {"fisher", fisher_bytes, {}},  {"lsh", c.lsh, {}},
+                                {"keypts", {}, keypointBytes}, {"descs", {}, descBytes}};
+  if (voting) {
+    table.push_back({"vocab", c.vocabulary, {}});
+    table.push_back({"words", {}, wordBytes});
+    table.push_back({"invfile", c.inverted, {}});
   }
-  const std::span<const uint8_t> bodies[] = {encoding, refs.data, fisher_bytes, c.lsh};
-  const uint64_t lengths[] = {encoding.size(),
-                              refs.data.size(),
-                              fisher_bytes.size(),
-                              c.lsh.size(),
-                              total_features * sizeof(Keypoint),
-                              total_features * 128};
-  std::vector<Pending> table;
-  uint64_t offset = alignUp(kHeaderBytes + std::size(kSectionNames) * kTableEntryBytes);
-  for (size_t s = 0; s < std::size(kSectionNames); ++s) {
-    const uint64_t sum = s < 4 ? checksum64(bodies[s]) : (s == 4 ? keypts_sum : descs_sum).finish();
-    table.push_back({kSectionNames[s], lengths[s], sum, offset});
-    offset = alignUp(offset + lengths[s]);
+  uint64_t offset = alignUp(kHeaderBytes + table.size() * kTableEntryBytes);
+  for (Pending& p : table) {
+    if (p.piece) {
+      Checksum sum;
+      for (size_t i = 0; i < n; ++i) {
+        sum.add(p.piece(i));
+        p.length += p.piece(i).size();
+      }
+      p.checksum = sum.finish();
+    } else {
+      p.length = p.body.size();
+      p.checksum = checksum64(p.body);
+    }
+    p.offset = offset;
+    offset = alignUp(offset + p.length);
   }
 
   Bytes head;
@@ -309,14 +328,14 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
     Output out(temp, options);
     out.write(head.data.data(), head.data.size());
     out.write(entries.data.data(), entries.data.size());
-    for (size_t s = 0; s < 4; ++s) {
-      out.padTo(table[s].offset);
-      out.write(bodies[s].data(), bodies[s].size());
+    for (const Pending& p : table) {
+      out.padTo(p.offset);
+      if (p.piece) {
+        for (size_t i = 0; i < n; ++i) out.write(p.piece(i).data(), p.piece(i).size());
+      } else {
+        out.write(p.body.data(), p.body.size());
+      }
     }
-    out.padTo(table[4].offset);
-    for (size_t i = 0; i < n; ++i) out.write(keypointBytes(i).data(), keypointBytes(i).size());
-    out.padTo(table[5].offset);
-    for (size_t i = 0; i < n; ++i) out.write(descBytes(i).data(), descBytes(i).size());
     out.syncAndClose();
     fs::rename(temp, target);  // atomic on POSIX: readers see the old file or the new one
   } catch (...) {
@@ -429,6 +448,28 @@ IndexFile IndexFile::open(const std::string& path, bool verify_checksums) {
   expect("fisher", n * uint64_t(f.model_.fisherDims()) * sizeof(float));
   expect("keypts", features * sizeof(Keypoint));
   expect("descs", features * 128);
+  const auto has = [&](const char* name) {
+    return std::any_of(f.sections_.begin(), f.sections_.end(),
+                       [&](const SectionInfo& s) { return s.name == name; });
+  };
+  const int voting = has("vocab") + has("words") + has("invfile");
+  if (voting != 0 && voting != 3)
+    throw std::runtime_error(path + ": sections vocab, words and invfile come together; some are missing");
+  if (voting == 3) {
+    expect("words", features * sizeof(uint32_t));
+    try {
+      f.vocabulary_ =
+          std::make_shared<const Vocabulary>(Vocabulary::deserialize(f.section("vocab"), /*borrow=*/true));
+      f.inverted_ = std::make_shared<const InvertedFile>(InvertedFile::borrow(f.section("invfile")));
+    } catch (const std::exception& e) {
+      throw std::runtime_error(path + ": " + e.what());
+    }
+    if (f.inverted_->rows() != n || f.inverted_->words() != f.vocabulary_->words())
+      throw std::runtime_error(path + ", section invfile: built for " + std::to_string(f.inverted_->rows()) +
+                               " references of a " + std::to_string(f.inverted_->words()) +
+                               "-word vocabulary; the index has " + std::to_string(n) + " and " +
+                               std::to_string(f.vocabulary_->words()));
+  }
   return f;
 }
 
@@ -469,6 +510,12 @@ std::span<const Keypoint> IndexFile::keypoints(size_t i) const {
   return {all + first_feature_.at(i), all + first_feature_.at(i + 1)};
 }
 
+std::span<const uint32_t> IndexFile::words(size_t i) const {
+  if (!vocabulary_) return {};
+  const auto* all = reinterpret_cast<const uint32_t*>(section("words").data());
+  return {all + first_feature_.at(i), all + first_feature_.at(i + 1)};
+}
+
 cv::Mat IndexFile::descriptors(size_t i) const {
   const auto bytes = section("descs");
   const uint64_t a = first_feature_.at(i), b = first_feature_.at(i + 1);
@@ -482,10 +529,17 @@ IndexContents IndexFile::load(Descriptors descriptors_as) const {
   c.fisher = Eigen::Map<const RowMatrixF>(v.data, v.rows, v.dims);
   const auto lsh = lshBytes();
   c.lsh.assign(lsh.begin(), lsh.end());
+  if (vocabulary_) {
+    const auto v = section("vocab"), inv = section("invfile");
+    c.vocabulary.assign(v.begin(), v.end());
+    c.inverted.assign(inv.begin(), inv.end());
+  }
   for (size_t i = 0; i < size(); ++i) {
     const auto k = keypoints(i);
+    const auto w = words(i);
     c.references.push_back({references_[i], std::vector<Keypoint>(k.begin(), k.end()),
-                            descriptors_as == Descriptors::Copied ? descriptors(i).clone() : descriptors(i)});
+                            descriptors_as == Descriptors::Copied ? descriptors(i).clone() : descriptors(i),
+                            std::vector<uint32_t>(w.begin(), w.end())});
   }
   return c;
 }

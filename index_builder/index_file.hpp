@@ -11,6 +11,11 @@
 //   lsh       the LSH index's tables (pipeline/lsh.hpp)
 //   keypts    every reference's keypoints (pipeline Keypoint records), one after another
 //   descs     their descriptors as uint8, 128 per keypoint
+// and, when the index has a visual vocabulary (descriptor-level voting, pipeline/vocabulary.hpp):
+//   vocab     Vocabulary::serialize()
+//   words     every keypoint's word, uint32, in the keypts order
+//   invfile   InvertedFile::build() over those words
+// Readers look sections up by name, so the optional ones need no new format version.
 #pragma once
 
 #include <cstdint>
@@ -33,6 +38,8 @@ struct ReferenceEntry {
   ReferenceInfo info;
   std::vector<Keypoint> keypoints;
   cv::Mat descriptors;  ///< CV_8U (or CV_32F with integer values 0..255), keypoints x 128
+  /// The vocabulary word of each keypoint, when the index has a vocabulary; else empty.
+  std::vector<uint32_t> words;
 };
 
 /// The whole content of an index, in memory: what the builder writes.
@@ -41,6 +48,9 @@ struct IndexContents {
   std::vector<ReferenceEntry> references;
   RowMatrixF fisher;         ///< references x model.fisherDims()
   std::vector<uint8_t> lsh;  ///< the LSH tables, serialised
+  /// Optional (both empty: none): Vocabulary::serialize() and InvertedFile::build() over the
+  /// references' words (index_builder/builder.hpp: buildVocabulary).
+  std::vector<uint8_t> vocabulary, inverted;
 };
 
 struct SectionInfo {
@@ -103,6 +113,11 @@ class IndexFile : public ReferenceDatabase {
   /// over it, and the mapping keeps the old one.
   IndexContents load(Descriptors descriptors = Descriptors::Copied) const;
 
+  const Vocabulary* vocabulary() const override { return vocabulary_.get(); }
+  const InvertedFile* invertedFile() const override { return inverted_.get(); }
+  /// The words of reference i's keypoints (empty without a vocabulary).
+  std::span<const uint32_t> words(size_t i) const;
+
  private:
   struct Mapping;
   std::span<const uint8_t> section(const std::string& name) const;
@@ -117,6 +132,8 @@ class IndexFile : public ReferenceDatabase {
   std::vector<ReferenceInfo> references_;
   std::unordered_map<std::string, size_t> rows_;  // id -> row
   std::vector<uint64_t> first_feature_;           // references + 1 entries: slices of keypts/descs
+  std::shared_ptr<const Vocabulary> vocabulary_;  // null: no vocabulary sections
+  std::shared_ptr<const InvertedFile> inverted_;  // borrows the mapping
 };
 
 }  // namespace jaguar

@@ -41,6 +41,12 @@ int runInfo(const std::string& path) {
   std::printf("features: %s\n", m.features.describe().c_str());
   std::printf("encoding: PCA %d -> %d, GMM %d components, Fisher vectors of %d dims\n", m.pca.inputDims(),
               m.pca.outputDims(), m.gmm.components(), m.fisherDims());
+  if (const Vocabulary* v = f.vocabulary())
+    std::printf("vocabulary: %u words (tree of branching %d, depth %d): descriptor-level voting\n",
+                v->words(), v->branching(), v->depth());
+  else
+    std::printf(
+        "vocabulary: none (recognition has the Fisher-vector shortlist only; add one: jaguar-index vocab)\n");
   std::printf("%-10s %14s %14s  %s\n", "section", "offset", "bytes", "checksum");
   for (const SectionInfo& s : f.sections())
     std::printf("%-10s %14llu %14llu  %016llx\n", s.name.c_str(), (unsigned long long)s.offset,
@@ -97,6 +103,22 @@ int main(int argc, char** argv) {
   cmd_build->add_option("--lsh-bits", build.lsh.bits, "bits of each table's hash")->capture_default_str();
   cmd_build->add_option("--decode-threads", build.decode_threads, "image decoding threads (0 = all cores)")
       ->capture_default_str();
+  bool no_voting = false;
+  cmd_build->add_flag("--no-vocabulary", no_voting,
+                      "leave out the visual vocabulary (recognition then has only the paper's Fisher-vector "
+                      "shortlist, --mode paper)");
+  const auto vocabularyOptions = [](CLI::App* cmd, VocabularyOptions& v) {
+    cmd->add_option("--vocab-branching", v.branching, "children per vocabulary tree node")
+        ->capture_default_str()
+        ->check(CLI::Range(2, 256));
+    cmd->add_option("--vocab-depth", v.depth, "vocabulary tree levels (at most branching^depth words)")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 8));
+    cmd->add_option("--vocab-samples", v.max_samples, "descriptors sampled to train the vocabulary")
+        ->capture_default_str()
+        ->check(CLI::Range(int64_t(2), int64_t(1) << 40));
+  };
+  vocabularyOptions(cmd_build, build.vocabulary);
 
   std::string info_path, verify_path, add_path, remove_path;
   CLI::App* cmd_info = app.add_subcommand("info", "counts, settings, section sizes and checksums");
@@ -117,6 +139,15 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"vulkan", "cpu"}));
   cmd_add->add_flag("--allow-other-extractor", allow_other,
                     "accept descriptors of the other SIFT implementation than the index was trained on");
+  std::string vocab_path;
+  VocabularyOptions vocab;
+  CLI::App* cmd_vocab = app.add_subcommand(
+      "vocab",
+      "train a visual vocabulary for descriptor-level voting from the index's own descriptors and "
+      "add it (replacing one it has): no image is read again");
+  cmd_vocab->add_option("file", vocab_path, "index file")->required();
+  vocabularyOptions(cmd_vocab, vocab);
+  vocab.seed = build.vocabulary.seed;
   std::vector<std::string> remove_ids;
   CLI::App* cmd_remove = app.add_subcommand("remove", "remove references by id and update the tables");
   cmd_remove->add_option("file", remove_path, "index file")->required();
@@ -126,7 +157,17 @@ int main(int argc, char** argv) {
   try {
     if (*cmd_info) return runInfo(info_path);
     if (*cmd_verify) return runVerify(verify_path);
+    if (*cmd_vocab) {
+      const IndexFile f = IndexFile::open(vocab_path);
+      IndexContents index = f.load(IndexFile::Descriptors::Borrowed);  // f lives until written
+      ProgressBar bar("quantising");
+      buildVocabulary(index, vocab, std::ref(bar), logLine);
+      writeIndex(vocab_path, index);
+      logLine("wrote " + vocab_path);
+      return 0;
+    }
     if (*cmd_build) {
+      build.voting = !no_voting;
       const auto t0 = Clock::now();
       std::vector<ImageSource> sources;
       std::string from;

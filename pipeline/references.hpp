@@ -9,6 +9,7 @@
 #include "pipeline/encoding.hpp"
 #include "pipeline/features.hpp"
 #include "pipeline/search.hpp"
+#include "pipeline/vocabulary.hpp"
 
 namespace jaguar {
 
@@ -42,6 +43,10 @@ class ReferenceDatabase {
   virtual std::span<const Keypoint> keypoints(size_t i) const = 0;
   /// keypoints(i).size() x 128 CV_8U descriptors.
   virtual cv::Mat descriptors(size_t i) const = 0;
+  /// Descriptor-level voting (pipeline/vocabulary.hpp): the visual vocabulary and the inverted
+  /// file over the references' words, or null when the references have none.
+  virtual const Vocabulary* vocabulary() const { return nullptr; }
+  virtual const InvertedFile* invertedFile() const { return nullptr; }
 };
 
 }  // namespace jaguar
