@@ -70,6 +70,17 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber);
   app.add_flag("--allow-other-extractor", allow_other,
                "accept the other SIFT implementation than the index was built with");
+  std::string mode = modeName(o.recognize.mode);
+  app.add_option(
+         "--mode", mode,
+         "shortlist of every request (a request's ?mode= overrides): voting (descriptor-level voting "
+         "in the index's vocabulary; the paper's shortlist where the index has none) or paper (Fisher "
+         "vectors)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"voting", "paper"}));
+  app.add_option("--k", o.recognize.k, "candidates verified per request (?k= overrides)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100));
   std::string log_level = "info";
   app.add_option("--log-level", log_level, "error, warn, or info (info: one line per request)")
       ->capture_default_str()
@@ -81,6 +92,7 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   CLI11_PARSE(app, argc, argv);
   o.log_requests = log_level == "info";
+  o.recognize.mode = parseMode(mode);
 
   try {
     o.admin_token = adminToken(token_file);
@@ -99,14 +111,21 @@ int main(int argc, char** argv) {
     const ExtractorPolicy policy =
         allow_other || backend == "auto" ? ExtractorPolicy::AllowOther : ExtractorPolicy::RequireSame;
     const size_t references = index->size();
+    if (o.recognize.mode == RecognitionMode::Voting && !index->vocabulary() && log_level != "error")
+      std::fprintf(stderr,
+                   "jaguar-server: warning: %s has no vocabulary, so requests get the paper's Fisher-vector "
+                   "shortlist (weaker in clutter); add one with: jaguar-index vocab %s\n",
+                   index_path.c_str(), index_path.c_str());
     RecognitionServer server(std::move(index), context.get(), policy, o);
     server.start();
     if (log_level == "info")
       std::fprintf(
           stderr,
-          "jaguar-server: %zu references from %s, backend %s, updates %s; listening on http://%s:%d\n",
+          "jaguar-server: %zu references from %s, backend %s, shortlist %s, k %d, updates %s; listening on "
+          "http://%s:%d\n",
           references, index_path.c_str(), context ? context->device().name.c_str() : "cpu",
-          o.admin_token.empty() ? "off" : "on (bearer token)", o.host.c_str(), server.port());
+          modeName(o.recognize.mode), o.recognize.k, o.admin_token.empty() ? "off" : "on (bearer token)",
+          o.host.c_str(), server.port());
     std::signal(SIGINT, onSignal);
     std::signal(SIGTERM, onSignal);
     while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));

@@ -65,6 +65,7 @@ void ServerOptions::check() const {
   if (port < 0 || port > 65535) throw std::invalid_argument("port must lie in 0..65535");
   if (pipelines < 0 || pipelines > 64) throw std::invalid_argument("pipelines must lie in 0..64");
   if (queue < 0) throw std::invalid_argument("queue must be >= 0");
+  recognize.check();
   if (max_body_bytes < 1024) throw std::invalid_argument("max_body_bytes must be at least 1024");
   if (max_pixels < 256) throw std::invalid_argument("max_pixels must be at least 256");
   if (read_timeout_s < 1) throw std::invalid_argument("read_timeout_s must be at least 1");
@@ -242,13 +243,14 @@ void RecognitionServer::recognize(const httplib::Request& req, httplib::Response
   const auto t0 = Clock::now();
   const uint64_t id = next_request_++;
   res.set_header("X-Request-Id", std::to_string(id));
-  RecognizeOptions o;
+  RecognizeOptions o = options_.recognize;
   try {
+    if (req.has_param("mode")) o.mode = parseMode(req.get_param_value("mode"));
     if (req.has_param("k")) o.k = std::stoi(req.get_param_value("k"));
     if (req.has_param("min_inliers")) o.min_inliers = std::stoi(req.get_param_value("min_inliers"));
     o.check();
   } catch (const std::exception& e) {
-    return error(res, 400, "bad_option", std::string("k / min_inliers: ") + e.what());
+    return error(res, 400, "bad_option", std::string("mode / k / min_inliers: ") + e.what());
   }
   const std::span<const uint8_t> body = bytesOf(req.body);
   if (!acceptableImage(body, options_.max_pixels, res)) return;
@@ -275,8 +277,12 @@ void RecognitionServer::recognize(const httplib::Request& req, httplib::Response
     }
     out["candidates"] = json::array();
     for (const auto& c : r.candidates)
-      out["candidates"].push_back(
-          {{"id", c.id}, {"distance", c.distance}, {"matches", c.matches}, {"inliers", c.inliers}});
+      out["candidates"].push_back({{"id", c.id},
+                                   {"distance", c.distance},
+                                   {"score", c.score},
+                                   {"matches", c.matches},
+                                   {"inliers", c.inliers}});
+    out["mode"] = modeName(r.mode);
     out["features"] = r.features;
     json times = json::object();
     for (const StageTime& t : r.times) times[t.label] = t.ms;

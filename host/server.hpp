@@ -44,6 +44,9 @@ struct ServerOptions {
   /// Bearer token that POST /v1/images and DELETE /v1/images/{id} require (401 without it);
   /// empty: updates are disabled (403).
   std::string admin_token;
+  /// Every request's recognition settings (shortlist mode, k, min_inliers); a request's query
+  /// parameters mode, k and min_inliers override them.
+  RecognizeOptions recognize;
   void check() const;
 };
 

@@ -23,12 +23,21 @@ double deviceMs(const std::vector<StageTime>& times) {
 
 }  // namespace
 
+const char* modeName(RecognitionMode mode) { return mode == RecognitionMode::Paper ? "paper" : "voting"; }
+
+RecognitionMode parseMode(const std::string& name) {
+  if (name == "paper") return RecognitionMode::Paper;
+  if (name == "voting") return RecognitionMode::Voting;
+  throw std::invalid_argument("mode must be paper or voting, got \"" + name + "\"");
+}
+
 void RecognizeOptions::check() const {
   if (k < 1 || k > 100) throw std::invalid_argument("RecognizeOptions::k must lie in [1, 100]");
   if (min_inliers < 4)
     throw std::invalid_argument("RecognizeOptions::min_inliers must be at least 4 (a homography)");
   MatchOptions{ratio}.check();
   if (!(ransac_px > 0)) throw std::invalid_argument("RecognizeOptions::ransac_px must be positive");
+  if (enough_inliers < 0) throw std::invalid_argument("RecognizeOptions::enough_inliers must be >= 0");
   if (exact_search_below < 0)
     throw std::invalid_argument("RecognizeOptions::exact_search_below must be >= 0");
 }
@@ -95,83 +104,117 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
   r.features = int(f.size());
   r.times.push_back({"sift", msSince(t)});
 
-  t = Clock::now();
-  const std::vector<float> fv = encoder_->encode(f.descriptors);
-  r.times.push_back({"encode", msSince(t)});
-
-  t = Clock::now();
+  const Vocabulary* vocabulary = database_->vocabulary();
+  const InvertedFile* inverted = database_->invertedFile();
+  r.mode = options.mode == RecognitionMode::Voting && vocabulary && inverted ? RecognitionMode::Voting
+                                                                             : RecognitionMode::Paper;
   std::vector<size_t> rows;
-  if (f.size() > 0) {
-    const Eigen::Map<const RowMatrixF> query(fv.data(), 1, Eigen::Index(fv.size()));
-    const bool exact = int64_t(database_->size()) < options.exact_search_below;
-    SearchResult found = exact ? SearchResult{} : lsh_.search(query, options.k);
-    // Small indexes, or too few in the query's buckets (a sparse index leaves most buckets
-    // empty): exact search, a few ms even at 10k references.
-    if (exact || found.row(0, options.k - 1) < 0) {
-      if (!exact_) exact_ = std::make_unique<CpuExactSearch>(database_->fisherVectors());
-      found = exact_->search(query, options.k);
+  if (r.mode == RecognitionMode::Voting) {
+    t = Clock::now();
+    const std::vector<uint32_t> words = vocabulary->quantize(f.descriptors);
+    r.times.push_back({"encode", msSince(t)});
+    t = Clock::now();
+    for (const VoteHit& h : inverted->search(words, options.k)) {
+      rows.push_back(h.row);
+      Recognition::Candidate c;
+      c.row = h.row;
+      c.id = database_->reference(h.row).id;
+      c.score = h.score;
+      r.candidates.push_back(c);
     }
-    for (int j = 0; j < found.k; ++j)
-      if (found.row(0, j) >= 0) {
-        rows.push_back(size_t(found.row(0, j)));
-        r.candidates.push_back({size_t(found.row(0, j)), database_->reference(size_t(found.row(0, j))).id,
-                                found.distance(0, j), 0, 0});
+  } else {
+    t = Clock::now();
+    const std::vector<float> fv = encoder_->encode(f.descriptors);
+    r.times.push_back({"encode", msSince(t)});
+    t = Clock::now();
+    if (f.size() > 0) {
+      const Eigen::Map<const RowMatrixF> query(fv.data(), 1, Eigen::Index(fv.size()));
+      const bool exact = int64_t(database_->size()) < options.exact_search_below;
+      SearchResult found = exact ? SearchResult{} : lsh_.search(query, options.k);
+      // Small indexes, or too few in the query's buckets (a sparse index leaves most buckets
+      // empty): exact search, a few ms even at 10k references.
+      if (exact || found.row(0, options.k - 1) < 0) {
+        if (!exact_) exact_ = std::make_unique<CpuExactSearch>(database_->fisherVectors());
+        found = exact_->search(query, options.k);
       }
+      for (int j = 0; j < found.k; ++j)
+        if (found.row(0, j) >= 0) {
+          rows.push_back(size_t(found.row(0, j)));
+          Recognition::Candidate c;
+          c.row = size_t(found.row(0, j));
+          c.id = database_->reference(c.row).id;
+          c.distance = found.distance(0, j);
+          r.candidates.push_back(c);
+        }
+    }
   }
   r.times.push_back({"search", msSince(t)});
 
-  // Template matching: the frame's descriptors against every candidate's in one batch.
-  t = Clock::now();
-  std::vector<cv::Mat> trains;
-  for (size_t row : rows) trains.push_back(database_->descriptors(row));
-  const std::vector<std::vector<cv::DMatch>> matches =
-      rows.empty() ? std::vector<std::vector<cv::DMatch>>{}
-                   : matcher_->matchBatch(f.descriptors, trains, MatchOptions{options.ratio});
-  r.times.push_back({"match", msSince(t)});
-
-  t = Clock::now();
-  for (size_t c = 0; c < rows.size(); ++c) {
-    Recognition::Candidate& cand = r.candidates[c];
-    cand.matches = int(matches[c].size());
-    if (cand.matches < options.min_inliers) continue;  // cannot reach the threshold
-    const auto ref_keypoints = database_->keypoints(rows[c]);
-    std::vector<cv::Point2f> from, to;
-    for (const cv::DMatch& m : matches[c]) {
-      from.emplace_back(ref_keypoints[size_t(m.trainIdx)].x, ref_keypoints[size_t(m.trainIdx)].y);
-      to.emplace_back(f.keypoints[size_t(m.queryIdx)].x, f.keypoints[size_t(m.queryIdx)].y);
+  // Template matching and RANSAC: the first candidate alone, then (unless it has enough
+  // inliers) the frame's descriptors against every other candidate's in one batch.
+  double match_ms = 0, ransac_ms = 0;
+  double device_match_ms = 0;
+  const auto verify = [&](size_t first, size_t last) {
+    auto t = Clock::now();
+    std::vector<cv::Mat> trains;
+    for (size_t c = first; c < last; ++c) trains.push_back(database_->descriptors(rows[c]));
+    const std::vector<std::vector<cv::DMatch>> matches =
+        matcher_->matchBatch(f.descriptors, trains, MatchOptions{options.ratio});
+    match_ms += msSince(t);
+    if (context_) device_match_ms += deviceMs(matcher_->lastTimes());
+    t = Clock::now();
+    for (size_t c = first; c < last; ++c) {
+      Recognition::Candidate& cand = r.candidates[c];
+      const std::vector<cv::DMatch>& m_c = matches[c - first];
+      cand.matches = int(m_c.size());
+      if (cand.matches < options.min_inliers) continue;  // cannot reach the threshold
+      const auto ref_keypoints = database_->keypoints(rows[c]);
+      std::vector<cv::Point2f> from, to;
+      for (const cv::DMatch& m : m_c) {
+        from.emplace_back(ref_keypoints[size_t(m.trainIdx)].x, ref_keypoints[size_t(m.trainIdx)].y);
+        to.emplace_back(f.keypoints[size_t(m.queryIdx)].x, f.keypoints[size_t(m.queryIdx)].y);
+      }
+      std::vector<uchar> mask;
+      const cv::Mat H = cv::findHomography(from, to, cv::RANSAC, options.ransac_px, mask, 2000, 0.995);
+      if (H.empty()) continue;
+      cand.inliers = cv::countNonZero(mask);
+      const ReferenceInfo& info = database_->reference(rows[c]);
+      // Corners of the reference's pixel area (pixel centres at integers: -0.5 .. w - 0.5).
+      const std::vector<cv::Point2f> corners = {{-0.5f, -0.5f},
+                                                {float(info.width) - 0.5f, -0.5f},
+                                                {float(info.width) - 0.5f, float(info.height) - 0.5f},
+                                                {-0.5f, float(info.height) - 0.5f}};
+      std::vector<cv::Point2f> projected;
+      cv::perspectiveTransform(corners, projected, H);
+      for (int i = 0; i < 4; ++i) cand.corners[size_t(i)] = projected[size_t(i)];
+      if (cand.inliers < options.min_inliers || (r.match && cand.inliers <= r.match->inliers)) continue;
+      Recognition::Match m;
+      m.row = rows[c];
+      m.id = info.id;
+      m.name = info.name;
+      m.width = info.width;
+      m.height = info.height;
+      m.metadata = info.metadata;
+      m.inliers = cand.inliers;
+      m.homography = cv::Matx33d(H);
+      m.corners = cand.corners;
+      r.match = m;
     }
-    std::vector<uchar> mask;
-    const cv::Mat H = cv::findHomography(from, to, cv::RANSAC, options.ransac_px, mask, 2000, 0.995);
-    if (H.empty()) continue;
-    cand.inliers = cv::countNonZero(mask);
-    const ReferenceInfo& info = database_->reference(rows[c]);
-    // Corners of the reference's pixel area (pixel centres at integers: -0.5 .. w - 0.5).
-    const std::vector<cv::Point2f> corners = {{-0.5f, -0.5f},
-                                              {float(info.width) - 0.5f, -0.5f},
-                                              {float(info.width) - 0.5f, float(info.height) - 0.5f},
-                                              {-0.5f, float(info.height) - 0.5f}};
-    std::vector<cv::Point2f> projected;
-    cv::perspectiveTransform(corners, projected, H);
-    for (int i = 0; i < 4; ++i) cand.corners[size_t(i)] = projected[size_t(i)];
-    if (cand.inliers < options.min_inliers || (r.match && cand.inliers <= r.match->inliers)) continue;
-    Recognition::Match m;
-    m.row = rows[c];
-    m.id = info.id;
-    m.name = info.name;
-    m.width = info.width;
-    m.height = info.height;
-    m.metadata = info.metadata;
-    m.inliers = cand.inliers;
-    m.homography = cv::Matx33d(H);
-    m.corners = cand.corners;
-    r.match = m;
+    ransac_ms += msSince(t);
+  };
+  if (!rows.empty()) {
+    verify(0, 1);
+    const bool enough = options.enough_inliers > 0 && r.match && r.match->inliers >= options.enough_inliers;
+    if (!enough && rows.size() > 1) verify(1, rows.size());
   }
-  r.times.push_back({"ransac", msSince(t)});
+  r.times.push_back({"match", match_ms});
+  r.times.push_back({"ransac", ransac_ms});
   r.times.push_back({"total", decode_ms + msSince(start)});
   if (context_) {
-    r.device_times = {{"sift", deviceMs(extractor_->lastTimes())},
-                      {"encode", deviceMs(encoder_->lastTimes())}};
-    if (!rows.empty()) r.device_times.push_back({"match", deviceMs(matcher_->lastTimes())});
+    r.device_times = {{"sift", deviceMs(extractor_->lastTimes())}};
+    if (r.mode == RecognitionMode::Paper)
+      r.device_times.push_back({"encode", deviceMs(encoder_->lastTimes())});
+    if (!rows.empty()) r.device_times.push_back({"match", device_match_ms});
   }
   return r;
 }

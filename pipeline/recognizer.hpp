@@ -1,6 +1,10 @@
-// Online recognition: a camera frame -> which reference it shows and where (the paper's
-// server pipeline): decode -> SIFT -> PCA -> Fisher vector -> LSH top-K -> template matching
-// (2-NN + ratio test, RANSAC homography) against each candidate -> the best verified one.
+// Online recognition: a camera frame -> which reference it shows and where. Two shortlists:
+//  - paper (the paper's server pipeline): decode -> SIFT -> PCA -> Fisher vector -> LSH (or
+//    exact) top-K;
+//  - voting (the default, issue 9): decode -> SIFT -> vocabulary words -> inverted-file tf-idf
+//    top-K (pipeline/vocabulary.hpp), which survives clutter that swamps a global vector;
+// then template matching (2-NN + ratio test, RANSAC homography) against each candidate -> the
+// best verified one.
 #pragma once
 
 #include <array>
@@ -18,7 +22,20 @@
 
 namespace jaguar {
 
+/// How candidates are shortlisted.
+enum class RecognitionMode {
+  Paper,   ///< Fisher vector, LSH or exact nearest neighbours (the paper)
+  Voting,  ///< descriptor-level voting in the inverted file (needs the index's vocabulary)
+};
+/// "paper" / "voting".
+const char* modeName(RecognitionMode mode);
+/// Throws std::invalid_argument for anything but "paper" or "voting".
+RecognitionMode parseMode(const std::string& name);
+
 struct RecognizeOptions {
+  /// Voting on references without a vocabulary runs the paper's shortlist instead
+  /// (Recognition::mode tells which ran).
+  RecognitionMode mode = RecognitionMode::Voting;
   /// Candidates from the shortlist verified by template matching (the paper: 1, up to 10).
   int k = 1;
   /// RANSAC inliers a candidate needs to be accepted. 20 by default: on generated covers
@@ -26,6 +43,11 @@ struct RecognizeOptions {
   /// unrelated one at most 11; ../shared/BASELINE.md saw unrelated real pairs reach 15-25 on
   /// repetitive textures, so the usual 15 is too weak. Real photos: issue 7's evaluation.
   int min_inliers = 20;
+  /// Verification stops at the first candidate (in shortlist order) with this many inliers:
+  /// the first candidate is verified alone, the rest in one batch only when it falls short.
+  /// 0: verify all k. 50 by default: wrong candidates stayed below 20 (min_inliers) in
+  /// jaguar-eval on every query set, so a candidate with 50 is not worth second-guessing.
+  int enough_inliers = 50;
   /// Lowe's ratio for the 2-NN matches.
   float ratio = 0.8f;
   /// RANSAC reprojection threshold in frame pixels.
@@ -56,18 +78,21 @@ struct Recognition {
   struct Candidate {
     size_t row = 0;
     std::string id;
-    float distance = 0;  ///< squared L2 between Fisher vectors
+    float distance = 0;  ///< paper mode: squared L2 between Fisher vectors
+    float score = 0;     ///< voting mode: tf-idf cosine of the word histograms (0..1)
     int matches = 0;     ///< ratio-test matches
     int inliers = 0;     ///< RANSAC inliers (0 when there were too few matches to try)
     /// The reference's corners in the frame by this candidate's homography (when inliers > 0),
     /// as in Match.
     std::array<cv::Point2f, 4> corners{};
   };
-  std::optional<Match> match;         ///< empty: nothing recognised (not an error)
-  std::vector<Candidate> candidates;  ///< shortlist order
-  int features = 0;                   ///< SIFT features of the frame
+  std::optional<Match> match;                     ///< empty: nothing recognised (not an error)
+  std::vector<Candidate> candidates;              ///< shortlist order
+  RecognitionMode mode = RecognitionMode::Paper;  ///< the shortlist that ran
+  int features = 0;                               ///< SIFT features of the frame
   int frame_width = 0, frame_height = 0;
-  /// Per stage (ms, host clock): decode, sift, encode (PCA + FV), search, match, ransac, total.
+  /// Per stage (ms, host clock): decode, sift, encode (PCA + FV; voting: the words), search,
+  /// match, ransac, total.
   std::vector<StageTime> times;
   /// Vulkan backend: the device's share of sift, encode and match (sums of their kernels'
   /// timestamp intervals), inside the host times above. Empty on the CPU backend.

@@ -33,8 +33,9 @@ std::string resultJson(const std::string& image, const Recognition& r) {
   for (size_t c = 0; c < r.candidates.size(); ++c)
     j << (c ? ", " : "") << "{\"id\": " << tools::jsonString(r.candidates[c].id)
       << ", \"distance\": " << tools::fixed(r.candidates[c].distance, 4)
+      << ", \"score\": " << tools::fixed(r.candidates[c].score, 4)
       << ", \"matches\": " << r.candidates[c].matches << ", \"inliers\": " << r.candidates[c].inliers << "}";
-  j << "], \"features\": " << r.features << ", \"timings_ms\": {";
+  j << "], \"mode\": \"" << modeName(r.mode) << "\", \"features\": " << r.features << ", \"timings_ms\": {";
   for (size_t t = 0; t < r.times.size(); ++t)
     j << (t ? ", " : "") << tools::jsonString(r.times[t].label) << ": " << tools::fixed(r.times[t].ms, 2);
   j << "}";
@@ -70,6 +71,12 @@ int main(int argc, char** argv) {
                  "a device)")
       ->capture_default_str()
       ->check(CLI::IsMember({"vulkan", "cpu", "auto"}));
+  std::string mode = modeName(options.mode);
+  app.add_option(
+         "--mode", mode,
+         "shortlist: voting (the index's vocabulary; paper where it has none) or paper (Fisher vectors)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"voting", "paper"}));
   app.add_option("--k", options.k, "shortlist candidates verified")
       ->capture_default_str()
       ->check(CLI::Range(1, 100));
@@ -83,6 +90,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   return tools::runMain("jaguar-recognize", [&] {
+    options.mode = parseMode(mode);
     const IndexFile index = IndexFile::open(index_path, /*verify_checksums=*/false);
     if (backend == "auto") backend = index.model().features.extractor == "vulkan-sift" ? "vulkan" : "cpu";
     std::unique_ptr<Context> context;

@@ -101,7 +101,20 @@ TEST_F(ServerTest, RecognisesPhotosWithCornersWithinThreePixels) {
     }
     EXPECT_GT(j["timings_ms"]["total"].get<double>(), 0.0);
     EXPECT_TRUE(j["timings_ms"].contains("sift"));
+    EXPECT_EQ(j["mode"], "voting");
+    EXPECT_GT(j["candidates"][0]["score"].get<double>(), 0.0);
   }
+  // ?mode=paper: the Fisher-vector shortlist, the same answer.
+  const auto paper = c.Post("/v1/recognize?mode=paper&k=2", photo(kFirstSeed, 40).first, "image/jpeg");
+  ASSERT_TRUE(paper);
+  ASSERT_EQ(paper->status, 200) << paper->body;
+  const json p = json::parse(paper->body);
+  EXPECT_EQ(p["mode"], "paper");
+  EXPECT_EQ(p["match"]["id"], "cover0");
+  EXPECT_EQ(p["candidates"].size(), 2u);
+  const auto bad_mode = c.Post("/v1/recognize?mode=fast", photo(kFirstSeed, 40).first, "image/jpeg");
+  ASSERT_TRUE(bad_mode);
+  EXPECT_EQ(bad_mode->status, 400);
   // Not in the index: no match, not an error.
   const auto res = post(c, photo(999, 1).first);
   ASSERT_TRUE(res);

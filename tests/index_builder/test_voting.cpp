@@ -1,0 +1,118 @@
+// Issue 9's gain, guarded on generated data: covers photographed small, tilted and in clutter
+// (tools/synth, procedural textures) are recognised far more often with descriptor-level voting
+// than with the paper's Fisher-vector shortlist, with no wrong answers in either mode.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <opencv2/imgcodecs.hpp>
+
+#include "index_builder/builder.hpp"
+#include "pipeline/recognizer.hpp"
+#include "tests/support/generated_index.hpp"
+#include "tests/support/temp_folder.hpp"
+#include "tools/synth/dataset.hpp"
+
+namespace jaguar {
+namespace {
+
+constexpr int kCovers = 40, kQueries = 24;
+
+class VotingTest : public test::TempFolderTest {};
+
+TEST_F(VotingTest, BeatsThePaperShortlistOnCoversInClutter) {
+  const synth::CoverMaterials materials({}, {});  // procedural textures, Hershey fonts
+  std::vector<ImageSource> sources;
+  for (int i = 0; i < kCovers; ++i) {
+    const std::string p = path("cover" + std::to_string(i) + ".png");
+    cv::imwrite(p, synth::makeCover(materials, 3, uint64_t(i)));
+    sources.push_back({"cover" + std::to_string(i), "Cover", p});
+  }
+  IndexBuildOptions options = test::smallIndexOptions();
+  IndexBackend backend("cpu", options.sift);
+  writeIndex(path("index.jgi"), buildIndex(sources, options, backend, {}, [](const std::string&) {}));
+  const IndexFile index = IndexFile::open(path("index.jgi"));
+  ASSERT_NE(index.vocabulary(), nullptr);
+  Recognizer recognizer(index, nullptr);
+
+  // The cover fills 15-30% of a cluttered frame, up to 50 degrees of tilt.
+  synth::QueryOptions q;
+  q.min_area = 0.15;
+  q.max_area = 0.3;
+  q.max_tilt_deg = 50;
+  int correct[2] = {0, 0}, wrong[2] = {0, 0};
+  for (int j = 0; j < kQueries; ++j) {
+    const int shown = (j * 7) % kCovers;
+    const synth::SyntheticQuery sq =
+        synth::makeQuery(synth::makeCover(materials, 3, uint64_t(shown)), materials, 1000 + uint64_t(j), q);
+    for (int m = 0; m < 2; ++m) {
+      RecognizeOptions o;
+      o.mode = m == 0 ? RecognitionMode::Paper : RecognitionMode::Voting;
+      o.k = 1;
+      const Recognition r = recognizer.recognize(sq.image, o);
+      EXPECT_EQ(r.mode, o.mode);
+      if (!r.match) continue;
+      r.match->id == "cover" + std::to_string(shown) ? ++correct[m] : ++wrong[m];
+    }
+  }
+  std::printf("top-1 at K = 1 of %d cluttered queries among %d covers: paper %d, voting %d (wrong: %d, %d)\n",
+              kQueries, kCovers, correct[0], correct[1], wrong[0], wrong[1]);
+  EXPECT_EQ(wrong[0], 0);
+  EXPECT_EQ(wrong[1], 0);
+  EXPECT_GE(correct[1], correct[0] + kQueries / 6);
+  EXPECT_GE(correct[1], kQueries * 3 / 4);
+}
+
+TEST_F(VotingTest, IndexWithoutVocabularyFallsBackToThePaperShortlist) {
+  const synth::CoverMaterials materials({}, {});
+  std::vector<ImageSource> sources;
+  for (int i = 0; i < 4; ++i) {
+    const std::string p = path("cover" + std::to_string(i) + ".png");
+    cv::imwrite(p, synth::makeCover(materials, 4, uint64_t(i)));
+    sources.push_back({"cover" + std::to_string(i), "Cover", p});
+  }
+  IndexBuildOptions options = test::smallIndexOptions();
+  options.voting = false;
+  IndexBackend backend("cpu", options.sift);
+  IndexContents contents = buildIndex(sources, options, backend, {}, [](const std::string&) {});
+  writeIndex(path("index.jgi"), contents);
+  const IndexFile plain = IndexFile::open(path("index.jgi"));
+  EXPECT_EQ(plain.vocabulary(), nullptr);
+  Recognizer recognizer(plain, nullptr);
+  const cv::Mat cover = cv::imread(sources[2].path);
+  Recognition r = recognizer.recognize(cover);  // default mode: voting
+  EXPECT_EQ(r.mode, RecognitionMode::Paper);
+  ASSERT_TRUE(r.match);
+  EXPECT_EQ(r.match->id, "cover2");
+
+  // jaguar-index vocab: the same index with a vocabulary, from its own descriptors.
+  IndexContents loaded = plain.load();
+  VocabularyOptions v;
+  v.branching = 4;
+  v.depth = 3;
+  buildVocabulary(loaded, v, {}, {});
+  writeIndex(path("voting.jgi"), loaded);
+  const IndexFile voting = IndexFile::open(path("voting.jgi"));
+  ASSERT_NE(voting.vocabulary(), nullptr);
+  EXPECT_EQ(voting.vocabulary()->branching(), 4);
+  for (size_t i = 0; i < voting.size(); ++i) EXPECT_EQ(voting.words(i).size(), voting.keypoints(i).size());
+  Recognizer voter(voting, nullptr);
+  r = voter.recognize(cover);
+  EXPECT_EQ(r.mode, RecognitionMode::Voting);
+  ASSERT_TRUE(r.match);
+  EXPECT_EQ(r.match->id, "cover2");
+  ASSERT_FALSE(r.candidates.empty());
+  EXPECT_GT(r.candidates[0].score, 0.3f);
+
+  // Adding and removing references keeps the inverted file in step.
+  removeReferences(loaded, {"cover2"});
+  writeIndex(path("removed.jgi"), loaded);
+  const IndexFile removed = IndexFile::open(path("removed.jgi"));
+  ASSERT_NE(removed.invertedFile(), nullptr);
+  EXPECT_EQ(removed.invertedFile()->rows(), 3u);
+  Recognizer after(removed, nullptr);
+  r = after.recognize(cover);
+  EXPECT_FALSE(r.match && r.match->id == "cover2");
+}
+
+}  // namespace
+}  // namespace jaguar
