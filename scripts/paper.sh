@@ -23,26 +23,32 @@ need() { [ -e "$1" ] || { echo "paper.sh: $1 is missing: $2" >&2; exit 1; }; }
 case "${1:-}" in
   synth)
     need "$DATA/refs/imagenet" "the real photos (see ../shared/data/README.md)"
+    # Clutter and the covers of `none` queries come from other photos than the covers' crops:
+    # otherwise a frame's clutter shows indexed content and the ground truth is ambiguous.
     "$bin/tools/jaguar-synth" --out "$WORK/synth10k" --covers 10000 --queries 600 \
-      --sources "$DATA/refs/imagenet" --preview "$DOCS/synth_preview.png"
+      --sources "$DATA/refs/imagenet" --clutter "$DATA/refs/dvd" --clutter "$DATA/refs/paintings" \
+      --clutter "$DATA/refs/books" --preview "$DOCS/synth_preview.png"
     ;;
   index)
     need "$WORK/synth10k/covers.csv" "run: bash scripts/paper.sh synth"
     need "$DATA/refs" "the real photos"
-    # The synthetic queries' clutter is cut from refs/imagenet photos: against an index holding
-    # those photos, a query would rightly show indexed objects besides its cover.
+    # The synthetic queries' clutter is cut from refs/{dvd,paintings,books} photos: against an
+    # index holding those, a query would rightly show indexed objects besides its cover.
     "$bin/index_builder/jaguar-index" build --images "$WORK/synth10k/covers.csv" --out "$synth_index" --backend cpu
     "$bin/index_builder/jaguar-index" build --images "$DATA/refs" --images "$WORK/synth10k/covers.csv" \
       --out "$index" --backend cpu
     ;;
   accuracy)
     need "$index" "run: bash scripts/paper.sh index"
+    # Both shortlists side by side (--mode voting,paper is the default), failures as galleries.
     "$bin/tools/jaguar-eval" --index "$synth_index" --queries "$WORK/synth10k/queries.csv" --k 1-10 --threads 2 \
-      --backend "$BACKEND" --plot "$DOCS/accuracy_synthetic.png" --json "$DOCS/accuracy_synthetic.json"
+      --backend "$BACKEND" --plot "$DOCS/accuracy_synthetic.png" --json "$DOCS/accuracy_synthetic.json" \
+      --gallery "$DOCS/failures_synthetic.png" --references "$WORK/synth10k/covers.csv"
     for set in smvs dvd books paintings; do
       echo "== queries/$set"
       "$bin/tools/jaguar-eval" --index "$index" --queries "$DATA/queries/$set/labels.csv" --k 1-10 --threads 2 \
-        --backend "$BACKEND" --plot "$DOCS/accuracy_$set.png" --json "$DOCS/accuracy_$set.json"
+        --backend "$BACKEND" --plot "$DOCS/accuracy_$set.png" --json "$DOCS/accuracy_$set.json" \
+        --group-by-prefix --gallery "$DOCS/failures_$set.png" --references "$DATA/refs"
     done
     ;;
   latency)

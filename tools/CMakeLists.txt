@@ -43,7 +43,7 @@ target_link_libraries(jaguar-recognize PRIVATE jaguar_tool_common jaguar_index_b
 install(TARGETS jaguar-recognize RUNTIME DESTINATION bin)
 
 # Evaluation: metrics (tested) and the PNG line plots of the evaluation and benchmarks.
-add_library(jaguar_eval STATIC eval/metrics.cpp common/plot.cpp)
+add_library(jaguar_eval STATIC eval/metrics.cpp eval/gallery.cpp common/plot.cpp)
 target_include_directories(jaguar_eval PUBLIC "${PROJECT_SOURCE_DIR}" ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(jaguar_eval PUBLIC ${OpenCV_LIBS})
 

@@ -64,6 +64,7 @@ int main(int argc, char** argv) {
       "OUT/queries with OUT/queries.csv (query,reference,x0,y0,x1,y1,x2,y2,x3,y3: the cover's corners "
       "in the photo; reference none for photos of covers not in the set). Deterministic from --seed."};
   std::string out, sources;
+  std::vector<std::string> clutter;
   size_t covers = 1000, queries = 200;
   double none_fraction = 0.1;
   uint64_t seed = 1;
@@ -79,6 +80,12 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
   app.add_option("--sources", sources, "folder of photos to crop from (e.g. ../shared/data/refs/imagenet)")
+      ->check(CLI::ExistingDirectory);
+  app.add_option(
+         "--clutter", clutter,
+         "folders of photos for the queries' backgrounds and for the covers of none queries (default: "
+         "--sources). Photos that --sources also crops covers from put indexed content in the clutter "
+         "and make none covers share crops with indexed ones: keep them apart for clean ground truth")
       ->check(CLI::ExistingDirectory);
   app.add_flag("--no-fonts", no_fonts, "OpenCV's Hershey fonts instead of the TrueType ones");
   app.add_option("--seed", seed, "seed of the whole set")->capture_default_str();
@@ -106,8 +113,14 @@ int main(int argc, char** argv) {
                    "jaguar-synth: no DejaVu fonts installed (fonts-dejavu-core); Hershey fonts instead\n");
     const synth::CoverMaterials materials(
         sources.empty() ? std::vector<std::string>{} : synth::CoverMaterials::listPhotos(sources), fonts);
-    std::fprintf(stderr, "jaguar-synth: %zu covers, %zu queries; %zu source photos, %zu fonts\n", covers,
-                 queries, materials.photoCount(), materials.fontCount());
+    std::vector<std::string> clutter_photos;
+    for (const std::string& c : clutter)
+      for (std::string& p : synth::CoverMaterials::listPhotos(c)) clutter_photos.push_back(std::move(p));
+    const synth::CoverMaterials clutter_materials(clutter_photos, fonts);
+    const synth::CoverMaterials& scene = clutter.empty() ? materials : clutter_materials;
+    std::fprintf(stderr,
+                 "jaguar-synth: %zu covers, %zu queries; %zu source photos, %zu clutter photos, %zu fonts\n",
+                 covers, queries, materials.photoCount(), scene.photoCount(), materials.fontCount());
     fs::create_directories(fs::path(out) / "covers");
     fs::create_directories(fs::path(out) / "queries");
     auto coverName = [](size_t i) {
@@ -137,8 +150,8 @@ int main(int argc, char** argv) {
     parallelFor(queries, n_threads, "queries", [&](size_t j) {
       const bool none = shows[j] < 0;
       const uint64_t index = none ? uint64_t(covers) + j : uint64_t(shows[j]);
-      const synth::SyntheticQuery sq =
-          synth::makeQuery(synth::makeCover(materials, seed, index), materials, seed * 1000003 + j, q);
+      const synth::SyntheticQuery sq = synth::makeQuery(
+          synth::makeCover(none ? scene : materials, seed, index), scene, seed * 1000003 + j, q);
       char name[48];
       std::snprintf(name, sizeof name, "queries/%06zu.jpg", j);
       const std::string p = (fs::path(out) / name).string();

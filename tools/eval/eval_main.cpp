@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <memory>
@@ -15,12 +16,14 @@
 #include <sstream>
 #include <thread>
 
+#include "index_builder/builder.hpp"
 #include "index_builder/index_file.hpp"
 #include "index_builder/progress.hpp"
 #include "pipeline/recognizer.hpp"
 #include "tools/common/labelled_queries.hpp"
 #include "tools/common/plot.hpp"
 #include "tools/common/tool_common.hpp"
+#include "tools/eval/gallery.hpp"
 #include "tools/eval/metrics.hpp"
 
 using namespace jaguar;
@@ -82,12 +85,38 @@ int main(int argc, char** argv) {
                  "AR client sends it (0: no)")
       ->capture_default_str()
       ->check(CLI::Range(0, 100));
+  std::string mode_names = "voting,paper";
+  app.add_option(
+         "--mode", mode_names,
+         "shortlists to evaluate, side by side: voting (the inverted file), paper (Fisher vectors), or "
+         "both")
+      ->capture_default_str();
+  bool by_prefix = false;
+  app.add_flag("--group-by-prefix", by_prefix,
+               "also report each group of queries whose file names share the part before the first '_' "
+               "(queries/smvs: Canon_*, Droid_*)");
   bool lsh = false;
   app.add_flag("--lsh", lsh,
                "LSH for the shortlist at any index size (default: exact below 200k references)");
   app.add_option("--json", json_path, "write the results as JSON");
   app.add_option("--csv", csv_path, "write the results as CSV");
   app.add_option("--plot", plot_path, "write accuracy against K per resolution as a PNG");
+  std::string per_query_path, gallery_path;
+  std::vector<std::string> reference_sources;
+  int gallery_rows = 12;
+  app.add_option(
+      "--gallery", gallery_path,
+      "write the failures at the largest resolution and the smallest K as a PNG: query, the reference "
+      "answered, the true reference");
+  app.add_option("--references", reference_sources,
+                 "where the gallery finds reference images: the folders or CSVs the index was built from "
+                 "(repeatable)");
+  app.add_option("--gallery-rows", gallery_rows, "failures shown in the gallery")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 200));
+  app.add_option("--per-query", per_query_path,
+                 "write one CSV line per query and resolution: the answer at the largest K, its inliers, the "
+                 "truth's rank in the shortlist and its inliers");
   CLI11_PARSE(app, argc, argv);
 
   return tools::runMain("jaguar-eval", [&] {
@@ -125,95 +154,154 @@ int main(int argc, char** argv) {
     options.k = k_max;
     options.min_inliers = 4;  // every candidate's inliers are kept; thresholds applied below
     if (lsh) options.exact_search_below = 0;
+    std::vector<RecognitionMode> modes;
+    {
+      std::stringstream in(mode_names);
+      for (std::string m; std::getline(in, m, ',');) modes.push_back(parseMode(m));
+      if (modes.empty()) throw std::invalid_argument("--mode: give voting, paper or both");
+    }
+    if (modes.front() == RecognitionMode::Voting && !index.vocabulary())
+      throw std::invalid_argument(index_path +
+                                  " has no vocabulary for --mode voting: add one with jaguar-index vocab");
+    // The group of a query: its file name's part before the first '_' (empty: none).
+    const auto groupOf = [](const std::string& path) {
+      const std::string name = std::filesystem::path(path).filename().string();
+      const auto u = name.find('_');
+      return u == std::string::npos ? std::string() : name.substr(0, u);
+    };
     std::printf("jaguar-eval: %zu queries from %s against %zu references (%s); backend %s: %s\n",
                 queries.size(), queries_path.c_str(), index.size(), index_path.c_str(), backend.c_str(),
                 device.c_str());
 
     struct Row {
+      RecognitionMode mode;
+      std::string group;  // empty: all queries
       tools::Resolution resolution;
       int k;
       eval::Summary summary;
     };
     std::vector<Row> rows;
     std::map<std::string, double> ms_per_query;
-    for (const tools::Resolution& r : res) {
-      std::vector<eval::QueryResult> results(queries.size());
-      std::vector<double> ms(queries.size());
-      std::atomic<size_t> next{0}, done{0};
-      std::mutex mutex;
-      ProgressBar bar(r.name(), "queries");
-      std::exception_ptr failure;
-      auto worker = [&](Recognizer& recognizer) {
-        for (size_t i; (i = next++) < queries.size();) {
-          try {
-            const tools::LabelledQuery& q = queries[i];
-            cv::Mat img = cv::imread(q.path, cv::IMREAD_COLOR);
-            if (img.empty()) throw std::runtime_error("cannot read the query " + q.path);
-            double sx = 1, sy = 1;
-            img = tools::resizeToPixels(img, r, sx, sy);
-            if (jpeg_quality > 0) {
-              std::vector<uint8_t> bytes;
-              cv::imencode(".jpg", img, bytes, {cv::IMWRITE_JPEG_QUALITY, jpeg_quality});
-              img = cv::imdecode(bytes, cv::IMREAD_COLOR);
-            }
-            const auto t0 = std::chrono::steady_clock::now();
-            const Recognition rec = recognizer.recognize(img, options);
-            ms[i] = msSince(t0);
-            eval::QueryResult& out = results[i];
-            out.truth = q.reference;
-            if (q.corners) {
-              std::array<cv::Point2d, 4> c;
-              for (size_t j = 0; j < 4; ++j)
-                c[j] = {((*q.corners)[j].x + 0.5) * sx - 0.5, ((*q.corners)[j].y + 0.5) * sy - 0.5};
-              out.true_corners = c;
-            }
-            for (const Recognition::Candidate& c : rec.candidates)
-              out.candidates.push_back({c.id, c.inliers, c.corners});
-          } catch (...) {
-            std::lock_guard lock(mutex);
-            if (!failure) failure = std::current_exception();
-            next = queries.size();
-            return;
-          }
-          std::lock_guard lock(mutex);
-          bar(++done, queries.size());
-        }
-      };
-      std::vector<std::thread> pool;
-      for (auto& rec : recognizers) pool.emplace_back(worker, std::ref(*rec));
-      for (std::thread& t : pool) t.join();
-      if (failure) std::rethrow_exception(failure);
-      double total = 0;
-      for (double m : ms) total += m;
-      ms_per_query[r.name()] = total / double(std::max<size_t>(1, queries.size()));
-      for (int k : k_list) rows.push_back({r, k, eval::summarize(results, k, min_inliers)});
+    std::vector<eval::QueryResult> largest;  // the first mode's at the largest resolution: the gallery
+    int64_t largest_pixels = -1;
+    std::ofstream per_query;
+    if (!per_query_path.empty()) {
+      per_query.open(per_query_path);
+      per_query << "mode,resolution,query,truth,answer,answer_inliers,truth_rank,truth_inliers\n";
     }
+    const auto rowName = [&](RecognitionMode m, const tools::Resolution& r) {
+      return modes.size() > 1 ? std::string(modeName(m)) + " " + r.name() : r.name();
+    };
+    for (RecognitionMode mode : modes)
+      for (const tools::Resolution& r : res) {
+        options.mode = mode;
+        std::vector<eval::QueryResult> results(queries.size());
+        std::vector<double> ms(queries.size());
+        std::atomic<size_t> next{0}, done{0};
+        std::mutex mutex;
+        ProgressBar bar(rowName(mode, r), "queries");
+        std::exception_ptr failure;
+        auto worker = [&](Recognizer& recognizer) {
+          for (size_t i; (i = next++) < queries.size();) {
+            try {
+              const tools::LabelledQuery& q = queries[i];
+              cv::Mat img = cv::imread(q.path, cv::IMREAD_COLOR);
+              if (img.empty()) throw std::runtime_error("cannot read the query " + q.path);
+              double sx = 1, sy = 1;
+              img = tools::resizeToPixels(img, r, sx, sy);
+              if (jpeg_quality > 0) {
+                std::vector<uint8_t> bytes;
+                cv::imencode(".jpg", img, bytes, {cv::IMWRITE_JPEG_QUALITY, jpeg_quality});
+                img = cv::imdecode(bytes, cv::IMREAD_COLOR);
+              }
+              const auto t0 = std::chrono::steady_clock::now();
+              const Recognition rec = recognizer.recognize(img, options);
+              ms[i] = msSince(t0);
+              eval::QueryResult& out = results[i];
+              out.truth = q.reference;
+              if (q.corners) {
+                std::array<cv::Point2d, 4> c;
+                for (size_t j = 0; j < 4; ++j)
+                  c[j] = {((*q.corners)[j].x + 0.5) * sx - 0.5, ((*q.corners)[j].y + 0.5) * sy - 0.5};
+                out.true_corners = c;
+              }
+              for (const Recognition::Candidate& c : rec.candidates)
+                out.candidates.push_back({c.id, c.inliers, c.corners});
+            } catch (...) {
+              std::lock_guard lock(mutex);
+              if (!failure) failure = std::current_exception();
+              next = queries.size();
+              return;
+            }
+            std::lock_guard lock(mutex);
+            bar(++done, queries.size());
+          }
+        };
+        std::vector<std::thread> pool;
+        for (auto& rec : recognizers) pool.emplace_back(worker, std::ref(*rec));
+        for (std::thread& t : pool) t.join();
+        if (failure) std::rethrow_exception(failure);
+        double total = 0;
+        for (double m : ms) total += m;
+        ms_per_query[rowName(mode, r)] = total / double(std::max<size_t>(1, queries.size()));
+        for (int k : k_list) rows.push_back({mode, "", r, k, eval::summarize(results, k, min_inliers)});
+        if (by_prefix) {
+          std::map<std::string, std::vector<eval::QueryResult>> groups;
+          for (size_t i = 0; i < queries.size(); ++i)
+            if (const std::string g = groupOf(queries[i].path); !g.empty()) groups[g].push_back(results[i]);
+          for (const auto& [g, subset] : groups)
+            for (int k : k_list) rows.push_back({mode, g, r, k, eval::summarize(subset, k, min_inliers)});
+        }
+        if (mode == modes.front() && int64_t(r.width) * r.height > largest_pixels) {
+          largest_pixels = int64_t(r.width) * r.height;
+          largest = results;
+        }
+        if (per_query.is_open()) {
+          for (size_t i = 0; i < results.size(); ++i) {
+            const eval::QueryResult& q = results[i];
+            const std::optional<size_t> a = eval::answer(q, k_max, min_inliers);
+            int rank = -1, truth_inliers = 0;
+            for (size_t j = 0; j < q.candidates.size(); ++j)
+              if (q.candidates[j].id == q.truth) {
+                rank = int(j);
+                truth_inliers = q.candidates[j].inliers;
+                break;
+              }
+            per_query << modeName(mode) << "," << r.name() << "," << queries[i].path << ","
+                      << (q.truth.empty() ? "none" : q.truth) << "," << (a ? q.candidates[*a].id : "") << ","
+                      << (a ? q.candidates[*a].inliers : 0) << "," << rank << "," << truth_inliers << "\n";
+          }
+          if (!per_query) throw std::runtime_error("cannot write " + per_query_path);
+        }
+      }
 
     // Accuracy by K (rows) and resolution (columns), then the details at the smallest and largest K.
     std::vector<std::vector<std::string>> pivot = {{"K"}};
-    for (const tools::Resolution& r : res) pivot[0].push_back(r.name());
+    for (RecognitionMode m : modes)
+      for (const tools::Resolution& r : res) pivot[0].push_back(rowName(m, r));
     for (int k : k_list) {
       std::vector<std::string> line = {std::to_string(k)};
       for (const Row& row : rows)
-        if (row.k == k) line.push_back(percent(row.summary.accuracy()));
+        if (row.k == k && row.group.empty()) line.push_back(percent(row.summary.accuracy()));
       pivot.push_back(line);
     }
     std::printf(
         "\ntop-1 accuracy (queries of indexed objects answered with their reference), min_inliers %d:\n",
         min_inliers);
     tools::printTable(pivot);
-    std::vector<std::vector<std::string>> detail = {{"resolution", "K", "accuracy", "precision",
-                                                     "no-match (none)", "shortlist recall", "corner err px",
-                                                     "queries", "ms/query"}};
+    std::vector<std::vector<std::string>> detail = {{"mode", "queries of", "resolution", "K", "accuracy",
+                                                     "precision", "no-match (none)", "shortlist recall",
+                                                     "corner err px", "queries", "ms/query"}};
     for (const Row& row : rows) {
       if (row.k != k_list.front() && row.k != k_max) continue;
       const eval::Summary& s = row.summary;
       const double ce = s.medianCornerError();
-      detail.push_back({row.resolution.name(), std::to_string(row.k), percent(s.accuracy()),
-                        percent(s.precision()),
-                        s.none ? percent(s.noMatchRate()) + " of " + std::to_string(s.none) : "-",
-                        percent(s.shortlistRecall()), std::isnan(ce) ? "-" : tools::fixed(ce, 2),
-                        std::to_string(s.queries), tools::fixed(ms_per_query[row.resolution.name()], 1)});
+      detail.push_back(
+          {modeName(row.mode), row.group.empty() ? "all" : row.group + "_*", row.resolution.name(),
+           std::to_string(row.k), percent(s.accuracy()), percent(s.precision()),
+           s.none ? percent(s.noMatchRate()) + " of " + std::to_string(s.none) : "-",
+           percent(s.shortlistRecall()), std::isnan(ce) ? "-" : tools::fixed(ce, 2),
+           std::to_string(s.queries), tools::fixed(ms_per_query[rowName(row.mode, row.resolution)], 1)});
     }
     std::printf("\n");
     tools::printTable(detail);
@@ -223,13 +311,14 @@ int main(int argc, char** argv) {
 
     if (!csv_path.empty()) {
       std::ofstream f(csv_path);
-      f << "resolution,k,accuracy,precision,no_match_rate,shortlist_recall,corner_error_px,queries,in_index,"
+      f << "mode,group,resolution,k,accuracy,precision,no_match_rate,shortlist_recall,corner_error_px,"
+           "queries,in_index,"
            "none\n";
       for (const Row& row : rows) {
         const eval::Summary& s = row.summary;
-        f << row.resolution.name() << "," << row.k << "," << s.accuracy() << "," << s.precision() << ","
-          << s.noMatchRate() << "," << s.shortlistRecall() << "," << s.medianCornerError() << "," << s.queries
-          << "," << s.in_index << "," << s.none << "\n";
+        f << modeName(row.mode) << "," << row.group << "," << row.resolution.name() << "," << row.k << ","
+          << s.accuracy() << "," << s.precision() << "," << s.noMatchRate() << "," << s.shortlistRecall()
+          << "," << s.medianCornerError() << "," << s.queries << "," << s.in_index << "," << s.none << "\n";
       }
       if (!f) throw std::runtime_error("cannot write " + csv_path);
     }
@@ -241,8 +330,9 @@ int main(int argc, char** argv) {
       for (size_t i = 0; i < rows.size(); ++i) {
         const eval::Summary& s = rows[i].summary;
         const double ce = s.medianCornerError();
-        f << (i ? ", " : "") << "{\"resolution\": \"" << rows[i].resolution.name()
-          << "\", \"k\": " << rows[i].k << ", \"accuracy\": " << s.accuracy()
+        f << (i ? ", " : "") << "{\"mode\": \"" << modeName(rows[i].mode)
+          << "\", \"group\": " << tools::jsonString(rows[i].group) << ", \"resolution\": \""
+          << rows[i].resolution.name() << "\", \"k\": " << rows[i].k << ", \"accuracy\": " << s.accuracy()
           << ", \"precision\": " << s.precision()
           << ", \"no_match_rate\": " << (s.none ? std::to_string(s.noMatchRate()) : "null")
           << ", \"shortlist_recall\": " << s.shortlistRecall()
@@ -253,17 +343,55 @@ int main(int argc, char** argv) {
       f << "]}\n";
       if (!f) throw std::runtime_error("cannot write " + json_path);
     }
+    if (!gallery_path.empty()) {
+      std::map<std::string, std::string> image_of;  // id -> path
+      for (const std::string& src : reference_sources)
+        for (const ImageSource& i : listImages(src)) image_of[i.id] = i.path;
+      const auto reference = [&](const std::string& id) {
+        const auto it = image_of.find(id);
+        return it == image_of.end() ? cv::Mat() : cv::imread(it->second, cv::IMREAD_COLOR);
+      };
+      const int k = k_list.front();
+      std::vector<eval::GalleryRow> shown;
+      size_t failures = 0;
+      for (size_t i = 0; i < largest.size(); ++i) {
+        const eval::QueryResult& q = largest[i];
+        const std::optional<size_t> a = eval::answer(q, k, min_inliers);
+        const std::string answered = a ? q.candidates[*a].id : "";
+        if (answered == q.truth) continue;
+        ++failures;
+        if (shown.size() >= size_t(gallery_rows)) continue;
+        eval::GalleryRow g;
+        g.query = cv::imread(queries[i].path, cv::IMREAD_COLOR);
+        g.query_label = std::filesystem::path(queries[i].path).filename().string();
+        if (a) {
+          g.predicted = reference(answered);
+          g.predicted_label = answered + " (" + std::to_string(q.candidates[*a].inliers) + " inliers)";
+        } else {
+          g.predicted_label = "no match";
+        }
+        if (!q.truth.empty()) g.truth = reference(q.truth);
+        g.truth_label = q.truth.empty() ? "none (not indexed)" : q.truth;
+        shown.push_back(std::move(g));
+      }
+      eval::writeGallery(gallery_path,
+                         std::to_string(failures) + " failures of " + std::to_string(largest.size()) +
+                             " queries (" + queries_path + ", K = " + std::to_string(k) + ", " +
+                             modeName(modes.front()) + "); first " + std::to_string(shown.size()),
+                         shown);
+    }
     if (!plot_path.empty()) {
       std::vector<tools::Series> series;
-      for (const tools::Resolution& r : res) {
-        tools::Series s{r.name(), {}, {}};
-        for (const Row& row : rows)
-          if (row.resolution.name() == r.name()) {
-            s.x.push_back(row.k);
-            s.y.push_back(100 * row.summary.accuracy());
-          }
-        series.push_back(s);
-      }
+      for (RecognitionMode m : modes)
+        for (const tools::Resolution& r : res) {
+          tools::Series s{rowName(m, r), {}, {}};
+          for (const Row& row : rows)
+            if (row.mode == m && row.group.empty() && row.resolution.name() == r.name()) {
+              s.x.push_back(row.k);
+              s.y.push_back(100 * row.summary.accuracy());
+            }
+          series.push_back(s);
+        }
       tools::PlotOptions po;
       po.title = "Recognition accuracy, " + std::to_string(index.size()) + " references, " +
                  std::to_string(queries.size()) + " queries";
