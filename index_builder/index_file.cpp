@@ -361,7 +361,7 @@ struct IndexFile::Mapping {
   }
 };
 
-IndexFile IndexFile::open(const std::string& path, bool verify_checksums) {
+IndexFile IndexFile::open(const std::string& path, bool verify_checksums, bool voting_sections) {
   IndexFile f;
   f.path_ = path;
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
@@ -455,7 +455,7 @@ IndexFile IndexFile::open(const std::string& path, bool verify_checksums) {
   const int voting = has("vocab") + has("words") + has("invfile");
   if (voting != 0 && voting != 3)
     throw std::runtime_error(path + ": sections vocab, words and invfile come together; some are missing");
-  if (voting == 3) {
+  if (voting == 3 && voting_sections) {
     expect("words", features * sizeof(uint32_t));
     try {
       f.vocabulary_ =

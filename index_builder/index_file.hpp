@@ -81,7 +81,9 @@ class IndexFile : public ReferenceDatabase {
   /// checksum (verify_checksums = false skips the large sections' checksums for a faster
   /// start), and the consistency of counts between sections. Throws std::runtime_error naming
   /// the file, the section and the problem.
-  static IndexFile open(const std::string& path, bool verify_checksums = true);
+  /// `voting` false ignores the vocabulary sections (jaguar-index vocab replaces them, even when
+  /// they are of an older format or damaged).
+  static IndexFile open(const std::string& path, bool verify_checksums = true, bool voting = true);
 
   /// Recomputes every section's checksum; throws as open() does on a mismatch.
   void verify() const;

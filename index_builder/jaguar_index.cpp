@@ -158,7 +158,7 @@ int main(int argc, char** argv) {
     if (*cmd_info) return runInfo(info_path);
     if (*cmd_verify) return runVerify(verify_path);
     if (*cmd_vocab) {
-      const IndexFile f = IndexFile::open(vocab_path);
+      const IndexFile f = IndexFile::open(vocab_path, /*verify_checksums=*/true, /*voting=*/false);
       IndexContents index = f.load(IndexFile::Descriptors::Borrowed);  // f lives until written
       ProgressBar bar("quantising");
       buildVocabulary(index, vocab, std::ref(bar), logLine);

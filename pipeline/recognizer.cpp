@@ -37,6 +37,9 @@ void RecognizeOptions::check() const {
     throw std::invalid_argument("RecognizeOptions::min_inliers must be at least 4 (a homography)");
   MatchOptions{ratio}.check();
   if (!(ransac_px > 0)) throw std::invalid_argument("RecognizeOptions::ransac_px must be positive");
+  if (word_alternatives < 1) throw std::invalid_argument("RecognizeOptions::word_alternatives must be >= 1");
+  if (!(votes.max_distance > 0 && votes.max_distance <= 1024))
+    throw std::invalid_argument("RecognizeOptions::votes.max_distance must lie in (0, 1024]");
   if (enough_inliers < 0) throw std::invalid_argument("RecognizeOptions::enough_inliers must be >= 0");
   if (exact_search_below < 0)
     throw std::invalid_argument("RecognizeOptions::exact_search_below must be >= 0");
@@ -111,10 +114,27 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
   std::vector<size_t> rows;
   if (r.mode == RecognitionMode::Voting) {
     t = Clock::now();
-    const std::vector<uint32_t> words = vocabulary->quantize(f.descriptors);
+    const int alternatives =
+        options.checked_votes ? std::min(options.word_alternatives, vocabulary->branching()) : 1;
+    const std::vector<uint32_t> words = vocabulary->quantize(f.descriptors, alternatives);
     r.times.push_back({"encode", msSince(t)});
     t = Clock::now();
-    for (const VoteHit& h : inverted->search(words, options.k)) {
+    std::vector<VoteHit> hits;
+    if (options.checked_votes) {
+      cv::Mat bytes;  // SIFT descriptors hold integers 0..255: exact
+      f.descriptors.convertTo(bytes, CV_8U);
+      std::vector<const uint8_t*> base(database_->size(), nullptr);
+      hits = inverted->searchChecked(
+          bytes, words, options.k,
+          [&](uint32_t row) {
+            if (!base[row]) base[row] = database_->descriptors(row).data;
+            return base[row];
+          },
+          options.votes);
+    } else {
+      hits = inverted->search(words, options.k);
+    }
+    for (const VoteHit& h : hits) {
       rows.push_back(h.row);
       Recognition::Candidate c;
       c.row = h.row;

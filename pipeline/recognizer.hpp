@@ -43,6 +43,12 @@ struct RecognizeOptions {
   /// unrelated one at most 11; ../shared/BASELINE.md saw unrelated real pairs reach 15-25 on
   /// repetitive textures, so the usual 15 is too weak. Real photos: issue 7's evaluation.
   int min_inliers = 20;
+  /// Voting: each frame feature's vote is checked against the reference features' descriptors
+  /// in its words (InvertedFile::searchChecked); false: plain tf-idf over the words.
+  bool checked_votes = true;
+  /// Voting: words looked up per frame feature (the nearest and its nearest siblings).
+  int word_alternatives = 1;
+  CheckedVoteOptions votes;
   /// Verification stops at the first candidate (in shortlist order) with this many inliers:
   /// the first candidate is verified alone, the rest in one batch only when it falls short.
   /// 0: verify all k. 50 by default: wrong candidates stayed below 20 (min_inliers) in

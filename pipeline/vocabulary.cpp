@@ -22,6 +22,7 @@ constexpr int32_t kNoChild = std::numeric_limits<int32_t>::min();
 constexpr char kVocabularyMagic[8] = {'J', 'A', 'G', 'U', 'A', 'R', 'V', 'B'};
 constexpr char kInvertedMagic[8] = {'J', 'A', 'G', 'U', 'A', 'R', 'I', 'F'};
 constexpr uint32_t kFormatVersion = 1;
+constexpr uint32_t kInvertedVersion = 2;  // 2: one posting per feature (row, feature)
 
 using Matrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using Vector128 = Eigen::Matrix<float, kDims, 1>;
@@ -223,13 +224,17 @@ Vocabulary Vocabulary::train(const cv::Mat& descriptors, const VocabularyOptions
   return v;
 }
 
-void Vocabulary::quantize(const cv::Mat& descriptors, uint32_t* words) const {
+void Vocabulary::quantize(const cv::Mat& descriptors, uint32_t* words, int alternatives) const {
   requireDescriptors(descriptors, "Vocabulary::quantize");
   if (words_ == 0) throw std::logic_error("Vocabulary::quantize: an empty vocabulary");
+  if (alternatives < 1 || alternatives > branching_)
+    throw std::invalid_argument("Vocabulary::quantize: alternatives must lie in [1, branching]");
+  const size_t m = size_t(alternatives);
   parallelFor(
       descriptors.rows,
       [&](int64_t r0, int64_t r1) {
         alignas(16) float v[kDims];
+        std::vector<std::pair<float, uint32_t>> leaves;
         for (int64_t r = r0; r < r1; ++r) {
           rootSift(descriptors, int(r), v);
           const Eigen::Map<const Vector128> q(v);
@@ -238,25 +243,32 @@ void Vocabulary::quantize(const cv::Mat& descriptors, uint32_t* words) const {
             const size_t first = size_t(node) * size_t(branching_);
             size_t best = first;
             float best_d = std::numeric_limits<float>::infinity();
+            leaves.clear();
             for (size_t s = first; s < first + size_t(branching_); ++s) {
               if (child_[s] == kNoChild) continue;
               const float d = norms_[s] - 2 * q.dot(Eigen::Map<const Vector128>(&centres_[s * kDims]));
               if (d < best_d) best_d = d, best = s;
+              if (child_[s] < 0) leaves.push_back({d, uint32_t(-(child_[s] + 1))});
             }
-            if (child_[best] < 0) {
-              words[r] = uint32_t(-(child_[best] + 1));
-              break;
+            if (child_[best] >= 0) {
+              node = child_[best];
+              continue;
             }
-            node = child_[best];
+            // The nearest leaf first, then its nearest sibling leaves (repeating the nearest
+            // where there are fewer).
+            std::partial_sort(leaves.begin(), leaves.begin() + std::min(m, leaves.size()), leaves.end());
+            for (size_t a = 0; a < m; ++a)
+              words[size_t(r) * m + a] = leaves[std::min(a, leaves.size() - 1)].second;
+            break;
           }
         }
       },
       2048);
 }
 
-std::vector<uint32_t> Vocabulary::quantize(const cv::Mat& descriptors) const {
-  std::vector<uint32_t> w(size_t(std::max(descriptors.rows, 0)));
-  if (!w.empty()) quantize(descriptors, w.data());
+std::vector<uint32_t> Vocabulary::quantize(const cv::Mat& descriptors, int alternatives) const {
+  std::vector<uint32_t> w(size_t(std::max(descriptors.rows, 0)) * size_t(std::max(alternatives, 1)));
+  if (!w.empty()) quantize(descriptors, w.data(), alternatives);
   return w;
 }
 
@@ -355,39 +367,29 @@ struct InvertedLayout {
 std::vector<uint8_t> InvertedFile::build(uint32_t vocabulary_words,
                                          const std::vector<std::span<const uint32_t>>& rows) {
   if (vocabulary_words < 1) throw std::invalid_argument("InvertedFile::build: an empty vocabulary");
-  // Per row: its distinct words and their counts.
-  std::vector<std::vector<Posting>> histograms(rows.size());  // {word, count}
-  parallelFor(
-      int64_t(rows.size()),
-      [&](int64_t r0, int64_t r1) {
-        for (int64_t r = r0; r < r1; ++r) {
-          std::vector<uint32_t> w(rows[size_t(r)].begin(), rows[size_t(r)].end());
-          std::sort(w.begin(), w.end());
-          if (!w.empty() && w.back() >= vocabulary_words)
-            throw std::invalid_argument("InvertedFile::build: row " + std::to_string(r) + " has word " +
-                                        std::to_string(w.back()) + " of a " +
-                                        std::to_string(vocabulary_words) + "-word vocabulary");
-          auto& h = histograms[size_t(r)];
-          for (size_t i = 0; i < w.size();) {
-            size_t j = i;
-            while (j < w.size() && w[j] == w[i]) ++j;
-            h.push_back({w[i], uint32_t(j - i)});
-            i = j;
-          }
-        }
-      },
-      64);
-  std::vector<uint64_t> holders(vocabulary_words, 0);
-  uint64_t postings = 0, nonempty = 0;
-  for (const auto& h : histograms) {
-    for (const Posting& p : h) ++holders[p.row];  // .row holds the word here
-    postings += h.size();
-    nonempty += !h.empty();
+  uint64_t postings = 0;
+  for (const auto& r : rows) postings += r.size();
+  if (postings >= (uint64_t(1) << 32) || rows.size() >= (uint64_t(1) << 32))
+    throw std::invalid_argument("InvertedFile::build: more than 2^32 features or references");
+  // Per word: the features holding it, and the references holding it (distinct rows).
+  std::vector<uint64_t> per_word(vocabulary_words, 0), holders(vocabulary_words, 0);
+  std::vector<uint32_t> last_row(vocabulary_words, UINT32_MAX);
+  uint64_t nonempty = 0;
+  for (size_t r = 0; r < rows.size(); ++r) {
+    nonempty += !rows[r].empty();
+    for (uint32_t w : rows[r]) {
+      if (w >= vocabulary_words)
+        throw std::invalid_argument("InvertedFile::build: row " + std::to_string(r) + " has word " +
+                                    std::to_string(w) + " of a " + std::to_string(vocabulary_words) +
+                                    "-word vocabulary");
+      ++per_word[w];
+      if (last_row[w] != uint32_t(r)) last_row[w] = uint32_t(r), ++holders[w];
+    }
   }
   const InvertedLayout at(vocabulary_words, rows.size(), postings);
   std::vector<uint8_t> out(at.end, 0);
   std::memcpy(out.data(), kInvertedMagic, 8);
-  const uint32_t version = kFormatVersion;
+  const uint32_t version = kInvertedVersion;
   const uint64_t row_count = rows.size();
   std::memcpy(out.data() + 8, &version, 4);
   std::memcpy(out.data() + 12, &vocabulary_words, 4);
@@ -399,15 +401,22 @@ std::vector<uint8_t> InvertedFile::build(uint32_t vocabulary_words,
   auto* list = reinterpret_cast<Posting*>(out.data() + at.postings);
   for (uint32_t w = 0; w < vocabulary_words; ++w) {
     idf[w] = holders[w] > 0 ? float(std::log(double(nonempty) / double(holders[w]))) : 0.0f;
-    offsets[w + 1] = offsets[w] + holders[w];
+    offsets[w + 1] = offsets[w] + per_word[w];
   }
+  // Postings in row order, then feature order, within each word; each row's tf-idf norm.
   std::vector<uint64_t> fill(offsets, offsets + vocabulary_words);
-  for (size_t r = 0; r < histograms.size(); ++r) {
+  std::vector<uint32_t> sorted;
+  for (size_t r = 0; r < rows.size(); ++r) {
+    for (size_t f = 0; f < rows[r].size(); ++f) list[fill[rows[r][f]]++] = {uint32_t(r), uint32_t(f)};
+    sorted.assign(rows[r].begin(), rows[r].end());
+    std::sort(sorted.begin(), sorted.end());
     double norm2 = 0;
-    for (const Posting& p : histograms[r]) {
-      const double x = double(p.count) * double(idf[p.row]);
+    for (size_t i = 0; i < sorted.size();) {
+      size_t j = i;
+      while (j < sorted.size() && sorted[j] == sorted[i]) ++j;
+      const double x = double(j - i) * double(idf[sorted[i]]);
       norm2 += x * x;
-      list[fill[p.row]++] = {uint32_t(r), p.count};
+      i = j;
     }
     inverse_norm[r] = norm2 > 0 ? float(1.0 / std::sqrt(norm2)) : 0.0f;
   }
@@ -427,9 +436,9 @@ InvertedFile InvertedFile::borrow(std::span<const uint8_t> bytes) {
   std::memcpy(&f.words_, bytes.data() + 12, 4);
   std::memcpy(&f.rows_, bytes.data() + 16, 8);
   std::memcpy(&postings, bytes.data() + 24, 8);
-  if (version != kFormatVersion)
+  if (version != kInvertedVersion)
     malformed(what, "format version " + std::to_string(version) + ", this build reads " +
-                        std::to_string(kFormatVersion));
+                        std::to_string(kInvertedVersion) + " (jaguar-index vocab rebuilds it)");
   if (f.words_ < 1 || f.rows_ > (uint64_t(1) << 32) || postings > bytes.size())
     malformed(what, "implausible counts");
   const InvertedLayout at(f.words_, f.rows_, postings);
@@ -448,6 +457,38 @@ InvertedFile InvertedFile::borrow(std::span<const uint8_t> bytes) {
   return f;
 }
 
+namespace {
+
+std::vector<VoteHit> best(const std::vector<float>& score, int k) {
+  std::vector<VoteHit> hits;
+  for (size_t r = 0; r < score.size(); ++r)
+    if (score[r] > 0) hits.push_back({uint32_t(r), score[r]});
+  const auto better = [](const VoteHit& a, const VoteHit& b) {
+    return a.score != b.score ? a.score > b.score : a.row < b.row;
+  };
+  const size_t keep = std::min(hits.size(), size_t(k));
+  std::partial_sort(hits.begin(), hits.begin() + keep, hits.end(), better);
+  hits.resize(keep);
+  return hits;
+}
+
+// Squared L2 distance of two 128-byte SIFT descriptors.
+int squaredDistance128(const uint8_t* a, const uint8_t* b) {
+  int sum = 0;
+  for (int i = 0; i < kDims; ++i) {
+    const int d = int(a[i]) - int(b[i]);
+    sum += d * d;
+  }
+  return sum;
+}
+
+}  // namespace
+
+void InvertedFile::checkWord(uint32_t word) const {
+  if (word >= words_)
+    throw std::invalid_argument("InvertedFile::search: word " + std::to_string(word) + " out of range");
+}
+
 std::vector<VoteHit> InvertedFile::search(std::span<const uint32_t> words, int k) const {
   if (k < 1) throw std::invalid_argument("InvertedFile::search: k must be >= 1");
   std::vector<uint32_t> w(words.begin(), words.end());
@@ -458,28 +499,58 @@ std::vector<VoteHit> InvertedFile::search(std::span<const uint32_t> words, int k
     size_t j = i;
     while (j < w.size() && w[j] == w[i]) ++j;
     const uint32_t word = w[i];
-    if (word >= words_)
-      throw std::invalid_argument("InvertedFile::search: word " + std::to_string(word) + " out of range");
+    checkWord(word);
     const float q = float(j - i) * idf_[word];
     query_norm2 += double(q) * double(q);
     const float weight = q * idf_[word];
-    if (weight > 0)
-      for (uint64_t p = offsets_[word]; p < offsets_[word + 1]; ++p)
-        score[postings_[p].row] += weight * float(postings_[p].count);
+    if (weight > 0)  // one posting per reference feature: counts add up
+      for (uint64_t p = offsets_[word]; p < offsets_[word + 1]; ++p) score[postings_[p].row] += weight;
     i = j;
   }
-  std::vector<VoteHit> hits;
-  if (query_norm2 <= 0) return hits;
+  if (query_norm2 <= 0) return {};
   const float inverse_query = float(1.0 / std::sqrt(query_norm2));
-  for (uint64_t r = 0; r < rows_; ++r)
-    if (score[r] > 0) hits.push_back({uint32_t(r), score[r] * inverse_norm_[r] * inverse_query});
-  const auto better = [](const VoteHit& a, const VoteHit& b) {
-    return a.score != b.score ? a.score > b.score : a.row < b.row;
-  };
-  const size_t keep = std::min(hits.size(), size_t(k));
-  std::partial_sort(hits.begin(), hits.begin() + keep, hits.end(), better);
-  hits.resize(keep);
-  return hits;
+  for (uint64_t r = 0; r < rows_; ++r) score[r] *= inverse_norm_[r] * inverse_query;
+  return best(score, k);
+}
+
+std::vector<VoteHit> InvertedFile::searchChecked(const cv::Mat& descriptors, std::span<const uint32_t> words,
+                                                 int k, const DescriptorRows& reference,
+                                                 const CheckedVoteOptions& options) const {
+  if (k < 1) throw std::invalid_argument("InvertedFile::searchChecked: k must be >= 1");
+  if (descriptors.rows > 0 && (descriptors.type() != CV_8U || descriptors.cols != kDims))
+    throw std::invalid_argument("InvertedFile::searchChecked: descriptors must be N x 128 CV_8U");
+  const size_t per = descriptors.rows > 0 ? words.size() / size_t(descriptors.rows) : 0;
+  if (descriptors.rows > 0 && (per < 1 || per * size_t(descriptors.rows) != words.size()))
+    throw std::invalid_argument("InvertedFile::searchChecked: a whole number of words per descriptor needed");
+  const int max_d2 = int(options.max_distance * options.max_distance);
+  std::vector<float> score(rows_, 0.0f);
+  std::vector<float> vote(rows_, 0.0f);  // this query feature's best vote per row
+  std::vector<uint32_t> touched;
+  for (int i = 0; i < descriptors.rows; ++i) {
+    const uint8_t* q = descriptors.ptr<uint8_t>(i);
+    touched.clear();
+    for (size_t a = 0; a < per; ++a) {
+      const uint32_t word = words[size_t(i) * per + a];
+      checkWord(word);
+      const float idf = idf_[word];
+      if (idf <= 0 || offsets_[word + 1] - offsets_[word] > uint64_t(options.max_postings)) continue;
+      for (uint64_t p = offsets_[word]; p < offsets_[word + 1]; ++p) {
+        const Posting& post = postings_[p];
+        const int d2 = squaredDistance128(q, reference(post.row) + size_t(post.feature) * kDims);
+        if (d2 >= max_d2) continue;
+        const float v = idf * (1.0f - float(d2) / float(max_d2));
+        if (vote[post.row] == 0) touched.push_back(post.row);
+        vote[post.row] = std::max(vote[post.row], v);
+      }
+    }
+    for (uint32_t r : touched) {  // one vote per query feature and reference
+      score[r] += vote[r];
+      vote[r] = 0;
+    }
+  }
+  if (options.normalise)
+    for (uint64_t r = 0; r < rows_; ++r) score[r] *= std::sqrt(inverse_norm_[r]);
+  return best(score, k);
 }
 
 }  // namespace jaguar

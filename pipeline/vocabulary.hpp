@@ -58,10 +58,13 @@ class Vocabulary {
   static Vocabulary train(const cv::Mat& descriptors, const VocabularyOptions& options,
                           const VocabularyProgress& progress = {});
 
-  /// The word of each descriptor row (greedy descent), into `words` (descriptors.rows
-  /// entries). Uses every core for many rows.
-  void quantize(const cv::Mat& descriptors, uint32_t* words) const;
-  std::vector<uint32_t> quantize(const cv::Mat& descriptors) const;
+  /// The word of each descriptor row (greedy descent), into `words` (descriptors.rows x
+  /// alternatives entries: row i's nearest word at i * alternatives, then the next nearest
+  /// leaves under the same node, nearest first, the nearest repeated where there are fewer).
+  /// Uses every core for many rows. Throws std::invalid_argument unless 1 <= alternatives <=
+  /// branching.
+  void quantize(const cv::Mat& descriptors, uint32_t* words, int alternatives = 1) const;
+  std::vector<uint32_t> quantize(const cv::Mat& descriptors, int alternatives = 1) const;
 
   uint32_t words() const { return words_; }
   int branching() const { return branching_; }
@@ -90,7 +93,25 @@ struct VoteHit {
   float score = 0;
 };
 
-/// The inverted file over the references' words.
+/// Settings of InvertedFile::searchChecked.
+struct CheckedVoteOptions {
+  /// A reference feature votes for its reference only when its descriptor lies within this L2
+  /// distance of the frame's (OpenCV's SIFT scale: unit descriptors times 512).
+  float max_distance = 250;
+  /// Words with more postings are skipped (stop words: little evidence, much work).
+  int max_postings = 20000;
+  /// Scale scores by 1 / sqrt(|tf-idf histogram|): references with many features get more
+  /// chance votes. On 150 synthetic cluttered queries against 10k covers (400x533, K = 1):
+  /// 89.5% with, 88.0% without; plain tf-idf (no check) 82.0%. max_distance 200 and 300 gave
+  /// 86.5 and 87.2% (250: 88.0%), looking up 3 words per feature 88.7%: within the noise of
+  /// one or two queries, so 1 word, at the lower cost.
+  bool normalise = true;
+};
+
+/// A reference's descriptors (row r: features x 128 bytes, in keypoint order).
+using DescriptorRows = std::function<const uint8_t*(uint32_t row)>;
+
+/// The inverted file over the references' words: one posting (reference, feature) per feature.
 class InvertedFile {
  public:
   /// The byte format from every reference's words (row r = reference r; an empty list: a
@@ -107,13 +128,23 @@ class InvertedFile {
   /// fewer when fewer references share a word with the frame. Thread-safe.
   std::vector<VoteHit> search(std::span<const uint32_t> words, int k) const;
 
+  /// Voting with a descriptor check (in the spirit of Hamming embedding, with the real
+  /// descriptors): each frame feature (`descriptors` row i, with `words` i*m .. i*m+m-1: one
+  /// or several words per feature, Vocabulary::quantize with alternatives) votes once per
+  /// reference, idf x (1 - d^2 / max^2) for the nearest feature of that reference in its words
+  /// within max_distance. Clutter rarely lies that near a reference feature, so its votes fade.
+  std::vector<VoteHit> searchChecked(const cv::Mat& descriptors, std::span<const uint32_t> words, int k,
+                                     const DescriptorRows& reference,
+                                     const CheckedVoteOptions& options = {}) const;
+
   uint64_t rows() const { return rows_; }
   uint32_t words() const { return words_; }
 
  private:
   struct Posting {
-    uint32_t row, count;
+    uint32_t row, feature;
   };
+  void checkWord(uint32_t word) const;
   uint32_t words_ = 0;
   uint64_t rows_ = 0;
   const float* idf_ = nullptr;           // per word: log(references / references holding it)

@@ -89,15 +89,20 @@ TEST_F(RecognizerTest, VulkanRecognisesThemToo) {
   Recognizer recognizer(*index, &context(), ExtractorPolicy::AllowOther);
   EXPECT_EQ(recognizer.backend(), "vulkan");
   expectEveryCoverRecognised(recognizer);
-  // The device's share of each device stage, within that stage's host time.
-  const Recognition r = recognizer.recognize(photo(kFirstSeed, 5).query);
-  ASSERT_EQ(r.device_times.size(), 3u);
-  for (const StageTime& d : r.device_times) {
-    const auto host =
-        std::find_if(r.times.begin(), r.times.end(), [&](const StageTime& t) { return t.label == d.label; });
-    ASSERT_NE(host, r.times.end()) << d.label;
-    EXPECT_GT(d.ms, 0.0) << d.label;
-    EXPECT_LE(d.ms, host->ms + 0.5) << d.label;
+  // The device's share of each device stage, within that stage's host time: SIFT and matching,
+  // and the Fisher vector in paper mode (voting's words are quantised on the CPU).
+  RecognizeOptions paper;
+  paper.mode = RecognitionMode::Paper;
+  for (const RecognizeOptions& o : {RecognizeOptions{}, paper}) {
+    const Recognition r = recognizer.recognize(photo(kFirstSeed, 5).query, o);
+    ASSERT_EQ(r.device_times.size(), o.mode == RecognitionMode::Paper ? 3u : 2u);
+    for (const StageTime& d : r.device_times) {
+      const auto host = std::find_if(r.times.begin(), r.times.end(),
+                                     [&](const StageTime& t) { return t.label == d.label; });
+      ASSERT_NE(host, r.times.end()) << d.label;
+      EXPECT_GT(d.ms, 0.0) << d.label;
+      EXPECT_LE(d.ms, host->ms + 0.5) << d.label;
+    }
   }
   EXPECT_TRUE(Recognizer(*index, nullptr).recognize(photo(kFirstSeed, 5).query).device_times.empty());
 }

@@ -39,14 +39,16 @@ TEST_F(VotingTest, BeatsThePaperShortlistOnCoversInClutter) {
   q.min_area = 0.15;
   q.max_area = 0.3;
   q.max_tilt_deg = 50;
-  int correct[2] = {0, 0}, wrong[2] = {0, 0};
+  // Paper, voting with checked votes (the default), plain tf-idf voting.
+  int correct[3] = {0, 0, 0}, wrong[3] = {0, 0, 0};
   for (int j = 0; j < kQueries; ++j) {
     const int shown = (j * 7) % kCovers;
     const synth::SyntheticQuery sq =
         synth::makeQuery(synth::makeCover(materials, 3, uint64_t(shown)), materials, 1000 + uint64_t(j), q);
-    for (int m = 0; m < 2; ++m) {
+    for (int m = 0; m < 3; ++m) {
       RecognizeOptions o;
       o.mode = m == 0 ? RecognitionMode::Paper : RecognitionMode::Voting;
+      o.checked_votes = m != 2;
       o.k = 1;
       const Recognition r = recognizer.recognize(sq.image, o);
       EXPECT_EQ(r.mode, o.mode);
@@ -54,12 +56,16 @@ TEST_F(VotingTest, BeatsThePaperShortlistOnCoversInClutter) {
       r.match->id == "cover" + std::to_string(shown) ? ++correct[m] : ++wrong[m];
     }
   }
-  std::printf("top-1 at K = 1 of %d cluttered queries among %d covers: paper %d, voting %d (wrong: %d, %d)\n",
-              kQueries, kCovers, correct[0], correct[1], wrong[0], wrong[1]);
-  EXPECT_EQ(wrong[0], 0);
-  EXPECT_EQ(wrong[1], 0);
-  EXPECT_GE(correct[1], correct[0] + kQueries / 6);
-  EXPECT_GE(correct[1], kQueries * 3 / 4);
+  std::printf(
+      "top-1 at K = 1 of %d cluttered queries among %d covers: paper %d, voting %d, unchecked tf-idf voting "
+      "%d "
+      "(wrong: %d, %d, %d)\n",
+      kQueries, kCovers, correct[0], correct[1], correct[2], wrong[0], wrong[1], wrong[2]);
+  for (int m = 0; m < 3; ++m) EXPECT_EQ(wrong[m], 0) << m;
+  // Measured: paper 10, voting 23, unchecked 20.
+  EXPECT_GE(correct[1], correct[0] + kQueries / 3);
+  EXPECT_GE(correct[1], kQueries * 5 / 6);
+  EXPECT_GE(correct[1], correct[2]);
 }
 
 TEST_F(VotingTest, IndexWithoutVocabularyFallsBackToThePaperShortlist) {

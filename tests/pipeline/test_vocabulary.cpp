@@ -118,6 +118,57 @@ TEST(InvertedFile, TfIdfCosineByHand) {
   EXPECT_THROW(InvertedFile::build(2, {r0, r1}), std::invalid_argument);  // w2 >= 2 words
 }
 
+TEST(InvertedFile, CheckedVotesNeedNearDescriptors) {
+  // Row 0: features A (word 0) and B (word 1); row 1: C near A (word 0); row 2: word 2 only, so
+  // that word 0 (in two of three rows) has idf log 1.5.
+  const cv::Mat a(1, 128, CV_8U, cv::Scalar(10)), b(1, 128, CV_8U, cv::Scalar(100));
+  cv::Mat c = a.clone();
+  for (int i = 0; i < 4; ++i) c.at<uint8_t>(0, i) = 15;  // squared distance 100 from A
+  cv::Mat row0;
+  cv::vconcat(a, b, row0);
+  const cv::Mat row2(1, 128, CV_8U, cv::Scalar(50));
+  const std::vector<const cv::Mat*> refs = {&row0, &c, &row2};
+  const std::vector<uint32_t> w0 = {0, 1}, w1 = {0}, w2 = {2};
+  const std::vector<uint8_t> bytes = InvertedFile::build(3, {w0, w1, w2});
+  const InvertedFile f = InvertedFile::borrow(bytes);
+  const DescriptorRows lookup = [&](uint32_t row) { return refs[row]->ptr<uint8_t>(0); };
+  CheckedVoteOptions o;
+  o.normalise = false;
+  const float idf0 = std::log(1.5f), max2 = o.max_distance * o.max_distance;
+
+  std::vector<VoteHit> hits = f.searchChecked(a, std::vector<uint32_t>{0}, 5, lookup, o);
+  ASSERT_EQ(hits.size(), 2u);
+  EXPECT_EQ(hits[0].row, 0u);
+  EXPECT_NEAR(hits[0].score, idf0, 1e-5f);
+  EXPECT_EQ(hits[1].row, 1u);
+  EXPECT_NEAR(hits[1].score, idf0 * (1 - 100 / max2), 1e-5f);
+  // A frame feature far from every reference feature in its word votes for nothing.
+  const cv::Mat far(1, 128, CV_8U, cv::Scalar(200));
+  EXPECT_TRUE(f.searchChecked(far, std::vector<uint32_t>{0}, 5, lookup, o).empty());
+  // One feature looked up in the same word twice still votes once per reference; two features
+  // vote twice.
+  hits = f.searchChecked(a, std::vector<uint32_t>{0, 0}, 5, lookup, o);
+  EXPECT_NEAR(hits[0].score, idf0, 1e-5f);
+  cv::Mat two;
+  cv::vconcat(a, a, two);
+  hits = f.searchChecked(two, std::vector<uint32_t>{0, 0}, 5, lookup, o);
+  EXPECT_NEAR(hits[0].score, 2 * idf0, 1e-5f);
+  EXPECT_THROW(f.searchChecked(two, std::vector<uint32_t>{0, 0, 0}, 5, lookup, o), std::invalid_argument);
+  EXPECT_THROW(f.searchChecked(a, std::vector<uint32_t>{7}, 5, lookup, o), std::invalid_argument);
+}
+
+TEST(Vocabulary, AlternativesStartWithTheNearestWord) {
+  const cv::Mat d = clusteredDescriptors(30, 20, 5, 20);
+  const Vocabulary v = Vocabulary::train(d, smallTree(4, 3));
+  const std::vector<uint32_t> one = v.quantize(d), three = v.quantize(d, 3);
+  ASSERT_EQ(three.size(), one.size() * 3);
+  for (size_t i = 0; i < one.size(); ++i) {
+    EXPECT_EQ(three[i * 3], one[i]);
+    for (size_t a = 0; a < 3; ++a) EXPECT_LT(three[i * 3 + a], v.words());
+  }
+  EXPECT_THROW(v.quantize(d, 5), std::invalid_argument);  // more than the branching
+}
+
 TEST(InvertedFile, RejectsBadBytes) {
   const std::vector<uint32_t> r0 = {0, 1}, r1 = {1};
   const std::vector<uint8_t> good = InvertedFile::build(2, {r0, r1});

@@ -91,6 +91,19 @@ int main(int argc, char** argv) {
          "shortlists to evaluate, side by side: voting (the inverted file), paper (Fisher vectors), or "
          "both")
       ->capture_default_str();
+  RecognizeOptions tuning;
+  std::string checked = "on";
+  app.add_option("--vote-check", checked,
+                 "voting: check votes against the reference descriptors (on), or plain tf-idf (off)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"on", "off"}));
+  app.add_option("--vote-distance", tuning.votes.max_distance,
+                 "voting: largest descriptor distance of a checked vote")
+      ->capture_default_str();
+  app.add_option("--vote-alternatives", tuning.word_alternatives, "voting: words looked up per frame feature")
+      ->capture_default_str();
+  app.add_flag("--vote-normalise", tuning.votes.normalise,
+               "voting: scale checked scores by 1/sqrt(|histogram|)");
   bool by_prefix = false;
   app.add_flag("--group-by-prefix", by_prefix,
                "also report each group of queries whose file names share the part before the first '_' "
@@ -150,7 +163,8 @@ int main(int argc, char** argv) {
     std::vector<std::unique_ptr<Recognizer>> recognizers;
     for (int t = 0; t < std::max(1, threads); ++t)
       recognizers.push_back(std::make_unique<Recognizer>(index, context.get(), ExtractorPolicy::AllowOther));
-    RecognizeOptions options;
+    RecognizeOptions options = tuning;
+    options.checked_votes = checked == "on";
     options.k = k_max;
     options.min_inliers = 4;  // every candidate's inliers are kept; thresholds applied below
     if (lsh) options.exact_search_below = 0;
