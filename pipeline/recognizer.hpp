@@ -36,8 +36,11 @@ struct RecognizeOptions {
   /// Voting on references without a vocabulary runs the paper's shortlist instead
   /// (Recognition::mode tells which ran).
   RecognitionMode mode = RecognitionMode::Voting;
-  /// Candidates from the shortlist verified by template matching (the paper: 1, up to 10).
-  int k = 1;
+  /// Candidates from the shortlist verified by template matching (the paper: 1, up to 10). 5
+  /// by default: with voting, top-1 on queries/smvs at 400x533 among 11,649 references was
+  /// 79.0% at K = 1 and 89.0% at K = 5 (synthetic: 87.1 / 90.6%); verification stops at the
+  /// first candidate with enough_inliers, so a frame recognised at rank 1 costs one.
+  int k = 5;
   /// RANSAC inliers a candidate needs to be accepted. 20 by default: on generated covers
   /// (tests/index_builder/test_recognizer.cpp) a true reference gave at least 150 and an
   /// unrelated one at most 11; ../shared/BASELINE.md saw unrelated real pairs reach 15-25 on

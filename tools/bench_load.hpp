@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/recognizer.hpp"
+
 namespace jaguar::bench {
 
 struct LoadArgs {
@@ -18,7 +20,7 @@ struct LoadArgs {
   std::string pipelines = "0";  // 0: the server's default (one per core)
   int requests = 40;            // per (backend, pipelines, clients) row
   int warmup = 4;
-  int k = 1;
+  int k = RecognizeOptions{}.k;
   std::string url;  // a running server instead of one started here
   std::string json;
   bool require_correct = false;  // exit 1 on a wrong answer (labelled queries)
