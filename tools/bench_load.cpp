@@ -128,11 +128,11 @@ double mean(const std::vector<double>& v) {
 // `requests` requests (query i % n) from `clients` threads, each with one keep-alive connection
 // to ports[client % ports.size()].
 Row drive(const std::string& host, const std::vector<int>& ports, const std::vector<Query>& queries,
-          bool labelled, int clients, int requests, int k) {
+          bool labelled, int clients, int requests, int k, const std::string& mode = "") {
   Row row;
   row.clients = clients;
   row.requests = requests;
-  const std::string path = "/v1/recognize?k=" + std::to_string(k);
+  const std::string path = "/v1/recognize?k=" + std::to_string(k) + (mode.empty() ? "" : "&mode=" + mode);
   std::atomic<int> next{0};
   std::mutex mutex;
   auto worker = [&](int port) {
@@ -370,6 +370,9 @@ CLI::App* addLatencyCommand(CLI::App& app, LatencyArgs& a) {
   cmd->add_option("--warmup", a.warmup, "recognitions before timing")->capture_default_str();
   cmd->add_option("--backends", a.backends, "vulkan and/or cpu")->capture_default_str();
   cmd->add_option("--k", a.k, "candidates verified")->capture_default_str();
+  cmd->add_option("--mode", a.mode, "shortlist: voting or paper")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"voting", "paper"}));
   cmd->add_option("--json", a.json, "also write the table as JSON");
   return cmd;
 }
@@ -384,6 +387,7 @@ int runLatency(const LatencyArgs& a) {
   std::string device = "CPU only";
   RecognizeOptions options;
   options.k = a.k;
+  options.mode = parseMode(a.mode);
   for (const std::string& backend : backendList(a.backends, "--backends")) {
     const std::unique_ptr<Context> context = contextFor(backend, device);
     auto& s = samples[backend];
@@ -404,8 +408,8 @@ int runLatency(const LatencyArgs& a) {
       }
     }
     const auto server = startServer(index, context.get(), 1, ServerOptions{}.queue);
-    drive("127.0.0.1", {server->port()}, queries, labelled, 1, a.warmup, a.k);
-    const Row r = drive("127.0.0.1", {server->port()}, queries, labelled, 1, a.requests, a.k);
+    drive("127.0.0.1", {server->port()}, queries, labelled, 1, a.warmup, a.k, a.mode);
+    const Row r = drive("127.0.0.1", {server->port()}, queries, labelled, 1, a.requests, a.k, a.mode);
     if (r.errors > 0) throw std::runtime_error(std::to_string(r.errors) + " HTTP requests failed");
     s["server total (HTTP)"] = r.server_ms;
     s["end to end (HTTP, loopback)"] = r.latency_ms;
@@ -414,10 +418,11 @@ int runLatency(const LatencyArgs& a) {
   order.push_back("server total (HTTP)");
   order.push_back("end to end (HTTP, loopback)");
   std::printf(
-      "jaguar-bench latency: %zu queries%s, %d requests per backend after %d warm-up, k = %d, %zu "
+      "jaguar-bench latency: %zu queries%s, %d requests per backend after %d warm-up, mode %s, k = %d, %zu "
       "references; "
       "device: %s; %u CPU threads\n",
-      queries.size(), a.resolution.empty() ? "" : (" at " + a.resolution).c_str(), a.requests, a.warmup, a.k,
+      queries.size(), a.resolution.empty() ? "" : (" at " + a.resolution).c_str(), a.requests, a.warmup,
+      a.mode.c_str(), a.k,
       index->size(), device.c_str(), std::thread::hardware_concurrency());
   std::vector<std::vector<std::string>> table = {{"stage (ms)"}};
   for (const auto& [backend, _] : samples) table[0].push_back(backend + " mean +- std");
@@ -440,6 +445,8 @@ int runLatency(const LatencyArgs& a) {
     json out = {{"device", device},
                 {"references", index->size()},
                 {"requests", a.requests},
+                {"mode", a.mode},
+                {"k", a.k},
                 {"stages", json::array()}};
     for (const std::string& stage : order) {
       json row = {{"stage", stage}};

@@ -32,7 +32,8 @@ struct LatencyArgs {
   std::string index;
   std::vector<std::string> queries;
   std::string resolution;  // empty: as stored
-  int requests = 100, warmup = 5, k = 1;
+  int requests = 100, warmup = 5, k = RecognizeOptions{}.k;
+  std::string mode = modeName(RecognizeOptions{}.mode);
   // CPU first: after a lavapipe context has lived in the process, OpenCV's SIFT ran 1.6-2.6x
   // slower in the same process (measured with jaguar-bench latency in both orders).
   std::string backends = "cpu,vulkan";

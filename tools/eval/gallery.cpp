@@ -57,7 +57,7 @@ void writeGallery(const std::string& path, const std::string& title, const std::
     drawCell(canvas, {kMargin + cell_w + kMargin, y, cell_w, cell_height}, g.predicted, g.predicted_label);
     drawCell(canvas, {kMargin + 2 * (cell_w + kMargin), y, cell_w, cell_height}, g.truth, g.truth_label);
   }
-  if (!cv::imwrite(path, canvas)) throw std::runtime_error("cannot write " + path);
+  if (!cv::imwrite(path, canvas, {cv::IMWRITE_PNG_COMPRESSION, 9})) throw std::runtime_error("cannot write " + path);
 }
 
 }  // namespace jaguar::eval
