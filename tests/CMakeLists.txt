@@ -129,7 +129,22 @@ add_test(NAME tools.synth_index COMMAND jaguar-index build --images ${JAGUAR_SYN
 add_test(NAME tools.eval COMMAND jaguar-eval --index ${JAGUAR_SYNTH_TEST_DIR}/synth.jgi
   --queries ${JAGUAR_SYNTH_TEST_DIR}/queries.csv --k 1,3 --resolutions 200x267,400x533
   --json ${JAGUAR_SYNTH_TEST_DIR}/eval.json --csv ${JAGUAR_SYNTH_TEST_DIR}/eval.csv
-  --plot ${JAGUAR_SYNTH_TEST_DIR}/eval.png)
+  --plot ${JAGUAR_SYNTH_TEST_DIR}/eval.png --gallery ${JAGUAR_SYNTH_TEST_DIR}/failures.png
+  --references ${JAGUAR_SYNTH_TEST_DIR}/covers.csv --per-query ${JAGUAR_SYNTH_TEST_DIR}/per-query.csv)
+# An index without a vocabulary: voting is refused with the fix named, until jaguar-index vocab.
+add_test(NAME tools.synth_index_plain COMMAND jaguar-index build --images ${JAGUAR_SYNTH_TEST_DIR}/covers.csv
+  --out ${JAGUAR_SYNTH_TEST_DIR}/plain.jgi --backend cpu --pca-dims 16 --components 4 --lsh-tables 4 --no-vocabulary)
+add_test(NAME tools.eval_without_vocabulary COMMAND jaguar-eval --index ${JAGUAR_SYNTH_TEST_DIR}/plain.jgi
+  --queries ${JAGUAR_SYNTH_TEST_DIR}/queries.csv --k 1 --resolutions 200x267)
+add_test(NAME tools.index_vocab COMMAND jaguar-index vocab ${JAGUAR_SYNTH_TEST_DIR}/plain.jgi --vocab-depth 3)
+add_test(NAME tools.eval_after_vocab COMMAND jaguar-eval --index ${JAGUAR_SYNTH_TEST_DIR}/plain.jgi
+  --queries ${JAGUAR_SYNTH_TEST_DIR}/queries.csv --k 1 --resolutions 200x267 --mode voting)
+set_tests_properties(tools.synth_index_plain PROPERTIES FIXTURES_REQUIRED synth_set)
+set_tests_properties(tools.eval_without_vocabulary PROPERTIES DEPENDS tools.synth_index_plain
+  FIXTURES_REQUIRED synth_set PASS_REGULAR_EXPRESSION "has no vocabulary for --mode voting: add one with jaguar-index vocab")
+set_tests_properties(tools.index_vocab PROPERTIES DEPENDS tools.eval_without_vocabulary FIXTURES_REQUIRED synth_set)
+set_tests_properties(tools.eval_after_vocab PROPERTIES DEPENDS tools.index_vocab FIXTURES_REQUIRED synth_set
+  PASS_REGULAR_EXPRESSION "voting  all")
 add_test(NAME tools.eval_unknown_label COMMAND jaguar-eval --index ${JAGUAR_SYNTH_TEST_DIR}/synth.jgi
   --queries ${CMAKE_BINARY_DIR}/demo-data-test/queries.csv)
 set_tests_properties(tools.synth PROPERTIES FIXTURES_SETUP synth_set)

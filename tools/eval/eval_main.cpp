@@ -174,7 +174,7 @@ int main(int argc, char** argv) {
       for (std::string m; std::getline(in, m, ',');) modes.push_back(parseMode(m));
       if (modes.empty()) throw std::invalid_argument("--mode: give voting, paper or both");
     }
-    if (modes.front() == RecognitionMode::Voting && !index.vocabulary())
+    if (std::find(modes.begin(), modes.end(), RecognitionMode::Voting) != modes.end() && !index.vocabulary())
       throw std::invalid_argument(index_path +
                                   " has no vocabulary for --mode voting: add one with jaguar-index vocab");
     // The group of a query: its file name's part before the first '_' (empty: none).
@@ -390,8 +390,10 @@ int main(int argc, char** argv) {
       }
       eval::writeGallery(gallery_path,
                          std::to_string(failures) + " failures of " + std::to_string(largest.size()) +
-                             " queries (" + queries_path + ", K = " + std::to_string(k) + ", " +
-                             modeName(modes.front()) + "); first " + std::to_string(shown.size()),
+                             " queries at K = " + std::to_string(k) + ", " + modeName(modes.front()) +
+                             "; the first " + std::to_string(shown.size()) + "\n" +
+                             std::filesystem::path(queries_path).filename().string() + " against " +
+                             std::to_string(index.size()) + " references",
                          shown);
     }
     if (!plot_path.empty()) {

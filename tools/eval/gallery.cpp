@@ -4,6 +4,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
+#include <vector>
 
 namespace jaguar::eval {
 namespace {
@@ -37,16 +38,24 @@ void drawCell(cv::Mat& canvas, cv::Rect cell, const cv::Mat& image, const std::s
 
 void writeGallery(const std::string& path, const std::string& title, const std::vector<GalleryRow>& rows,
                   int cell_height) {
-  const int cell_w = cell_height * 3 / 4 + 40, title_h = 60;
+  std::vector<std::string> lines;  // the title's lines ('\n'-separated)
+  for (size_t at = 0;;) {
+    const size_t nl = title.find('\n', at);
+    lines.push_back(title.substr(at, nl == std::string::npos ? std::string::npos : nl - at));
+    if (nl == std::string::npos) break;
+    at = nl + 1;
+  }
+  const int cell_w = cell_height * 3 / 4 + 40, title_h = 40 + 20 * int(lines.size());
   const int width = kMargin + 3 * (cell_w + kMargin);
   const int height = title_h + int(std::max<size_t>(rows.size(), 1)) * (cell_height + kMargin) + kMargin;
   cv::Mat canvas(height, width, CV_8UC3, cv::Scalar(255, 255, 255));
-  cv::putText(canvas, title, {kMargin, 24}, cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(0, 0, 0), 1,
-              cv::LINE_AA);
+  for (size_t l = 0; l < lines.size(); ++l)
+    cv::putText(canvas, lines[l], {kMargin, 22 + 20 * int(l)}, cv::FONT_HERSHEY_SIMPLEX, 0.5,
+                cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   const char* heads[] = {"query", "answered with", "true reference"};
   for (int c = 0; c < 3; ++c)
-    cv::putText(canvas, heads[c], {kMargin + c * (cell_w + kMargin), 50}, cv::FONT_HERSHEY_SIMPLEX, 0.5,
-                cv::Scalar(60, 60, 60), 1, cv::LINE_AA);
+    cv::putText(canvas, heads[c], {kMargin + c * (cell_w + kMargin), title_h - 10}, cv::FONT_HERSHEY_SIMPLEX,
+                0.5, cv::Scalar(60, 60, 60), 1, cv::LINE_AA);
   if (rows.empty())
     cv::putText(canvas, "no failures", {kMargin, title_h + 40}, cv::FONT_HERSHEY_SIMPLEX, 0.7,
                 cv::Scalar(0, 120, 0), 2, cv::LINE_AA);
@@ -57,7 +66,8 @@ void writeGallery(const std::string& path, const std::string& title, const std::
     drawCell(canvas, {kMargin + cell_w + kMargin, y, cell_w, cell_height}, g.predicted, g.predicted_label);
     drawCell(canvas, {kMargin + 2 * (cell_w + kMargin), y, cell_w, cell_height}, g.truth, g.truth_label);
   }
-  if (!cv::imwrite(path, canvas, {cv::IMWRITE_PNG_COMPRESSION, 9})) throw std::runtime_error("cannot write " + path);
+  if (!cv::imwrite(path, canvas, {cv::IMWRITE_PNG_COMPRESSION, 9}))
+    throw std::runtime_error("cannot write " + path);
 }
 
 }  // namespace jaguar::eval

@@ -13,8 +13,8 @@ struct GalleryRow {
   std::string query_label, predicted_label, truth_label;
 };
 
-/// Draws the rows (cells `cell_height` px high, images scaled to fit, labels under them) with a
-/// title and writes a PNG. Throws std::runtime_error when it cannot be written.
+/// Draws the rows (cells `cell_height` px high, images scaled to fit, labels under them) under
+/// a title (lines separated by '\n') and writes a PNG. Throws std::runtime_error when it cannot be written.
 void writeGallery(const std::string& path, const std::string& title, const std::vector<GalleryRow>& rows,
                   int cell_height = 220);
 
