@@ -371,7 +371,7 @@ void RecognitionServer::addImage(const httplib::Request& req, httplib::Response&
   }
   ReferenceEntry entry;
   try {
-    entry = makeReferenceEntry(id, name, decoded, pipeline->recognizer->extractor());
+    entry = makeReferenceEntry(id, name, decoded, pipeline->recognizer->extractor(), index()->tiltViews());
   } catch (const std::invalid_argument& e) {
     return error(res, 422, "bad_image", e.what());
   }

@@ -2,11 +2,13 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <cstdio>
 #include <filesystem>
 #include <mutex>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <set>
 #include <stdexcept>
 #include <thread>
@@ -66,12 +68,52 @@ std::vector<ImageSource> listImages(const std::string& source) {
   return out;
 }
 
+namespace {
+
+// Appends the features of view j of `views` (rotated by j x 180 / views degrees, halved along x)
+// to `f`, keypoints mapped back into `image`'s pixels (those that land outside are dropped).
+void addTiltedView(const cv::Mat& image, int j, int views, FeatureExtractor& extractor, Features& f) {
+  const double phi = 180.0 * j / views;
+  const cv::Point2f c(float(image.cols) / 2, float(image.rows) / 2);
+  cv::Mat R = cv::getRotationMatrix2D(c, phi, 1.0);
+  const cv::Rect2f box =
+      cv::RotatedRect(c, cv::Size2f(float(image.cols), float(image.rows)), float(phi)).boundingRect2f();
+  R.at<double>(0, 2) += box.width / 2.0 - c.x;
+  R.at<double>(1, 2) += box.height / 2.0 - c.y;
+  cv::Mat rotated, view;
+  cv::warpAffine(image, rotated, R, cv::Size(int(std::ceil(box.width)), int(std::ceil(box.height))),
+                 cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+  cv::resize(rotated, view, cv::Size(std::max(16, rotated.cols / 2), std::max(16, rotated.rows)), 0, 0,
+             cv::INTER_AREA);
+  const double sx = double(view.cols) / rotated.cols;
+  cv::Mat back;
+  cv::invertAffineTransform(R, back);
+  const cv::Matx23d B(back);
+  const Features g = extractor.extract(view);
+  for (size_t i = 0; i < g.keypoints.size(); ++i) {
+    Keypoint k = g.keypoints[i];
+    const double rx = (k.x + 0.5) / sx - 0.5, ry = k.y;  // pixel centres stay pixel centres
+    const double x = B(0, 0) * rx + B(0, 1) * ry + B(0, 2), y = B(1, 0) * rx + B(1, 1) * ry + B(1, 2);
+    if (x < 0 || y < 0 || x > image.cols - 1 || y > image.rows - 1) continue;
+    k.x = float(x);
+    k.y = float(y);
+    f.keypoints.push_back(k);
+    f.descriptors.push_back(g.descriptors.row(int(i)));
+  }
+}
+
+}  // namespace
+
 ReferenceEntry makeReferenceEntry(const std::string& id, const std::string& name, const cv::Mat& image,
-                                  FeatureExtractor& extractor) {
+                                  FeatureExtractor& extractor, int tilt_views) {
+  if (tilt_views < 0 || tilt_views > kMaxTiltViews)
+    throw std::invalid_argument("tilt_views must lie in [0, " + std::to_string(kMaxTiltViews) + "]");
   cv::Mat eight = image;
   if (image.depth() != CV_8U)  // 16-bit PNG/TIFF: scale to 8 bits
     image.convertTo(eight, CV_8U, image.depth() == CV_16U ? 1.0 / 257 : 1.0);
   Features f = extractor.extract(eight);
+  if (f.size() > 0)
+    for (int j = 0; j < tilt_views; ++j) addTiltedView(eight, j, tilt_views, extractor, f);
   ReferenceEntry e;
   e.info = {id, name, eight.cols, eight.rows, f.size() > 0, {}};
   e.keypoints = std::move(f.keypoints);
@@ -83,8 +125,8 @@ ReferenceEntry makeReferenceEntry(const std::string& id, const std::string& name
 
 std::vector<ReferenceEntry> extractReferences(const std::vector<ImageSource>& sources,
                                               FeatureExtractor& extractor, int decode_threads,
-                                              const ProgressFn& progress,
-                                              std::vector<std::string>& problems) {
+                                              const ProgressFn& progress, std::vector<std::string>& problems,
+                                              int tilt_views) {
   const size_t n = sources.size();
   const size_t threads =
       decode_threads > 0 ? size_t(decode_threads) : std::max<size_t>(1, std::thread::hardware_concurrency());
@@ -152,7 +194,7 @@ std::vector<ReferenceEntry> extractReferences(const std::vector<ImageSource>& so
         problems.push_back(src.path + ": " + slot.error + "; skipped");
       } else {
         try {
-          ReferenceEntry e = makeReferenceEntry(src.id, src.name, slot.image, extractor);
+          ReferenceEntry e = makeReferenceEntry(src.id, src.name, slot.image, extractor, tilt_views);
           if (!e.info.searchable)
             problems.push_back(src.path +
                                ": no features (a flat image?); kept but never returned by a search");
@@ -179,6 +221,8 @@ void IndexBuildOptions::check() const {
   lsh.check();
   if (decode_threads < 0) throw std::invalid_argument("decode_threads must be >= 0");
   if (voting) vocabulary.check();
+  if (tilt_views < 0 || tilt_views > kMaxTiltViews)
+    throw std::invalid_argument("tilt_views must lie in [0, " + std::to_string(kMaxTiltViews) + "]");
 }
 
 IndexBackend::IndexBackend(const std::string& backend, const SiftOptions& sift) {
@@ -247,8 +291,9 @@ IndexContents buildIndex(const std::vector<ImageSource>& sources, const IndexBui
   std::vector<std::string> problems;
   IndexContents index;
   PhaseLog phase(log);
-  index.references =
-      extractReferences(sources, backend.extractor(), options.decode_threads, progress, problems);
+  index.references = extractReferences(sources, backend.extractor(), options.decode_threads, progress,
+                                       problems, options.tilt_views);
+  index.tilt_views = options.tilt_views;
   for (const std::string& p : problems) log(p);
   size_t features = 0;
   std::vector<cv::Mat> descriptors;

@@ -31,10 +31,17 @@ std::vector<ImageSource> listImages(const std::string& dir_or_csv);
 /// `existing`.
 void requireUniqueIds(const std::vector<ImageSource>& sources, const std::vector<std::string>& existing = {});
 
+/// Largest IndexBuildOptions::tilt_views.
+constexpr int kMaxTiltViews = 8;
+
 /// One decoded image's entry (any depth; 16-bit scaled to 8). Not searchable when it has no
 /// features. Throws std::invalid_argument when the extractor refuses the image.
+/// `tilt_views` > 0 adds the features of that many tilted views (affine simulation, as in
+/// ASIFT): the image rotated by j x 180 / tilt_views degrees and halved along x (a tilt of 60
+/// degrees), its keypoints mapped back into the image's coordinates. A photo at a steep angle
+/// then finds descriptors of its own view.
 ReferenceEntry makeReferenceEntry(const std::string& id, const std::string& name, const cv::Mat& image,
-                                  FeatureExtractor& extractor);
+                                  FeatureExtractor& extractor, int tilt_views = 0);
 
 /// Called as images finish: (done, total).
 using ProgressFn = std::function<void(size_t, size_t)>;
@@ -46,7 +53,8 @@ using ProgressFn = std::function<void(size_t, size_t)>;
 /// Descriptors are returned as CV_8U.
 std::vector<ReferenceEntry> extractReferences(const std::vector<ImageSource>& sources,
                                               FeatureExtractor& extractor, int decode_threads,
-                                              const ProgressFn& progress, std::vector<std::string>& problems);
+                                              const ProgressFn& progress, std::vector<std::string>& problems,
+                                              int tilt_views = 0);
 
 struct IndexBuildOptions {
   /// "vulkan" (VulkanSift and VulkanFisherEncoder) or "cpu" (OpenCV SIFT and Eigen).
@@ -58,6 +66,11 @@ struct IndexBuildOptions {
   /// false leaves it out (recognition then has the paper's Fisher-vector shortlist only).
   bool voting = true;
   VocabularyOptions vocabulary;
+  /// Tilted views per reference (makeReferenceEntry; 0: none), kept in the index for updates.
+  /// On 1,000 synthetic covers (300 cluttered queries, voting, K = 1) 4 views raised top-1 from
+  /// 84.1 / 90.0 / 90.4% to 93.7 / 98.5 / 96.7% (200x267 / 300x400 / 400x533), for 3.6x the
+  /// features and 6.4x the extraction time; not yet measured at 10k, so off by default.
+  int tilt_views = 0;
   int decode_threads = 0;
   /// Throws std::invalid_argument naming the first bad field.
   void check() const;

@@ -280,6 +280,14 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
   std::vector<Pending> table = {{"encoding", encoding, {}},    {"refs", refs.data, {}},
                                 {"fisher", fisher_bytes, {}},  {"lsh", c.lsh, {}},
                                 {"keypts", {}, keypointBytes}, {"descs", {}, descBytes}};
+  Bytes views;
+  if (c.tilt_views < 0 || c.tilt_views > 1024)
+    throw std::invalid_argument("writeIndex: implausible tilt_views");
+  if (c.tilt_views > 0) {
+    views.put(uint32_t(1));
+    views.put(uint32_t(c.tilt_views));
+    table.push_back({"views", views.data, {}});
+  }
   if (voting) {
     table.push_back({"vocab", c.vocabulary, {}});
     table.push_back({"words", {}, wordBytes});
@@ -452,6 +460,12 @@ IndexFile IndexFile::open(const std::string& path, bool verify_checksums, bool v
     return std::any_of(f.sections_.begin(), f.sections_.end(),
                        [&](const SectionInfo& s) { return s.name == name; });
   };
+  if (has("views")) {
+    Parser views(f.section("views"), path + ", section views");
+    const auto version = views.get<uint32_t>(), count = views.get<uint32_t>();
+    if (version != 1 || count > 1024 || views.at != views.bytes.size()) views.fail("not a views record");
+    f.tilt_views_ = int(count);
+  }
   const int voting = has("vocab") + has("words") + has("invfile");
   if (voting != 0 && voting != 3)
     throw std::runtime_error(path + ": sections vocab, words and invfile come together; some are missing");
@@ -525,6 +539,7 @@ cv::Mat IndexFile::descriptors(size_t i) const {
 IndexContents IndexFile::load(Descriptors descriptors_as) const {
   IndexContents c;
   c.model = model_;
+  c.tilt_views = tilt_views_;
   const VectorSet v = fisherVectors();
   c.fisher = Eigen::Map<const RowMatrixF>(v.data, v.rows, v.dims);
   const auto lsh = lshBytes();

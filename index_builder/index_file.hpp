@@ -15,6 +15,7 @@
 //   vocab     Vocabulary::serialize()
 //   words     every keypoint's word, uint32, in the keypts order
 //   invfile   InvertedFile::build() over those words
+// and, when the references hold features of tilted views, `views` (uint32 version, uint32 views).
 // Readers look sections up by name, so the optional ones need no new format version.
 #pragma once
 
@@ -51,6 +52,9 @@ struct IndexContents {
   /// Optional (both empty: none): Vocabulary::serialize() and InvertedFile::build() over the
   /// references' words (index_builder/builder.hpp: buildVocabulary).
   std::vector<uint8_t> vocabulary, inverted;
+  /// Tilted views whose features each reference also holds (index_builder/builder.hpp:
+  /// makeReferenceEntry); additions must be extracted the same way. Section `views` when > 0.
+  int tilt_views = 0;
 };
 
 struct SectionInfo {
@@ -115,6 +119,8 @@ class IndexFile : public ReferenceDatabase {
   /// over it, and the mapping keeps the old one.
   IndexContents load(Descriptors descriptors = Descriptors::Copied) const;
 
+  /// Tilted views per reference (IndexContents::tilt_views; 0 without the section).
+  int tiltViews() const { return tilt_views_; }
   const Vocabulary* vocabulary() const override { return vocabulary_.get(); }
   const InvertedFile* invertedFile() const override { return inverted_.get(); }
   /// The words of reference i's keypoints (empty without a vocabulary).
@@ -136,6 +142,7 @@ class IndexFile : public ReferenceDatabase {
   std::vector<uint64_t> first_feature_;           // references + 1 entries: slices of keypts/descs
   std::shared_ptr<const Vocabulary> vocabulary_;  // null: no vocabulary sections
   std::shared_ptr<const InvertedFile> inverted_;  // borrows the mapping
+  int tilt_views_ = 0;
 };
 
 }  // namespace jaguar

@@ -41,6 +41,8 @@ int runInfo(const std::string& path) {
   std::printf("features: %s\n", m.features.describe().c_str());
   std::printf("encoding: PCA %d -> %d, GMM %d components, Fisher vectors of %d dims\n", m.pca.inputDims(),
               m.pca.outputDims(), m.gmm.components(), m.fisherDims());
+  if (f.tiltViews() > 0)
+    std::printf("tilted views: %d per reference (their features included)\n", f.tiltViews());
   if (const Vocabulary* v = f.vocabulary())
     std::printf("vocabulary: %u words (tree of branching %d, depth %d): descriptor-level voting\n",
                 v->words(), v->branching(), v->depth());
@@ -103,6 +105,14 @@ int main(int argc, char** argv) {
   cmd_build->add_option("--lsh-bits", build.lsh.bits, "bits of each table's hash")->capture_default_str();
   cmd_build->add_option("--decode-threads", build.decode_threads, "image decoding threads (0 = all cores)")
       ->capture_default_str();
+  cmd_build
+      ->add_option(
+          "--tilt-views", build.tilt_views,
+          "also extract each reference from this many tilted views (rotated, halved along one axis: "
+          "60 degrees of tilt), for photos at steep angles; ~3.6x the features and 6x the extraction "
+          "time with 4")
+      ->capture_default_str()
+      ->check(CLI::Range(0, kMaxTiltViews));
   bool no_voting = false;
   cmd_build->add_flag("--no-vocabulary", no_voting,
                       "leave out the visual vocabulary (recognition then has only the paper's Fisher-vector "
@@ -209,7 +219,7 @@ int main(int argc, char** argv) {
       std::vector<std::string> problems;
       ProgressBar bar("extracting");
       std::vector<ReferenceEntry> entries =
-          extractReferences(sources, backend.extractor(), 0, std::ref(bar), problems);
+          extractReferences(sources, backend.extractor(), 0, std::ref(bar), problems, index.tilt_views);
       for (const std::string& p : problems) logLine(p);
       const size_t added = entries.size();
       addReferences(index, std::move(entries), *backend.encoder(index.model));

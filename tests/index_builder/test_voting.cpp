@@ -122,3 +122,75 @@ TEST_F(VotingTest, IndexWithoutVocabularyFallsBackToThePaperShortlist) {
 
 }  // namespace
 }  // namespace jaguar
+
+namespace jaguar {
+namespace {
+
+// Tilted views (IndexBuildOptions::tilt_views): covers photographed at steep angles are found
+// more often, and the setting survives the file and reaches additions.
+TEST_F(VotingTest, TiltedViewsHelpSteepPhotosAndStayInTheIndex) {
+  constexpr int kTiltCovers = 30, kTiltQueries = 24;
+  const synth::CoverMaterials materials({}, {});
+  std::vector<ImageSource> sources;
+  for (int i = 0; i < kTiltCovers; ++i) {
+    const std::string p = path("cover" + std::to_string(i) + ".png");
+    cv::imwrite(p, synth::makeCover(materials, 5, uint64_t(i)));
+    sources.push_back({"cover" + std::to_string(i), "Cover", p});
+  }
+  IndexBuildOptions options = test::smallIndexOptions();
+  IndexBackend backend("cpu", options.sift);
+  int correct[2] = {0, 0};
+  size_t features[2] = {0, 0};
+  for (int v = 0; v < 2; ++v) {
+    options.tilt_views = v == 0 ? 0 : 4;
+    const std::string file = path("index" + std::to_string(v) + ".jgi");
+    writeIndex(file, buildIndex(sources, options, backend, {}, [](const std::string&) {}));
+    const IndexFile index = IndexFile::open(file);
+    EXPECT_EQ(index.tiltViews(), options.tilt_views);
+    for (size_t r = 0; r < index.size(); ++r) {
+      features[v] += index.keypoints(r).size();
+      for (const Keypoint& k : index.keypoints(r)) {  // mapped back inside the reference
+        ASSERT_GE(k.x, 0);
+        ASSERT_LE(k.x, float(index.reference(r).width - 1));
+      }
+    }
+    Recognizer recognizer(index, nullptr);
+    synth::QueryOptions q;
+    q.min_area = 0.2;
+    q.max_area = 0.4;
+    q.max_tilt_deg = 70;
+    for (int j = 0; j < kTiltQueries; ++j) {
+      const int shown = (j * 7) % kTiltCovers;
+      const synth::SyntheticQuery sq =
+          synth::makeQuery(synth::makeCover(materials, 5, uint64_t(shown)), materials, 2000 + uint64_t(j), q);
+      RecognizeOptions o;
+      o.k = 1;
+      const Recognition r = recognizer.recognize(sq.image, o);
+      if (r.match) {
+        EXPECT_EQ(r.match->id, "cover" + std::to_string(shown)) << "query " << j;
+        correct[v] += r.match->id == "cover" + std::to_string(shown);
+      }
+    }
+  }
+  std::printf(
+      "steep cluttered queries (tilt up to 70 degrees), top-1 of %d: %d without tilted views, %d with 4 "
+      "(%zu and %zu reference features)\n",
+      kTiltQueries, correct[0], correct[1], features[0], features[1]);
+  EXPECT_GT(features[1], 2 * features[0]);
+  // Measured: 14 without, 24 with.
+  EXPECT_GE(correct[1], correct[0] + kTiltQueries / 4);
+  EXPECT_GE(correct[1], kTiltQueries * 5 / 6);
+
+  // jaguar-index add: an addition gets the index's views too.
+  IndexContents contents = IndexFile::open(path("index1.jgi")).load();
+  EXPECT_EQ(contents.tilt_views, 4);
+  const cv::Mat extra = synth::makeCover(materials, 5, 99);
+  OpenCvSift sift(contents.model.features.sift);
+  const ReferenceEntry plain = makeReferenceEntry("extra", "Extra", extra, sift);
+  const ReferenceEntry tilted = makeReferenceEntry("extra", "Extra", extra, sift, contents.tilt_views);
+  EXPECT_GT(tilted.keypoints.size(), 2 * plain.keypoints.size());
+  EXPECT_THROW(makeReferenceEntry("x", "X", extra, sift, kMaxTiltViews + 1), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace jaguar
