@@ -456,6 +456,8 @@ IndexFile IndexFile::open(const std::string& path, bool verify_checksums, bool v
   expect("fisher", n * uint64_t(f.model_.fisherDims()) * sizeof(float));
   expect("keypts", features * sizeof(Keypoint));
   expect("descs", features * 128);
+  f.keypts_ = reinterpret_cast<const Keypoint*>(f.section("keypts").data());
+  f.descs_ = f.section("descs").data();
   const auto has = [&](const char* name) {
     return std::any_of(f.sections_.begin(), f.sections_.end(),
                        [&](const SectionInfo& s) { return s.name == name; });
@@ -471,6 +473,7 @@ IndexFile IndexFile::open(const std::string& path, bool verify_checksums, bool v
     throw std::runtime_error(path + ": sections vocab, words and invfile come together; some are missing");
   if (voting == 3 && voting_sections) {
     expect("words", features * sizeof(uint32_t));
+    f.words_ = reinterpret_cast<const uint32_t*>(f.section("words").data());
     try {
       f.vocabulary_ =
           std::make_shared<const Vocabulary>(Vocabulary::deserialize(f.section("vocab"), /*borrow=*/true));
@@ -519,21 +522,17 @@ VectorSet IndexFile::fisherVectors() const {
 std::span<const uint8_t> IndexFile::lshBytes() const { return section("lsh"); }
 
 std::span<const Keypoint> IndexFile::keypoints(size_t i) const {
-  const auto bytes = section("keypts");
-  const auto* all = reinterpret_cast<const Keypoint*>(bytes.data());
-  return {all + first_feature_.at(i), all + first_feature_.at(i + 1)};
+  return {keypts_ + first_feature_.at(i), keypts_ + first_feature_.at(i + 1)};
 }
 
 std::span<const uint32_t> IndexFile::words(size_t i) const {
   if (!vocabulary_) return {};
-  const auto* all = reinterpret_cast<const uint32_t*>(section("words").data());
-  return {all + first_feature_.at(i), all + first_feature_.at(i + 1)};
+  return {words_ + first_feature_.at(i), words_ + first_feature_.at(i + 1)};
 }
 
 cv::Mat IndexFile::descriptors(size_t i) const {
-  const auto bytes = section("descs");
   const uint64_t a = first_feature_.at(i), b = first_feature_.at(i + 1);
-  return cv::Mat(int(b - a), 128, CV_8U, const_cast<uint8_t*>(bytes.data() + a * 128));
+  return cv::Mat(int(b - a), 128, CV_8U, const_cast<uint8_t*>(descs_ + a * 128));
 }
 
 IndexContents IndexFile::load(Descriptors descriptors_as) const {

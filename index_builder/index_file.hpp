@@ -140,6 +140,11 @@ class IndexFile : public ReferenceDatabase {
   std::vector<ReferenceInfo> references_;
   std::unordered_map<std::string, size_t> rows_;  // id -> row
   std::vector<uint64_t> first_feature_;           // references + 1 entries: slices of keypts/descs
+  // The per-reference sections, found once (keypoints(), descriptors() and words() are on the
+  // recognition path, once per candidate or vote).
+  const Keypoint* keypts_ = nullptr;
+  const uint8_t* descs_ = nullptr;
+  const uint32_t* words_ = nullptr;
   std::shared_ptr<const Vocabulary> vocabulary_;  // null: no vocabulary sections
   std::shared_ptr<const InvertedFile> inverted_;  // borrows the mapping
   int tilt_views_ = 0;
