@@ -14,6 +14,7 @@
 #include <thread>
 
 #include "index_builder/csv.hpp"
+#include "pipeline/parallel.hpp"
 #include "pipeline/vulkan_sift.hpp"
 
 namespace jaguar {
@@ -337,11 +338,22 @@ void buildVocabulary(IndexContents& index, const VocabularyOptions& options, con
   samples.resize(0, 0);
   phase("trained a vocabulary of " + std::to_string(vocabulary.words()) + " words on " +
         std::to_string(sample_mat.rows) + " descriptors");
-  for (size_t i = 0; i < index.references.size(); ++i) {
-    ReferenceEntry& e = index.references[i];
-    e.words = vocabulary.quantize(e.descriptors);
-    if (progress && (i % 64 == 63 || i + 1 == index.references.size()))
-      progress(i + 1, index.references.size());
+  // A reference's few hundred keypoints are too few for quantize() to use more than one core:
+  // references in parallel instead, a batch at a time between progress reports.
+  const size_t n = index.references.size();
+  constexpr size_t kBatch = 256;
+  for (size_t b = 0; b < n; b += kBatch) {
+    const size_t e = std::min(n, b + kBatch);
+    parallelFor(
+        int64_t(e - b),
+        [&](int64_t i0, int64_t i1) {
+          for (int64_t i = i0; i < i1; ++i) {
+            ReferenceEntry& entry = index.references[b + size_t(i)];
+            entry.words = vocabulary.quantize(entry.descriptors);
+          }
+        },
+        1);
+    if (progress) progress(e, n);
   }
   index.vocabulary = vocabulary.serialize();
   index.inverted = invertedFileOf(index, vocabulary.words());
@@ -361,7 +373,8 @@ void addReferences(IndexContents& index, std::vector<ReferenceEntry> entries, Fi
   if (fv.rows() > 0) all.bottomRows(fv.rows()) = fv;
   index.fisher = std::move(all);
   if (!index.vocabulary.empty()) {
-    const Vocabulary vocabulary = Vocabulary::deserialize(index.vocabulary);
+    // Borrowed: the centres (~280 MB at 10k references) stay in index.vocabulary.
+    const Vocabulary vocabulary = Vocabulary::deserialize(index.vocabulary, /*borrow=*/true);
     for (ReferenceEntry& e : entries) e.words = vocabulary.quantize(e.descriptors);
     for (ReferenceEntry& e : entries) index.references.push_back(std::move(e));
     index.inverted = invertedFileOf(index, vocabulary.words());
