@@ -4,9 +4,15 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <exception>
+#include <functional>
+#include <mutex>
 #include <string>
+#include <thread>
+#include <vector>
 
 namespace jaguar {
 
@@ -40,5 +46,33 @@ class ProgressBar {
   bool tty_;
   std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
 };
+
+/// Runs body(i, thread) for every i < n on `threads` threads (thread = 0..threads-1, for state
+/// each thread owns), items taken in order as threads free up, with `bar` advanced per item. The
+/// first exception stops the work and is rethrown here.
+inline void forEachWithProgress(size_t n, int threads, ProgressBar& bar,
+                                const std::function<void(size_t, int)>& body) {
+  std::atomic<size_t> next{0}, done{0};
+  std::mutex mutex;
+  std::exception_ptr failure;
+  auto worker = [&](int thread) {
+    for (size_t i; (i = next++) < n;) {
+      try {
+        body(i, thread);
+      } catch (...) {
+        std::lock_guard lock(mutex);
+        if (!failure) failure = std::current_exception();
+        next = n;
+        return;
+      }
+      std::lock_guard lock(mutex);
+      bar(++done, n);
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 0; t < std::max(1, threads); ++t) pool.emplace_back(worker, t);
+  for (std::thread& t : pool) t.join();
+  if (failure) std::rethrow_exception(failure);
+}
 
 }  // namespace jaguar

@@ -1,11 +1,9 @@
 // jaguar-synth: a reference set of any size with ground truth: N generated covers (an index's
 // references) and query photos of some of them, with the true reference and corners (CSV).
 #include <CLI/CLI.hpp>
-#include <atomic>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <mutex>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -21,30 +19,10 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// Runs body(i) for i < n on `threads` threads, with a progress bar.
+// body(i) for i < n on `threads` threads, with a progress bar.
 void parallelFor(size_t n, int threads, const std::string& what, const std::function<void(size_t)>& body) {
   ProgressBar bar(what, what);
-  std::atomic<size_t> next{0}, done{0};
-  std::mutex mutex;
-  std::exception_ptr failure;
-  auto worker = [&] {
-    for (size_t i; (i = next++) < n;) {
-      try {
-        body(i);
-      } catch (...) {
-        std::lock_guard lock(mutex);
-        if (!failure) failure = std::current_exception();
-        next = n;
-        return;
-      }
-      std::lock_guard lock(mutex);
-      bar(++done, n);
-    }
-  };
-  std::vector<std::thread> pool;
-  for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
-  for (std::thread& t : pool) t.join();
-  if (failure) std::rethrow_exception(failure);
+  forEachWithProgress(n, threads, bar, [&](size_t i, int) { body(i); });
 }
 
 std::string csvField(const std::string& s) {

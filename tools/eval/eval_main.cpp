@@ -2,7 +2,6 @@
 // resolution and shortlist length K (the paper's Figures 4 and 5), with precision, the no-match
 // rate on objects not in the index, and corner error where the truth is known.
 #include <CLI/CLI.hpp>
-#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -10,11 +9,9 @@
 #include <fstream>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
-#include <thread>
 
 #include "index_builder/builder.hpp"
 #include "index_builder/index_file.hpp"
@@ -102,8 +99,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--vote-alternatives", tuning.word_alternatives, "voting: words looked up per frame feature")
       ->capture_default_str();
-  app.add_flag("--vote-normalise", tuning.votes.normalise,
-               "voting: scale checked scores by 1/sqrt(|histogram|)");
+  std::string normalise = tuning.votes.normalise ? "on" : "off";
+  app.add_option("--vote-normalise", normalise, "voting: scale checked scores by 1/sqrt(|histogram|)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"on", "off"}));
   bool by_prefix = false;
   app.add_flag("--group-by-prefix", by_prefix,
                "also report each group of queries whose file names share the part before the first '_' "
@@ -165,6 +164,7 @@ int main(int argc, char** argv) {
       recognizers.push_back(std::make_unique<Recognizer>(index, context.get(), ExtractorPolicy::AllowOther));
     RecognizeOptions options = tuning;
     options.checked_votes = checked == "on";
+    options.votes.normalise = normalise == "on";
     options.k = k_max;
     options.min_inliers = 4;  // every candidate's inliers are kept; thresholds applied below
     if (lsh) options.exact_search_below = 0;
@@ -206,73 +206,69 @@ int main(int argc, char** argv) {
     const auto rowName = [&](RecognitionMode m, const tools::Resolution& r) {
       return modes.size() > 1 ? std::string(modeName(m)) + " " + r.name() : r.name();
     };
-    for (RecognitionMode mode : modes)
-      for (const tools::Resolution& r : res) {
-        options.mode = mode;
-        std::vector<eval::QueryResult> results(queries.size());
-        std::vector<double> ms(queries.size());
-        std::atomic<size_t> next{0}, done{0};
-        std::mutex mutex;
-        ProgressBar bar(rowName(mode, r), "queries");
-        std::exception_ptr failure;
-        auto worker = [&](Recognizer& recognizer) {
-          for (size_t i; (i = next++) < queries.size();) {
-            try {
-              const tools::LabelledQuery& q = queries[i];
-              cv::Mat img = cv::imread(q.path, cv::IMREAD_COLOR);
-              if (img.empty()) throw std::runtime_error("cannot read the query " + q.path);
-              double sx = 1, sy = 1;
-              img = tools::resizeToPixels(img, r, sx, sy);
-              if (jpeg_quality > 0) {
-                std::vector<uint8_t> bytes;
-                cv::imencode(".jpg", img, bytes, {cv::IMWRITE_JPEG_QUALITY, jpeg_quality});
-                img = cv::imdecode(bytes, cv::IMREAD_COLOR);
-              }
-              const auto t0 = std::chrono::steady_clock::now();
-              const Recognition rec = recognizer.recognize(img, options);
-              ms[i] = msSince(t0);
-              eval::QueryResult& out = results[i];
-              out.truth = q.reference;
-              if (q.corners) {
-                std::array<cv::Point2d, 4> c;
-                for (size_t j = 0; j < 4; ++j)
-                  c[j] = {((*q.corners)[j].x + 0.5) * sx - 0.5, ((*q.corners)[j].y + 0.5) * sy - 0.5};
-                out.true_corners = c;
-              }
-              for (const Recognition::Candidate& c : rec.candidates)
-                out.candidates.push_back({c.id, c.inliers, c.corners});
-            } catch (...) {
-              std::lock_guard lock(mutex);
-              if (!failure) failure = std::current_exception();
-              next = queries.size();
-              return;
-            }
-            std::lock_guard lock(mutex);
-            bar(++done, queries.size());
-          }
-        };
-        std::vector<std::thread> pool;
-        for (auto& rec : recognizers) pool.emplace_back(worker, std::ref(*rec));
-        for (std::thread& t : pool) t.join();
-        if (failure) std::rethrow_exception(failure);
+    // Each query is read and resized once per resolution and recognised in every mode; rows are
+    // gathered per mode so that the tables list mode by mode.
+    std::vector<std::vector<Row>> rows_of(modes.size());
+    for (const tools::Resolution& r : res) {
+      std::vector<std::vector<eval::QueryResult>> results(modes.size(),
+                                                          std::vector<eval::QueryResult>(queries.size()));
+      std::vector<std::vector<double>> ms(modes.size(), std::vector<double>(queries.size()));
+      ProgressBar bar(r.name(), "queries");
+      forEachWithProgress(queries.size(), int(recognizers.size()), bar, [&](size_t i, int thread) {
+        Recognizer& recognizer = *recognizers[size_t(thread)];
+        const tools::LabelledQuery& q = queries[i];
+        cv::Mat img = cv::imread(q.path, cv::IMREAD_COLOR);
+        if (img.empty()) throw std::runtime_error("cannot read the query " + q.path);
+        double sx = 1, sy = 1;
+        img = tools::resizeToPixels(img, r, sx, sy);
+        if (jpeg_quality > 0) {
+          std::vector<uint8_t> bytes;
+          cv::imencode(".jpg", img, bytes, {cv::IMWRITE_JPEG_QUALITY, jpeg_quality});
+          img = cv::imdecode(bytes, cv::IMREAD_COLOR);
+        }
+        std::optional<std::array<cv::Point2d, 4>> true_corners;
+        if (q.corners) {
+          std::array<cv::Point2d, 4> c;
+          for (size_t j = 0; j < 4; ++j)
+            c[j] = {((*q.corners)[j].x + 0.5) * sx - 0.5, ((*q.corners)[j].y + 0.5) * sy - 0.5};
+          true_corners = c;
+        }
+        for (size_t m = 0; m < modes.size(); ++m) {
+          RecognizeOptions o = options;
+          o.mode = modes[m];
+          const auto t0 = std::chrono::steady_clock::now();
+          const Recognition rec = recognizer.recognize(img, o);
+          ms[m][i] = msSince(t0);
+          eval::QueryResult& out = results[m][i];
+          out.truth = q.reference;
+          out.true_corners = true_corners;
+          for (const Recognition::Candidate& c : rec.candidates)
+            out.candidates.push_back({c.id, c.inliers, c.corners});
+        }
+      });
+      for (size_t m = 0; m < modes.size(); ++m) {
+        const RecognitionMode mode = modes[m];
         double total = 0;
-        for (double m : ms) total += m;
+        for (double t : ms[m]) total += t;
         ms_per_query[rowName(mode, r)] = total / double(std::max<size_t>(1, queries.size()));
-        for (int k : k_list) rows.push_back({mode, "", r, k, eval::summarize(results, k, min_inliers)});
+        for (int k : k_list)
+          rows_of[m].push_back({mode, "", r, k, eval::summarize(results[m], k, min_inliers)});
         if (by_prefix) {
           std::map<std::string, std::vector<eval::QueryResult>> groups;
           for (size_t i = 0; i < queries.size(); ++i)
-            if (const std::string g = groupOf(queries[i].path); !g.empty()) groups[g].push_back(results[i]);
+            if (const std::string g = groupOf(queries[i].path); !g.empty())
+              groups[g].push_back(results[m][i]);
           for (const auto& [g, subset] : groups)
-            for (int k : k_list) rows.push_back({mode, g, r, k, eval::summarize(subset, k, min_inliers)});
+            for (int k : k_list)
+              rows_of[m].push_back({mode, g, r, k, eval::summarize(subset, k, min_inliers)});
         }
-        if (mode == modes.front() && int64_t(r.width) * r.height > largest_pixels) {
+        if (m == 0 && int64_t(r.width) * r.height > largest_pixels) {
           largest_pixels = int64_t(r.width) * r.height;
-          largest = results;
+          largest = results[m];
         }
         if (per_query.is_open()) {
-          for (size_t i = 0; i < results.size(); ++i) {
-            const eval::QueryResult& q = results[i];
+          for (size_t i = 0; i < queries.size(); ++i) {
+            const eval::QueryResult& q = results[m][i];
             const std::optional<size_t> a = eval::answer(q, k_max, min_inliers);
             int rank = -1, truth_inliers = 0;
             for (size_t j = 0; j < q.candidates.size(); ++j)
@@ -288,6 +284,8 @@ int main(int argc, char** argv) {
           if (!per_query) throw std::runtime_error("cannot write " + per_query_path);
         }
       }
+    }
+    for (std::vector<Row>& of : rows_of) rows.insert(rows.end(), of.begin(), of.end());
 
     // Accuracy by K (rows) and resolution (columns), then the details at the smallest and largest K.
     std::vector<std::vector<std::string>> pivot = {{"K"}};
