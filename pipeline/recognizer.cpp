@@ -38,8 +38,7 @@ void RecognizeOptions::check() const {
   MatchOptions{ratio}.check();
   if (!(ransac_px > 0)) throw std::invalid_argument("RecognizeOptions::ransac_px must be positive");
   if (word_alternatives < 1) throw std::invalid_argument("RecognizeOptions::word_alternatives must be >= 1");
-  if (!(votes.max_distance > 0 && votes.max_distance <= 1024))
-    throw std::invalid_argument("RecognizeOptions::votes.max_distance must lie in (0, 1024]");
+  votes.check();
   if (enough_inliers < 0) throw std::invalid_argument("RecognizeOptions::enough_inliers must be >= 0");
   if (exact_search_below < 0)
     throw std::invalid_argument("RecognizeOptions::exact_search_below must be >= 0");
@@ -130,7 +129,7 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
             if (!base[row]) base[row] = database_->descriptors(row).data;
             return base[row];
           },
-          options.votes);
+          options.votes, f.keypoints, [&](uint32_t row) { return database_->keypoints(row).data(); });
     } else {
       hits = inverted->search(words, options.k);
     }

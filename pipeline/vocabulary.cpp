@@ -151,6 +151,18 @@ void VocabularyOptions::check() const {
     throw std::invalid_argument("VocabularyOptions::max_samples must be >= branching");
 }
 
+void CheckedVoteOptions::check() const {
+  if (!(max_distance > 0 && max_distance <= 1024))
+    throw std::invalid_argument("CheckedVoteOptions::max_distance must lie in (0, 1024]");
+  if (max_postings < 1) throw std::invalid_argument("CheckedVoteOptions::max_postings must be >= 1");
+  if (rerank < 1) throw std::invalid_argument("CheckedVoteOptions::rerank must be >= 1");
+  if (angle_bins < 1 || angle_bins > 360)
+    throw std::invalid_argument("CheckedVoteOptions::angle_bins must lie in [1, 360]");
+  if (!(scale_step > 0) || !(scale_range >= scale_step) || scale_range / scale_step > 64)
+    throw std::invalid_argument(
+        "CheckedVoteOptions: scale_step must be > 0 and scale_range in [scale_step, 64 x scale_step]");
+}
+
 // ---------------------------------------------------------------------------------------
 // Vocabulary
 
@@ -459,13 +471,15 @@ InvertedFile InvertedFile::borrow(std::span<const uint8_t> bytes) {
 
 namespace {
 
+// Higher score first, ties to the lower row.
+bool better(const VoteHit& a, const VoteHit& b) {
+  return a.score != b.score ? a.score > b.score : a.row < b.row;
+}
+
 std::vector<VoteHit> best(const std::vector<float>& score, int k) {
   std::vector<VoteHit> hits;
   for (size_t r = 0; r < score.size(); ++r)
     if (score[r] > 0) hits.push_back({uint32_t(r), score[r]});
-  const auto better = [](const VoteHit& a, const VoteHit& b) {
-    return a.score != b.score ? a.score > b.score : a.row < b.row;
-  };
   const size_t keep = std::min(hits.size(), size_t(k));
   std::partial_sort(hits.begin(), hits.begin() + keep, hits.end(), better);
   hits.resize(keep);
@@ -515,16 +529,29 @@ std::vector<VoteHit> InvertedFile::search(std::span<const uint32_t> words, int k
 
 std::vector<VoteHit> InvertedFile::searchChecked(const cv::Mat& descriptors, std::span<const uint32_t> words,
                                                  int k, const DescriptorRows& reference,
-                                                 const CheckedVoteOptions& options) const {
+                                                 const CheckedVoteOptions& options,
+                                                 std::span<const Keypoint> keypoints,
+                                                 const KeypointRows& reference_keypoints) const {
+  options.check();
   if (k < 1) throw std::invalid_argument("InvertedFile::searchChecked: k must be >= 1");
   if (descriptors.rows > 0 && (descriptors.type() != CV_8U || descriptors.cols != kDims))
     throw std::invalid_argument("InvertedFile::searchChecked: descriptors must be N x 128 CV_8U");
   const size_t per = descriptors.rows > 0 ? words.size() / size_t(descriptors.rows) : 0;
   if (descriptors.rows > 0 && (per < 1 || per * size_t(descriptors.rows) != words.size()))
     throw std::invalid_argument("InvertedFile::searchChecked: a whole number of words per descriptor needed");
+  const bool geometry = options.geometry && reference_keypoints && !keypoints.empty();
+  if (geometry && keypoints.size() != size_t(descriptors.rows))
+    throw std::invalid_argument("InvertedFile::searchChecked: one keypoint per descriptor row needed");
   const int max_d2 = int(options.max_distance * options.max_distance);
   std::vector<float> score(rows_, 0.0f);
   std::vector<float> vote(rows_, 0.0f);  // this query feature's best vote per row
+  std::vector<uint32_t> nearest;         // ... and the reference feature that gave it (geometry)
+  if (geometry) nearest.assign(rows_, 0);
+  struct Vote {
+    uint32_t row, feature, query;
+    float value;
+  };
+  std::vector<Vote> votes;  // every counted vote, for the geometric re-ranking
   std::vector<uint32_t> touched;
   for (int i = 0; i < descriptors.rows; ++i) {
     const uint8_t* q = descriptors.ptr<uint8_t>(i);
@@ -540,17 +567,63 @@ std::vector<VoteHit> InvertedFile::searchChecked(const cv::Mat& descriptors, std
         if (d2 >= max_d2) continue;
         const float v = idf * (1.0f - float(d2) / float(max_d2));
         if (vote[post.row] == 0) touched.push_back(post.row);
-        vote[post.row] = std::max(vote[post.row], v);
+        if (v > vote[post.row]) {
+          vote[post.row] = v;
+          if (geometry) nearest[post.row] = post.feature;
+        }
       }
     }
     for (uint32_t r : touched) {  // one vote per query feature and reference
       score[r] += vote[r];
+      if (geometry) votes.push_back({r, nearest[r], uint32_t(i), vote[r]});
       vote[r] = 0;
     }
   }
   if (options.normalise)
     for (uint64_t r = 0; r < rows_; ++r) score[r] *= std::sqrt(inverse_norm_[r]);
-  return best(score, k);
+  if (!geometry) return best(score, k);
+
+  // Re-rank the best by their most consistent (rotation, scale) bin and its neighbours.
+  std::vector<VoteHit> shortlist = best(score, std::max(k, options.rerank));
+  std::vector<int32_t> slot(rows_, -1);
+  for (size_t s = 0; s < shortlist.size(); ++s) slot[shortlist[s].row] = int32_t(s);
+  const int A = options.angle_bins;
+  const int S = 2 * int(std::ceil(options.scale_range / options.scale_step));
+  std::vector<float> hist(shortlist.size() * size_t(A) * size_t(S), 0.0f);
+  const float angle_step = 360.0f / float(A);
+  for (const Vote& v : votes) {
+    const int s = slot[v.row];
+    if (s < 0) continue;
+    const Keypoint& kq = keypoints[v.query];
+    const Keypoint& kr = reference_keypoints(v.row)[v.feature];
+    float turn = std::fmod(kq.angle - kr.angle, 360.0f);
+    if (turn < 0) turn += 360.0f;
+    const int ab = std::min(A - 1, int(turn / angle_step));
+    const float change = kr.size > 0 && kq.size > 0 ? std::log2(kq.size / kr.size) : 0.0f;
+    const int sb = std::clamp(int(std::floor((change + options.scale_range) / options.scale_step)), 0, S - 1);
+    hist[(size_t(s) * A + ab) * S + sb] += v.value;
+  }
+  for (size_t s = 0; s < shortlist.size(); ++s) {
+    const float* h = &hist[s * size_t(A) * size_t(S)];
+    float top = 0;
+    for (int a = 0; a < A; ++a)
+      for (int b = 0; b < S; ++b) {
+        float sum = 0;
+        for (int da = -1; da <= 1; ++da) {
+          if (A < 3 && da != 0) continue;  // fewer than three angle bins: no neighbours to add
+          const int aa = (a + da + A) % A;
+          for (int db = -1; db <= 1; ++db)
+            if (b + db >= 0 && b + db < S) sum += h[aa * S + b + db];
+        }
+        top = std::max(top, sum);
+      }
+    const uint32_t r = shortlist[s].row;
+    shortlist[s].score = options.normalise ? top * std::sqrt(inverse_norm_[r]) : top;
+  }
+  std::sort(shortlist.begin(), shortlist.end(), better);
+  while (!shortlist.empty() && shortlist.back().score <= 0) shortlist.pop_back();
+  if (shortlist.size() > size_t(k)) shortlist.resize(size_t(k));
+  return shortlist;
 }
 
 }  // namespace jaguar

@@ -19,6 +19,8 @@
 #include <span>
 #include <vector>
 
+#include "pipeline/features.hpp"
+
 namespace jaguar {
 
 struct VocabularyOptions {
@@ -106,10 +108,25 @@ struct CheckedVoteOptions {
   /// 86.5 and 87.2% (250: 88.0%), looking up 3 words per feature 88.7%: within the noise of
   /// one or two queries, so 1 word, at the lower cost.
   bool normalise = true;
+  /// Weak geometric consistency (Jegou, Douze & Schmid 2008), where the keypoints are given:
+  /// the `rerank` best references are scored again by the votes of their largest bin of
+  /// (rotation, scale change) between the frame's and the reference's keypoints, with its
+  /// neighbours. A cover's matches agree on both; clutter's chance votes spread over all bins.
+  bool geometry = true;
+  int rerank = 200;
+  /// Bins: rotation in 360 / angle_bins degree steps; log2 of the scale change in scale_step
+  /// steps over [-scale_range, scale_range] (beyond it: the outer bins).
+  int angle_bins = 16;
+  float scale_step = 0.5f;
+  float scale_range = 4.0f;
+  /// Throws std::invalid_argument naming the first bad field.
+  void check() const;
 };
 
 /// A reference's descriptors (row r: features x 128 bytes, in keypoint order).
 using DescriptorRows = std::function<const uint8_t*(uint32_t row)>;
+/// A reference's keypoints (row r: as many as its descriptors), for CheckedVoteOptions::geometry.
+using KeypointRows = std::function<const Keypoint*(uint32_t row)>;
 
 /// The inverted file over the references' words: one posting (reference, feature) per feature.
 class InvertedFile {
@@ -133,9 +150,12 @@ class InvertedFile {
   /// or several words per feature, Vocabulary::quantize with alternatives) votes once per
   /// reference, idf x (1 - d^2 / max^2) for the nearest feature of that reference in its words
   /// within max_distance. Clutter rarely lies that near a reference feature, so its votes fade.
+  /// With the frame's `keypoints` (one per descriptor row) and `reference_keypoints`, and
+  /// options.geometry, the best references are re-ranked by geometric consistency.
   std::vector<VoteHit> searchChecked(const cv::Mat& descriptors, std::span<const uint32_t> words, int k,
-                                     const DescriptorRows& reference,
-                                     const CheckedVoteOptions& options = {}) const;
+                                     const DescriptorRows& reference, const CheckedVoteOptions& options = {},
+                                     std::span<const Keypoint> keypoints = {},
+                                     const KeypointRows& reference_keypoints = {}) const;
 
   uint64_t rows() const { return rows_; }
   uint32_t words() const { return words_; }

@@ -157,6 +157,55 @@ TEST(InvertedFile, CheckedVotesNeedNearDescriptors) {
   EXPECT_THROW(f.searchChecked(a, std::vector<uint32_t>{7}, 5, lookup, o), std::invalid_argument);
 }
 
+TEST(InvertedFile, GeometryRanksConsistentVotesFirst) {
+  // Rows 0 and 1 hold the same four descriptors (words 0..3): the checked votes tie. The
+  // frame's keypoints are row 1's turned by 358 degrees (across the 0/360 wrap for two of
+  // them) and scaled by 2, while row 0's keypoints point every which way at other scales.
+  cv::Mat d(4, 128, CV_8U);
+  for (int i = 0; i < 4; ++i) d.row(i).setTo(cv::Scalar(20 + 40 * i));
+  const cv::Mat other(1, 128, CV_8U, cv::Scalar(250));
+  const std::vector<const cv::Mat*> refs = {&d, &d, &other};
+  const std::vector<uint32_t> w = {0, 1, 2, 3}, w2 = {9};
+  const std::vector<uint8_t> bytes = InvertedFile::build(10, {w, w, w2});
+  const InvertedFile f = InvertedFile::borrow(bytes);
+  const DescriptorRows lookup = [&](uint32_t row) { return refs[row]->ptr<uint8_t>(0); };
+  std::vector<Keypoint> scattered(4), aligned(4), frame(4), none(1);
+  for (int i = 0; i < 4; ++i) {
+    aligned[i].angle = 1.0f + 100.0f * i;
+    aligned[i].size = 3.0f + i;
+    frame[i].angle = std::fmod(aligned[i].angle + 358.0f, 360.0f);
+    frame[i].size = 2 * aligned[i].size;
+    scattered[i].angle = std::fmod(frame[i].angle + 360.0f - 90.0f * i, 360.0f);  // turns 0, 90, 180, 270
+    scattered[i].size = 3.0f;
+  }
+  const std::vector<const std::vector<Keypoint>*> points = {&scattered, &aligned, &none};
+  const KeypointRows keypoints = [&](uint32_t row) { return points[row]->data(); };
+  CheckedVoteOptions o;
+  o.normalise = false;
+  const float idf = std::log(1.5f);
+
+  std::vector<VoteHit> hits = f.searchChecked(d, w, 5, lookup, o);  // no keypoints: no re-ranking
+  ASSERT_EQ(hits.size(), 2u);
+  EXPECT_EQ(hits[0].row, 0u);
+  EXPECT_NEAR(hits[0].score, 4 * idf, 1e-5f);
+  EXPECT_NEAR(hits[1].score, 4 * idf, 1e-5f);
+
+  hits = f.searchChecked(d, w, 5, lookup, o, frame, keypoints);
+  ASSERT_EQ(hits.size(), 2u);
+  EXPECT_EQ(hits[0].row, 1u);
+  EXPECT_NEAR(hits[0].score, 4 * idf, 1e-5f);  // all four in one bin
+  EXPECT_EQ(hits[1].row, 0u);
+  EXPECT_NEAR(hits[1].score, idf, 1e-5f);  // 90 degrees apart: no two in neighbouring bins
+
+  o.geometry = false;
+  EXPECT_EQ(f.searchChecked(d, w, 5, lookup, o, frame, keypoints)[0].row, 0u);
+  o.geometry = true;
+  EXPECT_THROW(f.searchChecked(d, w, 5, lookup, o, std::span(frame).first(3), keypoints),
+               std::invalid_argument);
+  o.angle_bins = 0;
+  EXPECT_THROW(f.searchChecked(d, w, 5, lookup, o, frame, keypoints), std::invalid_argument);
+}
+
 TEST(Vocabulary, AlternativesStartWithTheNearestWord) {
   const cv::Mat d = clusteredDescriptors(30, 20, 5, 20);
   const Vocabulary v = Vocabulary::train(d, smallTree(4, 3));

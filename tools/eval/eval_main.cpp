@@ -103,6 +103,18 @@ int main(int argc, char** argv) {
   app.add_option("--vote-normalise", normalise, "voting: scale checked scores by 1/sqrt(|histogram|)")
       ->capture_default_str()
       ->check(CLI::IsMember({"on", "off"}));
+  std::string geometry = tuning.votes.geometry ? "on" : "off";
+  app.add_option("--vote-geometry", geometry,
+                 "voting: re-rank the best references by the votes agreeing on rotation and scale change")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"on", "off"}));
+  app.add_option("--vote-rerank", tuning.votes.rerank, "voting: references re-ranked by --vote-geometry")
+      ->capture_default_str();
+  app.add_option("--vote-angle-bins", tuning.votes.angle_bins, "voting: rotation bins of --vote-geometry")
+      ->capture_default_str();
+  app.add_option("--vote-scale-step", tuning.votes.scale_step,
+                 "voting: log2 scale-change bin width of --vote-geometry")
+      ->capture_default_str();
   bool by_prefix = false;
   app.add_flag("--group-by-prefix", by_prefix,
                "also report each group of queries whose file names share the part before the first '_' "
@@ -165,6 +177,7 @@ int main(int argc, char** argv) {
     RecognizeOptions options = tuning;
     options.checked_votes = checked == "on";
     options.votes.normalise = normalise == "on";
+    options.votes.geometry = geometry == "on";
     options.k = k_max;
     options.min_inliers = 4;  // every candidate's inliers are kept; thresholds applied below
     if (lsh) options.exact_search_below = 0;
