@@ -1,6 +1,7 @@
 #include "index_builder/builder.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
@@ -71,9 +72,9 @@ std::vector<ImageSource> listImages(const std::string& source) {
 
 namespace {
 
-// Appends the features of view j of `views` (rotated by j x 180 / views degrees, halved along x)
-// to `f`, keypoints mapped back into `image`'s pixels (those that land outside are dropped).
-void addTiltedView(const cv::Mat& image, int j, int views, FeatureExtractor& extractor, Features& f) {
+// The features of view j of `views` (rotated by j x 180 / views degrees, halved along x), the
+// keypoints mapped back into `image`'s pixels (those that land outside are dropped).
+Features tiltedView(const cv::Mat& image, int j, int views, FeatureExtractor& extractor) {
   const double phi = 180.0 * j / views;
   const cv::Point2f c(float(image.cols) / 2, float(image.rows) / 2);
   cv::Mat R = cv::getRotationMatrix2D(c, phi, 1.0);
@@ -91,6 +92,7 @@ void addTiltedView(const cv::Mat& image, int j, int views, FeatureExtractor& ext
   cv::invertAffineTransform(R, back);
   const cv::Matx23d B(back);
   const Features g = extractor.extract(view);
+  Features f;
   for (size_t i = 0; i < g.keypoints.size(); ++i) {
     Keypoint k = g.keypoints[i];
     const double rx = (k.x + 0.5) / sx - 0.5, ry = k.y;  // pixel centres stay pixel centres
@@ -101,6 +103,37 @@ void addTiltedView(const cv::Mat& image, int j, int views, FeatureExtractor& ext
     f.keypoints.push_back(k);
     f.descriptors.push_back(g.descriptors.row(int(i)));
   }
+  return f;
+}
+
+// The image's own features, then those of its tilted views. Where the extractor can be cloned
+// (the CPU one), the views are extracted on all cores, each thread with its own clone: a 4-view
+// reference is five extractions.
+Features referenceFeatures(const cv::Mat& image, FeatureExtractor& extractor, int tilt_views) {
+  std::vector<Features> parts(size_t(1 + tilt_views));
+  std::unique_ptr<FeatureExtractor> probe = tilt_views > 0 ? extractor.clone() : nullptr;
+  if (!probe) {
+    parts[0] = extractor.extract(image);
+    for (int j = 0; j < tilt_views && parts[0].size() > 0; ++j)
+      parts[size_t(j) + 1] = tiltedView(image, j, tilt_views, extractor);
+  } else {
+    std::atomic<int> next{0};
+    parallelFor(
+        int64_t(parts.size()),
+        [&](int64_t, int64_t) {
+          const std::unique_ptr<FeatureExtractor> own = extractor.clone();
+          for (int t; (t = next++) < int(parts.size());)
+            parts[size_t(t)] = t == 0 ? own->extract(image) : tiltedView(image, t - 1, tilt_views, *own);
+        },
+        1);
+  }
+  Features f = std::move(parts[0]);
+  if (f.size() == 0) return f;  // no views of a flat image either
+  for (size_t j = 1; j < parts.size(); ++j) {
+    f.keypoints.insert(f.keypoints.end(), parts[j].keypoints.begin(), parts[j].keypoints.end());
+    if (!parts[j].descriptors.empty()) f.descriptors.push_back(parts[j].descriptors);
+  }
+  return f;
 }
 
 }  // namespace
@@ -112,9 +145,7 @@ ReferenceEntry makeReferenceEntry(const std::string& id, const std::string& name
   cv::Mat eight = image;
   if (image.depth() != CV_8U)  // 16-bit PNG/TIFF: scale to 8 bits
     image.convertTo(eight, CV_8U, image.depth() == CV_16U ? 1.0 / 257 : 1.0);
-  Features f = extractor.extract(eight);
-  if (f.size() > 0)
-    for (int j = 0; j < tilt_views; ++j) addTiltedView(eight, j, tilt_views, extractor, f);
+  Features f = referenceFeatures(eight, extractor, tilt_views);
   ReferenceEntry e;
   e.info = {id, name, eight.cols, eight.rows, f.size() > 0, {}};
   e.keypoints = std::move(f.keypoints);

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <opencv2/core.hpp>
 #include <opencv2/features2d.hpp>
 #include <string>
@@ -70,6 +71,9 @@ class FeatureExtractor {
   virtual Features extract(const cv::Mat& image) = 0;
   virtual std::string name() const = 0;
   virtual const SiftOptions& options() const = 0;
+  /// An independent extractor with the same options, for another thread; nullptr where one is
+  /// not cheap to make (a device extractor owns kernels and buffers).
+  virtual std::unique_ptr<FeatureExtractor> clone() const { return nullptr; }
   /// Times of the last extract() by stage (device timestamps or host clock), in ms.
   const std::vector<StageTime>& lastTimes() const { return times_; }
 
@@ -84,6 +88,7 @@ class OpenCvSift : public FeatureExtractor {
   Features extract(const cv::Mat& image) override;
   std::string name() const override { return "opencv-sift"; }
   const SiftOptions& options() const override { return options_; }
+  std::unique_ptr<FeatureExtractor> clone() const override { return std::make_unique<OpenCvSift>(options_); }
 
  private:
   SiftOptions options_;

@@ -193,6 +193,24 @@ TEST_F(VotingTest, TiltedViewsHelpSteepPhotosAndStayInTheIndex) {
   const ReferenceEntry tilted = makeReferenceEntry("extra", "Extra", extra, sift, contents.tilt_views);
   EXPECT_GT(tilted.keypoints.size(), 2 * plain.keypoints.size());
   EXPECT_THROW(makeReferenceEntry("x", "X", extra, sift, kMaxTiltViews + 1), std::invalid_argument);
+
+  // The CPU extractor is cloned to extract the views in parallel; an extractor that cannot be
+  // cloned (as the device's) takes them one after another. Both give the same entry.
+  struct Sequential : FeatureExtractor {
+    OpenCvSift inner;
+    explicit Sequential(const SiftOptions& o) : inner(o) {}
+    Features extract(const cv::Mat& image) override { return inner.extract(image); }
+    std::string name() const override { return inner.name(); }
+    const SiftOptions& options() const override { return inner.options(); }
+  } sequential(contents.model.features.sift);
+  const ReferenceEntry one_by_one =
+      makeReferenceEntry("extra", "Extra", extra, sequential, contents.tilt_views);
+  ASSERT_EQ(one_by_one.keypoints.size(), tilted.keypoints.size());
+  for (size_t i = 0; i < tilted.keypoints.size(); ++i) {
+    EXPECT_EQ(one_by_one.keypoints[i].x, tilted.keypoints[i].x) << i;
+    EXPECT_EQ(one_by_one.keypoints[i].angle, tilted.keypoints[i].angle) << i;
+  }
+  EXPECT_EQ(cv::norm(one_by_one.descriptors, tilted.descriptors, cv::NORM_INF), 0.0);
 }
 
 }  // namespace
