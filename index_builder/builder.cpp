@@ -410,11 +410,27 @@ void addReferences(IndexContents& index, std::vector<ReferenceEntry> entries, Fi
     for (ReferenceEntry& e : entries) index.references.push_back(std::move(e));
     index.inverted = invertedFileOf(index, vocabulary.words());
   } else {
-    for (ReferenceEntry& e : entries) index.references.push_back(std::move(e));
+    for (ReferenceEntry& e : entries) {
+      e.words.clear();  // words of another index's vocabulary mean nothing here
+      index.references.push_back(std::move(e));
+    }
   }
   LshIndex lsh = LshIndex::borrow(index.lsh, {index.fisher.data(), old_rows, int(index.fisher.cols())});
   lsh.append({index.fisher.data(), index.fisher.rows(), int(index.fisher.cols())});
   index.lsh = lsh.serialize();
+}
+
+void checkMergeable(const IndexContents& index, const IndexContents& other, ExtractorPolicy policy,
+                    const std::string& index_name, const std::string& other_name) {
+  try {
+    requireCompatible(index.model.features, other.model.features, policy);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(other_name + " cannot join " + index_name + ": " + e.what());
+  }
+  if (other.tilt_views != index.tilt_views)
+    throw std::invalid_argument(other_name + " holds " + std::to_string(other.tilt_views) +
+                                " tilted views per reference, " + index_name + " " +
+                                std::to_string(index.tilt_views) + ": their references would not be alike");
 }
 
 void removeReferences(IndexContents& index, const std::vector<std::string>& ids) {

@@ -117,6 +117,12 @@ IndexContents buildIndex(const std::vector<ImageSource>& sources, const IndexBui
 /// vocabulary itself is not retrained).
 void addReferences(IndexContents& index, std::vector<ReferenceEntry> entries, FisherEncoder& encoder);
 
+/// jaguar-index merge: throws std::invalid_argument, naming both files, unless `other`'s
+/// references can join `index` by addReferences (their words are quantised again there): the
+/// same SIFT settings (and extractor, unless AllowOther) and the same tilted views.
+void checkMergeable(const IndexContents& index, const IndexContents& other, ExtractorPolicy policy,
+                    const std::string& index_name, const std::string& other_name);
+
 /// Removes the references with these ids; throws std::invalid_argument (changing nothing) for
 /// an unknown id.
 void removeReferences(IndexContents& index, const std::vector<std::string>& ids);

@@ -158,6 +158,16 @@ int main(int argc, char** argv) {
   cmd_vocab->add_option("file", vocab_path, "index file")->required();
   vocabularyOptions(cmd_vocab, vocab);
   vocab.seed = build.vocabulary.seed;
+  std::string merge_path;
+  std::vector<std::string> merge_from;
+  CLI::App* cmd_merge = app.add_subcommand(
+      "merge",
+      "add the references of other index files to an index, from their stored features (no image is "
+      "read again), encoded with the index's PCA and GMM and quantised in its vocabulary");
+  cmd_merge->add_option("file", merge_path, "index file to add to")->required();
+  cmd_merge->add_option("from", merge_from, "index files whose references are added")->required();
+  cmd_merge->add_flag("--allow-other-extractor", allow_other,
+                      "accept descriptors of the other SIFT implementation than the index was trained on");
   std::vector<std::string> remove_ids;
   CLI::App* cmd_remove = app.add_subcommand("remove", "remove references by id and update the tables");
   cmd_remove->add_option("file", remove_path, "index file")->required();
@@ -227,6 +237,26 @@ int main(int argc, char** argv) {
       logLine("added " + std::to_string(added) + " references; " + add_path + " now has " +
               std::to_string(index.references.size()));
       return added == sources.size() ? 0 : 1;
+    }
+    if (*cmd_merge) {
+      const IndexFile f = IndexFile::open(merge_path);
+      IndexContents index = f.load(IndexFile::Descriptors::Borrowed);  // f lives until written
+      std::vector<std::unique_ptr<IndexFile>> sources;                 // as do these
+      std::vector<ReferenceEntry> entries;
+      for (const std::string& from : merge_from) {
+        sources.push_back(std::make_unique<IndexFile>(IndexFile::open(from, true, /*voting=*/false)));
+        IndexContents other = sources.back()->load(IndexFile::Descriptors::Borrowed);
+        checkMergeable(index, other, allow_other ? ExtractorPolicy::AllowOther : ExtractorPolicy::RequireSame,
+                       merge_path, from);
+        for (ReferenceEntry& e : other.references) entries.push_back(std::move(e));
+      }
+      const size_t added = entries.size();
+      IndexBackend backend("cpu", index.model.features.sift);
+      addReferences(index, std::move(entries), *backend.encoder(index.model));  // refuses repeated ids
+      writeIndex(merge_path, index);
+      logLine("added " + std::to_string(added) + " references; " + merge_path + " now has " +
+              std::to_string(index.references.size()));
+      return 0;
     }
     if (*cmd_remove) {
       const IndexFile f = IndexFile::open(remove_path);

@@ -145,6 +145,12 @@ set_tests_properties(tools.eval_without_vocabulary PROPERTIES DEPENDS tools.synt
 set_tests_properties(tools.index_vocab PROPERTIES DEPENDS tools.eval_without_vocabulary FIXTURES_REQUIRED synth_set)
 set_tests_properties(tools.eval_after_vocab PROPERTIES DEPENDS tools.index_vocab FIXTURES_REQUIRED synth_set
   PASS_REGULAR_EXPRESSION "voting  all")
+# jaguar-index merge refuses references whose ids the index already holds (the positive case:
+# VotingTest.MergedReferencesAreQuantisedAndRecognised).
+add_test(NAME tools.index_merge_duplicate COMMAND jaguar-index merge ${JAGUAR_SYNTH_TEST_DIR}/synth.jgi
+  ${JAGUAR_SYNTH_TEST_DIR}/plain.jgi)
+set_tests_properties(tools.index_merge_duplicate PROPERTIES FIXTURES_REQUIRED "synth_set;synth_index"
+  DEPENDS "tools.eval_after_vocab;tools.eval" PASS_REGULAR_EXPRESSION "duplicate id \"synth-000000\"")
 add_test(NAME tools.eval_unknown_label COMMAND jaguar-eval --index ${JAGUAR_SYNTH_TEST_DIR}/synth.jgi
   --queries ${CMAKE_BINARY_DIR}/demo-data-test/queries.csv)
 set_tests_properties(tools.synth PROPERTIES FIXTURES_SETUP synth_set)

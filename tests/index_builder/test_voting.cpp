@@ -213,5 +213,56 @@ TEST_F(VotingTest, TiltedViewsHelpSteepPhotosAndStayInTheIndex) {
   EXPECT_EQ(cv::norm(one_by_one.descriptors, tilted.descriptors, cv::NORM_INF), 0.0);
 }
 
+// jaguar-index merge: the references of an index built apart (here without a vocabulary) join
+// an index with one, are quantised in its vocabulary, and are recognised by voting.
+TEST_F(VotingTest, MergedReferencesAreQuantisedAndRecognised) {
+  const synth::CoverMaterials materials({}, {});
+  auto sources = [&](const std::string& prefix, int count, uint64_t first) {
+    std::vector<ImageSource> out;
+    for (int i = 0; i < count; ++i) {
+      const std::string p = path(prefix + std::to_string(i) + ".png");
+      cv::imwrite(p, synth::makeCover(materials, 3, first + uint64_t(i)));
+      out.push_back({prefix + std::to_string(i), "Cover", p});
+    }
+    return out;
+  };
+  IndexBuildOptions options = test::smallIndexOptions();
+  IndexBackend backend("cpu", options.sift);
+  const auto quiet = [](const std::string&) {};
+  IndexContents index = buildIndex(sources("base", 8, 0), options, backend, {}, quiet);
+  options.voting = false;
+  IndexContents other = buildIndex(sources("extra", 4, 100), options, backend, {}, quiet);
+  ASSERT_TRUE(other.vocabulary.empty());
+
+  IndexContents tilted = other;
+  tilted.tilt_views = 2;
+  EXPECT_THROW(checkMergeable(index, tilted, ExtractorPolicy::RequireSame, "a", "b"), std::invalid_argument);
+  IndexContents other_sift = other;
+  other_sift.model.features.sift.contrast_threshold = 0.03;
+  EXPECT_THROW(checkMergeable(index, other_sift, ExtractorPolicy::AllowOther, "a", "b"),
+               std::invalid_argument);
+  checkMergeable(index, other, ExtractorPolicy::RequireSame, "a", "b");
+  addReferences(index, other.references, *backend.encoder(index.model));
+  EXPECT_THROW(addReferences(index, other.references, *backend.encoder(index.model)), std::invalid_argument);
+  writeIndex(path("merged.jgi"), index);
+
+  const IndexFile merged = IndexFile::open(path("merged.jgi"));
+  ASSERT_EQ(merged.size(), 12u);
+  EXPECT_EQ(merged.words(11).size(), merged.keypoints(11).size());
+  Recognizer recognizer(merged, nullptr);
+  synth::QueryOptions q;
+  q.min_area = 0.3;
+  q.max_area = 0.5;
+  q.max_tilt_deg = 30;
+  for (int i = 0; i < 4; ++i) {
+    const synth::SyntheticQuery sq =
+        synth::makeQuery(synth::makeCover(materials, 3, 100 + uint64_t(i)), materials, 500 + uint64_t(i), q);
+    const Recognition r = recognizer.recognize(sq.image, RecognizeOptions{});
+    EXPECT_EQ(r.mode, RecognitionMode::Voting);
+    ASSERT_TRUE(r.match) << i;
+    EXPECT_EQ(r.match->id, "extra" + std::to_string(i));
+  }
+}
+
 }  // namespace
 }  // namespace jaguar
