@@ -8,6 +8,7 @@
 #include <memory>
 
 #include "host/server.hpp"
+#include "pipeline/allocator.hpp"
 
 using namespace jaguar;
 
@@ -36,6 +37,7 @@ std::string adminToken(const std::string& file) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  jaguar::keepFreedMemory();  // pipeline/allocator.hpp: SIFT's buffers are reused, not faulted in again
   CLI::App app{
       "jaguar-server: answers POST /v1/recognize (a JPEG or PNG body) with the reference it shows, its "
       "corners "

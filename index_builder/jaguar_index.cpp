@@ -9,6 +9,7 @@
 #include "index_builder/builder.hpp"
 #include "index_builder/index_file.hpp"
 #include "index_builder/progress.hpp"
+#include "pipeline/allocator.hpp"
 
 using namespace jaguar;
 namespace fs = std::filesystem;
@@ -68,6 +69,7 @@ int runVerify(const std::string& path) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  jaguar::keepFreedMemory();  // pipeline/allocator.hpp: SIFT's buffers are reused, not faulted in again
   CLI::App app{
       "jaguar-index: builds and maintains reference index files, which recognition memory-maps.\n"
       "Device: JAGUAR_VK_DEVICE (index or name); validation: JAGUAR_VK_VALIDATION=1."};

@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/allocator.hpp"
 #include "pipeline/features.hpp"
 #include "pipeline/matcher.hpp"
 #include "pipeline/vulkan_sift.hpp"
@@ -361,6 +362,7 @@ int runSift(const SiftArgs& a) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  jaguar::keepFreedMemory();  // pipeline/allocator.hpp: SIFT's buffers are reused, not faulted in again
   CLI::App app{
       "jaguar-bench: benchmarks of pipeline stages on the chosen Vulkan device against the OpenCV "
       "baseline; one subcommand per stage, each prints a table (and writes JSON with --json).\n"

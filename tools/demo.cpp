@@ -10,6 +10,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "pipeline/allocator.hpp"
 #include "pipeline/gaussian_blur.hpp"
 #include "runtime/context.hpp"
 #include "tools/common/tool_common.hpp"
@@ -20,6 +21,7 @@ using namespace jaguar;
 namespace {}  // namespace
 
 int main(int argc, char** argv) {
+  jaguar::keepFreedMemory();  // pipeline/allocator.hpp: SIFT's buffers are reused, not faulted in again
   CLI::App app{
       "jaguar-demo: generates a textured cover and a photo-like warped view of it, blurs the view with the "
       "Gaussian kernel of the first SIFT octave on the Vulkan device and on the CPU (OpenCV), and prints "

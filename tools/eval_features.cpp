@@ -13,6 +13,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 
+#include "pipeline/allocator.hpp"
 #include "pipeline/features.hpp"
 #include "pipeline/vulkan_sift.hpp"
 #include "runtime/context.hpp"
@@ -123,6 +124,7 @@ Scores evaluate(FeatureExtractor& sift, const cv::Mat& a, const cv::Mat& b, cons
 }  // namespace
 
 int main(int argc, char** argv) {
+  jaguar::keepFreedMemory();  // pipeline/allocator.hpp: SIFT's buffers are reused, not faulted in again
   CLI::App app{
       "jaguar-eval-features: repeatability (keypoints re-detected within 2 px under the true homography) and "
       "matching score (correct ratio-test matches within 3 px, per visible keypoint) of VulkanSift and "

@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "index_builder/index_file.hpp"
+#include "pipeline/allocator.hpp"
 #include "pipeline/recognizer.hpp"
 #include "runtime/context.hpp"
 #include "tools/common/tool_common.hpp"
@@ -53,6 +54,7 @@ std::string resultJson(const std::string& image, const Recognition& r) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  jaguar::keepFreedMemory();  // pipeline/allocator.hpp: SIFT's buffers are reused, not faulted in again
   CLI::App app{
       "jaguar-recognize: which reference of an index each image shows, where its corners lie, and the time "
       "of each "

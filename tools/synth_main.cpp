@@ -10,6 +10,7 @@
 #include <thread>
 
 #include "index_builder/progress.hpp"
+#include "pipeline/allocator.hpp"
 #include "tools/common/tool_common.hpp"
 #include "tools/synth/dataset.hpp"
 #include "tools/synth/synthetic_image.hpp"
@@ -35,6 +36,7 @@ std::string csvField(const std::string& s) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  jaguar::keepFreedMemory();  // pipeline/allocator.hpp: SIFT's buffers are reused, not faulted in again
   CLI::App app{
       "jaguar-synth: N generated 375x500 covers (crops of --sources photos, or procedural textures, with "
       "titles and authors in the system's DejaVu fonts) in OUT/covers with OUT/covers.csv (id,name,path: "

@@ -16,6 +16,7 @@
 #include "index_builder/builder.hpp"
 #include "index_builder/index_file.hpp"
 #include "index_builder/progress.hpp"
+#include "pipeline/allocator.hpp"
 #include "pipeline/recognizer.hpp"
 #include "tools/common/labelled_queries.hpp"
 #include "tools/common/plot.hpp"
@@ -49,6 +50,7 @@ std::string percent(double v) { return tools::fixed(100 * v, 1) + "%"; }
 }  // namespace
 
 int main(int argc, char** argv) {
+  jaguar::keepFreedMemory();  // pipeline/allocator.hpp: SIFT's buffers are reused, not faulted in again
   CLI::App app{
       "jaguar-eval: recognition accuracy of an index on labelled query photos, per resolution and shortlist "
       "length K: accuracy (queries of indexed objects answered with their reference), precision (accepted "
