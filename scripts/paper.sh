@@ -35,8 +35,14 @@ case "${1:-}" in
     # The synthetic queries' clutter is cut from refs/{dvd,paintings,books} photos: against an
     # index holding those, a query would rightly show indexed objects besides its cover.
     "$bin/index_builder/jaguar-index" build --images "$WORK/synth10k/covers.csv" --out "$synth_index" --backend cpu
-    "$bin/index_builder/jaguar-index" build --images "$DATA/refs" --images "$WORK/synth10k/covers.csv" \
-      --out "$index" --backend cpu
+    # The real references on their own (no vocabulary), merged from their stored features into
+    # a copy of the synthetic index, whose vocabulary is then trained again on all of them: the
+    # 10,000 covers are extracted once. (The PCA and GMM stay those of the synthetic covers.)
+    "$bin/index_builder/jaguar-index" build --images "$DATA/refs" --out "$WORK/refs.jgi" --backend cpu --no-vocabulary
+    cp "$synth_index" "$index.tmp"
+    "$bin/index_builder/jaguar-index" merge "$index.tmp" "$WORK/refs.jgi"
+    "$bin/index_builder/jaguar-index" vocab "$index.tmp"
+    mv "$index.tmp" "$index"
     ;;
   accuracy)
     need "$index" "run: bash scripts/paper.sh index"
@@ -53,8 +59,11 @@ case "${1:-}" in
     ;;
   latency)
     need "$index" "run: bash scripts/paper.sh index"
+    # The default (voting) and the paper's shortlist, one run after the other.
     "$bin/tools/jaguar-bench" latency --index "$synth_index" "$WORK/synth10k/queries.csv" --requests 100 \
       --json "$DOCS/latency.json"
+    "$bin/tools/jaguar-bench" latency --index "$synth_index" "$WORK/synth10k/queries.csv" --requests 100 \
+      --mode paper --json "$DOCS/latency_paper.json"
     ;;
   scaling)
     need "$index" "run: bash scripts/paper.sh index"
