@@ -122,14 +122,12 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
     if (options.checked_votes) {
       cv::Mat bytes;  // SIFT descriptors hold integers 0..255: exact
       f.descriptors.convertTo(bytes, CV_8U);
-      std::vector<const uint8_t*> base(database_->size(), nullptr);
+      // Looked up from several threads: every row's descriptors found first.
+      std::vector<const uint8_t*> base(database_->size());
+      for (size_t row = 0; row < base.size(); ++row) base[row] = database_->descriptors(row).data;
       hits = inverted->searchChecked(
-          bytes, words, options.k,
-          [&](uint32_t row) {
-            if (!base[row]) base[row] = database_->descriptors(row).data;
-            return base[row];
-          },
-          options.votes, f.keypoints, [&](uint32_t row) { return database_->keypoints(row).data(); });
+          bytes, words, options.k, [&](uint32_t row) { return base[row]; }, options.votes, f.keypoints,
+          [&](uint32_t row) { return database_->keypoints(row).data(); });
     } else {
       hits = inverted->search(words, options.k);
     }

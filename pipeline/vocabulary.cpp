@@ -6,6 +6,8 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <map>
+#include <mutex>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -543,41 +545,62 @@ std::vector<VoteHit> InvertedFile::searchChecked(const cv::Mat& descriptors, std
   if (geometry && keypoints.size() != size_t(descriptors.rows))
     throw std::invalid_argument("InvertedFile::searchChecked: one keypoint per descriptor row needed");
   const int max_d2 = int(options.max_distance * options.max_distance);
-  std::vector<float> score(rows_, 0.0f);
-  std::vector<float> vote(rows_, 0.0f);  // this query feature's best vote per row
-  std::vector<uint32_t> nearest;         // ... and the reference feature that gave it (geometry)
-  if (geometry) nearest.assign(rows_, 0);
   struct Vote {
     uint32_t row, feature, query;
     float value;
   };
-  std::vector<Vote> votes;  // every counted vote, for the geometric re-ranking
-  std::vector<uint32_t> touched;
-  for (int i = 0; i < descriptors.rows; ++i) {
-    const uint8_t* q = descriptors.ptr<uint8_t>(i);
-    touched.clear();
-    for (size_t a = 0; a < per; ++a) {
-      const uint32_t word = words[size_t(i) * per + a];
-      checkWord(word);
-      const float idf = idf_[word];
-      if (idf <= 0 || offsets_[word + 1] - offsets_[word] > uint64_t(options.max_postings)) continue;
-      for (uint64_t p = offsets_[word]; p < offsets_[word + 1]; ++p) {
-        const Posting& post = postings_[p];
-        const int d2 = squaredDistance128(q, reference(post.row) + size_t(post.feature) * kDims);
-        if (d2 >= max_d2) continue;
-        const float v = idf * (1.0f - float(d2) / float(max_d2));
-        if (vote[post.row] == 0) touched.push_back(post.row);
-        if (v > vote[post.row]) {
-          vote[post.row] = v;
-          if (geometry) nearest[post.row] = post.feature;
+  // The frame's features in one range per core, each with its own arrays; the ranges' scores
+  // and votes are then added in range order, so the result does not depend on timing.
+  struct Part {
+    std::vector<float> score;
+    std::vector<Vote> votes;  // every counted vote, for the geometric re-ranking
+  };
+  std::map<int64_t, Part> parts;
+  std::mutex mutex;
+  parallelFor(
+      descriptors.rows,
+      [&](int64_t begin, int64_t end) {
+        Part part;
+        part.score.assign(rows_, 0.0f);
+        std::vector<float> vote(rows_, 0.0f);  // this query feature's best vote per row
+        std::vector<uint32_t> nearest;         // ... and the reference feature that gave it
+        if (geometry) nearest.assign(rows_, 0);
+        std::vector<uint32_t> touched;
+        for (int64_t i = begin; i < end; ++i) {
+          const uint8_t* q = descriptors.ptr<uint8_t>(int(i));
+          touched.clear();
+          for (size_t a = 0; a < per; ++a) {
+            const uint32_t word = words[size_t(i) * per + a];
+            checkWord(word);
+            const float idf = idf_[word];
+            if (idf <= 0 || offsets_[word + 1] - offsets_[word] > uint64_t(options.max_postings)) continue;
+            for (uint64_t p = offsets_[word]; p < offsets_[word + 1]; ++p) {
+              const Posting& post = postings_[p];
+              const int d2 = squaredDistance128(q, reference(post.row) + size_t(post.feature) * kDims);
+              if (d2 >= max_d2) continue;
+              const float v = idf * (1.0f - float(d2) / float(max_d2));
+              if (vote[post.row] == 0) touched.push_back(post.row);
+              if (v > vote[post.row]) {
+                vote[post.row] = v;
+                if (geometry) nearest[post.row] = post.feature;
+              }
+            }
+          }
+          for (uint32_t r : touched) {  // one vote per query feature and reference
+            part.score[r] += vote[r];
+            if (geometry) part.votes.push_back({r, nearest[r], uint32_t(i), vote[r]});
+            vote[r] = 0;
+          }
         }
-      }
-    }
-    for (uint32_t r : touched) {  // one vote per query feature and reference
-      score[r] += vote[r];
-      if (geometry) votes.push_back({r, nearest[r], uint32_t(i), vote[r]});
-      vote[r] = 0;
-    }
+        std::lock_guard lock(mutex);
+        parts.emplace(begin, std::move(part));
+      },
+      64);
+  std::vector<float> score(rows_, 0.0f);
+  std::vector<Vote> votes;
+  for (auto& [begin, part] : parts) {
+    for (uint64_t r = 0; r < rows_; ++r) score[r] += part.score[r];
+    votes.insert(votes.end(), part.votes.begin(), part.votes.end());
   }
   if (options.normalise)
     for (uint64_t r = 0; r < rows_; ++r) score[r] *= std::sqrt(inverse_norm_[r]);

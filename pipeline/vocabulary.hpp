@@ -151,7 +151,8 @@ class InvertedFile {
   /// reference, idf x (1 - d^2 / max^2) for the nearest feature of that reference in its words
   /// within max_distance. Clutter rarely lies that near a reference feature, so its votes fade.
   /// With the frame's `keypoints` (one per descriptor row) and `reference_keypoints`, and
-  /// options.geometry, the best references are re-ranked by geometric consistency.
+  /// options.geometry, the best references are re-ranked by geometric consistency. The frame's
+  /// features are taken on all cores: `reference` and `reference_keypoints` must be thread-safe.
   std::vector<VoteHit> searchChecked(const cv::Mat& descriptors, std::span<const uint32_t> words, int k,
                                      const DescriptorRows& reference, const CheckedVoteOptions& options = {},
                                      std::span<const Keypoint> keypoints = {},
