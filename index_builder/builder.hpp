@@ -67,10 +67,10 @@ struct IndexBuildOptions {
   bool voting = true;
   VocabularyOptions vocabulary;
   /// Tilted views per reference (makeReferenceEntry; 0: none), kept in the index for updates.
-  /// On 1,000 synthetic covers (300 cluttered queries, voting, K = 1) 4 views raised top-1 from
-  /// 84.1 / 90.0 / 90.4% to 93.7 / 98.5 / 96.7% (200x267 / 300x400 / 400x533), for 3.6x the
-  /// features and 6.4x the extraction time; not yet measured at 10k, so off by default.
-  int tilt_views = 0;
+  /// On 600 synthetic cluttered queries against 10,000 covers (voting, K = 5) 4 views raised
+  /// top-1 from 83.5 / 90.1 / 90.6% to 91.9 / 96.3 / 97.8% (200x267 / 300x400 / 400x533), for
+  /// 3.6x the features (25.3M), 2.8x the index file (4.7 GB) and ~7x the extraction work.
+  int tilt_views = 4;
   int decode_threads = 0;
   /// Throws std::invalid_argument naming the first bad field.
   void check() const;

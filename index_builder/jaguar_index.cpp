@@ -111,8 +111,8 @@ int main(int argc, char** argv) {
       ->add_option(
           "--tilt-views", build.tilt_views,
           "also extract each reference from this many tilted views (rotated, halved along one axis: "
-          "60 degrees of tilt), for photos at steep angles; ~3.6x the features and 6x the extraction "
-          "time with 4")
+          "60 degrees of tilt), for photos at steep angles; 4 gives ~3.6x the features and ~7x the "
+          "extraction work of 0")
       ->capture_default_str()
       ->check(CLI::Range(0, kMaxTiltViews));
   bool no_voting = false;

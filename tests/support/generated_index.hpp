@@ -33,6 +33,7 @@ inline IndexBuildOptions smallIndexOptions() {
   options.training.gmm.components = 8;
   options.lsh.tables = 16;
   options.lsh.bits = 2;
+  options.tilt_views = 0;  // tests that need tilted views set them
   return options;
 }
 
