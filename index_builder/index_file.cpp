@@ -13,6 +13,8 @@
 #include <stdexcept>
 #include <type_traits>
 
+#include "pipeline/byte_writer.hpp"
+
 namespace jaguar {
 namespace {
 
@@ -32,21 +34,6 @@ uint64_t alignUp(uint64_t v) { return (v + kAlign - 1) / kAlign * kAlign; }
 std::string sysError(const std::string& what) { return what + ": " + std::strerror(errno); }
 
 // --- byte building -------------------------------------------------------------------------
-
-class Bytes {
- public:
-  template <class T>
-  void put(const T& v) {
-    static_assert(std::is_trivially_copyable_v<T>);
-    const auto* p = reinterpret_cast<const uint8_t*>(&v);
-    data.insert(data.end(), p, p + sizeof(T));
-  }
-  void putString(const std::string& s) {
-    put(uint32_t(s.size()));
-    data.insert(data.end(), s.begin(), s.end());
-  }
-  std::vector<uint8_t> data;
-};
 
 class Parser {
  public:
@@ -226,7 +213,7 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
 
   // Small sections in memory; the large ones stream from their sources.
   const std::vector<uint8_t> encoding = c.model.serialize();
-  Bytes refs;
+  ByteWriter refs;
   refs.put(uint64_t(n));
   uint64_t first = 0;
   std::vector<cv::Mat> descs(n);
@@ -277,16 +264,16 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
     std::function<std::span<const uint8_t>(size_t)> piece;
     uint64_t length = 0, checksum = 0, offset = 0;
   };
-  std::vector<Pending> table = {{"encoding", encoding, {}},    {"refs", refs.data, {}},
+  std::vector<Pending> table = {{"encoding", encoding, {}},    {"refs", refs.out, {}},
                                 {"fisher", fisher_bytes, {}},  {"lsh", c.lsh, {}},
                                 {"keypts", {}, keypointBytes}, {"descs", {}, descBytes}};
-  Bytes views;
+  ByteWriter views;
   if (c.tilt_views < 0 || c.tilt_views > 1024)
     throw std::invalid_argument("writeIndex: implausible tilt_views");
   if (c.tilt_views > 0) {
     views.put(uint32_t(1));
     views.put(uint32_t(c.tilt_views));
-    table.push_back({"views", views.data, {}});
+    table.push_back({"views", views.out, {}});
   }
   if (voting) {
     table.push_back({"vocab", c.vocabulary, {}});
@@ -298,8 +285,9 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
     if (p.piece) {
       Checksum sum;
       for (size_t i = 0; i < n; ++i) {
-        sum.add(p.piece(i));
-        p.length += p.piece(i).size();
+        const std::span<const uint8_t> piece = p.piece(i);
+        sum.add(piece);
+        p.length += piece.size();
       }
       p.checksum = sum.finish();
     } else {
@@ -310,11 +298,11 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
     offset = alignUp(offset + p.length);
   }
 
-  Bytes head;
+  ByteWriter head;
   for (char ch : kMagic) head.put(ch);
   head.put(kFormatVersion);
   head.put(uint32_t(table.size()));
-  Bytes entries;
+  ByteWriter entries;
   for (const Pending& p : table) {
     char name[8] = {};
     std::memcpy(name, p.name, std::min<size_t>(8, std::strlen(p.name)));
@@ -323,8 +311,8 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
     entries.put(p.length);
     entries.put(p.checksum);
   }
-  head.put(checksum64(entries.data));
-  head.data.resize(kHeaderBytes, 0);
+  head.put(checksum64(entries.out));
+  head.out.resize(kHeaderBytes, 0);
 
   namespace fs = std::filesystem;
   const fs::path target(path);
@@ -334,8 +322,8 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
   const std::string temp = (dir / temp_name).string();
   try {
     Output out(temp, options);
-    out.write(head.data.data(), head.data.size());
-    out.write(entries.data.data(), entries.data.size());
+    out.write(head.out.data(), head.out.size());
+    out.write(entries.out.data(), entries.out.size());
     for (const Pending& p : table) {
       out.padTo(p.offset);
       if (p.piece) {

@@ -8,6 +8,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "pipeline/byte_writer.hpp"
 #include "pipeline/matcher.hpp"
 
 namespace jaguar {
@@ -155,25 +156,11 @@ namespace {
 constexpr char kModelMagic[8] = {'J', 'G', 'E', 'N', 'C', 'O', 'D', 'E'};
 constexpr uint32_t kModelVersion = 1;
 
-class Writer {
- public:
-  template <class T>
-  void put(const T& v) {
-    static_assert(std::is_trivially_copyable_v<T>);
-    const auto* p = reinterpret_cast<const uint8_t*>(&v);
-    out.insert(out.end(), p, p + sizeof(T));
-  }
-  void putString(const std::string& s) {
-    put(uint32_t(s.size()));
-    out.insert(out.end(), s.begin(), s.end());
-  }
-  void putFloats(const float* data, size_t count) {
-    put(uint64_t(count));
-    const auto* p = reinterpret_cast<const uint8_t*>(data);
-    out.insert(out.end(), p, p + count * sizeof(float));
-  }
-  std::vector<uint8_t> out;
-};
+// A float array: uint64 count, then the values.
+void putFloats(ByteWriter& w, const float* data, size_t count) {
+  w.put(uint64_t(count));
+  w.putArray(data, count);
+}
 
 class Reader {
  public:
@@ -223,7 +210,7 @@ int32_t getDim(Reader& r, const char* what) {
 
 std::vector<uint8_t> EncodingModel::serialize() const {
   check();
-  Writer w;
+  ByteWriter w;
   for (char c : kModelMagic) w.put(c);
   w.put(kModelVersion);
   w.putString(features.extractor);
@@ -238,12 +225,12 @@ std::vector<uint8_t> EncodingModel::serialize() const {
   w.put(int32_t(pca.inputDims()));
   w.put(int32_t(pca.outputDims()));
   w.put(int32_t(gmm.components()));
-  w.putFloats(pca.mean.data(), pca.mean.size());
-  w.putFloats(pca.components.data(), pca.components.size());
-  w.putFloats(pca.eigenvalues.data(), pca.eigenvalues.size());
-  w.putFloats(gmm.weights.data(), gmm.weights.size());
-  w.putFloats(gmm.means.data(), gmm.means.size());
-  w.putFloats(gmm.variances.data(), gmm.variances.size());
+  putFloats(w, pca.mean.data(), pca.mean.size());
+  putFloats(w, pca.components.data(), pca.components.size());
+  putFloats(w, pca.eigenvalues.data(), pca.eigenvalues.size());
+  putFloats(w, gmm.weights.data(), gmm.weights.size());
+  putFloats(w, gmm.means.data(), gmm.means.size());
+  putFloats(w, gmm.variances.data(), gmm.variances.size());
   return std::move(w.out);
 }
 

@@ -12,6 +12,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "pipeline/byte_writer.hpp"
 #include "pipeline/parallel.hpp"
 
 namespace jaguar {
@@ -118,22 +119,6 @@ Split kmeans(const Matrix& x, const std::vector<int32_t>& samples, int k, int it
   }
   return s;
 }
-
-// Appends raw bytes; reads them back with bounds checks.
-struct Bytes {
-  std::vector<uint8_t> out;
-  template <class T>
-  void put(const T& v) {
-    const auto* p = reinterpret_cast<const uint8_t*>(&v);
-    out.insert(out.end(), p, p + sizeof(T));
-  }
-  template <class T>
-  void putArray(const T* v, size_t n) {
-    const auto* p = reinterpret_cast<const uint8_t*>(v);
-    out.insert(out.end(), p, p + n * sizeof(T));
-  }
-  void align8() { out.resize((out.size() + 7) / 8 * 8, 0); }
-};
 
 [[noreturn]] void malformed(const char* what, const std::string& why) {
   throw std::runtime_error(std::string(what) + ": " + why);
@@ -287,7 +272,7 @@ std::vector<uint32_t> Vocabulary::quantize(const cv::Mat& descriptors, int alter
 }
 
 std::vector<uint8_t> Vocabulary::serialize() const {
-  Bytes b;
+  ByteWriter b;
   b.putArray(kVocabularyMagic, 8);
   b.put(kFormatVersion);
   b.put(uint32_t(branching_));
