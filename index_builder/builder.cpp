@@ -347,6 +347,27 @@ IndexContents buildIndex(const std::vector<ImageSource>& sources, const IndexBui
 
 namespace {
 
+// Every entry's words in `vocabulary`. A reference's few hundred keypoints are too few for
+// quantize() to use more than one core: entries in parallel instead, a batch at a time
+// between progress reports.
+void quantizeEntries(const Vocabulary& vocabulary, std::span<ReferenceEntry> entries,
+                     const ProgressFn& progress = {}) {
+  constexpr size_t kBatch = 256;
+  for (size_t b = 0; b < entries.size(); b += kBatch) {
+    const size_t e = std::min(entries.size(), b + kBatch);
+    parallelFor(
+        int64_t(e - b),
+        [&](int64_t i0, int64_t i1) {
+          for (int64_t i = i0; i < i1; ++i) {
+            ReferenceEntry& entry = entries[b + size_t(i)];
+            entry.words = vocabulary.quantize(entry.descriptors);
+          }
+        },
+        1);
+    if (progress) progress(e, entries.size());
+  }
+}
+
 // The inverted file over the entries' words.
 std::vector<uint8_t> invertedFileOf(const IndexContents& index, uint32_t words) {
   std::vector<std::span<const uint32_t>> rows;
@@ -369,23 +390,7 @@ void buildVocabulary(IndexContents& index, const VocabularyOptions& options, con
   samples.resize(0, 0);
   phase("trained a vocabulary of " + std::to_string(vocabulary.words()) + " words on " +
         std::to_string(sample_mat.rows) + " descriptors");
-  // A reference's few hundred keypoints are too few for quantize() to use more than one core:
-  // references in parallel instead, a batch at a time between progress reports.
-  const size_t n = index.references.size();
-  constexpr size_t kBatch = 256;
-  for (size_t b = 0; b < n; b += kBatch) {
-    const size_t e = std::min(n, b + kBatch);
-    parallelFor(
-        int64_t(e - b),
-        [&](int64_t i0, int64_t i1) {
-          for (int64_t i = i0; i < i1; ++i) {
-            ReferenceEntry& entry = index.references[b + size_t(i)];
-            entry.words = vocabulary.quantize(entry.descriptors);
-          }
-        },
-        1);
-    if (progress) progress(e, n);
-  }
+  quantizeEntries(vocabulary, index.references, progress);
   index.vocabulary = vocabulary.serialize();
   index.inverted = invertedFileOf(index, vocabulary.words());
   phase("quantised every keypoint and built the inverted file");
@@ -406,7 +411,7 @@ void addReferences(IndexContents& index, std::vector<ReferenceEntry> entries, Fi
   if (!index.vocabulary.empty()) {
     // Borrowed: the centres (~280 MB at 10k references) stay in index.vocabulary.
     const Vocabulary vocabulary = Vocabulary::deserialize(index.vocabulary, /*borrow=*/true);
-    for (ReferenceEntry& e : entries) e.words = vocabulary.quantize(e.descriptors);
+    quantizeEntries(vocabulary, entries);
     for (ReferenceEntry& e : entries) index.references.push_back(std::move(e));
     index.inverted = invertedFileOf(index, vocabulary.words());
   } else {
