@@ -111,8 +111,8 @@ Features tiltedView(const cv::Mat& image, int j, int views, FeatureExtractor& ex
 // reference is five extractions.
 Features referenceFeatures(const cv::Mat& image, FeatureExtractor& extractor, int tilt_views) {
   std::vector<Features> parts(size_t(1 + tilt_views));
-  std::unique_ptr<FeatureExtractor> probe = tilt_views > 0 ? extractor.clone() : nullptr;
-  if (!probe) {
+  std::unique_ptr<FeatureExtractor> first = tilt_views > 0 ? extractor.clone() : nullptr;
+  if (!first) {
     parts[0] = extractor.extract(image);
     for (int j = 0; j < tilt_views && parts[0].size() > 0; ++j)
       parts[size_t(j) + 1] = tiltedView(image, j, tilt_views, extractor);
@@ -120,8 +120,8 @@ Features referenceFeatures(const cv::Mat& image, FeatureExtractor& extractor, in
     std::atomic<int> next{0};
     parallelFor(
         int64_t(parts.size()),
-        [&](int64_t, int64_t) {
-          const std::unique_ptr<FeatureExtractor> own = extractor.clone();
+        [&](int64_t begin, int64_t) {
+          const std::unique_ptr<FeatureExtractor> own = begin == 0 ? std::move(first) : extractor.clone();
           for (int t; (t = next++) < int(parts.size());)
             parts[size_t(t)] = t == 0 ? own->extract(image) : tiltedView(image, t - 1, tilt_views, *own);
         },
@@ -136,12 +136,16 @@ Features referenceFeatures(const cv::Mat& image, FeatureExtractor& extractor, in
   return f;
 }
 
+void checkTiltViews(int tilt_views) {
+  if (tilt_views < 0 || tilt_views > kMaxTiltViews)
+    throw std::invalid_argument("tilt_views must lie in [0, " + std::to_string(kMaxTiltViews) + "]");
+}
+
 }  // namespace
 
 ReferenceEntry makeReferenceEntry(const std::string& id, const std::string& name, const cv::Mat& image,
                                   FeatureExtractor& extractor, int tilt_views) {
-  if (tilt_views < 0 || tilt_views > kMaxTiltViews)
-    throw std::invalid_argument("tilt_views must lie in [0, " + std::to_string(kMaxTiltViews) + "]");
+  checkTiltViews(tilt_views);
   cv::Mat eight = image;
   if (image.depth() != CV_8U)  // 16-bit PNG/TIFF: scale to 8 bits
     image.convertTo(eight, CV_8U, image.depth() == CV_16U ? 1.0 / 257 : 1.0);
@@ -253,8 +257,7 @@ void IndexBuildOptions::check() const {
   lsh.check();
   if (decode_threads < 0) throw std::invalid_argument("decode_threads must be >= 0");
   if (voting) vocabulary.check();
-  if (tilt_views < 0 || tilt_views > kMaxTiltViews)
-    throw std::invalid_argument("tilt_views must lie in [0, " + std::to_string(kMaxTiltViews) + "]");
+  checkTiltViews(tilt_views);
 }
 
 IndexBackend::IndexBackend(const std::string& backend, const SiftOptions& sift) {
