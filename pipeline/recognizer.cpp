@@ -69,6 +69,7 @@ void Recognizer::setDatabase(const ReferenceDatabase& database) {
         "Recognizer::setDatabase: the new references use another encoding model; make a new recognizer");
   lsh_ = LshIndex::borrow(database.lshBytes(), database.fisherVectors());
   exact_.reset();
+  descriptor_rows_.clear();
   database_ = &database;
 }
 
@@ -122,12 +123,14 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
     if (options.checked_votes) {
       cv::Mat bytes;  // SIFT descriptors hold integers 0..255: exact
       f.descriptors.convertTo(bytes, CV_8U);
-      // Looked up from several threads: every row's descriptors found first.
-      std::vector<const uint8_t*> base(database_->size());
-      for (size_t row = 0; row < base.size(); ++row) base[row] = database_->descriptors(row).data;
+      if (descriptor_rows_.size() != database_->size()) {
+        descriptor_rows_.resize(database_->size());
+        for (size_t row = 0; row < descriptor_rows_.size(); ++row)
+          descriptor_rows_[row] = database_->descriptors(row).data;
+      }
       hits = inverted->searchChecked(
-          bytes, words, options.k, [&](uint32_t row) { return base[row]; }, options.votes, f.keypoints,
-          [&](uint32_t row) { return database_->keypoints(row).data(); });
+          bytes, words, options.k, [&](uint32_t row) { return descriptor_rows_[row]; }, options.votes,
+          f.keypoints, [&](uint32_t row) { return database_->keypoints(row).data(); });
     } else {
       hits = inverted->search(words, options.k);
     }

@@ -37,9 +37,10 @@ struct RecognizeOptions {
   /// (Recognition::mode tells which ran).
   RecognitionMode mode = RecognitionMode::Voting;
   /// Candidates from the shortlist verified by template matching (the paper: 1, up to 10). 5
-  /// by default: with voting, top-1 on queries/smvs at 400x533 among 11,649 references was
-  /// 79.0% at K = 1 and 89.0% at K = 5 (synthetic: 87.1 / 90.6%); verification stops at the
-  /// first candidate with enough_inliers, so a frame recognised at rank 1 costs one.
+  /// by default: with voting, top-1 on queries/smvs at 400x533 among 11,649 references (4
+  /// tilted views each) was 89.5% at K = 1, 93.0% at K = 5 and 93.0% at K = 10 (synthetic
+  /// against 10k covers: 95.2 / 97.8 / 98.5%); verification stops at the first candidate with
+  /// enough_inliers, so a frame recognised at rank 1 costs one.
   int k = 5;
   /// RANSAC inliers a candidate needs to be accepted. 20 by default: on generated covers
   /// (tests/index_builder/test_recognizer.cpp) a true reference gave at least 150 and an
@@ -88,7 +89,7 @@ struct Recognition {
     size_t row = 0;
     std::string id;
     float distance = 0;  ///< paper mode: squared L2 between Fisher vectors
-    float score = 0;     ///< voting mode: tf-idf cosine of the word histograms (0..1)
+    float score = 0;     ///< voting mode: the reference's vote score (higher is better)
     int matches = 0;     ///< ratio-test matches
     int inliers = 0;     ///< RANSAC inliers (0 when there were too few matches to try)
     /// The reference's corners in the frame by this candidate's homography (when inliers > 0),
@@ -147,6 +148,9 @@ class Recognizer {
   // When LSH finds fewer than k candidates (small or sparse indexes); made on first use, since
   // it reads every vector and a server makes one recognizer per pipeline.
   std::unique_ptr<CpuExactSearch> exact_;
+  // Every reference's descriptor bytes, for the checked votes (looked up from several threads,
+  // once per posting); made on first use of voting, dropped by setDatabase.
+  std::vector<const uint8_t*> descriptor_rows_;
 };
 
 }  // namespace jaguar
