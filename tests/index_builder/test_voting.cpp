@@ -17,16 +17,25 @@ namespace {
 
 constexpr int kCovers = 40, kQueries = 24;
 
-class VotingTest : public test::TempFolderTest {};
+class VotingTest : public test::TempFolderTest {
+ protected:
+  // Covers makeCover(materials, set, first + i) for i < count, written as <prefix><i>.png with
+  // id <prefix><i>.
+  std::vector<ImageSource> writeCovers(const synth::CoverMaterials& materials, uint64_t set, int count,
+                                       uint64_t first = 0, const std::string& prefix = "cover") const {
+    std::vector<ImageSource> out;
+    for (int i = 0; i < count; ++i) {
+      const std::string p = path(prefix + std::to_string(i) + ".png");
+      cv::imwrite(p, synth::makeCover(materials, set, first + uint64_t(i)));
+      out.push_back({prefix + std::to_string(i), "Cover", p});
+    }
+    return out;
+  }
+};
 
 TEST_F(VotingTest, BeatsThePaperShortlistOnCoversInClutter) {
   const synth::CoverMaterials materials({}, {});  // procedural textures, Hershey fonts
-  std::vector<ImageSource> sources;
-  for (int i = 0; i < kCovers; ++i) {
-    const std::string p = path("cover" + std::to_string(i) + ".png");
-    cv::imwrite(p, synth::makeCover(materials, 3, uint64_t(i)));
-    sources.push_back({"cover" + std::to_string(i), "Cover", p});
-  }
+  const std::vector<ImageSource> sources = writeCovers(materials, 3, kCovers);
   IndexBuildOptions options = test::smallIndexOptions();
   IndexBackend backend("cpu", options.sift);
   writeIndex(path("index.jgi"), buildIndex(sources, options, backend, {}, [](const std::string&) {}));
@@ -73,12 +82,7 @@ TEST_F(VotingTest, BeatsThePaperShortlistOnCoversInClutter) {
 
 TEST_F(VotingTest, IndexWithoutVocabularyFallsBackToThePaperShortlist) {
   const synth::CoverMaterials materials({}, {});
-  std::vector<ImageSource> sources;
-  for (int i = 0; i < 4; ++i) {
-    const std::string p = path("cover" + std::to_string(i) + ".png");
-    cv::imwrite(p, synth::makeCover(materials, 4, uint64_t(i)));
-    sources.push_back({"cover" + std::to_string(i), "Cover", p});
-  }
+  const std::vector<ImageSource> sources = writeCovers(materials, 4, 4);
   IndexBuildOptions options = test::smallIndexOptions();
   options.voting = false;
   IndexBackend backend("cpu", options.sift);
@@ -134,12 +138,7 @@ namespace {
 TEST_F(VotingTest, TiltedViewsHelpSteepPhotosAndStayInTheIndex) {
   constexpr int kTiltCovers = 30, kTiltQueries = 24;
   const synth::CoverMaterials materials({}, {});
-  std::vector<ImageSource> sources;
-  for (int i = 0; i < kTiltCovers; ++i) {
-    const std::string p = path("cover" + std::to_string(i) + ".png");
-    cv::imwrite(p, synth::makeCover(materials, 5, uint64_t(i)));
-    sources.push_back({"cover" + std::to_string(i), "Cover", p});
-  }
+  const std::vector<ImageSource> sources = writeCovers(materials, 5, kTiltCovers);
   IndexBuildOptions options = test::smallIndexOptions();
   IndexBackend backend("cpu", options.sift);
   int correct[2] = {0, 0};
@@ -217,21 +216,12 @@ TEST_F(VotingTest, TiltedViewsHelpSteepPhotosAndStayInTheIndex) {
 // an index with one, are quantised in its vocabulary, and are recognised by voting.
 TEST_F(VotingTest, MergedReferencesAreQuantisedAndRecognised) {
   const synth::CoverMaterials materials({}, {});
-  auto sources = [&](const std::string& prefix, int count, uint64_t first) {
-    std::vector<ImageSource> out;
-    for (int i = 0; i < count; ++i) {
-      const std::string p = path(prefix + std::to_string(i) + ".png");
-      cv::imwrite(p, synth::makeCover(materials, 3, first + uint64_t(i)));
-      out.push_back({prefix + std::to_string(i), "Cover", p});
-    }
-    return out;
-  };
   IndexBuildOptions options = test::smallIndexOptions();
   IndexBackend backend("cpu", options.sift);
   const auto quiet = [](const std::string&) {};
-  IndexContents index = buildIndex(sources("base", 8, 0), options, backend, {}, quiet);
+  IndexContents index = buildIndex(writeCovers(materials, 3, 8, 0, "base"), options, backend, {}, quiet);
   options.voting = false;
-  IndexContents other = buildIndex(sources("extra", 4, 100), options, backend, {}, quiet);
+  IndexContents other = buildIndex(writeCovers(materials, 3, 4, 100, "extra"), options, backend, {}, quiet);
   ASSERT_TRUE(other.vocabulary.empty());
 
   IndexContents tilted = other;
