@@ -14,8 +14,8 @@ struct LoadArgs {
   std::string index;
   std::vector<std::string> queries;
   std::string clients = "1,2,4,8";
-  // CPU first: after a lavapipe context has lived in the process, OpenCV's SIFT ran 1.6-2.6x
-  // slower in the same process (measured with jaguar-bench latency in both orders).
+  // CPU first. (Before pipeline/allocator.hpp, OpenCV's SIFT ran 1.6-2.6x slower once a
+  // lavapipe context had run in the process; the order no longer matters, the habit stays.)
   std::string backends = "cpu,vulkan";
   std::string pipelines = "0";  // 0: the server's default (one per core)
   int requests = 40;            // per (backend, pipelines, clients) row
@@ -34,8 +34,8 @@ struct LatencyArgs {
   std::string resolution;  // empty: as stored
   int requests = 100, warmup = 5, k = RecognizeOptions{}.k;
   std::string mode = modeName(RecognizeOptions{}.mode);
-  // CPU first: after a lavapipe context has lived in the process, OpenCV's SIFT ran 1.6-2.6x
-  // slower in the same process (measured with jaguar-bench latency in both orders).
+  // CPU first. (Before pipeline/allocator.hpp, OpenCV's SIFT ran 1.6-2.6x slower once a
+  // lavapipe context had run in the process; the order no longer matters, the habit stays.)
   std::string backends = "cpu,vulkan";
   std::string json;
 };
