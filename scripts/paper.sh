@@ -6,8 +6,8 @@
 #   bash scripts/paper.sh accuracy   # jaguar-eval: synthetic queries and every real query set
 #   bash scripts/paper.sh latency    # jaguar-bench latency: per stage, Vulkan vs CPU, 100 requests
 #   bash scripts/paper.sh scaling    # jaguar-bench scaling: 1..10 clients, 1..10 server processes
-# Environment: DATA (default ../shared/data), WORK (default build/paper: the set and the index,
-# ~2.2 GB), DOCS (default docs: plots and JSON), BACKEND for accuracy (default cpu).
+# Environment: DATA (default ../shared/data), WORK (default build/paper: the set and the
+# indexes, ~11 GB with the default 4 tilted views), DOCS (default docs: plots and JSON), BACKEND for accuracy (default cpu).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DATA=${DATA:-../shared/data}
