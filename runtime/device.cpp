@@ -120,6 +120,8 @@ DeviceInfo describeDevice(VkPhysicalDevice device, uint32_t index) {
   const VkPhysicalDeviceLimits& l = props.limits;
   info.max_storage_buffer_range = l.maxStorageBufferRange;
   info.min_storage_buffer_offset_alignment = l.minStorageBufferOffsetAlignment;
+  info.max_texel_buffer_elements = l.maxTexelBufferElements;
+  info.min_texel_buffer_offset_alignment = l.minTexelBufferOffsetAlignment;
   info.max_push_constants_size = l.maxPushConstantsSize;
   info.max_compute_shared_memory_size = l.maxComputeSharedMemorySize;
   info.max_compute_workgroup_invocations = l.maxComputeWorkGroupInvocations;

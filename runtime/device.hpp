@@ -25,6 +25,8 @@ struct DeviceInfo {
   uint64_t max_memory_allocation_size = 0;
   uint64_t max_buffer_size = ~0ull;  ///< maintenance4 (Vulkan 1.3); unlimited before
   uint64_t min_storage_buffer_offset_alignment = 0;
+  uint64_t max_texel_buffer_elements = 0;
+  uint64_t min_texel_buffer_offset_alignment = 0;
   uint32_t max_push_constants_size = 0;
   uint32_t max_compute_shared_memory_size = 0;
   uint32_t max_compute_workgroup_invocations = 0;

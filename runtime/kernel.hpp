@@ -21,17 +21,21 @@ struct Groups {
   uint32_t x = 1, y = 1, z = 1;
 };
 
-/// How a kernel uses a storage buffer binding; the sequence derives barriers from it.
-enum class Access { Read, Write, ReadWrite };
+/// How a kernel uses a buffer binding; the sequence derives barriers from it. Read, Write
+/// and ReadWrite bind a storage buffer. Texels binds the range read-only as a uniform texel
+/// buffer of 32-bit uints (VK_FORMAT_R32_UINT; in GLSL a `usamplerBuffer` read with
+/// texelFetch(...).x): CPU drivers fetch texels with one vector gather, where llvmpipe loads
+/// a storage buffer one lane at a time with a branch per lane.
+enum class Access { Read, Write, ReadWrite, Texels };
 
 /// Everything that makes a kernel. Conventions shared with shaders/common.glsl:
 /// specialization constant ids 0, 1, 2 are the workgroup size (local_size_{x,y,z}_id);
 /// ids 3, 4, ... are `constants` in order (items per invocation and the like). Binding i
-/// of set 0 is storage buffer i.
+/// of set 0 is buffer i, a storage buffer or, for Access::Texels, a uniform texel buffer.
 struct KernelDesc {
   std::string name;                  ///< for messages and timings
   std::span<const uint32_t> spirv;   ///< embedded SPIR-V (jaguar::shaders::...)
-  std::vector<Access> bindings;      ///< one per storage buffer binding, in order
+  std::vector<Access> bindings;      ///< one per buffer binding, in order
   uint32_t push_constant_bytes = 0;  ///< size of the push-constant block, 0 for none
   std::array<uint32_t, 3> local_size{64, 1, 1};
   std::vector<uint32_t> constants;  ///< specialization constants from id 3 on

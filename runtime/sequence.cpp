@@ -98,6 +98,7 @@ Sequence::~Sequence() {
   VkDevice device = context_.handle();
   if (phase_ == Phase::Submitted) vkWaitForFences(device, 1, &fence_, VK_TRUE, UINT64_MAX);
   for (VkDescriptorPool p : pools_) vkDestroyDescriptorPool(device, p, nullptr);
+  for (VkBufferView v : views_) vkDestroyBufferView(device, v, nullptr);
   if (query_pool_) vkDestroyQueryPool(device, query_pool_, nullptr);
   vkDestroyFence(device, fence_, nullptr);
   vkDestroyCommandPool(device, command_pool_, nullptr);
@@ -114,6 +115,8 @@ void Sequence::begin() {
   check(vkResetCommandBuffer(commands_, 0), "resetting a command buffer");
   for (VkDescriptorPool p : pools_) vkResetDescriptorPool(context_.handle(), p, 0);
   pool_in_use_ = 0;
+  for (VkBufferView v : views_) vkDestroyBufferView(context_.handle(), v, nullptr);
+  views_.clear();
   VkCommandBufferBeginInfo info{VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO};
   info.flags = VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT;
   check(vkBeginCommandBuffer(commands_, &info), "beginning a command buffer");
@@ -128,11 +131,12 @@ void Sequence::begin() {
 }
 
 VkDescriptorPool Sequence::newPool() {
-  VkDescriptorPoolSize size{VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, kDescriptorsPerPool};
+  const VkDescriptorPoolSize sizes[] = {{VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, kDescriptorsPerPool},
+                                        {VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER, kDescriptorsPerPool}};
   VkDescriptorPoolCreateInfo info{VK_STRUCTURE_TYPE_DESCRIPTOR_POOL_CREATE_INFO};
   info.maxSets = kSetsPerPool;
-  info.poolSizeCount = 1;
-  info.pPoolSizes = &size;
+  info.poolSizeCount = 2;
+  info.pPoolSizes = sizes;
   VkDescriptorPool pool = VK_NULL_HANDLE;
   check(vkCreateDescriptorPool(context_.handle(), &info, nullptr, &pool), "creating a descriptor pool");
   pools_.push_back(pool);
@@ -149,6 +153,7 @@ VkDescriptorSet Sequence::bind(const Kernel& kernel, std::initializer_list<Buffe
   std::vector<VkDescriptorBufferInfo> infos;
   infos.reserve(bindings.size());
   uint32_t i = 0;
+  size_t texel_bindings = 0;
   for (const BufferRange& r : bindings) {
     if (!r.buffer || !*r.buffer)
       throw VulkanError("kernel " + desc.name + ": binding " + std::to_string(i) + " has no buffer");
@@ -158,24 +163,47 @@ VkDescriptorSet Sequence::bind(const Kernel& kernel, std::initializer_list<Buffe
                              std::to_string(r.offset) + ", +" + std::to_string(bytes) +
                              ") lies outside buffer '" + r.buffer->name() + "' of " +
                              std::to_string(r.buffer->size()) + " bytes");
-    if (bytes > dev.max_storage_buffer_range)
-      throw DeviceLimitError("kernel " + desc.name + ": binding " + std::to_string(i) + " of " +
-                             std::to_string(bytes >> 20) + " MiB (buffer '" + r.buffer->name() +
-                             "') exceeds maxStorageBufferRange of " +
-                             std::to_string(dev.max_storage_buffer_range >> 20) + " MiB on " + dev.name +
-                             "; process the data in chunks");
-    if (r.offset % dev.min_storage_buffer_offset_alignment)
-      throw DeviceLimitError("kernel " + desc.name + ": binding " + std::to_string(i) + " offset " +
-                             std::to_string(r.offset) +
-                             " is not a multiple of minStorageBufferOffsetAlignment (" +
-                             std::to_string(dev.min_storage_buffer_offset_alignment) + ")");
-    infos.push_back({r.buffer->handle(), r.offset, bytes});
+    auto requireAligned = [&](uint64_t alignment, const char* limit) {
+      if (r.offset % alignment)
+        throw DeviceLimitError("kernel " + desc.name + ": binding " + std::to_string(i) + " offset " +
+                               std::to_string(r.offset) + " is not a multiple of " + limit + " (" +
+                               std::to_string(alignment) + ")");
+    };
     const Access a = desc.bindings[i];
-    const VkAccessFlags access = (a == Access::Read) ? VK_ACCESS_SHADER_READ_BIT
+    if (a == Access::Texels) {
+      if (bytes % 4 || bytes / 4 > dev.max_texel_buffer_elements)
+        throw DeviceLimitError("kernel " + desc.name + ": binding " + std::to_string(i) + " of " +
+                               std::to_string(bytes / 4) + " texels (buffer '" + r.buffer->name() +
+                               "') is not a whole number of 4-byte texels within maxTexelBufferElements (" +
+                               std::to_string(dev.max_texel_buffer_elements) + ") on " + dev.name +
+                               "; process the data in chunks");
+      requireAligned(dev.min_texel_buffer_offset_alignment, "minTexelBufferOffsetAlignment");
+      VkBufferViewCreateInfo view_info{VK_STRUCTURE_TYPE_BUFFER_VIEW_CREATE_INFO};
+      view_info.buffer = r.buffer->handle();
+      view_info.format = VK_FORMAT_R32_UINT;
+      view_info.offset = r.offset;
+      view_info.range = bytes;
+      VkBufferView view = VK_NULL_HANDLE;
+      check(vkCreateBufferView(context_.handle(), &view_info, nullptr, &view),
+            "creating a texel view of buffer '" + r.buffer->name() + "'");
+      views_.push_back(view);
+      ++texel_bindings;
+    } else {
+      if (bytes > dev.max_storage_buffer_range)
+        throw DeviceLimitError("kernel " + desc.name + ": binding " + std::to_string(i) + " of " +
+                               std::to_string(bytes >> 20) + " MiB (buffer '" + r.buffer->name() +
+                               "') exceeds maxStorageBufferRange of " +
+                               std::to_string(dev.max_storage_buffer_range >> 20) + " MiB on " + dev.name +
+                               "; process the data in chunks");
+      requireAligned(dev.min_storage_buffer_offset_alignment, "minStorageBufferOffsetAlignment");
+    }
+    infos.push_back({r.buffer->handle(), r.offset, bytes});
+    const bool reads_only = a == Access::Read || a == Access::Texels;
+    const VkAccessFlags access = reads_only ? VK_ACCESS_SHADER_READ_BIT
                                  : (a == Access::Write)
                                      ? VK_ACCESS_SHADER_WRITE_BIT
                                      : VK_ACCESS_SHADER_READ_BIT | VK_ACCESS_SHADER_WRITE_BIT;
-    uses.push_back({r.buffer->handle(), kCompute, access, a != Access::Read});
+    uses.push_back({r.buffer->handle(), kCompute, access, !reads_only});
     ++i;
   }
 
@@ -194,13 +222,19 @@ VkDescriptorSet Sequence::bind(const Kernel& kernel, std::initializer_list<Buffe
     ++pool_in_use_;
   }
   std::vector<VkWriteDescriptorSet> writes(infos.size());
+  size_t view = views_.size() - texel_bindings;
   for (uint32_t b = 0; b < infos.size(); ++b) {
     writes[b] = {VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET};
     writes[b].dstSet = set;
     writes[b].dstBinding = b;
     writes[b].descriptorCount = 1;
-    writes[b].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
-    writes[b].pBufferInfo = &infos[b];
+    if (desc.bindings[b] == Access::Texels) {
+      writes[b].descriptorType = VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER;
+      writes[b].pTexelBufferView = &views_[view++];
+    } else {
+      writes[b].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+      writes[b].pBufferInfo = &infos[b];
+    }
   }
   if (!writes.empty())
     vkUpdateDescriptorSets(context_.handle(), static_cast<uint32_t>(writes.size()), writes.data(), 0,

@@ -153,6 +153,7 @@ class Sequence {
   VkCommandBuffer commands_ = VK_NULL_HANDLE;
   VkFence fence_ = VK_NULL_HANDLE;
   std::vector<VkDescriptorPool> pools_;
+  std::vector<VkBufferView> views_;  ///< of Access::Texels bindings, kept until the next begin()
   size_t pool_in_use_ = 0;
   VkQueryPool query_pool_ = VK_NULL_HANDLE;
   uint32_t max_timestamps_;

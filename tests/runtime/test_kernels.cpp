@@ -128,6 +128,60 @@ TEST_F(KernelTest, StorageRangeBeyondTheDeviceLimitIsAClearError) {
   seq.eval();
 }
 
+// A texel binding reads its range from its offset on, after a barrier from the kernel that
+// wrote it (synchronization validation is on), reads 0 past the range, and its views are
+// remade when the sequence is recorded again.
+TEST_F(KernelTest, TexelBindingsReadTheirRangeAfterTheWriter) {
+  Context& ctx = context();
+  const uint32_t n = 1000, first = 64, count = 300;  // first * 4 bytes: a multiple of 256
+  Buffer pattern(ctx, n * 4, MemoryUsage::Device, "pattern");
+  Buffer out(ctx, n * 4, MemoryUsage::Device, "copy");
+  auto write = ctx.kernel(
+      {"affine_pattern", shaders::runtime_affine_pattern, {Access::Write}, 4, {64, 1, 1}, {3u, 7u}});
+  auto copy = ctx.kernel(
+      {"copy_texels", shaders::runtime_copy_texels, {Access::Texels, Access::Write}, 4, {64, 1, 1}, {}});
+  Sequence seq(ctx);
+  for (int round = 0; round < 2; ++round) {
+    SCOPED_TRACE(testing::Message() << "round " << round);
+    seq.begin();
+    seq.fill(out, test::kPoison);
+    seq.dispatch(*write, {pattern}, {write->groupsFor(n)}, n);
+    seq.dispatch(*copy, {BufferRange(pattern, first * 4, count * 4), out}, {copy->groupsFor(count + 10)},
+                 count + 10);
+    seq.eval();
+    auto v = download<uint32_t>(ctx, out, count + 11);
+    for (uint32_t i = 0; i < count; ++i) ASSERT_EQ(v[i], (first + i) * 3 + 7) << "at " << i;
+    for (uint32_t i = count; i < count + 10; ++i) ASSERT_EQ(v[i], 0u) << "past the range, at " << i;
+    EXPECT_EQ(v[count + 10], test::kPoison);
+  }
+}
+
+TEST_F(KernelTest, TexelBindingsOutsideTheDeviceLimitsAreClearErrors) {
+  Context& ctx = context();
+  const DeviceInfo& dev = ctx.device();
+  Buffer b(ctx, 1 << 16, MemoryUsage::Device, "texels");
+  auto copy = ctx.kernel(
+      {"copy_texels", shaders::runtime_copy_texels, {Access::Texels, Access::Write}, 4, {64, 1, 1}, {}});
+  Sequence seq(ctx);
+  seq.begin();
+  if (dev.min_texel_buffer_offset_alignment > 4) {
+    try {
+      seq.dispatch(*copy, {BufferRange(b, 4, 1024), b}, {1}, 1u);
+      FAIL() << "a misaligned texel binding was accepted";
+    } catch (const DeviceLimitError& e) {
+      EXPECT_NE(std::string(e.what()).find("minTexelBufferOffsetAlignment"), std::string::npos) << e.what();
+    }
+  }
+  try {
+    seq.dispatch(*copy, {BufferRange(b, 0, 1022), b}, {1}, 1u);
+    FAIL() << "a texel binding of a partial texel was accepted";
+  } catch (const DeviceLimitError& e) {
+    EXPECT_NE(std::string(e.what()).find("maxTexelBufferElements"), std::string::npos) << e.what();
+  }
+  seq.submit();
+  seq.wait();
+}
+
 TEST_F(KernelTest, WrongBindingOrPushCountIsRefused) {
   Context& ctx = context();
   Buffer b(ctx, 64, MemoryUsage::Device, "b");
