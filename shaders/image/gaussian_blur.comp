@@ -3,15 +3,17 @@
 // OpenCV's BORDER_REFLECT_101 so results match cv::GaussianBlur. Rows are `pitch` floats
 // apart, pitch a multiple of 4, so that the image is read and written as vec4s.
 //
-// CPU drivers (lavapipe) turn every buffer access into a per-lane gather and dominate on
-// loads, so each invocation computes OUTPUTS (a multiple of 4) outputs from one window of
-// OUTPUTS + 2 RADIUS inputs loaded as vec4s; RADIUS and OUTPUTS are specialization
-// constants, so the loops unroll and the window lives in registers.
+// On CPU drivers (lavapipe) memory access dominates: the inputs are read as texels (one
+// vector gather on lavapipe, where a storage-buffer load runs lane by lane with a branch
+// each), and each invocation computes OUTPUTS (a multiple of 4) outputs from one window of
+// OUTPUTS + 2 RADIUS inputs; RADIUS and OUTPUTS are specialization constants, so the loops
+// unroll and the window lives in registers.
 //   horizontal: invocation x = row, y = segment of OUTPUTS pixels along the row;
-//   vertical:   invocation x = group of 4 columns, y = segment of OUTPUTS rows.
-// Neighbouring invocations share the segment, so the border test is the same for all of
-// them and costs no divergence. With WRITE_DOG the vertical pass also writes
-// dog = dst - prev (SIFT's difference of Gaussians), saving a pass over the image.
+//   vertical:   invocation x = group of 4 columns (vec4s), y = segment of OUTPUTS rows.
+// Every window index goes through the border reflection, interior or not: CPU drivers run
+// both sides of a branch, so a separate interior path only added its loads to the border's.
+// With WRITE_DOG the vertical pass also writes dog = dst - prev (SIFT's difference of
+// Gaussians), saving a pass over the image.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
@@ -20,9 +22,9 @@ layout(constant_id = 4) const int OUTPUTS = 16;
 layout(constant_id = 5) const bool HORIZONTAL = true;
 layout(constant_id = 6) const bool WRITE_DOG = false;
 
-layout(std430, binding = 0) readonly buffer Src { vec4 src[]; };
+layout(binding = 0) uniform usamplerBuffer src;  // float bits, Access::Texels
 layout(std430, binding = 1) writeonly buffer Dst { vec4 dst[]; };
-layout(std430, binding = 2) readonly buffer Prev { vec4 prev_level[]; };  // WRITE_DOG only
+layout(binding = 2) uniform usamplerBuffer prev_level;  // WRITE_DOG only
 layout(std430, binding = 3) writeonly buffer Dog { vec4 dog[]; };          // WRITE_DOG only
 layout(push_constant) uniform Params {
   int width;
@@ -32,11 +34,16 @@ layout(push_constant) uniform Params {
   float weights[28];
 };
 
-vec4 LOAD4(int i) { return src[i]; }
+vec4 fetch4(usamplerBuffer t, int i) {
+  return uintBitsToFloat(uvec4(texelFetch(t, 4 * i).x, texelFetch(t, 4 * i + 1).x, texelFetch(t, 4 * i + 2).x,
+                               texelFetch(t, 4 * i + 3).x));
+}
+vec4 LOAD4(int i) { return fetch4(src, i); }
+float LOAD1(int i) { return uintBitsToFloat(texelFetch(src, i).x); }
 vec4 STORE4(int i, vec4 v) {
   dst[i] = v;
   return v;
 }
-vec4 LOAD_PREV4(int i) { return prev_level[i]; }
+vec4 LOAD_PREV4(int i) { return fetch4(prev_level, i); }
 
 #include "image/gaussian_blur.glsl"
