@@ -41,6 +41,7 @@ uint64_t argsOffset(ListId list, uint32_t octave) {
 }
 
 constexpr uint32_t kDetectPixels = 8;  // pixels per invocation of detect.comp
+static_assert(kDetectPixels * 3 <= 32, "detect.comp keeps one hit bit per pixel and layer in a uint");
 
 struct DetectPush {
   int32_t width, height, pitch, octave;
@@ -121,35 +122,35 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
       {"sift_downsample", shaders::sift_downsample, {Access::Read, Access::Write}, 16, image_wg, {}});
   detect_ = context.kernel({"sift_detect",
                             shaders::sift_detect,
-                            {Access::Read, Access::Read, Access::Read, Access::Read, Access::Read,
+                            {Access::Texels, Access::Texels, Access::Texels, Access::Texels, Access::Texels,
                              Access::Write, Access::ReadWrite},
                             sizeof(DetectPush),
                             list_wg,
                             {kDetectPixels, layers}});
   refine_ = context.kernel({"sift_refine",
                             shaders::sift_refine,
-                            {Access::Read, Access::Read, Access::Read, Access::Read, Access::Read,
+                            {Access::Texels, Access::Texels, Access::Texels, Access::Texels, Access::Texels,
                              Access::Read, Access::Write, Access::ReadWrite},
                             sizeof(RefinePush),
                             list_wg,
                             {layers}});
   // Two variants each: Gaussian layers 1..3 in one binding (the fast path) or one binding
-  // per layer, for octaves whose three layers exceed maxStorageBufferRange.
+  // per layer, for octaves whose three layers exceed maxTexelBufferElements.
   for (uint32_t one_range : {0u, 1u}) {
     orientation_[one_range] = context.kernel(
         {"sift_orientation",
          shaders::sift_orientation,
-         {Access::Read, Access::Read, Access::Read, Access::Read, Access::Write, Access::ReadWrite},
+         {Access::Texels, Access::Texels, Access::Texels, Access::Read, Access::Write, Access::ReadWrite},
          sizeof(KeypointPush),
          list_wg,
          {one_range}});
-    descriptor_[one_range] =
-        context.kernel({"sift_descriptor",
-                        shaders::sift_descriptor,
-                        {Access::Read, Access::Read, Access::Read, Access::Read, Access::Write, Access::Read},
-                        sizeof(KeypointPush),
-                        {std::max(1u, context.device().subgroup_size), 1, 1},  // one subgroup per keypoint
-                        {one_range}});
+    descriptor_[one_range] = context.kernel(
+        {"sift_descriptor",
+         shaders::sift_descriptor,
+         {Access::Texels, Access::Texels, Access::Texels, Access::Read, Access::Write, Access::Read},
+         sizeof(KeypointPush),
+         {std::max(1u, context.device().subgroup_size), 1, 1},  // one subgroup per keypoint
+         {one_range}});
   }
   select_ = context.kernel({"sift_select",
                             shaders::sift_select,
@@ -197,6 +198,12 @@ void VulkanSift::prepare(int width, int height) {
         "a " + std::to_string(width) + "x" + std::to_string(height) + " image needs pyramid levels of " +
         std::to_string(base_bytes >> 20) + " MiB, over the device's maxStorageBufferRange of " +
         std::to_string(dev.max_storage_buffer_range >> 20) + " MiB; downscale it or turn off upsampling");
+  // The kernels read levels and DoGs as texel buffers of 4-byte texels (a float DoG pixel each).
+  if (base_bytes / 4 > dev.max_texel_buffer_elements)
+    throw DeviceLimitError("a " + std::to_string(width) + "x" + std::to_string(height) + " image needs " +
+                           std::to_string(base_bytes / 4) + " texels per pyramid level, over the device's " +
+                           "maxTexelBufferElements of " + std::to_string(dev.max_texel_buffer_elements) +
+                           "; downscale it or turn off upsampling");
   // Buffers are kept and reused while big enough: an index build feeds images of every size,
   // and fresh device memory costs an allocation and first-touch page faults each time.
   auto reuse = [&](Buffer&& old, uint64_t bytes, MemoryUsage usage, const std::string& name) {
@@ -301,7 +308,8 @@ void VulkanSift::record(int width, int height) {
 
   // Orientation and descriptors: per octave, over that octave's segment of `list`, with the
   // octave's Gaussian layers 1..3 (where keypoints live) bound first.
-  const uint64_t range_limit = std::min<uint64_t>(context_.device().max_storage_buffer_range, binding_limit_);
+  const uint64_t range_limit =
+      std::min<uint64_t>(context_.device().max_texel_buffer_elements * 4, binding_limit_);
   auto overKeypoints = [&](const std::shared_ptr<const Kernel>* variants, const Buffer& in, const Buffer& out,
                            ListId list) {
     for (uint32_t o = 0; o < n_octaves; ++o) {

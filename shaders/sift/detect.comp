@@ -4,9 +4,12 @@
 // appended, packed, to the detected list; refine.comp does the expensive part on them only.
 //
 // CPU drivers run both sides of every branch for all lanes, masked, so a heavy rare path in
-// a per-pixel kernel costs every pixel: hence the split. Loads dominate there too, so
-// invocation (x, y) slides along PIXELS consecutive pixels of row y, loading each column of
-// the octave's LAYERS + 2 DoG layers (3 rows each) once and testing every layer on it.
+// a per-pixel kernel costs every pixel: hence the split, and hence an invocation gathers its
+// hits in a bit mask and appends them once (two atomics and a store per pixel and layer were
+// a tenth of the kernel on lavapipe). Loads dominate too: the DoG layers are read as texels
+// (one vector gather on lavapipe), and invocation (x, y) slides along PIXELS consecutive
+// pixels of row y, loading each column of the octave's LAYERS + 2 DoG layers (3 rows each)
+// once and testing every layer on it.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 #include "sift/control.glsl"
@@ -14,11 +17,12 @@
 layout(constant_id = 3) const int PIXELS = 8;
 layout(constant_id = 4) const int LAYERS = 3;  // at most 3: five DoG layers
 
-layout(std430, binding = 0) readonly buffer D0 { float d0[]; };
-layout(std430, binding = 1) readonly buffer D1 { float d1[]; };
-layout(std430, binding = 2) readonly buffer D2 { float d2[]; };
-layout(std430, binding = 3) readonly buffer D3 { float d3[]; };
-layout(std430, binding = 4) readonly buffer D4 { float d4[]; };
+// DoG layers 0 .. LAYERS + 1, float bits (Access::Texels).
+layout(binding = 0) uniform usamplerBuffer d0;
+layout(binding = 1) uniform usamplerBuffer d1;
+layout(binding = 2) uniform usamplerBuffer d2;
+layout(binding = 3) uniform usamplerBuffer d3;
+layout(binding = 4) uniform usamplerBuffer d4;
 layout(std430, binding = 5) writeonly buffer Detected { uint detected[]; };  // x | y << 13 | layer << 26
 layout(std430, binding = 6) buffer Control { SiftControl control; };
 layout(push_constant) uniform Params {
@@ -40,13 +44,17 @@ struct Column {
   Triple l[5];
 };
 
+Triple triple(usamplerBuffer d, int p) {
+  return Triple(uintBitsToFloat(texelFetch(d, p - pitch).x), uintBitsToFloat(texelFetch(d, p).x),
+                uintBitsToFloat(texelFetch(d, p + pitch).x));
+}
 Triple triple(int layer, int p) {
-  switch (layer) {  // a constant after unrolling: no switch is left at run time
-    case 0: return Triple(d0[p - pitch], d0[p], d0[p + pitch]);
-    case 1: return Triple(d1[p - pitch], d1[p], d1[p + pitch]);
-    case 2: return Triple(d2[p - pitch], d2[p], d2[p + pitch]);
-    case 3: return Triple(d3[p - pitch], d3[p], d3[p + pitch]);
-    default: return Triple(d4[p - pitch], d4[p], d4[p + pitch]);
+  switch (layer) {
+    case 0: return triple(d0, p);
+    case 1: return triple(d1, p);
+    case 2: return triple(d2, p);
+    case 3: return triple(d3, p);
+    default: return triple(d4, p);
   }
 }
 
@@ -60,10 +68,18 @@ Column load(int x, int y) {
 bool atLeast(float v, Triple t) { return v >= t.a && v >= t.b && v >= t.c; }
 bool atMost(float v, Triple t) { return v <= t.a && v <= t.b && v <= t.c; }
 
-void append(int x, int y, int layer) {
-  const uint slot = atomicAdd(control.lists[SIFT_DETECTED].total, 1u);
-  atomicAdd(control.lists[SIFT_DETECTED].count[octave], 1u);
-  if (slot < capacity) detected[slot] = uint(x) | (uint(y) << 13) | (uint(layer) << 26);
+// Appends one invocation's hits: bit i * LAYERS + l - 1 for pixel x0 + i, layer l.
+void append(int x0, int y, uint hits) {
+  const uint n = uint(bitCount(hits));
+  uint slot = atomicAdd(control.lists[SIFT_DETECTED].total, n);
+  atomicAdd(control.lists[SIFT_DETECTED].count[octave], n);
+  while (hits != 0u) {
+    const int bit = findLSB(hits);
+    hits &= hits - 1u;
+    const int x = x0 + bit / LAYERS, layer = bit % LAYERS + 1;
+    if (slot < capacity) detected[slot] = uint(x) | (uint(y) << 13) | (uint(layer) << 26);
+    ++slot;
+  }
 }
 
 void main() {
@@ -71,6 +87,7 @@ void main() {
   const int x0 = int(gl_GlobalInvocationID.x) * PIXELS + BORDER;
   if (y >= height - BORDER || x0 >= width - BORDER) return;
   Column left = load(x0 - 1, y), mid = load(x0, y);
+  uint hits = 0u;
   for (int i = 0; i < PIXELS; ++i) {
     const int x = x0 + i;
     if (x >= width - BORDER) break;
@@ -86,9 +103,10 @@ void main() {
                           v <= mid.l[l].c && atMost(v, left.l[l - 1]) && atMost(v, mid.l[l - 1]) &&
                           atMost(v, right.l[l - 1]) && atMost(v, left.l[l + 1]) && atMost(v, mid.l[l + 1]) &&
                           atMost(v, right.l[l + 1]);
-      if (abs(v) > threshold && (is_max || is_min)) append(x, y, l);
+      if (abs(v) > threshold && (is_max || is_min)) hits |= 1u << uint(i * LAYERS + l - 1);
     }
     left = mid;
     mid = right;
   }
+  if (hits != 0u) append(x0, y, hits);
 }

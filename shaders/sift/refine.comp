@@ -10,11 +10,12 @@
 layout(constant_id = 3) const int LAYERS = 3;  // octave layers (at most 3: five DoG layers)
 
 // DoG layers 0 .. LAYERS + 1 of the octave: G[l+1] - G[l], as OpenCV stores them.
-layout(std430, binding = 0) readonly buffer D0 { float d0[]; };
-layout(std430, binding = 1) readonly buffer D1 { float d1[]; };
-layout(std430, binding = 2) readonly buffer D2 { float d2[]; };
-layout(std430, binding = 3) readonly buffer D3 { float d3[]; };
-layout(std430, binding = 4) readonly buffer D4 { float d4[]; };
+// DoG layers 0 .. LAYERS + 1, float bits (Access::Texels: one vector gather on lavapipe).
+layout(binding = 0) uniform usamplerBuffer d0;
+layout(binding = 1) uniform usamplerBuffer d1;
+layout(binding = 2) uniform usamplerBuffer d2;
+layout(binding = 3) uniform usamplerBuffer d3;
+layout(binding = 4) uniform usamplerBuffer d4;
 layout(std430, binding = 5) readonly buffer Detected { uint detected[]; };  // x | y << 13 | layer << 26
 layout(std430, binding = 6) writeonly buffer Refined { SiftKeypoint refined[]; };
 layout(std430, binding = 7) buffer Control { SiftControl control; };
@@ -36,11 +37,11 @@ const int MAX_STEPS = 5;    // SIFT_MAX_INTERP_STEPS
 float dog(int l, int x, int y) {
   const int i = y * pitch + x;
   switch (l) {
-    case 0: return d0[i];
-    case 1: return d1[i];
-    case 2: return d2[i];
-    case 3: return d3[i];
-    default: return d4[i];
+    case 0: return uintBitsToFloat(texelFetch(d0, i).x);
+    case 1: return uintBitsToFloat(texelFetch(d1, i).x);
+    case 2: return uintBitsToFloat(texelFetch(d2, i).x);
+    case 3: return uintBitsToFloat(texelFetch(d3, i).x);
+    default: return uintBitsToFloat(texelFetch(d4, i).x);
   }
 }
 
