@@ -36,12 +36,14 @@ layout(push_constant) uniform Params {
 
 const int BORDER = 5;  // SIFT_IMG_BORDER
 
-// Rows y-1, y, y+1 of one DoG layer at one column.
+// Rows y-1, y, y+1 of one DoG layer at one column, as loaded.
 struct Triple {
   float a, b, c;
 };
+// What the test needs of a column, per DoG layer: row y, and the largest and smallest of
+// rows y-1 .. y+1. Each column is reduced once and serves three pixels.
 struct Column {
-  Triple l[5];
+  float v[5], hi[5], lo[5];
 };
 
 Triple triple(usamplerBuffer d, int p) {
@@ -49,7 +51,7 @@ Triple triple(usamplerBuffer d, int p) {
                 uintBitsToFloat(texelFetch(d, p + pitch).x));
 }
 Triple triple(int layer, int p) {
-  switch (layer) {
+  switch (layer) {  // a constant after unrolling: no switch is left at run time
     case 0: return triple(d0, p);
     case 1: return triple(d1, p);
     case 2: return triple(d2, p);
@@ -61,12 +63,14 @@ Triple triple(int layer, int p) {
 Column load(int x, int y) {
   const int p = y * pitch + x;
   Column c;
-  for (int l = 0; l < LAYERS + 2; ++l) c.l[l] = triple(l, p);
+  for (int l = 0; l < LAYERS + 2; ++l) {
+    const Triple t = triple(l, p);
+    c.v[l] = t.b;
+    c.hi[l] = max(max(t.a, t.b), t.c);
+    c.lo[l] = min(min(t.a, t.b), t.c);
+  }
   return c;
 }
-
-bool atLeast(float v, Triple t) { return v >= t.a && v >= t.b && v >= t.c; }
-bool atMost(float v, Triple t) { return v <= t.a && v <= t.b && v <= t.c; }
 
 // Appends one invocation's hits: bit i * LAYERS + l - 1 for pixel x0 + i, layer l.
 void append(int x0, int y, uint hits) {
@@ -93,16 +97,15 @@ void main() {
     if (x >= width - BORDER) break;
     const Column right = load(x + 1, y);
     for (int l = 1; l <= LAYERS; ++l) {
-      const float v = mid.l[l].b;
-      // OpenCV's test: the 8 in-layer neighbours and all 9 of the layers below and above.
-      const bool is_max = v > 0.0 && atLeast(v, left.l[l]) && atLeast(v, right.l[l]) && v >= mid.l[l].a &&
-                          v >= mid.l[l].c && atLeast(v, left.l[l - 1]) && atLeast(v, mid.l[l - 1]) &&
-                          atLeast(v, right.l[l - 1]) && atLeast(v, left.l[l + 1]) && atLeast(v, mid.l[l + 1]) &&
-                          atLeast(v, right.l[l + 1]);
-      const bool is_min = v < 0.0 && atMost(v, left.l[l]) && atMost(v, right.l[l]) && v <= mid.l[l].a &&
-                          v <= mid.l[l].c && atMost(v, left.l[l - 1]) && atMost(v, mid.l[l - 1]) &&
-                          atMost(v, right.l[l - 1]) && atMost(v, left.l[l + 1]) && atMost(v, mid.l[l + 1]) &&
-                          atMost(v, right.l[l + 1]);
+      const float v = mid.v[l];
+      // OpenCV's test: v >= (or <=) its 8 in-layer neighbours and all 9 of the layers below
+      // and above, not strictly; the same as v >= the largest of the 3x3x3 block, v itself
+      // included (16 max and min per pixel and layer instead of 52 comparisons).
+      const float hi = max(max(max(left.hi[l - 1], mid.hi[l - 1]), max(right.hi[l - 1], left.hi[l])),
+                           max(max(mid.hi[l], right.hi[l]), max(max(left.hi[l + 1], mid.hi[l + 1]), right.hi[l + 1])));
+      const float lo = min(min(min(left.lo[l - 1], mid.lo[l - 1]), min(right.lo[l - 1], left.lo[l])),
+                           min(min(mid.lo[l], right.lo[l]), min(min(left.lo[l + 1], mid.lo[l + 1]), right.lo[l + 1])));
+      const bool is_max = v > 0.0 && v >= hi, is_min = v < 0.0 && v <= lo;
       if (abs(v) > threshold && (is_max || is_min)) hits |= 1u << uint(i * LAYERS + l - 1);
     }
     left = mid;
