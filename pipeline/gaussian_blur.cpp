@@ -52,22 +52,22 @@ cv::Mat CpuGaussianBlur::blur(const cv::Mat& image, double sigma) {
 DeviceBlur::DeviceBlur(Context& context, BlurStorage storage)
     : context_(context), storage_(storage), outputs_(context.device().isCpu() ? 16 : 4) {}
 
-const Kernel& DeviceBlur::kernel(int radius, bool horizontal, bool dog) {
-  const int key = radius * 4 + (horizontal ? 2 : 0) + (dog ? 1 : 0);
+const Kernel& DeviceBlur::kernel(int radius, bool horizontal) {
+  const int key = radius * 2 + (horizontal ? 1 : 0);
   auto& k = kernels_[key];
   if (!k)
     k = context_.kernel(
         {storage_ == BlurStorage::Fixed16 ? "gaussian_blur16" : "gaussian_blur",
          storage_ == BlurStorage::Fixed16 ? shaders::image_gaussian_blur16 : shaders::image_gaussian_blur,
-         {Access::Texels, Access::Write, Access::Texels, Access::Write},
+         {Access::Texels, Access::Write},
          sizeof(int32_t) * 4 + sizeof(float) * (kMaxBlurRadius + 1),
          {kBlurWorkgroup, 1, 1},
-         {static_cast<uint32_t>(radius), outputs_, horizontal ? 1u : 0u, dog ? 1u : 0u}});
+         {static_cast<uint32_t>(radius), outputs_, horizontal ? 1u : 0u}});
   return *k;
 }
 
 void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferRange dst, int width,
-                        int height, int pitch, double sigma, BufferRange prev, BufferRange dog) {
+                        int height, int pitch, double sigma) {
   const int radius = gaussianRadius(sigma);
   if (radius > kMaxBlurRadius)
     throw std::invalid_argument("Gaussian sigma " + std::to_string(sigma) + " needs radius " +
@@ -83,12 +83,10 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
   const std::vector<double> w = gaussianWeights(sigma, radius);
   for (int k = 0; k <= radius; ++k) push.weights[k] = static_cast<float>(w[k]);
   const uint32_t W = static_cast<uint32_t>(width), H = static_cast<uint32_t>(height);
-  // Unused DoG bindings alias the pass's own ranges; the kernel never touches them.
-  seq.dispatch(kernel(radius, true, false), {src, tmp, src, tmp},
+  seq.dispatch(kernel(radius, true), {src, tmp},
                {(H + kBlurWorkgroup - 1) / kBlurWorkgroup, (W + outputs_ - 1) / outputs_, 1}, push);
-  const bool with_dog = dog.buffer != nullptr;
   const uint32_t column_groups = (W + 3) / 4;
-  seq.dispatch(kernel(radius, false, with_dog), {tmp, dst, with_dog ? prev : tmp, with_dog ? dog : dst},
+  seq.dispatch(kernel(radius, false), {tmp, dst},
                {(column_groups + kBlurWorkgroup - 1) / kBlurWorkgroup, (H + outputs_ - 1) / outputs_, 1},
                push);
 }

@@ -28,11 +28,11 @@ std::vector<double> gaussianWeights(double sigma, int radius);
 enum class BlurStorage {
   Float32,  ///< one float per pixel (shaders/image/gaussian_blur.comp)
   Fixed16,  ///< round(value * 256) in 16 bits, values 0 .. 255.996 (gaussian_blur16.comp): half
-            ///< the memory traffic, for pyramids of 8-bit images; the DoG output stays float
+            ///< the memory traffic, for pyramids of 8-bit images
 };
 
-/// Records separable Gaussian blurs on the device. One pipeline per (radius, direction, DoG
-/// output), made on first use.
+/// Records separable Gaussian blurs on the device. One pipeline per (radius, direction), made
+/// on first use.
 class DeviceBlur {
  public:
   /// Outputs per invocation: 16 on CPU devices (loads are gathers there), 4 on GPUs.
@@ -43,16 +43,16 @@ class DeviceBlur {
   }
   /// Both passes of a blur of a width x height float image whose rows are `pitch` floats
   /// apart (pitch: a multiple of 4, at least width; see pitchFor): src -> tmp (rows), tmp ->
-  /// dst (columns). With `dog`, the column pass also writes dog = dst - prev. Throws
-  /// std::invalid_argument when the radius exceeds kMaxBlurRadius or the pitch is wrong.
+  /// dst (columns). Throws std::invalid_argument when the radius exceeds kMaxBlurRadius or
+  /// the pitch is wrong.
   void record(Sequence& seq, BufferRange src, BufferRange tmp, BufferRange dst, int width, int height,
-              int pitch, double sigma, BufferRange prev = {}, BufferRange dog = {});
+              int pitch, double sigma);
   /// The pitch images blurred here need: width rounded up to a multiple of 4.
   static int pitchFor(int width) { return (width + 3) / 4 * 4; }
   uint32_t outputsPerInvocation() const { return outputs_; }
 
  private:
-  const Kernel& kernel(int radius, bool horizontal, bool dog);
+  const Kernel& kernel(int radius, bool horizontal);
   Context& context_;
   BlurStorage storage_;
   uint32_t outputs_;

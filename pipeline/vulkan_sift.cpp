@@ -1,6 +1,7 @@
 #include "pipeline/vulkan_sift.hpp"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -46,12 +47,12 @@ static_assert(kDetectPixels * 3 <= 32, "detect.comp keeps one hit bit per pixel 
 struct DetectPush {
   int32_t width, height, pitch, octave;
   float threshold;
-  uint32_t capacity;
+  uint32_t capacity, level_texels;
 };
 struct RefinePush {
   int32_t width, height, pitch, octave, first_octave;
   float contrast_threshold, edge_threshold, sigma;
-  uint32_t capacity;
+  uint32_t capacity, level_texels;
 };
 struct KeypointPush {
   int32_t width, height, pitch, octave;
@@ -114,29 +115,30 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
   const uint32_t layers = static_cast<uint32_t>(L);
   init_ = context.kernel({"sift_init",
                           shaders::sift_init,
-                          {Access::Read, Access::Write},
+                          {Access::Texels, Access::Write},
                           12,
                           image_wg,
                           {options.upsample ? 1u : 0u}});
   downsample_ = context.kernel(
       {"sift_downsample", shaders::sift_downsample, {Access::Read, Access::Write}, 16, image_wg, {}});
-  detect_ = context.kernel({"sift_detect",
-                            shaders::sift_detect,
-                            {Access::Texels, Access::Texels, Access::Texels, Access::Texels, Access::Texels,
-                             Access::Write, Access::ReadWrite},
-                            sizeof(DetectPush),
-                            list_wg,
-                            {kDetectPixels, layers}});
-  refine_ = context.kernel({"sift_refine",
-                            shaders::sift_refine,
-                            {Access::Texels, Access::Texels, Access::Texels, Access::Texels, Access::Texels,
-                             Access::Read, Access::Write, Access::ReadWrite},
-                            sizeof(RefinePush),
-                            list_wg,
-                            {layers}});
-  // Two variants each: Gaussian layers 1..3 in one binding (the fast path) or one binding
-  // per layer, for octaves whose three layers exceed maxTexelBufferElements.
+  // Two variants each: the Gaussian levels a kernel reads in one binding (the fast path: a
+  // level chosen per lane is an offset, not a choice among bindings) or one binding per level,
+  // for octaves whose levels exceed maxTexelBufferElements together. Detection and refinement
+  // read all L + 3 levels (sift/levels.glsl), orientation and descriptors layers 1..3.
+  const Access T = Access::Texels;
   for (uint32_t one_range : {0u, 1u}) {
+    detect_[one_range] = context.kernel({"sift_detect",
+                                         shaders::sift_detect,
+                                         {T, T, T, T, T, T, Access::Write, Access::ReadWrite},
+                                         sizeof(DetectPush),
+                                         list_wg,
+                                         {kDetectPixels, layers, one_range}});
+    refine_[one_range] = context.kernel({"sift_refine",
+                                         shaders::sift_refine,
+                                         {T, T, T, T, T, T, Access::Read, Access::Write, Access::ReadWrite},
+                                         sizeof(RefinePush),
+                                         list_wg,
+                                         {layers, one_range}});
     orientation_[one_range] = context.kernel(
         {"sift_orientation",
          shaders::sift_orientation,
@@ -192,13 +194,13 @@ void VulkanSift::prepare(int width, int height) {
                        first_octave);
   const int L = options_.octave_layers;
   const uint64_t align = std::max<uint64_t>(256, dev.min_storage_buffer_offset_alignment);
-  const uint64_t base_bytes = uint64_t(DeviceBlur::pitchFor(base_w)) * base_h * sizeof(float);
+  const uint64_t base_bytes = blur_.imageBytes(DeviceBlur::pitchFor(base_w), base_h);
   if (base_bytes > dev.max_storage_buffer_range)
     throw DeviceLimitError(
         "a " + std::to_string(width) + "x" + std::to_string(height) + " image needs pyramid levels of " +
         std::to_string(base_bytes >> 20) + " MiB, over the device's maxStorageBufferRange of " +
         std::to_string(dev.max_storage_buffer_range >> 20) + " MiB; downscale it or turn off upsampling");
-  // The kernels read levels and DoGs as texel buffers of 4-byte texels (a float DoG pixel each).
+  // The kernels read the levels as texel buffers of 4-byte texels.
   if (base_bytes / 4 > dev.max_texel_buffer_elements)
     throw DeviceLimitError("a " + std::to_string(width) + "x" + std::to_string(height) + " image needs " +
                            std::to_string(base_bytes / 4) + " texels per pyramid level, over the device's " +
@@ -220,12 +222,8 @@ void VulkanSift::prepare(int width, int height) {
     oct.pitch = DeviceBlur::pitchFor(w);
     oct.level_bytes = blur_.imageBytes(oct.pitch, h);
     oct.level_stride = alignUp(oct.level_bytes, align);
-    oct.dog_bytes = uint64_t(oct.pitch) * h * sizeof(float);
-    oct.dog_stride = alignUp(oct.dog_bytes, align);
     oct.levels = reuse(std::move(old[o].levels), oct.level_stride * (L + 3), MemoryUsage::Device,
                        "sift octave " + std::to_string(o));
-    oct.dogs = reuse(std::move(old[o].dogs), oct.dog_stride * (L + 2), MemoryUsage::Device,
-                     "sift dog " + std::to_string(o));
     octaves_.push_back(std::move(oct));
     w = std::max(1, w / 2);
     h = std::max(1, h / 2);
@@ -266,9 +264,24 @@ void VulkanSift::record(int width, int height) {
     }
     for (int i = 1; i < L + 3; ++i)
       blur_.record(seq, oct.level(i - 1), BufferRange(tmp_, 0, oct.level_bytes), oct.level(i), oct.width,
-                   oct.height, oct.pitch, level_sigmas_[i], oct.level(i - 1), oct.dog(i - 1));
+                   oct.height, oct.pitch, level_sigmas_[i]);
   }
   seq.timestamp("pyramid");
+
+  // Detection and refinement read all L + 3 levels: in one binding when they fit it (the
+  // other five alias it, unread), else one per level (levels past L + 2 alias the last).
+  const uint64_t range_limit =
+      std::min<uint64_t>(context_.device().max_texel_buffer_elements * 4, binding_limit_);
+  struct LevelBindings {
+    uint32_t one_range;  // the kernel variant
+    std::array<BufferRange, 6> levels;
+  };
+  auto levelBindings = [&](const Octave& oct) {
+    const BufferRange all = oct.levelSpan(0, L + 2);
+    LevelBindings b{all.bytes() <= range_limit ? 1u : 0u, {}};
+    for (int i = 0; i < 6; ++i) b.levels[i] = b.one_range ? all : oct.level(std::min(i, L + 2));
+    return b;
+  };
 
   // Extrema, octave after octave so that each octave's detections are one segment.
   const float threshold = std::floor(0.5 * options_.contrast_threshold / L * 255);
@@ -278,10 +291,12 @@ void VulkanSift::record(int width, int height) {
     const uint32_t inner_w = static_cast<uint32_t>(oct.width - 10),
                    inner_h = static_cast<uint32_t>(oct.height - 10);
     const uint32_t per_row = (inner_w + kDetectPixels - 1) / kDetectPixels;
-    auto dv = [&](int i) { return oct.dog(std::min(i, L + 1)); };
-    seq.dispatch(*detect_, {dv(0), dv(1), dv(2), dv(3), dv(4), detected_, control_},
+    const LevelBindings b = levelBindings(oct);
+    const auto& g = b.levels;
+    seq.dispatch(*detect_[b.one_range], {g[0], g[1], g[2], g[3], g[4], g[5], detected_, control_},
                  {(per_row + kKeypointWorkgroup - 1) / kKeypointWorkgroup, inner_h, 1},
-                 DetectPush{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), threshold, capacity_});
+                 DetectPush{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), threshold, capacity_,
+                            static_cast<uint32_t>(oct.level_stride / 4)});
   }
   seq.timestamp("detect");
 
@@ -291,7 +306,8 @@ void VulkanSift::record(int width, int height) {
   seq.dispatch(*args_[kDetected], {control_}, {1}, args_push);
   for (uint32_t o = 0; o < n_octaves; ++o) {
     const Octave& oct = octaves_[o];
-    auto dv = [&](int i) { return oct.dog(std::min(i, L + 1)); };
+    const LevelBindings b = levelBindings(oct);
+    const auto& g = b.levels;
     RefinePush push{oct.width,
                     oct.height,
                     oct.pitch,
@@ -300,21 +316,21 @@ void VulkanSift::record(int width, int height) {
                     static_cast<float>(options_.contrast_threshold),
                     static_cast<float>(options_.edge_threshold),
                     static_cast<float>(options_.sigma),
-                    capacity_};
-    seq.dispatchIndirect(*refine_, {dv(0), dv(1), dv(2), dv(3), dv(4), detected_, refined_, control_},
+                    capacity_,
+                    static_cast<uint32_t>(oct.level_stride / 4)};
+    seq.dispatchIndirect(*refine_[b.one_range],
+                         {g[0], g[1], g[2], g[3], g[4], g[5], detected_, refined_, control_},
                          BufferRange(control_, argsOffset(kDetected, o), 12), push);
   }
   seq.timestamp("refine");
 
   // Orientation and descriptors: per octave, over that octave's segment of `list`, with the
   // octave's Gaussian layers 1..3 (where keypoints live) bound first.
-  const uint64_t range_limit =
-      std::min<uint64_t>(context_.device().max_texel_buffer_elements * 4, binding_limit_);
   auto overKeypoints = [&](const std::shared_ptr<const Kernel>* variants, const Buffer& in, const Buffer& out,
                            ListId list) {
     for (uint32_t o = 0; o < n_octaves; ++o) {
       const Octave& oct = octaves_[o];
-      const BufferRange layers(oct.levels, oct.level_stride, 2 * oct.level_stride + oct.level_bytes);
+      const BufferRange layers = oct.levelSpan(1, 3);
       const bool one_range = layers.bytes() <= range_limit;
       KeypointPush push{oct.width, oct.height,
                         oct.pitch, static_cast<int32_t>(o),

@@ -17,8 +17,8 @@ namespace jaguar {
 /// OpenCV's SIFT, step for step, on the device. Gaussian levels are kept in 16-bit fixed point
 /// (value x 256), which moves a few near-threshold extrema (97-99% of OpenCV's keypoints are
 /// the same); descriptors are interchangeable with OpenCvSift's. Limits: octave_layers <= 3;
-/// every DoG level (float) must fit the device's maxStorageBufferRange (lavapipe, 128 MiB: up
-/// to 2896x2896 with upsampling). One extract() at a time: not thread-safe.
+/// every Gaussian level must fit the device's maxStorageBufferRange and maxTexelBufferElements
+/// (lavapipe, 128 MiB: 4096x4096 with upsampling). One extract() at a time: not thread-safe.
 class VulkanSift : public FeatureExtractor {
  public:
   /// `capacity`: entries of each device list (detections, refined extrema, oriented
@@ -31,18 +31,20 @@ class VulkanSift : public FeatureExtractor {
   const SiftOptions& options() const override { return options_; }
   /// Keypoints the last extract() lost to the capacity (0 normally).
   uint32_t lastDropped() const { return dropped_; }
-  /// Pretend the device binds at most `bytes` per storage buffer when choosing between the
-  /// one-binding and per-layer kernels (tests exercise the per-layer path with it).
+  /// Pretend the device binds at most `bytes` per texel buffer when choosing between the
+  /// one-binding and per-level kernels (tests exercise the per-level path with it).
   void limitBindingRange(uint64_t bytes) { binding_limit_ = bytes; }
 
  private:
   struct Octave {
     int width = 0, height = 0, pitch = 0;  // pitch: pixels per row, a multiple of 4
     Buffer levels;  // octave_layers + 3 Gaussian levels (16-bit fixed point), level_stride apart
-    Buffer dogs;    // octave_layers + 2 differences of Gaussians (float), dog_stride apart
-    uint64_t level_bytes = 0, level_stride = 0, dog_bytes = 0, dog_stride = 0;
+    uint64_t level_bytes = 0, level_stride = 0;
     BufferRange level(int i) const { return BufferRange(levels, i * level_stride, level_bytes); }
-    BufferRange dog(int i) const { return BufferRange(dogs, i * dog_stride, dog_bytes); }
+    /// Levels first .. last in one range.
+    BufferRange levelSpan(int first, int last) const {
+      return BufferRange(levels, first * level_stride, (last - first) * level_stride + level_bytes);
+    }
   };
   void prepare(int width, int height);
   void record(int width, int height);
@@ -53,8 +55,9 @@ class VulkanSift : public FeatureExtractor {
   std::vector<double> level_sigmas_;  // blur from level i-1 to level i (OpenCV's sig[i])
   double base_sigma_ = 0;             // blur of the (doubled) input to reach sigma
   DeviceBlur blur_;
-  std::shared_ptr<const Kernel> init_, downsample_, detect_, refine_, select_;
-  std::shared_ptr<const Kernel> orientation_[2], descriptor_[2];  // [1]: layers 1..3 in one binding
+  std::shared_ptr<const Kernel> init_, downsample_, select_;
+  // [1]: the levels a kernel reads in one binding (all for detect and refine, 1..3 for the others)
+  std::shared_ptr<const Kernel> detect_[2], refine_[2], orientation_[2], descriptor_[2];
   std::shared_ptr<const Kernel> args_[4];  // per list: detected, refined, oriented, selected
   Sequence sequence_;
   int prepared_width_ = 0, prepared_height_ = 0;

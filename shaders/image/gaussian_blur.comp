@@ -12,20 +12,15 @@
 //   vertical:   invocation x = group of 4 columns (vec4s), y = segment of OUTPUTS rows.
 // Every window index goes through the border reflection, interior or not: CPU drivers run
 // both sides of a branch, so a separate interior path only added its loads to the border's.
-// With WRITE_DOG the vertical pass also writes dog = dst - prev (SIFT's difference of
-// Gaussians), saving a pass over the image.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
 layout(constant_id = 3) const int RADIUS = 7;
 layout(constant_id = 4) const int OUTPUTS = 16;
 layout(constant_id = 5) const bool HORIZONTAL = true;
-layout(constant_id = 6) const bool WRITE_DOG = false;
 
 layout(binding = 0) uniform usamplerBuffer src;  // float bits, Access::Texels
 layout(std430, binding = 1) writeonly buffer Dst { vec4 dst[]; };
-layout(binding = 2) uniform usamplerBuffer prev_level;  // WRITE_DOG only
-layout(std430, binding = 3) writeonly buffer Dog { vec4 dog[]; };          // WRITE_DOG only
 layout(push_constant) uniform Params {
   int width;
   int height;
@@ -34,16 +29,11 @@ layout(push_constant) uniform Params {
   float weights[28];
 };
 
-vec4 fetch4(usamplerBuffer t, int i) {
-  return uintBitsToFloat(uvec4(texelFetch(t, 4 * i).x, texelFetch(t, 4 * i + 1).x, texelFetch(t, 4 * i + 2).x,
-                               texelFetch(t, 4 * i + 3).x));
+vec4 LOAD4(int i) {
+  return uintBitsToFloat(uvec4(texelFetch(src, 4 * i).x, texelFetch(src, 4 * i + 1).x, texelFetch(src, 4 * i + 2).x,
+                               texelFetch(src, 4 * i + 3).x));
 }
-vec4 LOAD4(int i) { return fetch4(src, i); }
 float LOAD1(int i) { return uintBitsToFloat(texelFetch(src, i).x); }
-vec4 STORE4(int i, vec4 v) {
-  dst[i] = v;
-  return v;
-}
-vec4 LOAD_PREV4(int i) { return fetch4(prev_level, i); }
+void STORE4(int i, vec4 v) { dst[i] = v; }
 
 #include "image/gaussian_blur.glsl"

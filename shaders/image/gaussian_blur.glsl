@@ -1,10 +1,9 @@
 // The body of gaussian_blur.comp (float storage) and gaussian_blur16.comp (16-bit fixed
-// point): the including file declares bindings 0-3, the specialization constants, the push
-// constants, and
+// point): the including file declares bindings 0 (source texels) and 1 (destination), the
+// specialization constants, the push constants, and
 //   float LOAD1(int i)            -> pixel i of the source
 //   vec4 LOAD4(int i)             -> pixels 4i .. 4i+3 of the source
-//   vec4 STORE4(int i, vec4 v)    -> stores v as pixels 4i .. 4i+3, returns the stored value
-//   vec4 LOAD_PREV4(int i)        -> the same pixels of the previous level (WRITE_DOG)
+//   void STORE4(int i, vec4 v)    -> stores v as pixels 4i .. 4i+3
 #ifndef JAGUAR_GAUSSIAN_BLUR_GLSL
 #define JAGUAR_GAUSSIAN_BLUR_GLSL
 #extension GL_EXT_control_flow_attributes : require  // [[unroll]]: the windows stay in registers
@@ -53,9 +52,7 @@ void verticalPass() {
     if (first + j >= height) break;
     vec4 sum = weights[0] * window[j + RADIUS];
     [[unroll]] for (int k = 1; k <= RADIUS; ++k) sum += weights[k] * (window[j + RADIUS - k] + window[j + RADIUS + k]);
-    const int p = (first + j) * vpitch + group;
-    const vec4 stored = STORE4(p, sum);
-    if (WRITE_DOG) dog[p] = stored - LOAD_PREV4(p);
+    STORE4((first + j) * vpitch + group, sum);
   }
 }
 

@@ -8,7 +8,7 @@
 
 layout(constant_id = 3) const bool UPSAMPLE = true;
 
-layout(std430, binding = 0) readonly buffer Src { uint pixels[]; };  // packed u8, row-major, tight
+layout(binding = 0) uniform usamplerBuffer pixels;  // packed u8, row-major, tight (Access::Texels)
 layout(std430, binding = 1) writeonly buffer Dst { uvec2 dst[]; };  // 16-bit fixed point, 4 pixels each
 layout(push_constant) uniform Params {
   int src_width;
@@ -19,20 +19,32 @@ layout(push_constant) uniform Params {
 #include "sift/fixed16.glsl"
 float pixel(int x, int y) {
   const int i = y * src_width + x;
-  return float((pixels[i >> 2] >> ((i & 3) * 8)) & 0xffu);
+  return float((texelFetch(pixels, i >> 2).x >> ((i & 3) * 8)) & 0xffu);
 }
 
-float base(int x, int y) {
-  if (!UPSAMPLE) return pixel(x, y);
-  // Even outputs sit 1/4 pixel left of a source pixel, odd ones 1/4 right.
-  const float sx = float(x) * 0.5 - 0.25, sy = float(y) * 0.5 - 0.25;
-  const int x0 = int(floor(sx)), y0 = int(floor(sy));
-  const float fx = sx - float(x0), fy = sy - float(y0);
-  const int xa = clamp(x0, 0, src_width - 1), xb = clamp(x0 + 1, 0, src_width - 1);
+// Pixels 4g .. 4g+3 of row y of the doubled image. Even outputs sit 1/4 pixel left of a source
+// pixel, odd ones 1/4 right, so the four read source columns 2g-1 .. 2g+2 of two rows: eight
+// reads for four outputs.
+vec4 upsampled(int g, int y) {
+  const float sy = float(y) * 0.5 - 0.25;
+  const int y0 = int(floor(sy));
+  const float fy = sy - float(y0);
   const int ya = clamp(y0, 0, src_height - 1), yb = clamp(y0 + 1, 0, src_height - 1);
-  const float top = pixel(xa, ya) * (1.0 - fx) + pixel(xb, ya) * fx;
-  const float bottom = pixel(xa, yb) * (1.0 - fx) + pixel(xb, yb) * fx;
-  return top * (1.0 - fy) + bottom * fy;
+  float top[4], bottom[4];
+  for (int c = 0; c < 4; ++c) {
+    const int xc = clamp(2 * g - 1 + c, 0, src_width - 1);
+    top[c] = pixel(xc, ya);
+    bottom[c] = pixel(xc, yb);
+  }
+  vec4 v;
+  for (int j = 0; j < 4; ++j) {
+    const int a = (j + 1) >> 1;                   // left source column: 0, 1, 1, 2
+    const float fx = (j & 1) == 0 ? 0.75 : 0.25;  // sx - floor(sx)
+    const float t = top[a] * (1.0 - fx) + top[a + 1] * fx;
+    const float b = bottom[a] * (1.0 - fx) + bottom[a + 1] * fx;
+    v[j] = t * (1.0 - fy) + b * fy;
+  }
+  return v;
 }
 
 // Invocation (x, y) writes pixels 4x .. 4x+3 of row y: a whole uvec2 of the packed level.
@@ -42,7 +54,13 @@ void main() {
   const int x0 = int(gl_GlobalInvocationID.x) * 4, y = int(gl_GlobalInvocationID.y);
   if (x0 >= w || y >= h) return;
   vec4 v = vec4(0.0);
+  if (UPSAMPLE) {
+    v = upsampled(x0 / 4, y);
+  } else {
+    for (int c = 0; c < 4; ++c)
+      if (x0 + c < w) v[c] = pixel(x0 + c, y);
+  }
   for (int c = 0; c < 4; ++c)
-    if (x0 + c < w) v[c] = base(x0 + c, y);
+    if (x0 + c >= w) v[c] = 0.0;  // the row's padding
   dst[(y * pitch + x0) >> 2] = pack4(v);
 }

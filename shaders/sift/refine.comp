@@ -8,17 +8,13 @@
 #include "sift/control.glsl"
 
 layout(constant_id = 3) const int LAYERS = 3;  // octave layers (at most 3: five DoG layers)
+layout(constant_id = 4) const bool ONE_RANGE = true;
 
-// DoG layers 0 .. LAYERS + 1 of the octave: G[l+1] - G[l], as OpenCV stores them.
-// DoG layers 0 .. LAYERS + 1, float bits (Access::Texels: one vector gather on lavapipe).
-layout(binding = 0) uniform usamplerBuffer d0;
-layout(binding = 1) uniform usamplerBuffer d1;
-layout(binding = 2) uniform usamplerBuffer d2;
-layout(binding = 3) uniform usamplerBuffer d3;
-layout(binding = 4) uniform usamplerBuffer d4;
-layout(std430, binding = 5) readonly buffer Detected { uint detected[]; };  // x | y << 13 | layer << 26
-layout(std430, binding = 6) writeonly buffer Refined { SiftKeypoint refined[]; };
-layout(std430, binding = 7) buffer Control { SiftControl control; };
+// Bindings 0 .. 5: the octave's Gaussian levels (sift/levels.glsl); DoG layer l is
+// G[l+1] - G[l], as OpenCV computes it.
+layout(std430, binding = 6) readonly buffer Detected { uint detected[]; };  // x | y << 13 | layer << 26
+layout(std430, binding = 7) writeonly buffer Refined { SiftKeypoint refined[]; };
+layout(std430, binding = 8) buffer Control { SiftControl control; };
 layout(push_constant) uniform Params {
   int width;
   int height;
@@ -29,21 +25,15 @@ layout(push_constant) uniform Params {
   float edge_threshold;
   float sigma;
   uint capacity;
+  uint level_texels;  // ONE_RANGE: texels from one Gaussian level to the next in binding 0
 };
+
+#include "sift/levels.glsl"
 
 const int BORDER = 5;       // SIFT_IMG_BORDER
 const int MAX_STEPS = 5;    // SIFT_MAX_INTERP_STEPS
 
-float dog(int l, int x, int y) {
-  const int i = y * pitch + x;
-  switch (l) {
-    case 0: return uintBitsToFloat(texelFetch(d0, i).x);
-    case 1: return uintBitsToFloat(texelFetch(d1, i).x);
-    case 2: return uintBitsToFloat(texelFetch(d2, i).x);
-    case 3: return uintBitsToFloat(texelFetch(d3, i).x);
-    default: return uintBitsToFloat(texelFetch(d4, i).x);
-  }
-}
+float dog(int l, int x, int y) { return dog(l, y * pitch + x); }
 
 // cv::Matx<float, 3, 3>::solve with DECOMP_LU, which OpenCV does by Cramer's rule for 3x3
 // (Matx_FastSolveOp<float, 3, 1>): zeros when the determinant is exactly 0. Plain scalars

@@ -239,21 +239,17 @@ TEST_F(VulkanSiftTest, PerLayerBindingsGiveTheSameResult) {
   EXPECT_EQ(cv::norm(a.descriptors, b.descriptors, cv::NORM_INF), 0.0);
 }
 
-TEST_F(VulkanSiftTest, LevelsOverTheBindingLimitAreAClearError) {
-  const uint64_t limit = context().device().max_storage_buffer_range;
-  if (limit > (256ull << 20)) GTEST_SKIP() << "device binds " << (limit >> 20) << " MiB";
-  // Doubled, this image's first level is 6000 x 6000 floats: 137 MB.
+// Levels are 16-bit and no DoG is stored, so the largest image extract() takes, doubled to
+// 8192 x 8192, fits the smallest maxStorageBufferRange Vulkan allows (128 MiB, lavapipe's):
+// no device needs the "downscale it or turn off upsampling" error for a legal image.
+TEST_F(VulkanSiftTest, TheLargestImageFitsWithUpsampling) {
+  ASSERT_GE(context().device().max_storage_buffer_range, 128ull << 20);
+  if (context().device().max_texel_buffer_elements < (32ull << 20))
+    GTEST_SKIP() << "device reads at most " << context().device().max_texel_buffer_elements << " texels";
   VulkanSift gpu(context());
-  try {
-    gpu.extract(cv::Mat(3000, 3000, CV_8UC1, cv::Scalar(7)));
-    FAIL() << "a pyramid level over maxStorageBufferRange was accepted";
-  } catch (const DeviceLimitError& e) {
-    EXPECT_NE(std::string(e.what()).find("maxStorageBufferRange"), std::string::npos) << e.what();
-  }
-  SiftOptions o;
-  o.upsample = false;  // the advice in the message works
-  VulkanSift plain(context(), o);
-  EXPECT_NO_THROW(plain.extract(cv::Mat(3000, 3000, CV_8UC1, cv::Scalar(7))));
+  const Features f = gpu.extract(cv::Mat(4096, 4096, CV_8UC1, cv::Scalar(7)));
+  EXPECT_EQ(f.size(), 0u);  // a flat image has no extrema
+  EXPECT_EQ(f.image_width, 4096);
 }
 
 TEST_F(VulkanSiftTest, AnyAspectRatioAndSizeChangesBetweenCalls) {

@@ -1,0 +1,41 @@
+// Gaussian levels 0 .. LAYERS + 2 of an octave (16-bit fixed point, two pixels per texel) for
+// the kernels that test the differences of Gaussians (detect, refine). DoG layer l is level
+// l + 1 minus level l, computed where it is read: the difference of two stored levels is
+// exact, the same float the pyramid used to store, and not storing it saved a float write and
+// a load per pixel of every level's column pass. With ONE_RANGE, binding 0 spans all levels
+// and a level is an offset (push constant level_texels: texels from one level to the next),
+// so a level chosen per lane costs one read; without it (levels too large for one binding),
+// bindings 0 .. 5 hold one level each.
+// The including shader declares ONE_RANGE (a bool specialization constant) and its push
+// constants (with level_texels) first.
+#ifndef JAGUAR_SIFT_LEVELS_GLSL
+#define JAGUAR_SIFT_LEVELS_GLSL
+
+#include "sift/fixed16.glsl"
+
+layout(binding = 0) uniform usamplerBuffer g0;
+layout(binding = 1) uniform usamplerBuffer g1;
+layout(binding = 2) uniform usamplerBuffer g2;
+layout(binding = 3) uniform usamplerBuffer g3;
+layout(binding = 4) uniform usamplerBuffer g4;
+layout(binding = 5) uniform usamplerBuffer g5;
+
+// Texel t (pixels 2t and 2t + 1) of Gaussian level `level`.
+uint levelTexel(int level, int t) {
+  if (ONE_RANGE) return texelFetch(g0, level * int(level_texels) + t).x;
+  switch (level) {  // a constant after unrolling where the caller's level is
+    case 0: return texelFetch(g0, t).x;
+    case 1: return texelFetch(g1, t).x;
+    case 2: return texelFetch(g2, t).x;
+    case 3: return texelFetch(g3, t).x;
+    case 4: return texelFetch(g4, t).x;
+    default: return texelFetch(g5, t).x;
+  }
+}
+
+// DoG layer `layer` at pixel i (row-major, pitch included).
+float dog(int layer, int i) {
+  return pixel16(levelTexel(layer + 1, i >> 1), i) - pixel16(levelTexel(layer, i >> 1), i);
+}
+
+#endif
