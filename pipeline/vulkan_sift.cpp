@@ -43,6 +43,7 @@ uint64_t argsOffset(ListId list, uint32_t octave) {
 
 constexpr uint32_t kDetectPixels = 8;  // pixels per invocation of detect.comp
 static_assert(kDetectPixels * 3 <= 32, "detect.comp keeps one hit bit per pixel and layer in a uint");
+static_assert(kDetectPixels % 2 == 0, "detect.comp reads its columns in pairs");
 
 struct DetectPush {
   int32_t width, height, pitch, octave;
