@@ -24,9 +24,14 @@ struct Groups {
 /// How a kernel uses a buffer binding; the sequence derives barriers from it. Read, Write
 /// and ReadWrite bind a storage buffer. Texels binds the range read-only as a uniform texel
 /// buffer of 32-bit uints (VK_FORMAT_R32_UINT; in GLSL a `usamplerBuffer` read with
-/// texelFetch(...).x): CPU drivers fetch texels with one vector gather, where llvmpipe loads
-/// a storage buffer one lane at a time with a branch per lane.
-enum class Access { Read, Write, ReadWrite, Texels };
+/// texelFetch(...).x), Texels2 of uint pairs (VK_FORMAT_R32G32_UINT, texelFetch(...).xy):
+/// CPU drivers fetch texels with vector gathers, where llvmpipe loads a storage buffer one
+/// lane at a time with a branch per lane, and each fetch is a call there, so wider texels
+/// mean fewer calls.
+enum class Access { Read, Write, ReadWrite, Texels, Texels2 };
+
+/// Bytes per texel of a texel binding; 0 for storage buffers.
+inline uint32_t texelBytes(Access a) { return a == Access::Texels ? 4 : a == Access::Texels2 ? 8 : 0; }
 
 /// Everything that makes a kernel. Conventions shared with shaders/common.glsl:
 /// specialization constant ids 0, 1, 2 are the workgroup size (local_size_{x,y,z}_id);

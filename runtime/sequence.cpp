@@ -170,17 +170,17 @@ VkDescriptorSet Sequence::bind(const Kernel& kernel, std::initializer_list<Buffe
                                std::to_string(alignment) + ")");
     };
     const Access a = desc.bindings[i];
-    if (a == Access::Texels) {
-      if (bytes % 4 || bytes / 4 > dev.max_texel_buffer_elements)
-        throw DeviceLimitError("kernel " + desc.name + ": binding " + std::to_string(i) + " of " +
-                               std::to_string(bytes / 4) + " texels (buffer '" + r.buffer->name() +
-                               "') is not a whole number of 4-byte texels within maxTexelBufferElements (" +
-                               std::to_string(dev.max_texel_buffer_elements) + ") on " + dev.name +
-                               "; process the data in chunks");
+    if (const uint32_t texel = texelBytes(a)) {
+      if (bytes % texel || bytes / texel > dev.max_texel_buffer_elements)
+        throw DeviceLimitError(
+            "kernel " + desc.name + ": binding " + std::to_string(i) + " of " + std::to_string(bytes) +
+            " bytes (buffer '" + r.buffer->name() + "') is not a whole number of " + std::to_string(texel) +
+            "-byte texels within maxTexelBufferElements (" + std::to_string(dev.max_texel_buffer_elements) +
+            ") on " + dev.name + "; process the data in chunks");
       requireAligned(dev.min_texel_buffer_offset_alignment, "minTexelBufferOffsetAlignment");
       VkBufferViewCreateInfo view_info{VK_STRUCTURE_TYPE_BUFFER_VIEW_CREATE_INFO};
       view_info.buffer = r.buffer->handle();
-      view_info.format = VK_FORMAT_R32_UINT;
+      view_info.format = texel == 8 ? VK_FORMAT_R32G32_UINT : VK_FORMAT_R32_UINT;
       view_info.offset = r.offset;
       view_info.range = bytes;
       VkBufferView view = VK_NULL_HANDLE;
@@ -198,7 +198,7 @@ VkDescriptorSet Sequence::bind(const Kernel& kernel, std::initializer_list<Buffe
       requireAligned(dev.min_storage_buffer_offset_alignment, "minStorageBufferOffsetAlignment");
     }
     infos.push_back({r.buffer->handle(), r.offset, bytes});
-    const bool reads_only = a == Access::Read || a == Access::Texels;
+    const bool reads_only = a == Access::Read || texelBytes(a);
     const VkAccessFlags access = reads_only ? VK_ACCESS_SHADER_READ_BIT
                                  : (a == Access::Write)
                                      ? VK_ACCESS_SHADER_WRITE_BIT
@@ -228,7 +228,7 @@ VkDescriptorSet Sequence::bind(const Kernel& kernel, std::initializer_list<Buffe
     writes[b].dstSet = set;
     writes[b].dstBinding = b;
     writes[b].descriptorCount = 1;
-    if (desc.bindings[b] == Access::Texels) {
+    if (texelBytes(desc.bindings[b])) {
       writes[b].descriptorType = VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER;
       writes[b].pTexelBufferView = &views_[view++];
     } else {

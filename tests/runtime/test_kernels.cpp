@@ -156,6 +156,34 @@ TEST_F(KernelTest, TexelBindingsReadTheirRangeAfterTheWriter) {
   }
 }
 
+// Texel pairs: 8-byte texels, in order, from the range's offset; a partial pair is refused.
+TEST_F(KernelTest, TexelPairBindingsReadPairsInOrder) {
+  Context& ctx = context();
+  const uint32_t n = 1000, first = 64, pairs = 150;  // first * 4 bytes: a multiple of 256
+  Buffer pattern(ctx, n * 4, MemoryUsage::Device, "pattern");
+  Buffer out(ctx, n * 4, MemoryUsage::Device, "copy");
+  auto write = ctx.kernel(
+      {"affine_pattern", shaders::runtime_affine_pattern, {Access::Write}, 4, {64, 1, 1}, {5u, 1u}});
+  auto copy = ctx.kernel({"copy_texel_pairs",
+                          shaders::runtime_copy_texel_pairs,
+                          {Access::Texels2, Access::Write},
+                          4,
+                          {64, 1, 1},
+                          {}});
+  Sequence seq(ctx);
+  seq.begin();
+  seq.fill(out, test::kPoison);
+  seq.dispatch(*write, {pattern}, {write->groupsFor(n)}, n);
+  seq.dispatch(*copy, {BufferRange(pattern, first * 4, pairs * 8), out}, {copy->groupsFor(pairs + 5)},
+               pairs + 5);
+  EXPECT_THROW(seq.dispatch(*copy, {BufferRange(pattern, 0, 12), out}, {1}, 1u), DeviceLimitError);
+  seq.eval();
+  auto v = download<uint32_t>(ctx, out, 2 * (pairs + 5) + 1);
+  for (uint32_t i = 0; i < 2 * pairs; ++i) ASSERT_EQ(v[i], (first + i) * 5 + 1) << "at " << i;
+  for (uint32_t i = 2 * pairs; i < 2 * (pairs + 5); ++i) ASSERT_EQ(v[i], 0u) << "past the range, at " << i;
+  EXPECT_EQ(v[2 * (pairs + 5)], test::kPoison);
+}
+
 TEST_F(KernelTest, TexelBindingsOutsideTheDeviceLimitsAreClearErrors) {
   Context& ctx = context();
   const DeviceInfo& dev = ctx.device();
