@@ -59,7 +59,7 @@ const Kernel& DeviceBlur::kernel(int radius, bool horizontal) {
     k = context_.kernel(
         {storage_ == BlurStorage::Fixed16 ? "gaussian_blur16" : "gaussian_blur",
          storage_ == BlurStorage::Fixed16 ? shaders::image_gaussian_blur16 : shaders::image_gaussian_blur,
-         {Access::Texels, Access::Write},
+         {horizontal || storage_ != BlurStorage::Fixed16 ? Access::Texels : Access::Texels2, Access::Write},
          sizeof(int32_t) * 4 + sizeof(float) * (kMaxBlurRadius + 1),
          {kBlurWorkgroup, 1, 1},
          {static_cast<uint32_t>(radius), outputs_, horizontal ? 1u : 0u}});

@@ -41,9 +41,7 @@ uint64_t argsOffset(ListId list, uint32_t octave) {
   return offsetof(Control, lists) + sizeof(List) * list + offsetof(List, args) + octave * 12;
 }
 
-constexpr uint32_t kDetectPixels = 8;  // pixels per invocation of detect.comp
-static_assert(kDetectPixels * 3 <= 32, "detect.comp keeps one hit bit per pixel and layer in a uint");
-static_assert(kDetectPixels % 2 == 0, "detect.comp reads its columns in pairs");
+constexpr uint32_t kDetectPixels = 8;  // pixels per invocation of detect.comp (PIXELS, written out there)
 
 struct DetectPush {
   int32_t width, height, pitch, octave;
@@ -126,14 +124,15 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
   // level chosen per lane is an offset, not a choice among bindings) or one binding per level,
   // for octaves whose levels exceed maxTexelBufferElements together. Detection and refinement
   // read all L + 3 levels (sift/levels.glsl), orientation and descriptors layers 1..3.
-  const Access T = Access::Texels;
+  // Detection reads runs of four pixels, so as texel pairs.
+  const Access T = Access::Texels, T2 = Access::Texels2;
   for (uint32_t one_range : {0u, 1u}) {
     detect_[one_range] = context.kernel({"sift_detect",
                                          shaders::sift_detect,
-                                         {T, T, T, T, T, T, Access::Write, Access::ReadWrite},
+                                         {T2, T2, T2, T2, T2, T2, Access::Write, Access::ReadWrite},
                                          sizeof(DetectPush),
                                          list_wg,
-                                         {kDetectPixels, layers, one_range}});
+                                         {layers, one_range}});
     refine_[one_range] = context.kernel({"sift_refine",
                                          shaders::sift_refine,
                                          {T, T, T, T, T, T, Access::Read, Access::Write, Access::ReadWrite},
@@ -297,7 +296,7 @@ void VulkanSift::record(int width, int height) {
     seq.dispatch(*detect_[b.one_range], {g[0], g[1], g[2], g[3], g[4], g[5], detected_, control_},
                  {(per_row + kKeypointWorkgroup - 1) / kKeypointWorkgroup, inner_h, 1},
                  DetectPush{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), threshold, capacity_,
-                            static_cast<uint32_t>(oct.level_stride / 4)});
+                            static_cast<uint32_t>(oct.level_stride / 8)});
   }
   seq.timestamp("detect");
 

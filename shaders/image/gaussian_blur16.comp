@@ -22,7 +22,7 @@ layout(push_constant) uniform Params {
 
 #include "sift/fixed16.glsl"
 
-vec4 LOAD4(int i) { return unpack4(uvec2(texelFetch(src, 2 * i).x, texelFetch(src, 2 * i + 1).x)); }
+vec4 LOAD4(int i) { return unpack4(texelFetch(src, i).xy); }
 float LOAD1(int i) { return pixel16(texelFetch(src, i >> 1).x, i); }
 void STORE4(int i, vec4 v) { dst[i] = pack4(v); }
 

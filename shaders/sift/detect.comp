@@ -7,9 +7,9 @@
 // a per-pixel kernel costs every pixel: hence the split, and hence an invocation gathers its
 // hits in a bit mask and appends them once (two atomics and a store per pixel and layer were
 // a tenth of the kernel on lavapipe). Loads dominate too: the Gaussian levels are read as
-// texels (one vector gather on lavapipe) of two pixels, and invocation (x, y) slides along
-// PIXELS consecutive pixels of row y, loading each pair of columns of the octave's levels
-// once (3 rows each) and testing every layer on them. Every loop has a constant trip count and unrolls: an array
+// texel pairs (a vector gather each on lavapipe) of four pixels, and invocation (x, y) tests
+// PIXELS consecutive pixels of row y, loading the octave's levels at each run of four
+// columns once (3 rows each) and testing every layer on them. Every loop has a constant trip count and unrolls: an array
 // indexed by a loop counter that stays a variable lives in scratch memory on CPU drivers,
 // read lane by lane (it tripled this kernel's time).
 #extension GL_GOOGLE_include_directive : require
@@ -17,9 +17,9 @@
 #include "common.glsl"
 #include "sift/control.glsl"
 
-layout(constant_id = 3) const int PIXELS = 8;  // even: columns are read in pairs
-layout(constant_id = 4) const int LAYERS = 3;  // at most 3: six Gaussian levels, five DoG layers
-layout(constant_id = 5) const bool ONE_RANGE = true;
+layout(constant_id = 3) const int LAYERS = 3;  // at most 3: six Gaussian levels, five DoG layers
+layout(constant_id = 4) const bool ONE_RANGE = true;
+const int PIXELS = 8;  // per invocation, written out in main()
 
 layout(std430, binding = 6) writeonly buffer Detected { uint detected[]; };  // x | y << 13 | layer << 26
 layout(std430, binding = 7) buffer Control { SiftControl control; };
@@ -35,7 +35,7 @@ layout(push_constant) uniform Params {
 
 #include "sift/levels.glsl"
 
-const int BORDER = 5;  // SIFT_IMG_BORDER: odd, so x0 - 1 and every pair start are even
+const int BORDER = 5;  // SIFT_IMG_BORDER: x0 - 1 = 8 gid + 4 starts a texel pair
 
 // What the test needs of a column, per DoG layer: row y, and the largest and smallest of
 // rows y-1 .. y+1. Each column is reduced once and serves three pixels.
@@ -43,33 +43,36 @@ struct Column {
   float v[5], hi[5], lo[5];
 };
 
-// Two adjacent columns.
-struct Pair {
-  Column a, b;
+// Four adjacent columns.
+struct Quad {
+  Column c[4];
 };
 
-// Columns x and x + 1, x even: rows y-1 .. y+1 of each level are one texel each.
-Pair load(int x, int y) {
-  const int t = (y * pitch + x) >> 1, row = pitch >> 1;
-  Pair c;
-  uint below0 = levelTexel(0, t - row), below1 = levelTexel(0, t), below2 = levelTexel(0, t + row);
+vec4 unpackLevels(uvec2 w) { return vec4(w.x & 0xffffu, w.x >> 16, w.y & 0xffffu, w.y >> 16); }
+
+// Columns x .. x + 3, x a multiple of 4: rows y-1 .. y+1 of each level are one texel pair each.
+Quad load(int x, int y) {
+  const int t = (y * pitch + x) >> 2, row = pitch >> 2;
+  Quad q;
+  vec4 below0 = unpackLevels(levelTexel2(0, t - row)), below1 = unpackLevels(levelTexel2(0, t)),
+       below2 = unpackLevels(levelTexel2(0, t + row));
   [[unroll]] for (int l = 0; l < LAYERS + 2; ++l) {
-    const uint above0 = levelTexel(l + 1, t - row), above1 = levelTexel(l + 1, t), above2 = levelTexel(l + 1, t + row);
-    // Exact differences of the stored values, both columns at once.
-    const vec2 d0 = (vec2(above0 & 0xffffu, above0 >> 16) - vec2(below0 & 0xffffu, below0 >> 16)) * (1.0 / FIXED16_SCALE);
-    const vec2 d1 = (vec2(above1 & 0xffffu, above1 >> 16) - vec2(below1 & 0xffffu, below1 >> 16)) * (1.0 / FIXED16_SCALE);
-    const vec2 d2 = (vec2(above2 & 0xffffu, above2 >> 16) - vec2(below2 & 0xffffu, below2 >> 16)) * (1.0 / FIXED16_SCALE);
-    c.a.v[l] = d1.x;
-    c.a.hi[l] = max(max(d0.x, d1.x), d2.x);
-    c.a.lo[l] = min(min(d0.x, d1.x), d2.x);
-    c.b.v[l] = d1.y;
-    c.b.hi[l] = max(max(d0.y, d1.y), d2.y);
-    c.b.lo[l] = min(min(d0.y, d1.y), d2.y);
+    const vec4 above0 = unpackLevels(levelTexel2(l + 1, t - row)), above1 = unpackLevels(levelTexel2(l + 1, t)),
+               above2 = unpackLevels(levelTexel2(l + 1, t + row));
+    // Exact differences of the stored values, four columns at once.
+    const vec4 d0 = (above0 - below0) * (1.0 / FIXED16_SCALE), d1 = (above1 - below1) * (1.0 / FIXED16_SCALE),
+               d2 = (above2 - below2) * (1.0 / FIXED16_SCALE);
+    const vec4 hi = max(max(d0, d1), d2), lo = min(min(d0, d1), d2);
+    [[unroll]] for (int k = 0; k < 4; ++k) {
+      q.c[k].v[l] = d1[k];
+      q.c[k].hi[l] = hi[k];
+      q.c[k].lo[l] = lo[k];
+    }
     below0 = above0;
     below1 = above1;
     below2 = above2;
   }
-  return c;
+  return q;
 }
 
 // Tests pixel x0 + i (columns left, mid, right) in every layer; sets its bits of hits.
@@ -106,15 +109,19 @@ void main() {
   const int y = int(gl_GlobalInvocationID.y) + BORDER;
   const int x0 = int(gl_GlobalInvocationID.x) * PIXELS + BORDER;
   if (y >= height - BORDER || x0 >= width - BORDER) return;
-  // Pixels x0 + 2j and x0 + 2j + 1 take columns x0 + 2j - 1 .. x0 + 2j + 2: the pair before and
-  // the pair after. Columns past the row's end read its padding or the next row, unused.
-  Pair before = load(x0 - 1, y);
+  // Pixel x0 + i takes columns x0 + i - 1 .. x0 + i + 1: column k = x0 - 1 + k of a, b, c
+  // below. Written out, so that every index is a constant. Columns past the row's end read
+  // its padding or the next row; their pixels are not tested.
+  const int last = width - BORDER;  // pixels x < last are tested
+  const Quad a = load(x0 - 1, y), b = load(x0 + 3, y), c = load(x0 + 7, y);
   uint hits = 0u;
-  [[unroll]] for (int j = 0; j < PIXELS / 2; ++j) {
-    const Pair after = load(x0 + 2 * j + 1, y);
-    test(before.a, before.b, after.a, 2 * j, x0 + 2 * j < width - BORDER, hits);
-    test(before.b, after.a, after.b, 2 * j + 1, x0 + 2 * j + 1 < width - BORDER, hits);
-    before = after;
-  }
+  test(a.c[0], a.c[1], a.c[2], 0, x0 < last, hits);
+  test(a.c[1], a.c[2], a.c[3], 1, x0 + 1 < last, hits);
+  test(a.c[2], a.c[3], b.c[0], 2, x0 + 2 < last, hits);
+  test(a.c[3], b.c[0], b.c[1], 3, x0 + 3 < last, hits);
+  test(b.c[0], b.c[1], b.c[2], 4, x0 + 4 < last, hits);
+  test(b.c[1], b.c[2], b.c[3], 5, x0 + 5 < last, hits);
+  test(b.c[2], b.c[3], c.c[0], 6, x0 + 6 < last, hits);
+  test(b.c[3], c.c[0], c.c[1], 7, x0 + 7 < last, hits);
   if (hits != 0u) append(x0, y, hits);
 }

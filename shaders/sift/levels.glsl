@@ -20,7 +20,8 @@ layout(binding = 3) uniform usamplerBuffer g3;
 layout(binding = 4) uniform usamplerBuffer g4;
 layout(binding = 5) uniform usamplerBuffer g5;
 
-// Texel t (pixels 2t and 2t + 1) of Gaussian level `level`.
+// Texel t (pixels 2t and 2t + 1) of Gaussian level `level`, the levels bound as
+// Access::Texels (level_texels in 4-byte texels).
 uint levelTexel(int level, int t) {
   if (ONE_RANGE) return texelFetch(g0, level * int(level_texels) + t).x;
   switch (level) {  // a constant after unrolling where the caller's level is
@@ -30,6 +31,21 @@ uint levelTexel(int level, int t) {
     case 3: return texelFetch(g3, t).x;
     case 4: return texelFetch(g4, t).x;
     default: return texelFetch(g5, t).x;
+  }
+}
+
+// Texel pair t (pixels 4t .. 4t + 3) of Gaussian level `level`, the levels bound as
+// Access::Texels2 (level_texels in 8-byte texels): half the fetches where a kernel reads runs
+// of four pixels.
+uvec2 levelTexel2(int level, int t) {
+  if (ONE_RANGE) return texelFetch(g0, level * int(level_texels) + t).xy;
+  switch (level) {  // a constant after unrolling where the caller's level is
+    case 0: return texelFetch(g0, t).xy;
+    case 1: return texelFetch(g1, t).xy;
+    case 2: return texelFetch(g2, t).xy;
+    case 3: return texelFetch(g3, t).xy;
+    case 4: return texelFetch(g4, t).xy;
+    default: return texelFetch(g5, t).xy;
   }
 }
 
