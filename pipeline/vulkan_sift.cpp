@@ -55,7 +55,7 @@ struct RefinePush {
 };
 struct KeypointPush {
   int32_t width, height, pitch, octave;
-  uint32_t capacity, layer_words;
+  uint32_t capacity, level_texels;
 };
 struct ArgsPush {
   uint32_t octaves, capacity;
@@ -122,9 +122,9 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
       {"sift_downsample", shaders::sift_downsample, {Access::Read, Access::Write}, 16, image_wg, {}});
   // Two variants each: the Gaussian levels a kernel reads in one binding (the fast path: a
   // level chosen per lane is an offset, not a choice among bindings) or one binding per level,
-  // for octaves whose levels exceed maxTexelBufferElements together. Detection and refinement
-  // read all L + 3 levels (sift/levels.glsl), orientation and descriptors layers 1..3.
-  // Detection reads runs of four pixels, so as texel pairs.
+  // for octaves whose levels exceed maxTexelBufferElements together. Every kernel after the
+  // pyramid binds all L + 3 levels first (sift/levels.glsl); detection reads runs of four
+  // pixels, so as texel pairs.
   const Access T = Access::Texels, T2 = Access::Texels2;
   for (uint32_t one_range : {0u, 1u}) {
     detect_[one_range] = context.kernel({"sift_detect",
@@ -139,20 +139,20 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
                                          sizeof(RefinePush),
                                          list_wg,
                                          {layers, one_range}});
-    orientation_[one_range] = context.kernel(
-        {"sift_orientation",
-         shaders::sift_orientation,
-         {Access::Texels, Access::Texels, Access::Texels, Access::Read, Access::Write, Access::ReadWrite},
-         sizeof(KeypointPush),
-         list_wg,
-         {one_range}});
-    descriptor_[one_range] = context.kernel(
-        {"sift_descriptor",
-         shaders::sift_descriptor,
-         {Access::Texels, Access::Texels, Access::Texels, Access::Read, Access::Write, Access::Read},
-         sizeof(KeypointPush),
-         {std::max(1u, context.device().subgroup_size), 1, 1},  // one subgroup per keypoint
-         {one_range}});
+    orientation_[one_range] =
+        context.kernel({"sift_orientation",
+                        shaders::sift_orientation,
+                        {T, T, T, T, T, T, Access::Read, Access::Write, Access::ReadWrite},
+                        sizeof(KeypointPush),
+                        list_wg,
+                        {one_range}});
+    descriptor_[one_range] =
+        context.kernel({"sift_descriptor",
+                        shaders::sift_descriptor,
+                        {T, T, T, T, T, T, Access::Read, Access::Write, Access::Read},
+                        sizeof(KeypointPush),
+                        {std::max(1u, context.device().subgroup_size), 1, 1},  // one subgroup per keypoint
+                        {one_range}});
   }
   select_ = context.kernel({"sift_select",
                             shaders::sift_select,
@@ -268,8 +268,9 @@ void VulkanSift::record(int width, int height) {
   }
   seq.timestamp("pyramid");
 
-  // Detection and refinement read all L + 3 levels: in one binding when they fit it (the
-  // other five alias it, unread), else one per level (levels past L + 2 alias the last).
+  // The kernels after the pyramid read all L + 3 levels: in one binding when they fit it (the
+  // other five alias it, unread), else one per level (levels past L + 2 alias the last). The
+  // limit is counted in 4-byte texels, so detection's 8-byte texels fit whenever it holds.
   const uint64_t range_limit =
       std::min<uint64_t>(context_.device().max_texel_buffer_elements * 4, binding_limit_);
   struct LevelBindings {
@@ -296,7 +297,7 @@ void VulkanSift::record(int width, int height) {
     seq.dispatch(*detect_[b.one_range], {g[0], g[1], g[2], g[3], g[4], g[5], detected_, control_},
                  {(per_row + kKeypointWorkgroup - 1) / kKeypointWorkgroup, inner_h, 1},
                  DetectPush{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), threshold, capacity_,
-                            static_cast<uint32_t>(oct.level_stride / 8)});
+                            oct.levelTexels(Access::Texels2)});
   }
   seq.timestamp("detect");
 
@@ -317,26 +318,24 @@ void VulkanSift::record(int width, int height) {
                     static_cast<float>(options_.edge_threshold),
                     static_cast<float>(options_.sigma),
                     capacity_,
-                    static_cast<uint32_t>(oct.level_stride / 4)};
+                    oct.levelTexels(Access::Texels)};
     seq.dispatchIndirect(*refine_[b.one_range],
                          {g[0], g[1], g[2], g[3], g[4], g[5], detected_, refined_, control_},
                          BufferRange(control_, argsOffset(kDetected, o), 12), push);
   }
   seq.timestamp("refine");
 
-  // Orientation and descriptors: per octave, over that octave's segment of `list`, with the
-  // octave's Gaussian layers 1..3 (where keypoints live) bound first.
+  // Orientation and descriptors: per octave, over that octave's segment of `list`.
   auto overKeypoints = [&](const std::shared_ptr<const Kernel>* variants, const Buffer& in, const Buffer& out,
                            ListId list) {
     for (uint32_t o = 0; o < n_octaves; ++o) {
       const Octave& oct = octaves_[o];
-      const BufferRange layers = oct.levelSpan(1, 3);
-      const bool one_range = layers.bytes() <= range_limit;
+      const LevelBindings b = levelBindings(oct);
+      const auto& g = b.levels;
       KeypointPush push{oct.width, oct.height,
                         oct.pitch, static_cast<int32_t>(o),
-                        capacity_, static_cast<uint32_t>(oct.level_stride / 4)};
-      seq.dispatchIndirect(*variants[one_range ? 1 : 0],
-                           {one_range ? layers : oct.level(1), oct.level(2), oct.level(3), in, out, control_},
+                        capacity_, oct.levelTexels(Access::Texels)};
+      seq.dispatchIndirect(*variants[b.one_range], {g[0], g[1], g[2], g[3], g[4], g[5], in, out, control_},
                            BufferRange(control_, argsOffset(list, o), 12), push);
     }
   };

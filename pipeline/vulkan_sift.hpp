@@ -41,6 +41,10 @@ class VulkanSift : public FeatureExtractor {
     Buffer levels;  // octave_layers + 3 Gaussian levels (16-bit fixed point), level_stride apart
     uint64_t level_bytes = 0, level_stride = 0;
     BufferRange level(int i) const { return BufferRange(levels, i * level_stride, level_bytes); }
+    /// Texels of a level binding from one level to the next (the kernels' level_texels).
+    uint32_t levelTexels(Access texels) const {
+      return static_cast<uint32_t>(level_stride / texelBytes(texels));
+    }
     /// Levels first .. last in one range.
     BufferRange levelSpan(int first, int last) const {
       return BufferRange(levels, first * level_stride, (last - first) * level_stride + level_bytes);
@@ -56,7 +60,7 @@ class VulkanSift : public FeatureExtractor {
   double base_sigma_ = 0;             // blur of the (doubled) input to reach sigma
   DeviceBlur blur_;
   std::shared_ptr<const Kernel> init_, downsample_, select_;
-  // [1]: the levels a kernel reads in one binding (all for detect and refine, 1..3 for the others)
+  // [1]: the octave's levels in one binding
   std::shared_ptr<const Kernel> detect_[2], refine_[2], orientation_[2], descriptor_[2];
   std::shared_ptr<const Kernel> args_[4];  // per list: detected, refined, oriented, selected
   Sequence sequence_;

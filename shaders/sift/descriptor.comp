@@ -14,16 +14,16 @@
 #include "sift/sift_common.glsl"
 #include "sift/control.glsl"
 
-layout(std430, binding = 3) readonly buffer Selected { SiftKeypoint selected[]; };
-layout(std430, binding = 4) writeonly buffer Descriptors { float descriptors[]; };  // 128 per keypoint
-layout(std430, binding = 5) readonly buffer Control { SiftControl control; };
+layout(std430, binding = 6) readonly buffer Selected { SiftKeypoint selected[]; };
+layout(std430, binding = 7) writeonly buffer Descriptors { float descriptors[]; };  // 128 per keypoint
+layout(std430, binding = 8) readonly buffer Control { SiftControl control; };
 layout(push_constant) uniform Params {
   int width;
   int height;
   int pitch;
   int octave;
   uint capacity;
-  uint layer_words;  // ONE_RANGE: uints from one Gaussian layer to the next in binding 0
+  uint level_texels;  // ONE_RANGE: texels from one Gaussian level to the next in binding 0
 };
 
 const int D = 4;                     // SIFT_DESCR_WIDTH
@@ -33,7 +33,8 @@ const float MAG_THR = 0.2;           // SIFT_DESCR_MAG_THR
 const float INT_DESCR_FCTR = 512.0;  // SIFT_INT_DESCR_FCTR
 const int HIST = (D + 2) * (D + 2) * (N + 2);
 
-#include "sift/layers.glsl"
+layout(constant_id = 3) const bool ONE_RANGE = true;
+#include "sift/levels.glsl"  // bindings 0 .. 5: the octave's Gaussian levels
 
 // Narrows [lo, hi] to the integers dx with a * dx in (below, above), widened by one column
 // on each side against rounding.
@@ -96,8 +97,8 @@ void main() {
             c < width - 1))
         continue;
       const int p = r * pitch + c;
-      const float gx = gauss(k.layer, p + 1) - gauss(k.layer, p - 1);
-      const float gy = gauss(k.layer, p - pitch) - gauss(k.layer, p + pitch);
+      const float gx = level16(k.layer, p + 1) - level16(k.layer, p - 1);
+      const float gy = level16(k.layer, p - pitch) - level16(k.layer, p + pitch);
       const float w = exp((c_rot * c_rot + r_rot * r_rot) * exp_scale);
       float obin = (fastAtan2Deg(gy, gx) - ori) * bins_per_rad;
       const float mag = sqrt(gx * gx + gy * gy) * w;

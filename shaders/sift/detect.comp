@@ -43,12 +43,14 @@ struct Column {
   float v[5], hi[5], lo[5];
 };
 
+// Four stored 16-bit values, unscaled: detection subtracts levels first and scales the
+// differences (fixed16.glsl's unpack4 scales each value, which measured 12 against 10 ms).
+vec4 unpackLevels(uvec2 w) { return vec4(w.x & 0xffffu, w.x >> 16, w.y & 0xffffu, w.y >> 16); }
+
 // Four adjacent columns.
 struct Quad {
   Column c[4];
 };
-
-vec4 unpackLevels(uvec2 w) { return vec4(w.x & 0xffffu, w.x >> 16, w.y & 0xffffu, w.y >> 16); }
 
 // Columns x .. x + 3, x a multiple of 4: rows y-1 .. y+1 of each level are one texel pair each.
 Quad load(int x, int y) {
@@ -60,8 +62,7 @@ Quad load(int x, int y) {
     const vec4 above0 = unpackLevels(levelTexel2(l + 1, t - row)), above1 = unpackLevels(levelTexel2(l + 1, t)),
                above2 = unpackLevels(levelTexel2(l + 1, t + row));
     // Exact differences of the stored values, four columns at once.
-    const vec4 d0 = (above0 - below0) * (1.0 / FIXED16_SCALE), d1 = (above1 - below1) * (1.0 / FIXED16_SCALE),
-               d2 = (above2 - below2) * (1.0 / FIXED16_SCALE);
+    const vec4 d0 = (above0 - below0) * (1.0 / FIXED16_SCALE), d1 = (above1 - below1) * (1.0 / FIXED16_SCALE), d2 = (above2 - below2) * (1.0 / FIXED16_SCALE);
     const vec4 hi = max(max(d0, d1), d2), lo = min(min(d0, d1), d2);
     [[unroll]] for (int k = 0; k < 4; ++k) {
       q.c[k].v[l] = d1[k];

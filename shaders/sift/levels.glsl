@@ -1,8 +1,8 @@
 // Gaussian levels 0 .. LAYERS + 2 of an octave (16-bit fixed point, two pixels per texel) for
-// the kernels that test the differences of Gaussians (detect, refine). DoG layer l is level
-// l + 1 minus level l, computed where it is read: the difference of two stored levels is
-// exact, the same float the pyramid used to store, and not storing it saved a float write and
-// a load per pixel of every level's column pass. With ONE_RANGE, binding 0 spans all levels
+// the SIFT kernels after the pyramid. DoG layer l is level l + 1 minus level l, computed where
+// it is read (detect, refine): the difference of two stored levels is exact, the same float
+// the pyramid used to store, and not storing it saved a float write and a load per pixel of
+// every level's column pass. With ONE_RANGE, binding 0 spans all levels
 // and a level is an offset (push constant level_texels: texels from one level to the next),
 // so a level chosen per lane costs one read; without it (levels too large for one binding),
 // bindings 0 .. 5 hold one level each.
@@ -20,38 +20,30 @@ layout(binding = 3) uniform usamplerBuffer g3;
 layout(binding = 4) uniform usamplerBuffer g4;
 layout(binding = 5) uniform usamplerBuffer g5;
 
-// Texel t (pixels 2t and 2t + 1) of Gaussian level `level`, the levels bound as
-// Access::Texels (level_texels in 4-byte texels).
-uint levelTexel(int level, int t) {
-  if (ONE_RANGE) return texelFetch(g0, level * int(level_texels) + t).x;
+// Texel t of Gaussian level `level` (level_texels counts texels of the view's format).
+uvec4 levelFetch(int level, int t) {
+  if (ONE_RANGE) return texelFetch(g0, level * int(level_texels) + t);
   switch (level) {  // a constant after unrolling where the caller's level is
-    case 0: return texelFetch(g0, t).x;
-    case 1: return texelFetch(g1, t).x;
-    case 2: return texelFetch(g2, t).x;
-    case 3: return texelFetch(g3, t).x;
-    case 4: return texelFetch(g4, t).x;
-    default: return texelFetch(g5, t).x;
+    case 0: return texelFetch(g0, t);
+    case 1: return texelFetch(g1, t);
+    case 2: return texelFetch(g2, t);
+    case 3: return texelFetch(g3, t);
+    case 4: return texelFetch(g4, t);
+    default: return texelFetch(g5, t);
   }
 }
 
-// Texel pair t (pixels 4t .. 4t + 3) of Gaussian level `level`, the levels bound as
-// Access::Texels2 (level_texels in 8-byte texels): half the fetches where a kernel reads runs
-// of four pixels.
-uvec2 levelTexel2(int level, int t) {
-  if (ONE_RANGE) return texelFetch(g0, level * int(level_texels) + t).xy;
-  switch (level) {  // a constant after unrolling where the caller's level is
-    case 0: return texelFetch(g0, t).xy;
-    case 1: return texelFetch(g1, t).xy;
-    case 2: return texelFetch(g2, t).xy;
-    case 3: return texelFetch(g3, t).xy;
-    case 4: return texelFetch(g4, t).xy;
-    default: return texelFetch(g5, t).xy;
-  }
-}
+// Texel t (pixels 2t and 2t + 1) of a level, the levels bound as Access::Texels.
+uint levelTexel(int level, int t) { return levelFetch(level, t).x; }
 
-// DoG layer `layer` at pixel i (row-major, pitch included).
-float dog(int layer, int i) {
-  return pixel16(levelTexel(layer + 1, i >> 1), i) - pixel16(levelTexel(layer, i >> 1), i);
-}
+// Texel pair t (pixels 4t .. 4t + 3) of a level, the levels bound as Access::Texels2: half
+// the fetches where a kernel reads runs of four pixels.
+uvec2 levelTexel2(int level, int t) { return levelFetch(level, t).xy; }
+
+// Pixel i (row-major, pitch included) of a level, the levels bound as Access::Texels.
+float level16(int level, int i) { return pixel16(levelTexel(level, i >> 1), i); }
+
+// DoG layer `layer` at pixel i.
+float dog(int layer, int i) { return level16(layer + 1, i) - level16(layer, i); }
 
 #endif

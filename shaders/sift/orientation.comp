@@ -8,16 +8,16 @@
 #include "sift/sift_common.glsl"
 #include "sift/control.glsl"
 
-layout(std430, binding = 3) readonly buffer Refined { SiftKeypoint refined[]; };
-layout(std430, binding = 4) writeonly buffer Oriented { SiftKeypoint oriented[]; };
-layout(std430, binding = 5) buffer Control { SiftControl control; };
+layout(std430, binding = 6) readonly buffer Refined { SiftKeypoint refined[]; };
+layout(std430, binding = 7) writeonly buffer Oriented { SiftKeypoint oriented[]; };
+layout(std430, binding = 8) buffer Control { SiftControl control; };
 layout(push_constant) uniform Params {
   int width;
   int height;
   int pitch;
   int octave;
   uint capacity;
-  uint layer_words;  // ONE_RANGE: uints from one Gaussian layer to the next in binding 0
+  uint level_texels;  // ONE_RANGE: texels from one Gaussian level to the next in binding 0
 };
 
 const int BINS = 36;
@@ -25,7 +25,8 @@ const float ORI_RADIUS = 3.0 * 1.5;  // SIFT_ORI_RADIUS
 const float ORI_SIG = 1.5;           // SIFT_ORI_SIG_FCTR
 const float PEAK_RATIO = 0.8;        // SIFT_ORI_PEAK_RATIO
 
-#include "sift/layers.glsl"
+layout(constant_id = 3) const bool ONE_RANGE = true;
+#include "sift/levels.glsl"  // bindings 0 .. 5: the octave's Gaussian levels
 
 void main() {
   const uint i = gl_GlobalInvocationID.x;
@@ -45,8 +46,8 @@ void main() {
       const int x = k.ix + dx;
       if (x <= 0 || x >= width - 1) continue;
       const int p = y * pitch + x;
-      const float gx = gauss(k.layer, p + 1) - gauss(k.layer, p - 1);
-      const float gy = gauss(k.layer, p - pitch) - gauss(k.layer, p + pitch);
+      const float gx = level16(k.layer, p + 1) - level16(k.layer, p - 1);
+      const float gy = level16(k.layer, p - pitch) - level16(k.layer, p + pitch);
       const float w = exp(float(dx * dx + dy * dy) * expf_scale);
       const float ori = fastAtan2Deg(gy, gx);
       int bin = cvRound(float(BINS) / 360.0 * ori);
