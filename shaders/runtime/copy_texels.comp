@@ -1,14 +1,20 @@
 #version 450
-// dst[i] = src texel i (32-bit uints read through a uniform texel buffer, Access::Texels);
-// texels past the bound range read as 0, which the test uses to see the range's end.
+// dst[WORDS i .. WORDS i + WORDS - 1] = src texel i: 32-bit uints read through a uniform texel
+// buffer, one per texel (WORDS = 1, Access::Texels) or two (WORDS = 2, Access::Texels2).
+// Texels past the bound range read as 0, which the tests use to see the range's end.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
+layout(constant_id = 3) const uint WORDS = 1;
+
 layout(binding = 0) uniform usamplerBuffer src;
 layout(std430, binding = 1) writeonly buffer Dst { uint dst[]; };
-layout(push_constant) uniform Params { uint n; };
+layout(push_constant) uniform Params { uint n; };  // texels
 
 void main() {
   const uint i = flatInvocationIndex();
-  if (i < n) dst[i] = texelFetch(src, int(i)).x;
+  if (i >= n) return;
+  const uvec4 t = texelFetch(src, int(i));
+  dst[WORDS * i] = t.x;
+  if (WORDS == 2) dst[WORDS * i + 1] = t.y;
 }

@@ -128,6 +128,28 @@ TEST_F(KernelTest, StorageRangeBeyondTheDeviceLimitIsAClearError) {
   seq.eval();
 }
 
+// The kernel of shaders/runtime/copy_texels.comp for texels of `access`.
+std::shared_ptr<const Kernel> texelCopy(Context& ctx, Access access) {
+  return ctx.kernel({"copy_texels",
+                     shaders::runtime_copy_texels,
+                     {access, Access::Write},
+                     4,
+                     {64, 1, 1},
+                     {texelBytes(access) / 4}});
+}
+
+// Records: out poisoned, words i * scale + offset written to `pattern` (`words` of them), and
+// `texels` texels of `range` copied to out through a texel binding of `access`.
+void recordPatternCopy(Context& ctx, Sequence& seq, Buffer& pattern, uint32_t words, uint32_t scale,
+                       uint32_t offset, Access access, BufferRange range, Buffer& out, uint32_t texels) {
+  auto write = ctx.kernel(
+      {"affine_pattern", shaders::runtime_affine_pattern, {Access::Write}, 4, {64, 1, 1}, {scale, offset}});
+  auto copy = texelCopy(ctx, access);
+  seq.fill(out, test::kPoison);
+  seq.dispatch(*write, {pattern}, {write->groupsFor(words)}, words);
+  seq.dispatch(*copy, {range, out}, {copy->groupsFor(texels)}, texels);
+}
+
 // A texel binding reads its range from its offset on, after a barrier from the kernel that
 // wrote it (synchronization validation is on), reads 0 past the range, and its views are
 // remade when the sequence is recorded again.
@@ -136,18 +158,12 @@ TEST_F(KernelTest, TexelBindingsReadTheirRangeAfterTheWriter) {
   const uint32_t n = 1000, first = 64, count = 300;  // first * 4 bytes: a multiple of 256
   Buffer pattern(ctx, n * 4, MemoryUsage::Device, "pattern");
   Buffer out(ctx, n * 4, MemoryUsage::Device, "copy");
-  auto write = ctx.kernel(
-      {"affine_pattern", shaders::runtime_affine_pattern, {Access::Write}, 4, {64, 1, 1}, {3u, 7u}});
-  auto copy = ctx.kernel(
-      {"copy_texels", shaders::runtime_copy_texels, {Access::Texels, Access::Write}, 4, {64, 1, 1}, {}});
   Sequence seq(ctx);
   for (int round = 0; round < 2; ++round) {
     SCOPED_TRACE(testing::Message() << "round " << round);
     seq.begin();
-    seq.fill(out, test::kPoison);
-    seq.dispatch(*write, {pattern}, {write->groupsFor(n)}, n);
-    seq.dispatch(*copy, {BufferRange(pattern, first * 4, count * 4), out}, {copy->groupsFor(count + 10)},
-                 count + 10);
+    recordPatternCopy(ctx, seq, pattern, n, 3, 7, Access::Texels, BufferRange(pattern, first * 4, count * 4),
+                      out, count + 10);
     seq.eval();
     auto v = download<uint32_t>(ctx, out, count + 11);
     for (uint32_t i = 0; i < count; ++i) ASSERT_EQ(v[i], (first + i) * 3 + 7) << "at " << i;
@@ -162,21 +178,12 @@ TEST_F(KernelTest, TexelPairBindingsReadPairsInOrder) {
   const uint32_t n = 1000, first = 64, pairs = 150;  // first * 4 bytes: a multiple of 256
   Buffer pattern(ctx, n * 4, MemoryUsage::Device, "pattern");
   Buffer out(ctx, n * 4, MemoryUsage::Device, "copy");
-  auto write = ctx.kernel(
-      {"affine_pattern", shaders::runtime_affine_pattern, {Access::Write}, 4, {64, 1, 1}, {5u, 1u}});
-  auto copy = ctx.kernel({"copy_texel_pairs",
-                          shaders::runtime_copy_texel_pairs,
-                          {Access::Texels2, Access::Write},
-                          4,
-                          {64, 1, 1},
-                          {}});
   Sequence seq(ctx);
   seq.begin();
-  seq.fill(out, test::kPoison);
-  seq.dispatch(*write, {pattern}, {write->groupsFor(n)}, n);
-  seq.dispatch(*copy, {BufferRange(pattern, first * 4, pairs * 8), out}, {copy->groupsFor(pairs + 5)},
-               pairs + 5);
-  EXPECT_THROW(seq.dispatch(*copy, {BufferRange(pattern, 0, 12), out}, {1}, 1u), DeviceLimitError);
+  recordPatternCopy(ctx, seq, pattern, n, 5, 1, Access::Texels2, BufferRange(pattern, first * 4, pairs * 8),
+                    out, pairs + 5);
+  EXPECT_THROW(seq.dispatch(*texelCopy(ctx, Access::Texels2), {BufferRange(pattern, 0, 12), out}, {1}, 1u),
+               DeviceLimitError);
   seq.eval();
   auto v = download<uint32_t>(ctx, out, 2 * (pairs + 5) + 1);
   for (uint32_t i = 0; i < 2 * pairs; ++i) ASSERT_EQ(v[i], (first + i) * 5 + 1) << "at " << i;
@@ -188,8 +195,7 @@ TEST_F(KernelTest, TexelBindingsOutsideTheDeviceLimitsAreClearErrors) {
   Context& ctx = context();
   const DeviceInfo& dev = ctx.device();
   Buffer b(ctx, 1 << 16, MemoryUsage::Device, "texels");
-  auto copy = ctx.kernel(
-      {"copy_texels", shaders::runtime_copy_texels, {Access::Texels, Access::Write}, 4, {64, 1, 1}, {}});
+  auto copy = texelCopy(ctx, Access::Texels);
   Sequence seq(ctx);
   seq.begin();
   if (dev.min_texel_buffer_offset_alignment > 4) {
