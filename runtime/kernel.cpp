@@ -58,8 +58,7 @@ Kernel::Kernel(Context& context, const KernelDesc& desc)
   std::vector<VkDescriptorSetLayoutBinding> bindings(desc.bindings.size());
   for (uint32_t i = 0; i < bindings.size(); ++i) {
     bindings[i].binding = i;
-    bindings[i].descriptorType = texelBytes(desc.bindings[i]) ? VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER
-                                                              : VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+    bindings[i].descriptorType = descriptorType(desc.bindings[i]);
     bindings[i].descriptorCount = 1;
     bindings[i].stageFlags = VK_SHADER_STAGE_COMPUTE_BIT;
   }

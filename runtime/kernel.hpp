@@ -32,6 +32,10 @@ enum class Access { Read, Write, ReadWrite, Texels, Texels2 };
 
 /// Bytes per texel of a texel binding; 0 for storage buffers.
 inline uint32_t texelBytes(Access a) { return a == Access::Texels ? 4 : a == Access::Texels2 ? 8 : 0; }
+/// The descriptor type a binding of this access takes.
+inline VkDescriptorType descriptorType(Access a) {
+  return texelBytes(a) ? VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER : VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+}
 
 /// Everything that makes a kernel. Conventions shared with shaders/common.glsl:
 /// specialization constant ids 0, 1, 2 are the workgroup size (local_size_{x,y,z}_id);

@@ -153,7 +153,7 @@ VkDescriptorSet Sequence::bind(const Kernel& kernel, std::initializer_list<Buffe
   std::vector<VkDescriptorBufferInfo> infos;
   infos.reserve(bindings.size());
   uint32_t i = 0;
-  size_t texel_bindings = 0;
+  const size_t first_view = views_.size();  // this set's views follow, in binding order
   for (const BufferRange& r : bindings) {
     if (!r.buffer || !*r.buffer)
       throw VulkanError("kernel " + desc.name + ": binding " + std::to_string(i) + " has no buffer");
@@ -187,7 +187,6 @@ VkDescriptorSet Sequence::bind(const Kernel& kernel, std::initializer_list<Buffe
       check(vkCreateBufferView(context_.handle(), &view_info, nullptr, &view),
             "creating a texel view of buffer '" + r.buffer->name() + "'");
       views_.push_back(view);
-      ++texel_bindings;
     } else {
       if (bytes > dev.max_storage_buffer_range)
         throw DeviceLimitError("kernel " + desc.name + ": binding " + std::to_string(i) + " of " +
@@ -222,19 +221,17 @@ VkDescriptorSet Sequence::bind(const Kernel& kernel, std::initializer_list<Buffe
     ++pool_in_use_;
   }
   std::vector<VkWriteDescriptorSet> writes(infos.size());
-  size_t view = views_.size() - texel_bindings;
+  size_t view = first_view;
   for (uint32_t b = 0; b < infos.size(); ++b) {
     writes[b] = {VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET};
     writes[b].dstSet = set;
     writes[b].dstBinding = b;
     writes[b].descriptorCount = 1;
-    if (texelBytes(desc.bindings[b])) {
-      writes[b].descriptorType = VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER;
+    writes[b].descriptorType = descriptorType(desc.bindings[b]);
+    if (texelBytes(desc.bindings[b]))
       writes[b].pTexelBufferView = &views_[view++];
-    } else {
-      writes[b].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+    else
       writes[b].pBufferInfo = &infos[b];
-    }
   }
   if (!writes.empty())
     vkUpdateDescriptorSets(context_.handle(), static_cast<uint32_t>(writes.size()), writes.data(), 0,
