@@ -8,10 +8,10 @@
 // hits in a bit mask and appends them once (two atomics and a store per pixel and layer were
 // a tenth of the kernel on lavapipe). Loads dominate too: the Gaussian levels are read as
 // texel pairs (a vector gather each on lavapipe) of four pixels, and invocation (x, y) tests
-// PIXELS consecutive pixels of row y, loading the octave's levels at each run of four
-// columns once (3 rows each) and testing every layer on them. Every loop has a constant trip count and unrolls: an array
-// indexed by a loop counter that stays a variable lives in scratch memory on CPU drivers,
-// read lane by lane (it tripled this kernel's time).
+// PIXELS consecutive pixels of row y, loading the octave's levels at each run of four columns
+// once (3 rows each) and testing every layer on them. Every array index is a constant (loops
+// unroll, main() is written out): an array indexed by a loop counter that stays a variable
+// lives in scratch memory on CPU drivers, read lane by lane (it tripled this kernel's time).
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
