@@ -10,6 +10,8 @@ namespace jaguar {
 
 namespace {
 constexpr uint32_t kBlurWorkgroup = 64;  // lines per workgroup
+// Fewer interior row segments than this are not worth a second dispatch.
+constexpr int kMinInteriorSegments = 4;
 }  // namespace
 
 int gaussianRadius(double sigma) {
@@ -52,17 +54,20 @@ cv::Mat CpuGaussianBlur::blur(const cv::Mat& image, double sigma) {
 DeviceBlur::DeviceBlur(Context& context, BlurStorage storage)
     : context_(context), storage_(storage), outputs_(context.device().isCpu() ? 16 : 4) {}
 
-const Kernel& DeviceBlur::kernel(int radius, bool horizontal) {
-  const int key = radius * 2 + (horizontal ? 1 : 0);
+const Kernel& DeviceBlur::kernel(int radius, Pass pass) {
+  const int key = radius * 3 + static_cast<int>(pass);
+  const bool fixed16 = storage_ == BlurStorage::Fixed16;
   auto& k = kernels_[key];
   if (!k)
     k = context_.kernel(
-        {storage_ == BlurStorage::Fixed16 ? "gaussian_blur16" : "gaussian_blur",
-         storage_ == BlurStorage::Fixed16 ? shaders::image_gaussian_blur16 : shaders::image_gaussian_blur,
-         {horizontal || storage_ != BlurStorage::Fixed16 ? Access::Texels : Access::Texels2, Access::Write},
+        {fixed16 ? "gaussian_blur16" : "gaussian_blur",
+         fixed16 ? shaders::image_gaussian_blur16 : shaders::image_gaussian_blur,
+         // 16-bit: one pixel (LOAD1) from a 4-byte texel, a quad (LOAD4) from 8 bytes
+         {fixed16 && pass != Pass::RowBorder ? Access::Texels2 : Access::Texels, Access::Write},
          sizeof(int32_t) * 4 + sizeof(float) * (kMaxBlurRadius + 1),
          {kBlurWorkgroup, 1, 1},
-         {static_cast<uint32_t>(radius), outputs_, horizontal ? 1u : 0u}});
+         {static_cast<uint32_t>(radius), outputs_, pass != Pass::Column ? 1u : 0u,
+          pass == Pass::RowInterior ? 1u : 0u}});
   return *k;
 }
 
@@ -77,16 +82,33 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
     throw std::invalid_argument("blur pitch " + std::to_string(pitch) +
                                 " must be a multiple of 4 and >= the width");
   struct {
-    int32_t width, height, pitch, unused;
+    int32_t width, height, pitch, segments;  // segments: split | skip << 16 (gaussian_blur.glsl)
     float weights[kMaxBlurRadius + 1];
   } push{width, height, pitch, 0, {}};
   const std::vector<double> w = gaussianWeights(sigma, radius);
   for (int k = 0; k <= radius; ++k) push.weights[k] = static_cast<float>(w[k]);
   const uint32_t W = static_cast<uint32_t>(width), H = static_cast<uint32_t>(height);
-  seq.dispatch(kernel(radius, true), {src, tmp},
-               {(H + kBlurWorkgroup - 1) / kBlurWorkgroup, (W + outputs_ - 1) / outputs_, 1}, push);
+  const uint32_t row_groups = (H + kBlurWorkgroup - 1) / kBlurWorkgroup;
+
+  // Rows: the segments whose window lies inside the row, [lo, hi), in the interior variant;
+  // the others, [0, lo) and [hi, n), in the border variant. One dispatch when few are interior.
+  const int O = static_cast<int>(outputs_), n = (width + O - 1) / O, margin = (radius + 3) & ~3;
+  const int lo = (margin + O - 1) / O, hi = std::max(lo, (width - margin) / O);
+  const int interior = std::min(hi, n) - lo;
+  if (n > 0xffff)  // segment indices travel in 16 bits
+    throw std::invalid_argument("blur width " + std::to_string(width) + " is over the device blur's " +
+                                std::to_string(0xffff * O) + " pixels");
+  if (interior >= kMinInteriorSegments) {
+    push.segments = lo << 16;  // split 0, skip lo
+    seq.dispatch(kernel(radius, Pass::RowInterior), {src, tmp}, {row_groups, uint32_t(interior), 1}, push);
+    push.segments = lo | (interior << 16);
+    seq.dispatch(kernel(radius, Pass::RowBorder), {src, tmp}, {row_groups, uint32_t(n - interior), 1}, push);
+  } else {
+    seq.dispatch(kernel(radius, Pass::RowBorder), {src, tmp}, {row_groups, uint32_t(n), 1}, push);
+  }
+  push.segments = 0;
   const uint32_t column_groups = (W + 3) / 4;
-  seq.dispatch(kernel(radius, false), {tmp, dst},
+  seq.dispatch(kernel(radius, Pass::Column), {tmp, dst},
                {(column_groups + kBlurWorkgroup - 1) / kBlurWorkgroup, (H + outputs_ - 1) / outputs_, 1},
                push);
 }

@@ -31,8 +31,9 @@ enum class BlurStorage {
             ///< the memory traffic, for pyramids of 8-bit images
 };
 
-/// Records separable Gaussian blurs on the device. One pipeline per (radius, direction), made
-/// on first use.
+/// Records separable Gaussian blurs on the device. One pipeline per (radius, pass), made on
+/// first use: columns, and rows in two variants, one for the segments whose window lies
+/// inside the row (read in quads) and one for those at the borders (reflected per pixel).
 class DeviceBlur {
  public:
   /// Outputs per invocation: 16 on CPU devices (loads are gathers there), 4 on GPUs.
@@ -52,7 +53,8 @@ class DeviceBlur {
   uint32_t outputsPerInvocation() const { return outputs_; }
 
  private:
-  const Kernel& kernel(int radius, bool horizontal);
+  enum class Pass { Column, RowBorder, RowInterior };
+  const Kernel& kernel(int radius, Pass pass);
   Context& context_;
   BlurStorage storage_;
   uint32_t outputs_;

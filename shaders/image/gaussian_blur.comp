@@ -10,14 +10,17 @@
 // unroll and the window lives in registers.
 //   horizontal: invocation x = row, y = segment of OUTPUTS pixels along the row;
 //   vertical:   invocation x = group of 4 columns (vec4s), y = segment of OUTPUTS rows.
-// Every window index goes through the border reflection, interior or not: CPU drivers run
-// both sides of a branch, so a separate interior path only added its loads to the border's.
+// Every window index of a row goes through the border reflection (CPU drivers run both sides
+// of a branch, so a border test would add its loads to the interior's), except in the
+// INTERIOR variant: the host dispatches it over the segments whose window needs none, which
+// it then reads as quads, and the border variant over the few others.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
 layout(constant_id = 3) const int RADIUS = 7;
 layout(constant_id = 4) const int OUTPUTS = 16;
 layout(constant_id = 5) const bool HORIZONTAL = true;
+layout(constant_id = 6) const bool INTERIOR = false;  // row pass over interior segments only
 
 layout(binding = 0) uniform usamplerBuffer src;  // float bits, Access::Texels
 layout(std430, binding = 1) writeonly buffer Dst { vec4 dst[]; };
@@ -25,7 +28,7 @@ layout(push_constant) uniform Params {
   int width;
   int height;
   int pitch;  // floats from one row to the next; a multiple of 4
-  int unused;
+  int segments;  // split | skip << 16: see segment()
   float weights[28];
 };
 

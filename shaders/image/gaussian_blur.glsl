@@ -22,13 +22,37 @@ int reflect101(int i, int n) {
 
 const int WINDOW = OUTPUTS + 2 * RADIUS;
 
+// The segment of OUTPUTS pixels (rows) or rows (columns) this invocation computes. A dispatch
+// may cover a subset of a line's segments: `segments` packs split | skip << 16, and workgroup
+// rows y >= split compute segment y + skip (the row pass's interior and border dispatches).
+int segment() {
+  const int y = int(gl_GlobalInvocationID.y);
+  return y + (y >= (segments & 0xffff) ? segments >> 16 : 0);
+}
+
+// Quad-aligned margin of the interior variant's window: it reads whole quads.
+const int MARGIN4 = (RADIUS + 3) & ~3;
+
 void horizontalPass() {
   const int y = int(gl_GlobalInvocationID.x);
-  const int first = int(gl_GlobalInvocationID.y) * OUTPUTS;
+  const int first = segment() * OUTPUTS;
   if (y >= height || first >= width) return;
   const int row = y * pitch;
   float window[WINDOW];
-  [[unroll]] for (int k = 0; k < WINDOW; ++k) window[k] = LOAD1(row + reflect101(first - RADIUS + k, width));
+  if (INTERIOR) {
+    // MARGIN4 <= first and first + OUTPUTS + MARGIN4 <= width (the host dispatches only such
+    // segments here): no reflection, and the window comes in quads, a quarter of the fetches.
+    const int q0 = (row + first - MARGIN4) >> 2;
+    [[unroll]] for (int q = 0; q < (OUTPUTS + 2 * MARGIN4) / 4; ++q) {
+      const vec4 v = LOAD4(q0 + q);
+      [[unroll]] for (int c = 0; c < 4; ++c) {
+        const int k = 4 * q + c - (MARGIN4 - RADIUS);
+        if (k >= 0 && k < WINDOW) window[k] = v[c];
+      }
+    }
+  } else {
+    [[unroll]] for (int k = 0; k < WINDOW; ++k) window[k] = LOAD1(row + reflect101(first - RADIUS + k, width));
+  }
   [[unroll]] for (int j = 0; j < OUTPUTS; j += 4) {
     vec4 out4;
     [[unroll]] for (int c = 0; c < 4; ++c) {
@@ -42,7 +66,7 @@ void horizontalPass() {
 
 void verticalPass() {
   const int group = int(gl_GlobalInvocationID.x);  // columns 4 group .. 4 group + 3
-  const int first = int(gl_GlobalInvocationID.y) * OUTPUTS;
+  const int first = segment() * OUTPUTS;
   if (group * 4 >= width || first >= height) return;
   const int vpitch = pitch >> 2;
   vec4 window[WINDOW];

@@ -9,14 +9,17 @@
 layout(constant_id = 3) const int RADIUS = 7;
 layout(constant_id = 4) const int OUTPUTS = 16;
 layout(constant_id = 5) const bool HORIZONTAL = true;
+layout(constant_id = 6) const bool INTERIOR = false;  // row pass over interior segments only
 
-layout(binding = 0) uniform usamplerBuffer src;  // two pixels per texel, Access::Texels
+// LOAD1 (the row pass's border segments) reads Access::Texels, two pixels each; LOAD4 (the
+// column pass, the row pass's interior) Access::Texels2, four pixels each.
+layout(binding = 0) uniform usamplerBuffer src;
 layout(std430, binding = 1) writeonly buffer Dst { uvec2 dst[]; };
 layout(push_constant) uniform Params {
   int width;
   int height;
   int pitch;  // pixels from one row to the next; a multiple of 4
-  int unused;
+  int segments;  // split | skip << 16: see segment()
   float weights[28];
 };
 

@@ -48,7 +48,7 @@ TEST_F(GaussianBlurTest, VulkanMatchesCpu) {
   VulkanGaussianBlur gpu(context());
   CpuGaussianBlur cpu;
   uint64_t seed = 10;
-  for (auto [w, h] : {std::pair{1, 1}, {1, 40}, {40, 1}, {5, 3}, {97, 61}, {640, 480}})
+  for (auto [w, h] : {std::pair{1, 1}, {1, 40}, {40, 1}, {5, 3}, {97, 61}, {203, 37}, {640, 480}})
     for (double sigma : {0.8, 1.6, 4.0}) {
       SCOPED_TRACE(testing::Message() << w << "x" << h << " sigma " << sigma);
       cv::Mat img = randomImage(w, h, seed++);
