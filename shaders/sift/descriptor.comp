@@ -128,17 +128,16 @@ void main() {
     }
   }
 
-  for (int h = 0; h < HIST; ++h) hist[h] = subgroupAdd(hist[h]);
-
+  // Each lane folds the orientation wrap-around into its own 4 x 4 x 8 inner cells; only those
+  // 128 sums cross lanes (a subgroup reduction runs lane by lane on CPU drivers: reducing all
+  // 360 bins, border cells included, was a seventh of the kernel there).
   float raw[D * D * N];
   float nrm2 = 0.0;
   for (int a = 0; a < D; ++a)
     for (int b = 0; b < D; ++b) {
       const int idx = ((a + 1) * (D + 2) + (b + 1)) * (N + 2);
-      hist[idx] += hist[idx + N];
-      hist[idx + 1] += hist[idx + N + 1];
       for (int o = 0; o < N; ++o) {
-        const float v = hist[idx + o];
+        const float v = subgroupAdd(hist[idx + o] + (o < 2 ? hist[idx + N + o] : 0.0));
         raw[(a * D + b) * N + o] = v;
         nrm2 += v * v;
       }
