@@ -1,8 +1,8 @@
 #version 450
 // gaussian_blur.comp over 16-bit fixed-point images: each pixel is round(value * 256) in a
 // uint16, two to a uint, four to a uvec2 (values 0 .. 255.996 in steps of 1/256, enough for a
-// SIFT pyramid of 8-bit input). Arithmetic stays float; only storage is narrow, which halves
-// the memory accesses, the cost that dominates on CPU drivers.
+// SIFT pyramid of 8-bit input). Arithmetic stays float, on the stored integers (the scale
+// cancels in a linear filter); only storage is narrow, which halves the memory accesses.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
@@ -25,8 +25,9 @@ layout(push_constant) uniform Params {
 
 #include "sift/fixed16.glsl"
 
-vec4 LOAD4(int i) { return unpack4(texelFetch(src, i).xy); }
-float LOAD1(int i) { return pixel16(texelFetch(src, i >> 1).x, i); }
-void STORE4(int i, vec4 v) { dst[i] = pack4(v); }
+// The blur is linear: it runs on the stored integers, unscaled (one multiply fewer per tap).
+vec4 LOAD4(int i) { return unpack4Raw(texelFetch(src, i).xy); }
+float LOAD1(int i) { return pixel16Raw(texelFetch(src, i >> 1).x, i); }
+void STORE4(int i, vec4 v) { dst[i] = pack4Raw(v); }
 
 #include "image/gaussian_blur.glsl"

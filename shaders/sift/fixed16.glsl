@@ -5,17 +5,19 @@
 
 const float FIXED16_SCALE = 256.0;
 
-vec4 unpack4(uvec2 u) {
-  return vec4(float(u.x & 0xffffu), float(u.x >> 16), float(u.y & 0xffffu), float(u.y >> 16)) *
-         (1.0 / FIXED16_SCALE);
-}
-
-uvec2 pack4(vec4 v) {
-  const uvec4 q = uvec4(clamp(roundEven(v * FIXED16_SCALE), 0.0, 65535.0));
+// The stored integers round(v * 256) as floats: for kernels whose arithmetic is linear (the
+// blur), which then skip the scaling both ways, a multiply per input on CPU drivers.
+vec4 unpack4Raw(uvec2 u) { return vec4(float(u.x & 0xffffu), float(u.x >> 16), float(u.y & 0xffffu), float(u.y >> 16)); }
+uvec2 pack4Raw(vec4 raw) {
+  const uvec4 q = uvec4(clamp(roundEven(raw), 0.0, 65535.0));
   return uvec2(q.x | (q.y << 16), q.z | (q.w << 16));
 }
+float pixel16Raw(uint word, int i) { return float((word >> ((i & 1) * 16)) & 0xffffu); }
+
+vec4 unpack4(uvec2 u) { return unpack4Raw(u) * (1.0 / FIXED16_SCALE); }
+uvec2 pack4(vec4 v) { return pack4Raw(v * FIXED16_SCALE); }
 
 // Pixel i of an image stored as uints (two pixels each).
-float pixel16(uint word, int i) { return float((word >> ((i & 1) * 16)) & 0xffffu) * (1.0 / FIXED16_SCALE); }
+float pixel16(uint word, int i) { return pixel16Raw(word, i) * (1.0 / FIXED16_SCALE); }
 
 #endif
