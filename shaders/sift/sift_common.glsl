@@ -29,16 +29,12 @@ float fastAtan2Deg(float y, float x) {
   const float p5 = 0.1555786518463281 * 57.29577951308232;
   const float p7 = -0.04432655554792128 * 57.29577951308232;
   const float ax = abs(x), ay = abs(y);
-  float a;
-  if (ax >= ay) {
-    const float c = ay / (ax + 2.220446049250313e-16);
-    const float c2 = c * c;
-    a = (((p7 * c2 + p5) * c2 + p3) * c2 + p1) * c;
-  } else {
-    const float c = ax / (ay + 2.220446049250313e-16);
-    const float c2 = c * c;
-    a = 90.0 - (((p7 * c2 + p5) * c2 + p3) * c2 + p1) * c;
-  }
+  // OpenCV's two cases (ay / ax or ax / ay) as one division and one polynomial: CPU drivers
+  // run both sides of a branch, so the if/else cost two of each per call.
+  const float c = min(ax, ay) / (max(ax, ay) + 2.220446049250313e-16);
+  const float c2 = c * c;
+  const float t = (((p7 * c2 + p5) * c2 + p3) * c2 + p1) * c;
+  float a = ax >= ay ? t : 90.0 - t;
   if (x < 0.0) a = 180.0 - a;
   if (y < 0.0) a = 360.0 - a;
   return a;
