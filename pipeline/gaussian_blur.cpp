@@ -78,9 +78,9 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
     throw std::invalid_argument("Gaussian sigma " + std::to_string(sigma) + " needs radius " +
                                 std::to_string(radius) + "; the device blur takes at most " +
                                 std::to_string(kMaxBlurRadius));
-  if (pitch < width || pitch % 4)
+  if (pitch < width || pitch % 8)
     throw std::invalid_argument("blur pitch " + std::to_string(pitch) +
-                                " must be a multiple of 4 and >= the width");
+                                " must be a multiple of 8 and >= the width");
   struct {
     int32_t width, height, pitch, segments;  // segments: split | skip << 16 (gaussian_blur.glsl)
     float weights[kMaxBlurRadius + 1];

@@ -43,13 +43,14 @@ class DeviceBlur {
     return uint64_t(pitch) * height * (storage_ == BlurStorage::Fixed16 ? 2 : 4);
   }
   /// Both passes of a blur of a width x height float image whose rows are `pitch` floats
-  /// apart (pitch: a multiple of 4, at least width; see pitchFor): src -> tmp (rows), tmp ->
+  /// apart (pitch: a multiple of 8, at least width; see pitchFor): src -> tmp (rows), tmp ->
   /// dst (columns). Throws std::invalid_argument when the radius exceeds kMaxBlurRadius or
   /// the pitch is wrong.
   void record(Sequence& seq, BufferRange src, BufferRange tmp, BufferRange dst, int width, int height,
               int pitch, double sigma);
-  /// The pitch images blurred here need: width rounded up to a multiple of 4.
-  static int pitchFor(int width) { return (width + 3) / 4 * 4; }
+  /// The pitch images blurred here need: width rounded up to a multiple of 8 (the row pass
+  /// stores 8 pixels at a time on CPU devices).
+  static int pitchFor(int width) { return (width + 7) / 8 * 8; }
   uint32_t outputsPerInvocation() const { return outputs_; }
 
  private:

@@ -37,7 +37,7 @@ class VulkanSift : public FeatureExtractor {
 
  private:
   struct Octave {
-    int width = 0, height = 0, pitch = 0;  // pitch: pixels per row, a multiple of 4
+    int width = 0, height = 0, pitch = 0;  // pitch: pixels per row, a multiple of 8 (DeviceBlur::pitchFor)
     Buffer levels;  // octave_layers + 3 Gaussian levels (16-bit fixed point), level_stride apart
     uint64_t level_bytes = 0, level_stride = 0;
     BufferRange level(int i) const { return BufferRange(levels, i * level_stride, level_bytes); }

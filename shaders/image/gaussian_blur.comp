@@ -1,7 +1,8 @@
 #version 450
 // One pass of a separable Gaussian blur of a float image, along x (HORIZONTAL) or y, with
 // OpenCV's BORDER_REFLECT_101 so results match cv::GaussianBlur. Rows are `pitch` floats
-// apart, pitch a multiple of 4, so that the image is read and written as vec4s.
+// apart, pitch a multiple of 8, so that the image is read and written as vec4s (pairs of them
+// where the row pass stores 8 pixels at once).
 //
 // On CPU drivers (lavapipe) memory access dominates: the inputs are read as texels (one
 // vector gather on lavapipe, where a storage-buffer load runs lane by lane with a branch
@@ -27,7 +28,7 @@ layout(std430, binding = 1) writeonly buffer Dst { vec4 dst[]; };
 layout(push_constant) uniform Params {
   int width;
   int height;
-  int pitch;  // floats from one row to the next; a multiple of 4
+  int pitch;  // floats from one row to the next; a multiple of 8
   int segments;  // split | skip << 16: see segment()
   float weights[28];
 };
@@ -38,5 +39,9 @@ vec4 LOAD4(int i) {
 }
 float LOAD1(int i) { return uintBitsToFloat(texelFetch(src, i).x); }
 void STORE4(int i, vec4 v) { dst[i] = v; }
+void STORE8(int i, vec4 a, vec4 b) {
+  dst[2 * i] = a;
+  dst[2 * i + 1] = b;
+}
 
 #include "image/gaussian_blur.glsl"

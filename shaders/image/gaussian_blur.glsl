@@ -4,6 +4,7 @@
 //   float LOAD1(int i)            -> pixel i of the source
 //   vec4 LOAD4(int i)             -> pixels 4i .. 4i+3 of the source
 //   void STORE4(int i, vec4 v)    -> stores v as pixels 4i .. 4i+3
+//   void STORE8(int i, vec4 a, vec4 b) -> stores a, b as pixels 8i .. 8i+7
 #ifndef JAGUAR_GAUSSIAN_BLUR_GLSL
 #define JAGUAR_GAUSSIAN_BLUR_GLSL
 #extension GL_EXT_control_flow_attributes : require  // [[unroll]]: the windows stay in registers
@@ -53,14 +54,20 @@ void horizontalPass() {
   } else {
     [[unroll]] for (int k = 0; k < WINDOW; ++k) window[k] = LOAD1(row + reflect101(first - RADIUS + k, width));
   }
-  [[unroll]] for (int j = 0; j < OUTPUTS; j += 4) {
-    vec4 out4;
-    [[unroll]] for (int c = 0; c < 4; ++c) {
+  // Stores of 8 pixels where OUTPUTS allows (each store is a loop over lanes on CPU drivers).
+  const int STEP = OUTPUTS % 8 == 0 ? 8 : 4;
+  [[unroll]] for (int j = 0; j < OUTPUTS; j += STEP) {
+    vec4 out8[2];
+    [[unroll]] for (int c = 0; c < STEP; ++c) {
       float sum = weights[0] * window[j + c + RADIUS];
       [[unroll]] for (int k = 1; k <= RADIUS; ++k) sum += weights[k] * (window[j + c + RADIUS - k] + window[j + c + RADIUS + k]);
-      out4[c] = sum;
+      out8[c >> 2][c & 3] = sum;
     }
-    if (first + j < pitch) STORE4((row + first + j) >> 2, out4);  // the row's padding absorbs the overhang
+    if (first + j >= pitch) continue;  // the row's padding absorbs the overhang
+    if (STEP == 8)
+      STORE8((row + first + j) >> 3, out8[0], out8[1]);
+    else
+      STORE4((row + first + j) >> 2, out8[0]);
   }
 }
 

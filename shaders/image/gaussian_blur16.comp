@@ -15,10 +15,11 @@ layout(constant_id = 6) const bool INTERIOR = false;  // row pass over interior 
 // column pass, the row pass's interior) Access::Texels2, four pixels each.
 layout(binding = 0) uniform usamplerBuffer src;
 layout(std430, binding = 1) writeonly buffer Dst { uvec2 dst[]; };
+layout(std430, binding = 1) writeonly buffer Dst8 { uvec4 dst8[]; };
 layout(push_constant) uniform Params {
   int width;
   int height;
-  int pitch;  // pixels from one row to the next; a multiple of 4
+  int pitch;  // pixels from one row to the next; a multiple of 8
   int segments;  // split | skip << 16: see segment()
   float weights[28];
 };
@@ -29,5 +30,6 @@ layout(push_constant) uniform Params {
 vec4 LOAD4(int i) { return unpack4Raw(texelFetch(src, i).xy); }
 float LOAD1(int i) { return pixel16Raw(texelFetch(src, i >> 1).x, i); }
 void STORE4(int i, vec4 v) { dst[i] = pack4Raw(v); }
+void STORE8(int i, vec4 a, vec4 b) { dst8[i] = uvec4(pack4Raw(a), pack4Raw(b)); }
 
 #include "image/gaussian_blur.glsl"
