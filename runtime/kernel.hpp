@@ -24,14 +24,17 @@ struct Groups {
 /// How a kernel uses a buffer binding; the sequence derives barriers from it. Read, Write
 /// and ReadWrite bind a storage buffer. Texels binds the range read-only as a uniform texel
 /// buffer of 32-bit uints (VK_FORMAT_R32_UINT; in GLSL a `usamplerBuffer` read with
-/// texelFetch(...).x), Texels2 of uint pairs (VK_FORMAT_R32G32_UINT, texelFetch(...).xy):
+/// texelFetch(...).x), Texels2 of uint pairs (VK_FORMAT_R32G32_UINT, texelFetch(...).xy),
+/// Texels4 of uint quadruples (VK_FORMAT_R32G32B32A32_UINT, texelFetch(...)):
 /// CPU drivers fetch texels with vector gathers, where llvmpipe loads a storage buffer one
 /// lane at a time with a branch per lane, and each fetch is a call there, so wider texels
 /// mean fewer calls.
-enum class Access { Read, Write, ReadWrite, Texels, Texels2 };
+enum class Access { Read, Write, ReadWrite, Texels, Texels2, Texels4 };
 
 /// Bytes per texel of a texel binding; 0 for storage buffers.
-inline uint32_t texelBytes(Access a) { return a == Access::Texels ? 4 : a == Access::Texels2 ? 8 : 0; }
+inline uint32_t texelBytes(Access a) {
+  return a == Access::Texels ? 4 : a == Access::Texels2 ? 8 : a == Access::Texels4 ? 16 : 0;
+}
 /// The descriptor type a binding of this access takes.
 inline VkDescriptorType descriptorType(Access a) {
   return texelBytes(a) ? VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER : VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;

@@ -1,6 +1,7 @@
 #version 450
 // dst[WORDS i .. WORDS i + WORDS - 1] = src texel i: 32-bit uints read through a uniform texel
-// buffer, one per texel (WORDS = 1, Access::Texels) or two (WORDS = 2, Access::Texels2).
+// buffer, one per texel (WORDS = 1, Access::Texels), two (WORDS = 2, Access::Texels2) or four
+// (WORDS = 4, Access::Texels4).
 // Texels past the bound range read as 0, which the tests use to see the range's end.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
@@ -15,6 +16,5 @@ void main() {
   const uint i = flatInvocationIndex();
   if (i >= n) return;
   const uvec4 t = texelFetch(src, int(i));
-  dst[WORDS * i] = t.x;
-  if (WORDS == 2) dst[WORDS * i + 1] = t.y;
+  for (uint w = 0; w < WORDS; ++w) dst[WORDS * i + w] = t[w];
 }

@@ -172,23 +172,30 @@ TEST_F(KernelTest, TexelBindingsReadTheirRangeAfterTheWriter) {
   }
 }
 
-// Texel pairs: 8-byte texels, in order, from the range's offset; a partial pair is refused.
-TEST_F(KernelTest, TexelPairBindingsReadPairsInOrder) {
+// Texel pairs and quadruples: 8- and 16-byte texels, in order, from the range's offset; a
+// partial texel is refused.
+TEST_F(KernelTest, WideTexelBindingsReadTheirWordsInOrder) {
   Context& ctx = context();
-  const uint32_t n = 1000, first = 64, pairs = 150;  // first * 4 bytes: a multiple of 256
-  Buffer pattern(ctx, n * 4, MemoryUsage::Device, "pattern");
-  Buffer out(ctx, n * 4, MemoryUsage::Device, "copy");
-  Sequence seq(ctx);
-  seq.begin();
-  recordPatternCopy(ctx, seq, pattern, n, 5, 1, Access::Texels2, BufferRange(pattern, first * 4, pairs * 8),
-                    out, pairs + 5);
-  EXPECT_THROW(seq.dispatch(*texelCopy(ctx, Access::Texels2), {BufferRange(pattern, 0, 12), out}, {1}, 1u),
-               DeviceLimitError);
-  seq.eval();
-  auto v = download<uint32_t>(ctx, out, 2 * (pairs + 5) + 1);
-  for (uint32_t i = 0; i < 2 * pairs; ++i) ASSERT_EQ(v[i], (first + i) * 5 + 1) << "at " << i;
-  for (uint32_t i = 2 * pairs; i < 2 * (pairs + 5); ++i) ASSERT_EQ(v[i], 0u) << "past the range, at " << i;
-  EXPECT_EQ(v[2 * (pairs + 5)], test::kPoison);
+  for (Access access : {Access::Texels2, Access::Texels4}) {
+    const uint32_t words = texelBytes(access) / 4;
+    SCOPED_TRACE(testing::Message() << words << " words per texel");
+    const uint32_t n = 1000, first = 64, texels = 300 / words;  // first * 4 bytes: a multiple of 256
+    Buffer pattern(ctx, n * 4, MemoryUsage::Device, "pattern");
+    Buffer out(ctx, n * 4, MemoryUsage::Device, "copy");
+    Sequence seq(ctx);
+    seq.begin();
+    recordPatternCopy(ctx, seq, pattern, n, 5, 1, access, BufferRange(pattern, first * 4, texels * words * 4),
+                      out, texels + 5);
+    EXPECT_THROW(seq.dispatch(*texelCopy(ctx, access), {BufferRange(pattern, 0, texelBytes(access) + 4), out},
+                              {1}, 1u),
+                 DeviceLimitError);
+    seq.eval();
+    auto v = download<uint32_t>(ctx, out, words * (texels + 5) + 1);
+    for (uint32_t i = 0; i < words * texels; ++i) ASSERT_EQ(v[i], (first + i) * 5 + 1) << "at " << i;
+    for (uint32_t i = words * texels; i < words * (texels + 5); ++i)
+      ASSERT_EQ(v[i], 0u) << "past the range, at " << i;
+    EXPECT_EQ(v[words * (texels + 5)], test::kPoison);
+  }
 }
 
 TEST_F(KernelTest, TexelBindingsOutsideTheDeviceLimitsAreClearErrors) {
