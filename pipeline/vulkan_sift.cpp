@@ -125,11 +125,11 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
   // for octaves whose levels exceed maxTexelBufferElements together. Every kernel after the
   // pyramid binds all L + 3 levels first (sift/levels.glsl); detection reads runs of four
   // pixels, so as texel pairs.
-  const Access T = Access::Texels, T2 = Access::Texels2;
+  const Access T = Access::Texels, T4 = Access::Texels4;
   for (uint32_t one_range : {0u, 1u}) {
     detect_[one_range] = context.kernel({"sift_detect",
                                          shaders::sift_detect,
-                                         {T2, T2, T2, T2, T2, T2, Access::Write, Access::ReadWrite},
+                                         {T4, T4, T4, T4, T4, T4, Access::Write, Access::ReadWrite},
                                          sizeof(DetectPush),
                                          list_wg,
                                          {layers, one_range}});
@@ -270,7 +270,7 @@ void VulkanSift::record(int width, int height) {
 
   // The kernels after the pyramid read all L + 3 levels: in one binding when they fit it (the
   // other five alias it, unread), else one per level (levels past L + 2 alias the last). The
-  // limit is counted in 4-byte texels, so detection's 8-byte texels fit whenever it holds.
+  // limit is counted in 4-byte texels, so detection's 16-byte texels fit whenever it holds.
   const uint64_t range_limit =
       std::min<uint64_t>(context_.device().max_texel_buffer_elements * 4, binding_limit_);
   struct LevelBindings {
@@ -289,15 +289,15 @@ void VulkanSift::record(int width, int height) {
   for (uint32_t o = 0; o < n_octaves; ++o) {
     const Octave& oct = octaves_[o];
     if (oct.width <= 10 || oct.height <= 10) continue;  // nothing inside the 5-pixel border
-    const uint32_t inner_w = static_cast<uint32_t>(oct.width - 10),
-                   inner_h = static_cast<uint32_t>(oct.height - 10);
-    const uint32_t per_row = (inner_w + kDetectPixels - 1) / kDetectPixels;
+    const uint32_t inner_h = static_cast<uint32_t>(oct.height - 10);
+    // Invocation g tests pixels 8g + 1 .. 8g + 8 (those of them in 5 .. width - 6).
+    const uint32_t per_row = static_cast<uint32_t>(oct.width + 1) / kDetectPixels;
     const LevelBindings b = levelBindings(oct);
     const auto& g = b.levels;
     seq.dispatch(*detect_[b.one_range], {g[0], g[1], g[2], g[3], g[4], g[5], detected_, control_},
                  {(per_row + kKeypointWorkgroup - 1) / kKeypointWorkgroup, inner_h, 1},
                  DetectPush{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), threshold, capacity_,
-                            oct.levelTexels(Access::Texels2)});
+                            oct.levelTexels(Access::Texels4)});
   }
   seq.timestamp("detect");
 

@@ -7,9 +7,9 @@
 // a per-pixel kernel costs every pixel: hence the split, and hence an invocation gathers its
 // hits in a bit mask and appends them once (two atomics and a store per pixel and layer were
 // a tenth of the kernel on lavapipe). Loads dominate too: the Gaussian levels are read as
-// texel pairs (a vector gather each on lavapipe) of four pixels, and invocation (x, y) tests
-// PIXELS consecutive pixels of row y, loading the octave's levels at each run of four columns
-// once (3 rows each) and testing every layer on them. Every array index is a constant (loops
+// 16-byte texels of eight pixels (each fetch is a call on lavapipe), and invocation (x, y)
+// tests PIXELS consecutive pixels of row y, loading the octave's levels at each run of eight
+// columns once (3 rows each) and testing every layer on them. Every array index is a constant (loops
 // unroll, main() is written out): an array indexed by a loop counter that stays a variable
 // lives in scratch memory on CPU drivers, read lane by lane (it tripled this kernel's time).
 #extension GL_GOOGLE_include_directive : require
@@ -35,7 +35,7 @@ layout(push_constant) uniform Params {
 
 #include "sift/levels.glsl"
 
-const int BORDER = 5;  // SIFT_IMG_BORDER: x0 - 1 = 8 gid + 4 starts a texel pair
+const int BORDER = 5;  // SIFT_IMG_BORDER; x0 - 1 = 8 gid starts a 16-byte texel
 
 // What the test needs of a column, per DoG layer: row y, and the largest and smallest of
 // rows y-1 .. y+1. Each column is reduced once and serves three pixels.
@@ -47,27 +47,36 @@ struct Column {
 // differences (fixed16.glsl's unpack4 scales each value, which measured 12 against 10 ms).
 vec4 unpackLevels(uvec2 w) { return vec4(w.x & 0xffffu, w.x >> 16, w.y & 0xffffu, w.y >> 16); }
 
-// Four adjacent columns.
-struct Quad {
-  Column c[4];
+// Columns 4h .. 4h + 3 of a 16-byte texel (h a constant after unrolling).
+uvec2 half8(uvec4 t, int h) { return h == 0 ? t.xy : t.zw; }
+
+// Eight adjacent columns.
+struct Oct {
+  Column c[8];
 };
 
-// Columns x .. x + 3, x a multiple of 4: rows y-1 .. y+1 of each level are one texel pair each.
-Quad load(int x, int y) {
-  const int t = (y * pitch + x) >> 2, row = pitch >> 2;
-  Quad q;
-  vec4 below0 = unpackLevels(levelTexel2(0, t - row)), below1 = unpackLevels(levelTexel2(0, t)),
-       below2 = unpackLevels(levelTexel2(0, t + row));
+// Columns x .. x + 7, x a multiple of 8: rows y-1 .. y+1 of each level are one 16-byte texel each.
+Oct load(int x, int y) {
+  const int t = (y * pitch + x) >> 3, row = pitch >> 3;
+  Oct q;
+  uvec4 below0 = levelTexel4(0, t - row), below1 = levelTexel4(0, t), below2 = levelTexel4(0, t + row);
   [[unroll]] for (int l = 0; l < LAYERS + 2; ++l) {
-    const vec4 above0 = unpackLevels(levelTexel2(l + 1, t - row)), above1 = unpackLevels(levelTexel2(l + 1, t)),
-               above2 = unpackLevels(levelTexel2(l + 1, t + row));
-    // Exact differences of the stored values, four columns at once.
-    const vec4 d0 = (above0 - below0) * (1.0 / FIXED16_SCALE), d1 = (above1 - below1) * (1.0 / FIXED16_SCALE), d2 = (above2 - below2) * (1.0 / FIXED16_SCALE);
-    const vec4 hi = max(max(d0, d1), d2), lo = min(min(d0, d1), d2);
-    [[unroll]] for (int k = 0; k < 4; ++k) {
-      q.c[k].v[l] = d1[k];
-      q.c[k].hi[l] = hi[k];
-      q.c[k].lo[l] = lo[k];
+    const uvec4 above0 = levelTexel4(l + 1, t - row), above1 = levelTexel4(l + 1, t),
+                above2 = levelTexel4(l + 1, t + row);
+    [[unroll]] for (int h = 0; h < 2; ++h) {
+      // Exact differences of the stored values, four columns at once.
+      const vec4 d0 = (unpackLevels(half8(above0, h)) -
+                       unpackLevels(half8(below0, h))) * (1.0 / FIXED16_SCALE);
+      const vec4 d1 = (unpackLevels(half8(above1, h)) -
+                       unpackLevels(half8(below1, h))) * (1.0 / FIXED16_SCALE);
+      const vec4 d2 = (unpackLevels(half8(above2, h)) -
+                       unpackLevels(half8(below2, h))) * (1.0 / FIXED16_SCALE);
+      const vec4 hi = max(max(d0, d1), d2), lo = min(min(d0, d1), d2);
+      [[unroll]] for (int k = 0; k < 4; ++k) {
+        q.c[4 * h + k].v[l] = d1[k];
+        q.c[4 * h + k].hi[l] = hi[k];
+        q.c[4 * h + k].lo[l] = lo[k];
+      }
     }
     below0 = above0;
     below1 = above1;
@@ -108,21 +117,21 @@ void append(int x0, int y, uint hits) {
 
 void main() {
   const int y = int(gl_GlobalInvocationID.y) + BORDER;
-  const int x0 = int(gl_GlobalInvocationID.x) * PIXELS + BORDER;
+  const int x0 = int(gl_GlobalInvocationID.x) * PIXELS + 1;
   if (y >= height - BORDER || x0 >= width - BORDER) return;
-  // Pixel x0 + i takes columns x0 + i - 1 .. x0 + i + 1: column k = x0 - 1 + k of a, b, c
+  // Pixel x0 + i takes columns x0 + i - 1 .. x0 + i + 1: column k = x0 - 1 + k of a, b
   // below. Written out, so that every index is a constant. Columns past the row's end read
-  // its padding or the next row; their pixels are not tested.
-  const int last = width - BORDER;  // pixels x < last are tested
-  const Quad a = load(x0 - 1, y), b = load(x0 + 3, y), c = load(x0 + 7, y);
+  // its padding or the next row; their pixels are not tested, nor those inside the border.
+  const int last = width - BORDER;  // pixels BORDER <= x < last are tested
+  const Oct a = load(x0 - 1, y), b = load(x0 + 7, y);
   uint hits = 0u;
-  test(a.c[0], a.c[1], a.c[2], 0, x0 < last, hits);
-  test(a.c[1], a.c[2], a.c[3], 1, x0 + 1 < last, hits);
-  test(a.c[2], a.c[3], b.c[0], 2, x0 + 2 < last, hits);
-  test(a.c[3], b.c[0], b.c[1], 3, x0 + 3 < last, hits);
-  test(b.c[0], b.c[1], b.c[2], 4, x0 + 4 < last, hits);
-  test(b.c[1], b.c[2], b.c[3], 5, x0 + 5 < last, hits);
-  test(b.c[2], b.c[3], c.c[0], 6, x0 + 6 < last, hits);
-  test(b.c[3], c.c[0], c.c[1], 7, x0 + 7 < last, hits);
+  test(a.c[0], a.c[1], a.c[2], 0, x0 >= BORDER && x0 < last, hits);
+  test(a.c[1], a.c[2], a.c[3], 1, x0 + 1 >= BORDER && x0 + 1 < last, hits);
+  test(a.c[2], a.c[3], a.c[4], 2, x0 + 2 >= BORDER && x0 + 2 < last, hits);
+  test(a.c[3], a.c[4], a.c[5], 3, x0 + 3 >= BORDER && x0 + 3 < last, hits);
+  test(a.c[4], a.c[5], a.c[6], 4, x0 + 4 < last, hits);
+  test(a.c[5], a.c[6], a.c[7], 5, x0 + 5 < last, hits);
+  test(a.c[6], a.c[7], b.c[0], 6, x0 + 6 < last, hits);
+  test(a.c[7], b.c[0], b.c[1], 7, x0 + 7 < last, hits);
   if (hits != 0u) append(x0, y, hits);
 }

@@ -40,6 +40,9 @@ uint levelTexel(int level, int t) { return levelFetch(level, t).x; }
 // the fetches where a kernel reads runs of four pixels.
 uvec2 levelTexel2(int level, int t) { return levelFetch(level, t).xy; }
 
+// Texel quadruple t (pixels 8t .. 8t + 7) of a level, the levels bound as Access::Texels4.
+uvec4 levelTexel4(int level, int t) { return levelFetch(level, t); }
+
 // Pixel i (row-major, pitch included) of a level, the levels bound as Access::Texels.
 float level16(int level, int i) { return pixel16(levelTexel(level, i >> 1), i); }
 
