@@ -146,14 +146,9 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
                         sizeof(KeypointPush),
                         list_wg,
                         {one_range}});
-    descriptor_[one_range] =
-        context.kernel({"sift_descriptor",
-                        shaders::sift_descriptor,
-                        {T, T, T, T, T, T, Access::Read, Access::Write, Access::Read},
-                        sizeof(KeypointPush),
-                        {std::max(1u, context.device().subgroup_size), 1, 1},  // one subgroup per keypoint
-                        {one_range}});
   }
+  const DeviceInfo& dev = context.device();
+  usePairedBins(dev.isCpu() && dev.shader_int64);
   select_ = context.kernel({"sift_select",
                             shaders::sift_select,
                             {Access::Read, Access::Write, Access::ReadWrite},
@@ -182,6 +177,21 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
 }
 
 VulkanSift::~VulkanSift() = default;
+
+void VulkanSift::usePairedBins(bool paired) {
+  if (paired && !context_.device().shader_int64)
+    throw std::invalid_argument("paired descriptor bins need shaderInt64, which " + context_.device().name +
+                                " lacks");
+  for (uint32_t one_range : {0u, 1u})
+    descriptor_[one_range] =
+        context_.kernel({paired ? "sift_descriptor_paired" : "sift_descriptor",
+                         paired ? shaders::sift_descriptor_paired : shaders::sift_descriptor,
+                         {Access::Texels, Access::Texels, Access::Texels, Access::Texels, Access::Texels,
+                          Access::Texels, Access::Read, Access::Write, Access::Read},
+                         sizeof(KeypointPush),
+                         {std::max(1u, context_.device().subgroup_size), 1, 1},  // one subgroup per keypoint
+                         {one_range}});
+}
 
 void VulkanSift::prepare(int width, int height) {
   if (width == prepared_width_ && height == prepared_height_) return;

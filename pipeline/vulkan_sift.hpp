@@ -34,6 +34,12 @@ class VulkanSift : public FeatureExtractor {
   /// Pretend the device binds at most `bytes` per texel buffer when choosing between the
   /// one-binding and per-level kernels (tests exercise the per-level path with it).
   void limitBindingRange(uint64_t bytes) { binding_limit_ = bytes; }
+  /// Descriptor histograms with paired bins (two floats per 64-bit word: half the scattered
+  /// updates per sample, which run lane by lane on CPU drivers; needs shaderInt64) or plain
+  /// float bins. The default: paired on CPU devices that have shaderInt64, plain elsewhere.
+  /// The two differ only in summation order. Throws std::invalid_argument for paired bins
+  /// without shaderInt64.
+  void usePairedBins(bool paired);
 
  private:
   struct Octave {

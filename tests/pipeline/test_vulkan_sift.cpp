@@ -239,6 +239,22 @@ TEST_F(VulkanSiftTest, PerLayerBindingsGiveTheSameResult) {
   EXPECT_EQ(cv::norm(a.descriptors, b.descriptors, cv::NORM_INF), 0.0);
 }
 
+// The two descriptor kernels (paired 64-bit bins, plain float bins) sum in another order
+// only: the same keypoints, descriptors within one unit of 0..255 in a few entries.
+TEST_F(VulkanSiftTest, PairedAndPlainDescriptorBinsAgree) {
+  if (!context().device().shader_int64) GTEST_SKIP() << "no shaderInt64: only plain bins";
+  cv::Mat img = testImage(71);
+  VulkanSift paired(context()), plain(context());
+  paired.usePairedBins(true);
+  plain.usePairedBins(false);
+  Features a = paired.extract(img), b = plain.extract(img);
+  ASSERT_EQ(a.size(), b.size());
+  ASSERT_GT(a.size(), 100u);
+  for (size_t i = 0; i < a.size(); ++i) ASSERT_EQ(a.keypoints[i].angle, b.keypoints[i].angle);
+  EXPECT_LE(cv::norm(a.descriptors, b.descriptors, cv::NORM_INF), 1.0);
+  EXPECT_LE(cv::countNonZero(a.descriptors != b.descriptors), static_cast<int>(a.descriptors.total() / 100));
+}
+
 // Levels are 16-bit and no DoG is stored, so the largest image extract() takes, doubled to
 // 8192 x 8192, fits the smallest maxStorageBufferRange Vulkan allows (128 MiB, lavapipe's):
 // no device needs the "downscale it or turn off upsampling" error for a legal image.
