@@ -43,6 +43,17 @@ uint64_t argsOffset(ListId list, uint32_t octave) {
 
 constexpr uint32_t kDetectPixels = 8;  // pixels per invocation of detect.comp (PIXELS, written out there)
 
+// Fused small octaves (sift/small_octaves.comp): at most this many pixels each, at most this
+// many of them (MAX_OCTAVES there), one workgroup of this size.
+constexpr uint64_t kSmallOctavePixels = 4096;
+constexpr size_t kMaxSmallOctaves = 6;
+constexpr uint32_t kSmallWorkgroup = 64;
+struct SmallOctavesPush {
+  int32_t src_pitch, count, tmp, unused;
+  int32_t octaves[kMaxSmallOctaves][4];  // width, height, first quad, quads per level
+};
+static_assert(sizeof(SmallOctavesPush) <= 128);
+
 struct DetectPush {
   int32_t width, height, pitch, octave;
   float threshold;
@@ -120,6 +131,26 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
                           {options.upsample ? 1u : 0u}});
   downsample_ = context.kernel(
       {"sift_downsample", shaders::sift_downsample, {Access::Read, Access::Write}, 16, image_wg, {}});
+  // The small octaves' blurs all take the largest radius, the weights past a level's own
+  // radius zero: the same sums as the per-level kernels (x + 0 * y == x).
+  int max_radius = 0;
+  for (int i = 1; i < L + 3; ++i) max_radius = std::max(max_radius, gaussianRadius(level_sigmas_[i]));
+  std::vector<float> weights(size_t(L + 2) * (max_radius + 1), 0.0f);
+  for (int i = 1; i < L + 3; ++i) {
+    const int r = gaussianRadius(level_sigmas_[i]);
+    const std::vector<double> w = gaussianWeights(level_sigmas_[i], r);
+    for (int k = 0; k <= r; ++k) weights[size_t(i - 1) * (max_radius + 1) + k] = static_cast<float>(w[k]);
+  }
+  blur_weights_ =
+      Buffer(context, weights.size() * sizeof(float), MemoryUsage::Device, "sift small-octave weights");
+  upload(context, blur_weights_, weights.data(), weights.size() * sizeof(float));
+  small_octaves_ = context.kernel({"sift_small_octaves",
+                                   shaders::sift_small_octaves,
+                                   {Access::Read, Access::ReadWrite, Access::Read},
+                                   sizeof(SmallOctavesPush),
+                                   {kSmallWorkgroup, 1, 1},
+                                   {static_cast<uint32_t>(max_radius), layers + 2, layers}});
+  fuse_small_ = context.device().isCpu();
   // Two variants each: the Gaussian levels a kernel reads in one binding (the fast path: a
   // level chosen per lane is an offset, not a choice among bindings) or one binding per level,
   // for octaves whose levels exceed maxTexelBufferElements together. Every kernel after the
@@ -178,6 +209,11 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
 
 VulkanSift::~VulkanSift() = default;
 
+void VulkanSift::fuseSmallOctaves(bool fuse) {
+  fuse_small_ = fuse;
+  prepared_width_ = prepared_height_ = 0;  // the octaves' buffers change
+}
+
 void VulkanSift::usePairedBins(bool paired) {
   if (paired && !context_.device().shader_int64)
     throw std::invalid_argument("paired descriptor bins need shaderInt64, which " + context_.device().name +
@@ -221,23 +257,45 @@ void VulkanSift::prepare(int width, int height) {
   auto reuse = [&](Buffer&& old, uint64_t bytes, MemoryUsage usage, const std::string& name) {
     return old && old.size() >= bytes ? std::move(old) : Buffer(context_, bytes, usage, name);
   };
-  std::vector<Octave> old = std::move(octaves_);
+  // The last octaves, while small enough, are fused into one dispatch (never octave 0: the
+  // base image and its blur come first) and share one buffer, their scratch image after them.
+  std::vector<std::pair<int, int>> sizes;
+  for (int o = 0, w = base_w, h = base_h; o < n_octaves; ++o, w = std::max(1, w / 2), h = std::max(1, h / 2))
+    sizes.emplace_back(w, h);
+  size_t first_small = sizes.size();
+  while (fuse_small_ && first_small > 1 && sizes.size() - first_small < kMaxSmallOctaves &&
+         uint64_t(sizes[first_small - 1].first) * sizes[first_small - 1].second <= kSmallOctavePixels)
+    --first_small;
+  std::vector<Buffer> old = std::move(octave_levels_);
   old.resize(std::max<size_t>(old.size(), size_t(n_octaves)));
+  octave_levels_.clear();
+  octave_levels_.resize(n_octaves);
   octaves_.clear();
-  int w = base_w, h = base_h;
+  uint64_t small_bytes = 0;
   for (int o = 0; o < n_octaves; ++o) {
     Octave oct;
-    oct.width = w;
-    oct.height = h;
-    oct.pitch = DeviceBlur::pitchFor(w);
-    oct.level_bytes = blur_.imageBytes(oct.pitch, h);
+    oct.width = sizes[o].first;
+    oct.height = sizes[o].second;
+    oct.pitch = DeviceBlur::pitchFor(oct.width);
+    oct.level_bytes = blur_.imageBytes(oct.pitch, oct.height);
     oct.level_stride = alignUp(oct.level_bytes, align);
-    oct.levels = reuse(std::move(old[o].levels), oct.level_stride * (L + 3), MemoryUsage::Device,
-                       "sift octave " + std::to_string(o));
-    octaves_.push_back(std::move(oct));
-    w = std::max(1, w / 2);
-    h = std::max(1, h / 2);
+    if (size_t(o) < first_small) {
+      octave_levels_[o] = reuse(std::move(old[o]), oct.level_stride * (L + 3), MemoryUsage::Device,
+                                "sift octave " + std::to_string(o));
+      oct.levels = &octave_levels_[o];
+    } else {
+      oct.base = small_bytes;
+      small_bytes += oct.level_stride * (L + 3);
+    }
+    octaves_.push_back(oct);
   }
+  if (first_small < sizes.size()) {
+    small_tmp_ = small_bytes;
+    small_bytes += octaves_[first_small].level_stride;
+    small_levels_ = reuse(std::move(small_levels_), small_bytes, MemoryUsage::Device, "sift small octaves");
+    for (size_t o = first_small; o < sizes.size(); ++o) octaves_[o].levels = &small_levels_;
+  }
+  first_small_ = first_small;
   input_ = reuse(std::move(input_), alignUp(uint64_t(width) * height, 4), MemoryUsage::Device, "sift input");
   if (!input_.mapped())
     staging_ = reuse(std::move(staging_), input_.size(), MemoryUsage::Upload, "sift input staging");
@@ -265,7 +323,7 @@ void VulkanSift::record(int width, int height) {
                imageGroups((o0.width + 3) / 4, o0.height), std::array<int32_t, 3>{width, height, o0.pitch});
   blur_.record(seq, o0.level(0), BufferRange(tmp_, 0, o0.level_bytes), o0.level(0), o0.width, o0.height,
                o0.pitch, base_sigma_);
-  for (uint32_t o = 0; o < n_octaves; ++o) {
+  for (uint32_t o = 0; o < first_small_; ++o) {
     const Octave& oct = octaves_[o];
     if (o > 0) {
       const Octave& prev = octaves_[o - 1];
@@ -275,6 +333,23 @@ void VulkanSift::record(int width, int height) {
     for (int i = 1; i < L + 3; ++i)
       blur_.record(seq, oct.level(i - 1), BufferRange(tmp_, 0, oct.level_bytes), oct.level(i), oct.width,
                    oct.height, oct.pitch, level_sigmas_[i]);
+  }
+  if (first_small_ < n_octaves) {
+    SmallOctavesPush push{octaves_[first_small_ - 1].pitch,
+                          static_cast<int32_t>(n_octaves - first_small_),
+                          static_cast<int32_t>(small_tmp_ / 8),
+                          0,
+                          {}};
+    for (size_t o = first_small_; o < n_octaves; ++o) {
+      const Octave& oct = octaves_[o];
+      int32_t* row = push.octaves[o - first_small_];
+      row[0] = oct.width;
+      row[1] = oct.height;
+      row[2] = static_cast<int32_t>(oct.base / 8);
+      row[3] = static_cast<int32_t>(oct.level_stride / 8);
+    }
+    seq.dispatch(*small_octaves_, {octaves_[first_small_ - 1].level(L), small_levels_, blur_weights_}, {1},
+                 push);
   }
   seq.timestamp("pyramid");
 

@@ -40,20 +40,26 @@ class VulkanSift : public FeatureExtractor {
   /// The two differ only in summation order. Throws std::invalid_argument for paired bins
   /// without shaderInt64.
   void usePairedBins(bool paired);
+  /// Whether the last, small octaves (at most 4,096 pixels each) are built in one
+  /// dispatch (sift/small_octaves.comp) instead of eleven each: the default on CPU devices,
+  /// where a dispatch costs more than such an octave's work. The results are the same.
+  void fuseSmallOctaves(bool fuse);
 
  private:
   struct Octave {
     int width = 0, height = 0, pitch = 0;  // pitch: pixels per row, a multiple of 8 (DeviceBlur::pitchFor)
-    Buffer levels;  // octave_layers + 3 Gaussian levels (16-bit fixed point), level_stride apart
-    uint64_t level_bytes = 0, level_stride = 0;
-    BufferRange level(int i) const { return BufferRange(levels, i * level_stride, level_bytes); }
+    // octave_layers + 3 Gaussian levels (16-bit fixed point), level_stride apart, from byte
+    // `base` of `levels`: the octave's own buffer, or the one all fused small octaves share.
+    const Buffer* levels = nullptr;
+    uint64_t base = 0, level_bytes = 0, level_stride = 0;
+    BufferRange level(int i) const { return BufferRange(*levels, base + i * level_stride, level_bytes); }
     /// Texels of a level binding from one level to the next (the kernels' level_texels).
     uint32_t levelTexels(Access texels) const {
       return static_cast<uint32_t>(level_stride / texelBytes(texels));
     }
     /// Levels first .. last in one range.
     BufferRange levelSpan(int first, int last) const {
-      return BufferRange(levels, first * level_stride, (last - first) * level_stride + level_bytes);
+      return BufferRange(*levels, base + first * level_stride, (last - first) * level_stride + level_bytes);
     }
   };
   void prepare(int width, int height);
@@ -65,13 +71,18 @@ class VulkanSift : public FeatureExtractor {
   std::vector<double> level_sigmas_;  // blur from level i-1 to level i (OpenCV's sig[i])
   double base_sigma_ = 0;             // blur of the (doubled) input to reach sigma
   DeviceBlur blur_;
-  std::shared_ptr<const Kernel> init_, downsample_, select_;
+  std::shared_ptr<const Kernel> init_, downsample_, select_, small_octaves_;
   // [1]: the octave's levels in one binding
   std::shared_ptr<const Kernel> detect_[2], refine_[2], orientation_[2], descriptor_[2];
   std::shared_ptr<const Kernel> args_[4];  // per list: detected, refined, oriented, selected
   Sequence sequence_;
   int prepared_width_ = 0, prepared_height_ = 0;
   std::vector<Octave> octaves_;
+  std::vector<Buffer> octave_levels_;   // per octave not fused: its levels
+  Buffer small_levels_, blur_weights_;  // the fused octaves' levels and scratch; their blurs' weights
+  bool fuse_small_ = false;
+  size_t first_small_ = 0;  // the first fused octave (octaves_.size(): none)
+  uint64_t small_tmp_ = 0;  // byte offset of the scratch image in small_levels_
   Buffer input_, staging_, tmp_, detected_, refined_, oriented_, selected_, descriptors_, control_;
   uint32_t dropped_ = 0;
   uint64_t binding_limit_ = ~0ull;

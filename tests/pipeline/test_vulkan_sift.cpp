@@ -239,6 +239,32 @@ TEST_F(VulkanSiftTest, PerLayerBindingsGiveTheSameResult) {
   EXPECT_EQ(cv::norm(a.descriptors, b.descriptors, cv::NORM_INF), 0.0);
 }
 
+// The small octaves built in one dispatch (sift/small_octaves.comp) give what their per-level
+// kernels give, bit for bit, on an image whose small octaves hold keypoints (large blobs).
+TEST_F(VulkanSiftTest, FusedSmallOctavesGiveTheSameResult) {
+  cv::Mat img = toGray8(testImage(72, 333, 251));
+  cv::RNG rng(72);
+  for (int i = 0; i < 12; ++i)
+    cv::circle(img, {rng.uniform(30, 300), rng.uniform(30, 220)}, rng.uniform(12, 30), rng.uniform(0, 255),
+               -1);
+  VulkanSift fused(context()), separate(context());
+  fused.fuseSmallOctaves(true);
+  separate.fuseSmallOctaves(false);
+  Features a = fused.extract(img), b = separate.extract(img);
+  ASSERT_EQ(a.size(), b.size());
+  ASSERT_GT(a.size(), 100u);
+  size_t in_small = 0;  // octaves 4.. of the doubled 666x502 image (41x31 and smaller) are fused
+  for (size_t i = 0; i < a.size(); ++i) {
+    ASSERT_EQ(a.keypoints[i].x, b.keypoints[i].x);
+    ASSERT_EQ(a.keypoints[i].y, b.keypoints[i].y);
+    ASSERT_EQ(a.keypoints[i].size, b.keypoints[i].size);
+    ASSERT_EQ(a.keypoints[i].angle, b.keypoints[i].angle);
+    in_small += static_cast<int8_t>(a.keypoints[i].octave & 255) >= 3;
+  }
+  EXPECT_GT(in_small, 0u);
+  EXPECT_EQ(cv::norm(a.descriptors, b.descriptors, cv::NORM_INF), 0.0);
+}
+
 // The two descriptor kernels (paired 64-bit bins, plain float bins) sum in another order
 // only: the same keypoints, descriptors within one unit of 0..255 in a few entries.
 TEST_F(VulkanSiftTest, PairedAndPlainDescriptorBinsAgree) {
