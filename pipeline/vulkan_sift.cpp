@@ -154,8 +154,8 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
   // Two variants each: the Gaussian levels a kernel reads in one binding (the fast path: a
   // level chosen per lane is an offset, not a choice among bindings) or one binding per level,
   // for octaves whose levels exceed maxTexelBufferElements together. Every kernel after the
-  // pyramid binds all L + 3 levels first (sift/levels.glsl); detection reads runs of four
-  // pixels, so as texel pairs.
+  // pyramid binds all L + 3 levels first (sift/levels.glsl); detection reads runs of eight
+  // pixels, so as 16-byte texels.
   const Access T = Access::Texels, T4 = Access::Texels4;
   for (uint32_t one_range : {0u, 1u}) {
     detect_[one_range] = context.kernel({"sift_detect",
