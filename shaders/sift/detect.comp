@@ -43,10 +43,6 @@ struct Column {
   float v[5], hi[5], lo[5];
 };
 
-// Four stored 16-bit values, unscaled: detection subtracts levels first and scales the
-// differences (fixed16.glsl's unpack4 scales each value, which measured 12 against 10 ms).
-vec4 unpackLevels(uvec2 w) { return vec4(w.x & 0xffffu, w.x >> 16, w.y & 0xffffu, w.y >> 16); }
-
 // Columns 4h .. 4h + 3 of a 16-byte texel (h a constant after unrolling).
 uvec2 half8(uvec4 t, int h) { return h == 0 ? t.xy : t.zw; }
 
@@ -64,13 +60,14 @@ Oct load(int x, int y) {
     const uvec4 above0 = levelTexel4(l + 1, t - row), above1 = levelTexel4(l + 1, t),
                 above2 = levelTexel4(l + 1, t + row);
     [[unroll]] for (int h = 0; h < 2; ++h) {
-      // Exact differences of the stored values, four columns at once.
-      const vec4 d0 = (unpackLevels(half8(above0, h)) -
-                       unpackLevels(half8(below0, h))) * (1.0 / FIXED16_SCALE);
-      const vec4 d1 = (unpackLevels(half8(above1, h)) -
-                       unpackLevels(half8(below1, h))) * (1.0 / FIXED16_SCALE);
-      const vec4 d2 = (unpackLevels(half8(above2, h)) -
-                       unpackLevels(half8(below2, h))) * (1.0 / FIXED16_SCALE);
+      // Exact differences of the stored values, four columns at once, scaled once (unpack4,
+      // which scales each value, measured 12 against 10 ms).
+      const vec4 d0 = (unpack4Raw(half8(above0, h)) -
+                       unpack4Raw(half8(below0, h))) * (1.0 / FIXED16_SCALE);
+      const vec4 d1 = (unpack4Raw(half8(above1, h)) -
+                       unpack4Raw(half8(below1, h))) * (1.0 / FIXED16_SCALE);
+      const vec4 d2 = (unpack4Raw(half8(above2, h)) -
+                       unpack4Raw(half8(below2, h))) * (1.0 / FIXED16_SCALE);
       const vec4 hi = max(max(d0, d1), d2), lo = min(min(d0, d1), d2);
       [[unroll]] for (int k = 0; k < 4; ++k) {
         q.c[4 * h + k].v[l] = d1[k];

@@ -20,7 +20,5 @@ void main() {
   const int x0 = int(gl_GlobalInvocationID.x) * 4, y = int(gl_GlobalInvocationID.y);
   if (x0 >= dst_width || y >= dst_height) return;
   const int s0 = (2 * y * src_pitch + 2 * x0) >> 2;
-  const vec4 a = unpack4(src[s0]);
-  const vec4 b = x0 + 2 < dst_width ? unpack4(src[s0 + 1]) : vec4(0.0);
-  dst[(y * dst_pitch + x0) >> 2] = pack4(vec4(a.x, a.z, b.x, b.z));
+  dst[(y * dst_pitch + x0) >> 2] = everySecond(src[s0], x0 + 2 < dst_width ? src[s0 + 1] : uvec2(0u));
 }

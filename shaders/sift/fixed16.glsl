@@ -17,6 +17,10 @@ float pixel16Raw(uint word, int i) { return float((word >> ((i & 1) * 16)) & 0xf
 vec4 unpack4(uvec2 u) { return unpack4Raw(u) * (1.0 / FIXED16_SCALE); }
 uvec2 pack4(vec4 v) { return pack4Raw(v * FIXED16_SCALE); }
 
+// Pixels 0 and 2 of quad a, then of quad b: every second pixel, as the next octave's base
+// takes them (the stored integers, moved).
+uvec2 everySecond(uvec2 a, uvec2 b) { return uvec2((a.x & 0xffffu) | (a.y << 16), (b.x & 0xffffu) | (b.y << 16)); }
+
 // Pixel i of an image stored as uints (two pixels each).
 float pixel16(uint word, int i) { return pixel16Raw(word, i) * (1.0 / FIXED16_SCALE); }
 

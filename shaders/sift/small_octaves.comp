@@ -1,6 +1,6 @@
 #version 450
 // The last, small octaves of the SIFT pyramid in one dispatch of one workgroup: for each
-// octave, its base (downsample.comp's arithmetic) and its LEVELS blurs (gaussian_blur16.comp's
+// octave, its base (as downsample.comp takes it) and its LEVELS blurs (gaussian_blur16.comp's
 // row and column passes, border path), with barriers between the passes. Octaves 4 .. 8 of a
 // 400x533 frame hold about 4,400 pixels a level, but as separate kernels they were 55
 // dispatches, each costing lavapipe more than its work (about 35 us each, 1.9 ms in all).
@@ -54,18 +54,18 @@ void main() {
     for (int item = t; item < row_quads * h; item += T) {
       const int y = item / row_quads, x0 = (item - y * row_quads) * 4;
       if (x0 >= w) continue;
-      vec4 a, b = vec4(0.0);
+      uvec2 a, b = uvec2(0u);
       if (o == 0) {
         const int s0 = (2 * y * src_pitch + 2 * x0) >> 2;
-        a = unpack4(src[s0]);
-        if (x0 + 2 < w) b = unpack4(src[s0 + 1]);
+        a = src[s0];
+        if (x0 + 2 < w) b = src[s0 + 1];
       } else {
         const int prev_pitch = pitchOf(octaves[o - 1].x);
         const int s0 = octaves[o - 1].z + SOURCE * octaves[o - 1].w + ((2 * y * prev_pitch + 2 * x0) >> 2);
-        a = unpack4(quads[s0]);
-        if (x0 + 2 < w) b = unpack4(quads[s0 + 1]);
+        a = quads[s0];
+        if (x0 + 2 < w) b = quads[s0 + 1];
       }
-      quads[base + ((y * pitch + x0) >> 2)] = pack4(vec4(a.x, a.z, b.x, b.z));
+      quads[base + ((y * pitch + x0) >> 2)] = everySecond(a, b);
     }
     sync();
 
