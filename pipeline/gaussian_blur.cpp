@@ -1,5 +1,6 @@
 #include "pipeline/gaussian_blur.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <jaguar/shaders.hpp>
@@ -28,6 +29,11 @@ std::vector<double> gaussianWeights(double sigma, int radius) {
   }
   for (double& v : w) v /= total;
   return w;
+}
+
+std::vector<float> deviceBlurWeights(double sigma) {
+  const std::vector<double> w = gaussianWeights(sigma, gaussianRadius(sigma));
+  return std::vector<float>(w.begin(), w.end());
 }
 
 namespace {
@@ -85,19 +91,19 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
     int32_t width, height, pitch, segments;  // segments: split | skip << 16 (gaussian_blur.glsl)
     float weights[kMaxBlurRadius + 1];
   } push{width, height, pitch, 0, {}};
-  const std::vector<double> w = gaussianWeights(sigma, radius);
-  for (int k = 0; k <= radius; ++k) push.weights[k] = static_cast<float>(w[k]);
+  const std::vector<float> w = deviceBlurWeights(sigma);
+  std::copy(w.begin(), w.end(), push.weights);
   const uint32_t W = static_cast<uint32_t>(width), H = static_cast<uint32_t>(height);
   const uint32_t row_groups = (H + kBlurWorkgroup - 1) / kBlurWorkgroup;
 
   // Rows: the segments whose window lies inside the row, [lo, hi), in the interior variant;
   // the others, [0, lo) and [hi, n), in the border variant. One dispatch when few are interior.
   const int O = static_cast<int>(outputs_), n = (width + O - 1) / O, margin = (radius + 3) & ~3;
-  const int lo = (margin + O - 1) / O, hi = std::max(lo, (width - margin) / O);
-  const int interior = std::min(hi, n) - lo;
   if (n > 0xffff)  // segment indices travel in 16 bits
     throw std::invalid_argument("blur width " + std::to_string(width) + " is over the device blur's " +
                                 std::to_string(0xffff * O) + " pixels");
+  const int lo = (margin + O - 1) / O, hi = std::max(lo, (width - margin) / O);
+  const int interior = std::min(hi, n) - lo;
   if (interior >= kMinInteriorSegments) {
     push.segments = lo << 16;  // split 0, skip lo
     seq.dispatch(kernel(radius, Pass::RowInterior), {src, tmp}, {row_groups, uint32_t(interior), 1}, push);

@@ -23,6 +23,9 @@ inline constexpr int kMaxBlurRadius = 27;
 /// Normalised weights w[0..radius] of the symmetric kernel (w[0] is the centre), in double
 /// so both implementations start from the same numbers.
 std::vector<double> gaussianWeights(double sigma, int radius);
+/// The weights w[0 .. gaussianRadius(sigma)] as the device kernels take them (floats): one
+/// source for every kernel that must match the blur bit for bit.
+std::vector<float> deviceBlurWeights(double sigma);
 
 /// How images are stored for DeviceBlur.
 enum class BlurStorage {

@@ -137,9 +137,8 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
   for (int i = 1; i < L + 3; ++i) max_radius = std::max(max_radius, gaussianRadius(level_sigmas_[i]));
   std::vector<float> weights(size_t(L + 2) * (max_radius + 1), 0.0f);
   for (int i = 1; i < L + 3; ++i) {
-    const int r = gaussianRadius(level_sigmas_[i]);
-    const std::vector<double> w = gaussianWeights(level_sigmas_[i], r);
-    for (int k = 0; k <= r; ++k) weights[size_t(i - 1) * (max_radius + 1) + k] = static_cast<float>(w[k]);
+    const std::vector<float> w = deviceBlurWeights(level_sigmas_[i]);
+    std::copy(w.begin(), w.end(), weights.begin() + (i - 1) * (max_radius + 1));
   }
   blur_weights_ =
       Buffer(context, weights.size() * sizeof(float), MemoryUsage::Device, "sift small-octave weights");
@@ -290,8 +289,7 @@ void VulkanSift::prepare(int width, int height) {
     octaves_.push_back(oct);
   }
   if (first_small < sizes.size()) {
-    small_tmp_ = small_bytes;
-    small_bytes += octaves_[first_small].level_stride;
+    small_bytes += octaves_[first_small].level_stride;  // the scratch image, after the levels
     small_levels_ = reuse(std::move(small_levels_), small_bytes, MemoryUsage::Device, "sift small octaves");
     for (size_t o = first_small; o < sizes.size(); ++o) octaves_[o].levels = &small_levels_;
   }
@@ -335,9 +333,11 @@ void VulkanSift::record(int width, int height) {
                    oct.height, oct.pitch, level_sigmas_[i]);
   }
   if (first_small_ < n_octaves) {
+    const Octave& last = octaves_.back();
+    const uint64_t scratch = last.base + last.level_stride * (L + 3);  // after the fused levels
     SmallOctavesPush push{octaves_[first_small_ - 1].pitch,
                           static_cast<int32_t>(n_octaves - first_small_),
-                          static_cast<int32_t>(small_tmp_ / 8),
+                          static_cast<int32_t>(scratch / 8),
                           0,
                           {}};
     for (size_t o = first_small_; o < n_octaves; ++o) {

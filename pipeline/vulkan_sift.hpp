@@ -82,7 +82,6 @@ class VulkanSift : public FeatureExtractor {
   Buffer small_levels_, blur_weights_;  // the fused octaves' levels and scratch; their blurs' weights
   bool fuse_small_ = false;
   size_t first_small_ = 0;  // the first fused octave (octaves_.size(): none)
-  uint64_t small_tmp_ = 0;  // byte offset of the scratch image in small_levels_
   Buffer input_, staging_, tmp_, detected_, refined_, oriented_, selected_, descriptors_, control_;
   uint32_t dropped_ = 0;
   uint64_t binding_limit_ = ~0ull;
