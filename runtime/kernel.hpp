@@ -35,6 +35,12 @@ enum class Access { Read, Write, ReadWrite, Texels, Texels2, Texels4 };
 inline uint32_t texelBytes(Access a) {
   return a == Access::Texels ? 4 : a == Access::Texels2 ? 8 : a == Access::Texels4 ? 16 : 0;
 }
+/// The view format of a texel binding (R32, R32G32 or R32G32B32A32 uint).
+inline VkFormat texelFormat(Access a) {
+  return a == Access::Texels4   ? VK_FORMAT_R32G32B32A32_UINT
+         : a == Access::Texels2 ? VK_FORMAT_R32G32_UINT
+                                : VK_FORMAT_R32_UINT;
+}
 /// The descriptor type a binding of this access takes.
 inline VkDescriptorType descriptorType(Access a) {
   return texelBytes(a) ? VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER : VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;

@@ -180,9 +180,7 @@ VkDescriptorSet Sequence::bind(const Kernel& kernel, std::initializer_list<Buffe
       requireAligned(dev.min_texel_buffer_offset_alignment, "minTexelBufferOffsetAlignment");
       VkBufferViewCreateInfo view_info{VK_STRUCTURE_TYPE_BUFFER_VIEW_CREATE_INFO};
       view_info.buffer = r.buffer->handle();
-      view_info.format = texel == 16  ? VK_FORMAT_R32G32B32A32_UINT
-                         : texel == 8 ? VK_FORMAT_R32G32_UINT
-                                      : VK_FORMAT_R32_UINT;
+      view_info.format = texelFormat(a);
       view_info.offset = r.offset;
       view_info.range = bytes;
       VkBufferView view = VK_NULL_HANDLE;
