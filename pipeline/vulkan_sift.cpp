@@ -131,25 +131,7 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
                           {options.upsample ? 1u : 0u}});
   downsample_ = context.kernel(
       {"sift_downsample", shaders::sift_downsample, {Access::Read, Access::Write}, 16, image_wg, {}});
-  // The small octaves' blurs all take the largest radius, the weights past a level's own
-  // radius zero: the same sums as the per-level kernels (x + 0 * y == x).
-  int max_radius = 0;
-  for (int i = 1; i < L + 3; ++i) max_radius = std::max(max_radius, gaussianRadius(level_sigmas_[i]));
-  std::vector<float> weights(size_t(L + 2) * (max_radius + 1), 0.0f);
-  for (int i = 1; i < L + 3; ++i) {
-    const std::vector<float> w = deviceBlurWeights(level_sigmas_[i]);
-    std::copy(w.begin(), w.end(), weights.begin() + (i - 1) * (max_radius + 1));
-  }
-  blur_weights_ =
-      Buffer(context, weights.size() * sizeof(float), MemoryUsage::Device, "sift small-octave weights");
-  upload(context, blur_weights_, weights.data(), weights.size() * sizeof(float));
-  small_octaves_ = context.kernel({"sift_small_octaves",
-                                   shaders::sift_small_octaves,
-                                   {Access::Read, Access::ReadWrite, Access::Read},
-                                   sizeof(SmallOctavesPush),
-                                   {kSmallWorkgroup, 1, 1},
-                                   {static_cast<uint32_t>(max_radius), layers + 2, layers}});
-  fuse_small_ = context.device().isCpu();
+  fuseSmallOctaves(context.device().isCpu());
   // Two variants each: the Gaussian levels a kernel reads in one binding (the fast path: a
   // level chosen per lane is an offset, not a choice among bindings) or one binding per level,
   // for octaves whose levels exceed maxTexelBufferElements together. Every kernel after the
@@ -211,6 +193,28 @@ VulkanSift::~VulkanSift() = default;
 void VulkanSift::fuseSmallOctaves(bool fuse) {
   fuse_small_ = fuse;
   prepared_width_ = prepared_height_ = 0;  // the octaves' buffers change
+  if (!fuse || small_octaves_) return;
+  // Made on first use only: GPUs take the per-level kernels.
+  const int L = options_.octave_layers;
+  const uint32_t layers = static_cast<uint32_t>(L);
+  // The small octaves' blurs all take the largest radius, the weights past a level's own
+  // radius zero: the same sums as the per-level kernels (x + 0 * y == x).
+  int max_radius = 0;
+  for (int i = 1; i < L + 3; ++i) max_radius = std::max(max_radius, gaussianRadius(level_sigmas_[i]));
+  std::vector<float> weights(size_t(L + 2) * (max_radius + 1), 0.0f);
+  for (int i = 1; i < L + 3; ++i) {
+    const std::vector<float> w = deviceBlurWeights(level_sigmas_[i]);
+    std::copy(w.begin(), w.end(), weights.begin() + (i - 1) * (max_radius + 1));
+  }
+  blur_weights_ =
+      Buffer(context_, weights.size() * sizeof(float), MemoryUsage::Device, "sift small-octave weights");
+  upload(context_, blur_weights_, weights.data(), weights.size() * sizeof(float));
+  small_octaves_ = context_.kernel({"sift_small_octaves",
+                                    shaders::sift_small_octaves,
+                                    {Access::Read, Access::ReadWrite, Access::Read},
+                                    sizeof(SmallOctavesPush),
+                                    {kSmallWorkgroup, 1, 1},
+                                    {static_cast<uint32_t>(max_radius), layers + 2, layers}});
 }
 
 void VulkanSift::usePairedBins(bool paired) {
