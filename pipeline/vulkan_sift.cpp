@@ -62,7 +62,7 @@ struct DetectPush {
 struct RefinePush {
   int32_t width, height, pitch, octave, first_octave;
   float contrast_threshold, edge_threshold, sigma;
-  uint32_t capacity, level_texels;
+  uint32_t capacity, level_texels, seen_word;
 };
 struct KeypointPush {
   int32_t width, height, pitch, octave;
@@ -145,12 +145,13 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
                                          sizeof(DetectPush),
                                          list_wg,
                                          {layers, one_range}});
-    refine_[one_range] = context.kernel({"sift_refine",
-                                         shaders::sift_refine,
-                                         {T, T, T, T, T, T, Access::Read, Access::Write, Access::ReadWrite},
-                                         sizeof(RefinePush),
-                                         list_wg,
-                                         {layers, one_range}});
+    refine_[one_range] =
+        context.kernel({"sift_refine",
+                        shaders::sift_refine,
+                        {T, T, T, T, T, T, Access::Read, Access::Write, Access::ReadWrite, Access::ReadWrite},
+                        sizeof(RefinePush),
+                        list_wg,
+                        {layers, one_range}});
     orientation_[one_range] =
         context.kernel({"sift_orientation",
                         shaders::sift_orientation,
@@ -274,12 +275,14 @@ void VulkanSift::prepare(int width, int height) {
   octave_levels_.clear();
   octave_levels_.resize(n_octaves);
   octaves_.clear();
-  uint64_t small_bytes = 0;
+  uint64_t small_bytes = 0, seen_words = 0;
   for (int o = 0; o < n_octaves; ++o) {
     Octave oct;
     oct.width = sizes[o].first;
     oct.height = sizes[o].second;
     oct.pitch = DeviceBlur::pitchFor(oct.width);
+    oct.seen_word = static_cast<uint32_t>(seen_words);
+    seen_words += oct.seenWords(L);
     oct.level_bytes = blur_.imageBytes(oct.pitch, oct.height);
     oct.level_stride = alignUp(oct.level_bytes, align);
     if (size_t(o) < first_small) {
@@ -298,6 +301,7 @@ void VulkanSift::prepare(int width, int height) {
     for (size_t o = first_small; o < sizes.size(); ++o) octaves_[o].levels = &small_levels_;
   }
   first_small_ = first_small;
+  seen_ = reuse(std::move(seen_), seen_words * 4, MemoryUsage::Device, "sift refined positions");
   input_ = reuse(std::move(input_), alignUp(uint64_t(width) * height, 4), MemoryUsage::Device, "sift input");
   if (!input_.mapped())
     staging_ = reuse(std::move(staging_), input_.size(), MemoryUsage::Upload, "sift input staging");
@@ -318,6 +322,8 @@ void VulkanSift::record(int width, int height) {
   seq.timestamp("start");
   if (staging_) seq.copy(BufferRange(staging_, 0, input_.size()), input_);
   seq.fill(control_, 0);
+  const Octave& last = octaves_.back();
+  seq.fill(BufferRange(seen_, 0, (last.seen_word + last.seenWords(L)) * 4), 0);
 
   // Gaussian pyramid.
   const Octave& o0 = octaves_[0];
@@ -407,9 +413,10 @@ void VulkanSift::record(int width, int height) {
                     static_cast<float>(options_.edge_threshold),
                     static_cast<float>(options_.sigma),
                     capacity_,
-                    oct.levelTexels(Access::Texels)};
+                    oct.levelTexels(Access::Texels),
+                    oct.seen_word};
     seq.dispatchIndirect(*refine_[b.one_range],
-                         {g[0], g[1], g[2], g[3], g[4], g[5], detected_, refined_, control_},
+                         {g[0], g[1], g[2], g[3], g[4], g[5], detected_, refined_, control_, seen_},
                          BufferRange(control_, argsOffset(kDetected, o), 12), push);
   }
   seq.timestamp("refine");
@@ -433,13 +440,10 @@ void VulkanSift::record(int width, int height) {
   seq.timestamp("orientation");
 
   seq.dispatch(*args_[kOriented], {control_}, {1}, args_push);
-  // OpenCV drops exact duplicates (two detections refined to the same point, a few percent)
-  // before keeping the strongest; the host does that on what the device keeps, so the device
-  // keeps a margin more and the final count is OpenCV's.
-  const uint32_t keep = options_.max_features > 0
-                            ? static_cast<uint32_t>(options_.max_features + options_.max_features / 8 + 16)
-                            : 0u;
-  seq.dispatch(*select_, {oriented_, selected_, control_}, {1}, SelectPush{n_octaves, capacity_, keep});
+  // Refinement has dropped the exact duplicates (detections refined to the same point), as
+  // OpenCV does before it keeps the strongest: descriptors are computed for the kept alone.
+  seq.dispatch(*select_, {oriented_, selected_, control_}, {1},
+               SelectPush{n_octaves, capacity_, static_cast<uint32_t>(std::max(0, options_.max_features))});
   seq.dispatch(*args_[kSelected], {control_}, {1}, args_push);
   seq.timestamp("select");
   overKeypoints(descriptor_, selected_, descriptors_, kSelected);
@@ -471,43 +475,29 @@ Features VulkanSift::extract(const cv::Mat& image) {
   if (stored)
     download(context_, descriptors_, all_descriptors.ptr<float>(), uint64_t(stored) * 128 * sizeof(float));
 
-  // As detectAndCompute: drop exact duplicates, then keep the strongest (with ties). The
-  // device has already kept the strongest; this finishes the job on a list of that size.
+  // The device kept detectAndCompute's keypoints (exact duplicates dropped, then the strongest
+  // with ties), appended in no fixed order: sorted here by response, ties in keypointLess order.
   std::vector<Keypoint> keypoints(stored);
   for (uint32_t i = 0; i < stored; ++i)
     keypoints[i] = {raw[i].x, raw[i].y, raw[i].size, raw[i].angle, raw[i].response, raw[i].octave};
   std::vector<uint32_t> order(stored);
   for (uint32_t i = 0; i < stored; ++i) order[i] = i;
   std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) {
-    if (keypointLess(keypoints[a], keypoints[b])) return true;
-    if (keypointLess(keypoints[b], keypoints[a])) return false;
+    const Keypoint &p = keypoints[a], &q = keypoints[b];
+    if (p.response != q.response) return p.response > q.response;
+    if (keypointLess(p, q)) return true;
+    if (keypointLess(q, p)) return false;
     return a < b;
   });
-  std::vector<uint32_t> unique;
-  for (uint32_t i : order) {
-    if (!unique.empty()) {
-      const Keypoint &p = keypoints[unique.back()], &q = keypoints[i];
-      if (p.x == q.x && p.y == q.y && p.size == q.size && p.angle == q.angle) continue;
-    }
-    unique.push_back(i);
-  }
-  std::stable_sort(unique.begin(), unique.end(),
-                   [&](uint32_t a, uint32_t b) { return keypoints[a].response > keypoints[b].response; });
-  if (options_.max_features > 0 && unique.size() > size_t(options_.max_features)) {
-    const float boundary = keypoints[unique[options_.max_features - 1]].response;
-    size_t keep = options_.max_features;
-    while (keep < unique.size() && keypoints[unique[keep]].response >= boundary) ++keep;
-    unique.resize(keep);
-  }
 
   Features f;
   f.image_width = gray.cols;
   f.image_height = gray.rows;
-  f.descriptors = cv::Mat(static_cast<int>(unique.size()), 128, CV_32F);
-  f.keypoints.reserve(unique.size());
-  for (size_t r = 0; r < unique.size(); ++r) {
-    f.keypoints.push_back(keypoints[unique[r]]);
-    all_descriptors.row(static_cast<int>(unique[r])).copyTo(f.descriptors.row(static_cast<int>(r)));
+  f.descriptors = cv::Mat(static_cast<int>(order.size()), 128, CV_32F);
+  f.keypoints.reserve(order.size());
+  for (size_t r = 0; r < order.size(); ++r) {
+    f.keypoints.push_back(keypoints[order[r]]);
+    all_descriptors.row(static_cast<int>(order[r])).copyTo(f.descriptors.row(static_cast<int>(r)));
   }
   times_.push_back(
       {"total (host clock)",

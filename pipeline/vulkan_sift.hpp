@@ -52,6 +52,10 @@ class VulkanSift : public FeatureExtractor {
     // `base` of `levels`: the octave's own buffer, or the one all fused small octaves share.
     const Buffer* levels = nullptr;
     uint64_t base = 0, level_bytes = 0, level_stride = 0;
+    // The octave's bits in `seen_` (one per layer and pixel: a refined extremum's final
+    // position), from this word on.
+    uint32_t seen_word = 0;
+    uint64_t seenWords(int layers) const { return (uint64_t(layers) * pitch * height + 31) / 32; }
     BufferRange level(int i) const { return BufferRange(*levels, base + i * level_stride, level_bytes); }
     /// Texels of a level binding from one level to the next (the kernels' level_texels).
     uint32_t levelTexels(Access texels) const {
@@ -82,7 +86,7 @@ class VulkanSift : public FeatureExtractor {
   Buffer small_levels_, blur_weights_;  // the fused octaves' levels and scratch; their blurs' weights
   bool fuse_small_ = false;
   size_t first_small_ = 0;  // the first fused octave (octaves_.size(): none)
-  Buffer input_, staging_, tmp_, detected_, refined_, oriented_, selected_, descriptors_, control_;
+  Buffer input_, staging_, tmp_, seen_, detected_, refined_, oriented_, selected_, descriptors_, control_;
   uint32_t dropped_ = 0;
   uint64_t binding_limit_ = ~0ull;
 };

@@ -15,6 +15,9 @@ layout(constant_id = 4) const bool ONE_RANGE = true;
 layout(std430, binding = 6) readonly buffer Detected { uint detected[]; };  // x | y << 13 | layer << 26
 layout(std430, binding = 7) writeonly buffer Refined { SiftKeypoint refined[]; };
 layout(std430, binding = 8) buffer Control { SiftControl control; };
+// One bit per layer and pixel of the octave, from word seen_word on, zero before the dispatch:
+// set by the first survivor refined to that position.
+layout(std430, binding = 9) buffer Seen { uint seen[]; };
 layout(push_constant) uniform Params {
   int width;
   int height;
@@ -26,6 +29,7 @@ layout(push_constant) uniform Params {
   float sigma;
   uint capacity;
   uint level_texels;  // ONE_RANGE: texels from one Gaussian level to the next in binding 0
+  uint seen_word;
 };
 
 #include "sift/levels.glsl"
@@ -108,6 +112,13 @@ void main() {
                      dog(layer, c - 1, r - 1)) * cross_deriv_scale;
   const float tr = dxx + dyy, det = dxx * dyy - dxy * dxy;
   if (det <= 0.0 || tr * tr * edge_threshold >= (edge_threshold + 1.0) * (edge_threshold + 1.0) * det) return;
+
+  // Detections refined to the same position give the same keypoint (everything above depends
+  // on the final position alone): the first to get here is kept, as cv::KeyPointsFilter::
+  // removeDuplicatedSorted keeps one of exact duplicates.
+  const uint bit = uint(layer - 1) * uint(pitch * height) + uint(r * pitch + c);
+  const uint mask = 1u << (bit & 31u);
+  if ((atomicOr(seen[seen_word + (bit >> 5)], mask) & mask) != 0u) return;
 
   SiftKeypoint k;
   const float to_input = exp2(float(octave + first_octave));  // octave pixels -> input pixels

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
+#include <tuple>
 
 #include "pipeline/vulkan_sift.hpp"
 #include "runtime/error.hpp"
@@ -223,6 +224,37 @@ TEST_F(VulkanSiftTest, FullListsDropKeypointsAndSaySo) {
   VulkanSift roomy(context());
   roomy.extract(testImage(60));
   EXPECT_EQ(roomy.lastDropped(), 0u);
+}
+
+// Detections refined to the same point are dropped on the device, before the strongest are
+// kept and described (as detectAndCompute drops exact duplicates before retainBest): no two
+// keypoints are equal, and a capped list is the uncapped one's strongest, ties included.
+TEST_F(VulkanSiftTest, DuplicatesAreDroppedBeforeTheStrongestAreKept) {
+  // Blurred noise: blobs everywhere, far more than 1000 keypoints.
+  cv::Mat noise(533, 400, CV_8U), img;
+  cv::RNG(61).fill(noise, cv::RNG::UNIFORM, 0, 256);
+  cv::GaussianBlur(noise, img, cv::Size(), 2.0);
+  cv::normalize(img, img, 0, 255, cv::NORM_MINMAX);
+  SiftOptions all_options;
+  all_options.max_features = 0;
+  VulkanSift all(context(), all_options), capped(context());
+  const Features a = all.extract(img), c = capped.extract(img);
+  ASSERT_GT(a.size(), 1200u);
+  for (const Features* f : {&a, &c}) {
+    std::vector<Keypoint> k = f->keypoints;
+    std::sort(k.begin(), k.end(), [](const Keypoint& p, const Keypoint& q) {
+      return std::tie(p.x, p.y, p.size, p.angle) < std::tie(q.x, q.y, q.size, q.angle);
+    });
+    for (size_t i = 1; i < k.size(); ++i)
+      ASSERT_FALSE(k[i].x == k[i - 1].x && k[i].y == k[i - 1].y && k[i].size == k[i - 1].size &&
+                   k[i].angle == k[i - 1].angle)
+          << "duplicate keypoint at " << k[i].x << ", " << k[i].y;
+  }
+  // a is sorted by response: the capped list is its first 1000 and their ties.
+  size_t expected = 1000;
+  while (expected < a.size() && a.keypoints[expected].response >= a.keypoints[999].response) ++expected;
+  ASSERT_EQ(c.size(), expected);
+  for (size_t i = 0; i < c.size(); ++i) ASSERT_EQ(c.keypoints[i].response, a.keypoints[i].response);
 }
 
 TEST_F(VulkanSiftTest, PerLayerBindingsGiveTheSameResult) {
