@@ -27,6 +27,17 @@ const float PEAK_RATIO = 0.8;        // SIFT_ORI_PEAK_RATIO
 
 layout(constant_id = 3) const bool ONE_RANGE = true;
 #include "sift/levels.glsl"  // bindings 0 .. 5: the octave's Gaussian levels
+#include "sift/row_gradients.glsl"
+
+// One sample of the histogram: its bin and Gaussian-weighted magnitude.
+void orientationSample(int dx, int dy, float expf_scale, vec2 g, out int bin, out float v) {
+  const float w = exp(float(dx * dx + dy * dy) * expf_scale);
+  const float ori = fastAtan2Deg(g.y, g.x);
+  bin = cvRound(float(BINS) / 360.0 * ori);
+  if (bin >= BINS) bin -= BINS;
+  if (bin < 0) bin += BINS;
+  v = w * sqrt(g.x * g.x + g.y * g.y);
+}
 
 void main() {
   const uint i = gl_GlobalInvocationID.x;
@@ -39,21 +50,21 @@ void main() {
   const float expf_scale = -1.0 / (2.0 * sigma * sigma);
   float temphist[BINS];
   for (int b = 0; b < BINS; ++b) temphist[b] = 0.0;
+  // Row by row, two pixels a step; the columns are those inside the image (x in 1 .. width - 2).
+  const int lo = max(-radius, 1 - k.ix), hi = min(radius, width - 2 - k.ix);
   for (int dy = -radius; dy <= radius; ++dy) {
     const int y = k.iy + dy;
     if (y <= 0 || y >= height - 1) continue;
-    for (int dx = -radius; dx <= radius; ++dx) {
-      const int x = k.ix + dx;
-      if (x <= 0 || x >= width - 1) continue;
-      const int p = y * pitch + x;
-      const float gx = level16(k.layer, p + 1) - level16(k.layer, p - 1);
-      const float gy = level16(k.layer, p - pitch) - level16(k.layer, p + pitch);
-      const float w = exp(float(dx * dx + dy * dy) * expf_scale);
-      const float ori = fastAtan2Deg(gy, gx);
-      int bin = cvRound(float(BINS) / 360.0 * ori);
-      if (bin >= BINS) bin -= BINS;
-      if (bin < 0) bin += BINS;
-      temphist[bin] += w * sqrt(gx * gx + gy * gy);
+    RowGradients g = rowGradients(k.layer, k.ix + lo, y);
+    for (int dx = lo; dx <= hi; dx += 2) {
+      vec2 first, second;
+      nextGradients(g, first, second);
+      int bin;
+      float v;
+      orientationSample(dx, dy, expf_scale, first, bin, v);
+      temphist[bin] += v;
+      orientationSample(dx + 1, dy, expf_scale, second, bin, v);
+      temphist[bin] += dx + 1 <= hi ? v : 0.0;  // past the row's end: adds nothing
     }
   }
   float hist[BINS];
