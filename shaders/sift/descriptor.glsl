@@ -17,6 +17,7 @@
 #define JAGUAR_SIFT_DESCRIPTOR_GLSL
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_KHR_shader_subgroup_arithmetic : require
+#extension GL_EXT_control_flow_attributes : require  // [[unroll]]: a step's two samples
 #include "common.glsl"
 #include "sift/sift_common.glsl"
 #include "sift/control.glsl"
@@ -42,6 +43,7 @@ const int HIST = (D + 2) * (D + 2) * (N + 2);
 
 layout(constant_id = 3) const bool ONE_RANGE = true;
 #include "sift/levels.glsl"  // bindings 0 .. 5: the octave's Gaussian levels
+#include "sift/row_gradients.glsl"
 
 // Narrows [lo, hi] to the integers dx with a * dx in (below, above), widened by one column
 // on each side against rounding.
@@ -104,51 +106,57 @@ void main() {
     const float half_window = (float(D) + 1.0) * 0.5;
     columnRange(sin_t, -half_window - float(dy) * cos_t, half_window - float(dy) * cos_t, lo, hi);
     columnRange(cos_t, -half_window + float(dy) * sin_t, half_window + float(dy) * sin_t, lo, hi);
-    for (int dx = lo; dx <= hi; ++dx) {
-      const float c_rot = float(dx) * cos_t - float(dy) * sin_t;
-      const float r_rot = float(dx) * sin_t + float(dy) * cos_t;
-      float rbin = r_rot + float(D / 2) - 0.5;
-      float cbin = c_rot + float(D / 2) - 0.5;
-      const int r = py + dy, c = px + dx;
-      if (!(rbin > -1.0 && rbin < float(D) && cbin > -1.0 && cbin < float(D) && r > 0 && r < height - 1 && c > 0 &&
-            c < width - 1))
-        continue;
-      const int p = r * pitch + c;
-      const float gx = level16(k.layer, p + 1) - level16(k.layer, p - 1);
-      const float gy = level16(k.layer, p - pitch) - level16(k.layer, p + pitch);
-      const float w = exp((c_rot * c_rot + r_rot * r_rot) * exp_scale);
-      float obin = (fastAtan2Deg(gy, gx) - ori) * bins_per_rad;
-      const float mag = sqrt(gx * gx + gy * gy) * w;
-      const int r0 = int(floor(rbin)), c0 = int(floor(cbin));
-      int o0 = int(floor(obin));
-      rbin -= float(r0);
-      cbin -= float(c0);
-      obin -= float(o0);
-      if (o0 < 0) o0 += N;
-      if (o0 >= N) o0 -= N;
-      const float v_r1 = mag * rbin, v_r0 = mag - v_r1;
-      const float v_rc11 = v_r1 * cbin, v_rc10 = v_r1 - v_rc11;
-      const float v_rc01 = v_r0 * cbin, v_rc00 = v_r0 - v_rc01;
-      const float v_rco111 = v_rc11 * obin, v_rco110 = v_rc11 - v_rco111;
-      const float v_rco101 = v_rc10 * obin, v_rco100 = v_rc10 - v_rco101;
-      const float v_rco011 = v_rc01 * obin, v_rco010 = v_rc01 - v_rco011;
-      const float v_rco001 = v_rc00 * obin, v_rco000 = v_rc00 - v_rco001;
-      const int idx = ((r0 + 1) * (D + 2) + c0 + 1) * (N + 2) + o0;
+    // OpenCV's image test (0 < r < height - 1, 0 < c < width - 1) on the row and its columns.
+    const int r = py + dy;
+    if (r <= 0 || r >= height - 1) continue;
+    lo = max(lo, 1 - px);
+    hi = min(hi, width - 2 - px);
+    RowGradients walk = rowGradients(k.layer, px + lo, r);
+    for (int x = lo; x <= hi; x += 2) {
+      vec2 grad[2];
+      nextGradients(walk, grad[0], grad[1]);
+      [[unroll]] for (int s = 0; s < 2; ++s) {
+        const int dx = x + s;
+        const float c_rot = float(dx) * cos_t - float(dy) * sin_t;
+        const float r_rot = float(dx) * sin_t + float(dy) * cos_t;
+        float rbin = r_rot + float(D / 2) - 0.5;
+        float cbin = c_rot + float(D / 2) - 0.5;
+        if (!(dx <= hi && rbin > -1.0 && rbin < float(D) && cbin > -1.0 && cbin < float(D))) continue;
+        const float gx = grad[s].x, gy = grad[s].y;
+        const float w = exp((c_rot * c_rot + r_rot * r_rot) * exp_scale);
+        float obin = (fastAtan2Deg(gy, gx) - ori) * bins_per_rad;
+        const float mag = sqrt(gx * gx + gy * gy) * w;
+        const int r0 = int(floor(rbin)), c0 = int(floor(cbin));
+        int o0 = int(floor(obin));
+        rbin -= float(r0);
+        cbin -= float(c0);
+        obin -= float(o0);
+        if (o0 < 0) o0 += N;
+        if (o0 >= N) o0 -= N;
+        const float v_r1 = mag * rbin, v_r0 = mag - v_r1;
+        const float v_rc11 = v_r1 * cbin, v_rc10 = v_r1 - v_rc11;
+        const float v_rc01 = v_r0 * cbin, v_rc00 = v_r0 - v_rc01;
+        const float v_rco111 = v_rc11 * obin, v_rco110 = v_rc11 - v_rco111;
+        const float v_rco101 = v_rc10 * obin, v_rco100 = v_rc10 - v_rco101;
+        const float v_rco011 = v_rc01 * obin, v_rco010 = v_rc01 - v_rco011;
+        const float v_rco001 = v_rc00 * obin, v_rco000 = v_rc00 - v_rco001;
+        const int idx = ((r0 + 1) * (D + 2) + c0 + 1) * (N + 2) + o0;
 #ifdef PAIRED_BINS
-      addPair(hist[idx], vec2(v_rco000, v_rco001));
-      addPair(hist[idx + (N + 2)], vec2(v_rco010, v_rco011));
-      addPair(hist[idx + (D + 2) * (N + 2)], vec2(v_rco100, v_rco101));
-      addPair(hist[idx + (D + 3) * (N + 2)], vec2(v_rco110, v_rco111));
+        addPair(hist[idx], vec2(v_rco000, v_rco001));
+        addPair(hist[idx + (N + 2)], vec2(v_rco010, v_rco011));
+        addPair(hist[idx + (D + 2) * (N + 2)], vec2(v_rco100, v_rco101));
+        addPair(hist[idx + (D + 3) * (N + 2)], vec2(v_rco110, v_rco111));
 #else
-      hist[idx] += v_rco000;
-      hist[idx + 1] += v_rco001;
-      hist[idx + (N + 2)] += v_rco010;
-      hist[idx + (N + 3)] += v_rco011;
-      hist[idx + (D + 2) * (N + 2)] += v_rco100;
-      hist[idx + (D + 2) * (N + 2) + 1] += v_rco101;
-      hist[idx + (D + 3) * (N + 2)] += v_rco110;
-      hist[idx + (D + 3) * (N + 2) + 1] += v_rco111;
+        hist[idx] += v_rco000;
+        hist[idx + 1] += v_rco001;
+        hist[idx + (N + 2)] += v_rco010;
+        hist[idx + (N + 3)] += v_rco011;
+        hist[idx + (D + 2) * (N + 2)] += v_rco100;
+        hist[idx + (D + 2) * (N + 2) + 1] += v_rco101;
+        hist[idx + (D + 3) * (N + 2)] += v_rco110;
+        hist[idx + (D + 3) * (N + 2) + 1] += v_rco111;
 #endif
+      }
     }
   }
 
