@@ -8,8 +8,13 @@ const float FIXED16_SCALE = 256.0;
 // The stored integers round(v * 256) as floats: for kernels whose arithmetic is linear (the
 // blur), which then skip the scaling both ways, a multiply per input on CPU drivers.
 vec4 unpack4Raw(uvec2 u) { return vec4(float(u.x & 0xffffu), float(u.x >> 16), float(u.y & 0xffffu), float(u.y >> 16)); }
+// round-half-even(raw), clamped to 0 .. 65535, packed. Rounded by adding 2^23: a float in
+// [2^23, 2^24) has unit steps, so the sum is rounded to even and its low mantissa bits are the
+// integer. The same values as uint(roundEven(clamp(raw))), without a float-to-int conversion:
+// CPU drivers store lane by lane and LLVM moves the conversion into that loop, one scalar
+// conversion per pixel and lane.
 uvec2 pack4Raw(vec4 raw) {
-  const uvec4 q = uvec4(clamp(roundEven(raw), 0.0, 65535.0));
+  const uvec4 q = floatBitsToUint(clamp(raw, 0.0, 65535.0) + 8388608.0) & 0xffffu;
   return uvec2(q.x | (q.y << 16), q.z | (q.w << 16));
 }
 float pixel16Raw(uint word, int i) { return float((word >> ((i & 1) * 16)) & 0xffffu); }
