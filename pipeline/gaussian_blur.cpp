@@ -58,7 +58,20 @@ cv::Mat CpuGaussianBlur::blur(const cv::Mat& image, double sigma) {
 }
 
 DeviceBlur::DeviceBlur(Context& context, BlurStorage storage)
-    : context_(context), storage_(storage), outputs_(context.device().isCpu() ? 16 : 4) {}
+    : context_(context), storage_(storage), outputs_(context.device().isCpu() ? 16 : 4) {
+  const DeviceInfo& dev = context.device();
+  if (storage == BlurStorage::Fixed16) useStore64(dev.isCpu() && dev.shader_int64);
+}
+
+void DeviceBlur::useStore64(bool store64) {
+  if (store64 && !context_.device().shader_int64)
+    throw std::invalid_argument("64-bit blur stores need shaderInt64, which " + context_.device().name +
+                                " lacks");
+  if (store64 && storage_ != BlurStorage::Fixed16)
+    throw std::invalid_argument("64-bit blur stores are for 16-bit storage");
+  if (store64 != store64_) kernels_.clear();
+  store64_ = store64;
+}
 
 const Kernel& DeviceBlur::kernel(int radius, Pass pass) {
   const int key = radius * 3 + static_cast<int>(pass);
@@ -66,8 +79,12 @@ const Kernel& DeviceBlur::kernel(int radius, Pass pass) {
   auto& k = kernels_[key];
   if (!k)
     k = context_.kernel(
-        {fixed16 ? "gaussian_blur16" : "gaussian_blur",
-         fixed16 ? shaders::image_gaussian_blur16 : shaders::image_gaussian_blur,
+        {store64_  ? "gaussian_blur16_store64"
+         : fixed16 ? "gaussian_blur16"
+                   : "gaussian_blur",
+         store64_  ? shaders::image_gaussian_blur16_store64
+         : fixed16 ? shaders::image_gaussian_blur16
+                   : shaders::image_gaussian_blur,
          // 16-bit: one pixel (LOAD1) from a 4-byte texel, a quad (LOAD4) from 8 bytes
          {fixed16 && pass != Pass::RowBorder ? Access::Texels2 : Access::Texels, Access::Write},
          sizeof(int32_t) * 4 + sizeof(float) * (kMaxBlurRadius + 1),

@@ -55,6 +55,10 @@ class DeviceBlur {
   /// stores 8 pixels at a time on CPU devices).
   static int pitchFor(int width) { return (width + 7) / 8 * 8; }
   uint32_t outputsPerInvocation() const { return outputs_; }
+  /// Fixed16 only: 64-bit stores (gaussian_blur16_store64.comp), half the store components,
+  /// which CPU drivers store one by one; the default on CPU devices with shaderInt64. Throws
+  /// std::invalid_argument on a device without shaderInt64.
+  void useStore64(bool store64);
 
  private:
   enum class Pass { Column, RowBorder, RowInterior };
@@ -62,6 +66,7 @@ class DeviceBlur {
   Context& context_;
   BlurStorage storage_;
   uint32_t outputs_;
+  bool store64_ = false;
   std::map<int, std::shared_ptr<const Kernel>> kernels_;
 };
 

@@ -44,6 +44,9 @@ class VulkanSift : public FeatureExtractor {
   /// dispatch (sift/small_octaves.comp) instead of eleven each: the default on CPU devices,
   /// where a dispatch costs more than such an octave's work. The results are the same.
   void fuseSmallOctaves(bool fuse);
+  /// The pyramid's blurs store 64-bit words (DeviceBlur::useStore64): the default on CPU
+  /// devices with shaderInt64. The results are the same.
+  void useStore64(bool store64) { blur_.useStore64(store64); }
 
  private:
   struct Octave {

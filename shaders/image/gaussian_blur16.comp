@@ -1,35 +1,4 @@
 #version 450
-// gaussian_blur.comp over 16-bit fixed-point images: each pixel is round(value * 256) in a
-// uint16, two to a uint, four to a uvec2 (values 0 .. 255.996 in steps of 1/256, enough for a
-// SIFT pyramid of 8-bit input). Arithmetic stays float, on the stored integers (the scale
-// cancels in a linear filter); only storage is narrow, which halves the memory accesses.
+// The 16-bit blur with 32-bit stores: image/gaussian_blur16.glsl.
 #extension GL_GOOGLE_include_directive : require
-#include "common.glsl"
-
-layout(constant_id = 3) const int RADIUS = 7;
-layout(constant_id = 4) const int OUTPUTS = 16;
-layout(constant_id = 5) const bool HORIZONTAL = true;
-layout(constant_id = 6) const bool INTERIOR = false;  // row pass over interior segments only
-
-// LOAD1 (the row pass's border segments) reads Access::Texels, two pixels each; LOAD4 (the
-// column pass, the row pass's interior) Access::Texels2, four pixels each.
-layout(binding = 0) uniform usamplerBuffer src;
-layout(std430, binding = 1) writeonly buffer Dst { uvec2 dst[]; };
-layout(std430, binding = 1) writeonly buffer Dst8 { uvec4 dst8[]; };
-layout(push_constant) uniform Params {
-  int width;
-  int height;
-  int pitch;  // pixels from one row to the next; a multiple of 8
-  int segments;  // split | skip << 16: see segment()
-  float weights[28];
-};
-
-#include "sift/fixed16.glsl"
-
-// The blur is linear: it runs on the stored integers, unscaled (one multiply fewer per tap).
-vec4 LOAD4(int i) { return unpack4Raw(texelFetch(src, i).xy); }
-float LOAD1(int i) { return pixel16Raw(texelFetch(src, i >> 1).x, i); }
-void STORE4(int i, vec4 v) { dst[i] = pack4Raw(v); }
-void STORE8(int i, vec4 a, vec4 b) { dst8[i] = uvec4(pack4Raw(a), pack4Raw(b)); }
-
-#include "image/gaussian_blur.glsl"
+#include "image/gaussian_blur16.glsl"

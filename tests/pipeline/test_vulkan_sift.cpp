@@ -257,18 +257,24 @@ TEST_F(VulkanSiftTest, DuplicatesAreDroppedBeforeTheStrongestAreKept) {
   for (size_t i = 0; i < c.size(); ++i) ASSERT_EQ(c.keypoints[i].response, a.keypoints[i].response);
 }
 
-TEST_F(VulkanSiftTest, PerLayerBindingsGiveTheSameResult) {
-  cv::Mat img = testImage(70);
-  VulkanSift one(context()), split(context());
-  split.limitBindingRange(1);  // every octave takes the one-binding-per-layer kernels
-  Features a = one.extract(img), b = split.extract(img);
+// Two extractions of one image by variants that must agree bit for bit (at least 100 keypoints).
+void expectIdentical(const Features& a, const Features& b) {
   ASSERT_EQ(a.size(), b.size());
   ASSERT_GT(a.size(), 100u);
   for (size_t i = 0; i < a.size(); ++i) {
     ASSERT_EQ(a.keypoints[i].x, b.keypoints[i].x);
+    ASSERT_EQ(a.keypoints[i].y, b.keypoints[i].y);
+    ASSERT_EQ(a.keypoints[i].size, b.keypoints[i].size);
     ASSERT_EQ(a.keypoints[i].angle, b.keypoints[i].angle);
   }
   EXPECT_EQ(cv::norm(a.descriptors, b.descriptors, cv::NORM_INF), 0.0);
+}
+
+TEST_F(VulkanSiftTest, PerLayerBindingsGiveTheSameResult) {
+  cv::Mat img = testImage(70);
+  VulkanSift one(context()), split(context());
+  split.limitBindingRange(1);  // every octave takes the one-binding-per-layer kernels
+  expectIdentical(one.extract(img), split.extract(img));
 }
 
 // The small octaves built in one dispatch (sift/small_octaves.comp) give what their per-level
@@ -282,19 +288,22 @@ TEST_F(VulkanSiftTest, FusedSmallOctavesGiveTheSameResult) {
   VulkanSift fused(context()), separate(context());
   fused.fuseSmallOctaves(true);
   separate.fuseSmallOctaves(false);
-  Features a = fused.extract(img), b = separate.extract(img);
-  ASSERT_EQ(a.size(), b.size());
-  ASSERT_GT(a.size(), 100u);
+  const Features a = fused.extract(img);
+  expectIdentical(a, separate.extract(img));
   size_t in_small = 0;  // octaves 4.. of the doubled 666x502 image (41x31 and smaller) are fused
-  for (size_t i = 0; i < a.size(); ++i) {
-    ASSERT_EQ(a.keypoints[i].x, b.keypoints[i].x);
-    ASSERT_EQ(a.keypoints[i].y, b.keypoints[i].y);
-    ASSERT_EQ(a.keypoints[i].size, b.keypoints[i].size);
-    ASSERT_EQ(a.keypoints[i].angle, b.keypoints[i].angle);
-    in_small += static_cast<int8_t>(a.keypoints[i].octave & 255) >= 3;
-  }
+  for (const Keypoint& k : a.keypoints) in_small += static_cast<int8_t>(k.octave & 255) >= 3;
   EXPECT_GT(in_small, 0u);
-  EXPECT_EQ(cv::norm(a.descriptors, b.descriptors, cv::NORM_INF), 0.0);
+}
+
+// The blur's 64-bit stores (CPU devices with shaderInt64) and its 32-bit ones write the same
+// pyramid: the same keypoints and descriptors, bit for bit.
+TEST_F(VulkanSiftTest, SixtyFourBitBlurStoresGiveTheSameResult) {
+  if (!context().device().shader_int64) GTEST_SKIP() << "no shaderInt64";
+  cv::Mat img = testImage(73);
+  VulkanSift wide(context()), narrow(context());
+  wide.useStore64(true);
+  narrow.useStore64(false);
+  expectIdentical(wide.extract(img), narrow.extract(img));
 }
 
 // The two descriptor kernels (paired 64-bit bins, plain float bins) sum in another order
