@@ -89,6 +89,9 @@ void main() {
   radius = min(radius, int(sqrt(float(width) * float(width) + float(height) * float(height))));
   cos_t /= hist_width;
   sin_t /= hist_width;
+  // The weight exp((c_rot^2 + r_rot^2) exp_scale), c_rot^2 + r_rot^2 = (dx^2 + dy^2) /
+  // hist_width^2: the row's factor times the column's (RowWeights), not an exp per sample.
+  const float weight_scale = exp_scale / (hist_width * hist_width);
 
 #ifdef PAIRED_BINS
   uint64_t hist[HIST];  // bins b and b + 1 (bits 0..31 and 32..63)
@@ -112,9 +115,13 @@ void main() {
     lo = max(lo, 1 - px);
     hi = min(hi, width - 2 - px);
     RowGradients walk = rowGradients(k.layer, px + lo, r);
+    const float row_weight = exp(float(dy * dy) * weight_scale);
+    RowWeights weights = rowWeights(weight_scale, lo);
     for (int x = lo; x <= hi; x += 2) {
       vec2 grad[2];
       nextGradients(walk, grad[0], grad[1]);
+      float w[2];
+      nextWeights(weights, w[0], w[1]);
       [[unroll]] for (int s = 0; s < 2; ++s) {
         const int dx = x + s;
         const float c_rot = float(dx) * cos_t - float(dy) * sin_t;
@@ -123,9 +130,8 @@ void main() {
         float cbin = c_rot + float(D / 2) - 0.5;
         if (!(dx <= hi && rbin > -1.0 && rbin < float(D) && cbin > -1.0 && cbin < float(D))) continue;
         const float gx = grad[s].x, gy = grad[s].y;
-        const float w = exp((c_rot * c_rot + r_rot * r_rot) * exp_scale);
         float obin = (fastAtan2Deg(gy, gx) - ori) * bins_per_rad;
-        const float mag = sqrt(gx * gx + gy * gy) * w;
+        const float mag = sqrt(gx * gx + gy * gy) * (w[s] * row_weight);
         const int r0 = int(floor(rbin)), c0 = int(floor(cbin));
         int o0 = int(floor(obin));
         rbin -= float(r0);

@@ -30,8 +30,7 @@ layout(constant_id = 3) const bool ONE_RANGE = true;
 #include "sift/row_gradients.glsl"
 
 // One sample of the histogram: its bin and Gaussian-weighted magnitude.
-void orientationSample(int dx, int dy, float expf_scale, vec2 g, out int bin, out float v) {
-  const float w = exp(float(dx * dx + dy * dy) * expf_scale);
+void orientationSample(float w, vec2 g, out int bin, out float v) {
   const float ori = fastAtan2Deg(g.y, g.x);
   bin = cvRound(float(BINS) / 360.0 * ori);
   if (bin >= BINS) bin -= BINS;
@@ -56,14 +55,19 @@ void main() {
     const int y = k.iy + dy;
     if (y <= 0 || y >= height - 1) continue;
     RowGradients g = rowGradients(k.layer, k.ix + lo, y);
+    // The weight exp((dx^2 + dy^2) expf_scale), as the row's factor times the column's.
+    const float row_weight = exp(float(dy * dy) * expf_scale);
+    RowWeights weights = rowWeights(expf_scale, lo);
     for (int dx = lo; dx <= hi; dx += 2) {
       vec2 first, second;
       nextGradients(g, first, second);
+      float w0, w1;
+      nextWeights(weights, w0, w1);
       int bin;
       float v;
-      orientationSample(dx, dy, expf_scale, first, bin, v);
+      orientationSample(w0 * row_weight, first, bin, v);
       temphist[bin] += v;
-      orientationSample(dx + 1, dy, expf_scale, second, bin, v);
+      orientationSample(w1 * row_weight, second, bin, v);
       temphist[bin] += dx + 1 <= hi ? v : 0.0;  // past the row's end: adds nothing
     }
   }

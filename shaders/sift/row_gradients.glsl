@@ -64,4 +64,33 @@ void nextGradients(inout RowGradients g, out vec2 first, out vec2 second) {
   g.d1 = rowGradientTexel(g, g.t + g.below + 1);
 }
 
+// exp(k * x^2) along the same walk, two pixels a step, by products instead of an exp per
+// pixel: exp(k (x + 1)^2) = exp(k x^2) exp(k (2x + 1)) and exp(k (x + 2)^2) = exp(k x^2)
+// exp(k (4x + 4)), each ratio itself a product that grows by exp(4k) or exp(8k) a step.
+// Relative error about 1e-7 per step: the 40 steps of the widest patch stay near 1e-6.
+struct RowWeights {
+  float e, q, r;  // exp(k x^2), exp(k (2x + 1)), exp(k (4x + 4)) at the step's first pixel
+  float q_step, r_step;  // exp(4k), exp(8k)
+};
+
+RowWeights rowWeights(float k, int x) {
+  RowWeights w;
+  const float fx = float(x);
+  w.e = exp(k * fx * fx);
+  w.q = exp(k * (2.0 * fx + 1.0));
+  w.r = exp(k * (4.0 * fx + 4.0));
+  w.q_step = exp(4.0 * k);
+  w.r_step = exp(8.0 * k);
+  return w;
+}
+
+// exp(k x^2) and exp(k (x + 1)^2), then the walk moves on to x + 2.
+void nextWeights(inout RowWeights w, out float first, out float second) {
+  first = w.e;
+  second = w.e * w.q;
+  w.e *= w.r;
+  w.q *= w.q_step;
+  w.r *= w.r_step;
+}
+
 #endif
