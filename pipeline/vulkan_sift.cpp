@@ -328,7 +328,7 @@ void VulkanSift::record(int width, int height) {
   // Gaussian pyramid.
   const Octave& o0 = octaves_[0];
   seq.dispatch(*init_, {BufferRange(input_, 0, alignUp(image_bytes, 4)), o0.level(0)},
-               imageGroups((o0.width + 3) / 4, o0.height), std::array<int32_t, 3>{width, height, o0.pitch});
+               imageGroups((o0.width + 7) / 8, o0.height), std::array<int32_t, 3>{width, height, o0.pitch});
   blur_.record(seq, o0.level(0), BufferRange(tmp_, 0, o0.level_bytes), o0.level(0), o0.width, o0.height,
                o0.pitch, base_sigma_);
   for (uint32_t o = 0; o < first_small_; ++o) {

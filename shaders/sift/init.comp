@@ -9,58 +9,74 @@
 layout(constant_id = 3) const bool UPSAMPLE = true;
 
 layout(binding = 0) uniform usamplerBuffer pixels;  // packed u8, row-major, tight (Access::Texels)
-layout(std430, binding = 1) writeonly buffer Dst { uvec2 dst[]; };  // 16-bit fixed point, 4 pixels each
+layout(std430, binding = 1) writeonly buffer Dst { uvec4 dst[]; };  // 16-bit fixed point, 8 pixels each
 layout(push_constant) uniform Params {
   int src_width;
   int src_height;
-  int pitch;  // pixels per output row (a multiple of 4)
+  int pitch;  // pixels per output row (a multiple of 8)
 };
 
 #include "sift/fixed16.glsl"
-float pixel(int x, int y) {
-  const int i = y * src_width + x;
-  return float((texelFetch(pixels, i >> 2).x >> ((i & 3) * 8)) & 0xffu);
+
+// Source pixel i (row-major, tight rows).
+float pixel(int i) { return float((texelFetch(pixels, i >> 2).x >> ((i & 3) * 8)) & 0xffu); }
+
+// Source columns x0 .. x0 + 5 of row y (clamped to the row): six bytes, in at most three words,
+// so three fetches instead of six.
+void sixColumns(int x0, int y, out float v[6]) {
+  const int row = y * src_width;
+  const int first = row + clamp(x0, 0, src_width - 1), w0 = first >> 2;
+  const int last_word = (src_width * src_height - 1) >> 2;
+  const uint word0 = texelFetch(pixels, w0).x, word1 = texelFetch(pixels, min(w0 + 1, last_word)).x,
+             word2 = texelFetch(pixels, min(w0 + 2, last_word)).x;
+  for (int c = 0; c < 6; ++c) {
+    const int i = row + clamp(x0 + c, 0, src_width - 1) - 4 * w0;  // 0 .. 11
+    const uint word = i < 4 ? word0 : i < 8 ? word1 : word2;
+    v[c] = float((word >> ((i & 3) * 8)) & 0xffu);
+  }
 }
 
-// Pixels 4g .. 4g+3 of row y of the doubled image. Even outputs sit 1/4 pixel left of a source
-// pixel, odd ones 1/4 right, so the four read source columns 2g-1 .. 2g+2 of two rows: eight
-// reads for four outputs.
-vec4 upsampled(int g, int y) {
+// Pixels 8g .. 8g+7 of row y of the doubled image. Even outputs sit 1/4 pixel left of a source
+// pixel, odd ones 1/4 right, so the eight read source columns 4g-1 .. 4g+4 of two rows.
+void upsampled(int g, int y, out vec4 lo, out vec4 hi) {
   const float sy = float(y) * 0.5 - 0.25;
   const int y0 = int(floor(sy));
   const float fy = sy - float(y0);
   const int ya = clamp(y0, 0, src_height - 1), yb = clamp(y0 + 1, 0, src_height - 1);
-  float top[4], bottom[4];
-  for (int c = 0; c < 4; ++c) {
-    const int xc = clamp(2 * g - 1 + c, 0, src_width - 1);
-    top[c] = pixel(xc, ya);
-    bottom[c] = pixel(xc, yb);
-  }
-  vec4 v;
-  for (int j = 0; j < 4; ++j) {
-    const int a = (j + 1) >> 1;                   // left source column: 0, 1, 1, 2
+  float top[6], bottom[6];
+  sixColumns(4 * g - 1, ya, top);
+  sixColumns(4 * g - 1, yb, bottom);
+  for (int j = 0; j < 8; ++j) {
+    const int a = (j + 1) >> 1;                   // left source column: 0, 1, 1, 2, 2, 3, 3, 4
     const float fx = (j & 1) == 0 ? 0.75 : 0.25;  // sx - floor(sx)
     const float t = top[a] * (1.0 - fx) + top[a + 1] * fx;
     const float b = bottom[a] * (1.0 - fx) + bottom[a + 1] * fx;
-    v[j] = t * (1.0 - fy) + b * fy;
+    const float v = t * (1.0 - fy) + b * fy;
+    if (j < 4)
+      lo[j] = v;
+    else
+      hi[j - 4] = v;
   }
-  return v;
 }
 
-// Invocation (x, y) writes pixels 4x .. 4x+3 of row y: a whole uvec2 of the packed level.
+// Invocation (x, y) writes pixels 8x .. 8x+7 of row y: one uvec4 of the packed level.
 void main() {
   const int w = UPSAMPLE ? src_width * 2 : src_width;
   const int h = UPSAMPLE ? src_height * 2 : src_height;
-  const int x0 = int(gl_GlobalInvocationID.x) * 4, y = int(gl_GlobalInvocationID.y);
+  const int x0 = int(gl_GlobalInvocationID.x) * 8, y = int(gl_GlobalInvocationID.y);
   if (x0 >= w || y >= h) return;
-  vec4 v = vec4(0.0);
+  vec4 lo = vec4(0.0), hi = vec4(0.0);
   if (UPSAMPLE) {
-    v = upsampled(x0 / 4, y);
+    upsampled(x0 / 8, y, lo, hi);
   } else {
-    for (int c = 0; c < 4; ++c)
-      if (x0 + c < w) v[c] = pixel(x0 + c, y);
+    for (int c = 0; c < 4; ++c) {
+      if (x0 + c < w) lo[c] = pixel(y * src_width + x0 + c);
+      if (x0 + 4 + c < w) hi[c] = pixel(y * src_width + x0 + 4 + c);
+    }
   }
-  for (int c = 0; c < 4; ++c)
-    if (x0 + c >= w) v[c] = 0.0;  // the row's padding
-  dst[(y * pitch + x0) >> 2] = pack4(v);
+  for (int c = 0; c < 4; ++c) {  // the row's padding
+    if (x0 + c >= w) lo[c] = 0.0;
+    if (x0 + 4 + c >= w) hi[c] = 0.0;
+  }
+  dst[(y * pitch + x0) >> 3] = uvec4(pack4(lo), pack4(hi));
 }
