@@ -8,6 +8,7 @@
 #include <limits>
 #include <map>
 #include <mutex>
+#include <opencv2/calib3d.hpp>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -143,6 +144,7 @@ void CheckedVoteOptions::check() const {
     throw std::invalid_argument("CheckedVoteOptions::max_distance must lie in (0, 1024]");
   if (max_postings < 1) throw std::invalid_argument("CheckedVoteOptions::max_postings must be >= 1");
   if (rerank < 1) throw std::invalid_argument("CheckedVoteOptions::rerank must be >= 1");
+  if (spatial < 0) throw std::invalid_argument("CheckedVoteOptions::spatial must be >= 0");
   if (angle_bins < 1 || angle_bins > 360)
     throw std::invalid_argument("CheckedVoteOptions::angle_bins must lie in [1, 360]");
   if (!(scale_step > 0) || !(scale_range >= scale_step) || scale_range / scale_step > 64)
@@ -630,6 +632,40 @@ std::vector<VoteHit> InvertedFile::searchChecked(const cv::Mat& descriptors, std
   }
   std::sort(shortlist.begin(), shortlist.end(), better);
   while (!shortlist.empty() && shortlist.back().score <= 0) shortlist.pop_back();
+  if (options.spatial > 0 && !shortlist.empty()) {
+    const size_t n = std::min(shortlist.size(), size_t(options.spatial));
+    std::vector<int32_t> at(rows_, -1);
+    for (size_t s = 0; s < n; ++s) at[shortlist[s].row] = int32_t(s);
+    std::vector<std::vector<cv::Point2f>> from(n), to(n);
+    for (const Vote& v : votes) {
+      const int s = at[v.row];
+      if (s < 0) continue;
+      const Keypoint& kq = keypoints[v.query];
+      const Keypoint& kr = reference_keypoints(v.row)[v.feature];
+      from[size_t(s)].push_back({kr.x, kr.y});
+      to[size_t(s)].push_back({kq.x, kq.y});
+    }
+    std::vector<std::pair<int, size_t>> inliers(n);
+    parallelFor(
+        int64_t(n),
+        [&](int64_t b, int64_t e) {
+          for (int64_t s = b; s < e; ++s) {
+            int count = 0;
+            if (from[size_t(s)].size() >= 8) {
+              std::vector<uint8_t> mask;
+              const cv::Mat H =
+                  cv::findHomography(from[size_t(s)], to[size_t(s)], cv::RANSAC, 6.0, mask, 500);
+              if (!H.empty()) count = cv::countNonZero(mask);
+            }
+            inliers[size_t(s)] = {count, size_t(s)};
+          }
+        },
+        1);
+    std::stable_sort(inliers.begin(), inliers.end(), [](auto& a, auto& b) { return a.first > b.first; });
+    std::vector<VoteHit> head;
+    for (const auto& [count, s] : inliers) head.push_back(shortlist[s]);
+    std::copy(head.begin(), head.end(), shortlist.begin());
+  }
   if (shortlist.size() > size_t(k)) shortlist.resize(size_t(k));
   return shortlist;
 }

@@ -206,6 +206,47 @@ TEST(InvertedFile, GeometryRanksConsistentVotesFirst) {
   EXPECT_THROW(f.searchChecked(d, w, 5, lookup, o, frame, keypoints), std::invalid_argument);
 }
 
+// Two rows hold the same twelve descriptors (words 0..11) and keypoints of the same angle and
+// size, so votes and geometric bins tie and the lower row comes first; only row 1's keypoints
+// lie where a homography (here a scale and shift) puts the frame's. The spatial re-ranking
+// (experimental, off by default) puts row 1 first.
+TEST(InvertedFile, SpatialRerankingPrefersVotesAHomographyExplains) {
+  const int n = 12;
+  cv::Mat d(n, 128, CV_8U);
+  for (int i = 0; i < n; ++i) d.row(i).setTo(cv::Scalar(10 + 20 * i));
+  std::vector<uint32_t> w(n);
+  for (int i = 0; i < n; ++i) w[size_t(i)] = uint32_t(i);
+  const cv::Mat other(1, 128, CV_8U, cv::Scalar(250));  // a third row, so that the words' idf > 0
+  const std::vector<uint32_t> w_other = {uint32_t(n)};
+  const std::vector<uint8_t> bytes = InvertedFile::build(uint32_t(n + 1), {w, w, w_other});
+  const InvertedFile f = InvertedFile::borrow(bytes);
+  const DescriptorRows lookup = [&](uint32_t row) { return (row < 2 ? d : other).ptr<uint8_t>(0); };
+  std::vector<Keypoint> frame(n), scrambled(n), mapped(n), none(1);
+  cv::RNG rng(5);
+  for (int i = 0; i < n; ++i) {
+    frame[size_t(i)] = {rng.uniform(20.0f, 380.0f), rng.uniform(20.0f, 500.0f), 4.0f, 30.0f, 1.0f, 0};
+    mapped[size_t(i)] = frame[size_t(i)];
+    mapped[size_t(i)].x = (frame[size_t(i)].x - 40.0f) / 0.8f;  // frame = 0.8 x reference + 40
+    mapped[size_t(i)].y = (frame[size_t(i)].y - 10.0f) / 0.8f;
+    scrambled[size_t(i)] = mapped[size_t(i)];
+    scrambled[size_t(i)].x = rng.uniform(0.0f, 400.0f);
+    scrambled[size_t(i)].y = rng.uniform(0.0f, 500.0f);
+  }
+  const std::vector<const std::vector<Keypoint>*> points = {&scrambled, &mapped, &none};
+  const KeypointRows keypoints = [&](uint32_t row) { return points[row]->data(); };
+  CheckedVoteOptions o;
+  std::vector<VoteHit> hits = f.searchChecked(d, w, 2, lookup, o, frame, keypoints);
+  ASSERT_EQ(hits.size(), 2u);
+  EXPECT_EQ(hits[0].row, 0u);  // the tie, without it
+  o.spatial = 2;
+  hits = f.searchChecked(d, w, 2, lookup, o, frame, keypoints);
+  ASSERT_EQ(hits.size(), 2u);
+  EXPECT_EQ(hits[0].row, 1u);
+  EXPECT_EQ(f.searchChecked(d, w, 1, lookup, o, frame, keypoints)[0].row, 1u);  // re-ranked before the cut
+  o.spatial = -1;
+  EXPECT_THROW(f.searchChecked(d, w, 2, lookup, o, frame, keypoints), std::invalid_argument);
+}
+
 TEST(Vocabulary, AlternativesStartWithTheNearestWord) {
   const cv::Mat d = clusteredDescriptors(30, 20, 5, 20);
   const Vocabulary v = Vocabulary::train(d, smallTree(4, 3));

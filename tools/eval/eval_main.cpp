@@ -110,6 +110,8 @@ int main(int argc, char** argv) {
                  "voting: re-rank the best references by the votes agreeing on rotation and scale change")
       ->capture_default_str()
       ->check(CLI::IsMember({"on", "off"}));
+  app.add_option("--vote-spatial", tuning.votes.spatial,
+                 "voting (experimental): references re-ranked by RANSAC inliers of their votes");
   app.add_option("--vote-rerank", tuning.votes.rerank, "voting: references re-ranked by --vote-geometry")
       ->capture_default_str();
   app.add_option("--vote-angle-bins", tuning.votes.angle_bins, "voting: rotation bins of --vote-geometry")
