@@ -18,8 +18,11 @@ layout(push_constant) uniform Params {
 
 #include "sift/fixed16.glsl"
 
+// Byte i & 3 of a word of packed source pixels.
+float byteOf(uint word, int i) { return float((word >> ((i & 3) * 8)) & 0xffu); }
+
 // Source pixel i (row-major, tight rows).
-float pixel(int i) { return float((texelFetch(pixels, i >> 2).x >> ((i & 3) * 8)) & 0xffu); }
+float pixel(int i) { return byteOf(texelFetch(pixels, i >> 2).x, i); }
 
 // Source columns x0 .. x0 + 5 of row y (clamped to the row): six bytes, in at most three words,
 // so three fetches instead of six.
@@ -31,8 +34,7 @@ void sixColumns(int x0, int y, out float v[6]) {
              word2 = texelFetch(pixels, min(w0 + 2, last_word)).x;
   for (int c = 0; c < 6; ++c) {
     const int i = row + clamp(x0 + c, 0, src_width - 1) - 4 * w0;  // 0 .. 11
-    const uint word = i < 4 ? word0 : i < 8 ? word1 : word2;
-    v[c] = float((word >> ((i & 3) * 8)) & 0xffu);
+    v[c] = byteOf(i < 4 ? word0 : i < 8 ? word1 : word2, i);
   }
 }
 

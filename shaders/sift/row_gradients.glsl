@@ -15,32 +15,32 @@
 struct RowGradients {
   int level;
   int t;      // texel holding pixel x - 1 of row y
-  int below;  // texels from row y to row y + 1
-  int last;   // the level's last texel
   bool odd;   // x - 1 is the second pixel of texel t
   uint m0, m1, m2;  // row y: texels t .. t + 2
   uint u0, u1;      // row y - 1: texels t, t + 1 (shifted by one row)
   uint d0, d1;      // row y + 1
 };
 
-uint rowGradientTexel(RowGradients g, int t) { return levelTexel(g.level, min(t, g.last)); }
+// Texels from one row to the next.
+int rowGradientRow() { return pitch >> 1; }
+
+// Texel t of the walk's level, clamped to the level's last texel.
+uint rowGradientTexel(RowGradients g, int t) { return levelTexel(g.level, min(t, ((height * pitch) >> 1) - 1)); }
 
 // Starts the walk at pixel (x, y) of level `level`.
 RowGradients rowGradients(int level, int x, int y) {
   RowGradients g;
   g.level = level;
-  const int p = y * pitch + x - 1;
+  const int p = y * pitch + x - 1, below = rowGradientRow();
   g.t = p >> 1;
-  g.below = pitch >> 1;
-  g.last = ((height * pitch) >> 1) - 1;
   g.odd = (p & 1) != 0;
   g.m0 = rowGradientTexel(g, g.t);
   g.m1 = rowGradientTexel(g, g.t + 1);
   g.m2 = rowGradientTexel(g, g.t + 2);
-  g.u0 = rowGradientTexel(g, g.t - g.below);
-  g.u1 = rowGradientTexel(g, g.t - g.below + 1);
-  g.d0 = rowGradientTexel(g, g.t + g.below);
-  g.d1 = rowGradientTexel(g, g.t + g.below + 1);
+  g.u0 = rowGradientTexel(g, g.t - below);
+  g.u1 = rowGradientTexel(g, g.t - below + 1);
+  g.d0 = rowGradientTexel(g, g.t + below);
+  g.d1 = rowGradientTexel(g, g.t + below + 1);
   return g;
 }
 
@@ -59,9 +59,9 @@ void nextGradients(inout RowGradients g, out vec2 first, out vec2 second) {
   g.m1 = g.m2;
   g.m2 = rowGradientTexel(g, g.t + 2);
   g.u0 = g.u1;
-  g.u1 = rowGradientTexel(g, g.t - g.below + 1);
+  g.u1 = rowGradientTexel(g, g.t - rowGradientRow() + 1);
   g.d0 = g.d1;
-  g.d1 = rowGradientTexel(g, g.t + g.below + 1);
+  g.d1 = rowGradientTexel(g, g.t + rowGradientRow() + 1);
 }
 
 // exp(k * x^2) along the same walk, two pixels a step, by products instead of an exp per
