@@ -633,38 +633,36 @@ std::vector<VoteHit> InvertedFile::searchChecked(const cv::Mat& descriptors, std
   std::sort(shortlist.begin(), shortlist.end(), better);
   while (!shortlist.empty() && shortlist.back().score <= 0) shortlist.pop_back();
   if (options.spatial > 0 && !shortlist.empty()) {
+    // `slot` again, now for the first n of the re-ranked order.
     const size_t n = std::min(shortlist.size(), size_t(options.spatial));
-    std::vector<int32_t> at(rows_, -1);
-    for (size_t s = 0; s < n; ++s) at[shortlist[s].row] = int32_t(s);
+    for (const VoteHit& h : shortlist) slot[h.row] = -1;
+    for (size_t s = 0; s < n; ++s) slot[shortlist[s].row] = int32_t(s);
     std::vector<std::vector<cv::Point2f>> from(n), to(n);
     for (const Vote& v : votes) {
-      const int s = at[v.row];
+      const int s = slot[v.row];
       if (s < 0) continue;
       const Keypoint& kq = keypoints[v.query];
       const Keypoint& kr = reference_keypoints(v.row)[v.feature];
       from[size_t(s)].push_back({kr.x, kr.y});
       to[size_t(s)].push_back({kq.x, kq.y});
     }
-    std::vector<std::pair<int, size_t>> inliers(n);
+    std::vector<int> inliers(n, 0);
     parallelFor(
         int64_t(n),
         [&](int64_t b, int64_t e) {
           for (int64_t s = b; s < e; ++s) {
-            int count = 0;
-            if (from[size_t(s)].size() >= 8) {
-              std::vector<uint8_t> mask;
-              const cv::Mat H =
-                  cv::findHomography(from[size_t(s)], to[size_t(s)], cv::RANSAC, 6.0, mask, 500);
-              if (!H.empty()) count = cv::countNonZero(mask);
-            }
-            inliers[size_t(s)] = {count, size_t(s)};
+            if (from[size_t(s)].size() < 8) continue;
+            std::vector<uint8_t> mask;
+            const cv::Mat H = cv::findHomography(from[size_t(s)], to[size_t(s)], cv::RANSAC, 6.0, mask, 500);
+            if (!H.empty()) inliers[size_t(s)] = cv::countNonZero(mask);
           }
         },
         1);
-    std::stable_sort(inliers.begin(), inliers.end(), [](auto& a, auto& b) { return a.first > b.first; });
-    std::vector<VoteHit> head;
-    for (const auto& [count, s] : inliers) head.push_back(shortlist[s]);
-    std::copy(head.begin(), head.end(), shortlist.begin());
+    // Most inliers first; ties keep the geometric order (the rows' slots before this sort).
+    std::stable_sort(shortlist.begin(), shortlist.begin() + std::ptrdiff_t(n),
+                     [&](const VoteHit& a, const VoteHit& b) {
+                       return inliers[size_t(slot[a.row])] > inliers[size_t(slot[b.row])];
+                     });
   }
   if (shortlist.size() > size_t(k)) shortlist.resize(size_t(k));
   return shortlist;
