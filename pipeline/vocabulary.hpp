@@ -119,13 +119,15 @@ struct CheckedVoteOptions {
   int angle_bins = 16;
   float scale_step = 0.5f;
   float scale_range = 4.0f;
-  /// Experimental, off (0) by default: the `spatial` best after the geometric re-ranking are
-  /// ranked again by the inliers of a RANSAC homography (6 px, 500 iterations) fitted to their
-  /// votes' keypoint pairs (at least 8), the reference's keypoint to the frame's. Needs
-  /// `geometry` and the keypoints. On the synthetic 400x533 queries against 10k covers, 30:
-  /// top-1 at K = 1 / 5 95.2 / 97.8 -> 97.4 / 98.2% (the published 600 queries) and 94.1 /
-  /// 95.3 -> 95.7 / 96.9% (the next 600 of the generator), K = 10 -0.3 and +1.3 points.
-  int spatial = 0;
+  /// Spatial re-ranking: the `spatial` best after the geometric re-ranking are ranked again by
+  /// the inliers of a RANSAC homography (6 px, 500 iterations) fitted to their votes' keypoint
+  /// pairs (at least 8), the reference's keypoint to the frame's (0: off). Needs `geometry` and
+  /// the keypoints. Top-1 at K = 1 / 5 (jaguar-eval, 400x533, off -> 30): synthetic queries
+  /// against 10k covers 95.2 / 97.8 -> 97.4 / 98.2% (the published 600) and 94.1 / 95.3 ->
+  /// 95.7 / 96.9% (the generator's next 600); queries/smvs against 11,649 references 89.5 /
+  /// 93.0 -> 95.0 / 95.0%; queries/books, paintings and dvd the same at K = 5, one query either
+  /// way at K = 1. 60 gave the same as 30.
+  int spatial = 30;
   /// Throws std::invalid_argument naming the first bad field.
   void check() const;
 };

@@ -209,7 +209,7 @@ TEST(InvertedFile, GeometryRanksConsistentVotesFirst) {
 // Two rows hold the same twelve descriptors (words 0..11) and keypoints of the same angle and
 // size, so votes and geometric bins tie and the lower row comes first; only row 1's keypoints
 // lie where a homography (here a scale and shift) puts the frame's. The spatial re-ranking
-// (experimental, off by default) puts row 1 first.
+// puts row 1 first.
 TEST(InvertedFile, SpatialRerankingPrefersVotesAHomographyExplains) {
   const int n = 12;
   cv::Mat d(n, 128, CV_8U);
@@ -235,6 +235,8 @@ TEST(InvertedFile, SpatialRerankingPrefersVotesAHomographyExplains) {
   const std::vector<const std::vector<Keypoint>*> points = {&scrambled, &mapped, &none};
   const KeypointRows keypoints = [&](uint32_t row) { return points[row]->data(); };
   CheckedVoteOptions o;
+  EXPECT_GT(o.spatial, 0);  // on by default
+  o.spatial = 0;
   std::vector<VoteHit> hits = f.searchChecked(d, w, 2, lookup, o, frame, keypoints);
   ASSERT_EQ(hits.size(), 2u);
   EXPECT_EQ(hits[0].row, 0u);  // the tie, without it

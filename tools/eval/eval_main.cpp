@@ -111,7 +111,8 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::IsMember({"on", "off"}));
   app.add_option("--vote-spatial", tuning.votes.spatial,
-                 "voting (experimental): references re-ranked by RANSAC inliers of their votes");
+                 "voting: the best N re-ranked by the RANSAC inliers of their votes (0: off)")
+      ->capture_default_str();
   app.add_option("--vote-rerank", tuning.votes.rerank, "voting: references re-ranked by --vote-geometry")
       ->capture_default_str();
   app.add_option("--vote-angle-bins", tuning.votes.angle_bins, "voting: rotation bins of --vote-geometry")
