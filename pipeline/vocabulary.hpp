@@ -120,7 +120,7 @@ struct CheckedVoteOptions {
   float scale_step = 0.5f;
   float scale_range = 4.0f;
   /// Spatial re-ranking: the `spatial` best after the geometric re-ranking are ranked again by
-  /// the inliers of a RANSAC homography (6 px, 500 iterations) fitted to their votes' keypoint
+  /// the inliers of a RANSAC homography (6 px, `spatial_iterations`) fitted to their votes' keypoint
   /// pairs (at least 8), the reference's keypoint to the frame's (0: off). Needs `geometry` and
   /// the keypoints. Top-1 at K = 1 / 5 (jaguar-eval, 400x533, off -> 30): synthetic queries
   /// against 10k covers 95.2 / 97.8 -> 97.4 / 98.2% (the published 600) and 94.1 / 95.3 ->
@@ -128,6 +128,9 @@ struct CheckedVoteOptions {
   /// 93.0 -> 95.0 / 95.0%; queries/books, paintings and dvd the same at K = 5, one query either
   /// way at K = 1. 60 gave the same as 30.
   int spatial = 30;
+  /// RANSAC iterations of the spatial re-ranking per candidate (at most: OpenCV stops early once
+  /// its confidence is reached, which wrong candidates with few inliers never do).
+  int spatial_iterations = 200;
   /// Throws std::invalid_argument naming the first bad field.
   void check() const;
 };

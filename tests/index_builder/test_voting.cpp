@@ -48,18 +48,21 @@ TEST_F(VotingTest, BeatsThePaperShortlistOnCoversInClutter) {
   q.min_area = 0.15;
   q.max_area = 0.3;
   q.max_tilt_deg = 50;
-  // Paper, voting with checked votes and geometric re-ranking (the default), plain tf-idf
-  // voting, checked votes without the re-ranking.
-  int correct[4] = {0, 0, 0, 0}, wrong[4] = {0, 0, 0, 0};
+  // Paper, voting with checked votes and both re-rankings (the default), plain tf-idf voting,
+  // checked votes without the re-rankings (the spatial one needs the geometric one's bins),
+  // checked votes without the spatial re-ranking.
+  constexpr int kModes = 5;
+  int correct[kModes] = {}, wrong[kModes] = {};
   for (int j = 0; j < kQueries; ++j) {
     const int shown = (j * 7) % kCovers;
     const synth::SyntheticQuery sq =
         synth::makeQuery(synth::makeCover(materials, 3, uint64_t(shown)), materials, 1000 + uint64_t(j), q);
-    for (int m = 0; m < 4; ++m) {
+    for (int m = 0; m < kModes; ++m) {
       RecognizeOptions o;
       o.mode = m == 0 ? RecognitionMode::Paper : RecognitionMode::Voting;
       o.checked_votes = m != 2;
       o.votes.geometry = m != 3;
+      if (m == 4) o.votes.spatial = 0;
       o.k = 1;
       const Recognition r = recognizer.recognize(sq.image, o);
       EXPECT_EQ(r.mode, o.mode);
@@ -69,15 +72,16 @@ TEST_F(VotingTest, BeatsThePaperShortlistOnCoversInClutter) {
   }
   std::printf(
       "top-1 at K = 1 of %d cluttered queries among %d covers: paper %d, voting %d, unchecked tf-idf voting "
-      "%d, voting without geometry %d (wrong: %d, %d, %d, %d)\n",
-      kQueries, kCovers, correct[0], correct[1], correct[2], correct[3], wrong[0], wrong[1], wrong[2],
-      wrong[3]);
-  for (int m = 0; m < 4; ++m) EXPECT_EQ(wrong[m], 0) << m;
+      "%d, voting without re-ranking %d, without the spatial one %d (wrong: %d, %d, %d, %d, %d)\n",
+      kQueries, kCovers, correct[0], correct[1], correct[2], correct[3], correct[4], wrong[0], wrong[1],
+      wrong[2], wrong[3], wrong[4]);
+  for (int m = 0; m < kModes; ++m) EXPECT_EQ(wrong[m], 0) << m;
   // Measured: paper 10, voting 24, unchecked 20, without geometry 23.
   EXPECT_GE(correct[1], correct[0] + kQueries / 3);
   EXPECT_GE(correct[1], kQueries * 5 / 6);
   EXPECT_GE(correct[1], correct[2]);
   EXPECT_GE(correct[1], correct[3]);
+  EXPECT_GE(correct[1], correct[4]);
 }
 
 TEST_F(VotingTest, IndexWithoutVocabularyFallsBackToThePaperShortlist) {

@@ -113,6 +113,9 @@ int main(int argc, char** argv) {
   app.add_option("--vote-spatial", tuning.votes.spatial,
                  "voting: the best N re-ranked by the RANSAC inliers of their votes (0: off)")
       ->capture_default_str();
+  app.add_option("--vote-spatial-iterations", tuning.votes.spatial_iterations,
+                 "voting: RANSAC iterations per candidate of --vote-spatial")
+      ->capture_default_str();
   app.add_option("--vote-rerank", tuning.votes.rerank, "voting: references re-ranked by --vote-geometry")
       ->capture_default_str();
   app.add_option("--vote-angle-bins", tuning.votes.angle_bins, "voting: rotation bins of --vote-geometry")
