@@ -125,10 +125,10 @@ double mean(const std::vector<double>& v) {
   return v.empty() ? 0 : s / double(v.size());
 }
 
-// `requests` requests (query i % n) from `clients` threads, each with one keep-alive connection
-// to ports[client % ports.size()].
+// `requests` requests (query (first + i) % n) from `clients` threads, each with one keep-alive
+// connection to ports[client % ports.size()].
 Row drive(const std::string& host, const std::vector<int>& ports, const std::vector<Query>& queries,
-          bool labelled, int clients, int requests, int k, const std::string& mode = "") {
+          bool labelled, int clients, int requests, int k, const std::string& mode = "", int first = 0) {
   Row row;
   row.clients = clients;
   row.requests = requests;
@@ -143,7 +143,7 @@ Row drive(const std::string& host, const std::vector<int>& ports, const std::vec
     std::vector<double> latency, server;
     int correct = 0, wrong = 0, errors = 0;
     for (int i; (i = next++) < requests;) {
-      const Query& q = queries[size_t(i) % queries.size()];
+      const Query& q = queries[size_t(first + i) % queries.size()];
       const auto t0 = Clock::now();
       const auto res = c.Post(path, q.bytes, q.type);
       const double ms = msSince(t0);
@@ -361,8 +361,8 @@ CLI::App* addLatencyCommand(CLI::App& app, LatencyArgs& a) {
       "latency",
       "per-stage latency (mean +- std over --requests recognitions) of the Vulkan and the CPU backend side "
       "by side with their ratio (the paper's Tables 1-2): in the process (server side), then end to end "
-      "through "
-      "the HTTP server on loopback, one client");
+      "through the HTTP server on loopback, one client. The backends take turns (request by request, "
+      "then in rounds of 10 through HTTP), so that the machine's changes of speed reach both alike");
   addIndexAndQueries(*cmd, a.index, a.queries, a.resolution);
   cmd->add_option("--requests", a.requests, "recognitions per backend (after the warm-up)")
       ->capture_default_str()
@@ -384,46 +384,72 @@ int runLatency(const LatencyArgs& a) {
   // backend -> stage -> samples; stages in first-seen order.
   std::map<std::string, std::map<std::string, std::vector<double>>> samples;
   std::vector<std::string> order;
+  auto add = [&](std::map<std::string, std::vector<double>>& s, const std::string& label, double ms) {
+    if (std::find(order.begin(), order.end(), label) == order.end()) order.push_back(label);
+    s[label].push_back(ms);
+  };
   std::string device = "CPU only";
   RecognizeOptions options;
   options.k = a.k;
   options.mode = parseMode(a.mode);
-  for (const std::string& backend : backendList(a.backends, "--backends")) {
-    const std::unique_ptr<Context> context = contextFor(backend, device);
-    auto& s = samples[backend];
-    auto add = [&](const std::string& label, double ms) {
-      if (std::find(order.begin(), order.end(), label) == order.end()) order.push_back(label);
-      s[label].push_back(ms);
-    };
-    {
-      Recognizer recognizer(*index, context.get(), ExtractorPolicy::AllowOther);
-      for (int i = 0; i < a.warmup + a.requests; ++i) {
-        const Query& q = queries[size_t(i) % queries.size()];
-        const Recognition r = recognizer.recognize(
-            std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(q.bytes.data()), q.bytes.size()),
-            options);
-        if (i < a.warmup) continue;
-        for (const StageTime& t : r.times) add(t.label, t.ms);
-        for (const StageTime& t : r.device_times) add("device: " + t.label, t.ms);
-      }
+  // The backends take turns, request by request in the process and in rounds of kRound
+  // requests through HTTP, so that a change of this shared machine's speed during the run
+  // (1.5x within minutes, seen) reaches both columns alike.
+  struct Backend {
+    std::string name;
+    std::unique_ptr<Context> context;
+    std::unique_ptr<Recognizer> recognizer;
+    std::unique_ptr<RecognitionServer> server;
+  };
+  std::vector<Backend> backends;
+  for (const std::string& name : backendList(a.backends, "--backends")) {
+    Backend b{name, contextFor(name, device), nullptr, nullptr};
+    b.recognizer = std::make_unique<Recognizer>(*index, b.context.get(), ExtractorPolicy::AllowOther);
+    backends.push_back(std::move(b));
+  }
+  for (int i = 0; i < a.warmup + a.requests; ++i) {
+    const Query& q = queries[size_t(i) % queries.size()];
+    for (Backend& b : backends) {
+      const Recognition r = b.recognizer->recognize(
+          std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(q.bytes.data()), q.bytes.size()),
+          options);
+      if (i < a.warmup) continue;
+      auto& s = samples[b.name];
+      for (const StageTime& t : r.times) add(s, t.label, t.ms);
+      for (const StageTime& t : r.device_times) add(s, "device: " + t.label, t.ms);
     }
-    const auto server = startServer(index, context.get(), 1, ServerOptions{}.queue);
-    drive("127.0.0.1", {server->port()}, queries, labelled, 1, a.warmup, a.k, a.mode);
-    const Row r = drive("127.0.0.1", {server->port()}, queries, labelled, 1, a.requests, a.k, a.mode);
-    if (r.errors > 0) throw std::runtime_error(std::to_string(r.errors) + " HTTP requests failed");
-    s["server total (HTTP)"] = r.server_ms;
-    s["end to end (HTTP, loopback)"] = r.latency_ms;
-    if (context) tools::requireCleanValidation(*context);
+  }
+  constexpr int kRound = 10;
+  for (Backend& b : backends) {
+    b.recognizer.reset();
+    b.server = startServer(index, b.context.get(), 1, ServerOptions{}.queue);
+    drive("127.0.0.1", {b.server->port()}, queries, labelled, 1, a.warmup, a.k, a.mode);
+  }
+  for (int first = 0; first < a.requests; first += kRound)
+    for (Backend& b : backends) {
+      const int n = std::min(kRound, a.requests - first);
+      const Row r = drive("127.0.0.1", {b.server->port()}, queries, labelled, 1, n, a.k, a.mode, first);
+      if (r.errors > 0) throw std::runtime_error(std::to_string(r.errors) + " HTTP requests failed");
+      auto& s = samples[b.name];
+      auto& server = s["server total (HTTP)"];
+      auto& latency = s["end to end (HTTP, loopback)"];
+      server.insert(server.end(), r.server_ms.begin(), r.server_ms.end());
+      latency.insert(latency.end(), r.latency_ms.begin(), r.latency_ms.end());
+    }
+  for (Backend& b : backends) {
+    b.server.reset();
+    if (b.context) tools::requireCleanValidation(*b.context);
   }
   order.push_back("server total (HTTP)");
   order.push_back("end to end (HTTP, loopback)");
   std::printf(
-      "jaguar-bench latency: %zu queries%s, %d requests per backend after %d warm-up, mode %s, k = %d, %zu "
+      "jaguar-bench latency: %zu queries%s, %d requests per backend after %d warm-up (backends taking "
+      "turns), "
+      "mode %s, k = %d, %zu "
       "references; "
       "device: %s; %u CPU threads\n",
       queries.size(), a.resolution.empty() ? "" : (" at " + a.resolution).c_str(), a.requests, a.warmup,
-      a.mode.c_str(), a.k,
-      index->size(), device.c_str(), std::thread::hardware_concurrency());
+      a.mode.c_str(), a.k, index->size(), device.c_str(), std::thread::hardware_concurrency());
   std::vector<std::vector<std::string>> table = {{"stage (ms)"}};
   for (const auto& [backend, _] : samples) table[0].push_back(backend + " mean +- std");
   const bool both = samples.count("vulkan") && samples.count("cpu");
@@ -442,12 +468,8 @@ int runLatency(const LatencyArgs& a) {
   }
   tools::printTable(table);
   if (!a.json.empty()) {
-    json out = {{"device", device},
-                {"references", index->size()},
-                {"requests", a.requests},
-                {"mode", a.mode},
-                {"k", a.k},
-                {"stages", json::array()}};
+    json out = {{"device", device}, {"references", index->size()}, {"requests", a.requests}, {"mode", a.mode},
+                {"k", a.k},         {"stages", json::array()}};
     for (const std::string& stage : order) {
       json row = {{"stage", stage}};
       for (const auto& [backend, s] : samples)
