@@ -145,7 +145,8 @@ void CheckedVoteOptions::check() const {
   if (max_postings < 1) throw std::invalid_argument("CheckedVoteOptions::max_postings must be >= 1");
   if (rerank < 1) throw std::invalid_argument("CheckedVoteOptions::rerank must be >= 1");
   if (spatial < 0) throw std::invalid_argument("CheckedVoteOptions::spatial must be >= 0");
-  if (spatial_iterations < 1) throw std::invalid_argument("CheckedVoteOptions::spatial_iterations must be >= 1");
+  if (spatial_iterations < 1)
+    throw std::invalid_argument("CheckedVoteOptions::spatial_iterations must be >= 1");
   if (angle_bins < 1 || angle_bins > 360)
     throw std::invalid_argument("CheckedVoteOptions::angle_bins must lie in [1, 360]");
   if (!(scale_step > 0) || !(scale_range >= scale_step) || scale_range / scale_step > 64)
@@ -654,7 +655,8 @@ std::vector<VoteHit> InvertedFile::searchChecked(const cv::Mat& descriptors, std
           for (int64_t s = b; s < e; ++s) {
             if (from[size_t(s)].size() < 8) continue;
             std::vector<uint8_t> mask;
-            const cv::Mat H = cv::findHomography(from[size_t(s)], to[size_t(s)], cv::RANSAC, 6.0, mask, options.spatial_iterations);
+            const cv::Mat H = cv::findHomography(from[size_t(s)], to[size_t(s)], cv::RANSAC, 6.0, mask,
+                                                 options.spatial_iterations);
             if (!H.empty()) inliers[size_t(s)] = cv::countNonZero(mask);
           }
         },
