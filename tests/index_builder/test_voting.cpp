@@ -31,15 +31,19 @@ class VotingTest : public test::TempFolderTest {
     }
     return out;
   }
+  // The index (test::smallIndexOptions, OpenCV SIFT) of writeCovers(materials, set, count).
+  IndexFile coverIndex(const synth::CoverMaterials& materials, uint64_t set, int count) const {
+    const std::vector<ImageSource> sources = writeCovers(materials, set, count);
+    IndexBuildOptions options = test::smallIndexOptions();
+    IndexBackend backend("cpu", options.sift);
+    writeIndex(path("index.jgi"), buildIndex(sources, options, backend, {}, [](const std::string&) {}));
+    return IndexFile::open(path("index.jgi"));
+  }
 };
 
 TEST_F(VotingTest, BeatsThePaperShortlistOnCoversInClutter) {
   const synth::CoverMaterials materials({}, {});  // procedural textures, Hershey fonts
-  const std::vector<ImageSource> sources = writeCovers(materials, 3, kCovers);
-  IndexBuildOptions options = test::smallIndexOptions();
-  IndexBackend backend("cpu", options.sift);
-  writeIndex(path("index.jgi"), buildIndex(sources, options, backend, {}, [](const std::string&) {}));
-  const IndexFile index = IndexFile::open(path("index.jgi"));
+  const IndexFile index = coverIndex(materials, 3, kCovers);
   ASSERT_NE(index.vocabulary(), nullptr);
   Recognizer recognizer(index, nullptr);
 
@@ -82,6 +86,39 @@ TEST_F(VotingTest, BeatsThePaperShortlistOnCoversInClutter) {
   EXPECT_GE(correct[1], correct[2]);
   EXPECT_GE(correct[1], correct[3]);
   EXPECT_GE(correct[1], correct[4]);
+}
+
+// The spatial re-ranking (CheckedVoteOptions::spatial) where the votes alone are weakest:
+// covers filling 5-10% of a cluttered frame, under up to 60 degrees of tilt, among 60 covers.
+TEST_F(VotingTest, SpatialRerankingFindsSmallCoversInClutter) {
+  constexpr int kSmallCovers = 60, kSmallQueries = 30;
+  const synth::CoverMaterials materials({}, {});
+  const IndexFile index = coverIndex(materials, 7, kSmallCovers);
+  Recognizer recognizer(index, nullptr);
+  synth::QueryOptions q;
+  q.min_area = 0.05;
+  q.max_area = 0.1;
+  q.max_tilt_deg = 60;
+  int correct[2] = {0, 0}, wrong[2] = {0, 0};  // without, with
+  for (int j = 0; j < kSmallQueries; ++j) {
+    const int shown = (j * 11) % kSmallCovers;
+    const synth::SyntheticQuery sq =
+        synth::makeQuery(synth::makeCover(materials, 7, uint64_t(shown)), materials, 3000 + uint64_t(j), q);
+    for (int m = 0; m < 2; ++m) {
+      RecognizeOptions o;
+      o.k = 1;
+      if (m == 0) o.votes.spatial = 0;
+      const Recognition r = recognizer.recognize(sq.image, o);
+      if (r.match) r.match->id == "cover" + std::to_string(shown) ? ++correct[m] : ++wrong[m];
+    }
+  }
+  std::printf(
+      "small covers in clutter, top-1 at K = 1 of %d among %d: %d without the spatial re-ranking, %d with "
+      "(wrong: %d, %d)\n",
+      kSmallQueries, kSmallCovers, correct[0], correct[1], wrong[0], wrong[1]);
+  EXPECT_EQ(wrong[1], 0);
+  // Measured: 14 without, 17 with.
+  EXPECT_GE(correct[1], correct[0] + 2);
 }
 
 TEST_F(VotingTest, IndexWithoutVocabularyFallsBackToThePaperShortlist) {
