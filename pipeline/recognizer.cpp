@@ -1,8 +1,10 @@
 #include "pipeline/recognizer.hpp"
 
 #include <chrono>
+#include <cmath>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <stdexcept>
 
 #include "pipeline/vulkan_sift.hpp"
@@ -42,6 +44,10 @@ void RecognizeOptions::check() const {
   if (enough_inliers < 0) throw std::invalid_argument("RecognizeOptions::enough_inliers must be >= 0");
   if (exact_search_below < 0)
     throw std::invalid_argument("RecognizeOptions::exact_search_below must be >= 0");
+  if (!(retry_scale >= 0 && retry_scale < 1))
+    throw std::invalid_argument("RecognizeOptions::retry_scale must lie in [0, 1)");
+  if (retry_min_pixels < 256)
+    throw std::invalid_argument("RecognizeOptions::retry_min_pixels must be >= 256");
 }
 
 Recognizer::Recognizer(const ReferenceDatabase& database, Context* context, ExtractorPolicy policy)
@@ -96,6 +102,55 @@ Recognition Recognizer::recognize(const cv::Mat& image, const RecognizeOptions& 
 
 Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& options, double decode_ms) {
   options.check();
+  Recognition r = once(image, options, decode_ms);
+  // Voting only: the paper's pipeline (--mode paper) stays the paper's.
+  if (r.match || options.retry_scale <= 0 || r.mode != RecognitionMode::Voting) return r;
+  Recognition second = retry(image, options);
+  if (second.scale == 0) return r;
+  // Each stage's time is the sum of both tries (the same stages in the same order).
+  const auto add = [](std::vector<StageTime>& to, const std::vector<StageTime>& from) {
+    for (StageTime& s : to)
+      for (const StageTime& f : from)
+        if (f.label == s.label) s.ms += f.ms;
+  };
+  Recognition& out = second.match ? second : r;  // no match either way: the first try's shortlist
+  const Recognition& other = second.match ? r : second;
+  add(out.times, other.times);
+  add(out.device_times, other.device_times);
+  return out;
+}
+
+Recognition Recognizer::retry(const cv::Mat& image, const RecognizeOptions& options) {
+  options.check();
+  const int w = int(std::lrint(image.cols * options.retry_scale));
+  const int h = int(std::lrint(image.rows * options.retry_scale));
+  if (options.retry_scale <= 0 || int64_t(w) * h < options.retry_min_pixels) {
+    Recognition none;
+    none.scale = 0;
+    return none;
+  }
+  const auto t = Clock::now();
+  cv::Mat smaller;
+  cv::resize(image, smaller, cv::Size(w, h), 0, 0, cv::INTER_AREA);
+  Recognition second = once(smaller, options, msSince(t));
+  // Back to the frame's pixels (centres at integers: x = (x' + 0.5) / s - 0.5).
+  const double sx = double(w) / image.cols, sy = double(h) / image.rows;
+  const cv::Matx33d back(1 / sx, 0, 0.5 / sx - 0.5, 0, 1 / sy, 0.5 / sy - 0.5, 0, 0, 1);
+  const auto map = [&](std::array<cv::Point2f, 4>& corners) {
+    for (cv::Point2f& p : corners) p = {float((p.x + 0.5) / sx - 0.5), float((p.y + 0.5) / sy - 0.5)};
+  };
+  if (second.match) {
+    map(second.match->corners);
+    second.match->homography = back * second.match->homography;
+  }
+  for (Recognition::Candidate& c : second.candidates) map(c.corners);
+  second.frame_width = image.cols;
+  second.frame_height = image.rows;
+  second.scale = double(w) / image.cols;
+  return second;
+}
+
+Recognition Recognizer::once(const cv::Mat& image, const RecognizeOptions& options, double decode_ms) {
   const auto start = Clock::now();
   Recognition r;
   r.frame_width = image.cols;

@@ -126,6 +126,50 @@ TEST_F(RecognizerTest, AnObjectNotInTheIndexIsNoMatch) {
   EXPECT_EQ(flat.features, 0);
 }
 
+// RecognizeOptions::retry_scale: the downscaled try answers in the frame's pixels, and a frame
+// without a match pays for both tries.
+TEST_F(RecognizerTest, TheDownscaledRetryAnswersInTheFramesPixels) {
+  Recognizer recognizer(*index, nullptr);
+  const synth::WarpedPair pair = photo(kFirstSeed + 1, 77);
+  RecognizeOptions o;
+  ASSERT_GT(o.retry_scale, 0);  // on by default
+  o.retry_min_pixels = 256;
+  const Recognition full = recognizer.recognize(pair.query, o);
+  ASSERT_TRUE(full.match);
+  EXPECT_EQ(full.scale, 1.0);  // found at once: no retry
+  const Recognition second = recognizer.retry(pair.query, o);
+  ASSERT_TRUE(second.match);
+  EXPECT_EQ(second.match->id, full.match->id);
+  EXPECT_NEAR(second.scale, o.retry_scale, 0.01);
+  EXPECT_EQ(second.frame_width, pair.query.cols);
+  for (size_t c = 0; c < 4; ++c) {
+    const cv::Point2f a = full.match->corners[c], b = second.match->corners[c];
+    EXPECT_LT(std::hypot(a.x - b.x, a.y - b.y), 3.0) << "corner " << c;
+  }
+  const cv::Point2d tl = synth::applyHomography(second.match->homography, {-0.5, -0.5});
+  EXPECT_LT(std::hypot(tl.x - second.match->corners[0].x, tl.y - second.match->corners[0].y), 0.01);
+  // Too small to retry, or off: nothing.
+  RecognizeOptions small = o;
+  small.retry_min_pixels = int64_t(pair.query.total());
+  EXPECT_EQ(recognizer.retry(pair.query, small).scale, 0.0);
+  small.retry_scale = 0;
+  EXPECT_EQ(recognizer.retry(pair.query, small).scale, 0.0);
+  // A frame of an object not in the index: no match at the retry's scale either, so the
+  // answer is the first try's shortlist (with both tries' times).
+  const cv::Mat other = photo(700, 700).query;
+  RecognizeOptions once = o;
+  once.retry_scale = 0;
+  const Recognition a = recognizer.recognize(other, once), b = recognizer.recognize(other, o);
+  EXPECT_FALSE(a.match);
+  EXPECT_FALSE(b.match);
+  EXPECT_EQ(b.scale, 1.0);
+  ASSERT_EQ(a.candidates.size(), b.candidates.size());
+  for (size_t i = 0; i < a.candidates.size(); ++i) EXPECT_EQ(a.candidates[i].id, b.candidates[i].id);
+  ASSERT_EQ(a.times.size(), b.times.size());
+  o.retry_scale = 1.0;
+  EXPECT_THROW(recognizer.recognize(pair.query, o), std::invalid_argument);
+}
+
 TEST_F(RecognizerTest, EncodedBytesAndBadBytes) {
   Recognizer recognizer(*index, nullptr);
   std::vector<uint8_t> jpeg;

@@ -27,6 +27,20 @@ TEST(Metrics, TheAnswerIsTheMostInliersAmongTheFirstK) {
   EXPECT_EQ(answer(q, 0, 1), std::nullopt);
 }
 
+// The retry's shortlist answers only where the first shortlist's first k give nothing.
+TEST(Metrics, TheRetryAnswersWhereTheFirstShortlistGivesNothing) {
+  QueryResult q{"a", std::nullopt, {cand("b", 10), cand("a", 30)}, {cand("a", 25), cand("c", 40)}};
+  EXPECT_EQ(answered(q, 2, 20), &q.candidates[1]);  // the first shortlist's a
+  EXPECT_EQ(answered(q, 1, 20), &q.retry[0]);       // b is under 20: the retry's first
+  EXPECT_EQ(answered(q, 1, 26), nullptr);           // nothing reaches 26 in either first
+  EXPECT_EQ(answered(q, 2, 35), &q.retry[1]);
+  const Summary s = summarize({q}, 1, 20);
+  EXPECT_EQ(s.correct, 1);
+  EXPECT_EQ(s.shortlisted, 0);  // recall counts the first shortlist only
+  q.retry.clear();
+  EXPECT_EQ(answered(q, 1, 20), nullptr);
+}
+
 TEST(Metrics, CornerErrorIsTheMeanCornerDistance) {
   EXPECT_DOUBLE_EQ(cornerError(cand("a", 1).corners, kSquare), 0.0);
   EXPECT_DOUBLE_EQ(cornerError(cand("a", 1, 3).corners, kSquare), 3.0);

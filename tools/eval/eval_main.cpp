@@ -113,6 +113,9 @@ int main(int argc, char** argv) {
   app.add_option("--vote-spatial", tuning.votes.spatial,
                  "voting: the best N re-ranked by the RANSAC inliers of their votes (0: off)")
       ->capture_default_str();
+  app.add_option("--retry-scale", tuning.retry_scale,
+                 "voting: a frame without a match is tried again, downscaled by this factor (0: never)")
+      ->capture_default_str();
   app.add_option("--vote-spatial-iterations", tuning.votes.spatial_iterations,
                  "voting: RANSAC iterations per candidate of --vote-spatial")
       ->capture_default_str();
@@ -258,13 +261,18 @@ int main(int argc, char** argv) {
           RecognizeOptions o = options;
           o.mode = modes[m];
           const auto t0 = std::chrono::steady_clock::now();
-          const Recognition rec = recognizer.recognize(img, o);
+          RecognizeOptions first = o;  // the retry is evaluated per K below, from its own shortlist
+          first.retry_scale = 0;
+          const Recognition rec = recognizer.recognize(img, first);
           ms[m][i] = msSince(t0);
           eval::QueryResult& out = results[m][i];
           out.truth = q.reference;
           out.true_corners = true_corners;
           for (const Recognition::Candidate& c : rec.candidates)
             out.candidates.push_back({c.id, c.inliers, c.corners});
+          if (o.retry_scale > 0 && rec.mode == RecognitionMode::Voting)  // per K in eval::answered
+            for (const Recognition::Candidate& c : recognizer.retry(img, o).candidates)
+              out.retry.push_back({c.id, c.inliers, c.corners});
         }
       });
       for (size_t m = 0; m < modes.size(); ++m) {
@@ -290,7 +298,7 @@ int main(int argc, char** argv) {
         if (per_query.is_open()) {
           for (size_t i = 0; i < queries.size(); ++i) {
             const eval::QueryResult& q = results[m][i];
-            const std::optional<size_t> a = eval::answer(q, k_max, min_inliers);
+            const eval::CandidateResult* a = eval::answered(q, k_max, min_inliers);
             int rank = -1, truth_inliers = 0;
             for (size_t j = 0; j < q.candidates.size(); ++j)
               if (q.candidates[j].id == q.truth) {
@@ -299,8 +307,8 @@ int main(int argc, char** argv) {
                 break;
               }
             per_query << modeName(mode) << "," << r.name() << "," << queries[i].path << ","
-                      << (q.truth.empty() ? "none" : q.truth) << "," << (a ? q.candidates[*a].id : "") << ","
-                      << (a ? q.candidates[*a].inliers : 0) << "," << rank << "," << truth_inliers << "\n";
+                      << (q.truth.empty() ? "none" : q.truth) << "," << (a ? a->id : "") << ","
+                      << (a ? a->inliers : 0) << "," << rank << "," << truth_inliers << "\n";
           }
           if (!per_query) throw std::runtime_error("cannot write " + per_query_path);
         }
@@ -389,8 +397,8 @@ int main(int argc, char** argv) {
       size_t failures = 0;
       for (size_t i = 0; i < largest.size(); ++i) {
         const eval::QueryResult& q = largest[i];
-        const std::optional<size_t> a = eval::answer(q, k, min_inliers);
-        const std::string answered = a ? q.candidates[*a].id : "";
+        const eval::CandidateResult* a = eval::answered(q, k, min_inliers);
+        const std::string answered = a ? a->id : "";
         if (answered == q.truth) continue;
         ++failures;
         if (shown.size() >= size_t(gallery_rows)) continue;
@@ -399,7 +407,7 @@ int main(int argc, char** argv) {
         g.query_label = std::filesystem::path(queries[i].path).filename().string();
         if (a) {
           g.predicted = reference(answered);
-          g.predicted_label = answered + " (" + std::to_string(q.candidates[*a].inliers) + " inliers)";
+          g.predicted_label = answered + " (" + std::to_string(a->inliers) + " inliers)";
         } else {
           g.predicted_label = "no match";
         }

@@ -6,13 +6,25 @@
 
 namespace jaguar::eval {
 
-std::optional<size_t> answer(const QueryResult& q, int k, int min_inliers) {
+namespace {
+std::optional<size_t> best(const std::vector<CandidateResult>& candidates, int k, int min_inliers) {
   std::optional<size_t> best;
-  for (size_t i = 0; i < q.candidates.size() && i < size_t(std::max(k, 0)); ++i) {
-    const int n = q.candidates[i].inliers;
-    if (n >= min_inliers && (!best || n > q.candidates[*best].inliers)) best = i;
+  for (size_t i = 0; i < candidates.size() && i < size_t(std::max(k, 0)); ++i) {
+    const int n = candidates[i].inliers;
+    if (n >= min_inliers && (!best || n > candidates[*best].inliers)) best = i;
   }
   return best;
+}
+}  // namespace
+
+std::optional<size_t> answer(const QueryResult& q, int k, int min_inliers) {
+  return best(q.candidates, k, min_inliers);
+}
+
+const CandidateResult* answered(const QueryResult& q, int k, int min_inliers) {
+  if (const std::optional<size_t> a = best(q.candidates, k, min_inliers)) return &q.candidates[*a];
+  if (const std::optional<size_t> a = best(q.retry, k, min_inliers)) return &q.retry[*a];
+  return nullptr;
 }
 
 double cornerError(const std::array<cv::Point2f, 4>& a, const std::array<cv::Point2d, 4>& b) {
@@ -33,15 +45,14 @@ Summary summarize(const std::vector<QueryResult>& results, int k, int min_inlier
   Summary s;
   for (const QueryResult& q : results) {
     ++s.queries;
-    const std::optional<size_t> a = answer(q, k, min_inliers);
+    const CandidateResult* a = answered(q, k, min_inliers);
     const bool none = q.truth.empty();
     none ? ++s.none : ++s.in_index;
     if (a) {
       ++s.accepted;
-      const CandidateResult& c = q.candidates[*a];
-      if (!none && c.id == q.truth) {
+      if (!none && a->id == q.truth) {
         ++s.correct;
-        if (q.true_corners) s.corner_errors.push_back(cornerError(c.corners, *q.true_corners));
+        if (q.true_corners) s.corner_errors.push_back(cornerError(a->corners, *q.true_corners));
       }
     } else if (none) {
       ++s.none_rejected;
