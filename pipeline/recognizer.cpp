@@ -104,9 +104,9 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
   options.check();
   Recognition r = once(image, options, decode_ms);
   // Voting only: the paper's pipeline (--mode paper) stays the paper's.
-  if (r.match || options.retry_scale <= 0 || r.mode != RecognitionMode::Voting) return r;
+  if (r.match || r.mode != RecognitionMode::Voting) return r;
   Recognition second = retry(image, options);
-  if (second.scale == 0) return r;
+  if (second.scale == 0) return r;  // off, or the smaller frame too small
   // Each stage's time is the sum of both tries (the same stages in the same order).
   const auto add = [](std::vector<StageTime>& to, const std::vector<StageTime>& from) {
     for (StageTime& s : to)
@@ -137,7 +137,8 @@ Recognition Recognizer::retry(const cv::Mat& image, const RecognizeOptions& opti
   const double sx = double(w) / image.cols, sy = double(h) / image.rows;
   const cv::Matx33d back(1 / sx, 0, 0.5 / sx - 0.5, 0, 1 / sy, 0.5 / sy - 0.5, 0, 0, 1);
   const auto map = [&](std::array<cv::Point2f, 4>& corners) {
-    for (cv::Point2f& p : corners) p = {float((p.x + 0.5) / sx - 0.5), float((p.y + 0.5) / sy - 0.5)};
+    for (cv::Point2f& p : corners)
+      p = {float(back(0, 0) * p.x + back(0, 2)), float(back(1, 1) * p.y + back(1, 2))};
   };
   if (second.match) {
     map(second.match->corners);

@@ -113,11 +113,11 @@ int main(int argc, char** argv) {
   app.add_option("--vote-spatial", tuning.votes.spatial,
                  "voting: the best N re-ranked by the RANSAC inliers of their votes (0: off)")
       ->capture_default_str();
-  app.add_option("--retry-scale", tuning.retry_scale,
-                 "voting: a frame without a match is tried again, downscaled by this factor (0: never)")
-      ->capture_default_str();
   app.add_option("--vote-spatial-iterations", tuning.votes.spatial_iterations,
                  "voting: RANSAC iterations per candidate of --vote-spatial")
+      ->capture_default_str();
+  app.add_option("--retry-scale", tuning.retry_scale,
+                 "voting: a frame without a match is tried again, downscaled by this factor (0: never)")
       ->capture_default_str();
   app.add_option("--vote-rerank", tuning.votes.rerank, "voting: references re-ranked by --vote-geometry")
       ->capture_default_str();
@@ -270,7 +270,10 @@ int main(int argc, char** argv) {
           out.true_corners = true_corners;
           for (const Recognition::Candidate& c : rec.candidates)
             out.candidates.push_back({c.id, c.inliers, c.corners});
-          if (o.retry_scale > 0 && rec.mode == RecognitionMode::Voting)  // per K in eval::answered
+          // The retry's shortlist, taken per K by eval::answered; not needed when the first
+          // shortlist answers at the smallest K already (then it answers at every K).
+          if (o.retry_scale > 0 && rec.mode == RecognitionMode::Voting &&
+              !eval::answer(out, k_list.front(), min_inliers))
             for (const Recognition::Candidate& c : recognizer.retry(img, o).candidates)
               out.retry.push_back({c.id, c.inliers, c.corners});
         }
