@@ -284,7 +284,8 @@ void RecognitionServer::recognize(const httplib::Request& req, httplib::Response
                                    {"inliers", c.inliers}});
     out["mode"] = modeName(r.mode);
     out["features"] = r.features;
-    out["scale"] = r.scale;  // 1, or RecognizeOptions::retry_scale when the retry answered
+    out["scale"] = r.scale;  // 1, or the scale of the retry that answered (RecognizeOptions::retries)
+    out["equalised"] = r.equalised;
     json times = json::object();
     for (const StageTime& t : r.times) times[t.label] = t.ms;
     out["timings_ms"] = times;

@@ -46,8 +46,17 @@ void RecognizeOptions::check() const {
     throw std::invalid_argument("RecognizeOptions::exact_search_below must be >= 0");
   if (!(retry_scale >= 0 && retry_scale < 1))
     throw std::invalid_argument("RecognizeOptions::retry_scale must lie in [0, 1)");
+  if (!(equalised_retry_scale >= 0 && equalised_retry_scale <= 1))
+    throw std::invalid_argument("RecognizeOptions::equalised_retry_scale must lie in [0, 1]");
   if (retry_min_pixels < 256)
     throw std::invalid_argument("RecognizeOptions::retry_min_pixels must be >= 256");
+}
+
+std::vector<RetryStep> RecognizeOptions::retries() const {
+  std::vector<RetryStep> steps;
+  if (retry_scale > 0) steps.push_back({retry_scale, false});
+  if (equalised_retry_scale > 0) steps.push_back({equalised_retry_scale, true});
+  return steps;
 }
 
 Recognizer::Recognizer(const ReferenceDatabase& database, Context* context, ExtractorPolicy policy)
@@ -105,33 +114,71 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
   Recognition r = once(image, options, decode_ms);
   // Voting only: the paper's pipeline (--mode paper) stays the paper's.
   if (r.match || r.mode != RecognitionMode::Voting) return r;
-  Recognition second = retry(image, options);
-  if (second.scale == 0) return r;  // off, or the smaller frame too small
-  // Each stage's time is the sum of both tries (the same stages in the same order).
+  // Every try's stage times add up in the answer (the same stages in the same order).
   const auto add = [](std::vector<StageTime>& to, const std::vector<StageTime>& from) {
     for (StageTime& s : to)
       for (const StageTime& f : from)
         if (f.label == s.label) s.ms += f.ms;
   };
-  Recognition& out = second.match ? second : r;  // no match either way: the first try's shortlist
-  const Recognition& other = second.match ? r : second;
-  add(out.times, other.times);
-  add(out.device_times, other.device_times);
-  return out;
+  std::vector<Recognition> tries;
+  for (const RetryStep& step : options.retries()) {
+    Recognition next = retry(image, options, step);
+    if (next.scale == 0) continue;  // the smaller frame too small
+    const bool found = bool(next.match);
+    tries.push_back(std::move(next));
+    if (found) break;
+  }
+  // No match at all: the first try's shortlist.
+  Recognition& out = !tries.empty() && tries.back().match ? tries.back() : r;
+  if (&out != &r) {
+    add(out.times, r.times);
+    add(out.device_times, r.device_times);
+  }
+  for (const Recognition& t : tries)
+    if (&t != &out) {
+      add(out.times, t.times);
+      add(out.device_times, t.device_times);
+    }
+  return std::move(out);
 }
 
-Recognition Recognizer::retry(const cv::Mat& image, const RecognizeOptions& options) {
+Recognition Recognizer::retry(const cv::Mat& image, const RecognizeOptions& options, const RetryStep& step) {
   options.check();
-  const int w = int(std::lrint(image.cols * options.retry_scale));
-  const int h = int(std::lrint(image.rows * options.retry_scale));
-  if (options.retry_scale <= 0 || int64_t(w) * h < options.retry_min_pixels) {
+  if (!(step.scale >= 0 && step.scale <= 1))
+    throw std::invalid_argument("RetryStep::scale must lie in [0, 1]");
+  // An equalised try is a different try at any scale: it goes down to retry_min_pixels at most.
+  double scale = step.scale;
+  if (step.equalise && scale > 0)
+    scale =
+        std::min(1.0, std::max(scale, std::sqrt(double(options.retry_min_pixels) / double(image.total()))));
+  int w = int(std::lrint(image.cols * scale)), h = int(std::lrint(image.rows * scale));
+  if (step.equalise && int64_t(w) * h < options.retry_min_pixels && scale < 1) {
+    w = int(std::ceil(image.cols * scale));  // at least retry_min_pixels, where rounding fell short
+    h = int(std::ceil(image.rows * scale));
+  }
+  if (scale <= 0 || int64_t(w) * h < options.retry_min_pixels) {
     Recognition none;
     none.scale = 0;
     return none;
   }
   const auto t = Clock::now();
   cv::Mat smaller;
-  cv::resize(image, smaller, cv::Size(w, h), 0, 0, cv::INTER_AREA);
+  if (w == image.cols && h == image.rows)
+    smaller = image;
+  else
+    cv::resize(image, smaller, cv::Size(w, h), 0, 0, cv::INTER_AREA);
+  if (step.equalise) {
+    cv::Mat grey;
+    if (smaller.channels() == 3)
+      cv::cvtColor(smaller, grey, cv::COLOR_BGR2GRAY);
+    else if (smaller.channels() == 4)
+      cv::cvtColor(smaller, grey, cv::COLOR_BGRA2GRAY);
+    else
+      grey = smaller;
+    cv::Mat equalised;
+    cv::createCLAHE(2.0, cv::Size(8, 8))->apply(grey, equalised);
+    smaller = equalised;
+  }
   Recognition second = once(smaller, options, msSince(t));
   // Back to the frame's pixels (centres at integers: x = (x' + 0.5) / s - 0.5).
   const double sx = double(w) / image.cols, sy = double(h) / image.rows;
@@ -148,6 +195,7 @@ Recognition Recognizer::retry(const cv::Mat& image, const RecognizeOptions& opti
   second.frame_width = image.cols;
   second.frame_height = image.rows;
   second.scale = double(w) / image.cols;
+  second.equalised = step.equalise;
   return second;
 }
 

@@ -32,6 +32,12 @@ const char* modeName(RecognitionMode mode);
 /// Throws std::invalid_argument for anything but "paper" or "voting".
 RecognitionMode parseMode(const std::string& name);
 
+/// One retry of a frame without a match (RecognizeOptions::retries).
+struct RetryStep {
+  double scale = 1;       ///< the frame is downscaled by this factor
+  bool equalise = false;  ///< its grey levels equalised (CLAHE) before SIFT
+};
+
 struct RecognizeOptions {
   /// Voting on references without a vocabulary runs the paper's shortlist instead
   /// (Recognition::mode tells which ran).
@@ -69,18 +75,20 @@ struct RecognizeOptions {
   /// search gave 47.7% (jaguar-eval --exact). Exact search costs ~9 ms per query at 10k on a
   /// CPU core (jaguar-bench search), so it is the default up to 200k; 0: always LSH.
   int64_t exact_search_below = 200000;
-  /// Voting: a frame without a match is tried once more, downscaled by this factor (0: never),
-  /// when the smaller frame keeps at least retry_min_pixels (the paper's pipeline never
-  /// retries). SIFT's 1000 strongest features differ at another scale: on queries/smvs 3 of the
-  /// 10 frames missed at 400x533 were recognised at 300x400 or 200x267. With 0.75, top-1 at K =
-  /// 1 / 5 / 10 (jaguar-eval --retry-scale, 300x400 and 400x533; 200x267 frames are too small
-  /// to retry): smvs 91.5 / 93.5 / 93.5 -> 93.0 / 95.0 / 95.0% and 95.0 / 95.0 / 95.0 -> 95.5 /
-  /// 95.5 / 96.0%; synthetic (400x533) 97.4 / 98.2 / 98.2 -> 97.8 / 98.3 / 98.3%, its
-  /// validation set 95.7 / 96.9 / 97.7 -> 97.1 / 97.5 / 98.2%; no new wrong answer, books and
-  /// dvd unchanged, paintings +1.6 points at K = 1. A frame with no match costs a second
-  /// recognition at 0.56x the pixels.
+  /// Voting: a frame without a match is tried again (the paper's pipeline never retries),
+  /// first downscaled by retry_scale, then, still without a match, downscaled by
+  /// equalised_retry_scale with its grey levels equalised (CLAHE, clip limit 2, 8x8 tiles); a
+  /// step is skipped when its frame would keep fewer than retry_min_pixels, or its scale is 0.
+  /// SIFT's 1000 strongest features differ at another scale, and equalisation lifts dark or
+  /// glare-washed covers against bright clutter. On queries/smvs 3 of the 10 frames missed at
+  /// 400x533 were recognised at 300x400 or 200x267, 3 others at 200x267 equalised (jaguar-eval
+  /// --retry-scale, --equalised-retry-scale; README "Accuracy" for the measured gains). A frame
+  /// with no match costs a recognition at 0.56x the pixels and, from 400x533 up, one at 0.25x.
   double retry_scale = 0.75;
-  int64_t retry_min_pixels = 200 * 267;
+  double equalised_retry_scale = 0.5;
+  int64_t retry_min_pixels = 50000;
+  /// The retries in the order they are tried: those with a scale above 0.
+  std::vector<RetryStep> retries() const;
   /// Throws std::invalid_argument naming the first bad field.
   void check() const;
 };
@@ -113,9 +121,11 @@ struct Recognition {
   RecognitionMode mode = RecognitionMode::Paper;  ///< the shortlist that ran
   int features = 0;                               ///< SIFT features of the frame
   int frame_width = 0, frame_height = 0;
-  /// The scale the answer was found at: 1, or RecognizeOptions::retry_scale after a retry (the
-  /// corners and homography are in the frame's pixels either way).
+  /// The scale the answer was found at: 1, or a retry's (RecognizeOptions::retries; the
+  /// corners and homography are in the frame's pixels either way), and whether that retry
+  /// equalised the frame.
   double scale = 1;
+  bool equalised = false;
   /// Per stage (ms, host clock): decode, sift, encode (PCA + FV; voting: the words), search,
   /// match, ransac, total.
   std::vector<StageTime> times;
@@ -139,11 +149,11 @@ class Recognizer {
   /// A decoded image (colour or grey, 8-bit).
   Recognition recognize(const cv::Mat& image, const RecognizeOptions& options = {});
 
-  /// The second try of RecognizeOptions::retry_scale on its own: `image` downscaled by
-  /// options.retry_scale and recognised once, with corners and homography mapped back to
-  /// `image`'s pixels and `scale` set. Empty (no candidates, scale 0) when the smaller image
-  /// would have fewer than retry_min_pixels, or retry_scale is 0.
-  Recognition retry(const cv::Mat& image, const RecognizeOptions& options);
+  /// One retry on its own: `image` downscaled by step.scale (and equalised if step.equalise)
+  /// and recognised once, with corners and homography mapped back to `image`'s pixels and
+  /// `scale` set. Empty (no candidates, scale 0) when the smaller image would have fewer than
+  /// options.retry_min_pixels, or step.scale is 0.
+  Recognition retry(const cv::Mat& image, const RecognizeOptions& options, const RetryStep& step);
 
   /// Recognise against other references with the same encoding model (an updated index),
   /// keeping the device buffers and pipelines. Throws std::invalid_argument for another model.

@@ -103,6 +103,7 @@ TEST_F(ServerTest, RecognisesPhotosWithCornersWithinThreePixels) {
     EXPECT_TRUE(j["timings_ms"].contains("sift"));
     EXPECT_EQ(j["mode"], "voting");
     EXPECT_EQ(j["scale"].get<double>(), 1.0);  // found at once, not by the downscaled retry
+    EXPECT_EQ(j["equalised"], false);
     EXPECT_GT(j["candidates"][0]["score"].get<double>(), 0.0);
   }
   // ?mode=paper: the Fisher-vector shortlist, the same answer.

@@ -126,39 +126,55 @@ TEST_F(RecognizerTest, AnObjectNotInTheIndexIsNoMatch) {
   EXPECT_EQ(flat.features, 0);
 }
 
-// RecognizeOptions::retry_scale: the downscaled try answers in the frame's pixels, and a frame
-// without a match pays for both tries.
-TEST_F(RecognizerTest, TheDownscaledRetryAnswersInTheFramesPixels) {
+// RecognizeOptions::retries: a downscaled (and an equalised) try answers in the frame's
+// pixels, and a frame without a match pays for every try.
+TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
   Recognizer recognizer(*index, nullptr);
   const synth::WarpedPair pair = photo(kFirstSeed + 1, 77);
   RecognizeOptions o;
-  ASSERT_GT(o.retry_scale, 0);  // on by default
+  ASSERT_GT(o.retry_scale, 0);  // both on by default
+  ASSERT_GT(o.equalised_retry_scale, 0);
+  const std::vector<RetryStep> steps = o.retries();
+  ASSERT_EQ(steps.size(), 2u);
+  EXPECT_FALSE(steps[0].equalise);
+  EXPECT_TRUE(steps[1].equalise);
   o.retry_min_pixels = 256;
   const Recognition full = recognizer.recognize(pair.query, o);
   ASSERT_TRUE(full.match);
   EXPECT_EQ(full.scale, 1.0);  // found at once: no retry
-  const Recognition second = recognizer.retry(pair.query, o);
-  ASSERT_TRUE(second.match);
-  EXPECT_EQ(second.match->id, full.match->id);
-  EXPECT_NEAR(second.scale, o.retry_scale, 0.01);
-  EXPECT_EQ(second.frame_width, pair.query.cols);
-  for (size_t c = 0; c < 4; ++c) {
-    const cv::Point2f a = full.match->corners[c], b = second.match->corners[c];
-    EXPECT_LT(std::hypot(a.x - b.x, a.y - b.y), 3.0) << "corner " << c;
+  EXPECT_FALSE(full.equalised);
+  for (const RetryStep& step : steps) {
+    const Recognition again = recognizer.retry(pair.query, o, step);
+    ASSERT_TRUE(again.match) << step.scale;
+    EXPECT_EQ(again.match->id, full.match->id);
+    EXPECT_NEAR(again.scale, step.scale, 0.01);
+    EXPECT_EQ(again.equalised, step.equalise);
+    EXPECT_EQ(again.frame_width, pair.query.cols);
+    for (size_t c = 0; c < 4; ++c) {
+      const cv::Point2f a = full.match->corners[c], b = again.match->corners[c];
+      EXPECT_LT(std::hypot(a.x - b.x, a.y - b.y), 3.0) << "scale " << step.scale << ", corner " << c;
+    }
+    const cv::Point2d tl = synth::applyHomography(again.match->homography, {-0.5, -0.5});
+    EXPECT_LT(std::hypot(tl.x - again.match->corners[0].x, tl.y - again.match->corners[0].y), 0.01);
   }
-  const cv::Point2d tl = synth::applyHomography(second.match->homography, {-0.5, -0.5});
-  EXPECT_LT(std::hypot(tl.x - second.match->corners[0].x, tl.y - second.match->corners[0].y), 0.01);
+  // The equalised try goes down to retry_min_pixels, not below.
+  RecognizeOptions floor = o;
+  floor.retry_min_pixels = int64_t(pair.query.total() / 2);
+  EXPECT_NEAR(recognizer.retry(pair.query, floor, steps[1]).scale, std::sqrt(0.5), 0.01);
   // Too small to retry, or off: nothing.
   RecognizeOptions small = o;
-  small.retry_min_pixels = int64_t(pair.query.total());
-  EXPECT_EQ(recognizer.retry(pair.query, small).scale, 0.0);
+  small.retry_min_pixels = int64_t(pair.query.total()) + 1;
+  for (const RetryStep& step : steps) EXPECT_EQ(recognizer.retry(pair.query, small, step).scale, 0.0);
+  EXPECT_EQ(recognizer.retry(pair.query, o, {0.0, true}).scale, 0.0);
   small.retry_scale = 0;
-  EXPECT_EQ(recognizer.retry(pair.query, small).scale, 0.0);
-  // A frame of an object not in the index: no match at the retry's scale either, so the
-  // answer is the first try's shortlist (with both tries' times).
+  small.equalised_retry_scale = 0;
+  EXPECT_TRUE(small.retries().empty());
+  // A frame of an object not in the index: no match in any try, so the answer is the first
+  // try's shortlist (with every try's times added up).
   const cv::Mat other = photo(700, 700).query;
   RecognizeOptions once = o;
   once.retry_scale = 0;
+  once.equalised_retry_scale = 0;
   const Recognition a = recognizer.recognize(other, once), b = recognizer.recognize(other, o);
   EXPECT_FALSE(a.match);
   EXPECT_FALSE(b.match);
@@ -167,6 +183,9 @@ TEST_F(RecognizerTest, TheDownscaledRetryAnswersInTheFramesPixels) {
   for (size_t i = 0; i < a.candidates.size(); ++i) EXPECT_EQ(a.candidates[i].id, b.candidates[i].id);
   ASSERT_EQ(a.times.size(), b.times.size());
   o.retry_scale = 1.0;
+  EXPECT_THROW(recognizer.recognize(pair.query, o), std::invalid_argument);
+  o.retry_scale = 0.75;
+  o.equalised_retry_scale = 1.5;
   EXPECT_THROW(recognizer.recognize(pair.query, o), std::invalid_argument);
 }
 

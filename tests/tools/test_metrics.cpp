@@ -27,17 +27,25 @@ TEST(Metrics, TheAnswerIsTheMostInliersAmongTheFirstK) {
   EXPECT_EQ(answer(q, 0, 1), std::nullopt);
 }
 
-// The retry's shortlist answers only where the first shortlist's first k give nothing.
-TEST(Metrics, TheRetryAnswersWhereTheFirstShortlistGivesNothing) {
-  QueryResult q{"a", std::nullopt, {cand("b", 10), cand("a", 30)}, {cand("a", 25), cand("c", 40)}};
+// A retry's shortlist answers only where the first shortlist's first k, and those of the
+// retries before it, give nothing.
+TEST(Metrics, ARetryAnswersWhereTheTriesBeforeGiveNothing) {
+  QueryResult q{"a",
+                std::nullopt,
+                {cand("b", 10), cand("a", 30)},
+                {{cand("a", 25), cand("c", 40)}, {cand("d", 60), cand("a", 70)}}};
   EXPECT_EQ(answered(q, 2, 20), &q.candidates[1]);  // the first shortlist's a
-  EXPECT_EQ(answered(q, 1, 20), &q.retry[0]);       // b is under 20: the retry's first
-  EXPECT_EQ(answered(q, 1, 26), nullptr);           // nothing reaches 26 in either first
-  EXPECT_EQ(answered(q, 2, 35), &q.retry[1]);
+  EXPECT_EQ(answered(q, 1, 20), &q.retries[0][0]);  // b is under 20: the first retry's first
+  EXPECT_EQ(answered(q, 1, 26), &q.retries[1][0]);  // nothing reaches 26 in the first two firsts
+  EXPECT_EQ(answered(q, 1, 61), nullptr);
+  EXPECT_EQ(answered(q, 2, 35), &q.retries[0][1]);
+  EXPECT_EQ(answered(q, 2, 41), &q.retries[1][1]);
   const Summary s = summarize({q}, 1, 20);
   EXPECT_EQ(s.correct, 1);
-  EXPECT_EQ(s.shortlisted, 0);  // recall counts the first shortlist only
-  q.retry.clear();
+  EXPECT_EQ(s.shortlisted, 0);                  // recall counts the first shortlist only
+  EXPECT_EQ(summarize({q}, 1, 26).correct, 0);  // d answers: wrong
+  EXPECT_EQ(summarize({q}, 1, 26).accepted, 1);
+  q.retries.clear();
   EXPECT_EQ(answered(q, 1, 20), nullptr);
 }
 

@@ -119,6 +119,9 @@ int main(int argc, char** argv) {
   app.add_option("--retry-scale", tuning.retry_scale,
                  "voting: a frame without a match is tried again, downscaled by this factor (0: never)")
       ->capture_default_str();
+  app.add_option("--equalised-retry-scale", tuning.equalised_retry_scale,
+                 "voting: then once more, downscaled by this factor and contrast-equalised (CLAHE; 0: never)")
+      ->capture_default_str();
   app.add_option("--vote-rerank", tuning.votes.rerank, "voting: references re-ranked by --vote-geometry")
       ->capture_default_str();
   app.add_option("--vote-angle-bins", tuning.votes.angle_bins, "voting: rotation bins of --vote-geometry")
@@ -261,8 +264,9 @@ int main(int argc, char** argv) {
           RecognizeOptions o = options;
           o.mode = modes[m];
           const auto t0 = std::chrono::steady_clock::now();
-          RecognizeOptions first = o;  // the retry is evaluated per K below, from its own shortlist
+          RecognizeOptions first = o;  // the retries are evaluated per K below, from their shortlists
           first.retry_scale = 0;
+          first.equalised_retry_scale = 0;
           const Recognition rec = recognizer.recognize(img, first);
           ms[m][i] = msSince(t0);
           eval::QueryResult& out = results[m][i];
@@ -270,12 +274,17 @@ int main(int argc, char** argv) {
           out.true_corners = true_corners;
           for (const Recognition::Candidate& c : rec.candidates)
             out.candidates.push_back({c.id, c.inliers, c.corners});
-          // The retry's shortlist, taken per K by eval::answered; not needed when the first
-          // shortlist answers at the smallest K already (then it answers at every K).
-          if (o.retry_scale > 0 && rec.mode == RecognitionMode::Voting &&
-              !eval::answer(out, k_list.front(), min_inliers))
-            for (const Recognition::Candidate& c : recognizer.retry(img, o).candidates)
-              out.retry.push_back({c.id, c.inliers, c.corners});
+          // The retries' shortlists, taken per K by eval::answered; a retry is not needed when
+          // the tries before it answer at the smallest K already (then they answer at every K).
+          if (rec.mode == RecognitionMode::Voting)
+            for (const RetryStep& step : o.retries()) {
+              if (eval::answered(out, k_list.front(), min_inliers)) break;
+              const Recognition again = recognizer.retry(img, o, step);
+              if (again.scale == 0) continue;
+              out.retries.emplace_back();
+              for (const Recognition::Candidate& c : again.candidates)
+                out.retries.back().push_back({c.id, c.inliers, c.corners});
+            }
         }
       });
       for (size_t m = 0; m < modes.size(); ++m) {

@@ -23,7 +23,8 @@ std::optional<size_t> answer(const QueryResult& q, int k, int min_inliers) {
 
 const CandidateResult* answered(const QueryResult& q, int k, int min_inliers) {
   if (const std::optional<size_t> a = best(q.candidates, k, min_inliers)) return &q.candidates[*a];
-  if (const std::optional<size_t> a = best(q.retry, k, min_inliers)) return &q.retry[*a];
+  for (const std::vector<CandidateResult>& retry : q.retries)
+    if (const std::optional<size_t> a = best(retry, k, min_inliers)) return &retry[*a];
   return nullptr;
 }
 

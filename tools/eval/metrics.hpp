@@ -21,17 +21,18 @@ struct QueryResult {
   std::string truth;  ///< the index id the query shows; empty: none (not in the index)
   std::optional<std::array<cv::Point2d, 4>> true_corners;  ///< at the evaluated resolution
   std::vector<CandidateResult> candidates;                 ///< the shortlist for the largest K
-  /// RecognizeOptions::retry_scale: the shortlist of the downscaled frame (corners in this
-  /// frame's pixels), taken when the first k candidates give no answer. Empty: no retry.
-  std::vector<CandidateResult> retry;
+  /// RecognizeOptions::retries: each retry's shortlist, in order (corners in this frame's
+  /// pixels), taken when the first k candidates and those of the retries before give no
+  /// answer. Empty: no retry.
+  std::vector<std::vector<CandidateResult>> retries;
 };
 
 /// The answer with shortlist length k: among the first k candidates, the one with the most
 /// inliers, at least `min_inliers` (the first on a tie), as Recognizer answers with k; none when
 /// no candidate qualifies.
 std::optional<size_t> answer(const QueryResult& q, int k, int min_inliers);
-/// answer(), then (none there) the same among the first k of q.retry: the candidate answered,
-/// or null, as Recognizer answers with retry_scale.
+/// answer(), then (none there) the same among the first k of each of q.retries in turn: the
+/// candidate answered, or null, as Recognizer answers with its retries.
 const CandidateResult* answered(const QueryResult& q, int k, int min_inliers);
 
 /// Mean distance (px) between the four corners of `a` and `b`.
