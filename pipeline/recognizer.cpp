@@ -46,8 +46,9 @@ void RecognizeOptions::check() const {
     throw std::invalid_argument("RecognizeOptions::exact_search_below must be >= 0");
   if (!(retry_scale >= 0 && retry_scale < 1))
     throw std::invalid_argument("RecognizeOptions::retry_scale must lie in [0, 1)");
-  if (!(equalised_retry_scale >= 0 && equalised_retry_scale <= 1))
-    throw std::invalid_argument("RecognizeOptions::equalised_retry_scale must lie in [0, 1]");
+  for (double s : equalised_retry_scales)
+    if (!(s > 0 && s <= 1))
+      throw std::invalid_argument("RecognizeOptions::equalised_retry_scales must lie in (0, 1]");
   if (retry_min_pixels < 256)
     throw std::invalid_argument("RecognizeOptions::retry_min_pixels must be >= 256");
 }
@@ -55,7 +56,7 @@ void RecognizeOptions::check() const {
 std::vector<RetryStep> RecognizeOptions::retries() const {
   std::vector<RetryStep> steps;
   if (retry_scale > 0) steps.push_back({retry_scale, false});
-  if (equalised_retry_scale > 0) steps.push_back({equalised_retry_scale, true});
+  for (double s : equalised_retry_scales) steps.push_back({s, true});
   return steps;
 }
 
@@ -146,17 +147,8 @@ Recognition Recognizer::retry(const cv::Mat& image, const RecognizeOptions& opti
   options.check();
   if (!(step.scale >= 0 && step.scale <= 1))
     throw std::invalid_argument("RetryStep::scale must lie in [0, 1]");
-  // An equalised try is a different try at any scale: it goes down to retry_min_pixels at most.
-  double scale = step.scale;
-  if (step.equalise && scale > 0)
-    scale =
-        std::min(1.0, std::max(scale, std::sqrt(double(options.retry_min_pixels) / double(image.total()))));
-  int w = int(std::lrint(image.cols * scale)), h = int(std::lrint(image.rows * scale));
-  if (step.equalise && int64_t(w) * h < options.retry_min_pixels && scale < 1) {
-    w = int(std::ceil(image.cols * scale));  // at least retry_min_pixels, where rounding fell short
-    h = int(std::ceil(image.rows * scale));
-  }
-  if (scale <= 0 || int64_t(w) * h < options.retry_min_pixels) {
+  const int w = int(std::lrint(image.cols * step.scale)), h = int(std::lrint(image.rows * step.scale));
+  if (step.scale <= 0 || int64_t(w) * h < options.retry_min_pixels) {
     Recognition none;
     none.scale = 0;
     return none;

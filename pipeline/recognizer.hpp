@@ -75,19 +75,20 @@ struct RecognizeOptions {
   /// search gave 47.7% (jaguar-eval --exact). Exact search costs ~9 ms per query at 10k on a
   /// CPU core (jaguar-bench search), so it is the default up to 200k; 0: always LSH.
   int64_t exact_search_below = 200000;
-  /// Voting: a frame without a match is tried again (the paper's pipeline never retries),
-  /// first downscaled by retry_scale, then, still without a match, downscaled by
-  /// equalised_retry_scale with its grey levels equalised (CLAHE, clip limit 2, 8x8 tiles); a
-  /// step is skipped when its frame would keep fewer than retry_min_pixels, or its scale is 0.
-  /// SIFT's 1000 strongest features differ at another scale, and equalisation lifts dark or
-  /// glare-washed covers against bright clutter. On queries/smvs 3 of the 10 frames missed at
-  /// 400x533 were recognised at 300x400 or 200x267, 3 others at 200x267 equalised (jaguar-eval
-  /// --retry-scale, --equalised-retry-scale; README "Accuracy" for the measured gains). A frame
-  /// with no match costs a recognition at 0.56x the pixels and, from 400x533 up, one at 0.25x.
+  /// Voting: a frame without a match is tried again (the paper's pipeline never retries) until
+  /// one try answers: first downscaled by retry_scale (0: not), then with its grey levels
+  /// equalised (CLAHE, clip limit 2, 8x8 tiles) at each of equalised_retry_scales in turn. A
+  /// try is skipped when its frame would keep fewer than retry_min_pixels. SIFT's 1000 strongest
+  /// features differ at another scale, and equalisation lifts dark or glare-washed covers
+  /// against bright clutter: on queries/smvs, of the 10 frames missed at 400x533 without
+  /// retries, 2 were found at 0.75x, 2 more equalised at 1x and 2 more equalised at 0.5x
+  /// (jaguar-eval --retry-scale, --equalised-retry-scales; README "Datasets, evaluation" for
+  /// the gains on every set). A frame without a match pays for every try: at 400x533, 1 +
+  /// 0.56 + 1 + 0.25 times the pixels of one recognition; at 300x400 and below, 1 + 0.56 + 1.
   double retry_scale = 0.75;
-  double equalised_retry_scale = 0.5;
+  std::vector<double> equalised_retry_scales = {1.0, 0.5};
   int64_t retry_min_pixels = 50000;
-  /// The retries in the order they are tried: those with a scale above 0.
+  /// The retries in the order they are tried.
   std::vector<RetryStep> retries() const;
   /// Throws std::invalid_argument naming the first bad field.
   void check() const;

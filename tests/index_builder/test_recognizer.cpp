@@ -133,11 +133,12 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
   const synth::WarpedPair pair = photo(kFirstSeed + 1, 77);
   RecognizeOptions o;
   ASSERT_GT(o.retry_scale, 0);  // both on by default
-  ASSERT_GT(o.equalised_retry_scale, 0);
+  ASSERT_FALSE(o.equalised_retry_scales.empty());
   const std::vector<RetryStep> steps = o.retries();
-  ASSERT_EQ(steps.size(), 2u);
+  ASSERT_EQ(steps.size(), 3u);
   EXPECT_FALSE(steps[0].equalise);
   EXPECT_TRUE(steps[1].equalise);
+  EXPECT_TRUE(steps[2].equalise);
   o.retry_min_pixels = 256;
   const Recognition full = recognizer.recognize(pair.query, o);
   ASSERT_TRUE(full.match);
@@ -157,24 +158,20 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
     const cv::Point2d tl = synth::applyHomography(again.match->homography, {-0.5, -0.5});
     EXPECT_LT(std::hypot(tl.x - again.match->corners[0].x, tl.y - again.match->corners[0].y), 0.01);
   }
-  // The equalised try goes down to retry_min_pixels, not below.
-  RecognizeOptions floor = o;
-  floor.retry_min_pixels = int64_t(pair.query.total() / 2);
-  EXPECT_NEAR(recognizer.retry(pair.query, floor, steps[1]).scale, std::sqrt(0.5), 0.01);
   // Too small to retry, or off: nothing.
   RecognizeOptions small = o;
   small.retry_min_pixels = int64_t(pair.query.total()) + 1;
   for (const RetryStep& step : steps) EXPECT_EQ(recognizer.retry(pair.query, small, step).scale, 0.0);
   EXPECT_EQ(recognizer.retry(pair.query, o, {0.0, true}).scale, 0.0);
   small.retry_scale = 0;
-  small.equalised_retry_scale = 0;
+  small.equalised_retry_scales.clear();
   EXPECT_TRUE(small.retries().empty());
   // A frame of an object not in the index: no match in any try, so the answer is the first
   // try's shortlist (with every try's times added up).
   const cv::Mat other = photo(700, 700).query;
   RecognizeOptions once = o;
   once.retry_scale = 0;
-  once.equalised_retry_scale = 0;
+  once.equalised_retry_scales.clear();
   const Recognition a = recognizer.recognize(other, once), b = recognizer.recognize(other, o);
   EXPECT_FALSE(a.match);
   EXPECT_FALSE(b.match);
@@ -185,7 +182,7 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
   o.retry_scale = 1.0;
   EXPECT_THROW(recognizer.recognize(pair.query, o), std::invalid_argument);
   o.retry_scale = 0.75;
-  o.equalised_retry_scale = 1.5;
+  o.equalised_retry_scales = {1.5};
   EXPECT_THROW(recognizer.recognize(pair.query, o), std::invalid_argument);
 }
 

@@ -121,18 +121,18 @@ TEST_F(VotingTest, SpatialRerankingFindsSmallCoversInClutter) {
   EXPECT_GE(correct[1], correct[0] + 2);
 }
 
-// The equalised retry (RecognizeOptions::equalised_retry_scale) where it pays: dark,
+// The equalised retries (RecognizeOptions::equalised_retry_scales) where they pay: dark,
 // low-contrast covers (a quarter of their contrast, like a DVD behind its tinted case) filling
 // 10-25% of a cluttered frame, whose features lose the frame's 1000 strongest to the clutter's.
-TEST_F(VotingTest, TheEqualisedRetryFindsDarkCoversInClutter) {
-  constexpr int kDarkCovers = 40, kDarkQueries = 30;
+TEST_F(VotingTest, TheEqualisedRetriesFindDarkCoversInClutter) {
+  constexpr int kDarkCovers = 40, kDarkQueries = 20;
   const synth::CoverMaterials materials({}, {});
   const IndexFile index = coverIndex(materials, 11, kDarkCovers);
   Recognizer recognizer(index, nullptr);
   synth::QueryOptions q;
   q.min_area = 0.1;
   q.max_area = 0.25;
-  int correct[2] = {0, 0}, wrong[2] = {0, 0};  // without, with
+  int correct[2] = {0, 0}, wrong[2] = {0, 0}, equalised[2] = {0, 0};  // without, with
   for (int j = 0; j < kDarkQueries; ++j) {
     const int shown = (j * 7) % kDarkCovers;
     cv::Mat dark;
@@ -141,19 +141,21 @@ TEST_F(VotingTest, TheEqualisedRetryFindsDarkCoversInClutter) {
     for (int m = 0; m < 2; ++m) {
       RecognizeOptions o;
       o.k = 1;
-      if (m == 0) o.equalised_retry_scale = 0;
+      if (m == 0) o.equalised_retry_scales.clear();
       const Recognition r = recognizer.recognize(sq.image, o);
       if (r.match) r.match->id == "cover" + std::to_string(shown) ? ++correct[m] : ++wrong[m];
-      if (m == 1 && r.match) EXPECT_EQ(r.equalised, r.scale < RecognizeOptions{}.retry_scale - 0.01);
+      if (r.match && r.equalised) ++equalised[m];
     }
   }
   std::printf(
-      "dark covers in clutter, top-1 at K = 1 of %d among %d: %d without the equalised retry, %d with "
-      "(wrong: %d, %d)\n",
-      kDarkQueries, kDarkCovers, correct[0], correct[1], wrong[0], wrong[1]);
+      "dark covers in clutter, top-1 at K = 1 of %d among %d: %d without the equalised retries, %d with "
+      "(wrong: %d, %d), %d answered equalised\n",
+      kDarkQueries, kDarkCovers, correct[0], correct[1], wrong[0], wrong[1], equalised[1]);
+  EXPECT_EQ(equalised[0], 0);
   EXPECT_EQ(wrong[1], 0);
-  // Measured: 1 without, 6 with.
-  EXPECT_GE(correct[1], correct[0] + 3);
+  EXPECT_EQ(correct[1], correct[0] + equalised[1]) << "only equalised tries gained";
+  // Measured: 1 without, 9 with (8 of them equalised).
+  EXPECT_GE(correct[1], correct[0] + 4);
 }
 
 TEST_F(VotingTest, IndexWithoutVocabularyFallsBackToThePaperShortlist) {

@@ -119,8 +119,11 @@ int main(int argc, char** argv) {
   app.add_option("--retry-scale", tuning.retry_scale,
                  "voting: a frame without a match is tried again, downscaled by this factor (0: never)")
       ->capture_default_str();
-  app.add_option("--equalised-retry-scale", tuning.equalised_retry_scale,
-                 "voting: then once more, downscaled by this factor and contrast-equalised (CLAHE; 0: never)")
+  app.add_option(
+         "--equalised-retry-scales", tuning.equalised_retry_scales,
+         "voting: then, still without a match, contrast-equalised (CLAHE) at each of these scales in turn "
+         "(comma-separated; 0: none)")
+      ->delimiter(',')
       ->capture_default_str();
   app.add_option("--vote-rerank", tuning.votes.rerank, "voting: references re-ranked by --vote-geometry")
       ->capture_default_str();
@@ -156,6 +159,7 @@ int main(int argc, char** argv) {
                  "write one CSV line per query and resolution: the answer at the largest K, its inliers, the "
                  "truth's rank in the shortlist and its inliers");
   CLI11_PARSE(app, argc, argv);
+  std::erase(tuning.equalised_retry_scales, 0.0);  // "0": no equalised retry
 
   return tools::runMain("jaguar-eval", [&] {
     const std::vector<tools::Resolution> res = tools::parseResolutions(resolutions);
@@ -195,6 +199,7 @@ int main(int argc, char** argv) {
     options.k = k_max;
     options.min_inliers = 4;  // every candidate's inliers are kept; thresholds applied below
     if (lsh) options.exact_search_below = 0;
+    options.check();  // a bad --retry-scale or --vote-* value, before any work
     std::vector<RecognitionMode> modes;
     {
       std::stringstream in(mode_names);
@@ -266,7 +271,7 @@ int main(int argc, char** argv) {
           const auto t0 = std::chrono::steady_clock::now();
           RecognizeOptions first = o;  // the retries are evaluated per K below, from their shortlists
           first.retry_scale = 0;
-          first.equalised_retry_scale = 0;
+          first.equalised_retry_scales.clear();
           const Recognition rec = recognizer.recognize(img, first);
           ms[m][i] = msSince(t0);
           eval::QueryResult& out = results[m][i];
