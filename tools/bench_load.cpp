@@ -27,6 +27,7 @@
 #include "runtime/sequence.hpp"
 #include "tools/common/labelled_queries.hpp"
 #include "tools/common/plot.hpp"
+#include "tools/common/retry_options.hpp"
 #include "tools/common/tool_common.hpp"
 
 // After Eigen: httplib.h pulls in <resolv.h>, whose _res macro breaks Eigen's headers.
@@ -80,9 +81,23 @@ std::unique_ptr<Context> contextFor(const std::string& backend, std::string& dev
 
 // The recognition server in this process on a free loopback port, request logs off, started
 // (pipelines 0: one per core).
+// "0.75x, 1x equalised, 0.5x equalised", or "none".
+std::string retryList(const RecognizeOptions& options) {
+  std::string out;
+  for (const RetryStep& step : options.retries()) {
+    std::ostringstream s;
+    s << step.scale << "x" << (step.equalise ? " equalised" : "");
+    out += (out.empty() ? "" : ", ") + s.str();
+  }
+  return out.empty() ? "none" : out;
+}
+
+// `recognize`: the server's settings (a request's k and mode override them).
 std::unique_ptr<RecognitionServer> startServer(std::shared_ptr<const IndexFile> index, Context* context,
-                                               int pipelines, int queue) {
+                                               int pipelines, int queue,
+                                               const RecognizeOptions& recognize = {}) {
   ServerOptions o;
+  o.recognize = recognize;
   o.port = 0;
   o.pipelines = pipelines;
   o.queue = queue;
@@ -374,6 +389,7 @@ CLI::App* addLatencyCommand(CLI::App& app, LatencyArgs& a) {
       ->capture_default_str()
       ->check(CLI::IsMember({"voting", "paper"}));
   cmd->add_option("--json", a.json, "also write the table as JSON");
+  tools::addRetryOptions(*cmd, a.retries);
   return cmd;
 }
 
@@ -392,6 +408,9 @@ int runLatency(const LatencyArgs& a) {
   RecognizeOptions options;
   options.k = a.k;
   options.mode = parseMode(a.mode);
+  options.retry_scale = a.retries.retry_scale;
+  options.equalised_retry_scales = a.retries.equalised_retry_scales;
+  tools::finishRetryOptions(options);
   // The backends take turns, request by request in the process and in rounds of kRound
   // requests through HTTP, so that a change of this shared machine's speed during the run
   // (1.5x within minutes, seen) reaches both columns alike.
@@ -422,7 +441,7 @@ int runLatency(const LatencyArgs& a) {
   constexpr int kRound = 10;
   for (Backend& b : backends) {
     b.recognizer.reset();
-    b.server = startServer(index, b.context.get(), 1, ServerOptions{}.queue);
+    b.server = startServer(index, b.context.get(), 1, ServerOptions{}.queue, options);
     drive("127.0.0.1", {b.server->port()}, queries, labelled, 1, a.warmup, a.k, a.mode);
   }
   for (int first = 0; first < a.requests; first += kRound)
@@ -445,11 +464,12 @@ int runLatency(const LatencyArgs& a) {
   std::printf(
       "jaguar-bench latency: %zu queries%s, %d requests per backend after %d warm-up (backends taking "
       "turns), "
-      "mode %s, k = %d, %zu "
+      "mode %s, k = %d, retries: %s, %zu "
       "references; "
       "device: %s; %u CPU threads\n",
       queries.size(), a.resolution.empty() ? "" : (" at " + a.resolution).c_str(), a.requests, a.warmup,
-      a.mode.c_str(), a.k, index->size(), device.c_str(), std::thread::hardware_concurrency());
+      a.mode.c_str(), a.k, retryList(options).c_str(), index->size(), device.c_str(),
+      std::thread::hardware_concurrency());
   std::vector<std::vector<std::string>> table = {{"stage (ms)"}};
   for (const auto& [backend, _] : samples) table[0].push_back(backend + " mean +- std");
   const bool both = samples.count("vulkan") && samples.count("cpu");

@@ -20,6 +20,7 @@
 #include "pipeline/recognizer.hpp"
 #include "tools/common/labelled_queries.hpp"
 #include "tools/common/plot.hpp"
+#include "tools/common/retry_options.hpp"
 #include "tools/common/tool_common.hpp"
 #include "tools/eval/gallery.hpp"
 #include "tools/eval/metrics.hpp"
@@ -116,15 +117,7 @@ int main(int argc, char** argv) {
   app.add_option("--vote-spatial-iterations", tuning.votes.spatial_iterations,
                  "voting: RANSAC iterations per candidate of --vote-spatial")
       ->capture_default_str();
-  app.add_option("--retry-scale", tuning.retry_scale,
-                 "voting: a frame without a match is tried again, downscaled by this factor (0: never)")
-      ->capture_default_str();
-  app.add_option(
-         "--equalised-retry-scales", tuning.equalised_retry_scales,
-         "voting: then, still without a match, contrast-equalised (CLAHE) at each of these scales in turn "
-         "(comma-separated; 0: none)")
-      ->delimiter(',')
-      ->capture_default_str();
+  tools::addRetryOptions(app, tuning);
   app.add_option("--vote-rerank", tuning.votes.rerank, "voting: references re-ranked by --vote-geometry")
       ->capture_default_str();
   app.add_option("--vote-angle-bins", tuning.votes.angle_bins, "voting: rotation bins of --vote-geometry")
@@ -159,7 +152,6 @@ int main(int argc, char** argv) {
                  "write one CSV line per query and resolution: the answer at the largest K, its inliers, the "
                  "truth's rank in the shortlist and its inliers");
   CLI11_PARSE(app, argc, argv);
-  std::erase(tuning.equalised_retry_scales, 0.0);  // "0": no equalised retry
 
   return tools::runMain("jaguar-eval", [&] {
     const std::vector<tools::Resolution> res = tools::parseResolutions(resolutions);
@@ -199,7 +191,7 @@ int main(int argc, char** argv) {
     options.k = k_max;
     options.min_inliers = 4;  // every candidate's inliers are kept; thresholds applied below
     if (lsh) options.exact_search_below = 0;
-    options.check();  // a bad --retry-scale or --vote-* value, before any work
+    tools::finishRetryOptions(options);  // a bad --retry-scale or --vote-* value, before any work
     std::vector<RecognitionMode> modes;
     {
       std::stringstream in(mode_names);

@@ -1,0 +1,50 @@
+// The retries' command-line options (tools/common/retry_options.hpp), as jaguar-server,
+// jaguar-eval and jaguar-bench latency parse them.
+#include <gtest/gtest.h>
+
+#include <stdexcept>
+
+#include "tools/common/retry_options.hpp"
+
+namespace jaguar {
+namespace {
+
+RecognizeOptions parse(std::vector<std::string> args) {
+  CLI::App app;
+  RecognizeOptions o;
+  tools::addRetryOptions(app, o);
+  std::reverse(args.begin(), args.end());  // CLI11 takes them last first
+  app.parse(args);
+  tools::finishRetryOptions(o);
+  return o;
+}
+
+TEST(RetryOptions, DefaultsListsAndNone) {
+  const std::vector<RetryStep> d = parse({}).retries();
+  ASSERT_EQ(d.size(), 3u);
+  EXPECT_EQ(d[0].scale, RecognizeOptions{}.retry_scale);
+  EXPECT_FALSE(d[0].equalise);
+  EXPECT_EQ(d[1].scale, 1.0);
+  EXPECT_EQ(d[2].scale, 0.5);
+  EXPECT_TRUE(d[2].equalise);
+
+  const std::vector<RetryStep> one =
+      parse({"--retry-scale", "0", "--equalised-retry-scales", "0.6"}).retries();
+  ASSERT_EQ(one.size(), 1u);
+  EXPECT_EQ(one[0].scale, 0.6);
+  EXPECT_TRUE(one[0].equalise);
+
+  EXPECT_TRUE(parse({"--retry-scale", "0", "--equalised-retry-scales", "0"}).retries().empty());
+  EXPECT_EQ(parse({"--equalised-retry-scales", "1,0.7,0.5"}).retries().size(), 4u);
+}
+
+TEST(RetryOptions, BadScalesAreRefused) {
+  EXPECT_THROW(parse({"--retry-scale", "1"}), std::invalid_argument);
+  EXPECT_THROW(parse({"--retry-scale", "-0.5"}), std::invalid_argument);
+  EXPECT_THROW(parse({"--equalised-retry-scales", "1,2"}), std::invalid_argument);
+  EXPECT_THROW(parse({"--equalised-retry-scales", "-1"}), std::invalid_argument);
+  EXPECT_THROW(parse({"--retry-scale", "x"}), CLI::ParseError);
+}
+
+}  // namespace
+}  // namespace jaguar
