@@ -75,9 +75,11 @@ add_test(NAME tools.recognize COMMAND jaguar-recognize --index ${JAGUAR_INDEX_TE
   ${JAGUAR_INDEX_TEST_DIR}/images/frame.png ${JAGUAR_INDEX_TEST_DIR}/images/reference.png --json)
 add_test(NAME tools.recognize_not_an_image COMMAND jaguar-recognize --index ${JAGUAR_INDEX_TEST_DIR}/test.jgi
   ${CMAKE_CURRENT_SOURCE_DIR}/CMakeLists.txt)
-set_tests_properties(tools.recognize tools.recognize_not_an_image PROPERTIES FIXTURES_REQUIRED index_file
-  DEPENDS tools.index_verify_after_updates ENVIRONMENT "${JAGUAR_TEST_ENV}")
-set_tests_properties(tools.recognize_not_an_image PROPERTIES WILL_FAIL TRUE)
+add_test(NAME tools.recognize_bad_retry_scale COMMAND jaguar-recognize --index ${JAGUAR_INDEX_TEST_DIR}/test.jgi
+  ${JAGUAR_INDEX_TEST_DIR}/images/frame.png --equalised-retry-scales 1,2)
+set_tests_properties(tools.recognize tools.recognize_not_an_image tools.recognize_bad_retry_scale PROPERTIES
+  FIXTURES_REQUIRED index_file DEPENDS tools.index_verify_after_updates ENVIRONMENT "${JAGUAR_TEST_ENV}")
+set_tests_properties(tools.recognize_not_an_image tools.recognize_bad_retry_scale PROPERTIES WILL_FAIL TRUE)
 add_test(NAME tools.demo_data COMMAND jaguar-demo-data --out ${CMAKE_BINARY_DIR}/demo-data-test --covers 3 --query-of 1 --queries 4)
 # The load test on the demo data: both backends, answers checked against queries.csv (a wrong
 # answer or a failed request exits 1).

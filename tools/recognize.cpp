@@ -10,6 +10,7 @@
 #include "pipeline/allocator.hpp"
 #include "pipeline/recognizer.hpp"
 #include "runtime/context.hpp"
+#include "tools/common/retry_options.hpp"
 #include "tools/common/tool_common.hpp"
 
 using namespace jaguar;
@@ -36,7 +37,9 @@ std::string resultJson(const std::string& image, const Recognition& r) {
       << ", \"distance\": " << tools::fixed(r.candidates[c].distance, 4)
       << ", \"score\": " << tools::fixed(r.candidates[c].score, 4)
       << ", \"matches\": " << r.candidates[c].matches << ", \"inliers\": " << r.candidates[c].inliers << "}";
-  j << "], \"mode\": \"" << modeName(r.mode) << "\", \"features\": " << r.features << ", \"timings_ms\": {";
+  j << "], \"mode\": \"" << modeName(r.mode) << "\", \"features\": " << r.features
+    << ", \"scale\": " << r.scale << ", \"equalised\": " << (r.equalised ? "true" : "false")
+    << ", \"timings_ms\": {";
   for (size_t t = 0; t < r.times.size(); ++t)
     j << (t ? ", " : "") << tools::jsonString(r.times[t].label) << ": " << tools::fixed(r.times[t].ms, 2);
   j << "}";
@@ -89,10 +92,12 @@ int main(int argc, char** argv) {
       "--allow-other-extractor", allow_other,
       "accept the other SIFT implementation than the index was built with (descriptors are interchangeable)");
   app.add_flag("--json", json, "one JSON object per image (the server's response shape)");
+  tools::addRetryOptions(app, options);
   CLI11_PARSE(app, argc, argv);
 
   return tools::runMain("jaguar-recognize", [&] {
     options.mode = parseMode(mode);
+    tools::finishRetryOptions(options);
     const IndexFile index = IndexFile::open(index_path, /*verify_checksums=*/false);
     if (backend == "auto") backend = index.model().features.extractor == "vulkan-sift" ? "vulkan" : "cpu";
     std::unique_ptr<Context> context;
@@ -117,7 +122,10 @@ int main(int argc, char** argv) {
           const auto& m = *r.match;
           std::printf("%s (%s), %d inliers, corners", m.id.c_str(), m.name.c_str(), m.inliers);
           for (const auto& c : m.corners) std::printf(" (%.1f, %.1f)", c.x, c.y);
-          std::printf(", size %dx%d\n", m.width, m.height);
+          std::printf(", size %dx%d", m.width, m.height);
+          if (r.scale != 1 || r.equalised)
+            std::printf(" (found by a retry at %gx%s)", r.scale, r.equalised ? ", equalised" : "");
+          std::printf("\n");
         } else {
           std::printf("no match (%d features, %zu candidates)\n", r.features, r.candidates.size());
         }
