@@ -58,7 +58,16 @@ void writeLinePlot(const std::string& path, const std::vector<Series>& series, c
     cv::putText(img, label(y, ys), px(x0, y) + cv::Point(-50, 5), font, 0.45, black, 1, cv::LINE_AA);
   }
   cv::rectangle(img, area, black, 1);
-  cv::putText(img, o.title, {left, 28}, font, 0.6, black, 1, cv::LINE_AA);
+  // The title from the plot's left edge, moved left and then made smaller until it fits.
+  double title_scale = 0.6;
+  int baseline = 0;
+  cv::Size title = cv::getTextSize(o.title, font, title_scale, 1, &baseline);
+  while (title.width > o.width - 20 && title_scale > 0.3) {
+    title_scale -= 0.05;
+    title = cv::getTextSize(o.title, font, title_scale, 1, &baseline);
+  }
+  const int title_x = std::max(10, std::min(left, o.width - 10 - title.width));
+  cv::putText(img, o.title, {title_x, 28}, font, title_scale, black, 1, cv::LINE_AA);
   cv::putText(img, o.x_label, {area.x + area.width / 2 - 40, o.height - 18}, font, 0.5, black, 1,
               cv::LINE_AA);
   cv::Mat ylabel(30, area.height, CV_8UC3, cv::Scalar(255, 255, 255));
