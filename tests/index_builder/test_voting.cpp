@@ -245,6 +245,8 @@ TEST_F(VotingTest, TiltedViewsHelpSteepPhotosAndStayInTheIndex) {
           synth::makeQuery(synth::makeCover(materials, 5, uint64_t(shown)), materials, 2000 + uint64_t(j), q);
       RecognizeOptions o;
       o.k = 1;
+      o.retry_scale = 0;  // the views alone: the retries find some steep views without them
+      o.equalised_retry_scales.clear();
       const Recognition r = recognizer.recognize(sq.image, o);
       if (r.match) {
         EXPECT_EQ(r.match->id, "cover" + std::to_string(shown)) << "query " << j;
@@ -257,7 +259,7 @@ TEST_F(VotingTest, TiltedViewsHelpSteepPhotosAndStayInTheIndex) {
       "(%zu and %zu reference features)\n",
       kTiltQueries, correct[0], correct[1], features[0], features[1]);
   EXPECT_GT(features[1], 2 * features[0]);
-  // Measured: 14 without, 24 with.
+  // Measured (retries off): 16 without, 24 with.
   EXPECT_GE(correct[1], correct[0] + kTiltQueries / 4);
   EXPECT_GE(correct[1], kTiltQueries * 5 / 6);
 
