@@ -81,7 +81,7 @@ struct RecognizeOptions {
   /// try is skipped when its frame would keep fewer than retry_min_pixels. SIFT's 1000 strongest
   /// features differ at another scale, and equalisation lifts dark or glare-washed covers
   /// against bright clutter: on queries/smvs, of the 10 frames missed at 400x533 without
-  /// retries, 2 were found at 0.75x, 2 more equalised at 1x and 2 more equalised at 0.5x
+  /// retries (K = 5), 1 was found at 0.75x, 3 more equalised at 1x and 2 more at 0.5x
   /// (jaguar-eval --retry-scale, --equalised-retry-scales; README "Datasets, evaluation" for
   /// the gains on every set). A frame without a match pays for every try: at 400x533, 1 +
   /// 0.56 + 1 + 0.25 times the pixels of one recognition; at 300x400 and below, 1 + 0.56 + 1.
