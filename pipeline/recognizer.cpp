@@ -121,32 +121,28 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
       for (const StageTime& f : from)
         if (f.label == s.label) s.ms += f.ms;
   };
-  std::vector<Recognition> tries;
   for (const RetryStep& step : options.retries()) {
-    Recognition next = retry(image, options, step);
+    Recognition next = retryChecked(image, options, step);
     if (next.scale == 0) continue;  // the smaller frame too small
-    const bool found = bool(next.match);
-    tries.push_back(std::move(next));
-    if (found) break;
+    add(next.times, r.times);
+    add(next.device_times, r.device_times);
+    if (next.match) return next;
+    // Still nothing: the first try's shortlist is the answer, with this try's times too.
+    r.times = std::move(next.times);
+    r.device_times = std::move(next.device_times);
   }
-  // No match at all: the first try's shortlist.
-  Recognition& out = !tries.empty() && tries.back().match ? tries.back() : r;
-  if (&out != &r) {
-    add(out.times, r.times);
-    add(out.device_times, r.device_times);
-  }
-  for (const Recognition& t : tries)
-    if (&t != &out) {
-      add(out.times, t.times);
-      add(out.device_times, t.device_times);
-    }
-  return std::move(out);
+  return r;
 }
 
 Recognition Recognizer::retry(const cv::Mat& image, const RecognizeOptions& options, const RetryStep& step) {
   options.check();
   if (!(step.scale >= 0 && step.scale <= 1))
     throw std::invalid_argument("RetryStep::scale must lie in [0, 1]");
+  return retryChecked(image, options, step);
+}
+
+Recognition Recognizer::retryChecked(const cv::Mat& image, const RecognizeOptions& options,
+                                     const RetryStep& step) {
   const int w = int(std::lrint(image.cols * step.scale)), h = int(std::lrint(image.rows * step.scale));
   if (step.scale <= 0 || int64_t(w) * h < options.retry_min_pixels) {
     Recognition none;
@@ -160,15 +156,8 @@ Recognition Recognizer::retry(const cv::Mat& image, const RecognizeOptions& opti
   else
     cv::resize(image, smaller, cv::Size(w, h), 0, 0, cv::INTER_AREA);
   if (step.equalise) {
-    cv::Mat grey;
-    if (smaller.channels() == 3)
-      cv::cvtColor(smaller, grey, cv::COLOR_BGR2GRAY);
-    else if (smaller.channels() == 4)
-      cv::cvtColor(smaller, grey, cv::COLOR_BGRA2GRAY);
-    else
-      grey = smaller;
     cv::Mat equalised;
-    cv::createCLAHE(2.0, cv::Size(8, 8))->apply(grey, equalised);
+    cv::createCLAHE(2.0, cv::Size(8, 8))->apply(toGray8(smaller), equalised);
     smaller = equalised;
   }
   Recognition second = once(smaller, options, msSince(t));

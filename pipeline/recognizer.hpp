@@ -171,6 +171,8 @@ class Recognizer {
  private:
   Recognition run(const cv::Mat& image, const RecognizeOptions& options, double decode_ms);
   Recognition once(const cv::Mat& image, const RecognizeOptions& options, double decode_ms);
+  /// retry() with options and step already checked.
+  Recognition retryChecked(const cv::Mat& image, const RecognizeOptions& options, const RetryStep& step);
 
   const ReferenceDatabase* database_;
   Context* context_;
