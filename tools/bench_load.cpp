@@ -79,8 +79,6 @@ std::unique_ptr<Context> contextFor(const std::string& backend, std::string& dev
   return context;
 }
 
-// The recognition server in this process on a free loopback port, request logs off, started
-// (pipelines 0: one per core).
 // "0.75x, 1x equalised, 0.5x equalised", or "none".
 std::string retryList(const RecognizeOptions& options) {
   std::string out;
@@ -92,7 +90,8 @@ std::string retryList(const RecognizeOptions& options) {
   return out.empty() ? "none" : out;
 }
 
-// `recognize`: the server's settings (a request's k and mode override them).
+// The recognition server in this process on a free loopback port, request logs off, started
+// (pipelines 0: one per core); `recognize`: its settings (a request's k and mode override them).
 std::unique_ptr<RecognitionServer> startServer(std::shared_ptr<const IndexFile> index, Context* context,
                                                int pipelines, int queue,
                                                const RecognizeOptions& recognize = {}) {
@@ -389,7 +388,7 @@ CLI::App* addLatencyCommand(CLI::App& app, LatencyArgs& a) {
       ->capture_default_str()
       ->check(CLI::IsMember({"voting", "paper"}));
   cmd->add_option("--json", a.json, "also write the table as JSON");
-  tools::addRetryOptions(*cmd, a.retries);
+  tools::addRetryOptions(*cmd, a.recognize);
   return cmd;
 }
 
@@ -405,11 +404,9 @@ int runLatency(const LatencyArgs& a) {
     s[label].push_back(ms);
   };
   std::string device = "CPU only";
-  RecognizeOptions options;
+  RecognizeOptions options = a.recognize;
   options.k = a.k;
   options.mode = parseMode(a.mode);
-  options.retry_scale = a.retries.retry_scale;
-  options.equalised_retry_scales = a.retries.equalised_retry_scales;
   tools::finishRetryOptions(options);
   // The backends take turns, request by request in the process and in rounds of kRound
   // requests through HTTP, so that a change of this shared machine's speed during the run

@@ -38,7 +38,7 @@ struct LatencyArgs {
   // lavapipe context had run in the process; the order no longer matters, the habit stays.)
   std::string backends = "cpu,vulkan";
   std::string json;
-  RecognizeOptions retries;  // only its retry fields: --retry-scale, --equalised-retry-scales
+  RecognizeOptions recognize;  // the defaults, with --retry-scale and --equalised-retry-scales
 };
 CLI::App* addLatencyCommand(CLI::App& app, LatencyArgs& args);
 int runLatency(const LatencyArgs& args);
