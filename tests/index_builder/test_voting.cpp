@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <functional>
 #include <opencv2/imgcodecs.hpp>
 
 #include "index_builder/builder.hpp"
@@ -39,6 +40,39 @@ class VotingTest : public test::TempFolderTest {
     writeIndex(path("index.jgi"), buildIndex(sources, options, backend, {}, [](const std::string&) {}));
     return IndexFile::open(path("index.jgi"));
   }
+
+  // Photos of covers makeCover(materials, set, (j * stride) % covers) for j < queries
+  // (makeQuery with `q` and seed first_seed + j; `look`, when given, changes each cover first).
+  struct Photos {
+    uint64_t set = 0;
+    int covers = 0, queries = 0, stride = 7;
+    uint64_t first_seed = 0;
+    synth::QueryOptions q;
+    std::function<cv::Mat(const cv::Mat&)> look;
+  };
+  struct Tally {
+    int correct = 0, wrong = 0;
+    int equalised = 0;  // answers found by an equalised retry
+  };
+  // Every photo recognised once with each of `variants` (at their K): what each answered.
+  static std::vector<Tally> tally(Recognizer& recognizer, const synth::CoverMaterials& materials,
+                                  const Photos& p, const std::vector<RecognizeOptions>& variants) {
+    std::vector<Tally> out(variants.size());
+    for (int j = 0; j < p.queries; ++j) {
+      const int shown = (j * p.stride) % p.covers;
+      const cv::Mat cover = synth::makeCover(materials, p.set, uint64_t(shown));
+      const synth::SyntheticQuery sq =
+          synth::makeQuery(p.look ? p.look(cover) : cover, materials, p.first_seed + uint64_t(j), p.q);
+      for (size_t m = 0; m < variants.size(); ++m) {
+        const Recognition r = recognizer.recognize(sq.image, variants[m]);
+        EXPECT_EQ(r.mode, variants[m].mode);
+        if (!r.match) continue;
+        r.match->id == "cover" + std::to_string(shown) ? ++out[m].correct : ++out[m].wrong;
+        out[m].equalised += r.equalised;
+      }
+    }
+    return out;
+  }
 };
 
 TEST_F(VotingTest, BeatsThePaperShortlistOnCoversInClutter) {
@@ -56,36 +90,29 @@ TEST_F(VotingTest, BeatsThePaperShortlistOnCoversInClutter) {
   // checked votes without the re-rankings (the spatial one needs the geometric one's bins),
   // checked votes without the spatial re-ranking.
   constexpr int kModes = 5;
-  int correct[kModes] = {}, wrong[kModes] = {};
-  for (int j = 0; j < kQueries; ++j) {
-    const int shown = (j * 7) % kCovers;
-    const synth::SyntheticQuery sq =
-        synth::makeQuery(synth::makeCover(materials, 3, uint64_t(shown)), materials, 1000 + uint64_t(j), q);
-    for (int m = 0; m < kModes; ++m) {
-      RecognizeOptions o;
-      o.mode = m == 0 ? RecognitionMode::Paper : RecognitionMode::Voting;
-      o.checked_votes = m != 2;
-      o.votes.geometry = m != 3;
-      if (m == 4) o.votes.spatial = 0;
-      o.k = 1;
-      const Recognition r = recognizer.recognize(sq.image, o);
-      EXPECT_EQ(r.mode, o.mode);
-      if (!r.match) continue;
-      r.match->id == "cover" + std::to_string(shown) ? ++correct[m] : ++wrong[m];
-    }
+  std::vector<RecognizeOptions> variants(kModes);
+  for (int m = 0; m < kModes; ++m) {
+    RecognizeOptions& o = variants[size_t(m)];
+    o.mode = m == 0 ? RecognitionMode::Paper : RecognitionMode::Voting;
+    o.checked_votes = m != 2;
+    o.votes.geometry = m != 3;
+    if (m == 4) o.votes.spatial = 0;
+    o.k = 1;
   }
+  const std::vector<Tally> t = tally(recognizer, materials, {3, kCovers, kQueries, 7, 1000, q, {}}, variants);
   std::printf(
       "top-1 at K = 1 of %d cluttered queries among %d covers: paper %d, voting %d, unchecked tf-idf voting "
       "%d, voting without re-ranking %d, without the spatial one %d (wrong: %d, %d, %d, %d, %d)\n",
-      kQueries, kCovers, correct[0], correct[1], correct[2], correct[3], correct[4], wrong[0], wrong[1],
-      wrong[2], wrong[3], wrong[4]);
-  for (int m = 0; m < kModes; ++m) EXPECT_EQ(wrong[m], 0) << m;
-  // Measured: paper 10, voting 24, unchecked 20, without geometry 23.
-  EXPECT_GE(correct[1], correct[0] + kQueries / 3);
-  EXPECT_GE(correct[1], kQueries * 5 / 6);
-  EXPECT_GE(correct[1], correct[2]);
-  EXPECT_GE(correct[1], correct[3]);
-  EXPECT_GE(correct[1], correct[4]);
+      kQueries, kCovers, t[0].correct, t[1].correct, t[2].correct, t[3].correct, t[4].correct, t[0].wrong,
+      t[1].wrong, t[2].wrong, t[3].wrong, t[4].wrong);
+  for (int m = 0; m < kModes; ++m) EXPECT_EQ(t[size_t(m)].wrong, 0) << m;
+  // Measured (retries on, as by default): paper 10, voting 24, unchecked 23, without geometry 23,
+  // without the spatial re-ranking 24.
+  EXPECT_GE(t[1].correct, t[0].correct + kQueries / 3);
+  EXPECT_GE(t[1].correct, kQueries * 5 / 6);
+  EXPECT_GE(t[1].correct, t[2].correct);
+  EXPECT_GE(t[1].correct, t[3].correct);
+  EXPECT_GE(t[1].correct, t[4].correct);
 }
 
 // The spatial re-ranking (CheckedVoteOptions::spatial) where the votes alone are weakest:
@@ -99,26 +126,18 @@ TEST_F(VotingTest, SpatialRerankingFindsSmallCoversInClutter) {
   q.min_area = 0.05;
   q.max_area = 0.1;
   q.max_tilt_deg = 60;
-  int correct[2] = {0, 0}, wrong[2] = {0, 0};  // without, with
-  for (int j = 0; j < kSmallQueries; ++j) {
-    const int shown = (j * 11) % kSmallCovers;
-    const synth::SyntheticQuery sq =
-        synth::makeQuery(synth::makeCover(materials, 7, uint64_t(shown)), materials, 3000 + uint64_t(j), q);
-    for (int m = 0; m < 2; ++m) {
-      RecognizeOptions o;
-      o.k = 1;
-      if (m == 0) o.votes.spatial = 0;
-      const Recognition r = recognizer.recognize(sq.image, o);
-      if (r.match) r.match->id == "cover" + std::to_string(shown) ? ++correct[m] : ++wrong[m];
-    }
-  }
+  RecognizeOptions without, with;
+  without.k = with.k = 1;
+  without.votes.spatial = 0;
+  const std::vector<Tally> t =
+      tally(recognizer, materials, {7, kSmallCovers, kSmallQueries, 11, 3000, q, {}}, {without, with});
   std::printf(
       "small covers in clutter, top-1 at K = 1 of %d among %d: %d without the spatial re-ranking, %d with "
       "(wrong: %d, %d)\n",
-      kSmallQueries, kSmallCovers, correct[0], correct[1], wrong[0], wrong[1]);
-  EXPECT_EQ(wrong[1], 0);
-  // Measured: 14 without, 17 with.
-  EXPECT_GE(correct[1], correct[0] + 2);
+      kSmallQueries, kSmallCovers, t[0].correct, t[1].correct, t[0].wrong, t[1].wrong);
+  EXPECT_EQ(t[1].wrong, 0);
+  // Measured (retries on): 15 without, 19 with.
+  EXPECT_GE(t[1].correct, t[0].correct + 2);
 }
 
 // The equalised retries (RecognizeOptions::equalised_retry_scales) where they pay: dark,
@@ -132,30 +151,25 @@ TEST_F(VotingTest, TheEqualisedRetriesFindDarkCoversInClutter) {
   synth::QueryOptions q;
   q.min_area = 0.1;
   q.max_area = 0.25;
-  int correct[2] = {0, 0}, wrong[2] = {0, 0}, equalised[2] = {0, 0};  // without, with
-  for (int j = 0; j < kDarkQueries; ++j) {
-    const int shown = (j * 7) % kDarkCovers;
-    cv::Mat dark;
-    synth::makeCover(materials, 11, uint64_t(shown)).convertTo(dark, -1, 0.25, 0);
-    const synth::SyntheticQuery sq = synth::makeQuery(dark, materials, 5000 + uint64_t(j), q);
-    for (int m = 0; m < 2; ++m) {
-      RecognizeOptions o;
-      o.k = 1;
-      if (m == 0) o.equalised_retry_scales.clear();
-      const Recognition r = recognizer.recognize(sq.image, o);
-      if (r.match) r.match->id == "cover" + std::to_string(shown) ? ++correct[m] : ++wrong[m];
-      if (r.match && r.equalised) ++equalised[m];
-    }
-  }
+  const auto dark = [](const cv::Mat& cover) {
+    cv::Mat out;
+    cover.convertTo(out, -1, 0.25, 0);
+    return out;
+  };
+  RecognizeOptions without, with;
+  without.k = with.k = 1;
+  without.equalised_retry_scales.clear();
+  const std::vector<Tally> t =
+      tally(recognizer, materials, {11, kDarkCovers, kDarkQueries, 7, 5000, q, dark}, {without, with});
   std::printf(
       "dark covers in clutter, top-1 at K = 1 of %d among %d: %d without the equalised retries, %d with "
       "(wrong: %d, %d), %d answered equalised\n",
-      kDarkQueries, kDarkCovers, correct[0], correct[1], wrong[0], wrong[1], equalised[1]);
-  EXPECT_EQ(equalised[0], 0);
-  EXPECT_EQ(wrong[1], 0);
-  EXPECT_EQ(correct[1], correct[0] + equalised[1]) << "only equalised tries gained";
+      kDarkQueries, kDarkCovers, t[0].correct, t[1].correct, t[0].wrong, t[1].wrong, t[1].equalised);
+  EXPECT_EQ(t[0].equalised, 0);
+  EXPECT_EQ(t[1].wrong, 0);
+  EXPECT_EQ(t[1].correct, t[0].correct + t[1].equalised) << "only equalised tries gained";
   // Measured: 1 without, 9 with (8 of them equalised).
-  EXPECT_GE(correct[1], correct[0] + 4);
+  EXPECT_GE(t[1].correct, t[0].correct + 4);
 }
 
 TEST_F(VotingTest, IndexWithoutVocabularyFallsBackToThePaperShortlist) {
