@@ -57,6 +57,7 @@ std::vector<RetryStep> RecognizeOptions::retries() const {
   std::vector<RetryStep> steps;
   if (retry_scale > 0) steps.push_back({retry_scale, false});
   for (double s : equalised_retry_scales) steps.push_back({s, true});
+  if (fisher_retry) steps.push_back({1, false, true});
   return steps;
 }
 
@@ -112,7 +113,8 @@ Recognition Recognizer::recognize(const cv::Mat& image, const RecognizeOptions& 
 
 Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& options, double decode_ms) {
   options.check();
-  Recognition r = once(image, options, decode_ms);
+  std::optional<Features> features;  // the full-size frame's, for the Fisher retry
+  Recognition r = once(image, options, decode_ms, &features);
   // Voting only: the paper's pipeline (--mode paper) stays the paper's.
   if (r.match || r.mode != RecognitionMode::Voting) return r;
   // Every try's stage times add up in the answer (the same stages in the same order).
@@ -122,7 +124,7 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
         if (f.label == s.label) s.ms += f.ms;
   };
   for (const RetryStep& step : options.retries()) {
-    Recognition next = retryChecked(image, options, step);
+    Recognition next = retryChecked(image, options, step, &features);
     if (next.scale == 0) continue;  // the smaller frame too small
     add(next.times, r.times);
     add(next.device_times, r.device_times);
@@ -138,11 +140,18 @@ Recognition Recognizer::retry(const cv::Mat& image, const RecognizeOptions& opti
   options.check();
   if (!(step.scale >= 0 && step.scale <= 1))
     throw std::invalid_argument("RetryStep::scale must lie in [0, 1]");
+  if (step.fisher && (step.scale != 1 || step.equalise))
+    throw std::invalid_argument("a Fisher RetryStep is the full-size frame (scale 1, not equalised)");
   return retryChecked(image, options, step);
 }
 
 Recognition Recognizer::retryChecked(const cv::Mat& image, const RecognizeOptions& options,
-                                     const RetryStep& step) {
+                                     const RetryStep& step, std::optional<Features>* features) {
+  if (step.fisher) {
+    RecognizeOptions paper = options;
+    paper.mode = RecognitionMode::Paper;
+    return once(image, paper, 0, features);  // scale 1, not equalised, mode paper
+  }
   const int w = int(std::lrint(image.cols * step.scale)), h = int(std::lrint(image.rows * step.scale));
   if (step.scale <= 0 || int64_t(w) * h < options.retry_min_pixels) {
     Recognition none;
@@ -180,7 +189,8 @@ Recognition Recognizer::retryChecked(const cv::Mat& image, const RecognizeOption
   return second;
 }
 
-Recognition Recognizer::once(const cv::Mat& image, const RecognizeOptions& options, double decode_ms) {
+Recognition Recognizer::once(const cv::Mat& image, const RecognizeOptions& options, double decode_ms,
+                             std::optional<Features>* features) {
   const auto start = Clock::now();
   Recognition r;
   r.frame_width = image.cols;
@@ -188,7 +198,10 @@ Recognition Recognizer::once(const cv::Mat& image, const RecognizeOptions& optio
   r.times.push_back({"decode", decode_ms});
 
   auto t = Clock::now();
-  const Features f = extractor_->extract(image);
+  const bool extract = !features || !*features;
+  std::optional<Features> extracted;
+  if (extract) extracted = extractor_->extract(image);
+  const Features& f = extract ? *extracted : **features;
   r.features = int(f.size());
   r.times.push_back({"sift", msSince(t)});
 
@@ -315,8 +328,9 @@ Recognition Recognizer::once(const cv::Mat& image, const RecognizeOptions& optio
   r.times.push_back({"match", match_ms});
   r.times.push_back({"ransac", ransac_ms});
   r.times.push_back({"total", decode_ms + msSince(start)});
+  if (extract && features) *features = std::move(extracted);
   if (context_) {
-    r.device_times = {{"sift", deviceMs(extractor_->lastTimes())}};
+    r.device_times = {{"sift", extract ? deviceMs(extractor_->lastTimes()) : 0.0}};
     if (r.mode == RecognitionMode::Paper)
       r.device_times.push_back({"encode", deviceMs(encoder_->lastTimes())});
     if (!rows.empty()) r.device_times.push_back({"match", device_match_ms});

@@ -36,6 +36,8 @@ RecognitionMode parseMode(const std::string& name);
 struct RetryStep {
   double scale = 1;       ///< the frame is downscaled by this factor
   bool equalise = false;  ///< its grey levels equalised (CLAHE) before SIFT
+  bool fisher = false;    ///< the paper's shortlist (Fisher vector) of the full-size frame's
+                          ///< features instead of voting (scale 1, not equalised)
 };
 
 struct RecognizeOptions {
@@ -88,6 +90,15 @@ struct RecognizeOptions {
   double retry_scale = 0.75;
   std::vector<double> equalised_retry_scales = {1.0, 0.5};
   int64_t retry_min_pixels = 50000;
+  /// Voting: a frame that none of the tries above answers has the paper's shortlist (Fisher
+  /// vector, exact search or LSH) of its full-size features verified too, as the last try (no
+  /// SIFT again: the first try's features; Recognition::mode is then paper). Voting's shortlist
+  /// loses some covers with little texture among clutter that the global vector still ranks. At
+  /// 400x533 against 10k covers (K = 5) it found 3 of the 8 synthetic queries every voting try
+  /// missed (98.5 -> 99.1%), but none of the 8 of the generator's next 600 (a validation set)
+  /// and none on the real sets; it answered no frame wrongly (README "Datasets, evaluation").
+  /// Its cost, for frames without a match only: encoding, search and k more verifications.
+  bool fisher_retry = true;
   /// The retries in the order they are tried.
   std::vector<RetryStep> retries() const;
   /// Throws std::invalid_argument naming the first bad field.
@@ -170,9 +181,14 @@ class Recognizer {
 
  private:
   Recognition run(const cv::Mat& image, const RecognizeOptions& options, double decode_ms);
-  Recognition once(const cv::Mat& image, const RecognizeOptions& options, double decode_ms);
-  /// retry() with options and step already checked.
-  Recognition retryChecked(const cv::Mat& image, const RecognizeOptions& options, const RetryStep& step);
+  /// One try. `features`, when given: used instead of extracting when it holds some (their SIFT
+  /// time then counts 0), else set to the extracted ones.
+  Recognition once(const cv::Mat& image, const RecognizeOptions& options, double decode_ms,
+                   std::optional<Features>* features = nullptr);
+  /// retry() with options and step already checked; `features`: as in once(), for a Fisher
+  /// step (the full-size frame's).
+  Recognition retryChecked(const cv::Mat& image, const RecognizeOptions& options, const RetryStep& step,
+                           std::optional<Features>* features = nullptr);
 
   const ReferenceDatabase* database_;
   Context* context_;

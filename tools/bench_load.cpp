@@ -79,12 +79,15 @@ std::unique_ptr<Context> contextFor(const std::string& backend, std::string& dev
   return context;
 }
 
-// "0.75x, 1x equalised, 0.5x equalised", or "none".
+// "0.75x, 1x equalised, 0.5x equalised, Fisher shortlist", or "none".
 std::string retryList(const RecognizeOptions& options) {
   std::string out;
   for (const RetryStep& step : options.retries()) {
     std::ostringstream s;
-    s << step.scale << "x" << (step.equalise ? " equalised" : "");
+    if (step.fisher)
+      s << "Fisher shortlist";
+    else
+      s << step.scale << "x" << (step.equalise ? " equalised" : "");
     out += (out.empty() ? "" : ", ") + s.str();
   }
   return out.empty() ? "none" : out;

@@ -135,10 +135,13 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
   ASSERT_GT(o.retry_scale, 0);  // both on by default
   ASSERT_FALSE(o.equalised_retry_scales.empty());
   const std::vector<RetryStep> steps = o.retries();
-  ASSERT_EQ(steps.size(), 3u);
+  ASSERT_EQ(steps.size(), 4u);
   EXPECT_FALSE(steps[0].equalise);
   EXPECT_TRUE(steps[1].equalise);
   EXPECT_TRUE(steps[2].equalise);
+  EXPECT_TRUE(steps[3].fisher);  // last, at full size
+  EXPECT_EQ(steps[3].scale, 1.0);
+  for (size_t i = 0; i < 3; ++i) EXPECT_FALSE(steps[i].fisher);
   o.retry_min_pixels = 256;
   const Recognition full = recognizer.recognize(pair.query, o);
   ASSERT_TRUE(full.match);
@@ -150,6 +153,7 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
     EXPECT_EQ(again.match->id, full.match->id);
     EXPECT_NEAR(again.scale, step.scale, 0.01);
     EXPECT_EQ(again.equalised, step.equalise);
+    EXPECT_EQ(again.mode, step.fisher ? RecognitionMode::Paper : RecognitionMode::Voting);
     EXPECT_EQ(again.frame_width, pair.query.cols);
     for (size_t c = 0; c < 4; ++c) {
       const cv::Point2f a = full.match->corners[c], b = again.match->corners[c];
@@ -161,10 +165,14 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
   // Too small to retry, or off: nothing.
   RecognizeOptions small = o;
   small.retry_min_pixels = int64_t(pair.query.total()) + 1;
-  for (const RetryStep& step : steps) EXPECT_EQ(recognizer.retry(pair.query, small, step).scale, 0.0);
+  for (const RetryStep& step : steps)
+    EXPECT_EQ(recognizer.retry(pair.query, small, step).scale, step.fisher ? 1.0 : 0.0);  // Fisher: full size
   EXPECT_EQ(recognizer.retry(pair.query, o, {0.0, true}).scale, 0.0);
+  EXPECT_THROW(recognizer.retry(pair.query, o, {0.5, false, true}), std::invalid_argument);
   small.retry_scale = 0;
   small.equalised_retry_scales.clear();
+  EXPECT_EQ(small.retries().size(), 1u);
+  small.fisher_retry = false;
   EXPECT_TRUE(small.retries().empty());
   // A frame of an object not in the index: no match in any try, so the answer is the first
   // try's shortlist (with every try's times added up).
@@ -172,6 +180,7 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
   RecognizeOptions once = o;
   once.retry_scale = 0;
   once.equalised_retry_scales.clear();
+  once.fisher_retry = false;
   const Recognition a = recognizer.recognize(other, once), b = recognizer.recognize(other, o);
   EXPECT_FALSE(a.match);
   EXPECT_FALSE(b.match);
@@ -184,6 +193,35 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
   o.retry_scale = 0.75;
   o.equalised_retry_scales = {1.5};
   EXPECT_THROW(recognizer.recognize(pair.query, o), std::invalid_argument);
+}
+
+// RecognizeOptions::fisher_retry: where voting shortlists nothing (here: no vote passes a
+// descriptor check of L2 distance 1), the paper's shortlist of the same features answers.
+TEST_F(RecognizerTest, TheFisherRetryAnswersWhereVotingShortlistsNothing) {
+  Recognizer recognizer(*index, nullptr);
+  RecognizeOptions o;
+  o.votes.max_distance = 1;
+  o.retry_scale = 0;
+  o.equalised_retry_scales.clear();
+  RecognizeOptions off = o;
+  off.fisher_retry = false;
+  int found = 0;
+  for (int i = 0; i < 3; ++i) {
+    const synth::WarpedPair pair = photo(kFirstSeed + uint64_t(i), 77 + uint64_t(i));
+    const Recognition without = recognizer.recognize(pair.query, off);
+    EXPECT_FALSE(without.match) << i;
+    EXPECT_TRUE(without.candidates.empty()) << i;
+    const Recognition with = recognizer.recognize(pair.query, o);
+    if (!with.match) continue;
+    ++found;
+    EXPECT_EQ(with.match->id, "cover" + std::to_string(i));
+    EXPECT_EQ(with.mode, RecognitionMode::Paper);
+    EXPECT_EQ(with.scale, 1.0);
+    EXPECT_FALSE(with.equalised);
+    EXPECT_EQ(with.features, without.features);
+    EXPECT_GE(with.match->inliers, o.min_inliers);
+  }
+  EXPECT_EQ(found, 3);
 }
 
 TEST_F(RecognizerTest, EncodedBytesAndBadBytes) {

@@ -53,6 +53,7 @@ class VotingTest : public test::TempFolderTest {
   struct Tally {
     int correct = 0, wrong = 0;
     int equalised = 0;  // answers found by an equalised retry
+    int fisher = 0;     // answers found by the Fisher retry (voting, RecognizeOptions::fisher_retry)
   };
   // Every photo recognised once with each of `variants` (at their K): what each answered.
   static std::vector<Tally> tally(Recognizer& recognizer, const synth::CoverMaterials& materials,
@@ -65,10 +66,12 @@ class VotingTest : public test::TempFolderTest {
           synth::makeQuery(p.look ? p.look(cover) : cover, materials, p.first_seed + uint64_t(j), p.q);
       for (size_t m = 0; m < variants.size(); ++m) {
         const Recognition r = recognizer.recognize(sq.image, variants[m]);
-        EXPECT_EQ(r.mode, variants[m].mode);
+        const bool by_fisher = r.mode != variants[m].mode;  // voting answered by the paper's shortlist
+        EXPECT_TRUE(!by_fisher || (r.match && variants[m].fisher_retry && r.mode == RecognitionMode::Paper));
         if (!r.match) continue;
         r.match->id == "cover" + std::to_string(shown) ? ++out[m].correct : ++out[m].wrong;
         out[m].equalised += r.equalised;
+        out[m].fisher += by_fisher;
       }
     }
     return out;
@@ -102,12 +105,13 @@ TEST_F(VotingTest, BeatsThePaperShortlistOnCoversInClutter) {
   const std::vector<Tally> t = tally(recognizer, materials, {3, kCovers, kQueries, 7, 1000, q, {}}, variants);
   std::printf(
       "top-1 at K = 1 of %d cluttered queries among %d covers: paper %d, voting %d, unchecked tf-idf voting "
-      "%d, voting without re-ranking %d, without the spatial one %d (wrong: %d, %d, %d, %d, %d)\n",
+      "%d, voting without re-ranking %d, without the spatial one %d (wrong: %d, %d, %d, %d, %d; by the "
+      "Fisher retry: %d, %d, %d, %d)\n",
       kQueries, kCovers, t[0].correct, t[1].correct, t[2].correct, t[3].correct, t[4].correct, t[0].wrong,
-      t[1].wrong, t[2].wrong, t[3].wrong, t[4].wrong);
+      t[1].wrong, t[2].wrong, t[3].wrong, t[4].wrong, t[1].fisher, t[2].fisher, t[3].fisher, t[4].fisher);
   for (int m = 0; m < kModes; ++m) EXPECT_EQ(t[size_t(m)].wrong, 0) << m;
-  // Measured (retries on, as by default): paper 10, voting 24, unchecked 23, without geometry 23,
-  // without the spatial re-ranking 24.
+  // Measured (retries on, as by default): paper 10, voting 24, unchecked 24 (1 by the Fisher
+  // retry), without geometry 23, without the spatial re-ranking 24.
   EXPECT_GE(t[1].correct, t[0].correct + kQueries / 3);
   EXPECT_GE(t[1].correct, kQueries * 5 / 6);
   EXPECT_GE(t[1].correct, t[2].correct);
@@ -133,8 +137,9 @@ TEST_F(VotingTest, SpatialRerankingFindsSmallCoversInClutter) {
       tally(recognizer, materials, {7, kSmallCovers, kSmallQueries, 11, 3000, q, {}}, {without, with});
   std::printf(
       "small covers in clutter, top-1 at K = 1 of %d among %d: %d without the spatial re-ranking, %d with "
-      "(wrong: %d, %d)\n",
-      kSmallQueries, kSmallCovers, t[0].correct, t[1].correct, t[0].wrong, t[1].wrong);
+      "(wrong: %d, %d; by the Fisher retry: %d, %d)\n",
+      kSmallQueries, kSmallCovers, t[0].correct, t[1].correct, t[0].wrong, t[1].wrong, t[0].fisher,
+      t[1].fisher);
   EXPECT_EQ(t[1].wrong, 0);
   // Measured (retries on): 15 without, 19 with.
   EXPECT_GE(t[1].correct, t[0].correct + 2);
@@ -159,6 +164,7 @@ TEST_F(VotingTest, TheEqualisedRetriesFindDarkCoversInClutter) {
   RecognizeOptions without, with;
   without.k = with.k = 1;
   without.equalised_retry_scales.clear();
+  without.fisher_retry = with.fisher_retry = false;  // the equalised tries' gain alone
   const std::vector<Tally> t =
       tally(recognizer, materials, {11, kDarkCovers, kDarkQueries, 7, 5000, q, dark}, {without, with});
   std::printf(
@@ -261,6 +267,7 @@ TEST_F(VotingTest, TiltedViewsHelpSteepPhotosAndStayInTheIndex) {
       o.k = 1;
       o.retry_scale = 0;  // the views alone: the retries find some steep views without them
       o.equalised_retry_scales.clear();
+      o.fisher_retry = false;
       const Recognition r = recognizer.recognize(sq.image, o);
       if (r.match) {
         EXPECT_EQ(r.match->id, "cover" + std::to_string(shown)) << "query " << j;

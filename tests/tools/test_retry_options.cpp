@@ -1,5 +1,5 @@
 // The retries' command-line options (tools/common/retry_options.hpp), as jaguar-server,
-// jaguar-eval and jaguar-bench latency parse them.
+// jaguar-eval, jaguar-recognize and jaguar-bench latency parse them.
 #include <gtest/gtest.h>
 
 #include <stdexcept>
@@ -21,21 +21,29 @@ RecognizeOptions parse(std::vector<std::string> args) {
 
 TEST(RetryOptions, DefaultsListsAndNone) {
   const std::vector<RetryStep> d = parse({}).retries();
-  ASSERT_EQ(d.size(), 3u);
+  ASSERT_EQ(d.size(), 4u);
   EXPECT_EQ(d[0].scale, RecognizeOptions{}.retry_scale);
   EXPECT_FALSE(d[0].equalise);
   EXPECT_EQ(d[1].scale, 1.0);
   EXPECT_EQ(d[2].scale, 0.5);
   EXPECT_TRUE(d[2].equalise);
+  EXPECT_TRUE(d[3].fisher);
 
   const std::vector<RetryStep> one =
-      parse({"--retry-scale", "0", "--equalised-retry-scales", "0.6"}).retries();
+      parse({"--retry-scale", "0", "--equalised-retry-scales", "0.6", "--fisher-retry", "off"}).retries();
   ASSERT_EQ(one.size(), 1u);
   EXPECT_EQ(one[0].scale, 0.6);
   EXPECT_TRUE(one[0].equalise);
+  EXPECT_FALSE(one[0].fisher);
 
-  EXPECT_TRUE(parse({"--retry-scale", "0", "--equalised-retry-scales", "0"}).retries().empty());
-  EXPECT_EQ(parse({"--equalised-retry-scales", "1,0.7,0.5"}).retries().size(), 4u);
+  const std::vector<RetryStep> fisher =
+      parse({"--retry-scale", "0", "--equalised-retry-scales", "0"}).retries();
+  ASSERT_EQ(fisher.size(), 1u);
+  EXPECT_TRUE(fisher[0].fisher);
+  EXPECT_TRUE(parse({"--retry-scale", "0", "--equalised-retry-scales", "0", "--fisher-retry", "OFF"})
+                  .retries()
+                  .empty());
+  EXPECT_EQ(parse({"--equalised-retry-scales", "1,0.7,0.5", "--fisher-retry", "on"}).retries().size(), 5u);
 }
 
 TEST(RetryOptions, BadScalesAreRefused) {
@@ -44,6 +52,7 @@ TEST(RetryOptions, BadScalesAreRefused) {
   EXPECT_THROW(parse({"--equalised-retry-scales", "1,2"}), std::invalid_argument);
   EXPECT_THROW(parse({"--equalised-retry-scales", "-1"}), std::invalid_argument);
   EXPECT_THROW(parse({"--retry-scale", "x"}), CLI::ParseError);
+  EXPECT_THROW(parse({"--fisher-retry", "maybe"}), CLI::ParseError);
 }
 
 }  // namespace

@@ -1,5 +1,6 @@
-// The voting retries' command-line options (RecognizeOptions::retry_scale and
-// equalised_retry_scales), shared by jaguar-server, jaguar-eval and jaguar-bench latency.
+// The voting retries' command-line options (RecognizeOptions::retry_scale,
+// equalised_retry_scales and fisher_retry), shared by jaguar-server, jaguar-eval,
+// jaguar-recognize and jaguar-bench latency.
 #pragma once
 
 #include <CLI/CLI.hpp>
@@ -9,8 +10,8 @@
 
 namespace jaguar::tools {
 
-/// Adds --retry-scale and --equalised-retry-scales, writing into `options`; call
-/// finishRetryOptions after parsing.
+/// Adds --retry-scale, --equalised-retry-scales and --fisher-retry, writing into `options`;
+/// call finishRetryOptions after parsing.
 inline void addRetryOptions(CLI::App& app, RecognizeOptions& options) {
   app.add_option("--retry-scale", options.retry_scale,
                  "voting: a frame without a match is tried again, downscaled by this factor (0: never)")
@@ -21,6 +22,11 @@ inline void addRetryOptions(CLI::App& app, RecognizeOptions& options) {
          "(comma-separated; 0: none)")
       ->delimiter(',')
       ->capture_default_str();
+  app.add_option("--fisher-retry", options.fisher_retry,
+                 "voting: last, still without a match, verify the paper's Fisher-vector shortlist of the "
+                 "full-size frame's features (on/off)")
+      ->type_name("{on,off}")
+      ->default_str("on");  // CLI11 reads on/off (and true/false, 1/0) as a bool
 }
 
 /// "--equalised-retry-scales 0" means none; then checks every field (std::invalid_argument).

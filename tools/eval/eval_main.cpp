@@ -264,6 +264,7 @@ int main(int argc, char** argv) {
           RecognizeOptions first = o;  // the retries are evaluated per K below, from their shortlists
           first.retry_scale = 0;
           first.equalised_retry_scales.clear();
+          first.fisher_retry = false;
           const Recognition rec = recognizer.recognize(img, first);
           ms[m][i] = msSince(t0);
           eval::QueryResult& out = results[m][i];
