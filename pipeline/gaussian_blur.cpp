@@ -73,8 +73,8 @@ void DeviceBlur::useStore64(bool store64) {
   store64_ = store64;
 }
 
-const Kernel& DeviceBlur::kernel(int radius, Pass pass) {
-  const int key = radius * 3 + static_cast<int>(pass);
+const Kernel& DeviceBlur::kernel(int radius, Pass pass, int edge_pad, int edge_segments) {
+  const int key = ((edge_segments * 8 + edge_pad) * 32 + radius) * 4 + static_cast<int>(pass);
   const bool fixed16 = storage_ == BlurStorage::Fixed16;
   auto& k = kernels_[key];
   if (!k)
@@ -90,7 +90,8 @@ const Kernel& DeviceBlur::kernel(int radius, Pass pass) {
          sizeof(int32_t) * 4 + sizeof(float) * (kMaxBlurRadius + 1),
          {kBlurWorkgroup, 1, 1},
          {static_cast<uint32_t>(radius), outputs_, pass != Pass::Column ? 1u : 0u,
-          pass == Pass::RowInterior ? 1u : 0u}});
+          pass == Pass::RowInterior ? 1u : 0u, pass == Pass::RowEdges ? uint32_t(edge_pad) : ~0u,
+          uint32_t(edge_segments)}});
   return *k;
 }
 
@@ -121,11 +122,26 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
                                 std::to_string(0xffff * O) + " pixels");
   const int lo = (margin + O - 1) / O, hi = std::max(lo, (width - margin) / O);
   const int interior = std::min(hi, n) - lo;
+  // The end segments in quads (RowEdges), S at each end: the first S cover all that lies
+  // before the interior, the last S (up to pitch - 1) meet the interior or overlap it (the same
+  // sums, so the same values), and no window reaches the row's other end. S = 1 where that
+  // suffices, else 2 (gaps of up to 2 segments: e.g. a 200-pixel row at radius 13).
+  int edge_segments = 0;
+  for (int S = 2; S >= 1; --S)
+    if (lo <= S && width >= S * O + radius && pitch >= S * O + margin && hi * O >= pitch - S * O)
+      edge_segments = S;
   if (interior >= kMinInteriorSegments) {
     push.segments = lo << 16;  // split 0, skip lo
     seq.dispatch(kernel(radius, Pass::RowInterior), {src, tmp}, {row_groups, uint32_t(interior), 1}, push);
-    push.segments = lo | (interior << 16);
-    seq.dispatch(kernel(radius, Pass::RowBorder), {src, tmp}, {row_groups, uint32_t(n - interior), 1}, push);
+    if (edge_segments > 0) {
+      push.segments = 0;
+      seq.dispatch(kernel(radius, Pass::RowEdges, pitch - width, edge_segments), {src, tmp},
+                   {row_groups, 2, 1}, push);
+    } else {
+      push.segments = lo | (interior << 16);
+      seq.dispatch(kernel(radius, Pass::RowBorder), {src, tmp}, {row_groups, uint32_t(n - interior), 1},
+                   push);
+    }
   } else {
     seq.dispatch(kernel(radius, Pass::RowBorder), {src, tmp}, {row_groups, uint32_t(n), 1}, push);
   }

@@ -35,8 +35,10 @@ enum class BlurStorage {
 };
 
 /// Records separable Gaussian blurs on the device. One pipeline per (radius, pass), made on
-/// first use: columns, and rows in two variants, one for the segments whose window lies
-/// inside the row (read in quads) and one for those at the borders (reflected per pixel).
+/// first use: columns, and rows in three variants, one for the segments whose window lies
+/// inside the row (read in quads), one for each row's first and last segments (read in quads,
+/// the reflection's indices constants: one pipeline per pitch - width too), and one for the
+/// border segments of rows too short for those (reflected per pixel).
 class DeviceBlur {
  public:
   /// Outputs per invocation: 16 on CPU devices (loads are gathers there), 4 on GPUs.
@@ -61,8 +63,9 @@ class DeviceBlur {
   void useStore64(bool store64);
 
  private:
-  enum class Pass { Column, RowBorder, RowInterior };
-  const Kernel& kernel(int radius, Pass pass);
+  enum class Pass { Column, RowBorder, RowInterior, RowEdges };
+  /// RowEdges only: `edge_pad` = pitch - width (0 .. 7), `edge_segments` per end of a row.
+  const Kernel& kernel(int radius, Pass pass, int edge_pad = 0, int edge_segments = 1);
   Context& context_;
   BlurStorage storage_;
   uint32_t outputs_;

@@ -14,7 +14,10 @@
 // Every window index of a row goes through the border reflection (CPU drivers run both sides
 // of a branch, so a border test would add its loads to the interior's), except in the
 // INTERIOR variant: the host dispatches it over the segments whose window needs none, which
-// it then reads as quads, and the border variant over the few others.
+// it then reads as quads. The end-segment variant (EDGE_PAD >= 0) computes each row's first
+// and last EDGE_SEGMENTS segments from quads too, the reflected pixels picked among them by
+// constant indices (EDGE_PAD = pitch - width fixes them); the border variant, which reflects
+// every index, serves rows too short for that.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
@@ -22,6 +25,9 @@ layout(constant_id = 3) const int RADIUS = 7;
 layout(constant_id = 4) const int OUTPUTS = 16;
 layout(constant_id = 5) const bool HORIZONTAL = true;
 layout(constant_id = 6) const bool INTERIOR = false;  // row pass over interior segments only
+// >= 0: the row pass over each row's two end segments, with pitch - width = EDGE_PAD (gaussian_blur.glsl)
+layout(constant_id = 7) const int EDGE_PAD = -1;
+layout(constant_id = 8) const int EDGE_SEGMENTS = 1;  // segments per end of a row there
 
 layout(binding = 0) uniform usamplerBuffer src;  // float bits, Access::Texels
 layout(std430, binding = 1) writeonly buffer Dst { vec4 dst[]; };

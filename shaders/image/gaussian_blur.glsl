@@ -24,8 +24,49 @@ int segment() {
 // Quad-aligned margin of the interior variant's window: it reads whole quads.
 const int MARGIN4 = (RADIUS + 3) & ~3;
 
+// The end-segment variant (EDGE_PAD >= 0): EDGE_SEGMENTS segments at each end of a row, read
+// in quads (their pixels and a margin) from a quad-aligned start.
+const int EDGE_QUADS = (EDGE_SEGMENTS * OUTPUTS + MARGIN4) / 4;
+
+// Window entry k of the row's segment t (pixels t OUTPUTS ..) as an index into the quads read
+// from pixel 0: pixel k - RADIUS + t OUTPUTS, reflected at 0 (the host guarantees width >=
+// EDGE_SEGMENTS OUTPUTS + RADIUS, so the row's other end is out of reach).
+int leftEdgeIndex(int t, int k) { return abs(t * OUTPUTS + k - RADIUS); }
+// Window entry k of the segment t from the row's end (t = 0: pixels pitch - OUTPUTS .. pitch -
+// 1) as an index into the quads read from pixel pitch - EDGE_SEGMENTS OUTPUTS - MARGIN4: pixel
+// x = pitch - (t + 1) OUTPUTS - RADIUS + k, reflected at width - 1 = pitch - EDGE_PAD - 1
+// (2 (width - 1) - x where x >= width). Constants given t, k and the specialization constants.
+int rightEdgeIndex(int t, int k) {
+  const int from_end = (t + 1) * OUTPUTS + RADIUS - k;  // pitch - x
+  const int skip = EDGE_SEGMENTS * OUTPUTS + MARGIN4;    // pitch - the first pixel read
+  return from_end > EDGE_PAD ? skip - from_end : skip - 2 * EDGE_PAD - 2 + from_end;
+}
+
+// The window of segment `first` (OUTPUTS pixels of the row starting at `row`) -> the row pass's
+// outputs there.
+void rowOutputs(int row, int first, float window[WINDOW]);
+
 void horizontalPass() {
   const int y = int(gl_GlobalInvocationID.x);
+  if (EDGE_PAD >= 0) {
+    // Workgroup row 0 computes each row's first EDGE_SEGMENTS segments, row 1 its last ones;
+    // one path for both (CPU drivers run both sides of a branch), a select per window entry.
+    const bool left = gl_GlobalInvocationID.y == 0;
+    if (y >= height) return;
+    const int row = y * pitch;
+    const int q0 = (row + (left ? 0 : pitch - EDGE_SEGMENTS * OUTPUTS - MARGIN4)) >> 2;
+    float px[4 * EDGE_QUADS];
+    [[unroll]] for (int q = 0; q < EDGE_QUADS; ++q) {
+      const vec4 v = LOAD4(q0 + q);
+      [[unroll]] for (int c = 0; c < 4; ++c) px[4 * q + c] = v[c];
+    }
+    [[unroll]] for (int t = 0; t < EDGE_SEGMENTS; ++t) {
+      float window[WINDOW];
+      [[unroll]] for (int k = 0; k < WINDOW; ++k) window[k] = left ? px[leftEdgeIndex(t, k)] : px[rightEdgeIndex(t, k)];
+      rowOutputs(row, left ? t * OUTPUTS : pitch - (t + 1) * OUTPUTS, window);
+    }
+    return;
+  }
   const int first = segment() * OUTPUTS;
   if (y >= height || first >= width) return;
   const int row = y * pitch;
@@ -44,6 +85,10 @@ void horizontalPass() {
   } else {
     [[unroll]] for (int k = 0; k < WINDOW; ++k) window[k] = LOAD1(row + reflect101(first - RADIUS + k, width));
   }
+  rowOutputs(row, first, window);
+}
+
+void rowOutputs(int row, int first, float window[WINDOW]) {
   // Stores of 8 pixels where OUTPUTS allows (each store is a loop over lanes on CPU drivers).
   const int STEP = OUTPUTS % 8 == 0 ? 8 : 4;
   [[unroll]] for (int j = 0; j < OUTPUTS; j += STEP) {

@@ -15,6 +15,9 @@ layout(constant_id = 3) const int RADIUS = 7;
 layout(constant_id = 4) const int OUTPUTS = 16;
 layout(constant_id = 5) const bool HORIZONTAL = true;
 layout(constant_id = 6) const bool INTERIOR = false;  // row pass over interior segments only
+// >= 0: the row pass over each row's two end segments, with pitch - width = EDGE_PAD (gaussian_blur.glsl)
+layout(constant_id = 7) const int EDGE_PAD = -1;
+layout(constant_id = 8) const int EDGE_SEGMENTS = 1;  // segments per end of a row there
 
 // LOAD1 (the row pass's border segments) reads Access::Texels, two pixels each; LOAD4 (the
 // column pass, the row pass's interior) Access::Texels2, four pixels each.

@@ -48,7 +48,22 @@ TEST_F(GaussianBlurTest, VulkanMatchesCpu) {
   VulkanGaussianBlur gpu(context());
   CpuGaussianBlur cpu;
   uint64_t seed = 10;
-  for (auto [w, h] : {std::pair{1, 1}, {1, 40}, {40, 1}, {5, 3}, {97, 61}, {203, 37}, {640, 480}})
+  // From 97 on, each row's end segments are read in quads (DeviceBlur's RowEdges) with pitch -
+  // width 0 .. 7 (640, 167, 334, 301, 100, 203, 250, 97), one or two segments at each end; 41
+  // at sigma 1.6 and 4.0, 5 and 1: per-pixel reflection.
+  for (auto [w, h] : {std::pair{1, 1},
+                      {1, 40},
+                      {40, 1},
+                      {5, 3},
+                      {41, 9},
+                      {97, 61},
+                      {100, 7},
+                      {167, 9},
+                      {203, 37},
+                      {250, 6},
+                      {301, 5},
+                      {334, 8},
+                      {640, 480}})
     for (double sigma : {0.8, 1.6, 4.0}) {
       SCOPED_TRACE(testing::Message() << w << "x" << h << " sigma " << sigma);
       cv::Mat img = randomImage(w, h, seed++);
