@@ -222,6 +222,21 @@ TEST_F(RecognizerTest, TheFisherRetryAnswersWhereVotingShortlistsNothing) {
     EXPECT_GE(with.match->inliers, o.min_inliers);
   }
   EXPECT_EQ(found, 3);
+  // On the device: the retry reuses the first try's features, so SIFT's device time counts once
+  // (within the host's SIFT time, which the retry adds nothing to).
+  Recognizer device(*index, &context(), ExtractorPolicy::AllowOther);
+  const cv::Mat frame = photo(kFirstSeed, 77).query;
+  device.recognize(frame, o);  // the first call also makes the pipelines: host time to spare
+  const Recognition r = device.recognize(frame, o);
+  ASSERT_TRUE(r.match);
+  EXPECT_EQ(r.mode, RecognitionMode::Paper);
+  const auto stage = [](const std::vector<StageTime>& times, const std::string& label) {
+    for (const StageTime& t : times)
+      if (t.label == label) return t.ms;
+    return -1.0;
+  };
+  EXPECT_GT(stage(r.device_times, "sift"), 0.0);
+  EXPECT_LE(stage(r.device_times, "sift"), stage(r.times, "sift") + 0.5);
 }
 
 TEST_F(RecognizerTest, EncodedBytesAndBadBytes) {
