@@ -379,11 +379,16 @@ void VulkanSift::record(int width, int height) {
     return b;
   };
 
+  // Only octaves with pixels inside the 5-pixel border can hold keypoints: the first
+  // `searched` (the octaves shrink). The later stages skip the others' dispatches too (each
+  // costs tens of microseconds on CPU drivers, even with nothing to do).
+  uint32_t searched = 0;
+  while (searched < n_octaves && octaves_[searched].width > 10 && octaves_[searched].height > 10) ++searched;
+
   // Extrema, octave after octave so that each octave's detections are one segment.
   const float threshold = std::floor(0.5 * options_.contrast_threshold / L * 255);
-  for (uint32_t o = 0; o < n_octaves; ++o) {
+  for (uint32_t o = 0; o < searched; ++o) {
     const Octave& oct = octaves_[o];
-    if (oct.width <= 10 || oct.height <= 10) continue;  // nothing inside the 5-pixel border
     const uint32_t inner_h = static_cast<uint32_t>(oct.height - 10);
     // Invocation g tests pixels 8g + 1 .. 8g + 8 (those of them in 5 .. width - 6).
     const uint32_t per_row = static_cast<uint32_t>(oct.width + 1) / kDetectPixels;
@@ -400,7 +405,7 @@ void VulkanSift::record(int width, int height) {
   // per octave over that octave's segment.
   const ArgsPush args_push{n_octaves, capacity_};
   seq.dispatch(*args_[kDetected], {control_}, {1}, args_push);
-  for (uint32_t o = 0; o < n_octaves; ++o) {
+  for (uint32_t o = 0; o < searched; ++o) {
     const Octave& oct = octaves_[o];
     const LevelBindings b = levelBindings(oct);
     const auto& g = b.levels;
@@ -424,7 +429,7 @@ void VulkanSift::record(int width, int height) {
   // Orientation and descriptors: per octave, over that octave's segment of `list`.
   auto overKeypoints = [&](const std::shared_ptr<const Kernel>* variants, const Buffer& in, const Buffer& out,
                            ListId list) {
-    for (uint32_t o = 0; o < n_octaves; ++o) {
+    for (uint32_t o = 0; o < searched; ++o) {
       const Octave& oct = octaves_[o];
       const LevelBindings b = levelBindings(oct);
       const auto& g = b.levels;
