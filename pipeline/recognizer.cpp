@@ -61,6 +61,14 @@ std::vector<RetryStep> RecognizeOptions::retries() const {
   return steps;
 }
 
+RecognizeOptions RecognizeOptions::withoutRetries() const {
+  RecognizeOptions o = *this;
+  o.retry_scale = 0;
+  o.equalised_retry_scales.clear();
+  o.fisher_retry = false;
+  return o;
+}
+
 Recognizer::Recognizer(const ReferenceDatabase& database, Context* context, ExtractorPolicy policy)
     : database_(&database),
       context_(context),
@@ -150,7 +158,9 @@ Recognition Recognizer::retryChecked(const cv::Mat& image, const RecognizeOption
   if (step.fisher) {
     RecognizeOptions paper = options;
     paper.mode = RecognitionMode::Paper;
-    return once(image, paper, 0, features);  // scale 1, not equalised, mode paper
+    Recognition r = once(image, paper, 0, features);  // scale 1, not equalised, mode paper
+    r.fisher = true;
+    return r;
   }
   const int w = int(std::lrint(image.cols * step.scale)), h = int(std::lrint(image.rows * step.scale));
   if (step.scale <= 0 || int64_t(w) * h < options.retry_min_pixels) {
@@ -198,10 +208,11 @@ Recognition Recognizer::once(const cv::Mat& image, const RecognizeOptions& optio
   r.times.push_back({"decode", decode_ms});
 
   auto t = Clock::now();
-  const bool extract = !features || !*features;
-  std::optional<Features> extracted;
-  if (extract) extracted = extractor_->extract(image);
-  const Features& f = extract ? *extracted : **features;
+  std::optional<Features> own;
+  std::optional<Features>& kept = features ? *features : own;  // given, or extracted here
+  const bool extract = !kept;
+  if (extract) kept = extractor_->extract(image);
+  const Features& f = *kept;
   r.features = int(f.size());
   r.times.push_back({"sift", msSince(t)});
 
@@ -328,7 +339,6 @@ Recognition Recognizer::once(const cv::Mat& image, const RecognizeOptions& optio
   r.times.push_back({"match", match_ms});
   r.times.push_back({"ransac", ransac_ms});
   r.times.push_back({"total", decode_ms + msSince(start)});
-  if (extract && features) *features = std::move(extracted);
   if (context_) {
     r.device_times = {{"sift", extract ? deviceMs(extractor_->lastTimes()) : 0.0}};
     if (r.mode == RecognitionMode::Paper)

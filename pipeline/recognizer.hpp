@@ -101,6 +101,8 @@ struct RecognizeOptions {
   bool fisher_retry = true;
   /// The retries in the order they are tried.
   std::vector<RetryStep> retries() const;
+  /// These options with every retry off: the first try alone.
+  RecognizeOptions withoutRetries() const;
   /// Throws std::invalid_argument naming the first bad field.
   void check() const;
 };
@@ -138,6 +140,8 @@ struct Recognition {
   /// equalised the frame.
   double scale = 1;
   bool equalised = false;
+  /// Whether the Fisher retry answered (RecognizeOptions::fisher_retry; mode is then paper).
+  bool fisher = false;
   /// Per stage (ms, host clock): decode, sift, encode (PCA + FV; voting: the words), search,
   /// match, ransac, total.
   std::vector<StageTime> times;

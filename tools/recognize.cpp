@@ -125,7 +125,7 @@ int main(int argc, char** argv) {
           std::printf(", size %dx%d", m.width, m.height);
           if (r.scale != 1 || r.equalised)
             std::printf(" (found by a retry at %gx%s)", r.scale, r.equalised ? ", equalised" : "");
-          else if (r.mode != options.mode && index.vocabulary())
+          else if (r.fisher)
             std::printf(" (found by the Fisher-vector retry)");
           std::printf("\n");
         } else {

@@ -154,6 +154,7 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
     EXPECT_NEAR(again.scale, step.scale, 0.01);
     EXPECT_EQ(again.equalised, step.equalise);
     EXPECT_EQ(again.mode, step.fisher ? RecognitionMode::Paper : RecognitionMode::Voting);
+    EXPECT_EQ(again.fisher, step.fisher);
     EXPECT_EQ(again.frame_width, pair.query.cols);
     for (size_t c = 0; c < 4; ++c) {
       const cv::Point2f a = full.match->corners[c], b = again.match->corners[c];
@@ -177,10 +178,8 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
   // A frame of an object not in the index: no match in any try, so the answer is the first
   // try's shortlist (with every try's times added up).
   const cv::Mat other = photo(700, 700).query;
-  RecognizeOptions once = o;
-  once.retry_scale = 0;
-  once.equalised_retry_scales.clear();
-  once.fisher_retry = false;
+  const RecognizeOptions once = o.withoutRetries();
+  EXPECT_TRUE(once.retries().empty());
   const Recognition a = recognizer.recognize(other, once), b = recognizer.recognize(other, o);
   EXPECT_FALSE(a.match);
   EXPECT_FALSE(b.match);
@@ -216,6 +215,7 @@ TEST_F(RecognizerTest, TheFisherRetryAnswersWhereVotingShortlistsNothing) {
     ++found;
     EXPECT_EQ(with.match->id, "cover" + std::to_string(i));
     EXPECT_EQ(with.mode, RecognitionMode::Paper);
+    EXPECT_TRUE(with.fisher);
     EXPECT_EQ(with.scale, 1.0);
     EXPECT_FALSE(with.equalised);
     EXPECT_EQ(with.features, without.features);

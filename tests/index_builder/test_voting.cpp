@@ -66,12 +66,12 @@ class VotingTest : public test::TempFolderTest {
           synth::makeQuery(p.look ? p.look(cover) : cover, materials, p.first_seed + uint64_t(j), p.q);
       for (size_t m = 0; m < variants.size(); ++m) {
         const Recognition r = recognizer.recognize(sq.image, variants[m]);
-        const bool by_fisher = r.mode != variants[m].mode;  // voting answered by the paper's shortlist
-        EXPECT_TRUE(!by_fisher || (r.match && variants[m].fisher_retry && r.mode == RecognitionMode::Paper));
+        EXPECT_EQ(r.mode, r.fisher ? RecognitionMode::Paper : variants[m].mode);
+        EXPECT_TRUE(!r.fisher || (r.match && variants[m].fisher_retry));
         if (!r.match) continue;
         r.match->id == "cover" + std::to_string(shown) ? ++out[m].correct : ++out[m].wrong;
         out[m].equalised += r.equalised;
-        out[m].fisher += by_fisher;
+        out[m].fisher += r.fisher;
       }
     }
     return out;
@@ -263,11 +263,9 @@ TEST_F(VotingTest, TiltedViewsHelpSteepPhotosAndStayInTheIndex) {
       const int shown = (j * 7) % kTiltCovers;
       const synth::SyntheticQuery sq =
           synth::makeQuery(synth::makeCover(materials, 5, uint64_t(shown)), materials, 2000 + uint64_t(j), q);
-      RecognizeOptions o;
+      // The views alone: the retries find some steep views without them.
+      RecognizeOptions o = RecognizeOptions{}.withoutRetries();
       o.k = 1;
-      o.retry_scale = 0;  // the views alone: the retries find some steep views without them
-      o.equalised_retry_scales.clear();
-      o.fisher_retry = false;
       const Recognition r = recognizer.recognize(sq.image, o);
       if (r.match) {
         EXPECT_EQ(r.match->id, "cover" + std::to_string(shown)) << "query " << j;

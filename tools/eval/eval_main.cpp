@@ -261,11 +261,8 @@ int main(int argc, char** argv) {
           RecognizeOptions o = options;
           o.mode = modes[m];
           const auto t0 = std::chrono::steady_clock::now();
-          RecognizeOptions first = o;  // the retries are evaluated per K below, from their shortlists
-          first.retry_scale = 0;
-          first.equalised_retry_scales.clear();
-          first.fisher_retry = false;
-          const Recognition rec = recognizer.recognize(img, first);
+          // The retries are evaluated per K below, from their shortlists.
+          const Recognition rec = recognizer.recognize(img, o.withoutRetries());
           ms[m][i] = msSince(t0);
           eval::QueryResult& out = results[m][i];
           out.truth = q.reference;
