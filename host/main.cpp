@@ -9,7 +9,7 @@
 
 #include "host/server.hpp"
 #include "pipeline/allocator.hpp"
-#include "tools/common/retry_options.hpp"
+#include "tools/common/recognize_options.hpp"
 
 using namespace jaguar;
 
@@ -85,6 +85,7 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(1, 100));
   tools::addRetryOptions(app, o.recognize);
+  tools::addVerificationOptions(app, o.recognize);
   std::string log_level = "info";
   app.add_option("--log-level", log_level, "error, warn, or info (info: one line per request)")
       ->capture_default_str()

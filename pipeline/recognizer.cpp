@@ -1,5 +1,6 @@
 #include "pipeline/recognizer.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <opencv2/calib3d.hpp>
@@ -41,6 +42,11 @@ void RecognizeOptions::check() const {
   if (!(ransac_px > 0)) throw std::invalid_argument("RecognizeOptions::ransac_px must be positive");
   if (word_alternatives < 1) throw std::invalid_argument("RecognizeOptions::word_alternatives must be >= 1");
   votes.check();
+  if (guided_min_inliers < 0 || (guided_min_inliers > 0 && guided_min_inliers < 4))
+    throw std::invalid_argument("RecognizeOptions::guided_min_inliers must be 0 (off) or at least 4");
+  guided.check();
+  if (min_cells < 0 || min_cells > 16)
+    throw std::invalid_argument("RecognizeOptions::min_cells must lie in [0, 16]");
   if (enough_inliers < 0) throw std::invalid_argument("RecognizeOptions::enough_inliers must be >= 0");
   if (exact_search_below < 0)
     throw std::invalid_argument("RecognizeOptions::exact_search_below must be >= 0");
@@ -283,6 +289,25 @@ Recognition Recognizer::once(const cv::Mat& image, const RecognizeOptions& optio
   // inliers) the frame's descriptors against every other candidate's in one batch.
   double match_ms = 0, ransac_ms = 0;
   double device_match_ms = 0;
+  // Candidates short of enough_inliers (or of min_inliers) are borderline: guided matching and
+  // the inliers' spread.
+  const int borderline_below = std::max(options.min_inliers, options.enough_inliers);
+  const bool guided = options.guided_min_inliers > 0 && options.guided_min_inliers < borderline_below;
+  const int needed =  // ratio-test matches worth a RANSAC
+      guided ? std::min(options.guided_min_inliers, options.min_inliers) : options.min_inliers;
+  // RANSAC over matches (queryIdx: frame, trainIdx: reference) -> reference-to-frame
+  // homography (empty if none), its inlier mask and count.
+  const auto homography = [&](std::span<const Keypoint> ref_keypoints, const std::vector<cv::DMatch>& m,
+                              std::vector<uchar>& mask, int& inliers) {
+    std::vector<cv::Point2f> from, to;
+    for (const cv::DMatch& d : m) {
+      from.emplace_back(ref_keypoints[size_t(d.trainIdx)].x, ref_keypoints[size_t(d.trainIdx)].y);
+      to.emplace_back(f.keypoints[size_t(d.queryIdx)].x, f.keypoints[size_t(d.queryIdx)].y);
+    }
+    const cv::Mat H = cv::findHomography(from, to, cv::RANSAC, options.ransac_px, mask, 2000, 0.995);
+    inliers = H.empty() ? 0 : cv::countNonZero(mask);
+    return H;
+  };
   const auto verify = [&](size_t first, size_t last) {
     auto t = Clock::now();
     std::vector<cv::Mat> trains;
@@ -296,18 +321,51 @@ Recognition Recognizer::once(const cv::Mat& image, const RecognizeOptions& optio
       Recognition::Candidate& cand = r.candidates[c];
       const std::vector<cv::DMatch>& m_c = matches[c - first];
       cand.matches = int(m_c.size());
-      if (cand.matches < options.min_inliers) continue;  // cannot reach the threshold
+      if (cand.matches < needed) continue;  // cannot reach the threshold
       const auto ref_keypoints = database_->keypoints(rows[c]);
-      std::vector<cv::Point2f> from, to;
-      for (const cv::DMatch& m : m_c) {
-        from.emplace_back(ref_keypoints[size_t(m.trainIdx)].x, ref_keypoints[size_t(m.trainIdx)].y);
-        to.emplace_back(f.keypoints[size_t(m.queryIdx)].x, f.keypoints[size_t(m.queryIdx)].y);
-      }
-      std::vector<uchar> mask;
-      const cv::Mat H = cv::findHomography(from, to, cv::RANSAC, options.ransac_px, mask, 2000, 0.995);
-      if (H.empty()) continue;
-      cand.inliers = cv::countNonZero(mask);
       const ReferenceInfo& info = database_->reference(rows[c]);
+      const auto plausible = [&](const cv::Mat& H) {
+        return !options.plausible_views || plausibleView(cv::Matx33d(H), info.width, info.height);
+      };
+      std::vector<uchar> mask;
+      cv::Mat H = homography(ref_keypoints, m_c, mask, cand.inliers);
+      if (H.empty()) continue;
+      if (!plausible(H)) {  // no photo shows the reference so: not verified
+        cand.inliers = 0;
+        continue;
+      }
+      const std::vector<cv::DMatch>* kept = &m_c;  // the matches `mask` refers to
+      const bool borderline = cand.inliers < borderline_below;
+      std::vector<cv::DMatch> g;
+      if (guided && borderline && cand.inliers >= options.guided_min_inliers) {
+        const cv::Mat descriptors = database_->descriptors(rows[c]);
+        for (int round = 0; round < 2; ++round) {
+          std::vector<cv::DMatch> next = guidedMatches(f.keypoints, f.descriptors, ref_keypoints, descriptors,
+                                                       cv::Matx33d(H), options.guided);
+          if (int(next.size()) <= cand.inliers) break;
+          std::vector<uchar> next_mask;
+          int inliers = 0;
+          const cv::Mat G = homography(ref_keypoints, next, next_mask, inliers);
+          if (G.empty() || inliers <= cand.inliers || !plausible(G)) break;
+          H = G;
+          g = std::move(next);
+          mask = std::move(next_mask);
+          kept = &g;
+          cand.inliers = inliers;
+          cand.guided = true;
+        }
+      }
+      // The spread of the ratio-test matches the homography keeps: guided pairs were found by the
+      // homography itself, so they are no evidence of where the reference is seen.
+      if (borderline && options.min_cells > 0 &&
+          inlierCells(m_c,
+                      kept == &m_c ? mask
+                                   : reprojectionInliers(cv::Matx33d(H), m_c, ref_keypoints, f.keypoints,
+                                                         options.ransac_px),
+                      ref_keypoints, info.width, info.height) < options.min_cells) {
+        cand.inliers = 0;  // packed in a few cells (a shared word, shape or photo): not verified
+        continue;
+      }
       // Corners of the reference's pixel area (pixel centres at integers: -0.5 .. w - 0.5).
       const std::vector<cv::Point2f> corners = {{-0.5f, -0.5f},
                                                 {float(info.width) - 0.5f, -0.5f},

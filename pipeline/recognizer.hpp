@@ -18,6 +18,7 @@
 #include "pipeline/lsh.hpp"
 #include "pipeline/matcher.hpp"
 #include "pipeline/references.hpp"
+#include "pipeline/verification.hpp"
 #include "runtime/context.hpp"
 
 namespace jaguar {
@@ -68,6 +69,27 @@ struct RecognizeOptions {
   int enough_inliers = 50;
   /// Lowe's ratio for the 2-NN matches.
   float ratio = 0.8f;
+  /// Guided matching (pipeline/verification.hpp): a borderline candidate (RANSAC inliers at
+  /// least this many, but fewer than max(min_inliers, enough_inliers)) is matched again by
+  /// position (frame keypoints near the reference keypoints its homography projects, by
+  /// descriptor distance, no ratio test), then RANSAC again, twice at most; it keeps the larger
+  /// inlier count. Candidates with this many ratio-test matches (instead of min_inliers) go
+  /// through RANSAC. 0: off. With plausible_views and min_cells: synthetic queries +1.8 / +1.1 /
+  /// +0.2 points at 200x267 / 300x400 / 400x533 (K = 5), paintings +5 at 200x267, and no wrong
+  /// answer added on any set (README "Datasets, evaluation"); without min_cells it added some.
+  int guided_min_inliers = 8;
+  /// A candidate's homography must map the reference onto a plausible view (in front of the
+  /// camera, convex, not mirrored: plausibleView), or the candidate counts as unverified
+  /// (inliers 0).
+  bool plausible_views = true;
+  /// A borderline candidate's ratio-test matches kept by its final homography must reach at
+  /// least this many cells of a 4 x 4 grid over the reference (inlierCells), or it counts as
+  /// unverified (inliers 0): inliers packed in a few cells are a word, shape or photo that
+  /// another cover shares. 0: off. Synthetic validation set, 400x533, K = 10: no wrong answer
+  /// with it, 7 with guided matching and plausible views alone, 3 with none of the three, 2
+  /// with 4 cells.
+  int min_cells = 5;
+  GuidedMatchOptions guided;
   /// RANSAC reprojection threshold in frame pixels.
   double ransac_px = 5.0;
   /// Indexes with fewer references are searched exactly instead of by LSH. On real query
@@ -122,10 +144,11 @@ struct Recognition {
   struct Candidate {
     size_t row = 0;
     std::string id;
-    float distance = 0;  ///< paper mode: squared L2 between Fisher vectors
-    float score = 0;     ///< voting mode: the reference's vote score (higher is better)
-    int matches = 0;     ///< ratio-test matches
-    int inliers = 0;     ///< RANSAC inliers (0 when there were too few matches to try)
+    float distance = 0;   ///< paper mode: squared L2 between Fisher vectors
+    float score = 0;      ///< voting mode: the reference's vote score (higher is better)
+    int matches = 0;      ///< ratio-test matches
+    int inliers = 0;      ///< RANSAC inliers (0 when there were too few matches to try)
+    bool guided = false;  ///< inliers come from guided matching (RecognizeOptions::guided_min_inliers)
     /// The reference's corners in the frame by this candidate's homography (when inliers > 0),
     /// as in Match.
     std::array<cv::Point2f, 4> corners{};

@@ -27,7 +27,7 @@
 #include "runtime/sequence.hpp"
 #include "tools/common/labelled_queries.hpp"
 #include "tools/common/plot.hpp"
-#include "tools/common/retry_options.hpp"
+#include "tools/common/recognize_options.hpp"
 #include "tools/common/tool_common.hpp"
 
 // After Eigen: httplib.h pulls in <resolv.h>, whose _res macro breaks Eigen's headers.
@@ -392,6 +392,7 @@ CLI::App* addLatencyCommand(CLI::App& app, LatencyArgs& a) {
       ->check(CLI::IsMember({"voting", "paper"}));
   cmd->add_option("--json", a.json, "also write the table as JSON");
   tools::addRetryOptions(*cmd, a.recognize);
+  tools::addVerificationOptions(*cmd, a.recognize);
   return cmd;
 }
 

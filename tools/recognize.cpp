@@ -10,7 +10,7 @@
 #include "pipeline/allocator.hpp"
 #include "pipeline/recognizer.hpp"
 #include "runtime/context.hpp"
-#include "tools/common/retry_options.hpp"
+#include "tools/common/recognize_options.hpp"
 #include "tools/common/tool_common.hpp"
 
 using namespace jaguar;
@@ -93,6 +93,7 @@ int main(int argc, char** argv) {
       "accept the other SIFT implementation than the index was built with (descriptors are interchangeable)");
   app.add_flag("--json", json, "one JSON object per image (the server's response shape)");
   tools::addRetryOptions(app, options);
+  tools::addVerificationOptions(app, options);
   CLI11_PARSE(app, argc, argv);
 
   return tools::runMain("jaguar-recognize", [&] {

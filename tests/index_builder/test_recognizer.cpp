@@ -239,6 +239,93 @@ TEST_F(RecognizerTest, TheFisherRetryAnswersWhereVotingShortlistsNothing) {
   EXPECT_LE(stage(r.device_times, "sift"), stage(r.times, "sift") + 0.5);
 }
 
+// RecognizeOptions::min_cells: a frame of another cover that shares one corner of an indexed
+// one (as covers share a title font, a logo, a photo) gives that reference a few dozen
+// inliers, all in that corner. Without the spread test that is an answer, a wrong one.
+TEST_F(RecognizerTest, InliersInOneCornerOfTheReferenceAreNoAnswer) {
+  Recognizer recognizer(*index, nullptr);
+  RecognizeOptions o = RecognizeOptions{}.withoutRetries();
+  ASSERT_GT(o.min_cells, 1);  // on by default
+  o.k = kCovers;
+  RecognizeOptions unchecked = o;
+  unchecked.min_cells = 0;
+  int wrong_without = 0;
+  for (int i = 0; i < 3; ++i) {
+    cv::Mat other = synth::makeTexturedImage(cover(800 + uint64_t(i)));  // not indexed
+    const cv::Mat shared = synth::makeTexturedImage(cover(kFirstSeed + uint64_t(i)));
+    const cv::Rect corner(0, 0, 120, 160);  // within 4 of the 16 cells
+    shared(corner).copyTo(other(corner));
+    synth::WarpOptions warp;
+    warp.min_scale = 1.0;
+    warp.max_scale = 1.2;
+    warp.seed = 60 + uint64_t(i);
+    const cv::Matx33d H = synth::randomHomography(other.size(), other.size(), warp);
+    const cv::Mat frame = synth::warpImage(other, H, other.size());
+    const Recognition without = recognizer.recognize(frame, unchecked);
+    const Recognition with = recognizer.recognize(frame, o);
+    EXPECT_FALSE(with.match) << i << ": " << with.match->id << " with " << with.match->inliers;
+    if (without.match) {
+      EXPECT_EQ(without.match->id, "cover" + std::to_string(i));  // the shared corner
+      EXPECT_LT(without.match->inliers, o.enough_inliers) << "not a borderline candidate";
+      ++wrong_without;
+      std::printf("cover %d's corner: %d inliers, no answer with the spread test\n", i,
+                  without.match->inliers);
+    }
+  }
+  EXPECT_GE(wrong_without, 2) << "the shared corners are not answered without the test: no test of it";
+}
+
+// Guided matching (RecognizeOptions::guided_min_inliers) on a reference whose halves are the
+// same picture: most of a view's features then have a second neighbour as near as the first
+// (their copy in the other half) and fail the ratio test, leaving the few near the seam and
+// the edges. Near the homography's projections the copies no longer compete.
+TEST(GuidedMatching, RecognisesAReferenceWhoseHalvesRepeat) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("jaguar_guided_" + std::to_string(::getpid()));
+  const cv::Mat half = synth::makeTexturedImage(test::coverTexture(4242, 150, 400, 80));
+  cv::Mat twins;
+  cv::hconcat(half, half, twins);
+  const IndexFile index = test::writeIndexOf(
+      dir, {twins, synth::makeTexturedImage(cover(4243)), synth::makeTexturedImage(cover(4244))});
+  Recognizer recognizer(index, nullptr);
+  // The ratio test leaves these views 50-65 inliers: an answer here needs 100.
+  RecognizeOptions guided = RecognizeOptions{}.withoutRetries();
+  ASSERT_GT(guided.guided_min_inliers, 0);  // on by default
+  guided.min_inliers = 100;
+  RecognizeOptions plain = guided;
+  plain.guided_min_inliers = 0;
+  for (uint64_t seed = 1; seed <= 4; ++seed) {
+    synth::WarpOptions warp;
+    warp.max_rotation_deg = 30;
+    warp.min_scale = 0.9;
+    warp.max_scale = 1.2;
+    warp.max_perspective = 0.2;
+    warp.seed = seed;
+    const cv::Size size(420, 520);
+    const cv::Matx33d H = synth::randomHomography(twins.size(), size, warp);
+    synth::Degradation noise;
+    noise.noise_sigma = 2;
+    noise.seed = seed;
+    const cv::Mat view = synth::degrade(synth::warpImage(twins, H, size), noise);
+    const Recognition without = recognizer.recognize(view, plain);
+    const Recognition with = recognizer.recognize(view, guided);
+    ASSERT_TRUE(with.match) << "view " << seed;
+    EXPECT_EQ(with.match->id, "cover0");
+    const cv::Point2d truth[4] = {{-0.5, -0.5}, {299.5, -0.5}, {299.5, 399.5}, {-0.5, 399.5}};
+    for (int c = 0; c < 4; ++c) {
+      const cv::Point2d want = synth::applyHomography(H, truth[c]);
+      const cv::Point2f got = with.match->corners[size_t(c)];
+      EXPECT_LT(std::hypot(got.x - want.x, got.y - want.y), 3.0) << "view " << seed << ", corner " << c;
+    }
+    EXPECT_FALSE(without.match) << "view " << seed << ": the ratio test alone answers it";
+    EXPECT_TRUE(with.candidates[0].guided);
+    std::printf("view %d: %d ratio-test matches, no answer without guided matching; %d inliers with it\n",
+                int(seed), without.candidates.empty() ? 0 : without.candidates[0].matches,
+                with.match->inliers);
+  }
+  std::filesystem::remove_all(dir);
+}
+
 TEST_F(RecognizerTest, EncodedBytesAndBadBytes) {
   Recognizer recognizer(*index, nullptr);
   std::vector<uint8_t> jpeg;

@@ -37,15 +37,14 @@ inline IndexBuildOptions smallIndexOptions() {
   return options;
 }
 
-/// Writes cover(first_seed + i) for i < count as dir/cover<i>.png (id "cover<i>", name
-/// "Cover <i>"), builds their index with the CPU backend, writes it to dir/index.jgi, opens it.
-inline IndexFile writeGeneratedIndex(const std::filesystem::path& dir, int count, uint64_t first_seed,
-                                     const std::function<synth::TextureOptions(uint64_t)>& cover) {
+/// Writes images[i] as dir/cover<i>.png (id "cover<i>", name "Cover <i>"), builds their index
+/// with the CPU backend, writes it to dir/index.jgi, opens it.
+inline IndexFile writeIndexOf(const std::filesystem::path& dir, const std::vector<cv::Mat>& images) {
   std::filesystem::create_directories(dir);
   std::vector<ImageSource> sources;
-  for (int i = 0; i < count; ++i) {
+  for (size_t i = 0; i < images.size(); ++i) {
     const std::string p = (dir / ("cover" + std::to_string(i) + ".png")).string();
-    cv::imwrite(p, synth::makeTexturedImage(cover(first_seed + uint64_t(i))));
+    cv::imwrite(p, images[i]);
     sources.push_back({"cover" + std::to_string(i), "Cover " + std::to_string(i), p});
   }
   const IndexBuildOptions options = smallIndexOptions();
@@ -53,6 +52,14 @@ inline IndexFile writeGeneratedIndex(const std::filesystem::path& dir, int count
   const std::string index = (dir / "index.jgi").string();
   writeIndex(index, buildIndex(sources, options, backend, {}, [](const std::string&) {}));
   return IndexFile::open(index);
+}
+
+/// writeIndexOf the covers cover(first_seed + i), i < count.
+inline IndexFile writeGeneratedIndex(const std::filesystem::path& dir, int count, uint64_t first_seed,
+                                     const std::function<synth::TextureOptions(uint64_t)>& cover) {
+  std::vector<cv::Mat> images;
+  for (int i = 0; i < count; ++i) images.push_back(synth::makeTexturedImage(cover(first_seed + uint64_t(i))));
+  return writeIndexOf(dir, images);
 }
 
 }  // namespace jaguar::test

@@ -20,7 +20,7 @@
 #include "pipeline/recognizer.hpp"
 #include "tools/common/labelled_queries.hpp"
 #include "tools/common/plot.hpp"
-#include "tools/common/retry_options.hpp"
+#include "tools/common/recognize_options.hpp"
 #include "tools/common/tool_common.hpp"
 #include "tools/eval/gallery.hpp"
 #include "tools/eval/metrics.hpp"
@@ -118,6 +118,12 @@ int main(int argc, char** argv) {
                  "voting: RANSAC iterations per candidate of --vote-spatial")
       ->capture_default_str();
   tools::addRetryOptions(app, tuning);
+  tools::addVerificationOptions(app, tuning);
+  app.add_option("--guided-radius", tuning.guided.radius_px, "guided matching: pairing radius (frame pixels)")
+      ->capture_default_str();
+  app.add_option("--guided-distance", tuning.guided.max_distance,
+                 "guided matching: largest descriptor distance of a pair")
+      ->capture_default_str();
   app.add_option("--vote-rerank", tuning.votes.rerank, "voting: references re-ranked by --vote-geometry")
       ->capture_default_str();
   app.add_option("--vote-angle-bins", tuning.votes.angle_bins, "voting: rotation bins of --vote-geometry")

@@ -1,10 +1,10 @@
-// The retries' command-line options (tools/common/retry_options.hpp), as jaguar-server,
+// Recognition's command-line options (tools/common/recognize_options.hpp), as jaguar-server,
 // jaguar-eval, jaguar-recognize and jaguar-bench latency parse them.
 #include <gtest/gtest.h>
 
 #include <stdexcept>
 
-#include "tools/common/retry_options.hpp"
+#include "tools/common/recognize_options.hpp"
 
 namespace jaguar {
 namespace {
@@ -13,6 +13,7 @@ RecognizeOptions parse(std::vector<std::string> args) {
   CLI::App app;
   RecognizeOptions o;
   tools::addRetryOptions(app, o);
+  tools::addVerificationOptions(app, o);
   std::reverse(args.begin(), args.end());  // CLI11 takes them last first
   app.parse(args);
   tools::finishRetryOptions(o);
@@ -53,6 +54,22 @@ TEST(RetryOptions, BadScalesAreRefused) {
   EXPECT_THROW(parse({"--equalised-retry-scales", "-1"}), std::invalid_argument);
   EXPECT_THROW(parse({"--retry-scale", "x"}), CLI::ParseError);
   EXPECT_THROW(parse({"--fisher-retry", "maybe"}), CLI::ParseError);
+}
+
+TEST(VerificationOptions, DefaultsOffAndBadValues) {
+  const RecognizeOptions d = parse({});
+  EXPECT_EQ(d.guided_min_inliers, RecognizeOptions{}.guided_min_inliers);
+  EXPECT_GT(d.guided_min_inliers, 0);
+  EXPECT_TRUE(d.plausible_views);
+  EXPECT_EQ(d.min_cells, RecognizeOptions{}.min_cells);
+  const RecognizeOptions off = parse({"--guided-min", "0", "--plausible-views", "off", "--min-cells", "0"});
+  EXPECT_EQ(off.guided_min_inliers, 0);
+  EXPECT_FALSE(off.plausible_views);
+  EXPECT_EQ(off.min_cells, 0);
+  EXPECT_EQ(parse({"--guided-min", "12", "--min-cells", "16"}).guided_min_inliers, 12);
+  EXPECT_THROW(parse({"--guided-min", "3"}), std::invalid_argument);  // fewer than a homography needs
+  EXPECT_THROW(parse({"--min-cells", "17"}), std::invalid_argument);  // the grid has 16
+  EXPECT_THROW(parse({"--plausible-views", "maybe"}), CLI::ParseError);
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
-// The voting retries' command-line options (RecognizeOptions::retry_scale,
-// equalised_retry_scales and fisher_retry), shared by jaguar-server, jaguar-eval,
-// jaguar-recognize and jaguar-bench latency.
+// Recognition's command-line options shared by jaguar-server, jaguar-eval, jaguar-recognize
+// and jaguar-bench latency: the voting retries (RecognizeOptions::retry_scale,
+// equalised_retry_scales, fisher_retry) and the verification's checks (guided_min_inliers,
+// plausible_views, min_cells).
 #pragma once
 
 #include <CLI/CLI.hpp>
@@ -27,6 +28,25 @@ inline void addRetryOptions(CLI::App& app, RecognizeOptions& options) {
                  "full-size frame's features (on/off)")
       ->type_name("{on,off}")
       ->default_str("on");  // CLI11 reads on/off (and true/false, 1/0) as a bool
+}
+
+/// Adds --guided-min, --plausible-views and --min-cells, writing into `options` (checked by
+/// finishRetryOptions).
+inline void addVerificationOptions(CLI::App& app, RecognizeOptions& options) {
+  app.add_option("--guided-min", options.guided_min_inliers,
+                 "verification: a candidate with at least this many RANSAC inliers, but short of confirming "
+                 "itself, is matched again near its homography's projections (0: off)")
+      ->capture_default_str();
+  app.add_option("--plausible-views", options.plausible_views,
+                 "verification: a homography must map the reference onto a convex, unmirrored view in front "
+                 "of the camera (on/off)")
+      ->type_name("{on,off}")
+      ->default_str(options.plausible_views ? "on" : "off");
+  app.add_option(
+         "--min-cells", options.min_cells,
+         "verification: a candidate short of confirming itself needs its inliers in at least this many "
+         "cells of a 4x4 grid over the reference (0: off)")
+      ->capture_default_str();
 }
 
 /// "--equalised-retry-scales 0" means none; then checks every field (std::invalid_argument).
