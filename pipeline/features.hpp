@@ -56,6 +56,16 @@ struct Features {
   size_t size() const { return keypoints.size(); }
 };
 
+/// Squared L2 distance of two descriptors stored as 128 bytes (their integer values, exact).
+inline int squaredDistanceBytes(const uint8_t* a, const uint8_t* b) {
+  int sum = 0;
+  for (int i = 0; i < 128; ++i) {
+    const int d = int(a[i]) - int(b[i]);
+    sum += d * d;
+  }
+  return sum;
+}
+
 std::vector<cv::KeyPoint> toCvKeypoints(const std::vector<Keypoint>& keypoints);
 std::vector<Keypoint> fromCvKeypoints(const std::vector<cv::KeyPoint>& keypoints);
 

@@ -4,6 +4,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <optional>
 #include <stdexcept>
 
 #include "pipeline/matcher.hpp"
@@ -23,13 +24,13 @@ cv::Mat asBytes(const cv::Mat& d, const char* what) {
   return bytes;
 }
 
-int squaredDistance(const uint8_t* a, const uint8_t* b) {
-  int sum = 0;
-  for (int i = 0; i < kDescriptorLength; ++i) {
-    const int d = int(a[i]) - int(b[i]);
-    sum += d * d;
-  }
-  return sum;
+// H p, or nothing where p lies behind the camera (w <= 0) or the result is not finite.
+std::optional<cv::Point2d> project(const cv::Matx33d& H, double x, double y) {
+  const double w = H(2, 0) * x + H(2, 1) * y + H(2, 2);
+  if (!(w > 0)) return std::nullopt;
+  const cv::Point2d p((H(0, 0) * x + H(0, 1) * y + H(0, 2)) / w, (H(1, 0) * x + H(1, 1) * y + H(1, 2)) / w);
+  if (!std::isfinite(p.x) || !std::isfinite(p.y)) return std::nullopt;
+  return p;
 }
 
 }  // namespace
@@ -44,11 +45,10 @@ bool plausibleView(const cv::Matx33d& H, int width, int height) {
                cy[4] = {-0.5, -0.5, height - 0.5, height - 0.5};
   double x[4], y[4];
   for (int i = 0; i < 4; ++i) {
-    const double w = H(2, 0) * cx[i] + H(2, 1) * cy[i] + H(2, 2);
-    if (!(w > 0) || !std::isfinite(w)) return false;
-    x[i] = (H(0, 0) * cx[i] + H(0, 1) * cy[i] + H(0, 2)) / w;
-    y[i] = (H(1, 0) * cx[i] + H(1, 1) * cy[i] + H(1, 2)) / w;
-    if (!std::isfinite(x[i]) || !std::isfinite(y[i])) return false;
+    const std::optional<cv::Point2d> p = project(H, cx[i], cy[i]);
+    if (!p) return false;
+    x[i] = p->x;
+    y[i] = p->y;
   }
   // The reference's corners turn one way (cross products > 0 in image coordinates, y down);
   // a convex, unmirrored image turns the same way at every corner.
@@ -86,11 +86,9 @@ std::vector<uchar> reprojectionInliers(const cv::Matx33d& H, const std::vector<c
     const size_t j = size_t(matches[i].trainIdx), q = size_t(matches[i].queryIdx);
     if (j >= reference.size() || q >= frame.size())
       throw std::invalid_argument("reprojectionInliers: a match past the keypoints");
-    const double x = reference[j].x, y = reference[j].y;
-    const double w = H(2, 0) * x + H(2, 1) * y + H(2, 2);
-    if (!(w > 0)) continue;
-    const double dx = (H(0, 0) * x + H(0, 1) * y + H(0, 2)) / w - frame[q].x;
-    const double dy = (H(1, 0) * x + H(1, 1) * y + H(1, 2)) / w - frame[q].y;
+    const std::optional<cv::Point2d> p = project(H, reference[j].x, reference[j].y);
+    if (!p) continue;
+    const double dx = p->x - frame[q].x, dy = p->y - frame[q].y;
     mask[i] = dx * dx + dy * dy <= max_px * max_px;
   }
   return mask;
@@ -136,11 +134,9 @@ std::vector<cv::DMatch> guidedMatches(std::span<const Keypoint> frame, const cv:
   const int max_squared = int(std::floor(double(opt.max_distance) * opt.max_distance));
   const float r2 = opt.radius_px * opt.radius_px;
   for (size_t j = 0; j < reference.size(); ++j) {
-    const double x = reference[j].x, y = reference[j].y;
-    const double w = H(2, 0) * x + H(2, 1) * y + H(2, 2);
-    if (!(w > 1e-9)) continue;  // behind the camera, or degenerate
-    const float px = float((H(0, 0) * x + H(0, 1) * y + H(0, 2)) / w);
-    const float py = float((H(1, 0) * x + H(1, 1) * y + H(1, 2)) / w);
+    const std::optional<cv::Point2d> p = project(H, reference[j].x, reference[j].y);
+    if (!p) continue;  // behind the camera, or degenerate
+    const float px = float(p->x), py = float(p->y);
     if (!(px > -cell && py > -cell && px < max_x + cell && py < max_y + cell)) continue;
     const int cx = int(std::floor(px / cell)), cy = int(std::floor(py / cell));
     for (int gy = std::max(cy - 1, 0); gy <= std::min(cy + 1, gh - 1); ++gy)
@@ -150,7 +146,7 @@ std::vector<cv::DMatch> guidedMatches(std::span<const Keypoint> frame, const cv:
           const int i = order[size_t(s)];
           const float dx = frame[size_t(i)].x - px, dy = frame[size_t(i)].y - py;
           if (dx * dx + dy * dy > r2) continue;
-          const int d2 = squaredDistance(fd.ptr<uint8_t>(i), rd.ptr<uint8_t>(int(j)));
+          const int d2 = squaredDistanceBytes(fd.ptr<uint8_t>(i), rd.ptr<uint8_t>(int(j)));
           if (d2 <= max_squared) pairs.push_back({d2, i, int(j)});
         }
       }

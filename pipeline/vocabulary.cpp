@@ -477,16 +477,6 @@ std::vector<VoteHit> best(const std::vector<float>& score, int k) {
   return hits;
 }
 
-// Squared L2 distance of two 128-byte SIFT descriptors.
-int squaredDistance128(const uint8_t* a, const uint8_t* b) {
-  int sum = 0;
-  for (int i = 0; i < kDims; ++i) {
-    const int d = int(a[i]) - int(b[i]);
-    sum += d * d;
-  }
-  return sum;
-}
-
 }  // namespace
 
 void InvertedFile::checkWord(uint32_t word) const {
@@ -565,7 +555,7 @@ std::vector<VoteHit> InvertedFile::searchChecked(const cv::Mat& descriptors, std
             if (idf <= 0 || offsets_[word + 1] - offsets_[word] > uint64_t(options.max_postings)) continue;
             for (uint64_t p = offsets_[word]; p < offsets_[word + 1]; ++p) {
               const Posting& post = postings_[p];
-              const int d2 = squaredDistance128(q, reference(post.row) + size_t(post.feature) * kDims);
+              const int d2 = squaredDistanceBytes(q, reference(post.row) + size_t(post.feature) * kDims);
               if (d2 >= max_d2) continue;
               const float v = idf * (1.0f - float(d2) / float(max_d2));
               if (vote[post.row] == 0) touched.push_back(post.row);
