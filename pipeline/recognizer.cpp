@@ -222,6 +222,14 @@ Recognition Recognizer::once(const cv::Mat& image, const RecognizeOptions& optio
   r.features = int(f.size());
   r.times.push_back({"sift", msSince(t)});
 
+  // The frame's descriptors as bytes (integers 0..255: exact), for the checked votes and guided
+  // matching; made on first use.
+  cv::Mat frame_bytes;
+  const auto bytes = [&]() -> const cv::Mat& {
+    if (frame_bytes.empty() && f.size() > 0) f.descriptors.convertTo(frame_bytes, CV_8U);
+    return frame_bytes;
+  };
+
   const Vocabulary* vocabulary = database_->vocabulary();
   const InvertedFile* inverted = database_->invertedFile();
   r.mode = options.mode == RecognitionMode::Voting && vocabulary && inverted ? RecognitionMode::Voting
@@ -236,15 +244,13 @@ Recognition Recognizer::once(const cv::Mat& image, const RecognizeOptions& optio
     t = Clock::now();
     std::vector<VoteHit> hits;
     if (options.checked_votes) {
-      cv::Mat bytes;  // SIFT descriptors hold integers 0..255: exact
-      f.descriptors.convertTo(bytes, CV_8U);
       if (descriptor_rows_.size() != database_->size()) {
         descriptor_rows_.resize(database_->size());
         for (size_t row = 0; row < descriptor_rows_.size(); ++row)
           descriptor_rows_[row] = database_->descriptors(row).data;
       }
       hits = inverted->searchChecked(
-          bytes, words, options.k, [&](uint32_t row) { return descriptor_rows_[row]; }, options.votes,
+          bytes(), words, options.k, [&](uint32_t row) { return descriptor_rows_[row]; }, options.votes,
           f.keypoints, [&](uint32_t row) { return database_->keypoints(row).data(); });
     } else {
       hits = inverted->search(words, options.k);
@@ -334,34 +340,29 @@ Recognition Recognizer::once(const cv::Mat& image, const RecognizeOptions& optio
         cand.inliers = 0;
         continue;
       }
-      const std::vector<cv::DMatch>* kept = &m_c;  // the matches `mask` refers to
       const bool borderline = cand.inliers < borderline_below;
-      std::vector<cv::DMatch> g;
       if (guided && borderline && cand.inliers >= options.guided_min_inliers) {
-        const cv::Mat descriptors = database_->descriptors(rows[c]);
         for (int round = 0; round < 2; ++round) {
-          std::vector<cv::DMatch> next = guidedMatches(f.keypoints, f.descriptors, ref_keypoints, descriptors,
-                                                       cv::Matx33d(H), options.guided);
+          const std::vector<cv::DMatch> next = guidedMatches(
+              f.keypoints, bytes(), ref_keypoints, trains[c - first], cv::Matx33d(H), options.guided);
           if (int(next.size()) <= cand.inliers) break;
           std::vector<uchar> next_mask;
           int inliers = 0;
           const cv::Mat G = homography(ref_keypoints, next, next_mask, inliers);
           if (G.empty() || inliers <= cand.inliers || !plausible(G)) break;
           H = G;
-          g = std::move(next);
-          mask = std::move(next_mask);
-          kept = &g;
           cand.inliers = inliers;
           cand.guided = true;
         }
       }
-      // The spread of the ratio-test matches the homography keeps: guided pairs were found by the
+      // The spread of the ratio-test matches the final homography keeps (`mask` is RANSAC's over
+      // them until guided matching replaces the homography): guided pairs were found by the
       // homography itself, so they are no evidence of where the reference is seen.
       if (borderline && options.min_cells > 0 &&
           inlierCells(m_c,
-                      kept == &m_c ? mask
-                                   : reprojectionInliers(cv::Matx33d(H), m_c, ref_keypoints, f.keypoints,
-                                                         options.ransac_px),
+                      cand.guided ? reprojectionInliers(cv::Matx33d(H), m_c, ref_keypoints, f.keypoints,
+                                                        options.ransac_px)
+                                  : mask,
                       ref_keypoints, info.width, info.height) < options.min_cells) {
         cand.inliers = 0;  // packed in a few cells (a shared word, shape or photo): not verified
         continue;
