@@ -84,8 +84,7 @@ int main(int argc, char** argv) {
   app.add_option("--k", o.recognize.k, "candidates verified per request (?k= overrides)")
       ->capture_default_str()
       ->check(CLI::Range(1, 100));
-  tools::addRetryOptions(app, o.recognize);
-  tools::addVerificationOptions(app, o.recognize);
+  tools::addRecognizeOptions(app, o.recognize);
   std::string log_level = "info";
   app.add_option("--log-level", log_level, "error, warn, or info (info: one line per request)")
       ->capture_default_str()
@@ -100,7 +99,7 @@ int main(int argc, char** argv) {
   o.recognize.mode = parseMode(mode);
 
   try {
-    tools::finishRetryOptions(o.recognize);
+    tools::finishRecognizeOptions(o.recognize);
     o.admin_token = adminToken(token_file);
     auto index = std::make_shared<const IndexFile>(IndexFile::open(index_path));
     std::unique_ptr<Context> context;

@@ -391,8 +391,7 @@ CLI::App* addLatencyCommand(CLI::App& app, LatencyArgs& a) {
       ->capture_default_str()
       ->check(CLI::IsMember({"voting", "paper"}));
   cmd->add_option("--json", a.json, "also write the table as JSON");
-  tools::addRetryOptions(*cmd, a.recognize);
-  tools::addVerificationOptions(*cmd, a.recognize);
+  tools::addRecognizeOptions(*cmd, a.recognize);
   return cmd;
 }
 
@@ -411,7 +410,7 @@ int runLatency(const LatencyArgs& a) {
   RecognizeOptions options = a.recognize;
   options.k = a.k;
   options.mode = parseMode(a.mode);
-  tools::finishRetryOptions(options);
+  tools::finishRecognizeOptions(options);
   // The backends take turns, request by request in the process and in rounds of kRound
   // requests through HTTP, so that a change of this shared machine's speed during the run
   // (1.5x within minutes, seen) reaches both columns alike.

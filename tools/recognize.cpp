@@ -92,13 +92,12 @@ int main(int argc, char** argv) {
       "--allow-other-extractor", allow_other,
       "accept the other SIFT implementation than the index was built with (descriptors are interchangeable)");
   app.add_flag("--json", json, "one JSON object per image (the server's response shape)");
-  tools::addRetryOptions(app, options);
-  tools::addVerificationOptions(app, options);
+  tools::addRecognizeOptions(app, options);
   CLI11_PARSE(app, argc, argv);
 
   return tools::runMain("jaguar-recognize", [&] {
     options.mode = parseMode(mode);
-    tools::finishRetryOptions(options);
+    tools::finishRecognizeOptions(options);
     const IndexFile index = IndexFile::open(index_path, /*verify_checksums=*/false);
     if (backend == "auto") backend = index.model().features.extractor == "vulkan-sift" ? "vulkan" : "cpu";
     std::unique_ptr<Context> context;

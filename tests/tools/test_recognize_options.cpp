@@ -12,11 +12,10 @@ namespace {
 RecognizeOptions parse(std::vector<std::string> args) {
   CLI::App app;
   RecognizeOptions o;
-  tools::addRetryOptions(app, o);
-  tools::addVerificationOptions(app, o);
+  tools::addRecognizeOptions(app, o);
   std::reverse(args.begin(), args.end());  // CLI11 takes them last first
   app.parse(args);
-  tools::finishRetryOptions(o);
+  tools::finishRecognizeOptions(o);
   return o;
 }
 

@@ -11,8 +11,9 @@
 
 namespace jaguar::tools {
 
-/// Adds --retry-scale, --equalised-retry-scales and --fisher-retry, writing into `options`;
-/// call finishRetryOptions after parsing.
+namespace detail {
+
+/// --retry-scale, --equalised-retry-scales and --fisher-retry.
 inline void addRetryOptions(CLI::App& app, RecognizeOptions& options) {
   app.add_option("--retry-scale", options.retry_scale,
                  "voting: a frame without a match is tried again, downscaled by this factor (0: never)")
@@ -30,8 +31,7 @@ inline void addRetryOptions(CLI::App& app, RecognizeOptions& options) {
       ->default_str("on");  // CLI11 reads on/off (and true/false, 1/0) as a bool
 }
 
-/// Adds --guided-min, --plausible-views and --min-cells, writing into `options` (checked by
-/// finishRetryOptions).
+/// --guided-min, --plausible-views and --min-cells.
 inline void addVerificationOptions(CLI::App& app, RecognizeOptions& options) {
   app.add_option("--guided-min", options.guided_min_inliers,
                  "verification: a candidate with at least this many RANSAC inliers, but short of confirming "
@@ -49,8 +49,17 @@ inline void addVerificationOptions(CLI::App& app, RecognizeOptions& options) {
       ->capture_default_str();
 }
 
+}  // namespace detail
+
+/// Adds the retries' and the verification's options, writing into `options`; call
+/// finishRecognizeOptions after parsing.
+inline void addRecognizeOptions(CLI::App& app, RecognizeOptions& options) {
+  detail::addRetryOptions(app, options);
+  detail::addVerificationOptions(app, options);
+}
+
 /// "--equalised-retry-scales 0" means none; then checks every field (std::invalid_argument).
-inline void finishRetryOptions(RecognizeOptions& options) {
+inline void finishRecognizeOptions(RecognizeOptions& options) {
   std::erase(options.equalised_retry_scales, 0.0);
   options.check();
 }

@@ -117,8 +117,7 @@ int main(int argc, char** argv) {
   app.add_option("--vote-spatial-iterations", tuning.votes.spatial_iterations,
                  "voting: RANSAC iterations per candidate of --vote-spatial")
       ->capture_default_str();
-  tools::addRetryOptions(app, tuning);
-  tools::addVerificationOptions(app, tuning);
+  tools::addRecognizeOptions(app, tuning);
   app.add_option("--guided-radius", tuning.guided.radius_px, "guided matching: pairing radius (frame pixels)")
       ->capture_default_str();
   app.add_option("--guided-distance", tuning.guided.max_distance,
@@ -197,7 +196,7 @@ int main(int argc, char** argv) {
     options.k = k_max;
     options.min_inliers = 4;  // every candidate's inliers are kept; thresholds applied below
     if (lsh) options.exact_search_below = 0;
-    tools::finishRetryOptions(options);  // a bad --retry-scale or --vote-* value, before any work
+    tools::finishRecognizeOptions(options);  // a bad --retry-scale or --vote-* value, before any work
     std::vector<RecognitionMode> modes;
     {
       std::stringstream in(mode_names);
