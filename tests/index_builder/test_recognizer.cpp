@@ -17,6 +17,16 @@ namespace {
 
 synth::TextureOptions cover(uint64_t seed) { return test::coverTexture(seed, 300, 400, 150); }
 
+// The answer's corners within 3 px of where the true homography takes a 300 x 400 cover's.
+void expectCornersNear(const Recognition::Match& match, const cv::Matx33d& truth, const std::string& what) {
+  const cv::Point2d corners[4] = {{-0.5, -0.5}, {299.5, -0.5}, {299.5, 399.5}, {-0.5, 399.5}};
+  for (int c = 0; c < 4; ++c) {
+    const cv::Point2d want = synth::applyHomography(truth, corners[c]);
+    const cv::Point2f got = match.corners[size_t(c)];
+    EXPECT_LT(std::hypot(got.x - want.x, got.y - want.y), 3.0) << what << ", corner " << c;
+  }
+}
+
 constexpr int kCovers = 8;
 constexpr uint64_t kFirstSeed = 500;
 
@@ -56,12 +66,7 @@ class RecognizerTest : public test::VulkanTest {
       EXPECT_EQ(r.match->id, "cover" + std::to_string(i));
       EXPECT_EQ(r.match->width, 300);
       EXPECT_EQ(r.match->height, 400);
-      const cv::Point2d truth[4] = {{-0.5, -0.5}, {299.5, -0.5}, {299.5, 399.5}, {-0.5, 399.5}};
-      for (int c = 0; c < 4; ++c) {
-        const cv::Point2d want = synth::applyHomography(pair.H, truth[c]);
-        const cv::Point2f got = r.match->corners[size_t(c)];
-        EXPECT_LT(std::hypot(got.x - want.x, got.y - want.y), 3.0) << "cover " << i << ", corner " << c;
-      }
+      expectCornersNear(*r.match, pair.H, "cover " + std::to_string(i));
       fewest = std::min(fewest, r.match->inliers);
       EXPECT_EQ(r.times.back().label, "total");
     }
@@ -311,12 +316,7 @@ TEST(GuidedMatching, RecognisesAReferenceWhoseHalvesRepeat) {
     const Recognition with = recognizer.recognize(view, guided);
     ASSERT_TRUE(with.match) << "view " << seed;
     EXPECT_EQ(with.match->id, "cover0");
-    const cv::Point2d truth[4] = {{-0.5, -0.5}, {299.5, -0.5}, {299.5, 399.5}, {-0.5, 399.5}};
-    for (int c = 0; c < 4; ++c) {
-      const cv::Point2d want = synth::applyHomography(H, truth[c]);
-      const cv::Point2f got = with.match->corners[size_t(c)];
-      EXPECT_LT(std::hypot(got.x - want.x, got.y - want.y), 3.0) << "view " << seed << ", corner " << c;
-    }
+    expectCornersNear(*with.match, H, "view " + std::to_string(seed));
     EXPECT_FALSE(without.match) << "view " << seed << ": the ratio test alone answers it";
     EXPECT_TRUE(with.candidates[0].guided);
     std::printf("view %d: %d ratio-test matches, no answer without guided matching; %d inliers with it\n",
