@@ -61,6 +61,15 @@ DeviceBlur::DeviceBlur(Context& context, BlurStorage storage)
     : context_(context), storage_(storage), outputs_(context.device().isCpu() ? 16 : 4) {
   const DeviceInfo& dev = context.device();
   if (storage == BlurStorage::Fixed16) useStore64(dev.isCpu() && dev.shader_int64);
+  octets_ = storage == BlurStorage::Fixed16 && outputs_ % 8 == 0;
+}
+
+void DeviceBlur::useOctets(bool octets) {
+  if (octets && (storage_ != BlurStorage::Fixed16 || outputs_ % 8 != 0))
+    throw std::invalid_argument(
+        "octet blur reads need 16-bit storage and a multiple of 8 outputs per invocation");
+  if (octets != octets_) kernels_.clear();
+  octets_ = octets;
 }
 
 void DeviceBlur::useStore64(bool store64) {
@@ -85,13 +94,16 @@ const Kernel& DeviceBlur::kernel(int radius, Pass pass, int edge_pad, int edge_s
          store64_  ? shaders::image_gaussian_blur16_store64
          : fixed16 ? shaders::image_gaussian_blur16
                    : shaders::image_gaussian_blur,
-         // 16-bit: one pixel (LOAD1) from a 4-byte texel, a quad (LOAD4) from 8 bytes
-         {fixed16 && pass != Pass::RowBorder ? Access::Texels2 : Access::Texels, Access::Write},
+         // 16-bit: one pixel (LOAD1) from a 4-byte texel, else a chunk (LOAD4, LOAD8) from 8 or 16
+         {!fixed16 || pass == Pass::RowBorder ? Access::Texels
+          : chunk() == 8                      ? Access::Texels4
+                                              : Access::Texels2,
+          Access::Write},
          sizeof(int32_t) * 4 + sizeof(float) * (kMaxBlurRadius + 1),
          {kBlurWorkgroup, 1, 1},
          {static_cast<uint32_t>(radius), outputs_, pass != Pass::Column ? 1u : 0u,
           pass == Pass::RowInterior ? 1u : 0u, pass == Pass::RowEdges ? uint32_t(edge_pad) : ~0u,
-          uint32_t(edge_segments)}});
+          uint32_t(edge_segments), octets_ ? 1u : 0u}});
   return *k;
 }
 
@@ -116,13 +128,14 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
 
   // Rows: the segments whose window lies inside the row, [lo, hi), in the interior variant;
   // the others, [0, lo) and [hi, n), in the border variant. One dispatch when few are interior.
-  const int O = static_cast<int>(outputs_), n = (width + O - 1) / O, margin = (radius + 3) & ~3;
+  const int O = static_cast<int>(outputs_), n = (width + O - 1) / O, C = chunk(),
+            margin = (radius + C - 1) & ~(C - 1);
   if (n > 0xffff)  // segment indices travel in 16 bits
     throw std::invalid_argument("blur width " + std::to_string(width) + " is over the device blur's " +
                                 std::to_string(0xffff * O) + " pixels");
   const int lo = (margin + O - 1) / O, hi = std::max(lo, (width - margin) / O);
   const int interior = std::min(hi, n) - lo;
-  // The end segments in quads (RowEdges), S at each end: the first S cover all that lies
+  // The end segments in chunks (RowEdges), S at each end: the first S cover all that lies
   // before the interior, the last S (up to pitch - 1) meet the interior or overlap it (the same
   // sums, so the same values), and no window reaches the row's other end. S = 1 where that
   // suffices, else 2 (gaps of up to 2 segments: e.g. a 200-pixel row at radius 13).
@@ -146,7 +159,7 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
     seq.dispatch(kernel(radius, Pass::RowBorder), {src, tmp}, {row_groups, uint32_t(n), 1}, push);
   }
   push.segments = 0;
-  const uint32_t column_groups = (W + 3) / 4;
+  const uint32_t column_groups = (W + C - 1) / C;
   seq.dispatch(kernel(radius, Pass::Column), {tmp, dst},
                {(column_groups + kBlurWorkgroup - 1) / kBlurWorkgroup, (H + outputs_ - 1) / outputs_, 1},
                push);

@@ -36,9 +36,9 @@ enum class BlurStorage {
 
 /// Records separable Gaussian blurs on the device. One pipeline per (radius, pass), made on
 /// first use: columns, and rows in three variants, one for the segments whose window lies
-/// inside the row (read in quads), one for each row's first and last segments (read in quads,
-/// the reflection's indices constants: one pipeline per pitch - width too), and one for the
-/// border segments of rows too short for those (reflected per pixel).
+/// inside the row (read in chunks: quads or octets), one for each row's first and last segments (read in
+/// chunks, the reflection's indices constants: one pipeline per pitch - width too), and one for the border
+/// segments of rows too short for those (reflected per pixel).
 class DeviceBlur {
  public:
   /// Outputs per invocation: 16 on CPU devices (loads are gathers there), 4 on GPUs.
@@ -57,6 +57,13 @@ class DeviceBlur {
   /// stores 8 pixels at a time on CPU devices).
   static int pitchFor(int width) { return (width + 7) / 8 * 8; }
   uint32_t outputsPerInvocation() const { return outputs_; }
+  /// Pixels per source fetch of the row and column passes (gaussian_blur.glsl's CHUNK): 8 with
+  /// useOctets, else 4.
+  int chunk() const { return octets_ ? 8 : 4; }
+  /// Fixed16 only, and where the row segments hold whole octets (8 outputs per invocation: CPU
+  /// devices, where it is the default): the passes read 8 pixels per fetch (16-byte texels),
+  /// half the fetches of quads; the same results. Throws std::invalid_argument elsewhere.
+  void useOctets(bool octets);
   /// Fixed16 only: 64-bit stores (gaussian_blur16_store64.comp), half the store components,
   /// which CPU drivers store one by one; the default on CPU devices with shaderInt64. Throws
   /// std::invalid_argument on a device without shaderInt64.
@@ -70,6 +77,7 @@ class DeviceBlur {
   BlurStorage storage_;
   uint32_t outputs_;
   bool store64_ = false;
+  bool octets_ = false;
   std::map<int, std::shared_ptr<const Kernel>> kernels_;
 };
 

@@ -47,6 +47,9 @@ class VulkanSift : public FeatureExtractor {
   /// The pyramid's blurs store 64-bit words (DeviceBlur::useStore64): the default on CPU
   /// devices with shaderInt64. The results are the same.
   void useStore64(bool store64) { blur_.useStore64(store64); }
+  /// The pyramid's blurs read 8 pixels per fetch (DeviceBlur::useOctets): the default on CPU
+  /// devices.
+  void useOctets(bool octets) { blur_.useOctets(octets); }
 
  private:
   struct Octave {

@@ -28,6 +28,7 @@ layout(constant_id = 6) const bool INTERIOR = false;  // row pass over interior 
 // >= 0: the row pass over each row's two end segments, with pitch - width = EDGE_PAD (gaussian_blur.glsl)
 layout(constant_id = 7) const int EDGE_PAD = -1;
 layout(constant_id = 8) const int EDGE_SEGMENTS = 1;  // segments per end of a row there
+layout(constant_id = 9) const int OCTETS = 0;  // 1: read octets, where LOAD8 exists (gaussian_blur.glsl)
 
 layout(binding = 0) uniform usamplerBuffer src;  // float bits, Access::Texels
 layout(std430, binding = 1) writeonly buffer Dst { vec4 dst[]; };

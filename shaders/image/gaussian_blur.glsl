@@ -3,6 +3,8 @@
 // specialization constants, the push constants, and
 //   float LOAD1(int i)            -> pixel i of the source
 //   vec4 LOAD4(int i)             -> pixels 4i .. 4i+3 of the source
+//   optionally, with HAS_LOAD8 defined:
+//   void LOAD8(int i, out vec4 a, out vec4 b) -> pixels 8i .. 8i+3 and 8i+4 .. 8i+7
 //   void STORE4(int i, vec4 v)    -> stores v as pixels 4i .. 4i+3
 //   void STORE8(int i, vec4 a, vec4 b) -> stores a, b as pixels 8i .. 8i+7
 #ifndef JAGUAR_GAUSSIAN_BLUR_GLSL
@@ -21,12 +23,32 @@ int segment() {
   return y + (y >= (segments & 0xffff) ? segments >> 16 : 0);
 }
 
-// Quad-aligned margin of the interior variant's window: it reads whole quads.
-const int MARGIN4 = (RADIUS + 3) & ~3;
+// Pixels are read in chunks of CHUNK: octets (LOAD8, half the fetches) where the including file
+// defines LOAD8 (HAS_LOAD8) and OCTETS asks for them (the host does where the row segments
+// hold whole octets: OUTPUTS a multiple of 8), else quads (LOAD4). The host binds the source as texels of a chunk each for every variant but the
+// row border's.
+#ifdef HAS_LOAD8
+const int CHUNK = 4 + 4 * OCTETS;
+#else
+const int CHUNK = 4;
+#endif
+void loadChunk(int i, out vec4 v[2]) {
+#ifdef HAS_LOAD8
+  if (CHUNK == 8) {
+    LOAD8(i, v[0], v[1]);
+    return;
+  }
+#endif
+  v[0] = LOAD4(i);
+  v[1] = vec4(0.0);
+}
+
+// Chunk-aligned margin of the interior and end-segment variants' windows: they read whole chunks.
+const int MARGIN4 = (RADIUS + CHUNK - 1) & ~(CHUNK - 1);
 
 // The end-segment variant (EDGE_PAD >= 0): EDGE_SEGMENTS segments at each end of a row, read
-// in quads (their pixels and a margin) from a quad-aligned start.
-const int EDGE_QUADS = (EDGE_SEGMENTS * OUTPUTS + MARGIN4) / 4;
+// in chunks (their pixels and a margin) from a chunk-aligned start.
+const int EDGE_QUADS = (EDGE_SEGMENTS * OUTPUTS + MARGIN4) / CHUNK;
 
 // Window entry k of the row's segment t (pixels t OUTPUTS ..) as an index into the quads read
 // from pixel 0: pixel k - RADIUS + t OUTPUTS, reflected at 0 (the host guarantees width >=
@@ -54,11 +76,12 @@ void horizontalPass() {
     const bool left = gl_GlobalInvocationID.y == 0;
     if (y >= height) return;
     const int row = y * pitch;
-    const int q0 = (row + (left ? 0 : pitch - EDGE_SEGMENTS * OUTPUTS - MARGIN4)) >> 2;
-    float px[4 * EDGE_QUADS];
+    const int q0 = (row + (left ? 0 : pitch - EDGE_SEGMENTS * OUTPUTS - MARGIN4)) / CHUNK;
+    float px[CHUNK * EDGE_QUADS];
     [[unroll]] for (int q = 0; q < EDGE_QUADS; ++q) {
-      const vec4 v = LOAD4(q0 + q);
-      [[unroll]] for (int c = 0; c < 4; ++c) px[4 * q + c] = v[c];
+      vec4 v[2];
+      loadChunk(q0 + q, v);
+      [[unroll]] for (int c = 0; c < CHUNK; ++c) px[CHUNK * q + c] = v[c >> 2][c & 3];
     }
     [[unroll]] for (int t = 0; t < EDGE_SEGMENTS; ++t) {
       float window[WINDOW];
@@ -73,13 +96,15 @@ void horizontalPass() {
   float window[WINDOW];
   if (INTERIOR) {
     // MARGIN4 <= first and first + OUTPUTS + MARGIN4 <= width (the host dispatches only such
-    // segments here): no reflection, and the window comes in quads, a quarter of the fetches.
-    const int q0 = (row + first - MARGIN4) >> 2;
-    [[unroll]] for (int q = 0; q < (OUTPUTS + 2 * MARGIN4) / 4; ++q) {
-      const vec4 v = LOAD4(q0 + q);
-      [[unroll]] for (int c = 0; c < 4; ++c) {
-        const int k = 4 * q + c - (MARGIN4 - RADIUS);
-        if (k >= 0 && k < WINDOW) window[k] = v[c];
+    // segments here): no reflection, and the window comes in chunks, a quarter or an eighth of
+    // the fetches.
+    const int q0 = (row + first - MARGIN4) / CHUNK;
+    [[unroll]] for (int q = 0; q < (OUTPUTS + 2 * MARGIN4) / CHUNK; ++q) {
+      vec4 v[2];
+      loadChunk(q0 + q, v);
+      [[unroll]] for (int c = 0; c < CHUNK; ++c) {
+        const int k = CHUNK * q + c - (MARGIN4 - RADIUS);
+        if (k >= 0 && k < WINDOW) window[k] = v[c >> 2][c & 3];
       }
     }
   } else {
@@ -107,18 +132,29 @@ void rowOutputs(int row, int first, float window[WINDOW]) {
 }
 
 void verticalPass() {
-  const int group = int(gl_GlobalInvocationID.x);  // columns 4 group .. 4 group + 3
+  // Invocation x: columns CHUNK x .. CHUNK x + CHUNK - 1, as one vec4 or two per row.
+  const int group = int(gl_GlobalInvocationID.x);
   const int first = segment() * OUTPUTS;
-  if (group * 4 >= width || first >= height) return;
-  const int vpitch = pitch >> 2;
-  vec4 window[WINDOW];
+  if (group * CHUNK >= width || first >= height) return;
+  const int cpitch = pitch / CHUNK;
+  vec4 window[CHUNK / 4][WINDOW];
   // One path for interior and border rows: CPU drivers would run both sides of a test.
-  [[unroll]] for (int k = 0; k < WINDOW; ++k) window[k] = LOAD4(reflect101(first - RADIUS + k, height) * vpitch + group);
+  [[unroll]] for (int k = 0; k < WINDOW; ++k) {
+    vec4 v[2];
+    loadChunk(reflect101(first - RADIUS + k, height) * cpitch + group, v);
+    [[unroll]] for (int h = 0; h < CHUNK / 4; ++h) window[h][k] = v[h];
+  }
   [[unroll]] for (int j = 0; j < OUTPUTS; ++j) {
     if (first + j >= height) break;
-    vec4 sum = weights[0] * window[j + RADIUS];
-    [[unroll]] for (int k = 1; k <= RADIUS; ++k) sum += weights[k] * (window[j + RADIUS - k] + window[j + RADIUS + k]);
-    STORE4((first + j) * vpitch + group, sum);
+    vec4 sum[2];
+    [[unroll]] for (int h = 0; h < CHUNK / 4; ++h) {
+      sum[h] = weights[0] * window[h][j + RADIUS];
+      [[unroll]] for (int k = 1; k <= RADIUS; ++k) sum[h] += weights[k] * (window[h][j + RADIUS - k] + window[h][j + RADIUS + k]);
+    }
+    if (CHUNK == 8)
+      STORE8((first + j) * cpitch + group, sum[0], sum[1]);
+    else
+      STORE4((first + j) * cpitch + group, sum[0]);
   }
 }
 

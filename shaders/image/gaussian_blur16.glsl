@@ -18,9 +18,11 @@ layout(constant_id = 6) const bool INTERIOR = false;  // row pass over interior 
 // >= 0: the row pass over each row's two end segments, with pitch - width = EDGE_PAD (gaussian_blur.glsl)
 layout(constant_id = 7) const int EDGE_PAD = -1;
 layout(constant_id = 8) const int EDGE_SEGMENTS = 1;  // segments per end of a row there
+layout(constant_id = 9) const int OCTETS = 0;  // 1: read octets, where LOAD8 exists (gaussian_blur.glsl)
 
 // LOAD1 (the row pass's border segments) reads Access::Texels, two pixels each; LOAD4 (the
-// column pass, the row pass's interior) Access::Texels2, four pixels each.
+// other variants where OUTPUTS is not a multiple of 8: GPUs) Access::Texels2, four pixels
+// each; LOAD8 (the others) Access::Texels4, eight pixels each.
 layout(binding = 0) uniform usamplerBuffer src;
 #ifdef STORE64
 layout(std430, binding = 1) writeonly buffer Dst { uint64_t dst[]; };
@@ -42,6 +44,12 @@ layout(push_constant) uniform Params {
 // The blur is linear: it runs on the stored integers, unscaled (one multiply fewer per tap).
 vec4 LOAD4(int i) { return unpack4Raw(texelFetch(src, i).xy); }
 float LOAD1(int i) { return pixel16Raw(texelFetch(src, i >> 1).x, i); }
+#define HAS_LOAD8
+void LOAD8(int i, out vec4 a, out vec4 b) {
+  const uvec4 u = texelFetch(src, i);
+  a = unpack4Raw(u.xy);
+  b = unpack4Raw(u.zw);
+}
 #ifdef STORE64
 void STORE4(int i, vec4 v) { dst[i] = packUint2x32(pack4Raw(v)); }
 void STORE8(int i, vec4 a, vec4 b) { dst8[i] = u64vec2(packUint2x32(pack4Raw(a)), packUint2x32(pack4Raw(b))); }

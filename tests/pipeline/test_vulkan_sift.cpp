@@ -306,6 +306,17 @@ TEST_F(VulkanSiftTest, SixtyFourBitBlurStoresGiveTheSameResult) {
   expectIdentical(wide.extract(img), narrow.extract(img));
 }
 
+// The blur's octet reads (CPU devices) and its quad reads write the same pyramid: the same
+// keypoints and descriptors, bit for bit, at a width whose rows end in a partial octet too.
+TEST_F(VulkanSiftTest, OctetBlurReadsGiveTheSameResult) {
+  for (const cv::Mat& img : {testImage(74), testImage(75, 333, 251)}) {
+    VulkanSift octets(context()), quads(context());
+    octets.useOctets(true);
+    quads.useOctets(false);
+    expectIdentical(octets.extract(img), quads.extract(img));
+  }
+}
+
 // The two descriptor kernels (paired 64-bit bins, plain float bins) sum in another order
 // only: the same keypoints, descriptors within one unit of 0..255 in a few entries.
 TEST_F(VulkanSiftTest, PairedAndPlainDescriptorBinsAgree) {
