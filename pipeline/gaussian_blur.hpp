@@ -36,9 +36,10 @@ enum class BlurStorage {
 
 /// Records separable Gaussian blurs on the device. One pipeline per (radius, pass), made on
 /// first use: columns, and rows in three variants, one for the segments whose window lies
-/// inside the row (read in chunks: quads or octets), one for each row's first and last segments (read in
-/// chunks, the reflection's indices constants: one pipeline per pitch - width too), and one for the border
-/// segments of rows too short for those (reflected per pixel).
+/// inside the row (read in chunks: quads, or octets with useOctets), one for each row's first
+/// and last segments (read in chunks, the reflection's indices constants: one pipeline per
+/// pitch - width too), and one for the border segments of rows too short for those (reflected
+/// per pixel).
 class DeviceBlur {
  public:
   /// Outputs per invocation: 16 on CPU devices (loads are gathers there), 4 on GPUs.
