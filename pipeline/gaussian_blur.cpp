@@ -64,6 +64,15 @@ DeviceBlur::DeviceBlur(Context& context, BlurStorage storage)
   octets_ = storage == BlurStorage::Fixed16 && outputs_ % 8 == 0;
 }
 
+void DeviceBlur::useOutputs(uint32_t outputs) {
+  if (outputs != 4 && outputs != 8 && outputs != 16)
+    throw std::invalid_argument("blur outputs per invocation must be 4, 8 or 16 (got " +
+                                std::to_string(outputs) + ")");
+  kernels_.clear();
+  outputs_ = outputs;
+  octets_ = storage_ == BlurStorage::Fixed16 && outputs_ % 8 == 0;
+}
+
 void DeviceBlur::useOctets(bool octets) {
   if (octets && (storage_ != BlurStorage::Fixed16 || outputs_ % 8 != 0))
     throw std::invalid_argument(

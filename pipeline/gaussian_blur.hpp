@@ -42,7 +42,7 @@ enum class BlurStorage {
 /// per pixel).
 class DeviceBlur {
  public:
-  /// Outputs per invocation: 16 on CPU devices (loads are gathers there), 4 on GPUs.
+  /// Outputs per invocation: 16 on CPU devices (loads are gathers there), 4 on GPUs (useOutputs).
   explicit DeviceBlur(Context& context, BlurStorage storage = BlurStorage::Float32);
   /// Bytes of a width x height image with this pitch in this storage.
   uint64_t imageBytes(int pitch, int height) const {
@@ -58,6 +58,10 @@ class DeviceBlur {
   /// stores 8 pixels at a time on CPU devices).
   static int pitchFor(int width) { return (width + 7) / 8 * 8; }
   uint32_t outputsPerInvocation() const { return outputs_; }
+  /// Outputs per invocation, 4, 8 or 16, in place of the device's default: another device's
+  /// shape (tests run the GPUs' 4 on CPU drivers; the results are the same). Octet reads
+  /// follow the default rule for the new count (on for 16-bit storage and a multiple of 8).
+  void useOutputs(uint32_t outputs);
   /// Pixels per source fetch of the row and column passes (gaussian_blur.glsl's CHUNK): 8 with
   /// useOctets, else 4.
   int chunk() const { return octets_ ? 8 : 4; }

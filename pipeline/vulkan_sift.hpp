@@ -50,6 +50,9 @@ class VulkanSift : public FeatureExtractor {
   /// The pyramid's blurs read 8 pixels per fetch (DeviceBlur::useOctets): the default on CPU
   /// devices.
   void useOctets(bool octets) { blur_.useOctets(octets); }
+  /// The pyramid's blurs compute this many outputs per invocation (DeviceBlur::useOutputs):
+  /// 16 on CPU devices, 4 on GPUs. The results are the same.
+  void useBlurOutputs(uint32_t outputs) { blur_.useOutputs(outputs); }
 
  private:
   struct Octave {

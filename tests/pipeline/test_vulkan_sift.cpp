@@ -317,6 +317,18 @@ TEST_F(VulkanSiftTest, OctetBlurReadsGiveTheSameResult) {
   }
 }
 
+// The pyramid as a GPU builds it (4 blur outputs per invocation, quads, 32-bit stores, every
+// octave on its own) is the one CPU drivers build, bit for bit: CI has no GPU to run it on.
+TEST_F(VulkanSiftTest, TheGpuShapedPyramidGivesTheSameResult) {
+  for (const cv::Mat& img : {testImage(76), testImage(77, 333, 251)}) {
+    VulkanSift gpu(context()), cpu(context());
+    gpu.useBlurOutputs(4);
+    gpu.useStore64(false);
+    gpu.fuseSmallOctaves(false);
+    expectIdentical(gpu.extract(img), cpu.extract(img));
+  }
+}
+
 // The two descriptor kernels (paired 64-bit bins, plain float bins) sum in another order
 // only: the same keypoints, descriptors within one unit of 0..255 in a few entries.
 TEST_F(VulkanSiftTest, PairedAndPlainDescriptorBinsAgree) {
