@@ -38,13 +38,19 @@ layout(push_constant) uniform Params {
 const int BORDER = 5;  // SIFT_IMG_BORDER; x0 - 1 = 8 gid starts a 16-byte texel
 
 // What the test needs of a column, per DoG layer: row y, and the largest and smallest of
-// rows y-1 .. y+1. Each column is reduced once and serves three pixels.
+// rows y-1 .. y+1. Each column is reduced once and serves three pixels. DoG values are the
+// differences of the stored integers (round(value * 256)), compared as integers: the same
+// decisions as on the scaled floats (exact, and the scale does not change an order or a sign),
+// without a conversion or a multiply per pixel and level.
 struct Column {
-  float v[5], hi[5], lo[5];
+  int v[5], hi[5], lo[5];
 };
 
 // Columns 4h .. 4h + 3 of a 16-byte texel (h a constant after unrolling).
 uvec2 half8(uvec4 t, int h) { return h == 0 ? t.xy : t.zw; }
+
+// The four stored integers of a texel pair.
+ivec4 raw4(uvec2 u) { return ivec4(uvec4(u.x & 0xffffu, u.x >> 16, u.y & 0xffffu, u.y >> 16)); }
 
 // Eight adjacent columns.
 struct Oct {
@@ -60,15 +66,11 @@ Oct load(int x, int y) {
     const uvec4 above0 = levelTexel4(l + 1, t - row), above1 = levelTexel4(l + 1, t),
                 above2 = levelTexel4(l + 1, t + row);
     [[unroll]] for (int h = 0; h < 2; ++h) {
-      // Exact differences of the stored values, four columns at once, scaled once (unpack4,
-      // which scales each value, measured 12 against 10 ms).
-      const vec4 d0 = (unpack4Raw(half8(above0, h)) -
-                       unpack4Raw(half8(below0, h))) * (1.0 / FIXED16_SCALE);
-      const vec4 d1 = (unpack4Raw(half8(above1, h)) -
-                       unpack4Raw(half8(below1, h))) * (1.0 / FIXED16_SCALE);
-      const vec4 d2 = (unpack4Raw(half8(above2, h)) -
-                       unpack4Raw(half8(below2, h))) * (1.0 / FIXED16_SCALE);
-      const vec4 hi = max(max(d0, d1), d2), lo = min(min(d0, d1), d2);
+      // Differences of the stored integers, four columns at once.
+      const ivec4 d0 = raw4(half8(above0, h)) - raw4(half8(below0, h));
+      const ivec4 d1 = raw4(half8(above1, h)) - raw4(half8(below1, h));
+      const ivec4 d2 = raw4(half8(above2, h)) - raw4(half8(below2, h));
+      const ivec4 hi = max(max(d0, d1), d2), lo = min(min(d0, d1), d2);
       [[unroll]] for (int k = 0; k < 4; ++k) {
         q.c[4 * h + k].v[l] = d1[k];
         q.c[4 * h + k].hi[l] = hi[k];
@@ -83,18 +85,18 @@ Oct load(int x, int y) {
 }
 
 // Tests pixel x0 + i (columns left, mid, right) in every layer; sets its bits of hits.
-void test(Column left, Column mid, Column right, int i, bool inside, inout uint hits) {
+void test(Column left, Column mid, Column right, int i, bool inside, int raw_threshold, inout uint hits) {
   [[unroll]] for (int l = 1; l <= LAYERS; ++l) {
-    const float v = mid.v[l];
+    const int v = mid.v[l];
     // OpenCV's test: v >= (or <=) its 8 in-layer neighbours and all 9 of the layers below
     // and above, not strictly; the same as v >= the largest of the 3x3x3 block, v itself
     // included (16 max and min per pixel and layer instead of 52 comparisons).
-    const float hi = max(max(max(left.hi[l - 1], mid.hi[l - 1]), max(right.hi[l - 1], left.hi[l])),
-                         max(max(mid.hi[l], right.hi[l]), max(max(left.hi[l + 1], mid.hi[l + 1]), right.hi[l + 1])));
-    const float lo = min(min(min(left.lo[l - 1], mid.lo[l - 1]), min(right.lo[l - 1], left.lo[l])),
-                         min(min(mid.lo[l], right.lo[l]), min(min(left.lo[l + 1], mid.lo[l + 1]), right.lo[l + 1])));
-    const bool is_max = v > 0.0 && v >= hi, is_min = v < 0.0 && v <= lo;
-    if (inside && abs(v) > threshold && (is_max || is_min)) hits |= 1u << uint(i * LAYERS + l - 1);
+    const int hi = max(max(max(left.hi[l - 1], mid.hi[l - 1]), max(right.hi[l - 1], left.hi[l])),
+                       max(max(mid.hi[l], right.hi[l]), max(max(left.hi[l + 1], mid.hi[l + 1]), right.hi[l + 1])));
+    const int lo = min(min(min(left.lo[l - 1], mid.lo[l - 1]), min(right.lo[l - 1], left.lo[l])),
+                       min(min(mid.lo[l], right.lo[l]), min(min(left.lo[l + 1], mid.lo[l + 1]), right.lo[l + 1])));
+    const bool is_max = v > 0 && v >= hi, is_min = v < 0 && v <= lo;
+    if (inside && abs(v) > raw_threshold && (is_max || is_min)) hits |= 1u << uint(i * LAYERS + l - 1);
   }
 }
 
@@ -122,13 +124,15 @@ void main() {
   const int last = width - BORDER;  // pixels BORDER <= x < last are tested
   const Oct a = load(x0 - 1, y), b = load(x0 + 7, y);
   uint hits = 0u;
-  test(a.c[0], a.c[1], a.c[2], 0, x0 >= BORDER && x0 < last, hits);
-  test(a.c[1], a.c[2], a.c[3], 1, x0 + 1 >= BORDER && x0 + 1 < last, hits);
-  test(a.c[2], a.c[3], a.c[4], 2, x0 + 2 >= BORDER && x0 + 2 < last, hits);
-  test(a.c[3], a.c[4], a.c[5], 3, x0 + 3 >= BORDER && x0 + 3 < last, hits);
-  test(a.c[4], a.c[5], a.c[6], 4, x0 + 4 < last, hits);
-  test(a.c[5], a.c[6], a.c[7], 5, x0 + 5 < last, hits);
-  test(a.c[6], a.c[7], b.c[0], 6, x0 + 6 < last, hits);
-  test(a.c[7], b.c[0], b.c[1], 7, x0 + 7 < last, hits);
+  // |D| > threshold as integers: |raw| / 256 > t exactly when |raw| > floor(256 t).
+  const int t = int(floor(threshold * FIXED16_SCALE));
+  test(a.c[0], a.c[1], a.c[2], 0, x0 >= BORDER && x0 < last, t, hits);
+  test(a.c[1], a.c[2], a.c[3], 1, x0 + 1 >= BORDER && x0 + 1 < last, t, hits);
+  test(a.c[2], a.c[3], a.c[4], 2, x0 + 2 >= BORDER && x0 + 2 < last, t, hits);
+  test(a.c[3], a.c[4], a.c[5], 3, x0 + 3 >= BORDER && x0 + 3 < last, t, hits);
+  test(a.c[4], a.c[5], a.c[6], 4, x0 + 4 < last, t, hits);
+  test(a.c[5], a.c[6], a.c[7], 5, x0 + 5 < last, t, hits);
+  test(a.c[6], a.c[7], b.c[0], 6, x0 + 6 < last, t, hits);
+  test(a.c[7], b.c[0], b.c[1], 7, x0 + 7 < last, t, hits);
   if (hits != 0u) append(x0, y, hits);
 }
