@@ -38,7 +38,8 @@ layout(push_constant) uniform Params {
 const int BORDER = 5;  // SIFT_IMG_BORDER; x0 - 1 = 8 gid starts a 16-byte texel
 
 // What the test needs of a column, per DoG layer: row y, and the largest and smallest of
-// rows y-1 .. y+1. Each column is reduced once and serves three pixels. DoG values are the
+// rows y-1 .. y+1 (for the tested layers 1 .. LAYERS, after load(): of rows y-1 .. y+1 in
+// layers l-1 .. l+1). Each column is reduced once and serves three pixels. DoG values are the
 // differences of the stored integers (round(value * 256)), compared as integers: the same
 // decisions as on the scaled floats (exact, and the scale does not change an order or a sign),
 // without a conversion or a multiply per pixel and level.
@@ -81,6 +82,20 @@ Oct load(int x, int y) {
     below1 = above1;
     below2 = above2;
   }
+  // Each tested layer's bound over its 3 x 3 x 3 block is the largest (smallest) of three
+  // columns' bounds over layers l - 1 .. l + 1: those reduced here, once per column, serve the
+  // three pixels that read the column (2 operations a pixel and layer where 8 were).
+  [[unroll]] for (int c = 0; c < 8; ++c) {
+    const int hi0 = q.c[c].hi[0], lo0 = q.c[c].lo[0];
+    int hi_prev = hi0, lo_prev = lo0;
+    [[unroll]] for (int l = 1; l <= LAYERS; ++l) {
+      const int hi_l = q.c[c].hi[l], lo_l = q.c[c].lo[l];
+      q.c[c].hi[l] = max(max(hi_prev, hi_l), q.c[c].hi[l + 1]);
+      q.c[c].lo[l] = min(min(lo_prev, lo_l), q.c[c].lo[l + 1]);
+      hi_prev = hi_l;
+      lo_prev = lo_l;
+    }
+  }
   return q;
 }
 
@@ -90,11 +105,9 @@ void test(Column left, Column mid, Column right, int i, bool inside, int raw_thr
     const int v = mid.v[l];
     // OpenCV's test: v >= (or <=) its 8 in-layer neighbours and all 9 of the layers below
     // and above, not strictly; the same as v >= the largest of the 3x3x3 block, v itself
-    // included (16 max and min per pixel and layer instead of 52 comparisons).
-    const int hi = max(max(max(left.hi[l - 1], mid.hi[l - 1]), max(right.hi[l - 1], left.hi[l])),
-                       max(max(mid.hi[l], right.hi[l]), max(max(left.hi[l + 1], mid.hi[l + 1]), right.hi[l + 1])));
-    const int lo = min(min(min(left.lo[l - 1], mid.lo[l - 1]), min(right.lo[l - 1], left.lo[l])),
-                       min(min(mid.lo[l], right.lo[l]), min(min(left.lo[l + 1], mid.lo[l + 1]), right.lo[l + 1])));
+    // included (the columns' bounds over the three layers, from load()).
+    const int hi = max(max(left.hi[l], mid.hi[l]), right.hi[l]);
+    const int lo = min(min(left.lo[l], mid.lo[l]), right.lo[l]);
     const bool is_max = v > 0 && v >= hi, is_min = v < 0 && v <= lo;
     if (inside && abs(v) > raw_threshold && (is_max || is_min)) hits |= 1u << uint(i * LAYERS + l - 1);
   }
