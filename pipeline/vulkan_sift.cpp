@@ -130,7 +130,7 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
                           image_wg,
                           {options.upsample ? 1u : 0u}});
   downsample_ = context.kernel(
-      {"sift_downsample", shaders::sift_downsample, {Access::Read, Access::Write}, 16, image_wg, {}});
+      {"sift_downsample", shaders::sift_downsample, {Access::Texels4, Access::Write}, 16, image_wg, {}});
   fuseSmallOctaves(context.device().isCpu());
   // Two variants each: the Gaussian levels a kernel reads in one binding (the fast path: a
   // level chosen per lane is an offset, not a choice among bindings) or one binding per level,
@@ -335,7 +335,7 @@ void VulkanSift::record(int width, int height) {
     const Octave& oct = octaves_[o];
     if (o > 0) {
       const Octave& prev = octaves_[o - 1];
-      seq.dispatch(*downsample_, {prev.level(L), oct.level(0)}, imageGroups((oct.width + 3) / 4, oct.height),
+      seq.dispatch(*downsample_, {prev.level(L), oct.level(0)}, imageGroups((oct.width + 7) / 8, oct.height),
                    std::array<int32_t, 4>{prev.pitch, oct.width, oct.height, oct.pitch});
     }
     for (int i = 1; i < L + 3; ++i)

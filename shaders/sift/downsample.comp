@@ -1,11 +1,14 @@
 #version 450
 // The next octave's base: every second pixel of the layer blurred to twice the octave's
 // sigma (cv::resize INTER_NEAREST to half size, as OpenCV's SIFT does).
+//
+// The source is read as 16-byte texels (8 pixels a fetch): on CPU drivers a storage-buffer load
+// runs lane by lane, component by component, where a texel fetch is one gather.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
-layout(std430, binding = 0) readonly buffer Src { uvec2 src[]; };  // 16-bit fixed point, 4 pixels each
-layout(std430, binding = 1) writeonly buffer Dst { uvec2 dst[]; };
+layout(binding = 0) uniform usamplerBuffer src;  // 16-bit fixed point, 8 pixels a texel (Access::Texels4)
+layout(std430, binding = 1) writeonly buffer Dst { uvec4 dst[]; };  // 8 pixels each
 layout(push_constant) uniform Params {
   int src_pitch;
   int dst_width;
@@ -15,10 +18,13 @@ layout(push_constant) uniform Params {
 
 #include "sift/fixed16.glsl"
 
-// Invocation (x, y) writes pixels 4x .. 4x+3 of row y, from pixels 8x, 8x+2, ... of row 2y.
+// Invocation (x, y) writes pixels 8x .. 8x+7 of row y, from pixels 16x, 16x+2, ... of row 2y.
+// Pixels past the row's end (its padding) take whatever the source's padding holds, or 0 where
+// the second texel would lie past the source row: no kernel reads a padding pixel's value.
 void main() {
-  const int x0 = int(gl_GlobalInvocationID.x) * 4, y = int(gl_GlobalInvocationID.y);
+  const int x0 = int(gl_GlobalInvocationID.x) * 8, y = int(gl_GlobalInvocationID.y);
   if (x0 >= dst_width || y >= dst_height) return;
-  const int s0 = (2 * y * src_pitch + 2 * x0) >> 2;
-  dst[(y * dst_pitch + x0) >> 2] = everySecond(src[s0], x0 + 2 < dst_width ? src[s0 + 1] : uvec2(0u));
+  const int t0 = (2 * y * src_pitch + 2 * x0) >> 3;
+  const uvec4 a = texelFetch(src, t0), b = x0 + 4 < dst_width ? texelFetch(src, t0 + 1) : uvec4(0u);
+  dst[(y * dst_pitch + x0) >> 3] = uvec4(everySecond(a.xy, a.zw), everySecond(b.xy, b.zw));
 }
