@@ -77,6 +77,16 @@ struct SelectPush {
 
 uint64_t alignUp(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
 
+// sift/upsample_rows.comp, upsample_columns.comp.
+struct BasePush {
+  int32_t width, height, segments, unused;
+  float weights[kMaxBlurRadius + 1];
+};
+constexpr int kMaxPolyphaseRadius = 13;  // upsample_rows' window: 3 texels of 16 pixels
+constexpr uint32_t kBlurLines = 64;      // rows (columns) per workgroup of the base kernels
+// Rows padded to 16 bytes, so that upsample_rows reads 16 source pixels a texel.
+uint64_t inputPitch(int width) { return alignUp(uint64_t(width), 16); }
+
 Groups imageGroups(int w, int h) {
   return {(static_cast<uint32_t>(w) + 15) / 16, (static_cast<uint32_t>(h) + 15) / 16, 1};
 }
@@ -126,9 +136,10 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
   init_ = context.kernel({"sift_init",
                           shaders::sift_init,
                           {Access::Texels, Access::Write},
-                          12,
+                          16,
                           image_wg,
                           {options.upsample ? 1u : 0u}});
+  usePolyphaseBase(options.upsample);
   downsample_ = context.kernel(
       {"sift_downsample", shaders::sift_downsample, {Access::Texels4, Access::Write}, 16, image_wg, {}});
   fuseSmallOctaves(context.device().isCpu());
@@ -190,6 +201,29 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
 }
 
 VulkanSift::~VulkanSift() = default;
+
+void VulkanSift::usePolyphaseBase(bool polyphase) {
+  if (polyphase && !options_.upsample)
+    throw std::invalid_argument("the polyphase base image is for upsampled inputs (SiftOptions::upsample)");
+  const int radius = gaussianRadius(base_sigma_);
+  if (polyphase && radius > kMaxPolyphaseRadius) polyphase = false;  // its windows hold radius 13
+  if (polyphase && !upsample_rows_[0])
+    for (uint32_t border = 0; border < 2; ++border) {
+      upsample_rows_[border] = context_.kernel({"sift_upsample_rows",
+                                                shaders::sift_upsample_rows,
+                                                {Access::Texels4, Access::Write},
+                                                sizeof(BasePush),
+                                                {kBlurLines, 1, 1},
+                                                {uint32_t(radius), border}});
+      upsample_columns_[border] = context_.kernel({"sift_upsample_columns",
+                                                   shaders::sift_upsample_columns,
+                                                   {Access::Texels4, Access::Write},
+                                                   sizeof(BasePush),
+                                                   {kBlurLines, 1, 1},
+                                                   {uint32_t(radius), border}});
+    }
+  polyphase_ = polyphase;
+}
 
 void VulkanSift::fuseSmallOctaves(bool fuse) {
   fuse_small_ = fuse;
@@ -302,13 +336,50 @@ void VulkanSift::prepare(int width, int height) {
   }
   first_small_ = first_small;
   seen_ = reuse(std::move(seen_), seen_words * 4, MemoryUsage::Device, "sift refined positions");
-  input_ = reuse(std::move(input_), alignUp(uint64_t(width) * height, 4), MemoryUsage::Device, "sift input");
+  input_ = reuse(std::move(input_), inputPitch(width) * height, MemoryUsage::Device, "sift input");
   if (!input_.mapped())
     staging_ = reuse(std::move(staging_), input_.size(), MemoryUsage::Upload, "sift input staging");
   tmp_ = reuse(std::move(tmp_), blur_.imageBytes(DeviceBlur::pitchFor(base_w), base_h), MemoryUsage::Device,
                "sift blur rows");
   prepared_width_ = width;
   prepared_height_ = height;
+}
+
+void VulkanSift::recordPolyphaseBase(BufferRange input, int width, int height) {
+  Sequence& seq = sequence_;
+  const Octave& o0 = octaves_[0];
+  const int radius = gaussianRadius(base_sigma_);
+  BasePush push{width, height, 0, 0, {}};
+  const std::vector<float> w = deviceBlurWeights(base_sigma_);
+  std::copy(w.begin(), w.end(), push.weights);
+  // Which segments read their window without reflection or clamping (the kernels' interior
+  // variant): [lo, hi] of n, the rest take the border variant. e ranges over floor(d / 2) of
+  // the window's offsets d.
+  auto split = [&](int n, int per_source, int outputs, int source_len, const Kernel& interior_k,
+                   const Kernel& border_k, std::array<BufferRange, 2> bindings, uint32_t lines) {
+    const int emin = -(radius + 1) / 2, emax = (outputs - 1 + radius) / 2;
+    const int lo = (1 - emin + per_source - 1) / per_source;  // per_source * s + emin - 1 >= 0
+    const int hi_bound = source_len - 2 - emax;               // per_source * s + emax + 1 <= len - 1
+    const int hi = hi_bound < 0 ? -1 : std::min(n - 1, hi_bound / per_source);
+    const int interior = std::max(0, hi - lo + 1);
+    const uint32_t groups = (lines + kBlurLines - 1) / kBlurLines;
+    if (interior > 0) {
+      push.segments = lo << 16;
+      seq.dispatch(interior_k, {bindings[0], bindings[1]}, {groups, uint32_t(interior), 1}, push);
+    }
+    if (n - interior > 0) {
+      push.segments = interior > 0 ? lo | (interior << 16) : 0;
+      seq.dispatch(border_k, {bindings[0], bindings[1]}, {groups, uint32_t(n - interior), 1}, push);
+    }
+  };
+  // Rows: segments of 16 source pixels (32 outputs) per source row, into the scratch image.
+  const BufferRange rows(tmp_, 0, blur_.imageBytes(o0.pitch, height));
+  split((width + 15) / 16, 16, 32, width, *upsample_rows_[0], *upsample_rows_[1], {input, rows},
+        uint32_t(height));
+  // Columns: segments of 16 output rows (8 source rows) per 8 columns.
+  push.width = o0.width;
+  split((o0.height + 15) / 16, 8, 16, height, *upsample_columns_[0], *upsample_columns_[1],
+        {rows, o0.level(0)}, uint32_t(o0.width + 7) / 8);
 }
 
 void VulkanSift::record(int width, int height) {
@@ -327,10 +398,15 @@ void VulkanSift::record(int width, int height) {
 
   // Gaussian pyramid.
   const Octave& o0 = octaves_[0];
-  seq.dispatch(*init_, {BufferRange(input_, 0, alignUp(image_bytes, 4)), o0.level(0)},
-               imageGroups((o0.width + 7) / 8, o0.height), std::array<int32_t, 3>{width, height, o0.pitch});
-  blur_.record(seq, o0.level(0), BufferRange(tmp_, 0, o0.level_bytes), o0.level(0), o0.width, o0.height,
-               o0.pitch, base_sigma_);
+  const BufferRange input(input_, 0, inputPitch(width) * height);
+  if (polyphase_) {
+    recordPolyphaseBase(input, width, height);
+  } else {
+    seq.dispatch(*init_, {input, o0.level(0)}, imageGroups((o0.width + 7) / 8, o0.height),
+                 std::array<int32_t, 4>{width, height, o0.pitch, static_cast<int32_t>(inputPitch(width))});
+    blur_.record(seq, o0.level(0), BufferRange(tmp_, 0, o0.level_bytes), o0.level(0), o0.width, o0.height,
+                 o0.pitch, base_sigma_);
+  }
   for (uint32_t o = 0; o < first_small_; ++o) {
     const Octave& oct = octaves_[o];
     if (o > 0) {
@@ -461,10 +537,11 @@ Features VulkanSift::extract(const cv::Mat& image) {
   const auto t0 = std::chrono::steady_clock::now();
   prepare(gray.cols, gray.rows);
 
-  // Pixels go up packed, four to a word; the kernel unpacks them.
+  // Pixels go up packed, four to a word, rows padded to 16 bytes; the kernels unpack them.
   const Buffer& upload_to = staging_ ? staging_ : input_;
   auto* dst = static_cast<uint8_t*>(upload_to.mapped());
-  for (int y = 0; y < gray.rows; ++y) std::memcpy(dst + size_t(y) * gray.cols, gray.ptr(y), gray.cols);
+  const size_t pitch = inputPitch(gray.cols);
+  for (int y = 0; y < gray.rows; ++y) std::memcpy(dst + size_t(y) * pitch, gray.ptr(y), gray.cols);
   record(gray.cols, gray.rows);
   sequence_.wait();
   times_ = sequence_.stageTimes();

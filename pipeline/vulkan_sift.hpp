@@ -53,6 +53,13 @@ class VulkanSift : public FeatureExtractor {
   /// The pyramid's blurs compute this many outputs per invocation (DeviceBlur::useOutputs):
   /// 16 on CPU devices, 4 on GPUs. The results are the same.
   void useBlurOutputs(uint32_t outputs) { blur_.useOutputs(outputs); }
+  /// With upsampling, the doubled base image by two kernels that resize and blur together
+  /// (sift/upsample_rows.comp, upsample_columns.comp: half the rows of the row pass, and no
+  /// pass writing the doubled image), the default; else resized (sift/init.comp), then blurred.
+  /// The two round at other points, so their levels differ by about a unit of 1/256. Ignored
+  /// where the base blur's radius exceeds 13 (sigma over about 3.2); throws
+  /// std::invalid_argument without upsampling.
+  void usePolyphaseBase(bool polyphase);
 
  private:
   struct Octave {
@@ -77,6 +84,8 @@ class VulkanSift : public FeatureExtractor {
   };
   void prepare(int width, int height);
   void record(int width, int height);
+  /// Level 0 of octave 0 from the doubled input in the polyphase kernels (usePolyphaseBase).
+  void recordPolyphaseBase(BufferRange input, int width, int height);
 
   Context& context_;
   SiftOptions options_;
@@ -85,6 +94,8 @@ class VulkanSift : public FeatureExtractor {
   double base_sigma_ = 0;             // blur of the (doubled) input to reach sigma
   DeviceBlur blur_;
   std::shared_ptr<const Kernel> init_, downsample_, select_, small_octaves_;
+  std::shared_ptr<const Kernel> upsample_rows_[2], upsample_columns_[2];  // [1]: the border variant
+  bool polyphase_ = false;
   // [1]: the octave's levels in one binding
   std::shared_ptr<const Kernel> detect_[2], refine_[2], orientation_[2], descriptor_[2];
   std::shared_ptr<const Kernel> args_[4];  // per list: detected, refined, oriented, selected

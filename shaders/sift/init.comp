@@ -8,12 +8,13 @@
 
 layout(constant_id = 3) const bool UPSAMPLE = true;
 
-layout(binding = 0) uniform usamplerBuffer pixels;  // packed u8, row-major, tight (Access::Texels)
+layout(binding = 0) uniform usamplerBuffer pixels;  // packed u8, row-major, rows src_pitch apart (Access::Texels)
 layout(std430, binding = 1) writeonly buffer Dst { uvec4 dst[]; };  // 16-bit fixed point, 8 pixels each
 layout(push_constant) uniform Params {
   int src_width;
   int src_height;
-  int pitch;  // pixels per output row (a multiple of 8)
+  int pitch;      // pixels per output row (a multiple of 8)
+  int src_pitch;  // bytes from one source row to the next (a multiple of 4)
 };
 
 #include "sift/fixed16.glsl"
@@ -21,15 +22,15 @@ layout(push_constant) uniform Params {
 // Byte i & 3 of a word of packed source pixels.
 float byteOf(uint word, int i) { return float((word >> ((i & 3) * 8)) & 0xffu); }
 
-// Source pixel i (row-major, tight rows).
+// Source pixel i (row-major, rows src_pitch apart).
 float pixel(int i) { return byteOf(texelFetch(pixels, i >> 2).x, i); }
 
 // Source columns x0 .. x0 + 5 of row y (clamped to the row): six bytes, in at most three words,
 // so three fetches instead of six.
 void sixColumns(int x0, int y, out float v[6]) {
-  const int row = y * src_width;
+  const int row = y * src_pitch;
   const int first = row + clamp(x0, 0, src_width - 1), w0 = first >> 2;
-  const int last_word = (src_width * src_height - 1) >> 2;
+  const int last_word = (src_pitch * src_height - 1) >> 2;
   const uint word0 = texelFetch(pixels, w0).x, word1 = texelFetch(pixels, min(w0 + 1, last_word)).x,
              word2 = texelFetch(pixels, min(w0 + 2, last_word)).x;
   for (int c = 0; c < 6; ++c) {
@@ -72,8 +73,8 @@ void main() {
     upsampled(x0 / 8, y, lo, hi);
   } else {
     for (int c = 0; c < 4; ++c) {
-      if (x0 + c < w) lo[c] = pixel(y * src_width + x0 + c);
-      if (x0 + 4 + c < w) hi[c] = pixel(y * src_width + x0 + 4 + c);
+      if (x0 + c < w) lo[c] = pixel(y * src_pitch + x0 + c);
+      if (x0 + 4 + c < w) hi[c] = pixel(y * src_pitch + x0 + 4 + c);
     }
   }
   for (int c = 0; c < 4; ++c) {  // the row's padding

@@ -329,6 +329,31 @@ TEST_F(VulkanSiftTest, TheGpuShapedPyramidGivesTheSameResult) {
   }
 }
 
+// The doubled base image by the polyphase kernels (resize and blur composed) against resize,
+// then blur: they round at other points (about a unit of 1/256 in the levels), so nearly every
+// keypoint is found by both, within 0.1 px and 1 degree, with nearly the same descriptor.
+TEST_F(VulkanSiftTest, PolyphaseBaseAgreesWithResizeThenBlur) {
+  for (const cv::Mat& img : {testImage(78), testImage(79, 333, 251)}) {
+    VulkanSift polyphase(context()), separate(context());
+    separate.usePolyphaseBase(false);
+    const Features a = separate.extract(img), b = polyphase.extract(img);
+    ASSERT_GT(a.size(), 100u);
+    std::vector<double> distances;
+    for (size_t i = 0; i < a.size(); ++i)
+      for (size_t j = 0; j < b.size(); ++j) {
+        const Keypoint &p = a.keypoints[i], &q = b.keypoints[j];
+        const float turn = std::abs(p.angle - q.angle);
+        if (std::abs(p.x - q.x) < 0.1f && std::abs(p.y - q.y) < 0.1f && std::min(turn, 360 - turn) < 1.0f) {
+          distances.push_back(cv::norm(a.descriptors.row(int(i)), b.descriptors.row(int(j))));
+          break;
+        }
+      }
+    EXPECT_GE(distances.size(), a.size() * 95 / 100) << "of " << a.size();
+    std::nth_element(distances.begin(), distances.begin() + distances.size() / 2, distances.end());
+    EXPECT_LE(distances[distances.size() / 2], 2.0);  // descriptor entries are 0 .. 255
+  }
+}
+
 // The two descriptor kernels (paired 64-bit bins, plain float bins) sum in another order
 // only: the same keypoints, descriptors within one unit of 0..255 in a few entries.
 TEST_F(VulkanSiftTest, PairedAndPlainDescriptorBinsAgree) {
