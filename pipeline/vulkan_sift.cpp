@@ -207,20 +207,18 @@ void VulkanSift::usePolyphaseBase(bool polyphase) {
     throw std::invalid_argument("the polyphase base image is for upsampled inputs (SiftOptions::upsample)");
   const int radius = gaussianRadius(base_sigma_);
   if (polyphase && radius > kMaxPolyphaseRadius) polyphase = false;  // its windows hold radius 13
+  auto kernel = [&](const char* name, const auto& spirv, uint32_t border) {
+    return context_.kernel({name,
+                            spirv,
+                            {Access::Texels4, Access::Write},
+                            sizeof(BasePush),
+                            {kBlurLines, 1, 1},
+                            {uint32_t(radius), border}});
+  };
   if (polyphase && !upsample_rows_[0])
     for (uint32_t border = 0; border < 2; ++border) {
-      upsample_rows_[border] = context_.kernel({"sift_upsample_rows",
-                                                shaders::sift_upsample_rows,
-                                                {Access::Texels4, Access::Write},
-                                                sizeof(BasePush),
-                                                {kBlurLines, 1, 1},
-                                                {uint32_t(radius), border}});
-      upsample_columns_[border] = context_.kernel({"sift_upsample_columns",
-                                                   shaders::sift_upsample_columns,
-                                                   {Access::Texels4, Access::Write},
-                                                   sizeof(BasePush),
-                                                   {kBlurLines, 1, 1},
-                                                   {uint32_t(radius), border}});
+      upsample_rows_[border] = kernel("sift_upsample_rows", shaders::sift_upsample_rows, border);
+      upsample_columns_[border] = kernel("sift_upsample_columns", shaders::sift_upsample_columns, border);
     }
   polyphase_ = polyphase;
 }

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <tuple>
@@ -306,27 +307,31 @@ TEST_F(VulkanSiftTest, SixtyFourBitBlurStoresGiveTheSameResult) {
   expectIdentical(wide.extract(img), narrow.extract(img));
 }
 
-// The blur's octet reads (CPU devices) and its quad reads write the same pyramid: the same
-// keypoints and descriptors, bit for bit, at a width whose rows end in a partial octet too.
-TEST_F(VulkanSiftTest, OctetBlurReadsGiveTheSameResult) {
-  for (const cv::Mat& img : {testImage(74), testImage(75, 333, 251)}) {
-    VulkanSift octets(context()), quads(context());
-    octets.useOctets(true);
-    quads.useOctets(false);
-    expectIdentical(octets.extract(img), quads.extract(img));
+// A variant of the extractor (set up by `variant`) and the default agree bit for bit on two
+// images: one of the default size and one whose rows end in a partial octet.
+void expectVariantIdentical(Context& context, uint64_t seed,
+                            const std::function<void(VulkanSift&)>& variant) {
+  for (const cv::Mat& img : {testImage(seed), testImage(seed + 1, 333, 251)}) {
+    VulkanSift changed(context), standard(context);
+    variant(changed);
+    expectIdentical(changed.extract(img), standard.extract(img));
   }
+}
+
+// The blur's octet reads (CPU devices) and its quad reads write the same pyramid: the same
+// keypoints and descriptors, bit for bit.
+TEST_F(VulkanSiftTest, OctetBlurReadsGiveTheSameResult) {
+  expectVariantIdentical(context(), 74, [](VulkanSift& quads) { quads.useOctets(false); });
 }
 
 // The pyramid as a GPU builds it (4 blur outputs per invocation, quads, 32-bit stores, every
 // octave on its own) is the one CPU drivers build, bit for bit: CI has no GPU to run it on.
 TEST_F(VulkanSiftTest, TheGpuShapedPyramidGivesTheSameResult) {
-  for (const cv::Mat& img : {testImage(76), testImage(77, 333, 251)}) {
-    VulkanSift gpu(context()), cpu(context());
+  expectVariantIdentical(context(), 76, [](VulkanSift& gpu) {
     gpu.useBlurOutputs(4);
     gpu.useStore64(false);
     gpu.fuseSmallOctaves(false);
-    expectIdentical(gpu.extract(img), cpu.extract(img));
-  }
+  });
 }
 
 // The doubled base image by the polyphase kernels (resize and blur composed) against resize,
