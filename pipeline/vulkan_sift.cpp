@@ -139,7 +139,8 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
                           16,
                           image_wg,
                           {options.upsample ? 1u : 0u}});
-  usePolyphaseBase(options.upsample);
+  // CPU devices: its windows are sized for CPU lanes, and no GPU has run it yet.
+  usePolyphaseBase(options.upsample && context.device().isCpu());
   downsample_ = context.kernel(
       {"sift_downsample", shaders::sift_downsample, {Access::Texels4, Access::Write}, 16, image_wg, {}});
   fuseSmallOctaves(context.device().isCpu());

@@ -55,7 +55,8 @@ class VulkanSift : public FeatureExtractor {
   void useBlurOutputs(uint32_t outputs) { blur_.useOutputs(outputs); }
   /// With upsampling, the doubled base image by two kernels that resize and blur together
   /// (sift/upsample_rows.comp, upsample_columns.comp: half the rows of the row pass, and no
-  /// pass writing the doubled image), the default; else resized (sift/init.comp), then blurred.
+  /// pass writing the doubled image), the default on CPU devices; else resized
+  /// (sift/init.comp), then blurred.
   /// The two round at other points, so their levels differ by about a unit of 1/256. Ignored
   /// where the base blur's radius exceeds 13 (sigma over about 3.2); throws
   /// std::invalid_argument without upsampling.

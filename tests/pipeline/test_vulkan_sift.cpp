@@ -308,11 +308,15 @@ TEST_F(VulkanSiftTest, SixtyFourBitBlurStoresGiveTheSameResult) {
 }
 
 // A variant of the extractor (set up by `variant`) and the default agree bit for bit on two
-// images: one of the default size and one whose rows end in a partial octet.
-void expectVariantIdentical(Context& context, uint64_t seed,
-                            const std::function<void(VulkanSift&)>& variant) {
+// images: one of the default size and one whose rows end in a partial octet. `both` sets up
+// the two alike first.
+void expectVariantIdentical(
+    Context& context, uint64_t seed, const std::function<void(VulkanSift&)>& variant,
+    const std::function<void(VulkanSift&)>& both = [](VulkanSift&) {}) {
   for (const cv::Mat& img : {testImage(seed), testImage(seed + 1, 333, 251)}) {
     VulkanSift changed(context), standard(context);
+    both(changed);
+    both(standard);
     variant(changed);
     expectIdentical(changed.extract(img), standard.extract(img));
   }
@@ -326,12 +330,16 @@ TEST_F(VulkanSiftTest, OctetBlurReadsGiveTheSameResult) {
 
 // The pyramid as a GPU builds it (4 blur outputs per invocation, quads, 32-bit stores, every
 // octave on its own) is the one CPU drivers build, bit for bit: CI has no GPU to run it on.
+// Both resize the base image, then blur it, as GPUs do (usePolyphaseBase is for CPU devices).
 TEST_F(VulkanSiftTest, TheGpuShapedPyramidGivesTheSameResult) {
-  expectVariantIdentical(context(), 76, [](VulkanSift& gpu) {
-    gpu.useBlurOutputs(4);
-    gpu.useStore64(false);
-    gpu.fuseSmallOctaves(false);
-  });
+  expectVariantIdentical(
+      context(), 76,
+      [](VulkanSift& gpu) {
+        gpu.useBlurOutputs(4);
+        gpu.useStore64(false);
+        gpu.fuseSmallOctaves(false);
+      },
+      [](VulkanSift& any) { any.usePolyphaseBase(false); });
 }
 
 // The doubled base image by the polyphase kernels (resize and blur composed) against resize,
