@@ -386,7 +386,6 @@ void VulkanSift::record(int width, int height) {
   const int L = options_.octave_layers;
   const int first_octave = options_.upsample ? -1 : 0;
   const uint32_t n_octaves = static_cast<uint32_t>(octaves_.size());
-  const uint64_t image_bytes = uint64_t(width) * height;
 
   seq.begin();
   seq.timestamp("start");
