@@ -64,12 +64,27 @@ void MatchOptions::check() const {
                                 std::to_string(ratio));
 }
 
-cv::Mat descriptorsAsFloat(const cv::Mat& d, const char* what) {
-  if (d.empty()) return cv::Mat(0, kDescriptorLength, CV_32F);
+namespace {
+void requireDescriptors(const cv::Mat& d, const char* what) {
   if (d.dims != 2 || d.cols != kDescriptorLength || (d.type() != CV_32FC1 && d.type() != CV_8UC1))
     throw std::invalid_argument(std::string(what) + " descriptors must be CV_32FC1 or CV_8UC1 with " +
                                 std::to_string(kDescriptorLength) + " columns, one row each; got " +
                                 describeMat(d));
+}
+}  // namespace
+
+cv::Mat descriptorsAsBytes(const cv::Mat& d, const char* what) {
+  if (d.empty()) return cv::Mat(0, kDescriptorLength, CV_8U);
+  requireDescriptors(d, what);
+  if (d.type() == CV_8UC1) return d.isContinuous() ? d : d.clone();
+  cv::Mat bytes;
+  d.convertTo(bytes, CV_8U);
+  return bytes;
+}
+
+cv::Mat descriptorsAsFloat(const cv::Mat& d, const char* what) {
+  if (d.empty()) return cv::Mat(0, kDescriptorLength, CV_32F);
+  requireDescriptors(d, what);
   cv::Mat f;
   if (d.type() == CV_8UC1) {
     d.convertTo(f, CV_32F);

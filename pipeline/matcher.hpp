@@ -50,6 +50,9 @@ struct NearestTwo {
 /// when it already is one). Accepted: CV_32FC1 or CV_8UC1 with 128 columns, or an empty
 /// matrix (no descriptors, any type). Throws std::invalid_argument naming `what` otherwise.
 cv::Mat descriptorsAsFloat(const cv::Mat& descriptors, const char* what);
+/// The same check, returning a continuous CV_8U N x 128 matrix (a view when it already is
+/// one; float values rounded and saturated, exact for SIFT's integers 0..255).
+cv::Mat descriptorsAsBytes(const cv::Mat& descriptors, const char* what);
 
 /// Lowe's ratio test on 2-NN results: a cv::DMatch{queryIdx, trainIdx, L2 distance} for each
 /// query whose nearest passes (best_distance < ratio * second_distance), by queryIdx.
@@ -144,7 +147,6 @@ class VulkanMatcher : public DescriptorMatcher {
   const MatcherShape& shape() const { return shape_; }
 
  private:
-
   Context& context_;
   MatcherShape shape_;
   std::shared_ptr<const Kernel> knn_float_, knn_bytes_, merge_;

@@ -12,18 +12,6 @@
 namespace jaguar {
 namespace {
 
-// N x 128 CV_8U: the descriptors hold integers 0..255 (pipeline/features.hpp), so exact.
-cv::Mat asBytes(const cv::Mat& d, const char* what) {
-  if (d.empty()) return cv::Mat(0, kDescriptorLength, CV_8U);
-  if (d.cols != kDescriptorLength || (d.type() != CV_8UC1 && d.type() != CV_32FC1))
-    throw std::invalid_argument(std::string("guidedMatches: ") + what +
-                                " descriptors must be N x 128, CV_8U or CV_32F");
-  if (d.type() == CV_8UC1) return d.isContinuous() ? d : d.clone();
-  cv::Mat bytes;
-  d.convertTo(bytes, CV_8U);
-  return bytes;
-}
-
 // H p, or nothing where p lies behind the camera (w <= 0) or the result is not finite.
 std::optional<cv::Point2d> project(const cv::Matx33d& H, double x, double y) {
   const double w = H(2, 0) * x + H(2, 1) * y + H(2, 2);
@@ -104,7 +92,8 @@ std::vector<cv::DMatch> guidedMatches(std::span<const Keypoint> frame, const cv:
     throw std::invalid_argument("guidedMatches: one descriptor row per keypoint");
   std::vector<cv::DMatch> out;
   if (frame.empty() || reference.empty()) return out;
-  const cv::Mat fd = asBytes(frame_descriptors, "frame"), rd = asBytes(reference_descriptors, "reference");
+  const cv::Mat fd = descriptorsAsBytes(frame_descriptors, "guidedMatches: frame"),
+                rd = descriptorsAsBytes(reference_descriptors, "guidedMatches: reference");
 
   // The frame's keypoints in a grid of radius-sized cells: a projection's neighbours lie in
   // the 3 x 3 cells around it.
