@@ -57,11 +57,10 @@ cv::Mat CpuGaussianBlur::blur(const cv::Mat& image, double sigma) {
   return out;
 }
 
-DeviceBlur::DeviceBlur(Context& context, BlurStorage storage)
-    : context_(context), storage_(storage), outputs_(context.device().isCpu() ? 16 : 4) {
+DeviceBlur::DeviceBlur(Context& context, BlurStorage storage) : context_(context), storage_(storage) {
   const DeviceInfo& dev = context.device();
+  useOutputs(dev.isCpu() ? 16 : 4);
   if (storage == BlurStorage::Fixed16) useStore64(dev.isCpu() && dev.shader_int64);
-  octets_ = storage == BlurStorage::Fixed16 && outputs_ % 8 == 0;
 }
 
 void DeviceBlur::useOutputs(uint32_t outputs) {

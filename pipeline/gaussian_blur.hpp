@@ -80,7 +80,7 @@ class DeviceBlur {
   const Kernel& kernel(int radius, Pass pass, int edge_pad = 0, int edge_segments = 1);
   Context& context_;
   BlurStorage storage_;
-  uint32_t outputs_;
+  uint32_t outputs_ = 0;  // set by useOutputs
   bool store64_ = false;
   bool octets_ = false;
   std::map<int, std::shared_ptr<const Kernel>> kernels_;

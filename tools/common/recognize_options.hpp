@@ -28,7 +28,8 @@ inline void addRetryOptions(CLI::App& app, RecognizeOptions& options) {
                  "voting: last, still without a match, verify the paper's Fisher-vector shortlist of the "
                  "full-size frame's features (on/off)")
       ->type_name("{on,off}")
-      ->default_str("on");  // CLI11 reads on/off (and true/false, 1/0) as a bool
+      ->default_str(options.fisher_retry ? "on"
+                                         : "off");  // CLI11 reads on/off (and true/false, 1/0) as a bool
 }
 
 /// --guided-min, --plausible-views and --min-cells.
