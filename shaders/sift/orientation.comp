@@ -3,6 +3,11 @@
 // peak search after it): a 36-bin histogram of Gaussian-weighted gradients, smoothed, and one
 // keypoint per peak >= 0.8 of the maximum, appended to the oriented list. One invocation per
 // extremum; dispatched indirectly with the octave's count.
+//
+// A patch's rows and columns grow with its extremum's scale (radius 4.5 scale: 9 to 18 in
+// an octave), and a subgroup runs as long as its largest patch: CPU drivers run every lane
+// through it. So each workgroup first orders its extrema by radius, and invocation j takes
+// the j-th smallest: a subgroup's lanes then walk patches of about one size.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 #include "sift/sift_common.glsl"
@@ -26,6 +31,8 @@ const float ORI_SIG = 1.5;           // SIFT_ORI_SIG_FCTR
 const float PEAK_RATIO = 0.8;        // SIFT_ORI_PEAK_RATIO
 
 layout(constant_id = 3) const bool ONE_RANGE = true;
+shared int s_radius[gl_WorkGroupSize.x];  // per invocation: its extremum's patch radius
+shared uint s_order[gl_WorkGroupSize.x];  // rank -> invocation
 #include "sift/levels.glsl"  // bindings 0 .. 5: the octave's Gaussian levels
 #include "sift/row_gradients.glsl"
 
@@ -38,10 +45,29 @@ void orientationSample(float w, vec2 g, out int bin, out float v) {
   v = w * sqrt(g.x * g.x + g.y * g.y);
 }
 
+// The item of the octave's segment (from `start`, `count` long) this invocation takes: the
+// workgroup's items ranked by patch radius (ties by position, missing items last), the j-th
+// smallest to invocation j. Every invocation of the workgroup must call it.
+uint rankedItem(uint start, uint count) {
+  const uint lid = gl_LocalInvocationID.x, i = gl_GlobalInvocationID.x;
+  s_radius[lid] = i < count && start + i < capacity ? cvRound(ORI_RADIUS * refined[start + i].scale) : 0x7fffffff;
+  barrier();
+  const int r = s_radius[lid];
+  uint rank = 0u;
+  for (uint j = 0u; j < gl_WorkGroupSize.x; ++j) {
+    const int rj = s_radius[j];
+    rank += (rj < r || (rj == r && j < lid)) ? 1u : 0u;
+  }
+  s_order[rank] = lid;
+  barrier();
+  return gl_WorkGroupID.x * gl_WorkGroupSize.x + s_order[lid];
+}
+
 void main() {
-  const uint i = gl_GlobalInvocationID.x;
-  const uint index = control.lists[SIFT_REFINED].start[octave] + i;
-  if (i >= control.lists[SIFT_REFINED].count[octave] || index >= capacity) return;
+  const uint start = control.lists[SIFT_REFINED].start[octave], count = control.lists[SIFT_REFINED].count[octave];
+  const uint i = rankedItem(start, count);
+  const uint index = start + i;
+  if (i >= count || index >= capacity) return;
   SiftKeypoint k = refined[index];
 
   const float sigma = ORI_SIG * k.scale;
