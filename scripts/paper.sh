@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # The paper's experiments, one command each (after scripts/build.sh):
-#   bash scripts/paper.sh synth      # 10,000 synthetic covers + 600 query photos
+#   bash scripts/paper.sh synth      # 10,000 synthetic covers + 1,800 query photos (600 published)
 #   bash scripts/paper.sh index      # two indexes: the 10,000 synthetic covers alone (synthetic
 #                                    # queries), and all ../shared/data/refs + them (real queries)
 #   bash scripts/paper.sh accuracy   # jaguar-eval: synthetic queries and every real query set
+#   bash scripts/paper.sh heldout    # jaguar-eval on the generator's next 1,200 queries (held out)
 #   bash scripts/paper.sh latency    # jaguar-bench latency: per stage, Vulkan vs CPU, 100 requests
 #   bash scripts/paper.sh scaling    # jaguar-bench scaling: 1..10 clients, 1..10 server processes
 # Environment: DATA (default ../shared/data), WORK (default build/paper: the set and the
@@ -25,9 +26,17 @@ case "${1:-}" in
     need "$DATA/refs/imagenet" "the real photos (see ../shared/data/README.md)"
     # Clutter and the covers of `none` queries come from other photos than the covers' crops:
     # otherwise a frame's clutter shows indexed content and the ground truth is ambiguous.
-    "$bin/tools/jaguar-synth" --out "$WORK/synth10k" --covers 10000 --queries 600 \
+    # 1,800 queries: the first 600 (queries.csv) are the published set, the next two 600 are
+    # held out (queries_validation.csv, queries_test.csv; see `heldout`).
+    "$bin/tools/jaguar-synth" --out "$WORK/synth10k" --covers 10000 --queries 1800 \
       --sources "$DATA/refs/imagenet" --clutter "$DATA/refs/dvd" --clutter "$DATA/refs/paintings" \
       --clutter "$DATA/refs/books" --preview "$DOCS/synth_preview.png"
+    csv="$WORK/synth10k/queries.csv"
+    for part in "validation 601 1200" "test 1201 1800" "published 1 600"; do
+      set -- $part
+      awk -v from="$2" -v to="$3" 'NR == 1 || (NR - 1 >= from && NR - 1 <= to)' "$csv" > "$WORK/synth10k/queries_$1.csv"
+    done
+    mv "$WORK/synth10k/queries_published.csv" "$csv"
     ;;
   index)
     need "$WORK/synth10k/covers.csv" "run: bash scripts/paper.sh synth"
@@ -57,8 +66,19 @@ case "${1:-}" in
         --group-by-prefix --gallery "$DOCS/failures_$set.png" --references "$DATA/refs"
     done
     ;;
+  heldout)
+    need "$synth_index" "run: bash scripts/paper.sh index"
+    need "$WORK/synth10k/queries_test.csv" "run: bash scripts/paper.sh synth"
+    # Queries no setting was chosen on (test) and those the verification checks were chosen
+    # on besides the published ones (validation); the default voting shortlist.
+    for set in validation test; do
+      echo "== synthetic $set"
+      "$bin/tools/jaguar-eval" --index "$synth_index" --queries "$WORK/synth10k/queries_$set.csv" --k 1-10 \
+        --mode voting --threads 2 --backend "$BACKEND" --json "$DOCS/accuracy_synthetic_$set.json"
+    done
+    ;;
   latency)
-    need "$index" "run: bash scripts/paper.sh index"
+    need "$synth_index" "run: bash scripts/paper.sh index"
     # The default (voting) and the paper's shortlist, one run after the other.
     "$bin/tools/jaguar-bench" latency --index "$synth_index" "$WORK/synth10k/queries.csv" --requests 100 \
       --json "$DOCS/latency.json"
@@ -66,12 +86,12 @@ case "${1:-}" in
       --mode paper --json "$DOCS/latency_paper.json"
     ;;
   scaling)
-    need "$index" "run: bash scripts/paper.sh index"
+    need "$synth_index" "run: bash scripts/paper.sh index"
     "$bin/tools/jaguar-bench" scaling --index "$synth_index" "$WORK/synth10k/queries.csv" --max 10 --requests 30 \
       --backend vulkan --plot "$DOCS/scaling.png" --json "$DOCS/scaling.json"
     ;;
   *)
-    sed -n 2,11p "$0" | sed 's/^# \{0,1\}//'
+    sed -n 2,12p "$0" | sed 's/^# \{0,1\}//'
     exit 2
     ;;
 esac
