@@ -45,12 +45,15 @@ void orientationSample(float w, vec2 g, out int bin, out float v) {
   v = w * sqrt(g.x * g.x + g.y * g.y);
 }
 
+// The patch radius of an extremum of this scale (calcOrientationHist's), in octave pixels.
+int patchRadius(float scale) { return cvRound(ORI_RADIUS * scale); }
+
 // The item of the octave's segment (from `start`, `count` long) this invocation takes: the
 // workgroup's items ranked by patch radius (ties by position, missing items last), the j-th
 // smallest to invocation j. Every invocation of the workgroup must call it.
 uint rankedItem(uint start, uint count) {
   const uint lid = gl_LocalInvocationID.x, i = gl_GlobalInvocationID.x;
-  s_radius[lid] = i < count && start + i < capacity ? cvRound(ORI_RADIUS * refined[start + i].scale) : 0x7fffffff;
+  s_radius[lid] = i < count && start + i < capacity ? patchRadius(refined[start + i].scale) : 0x7fffffff;
   barrier();
   const int r = s_radius[lid];
   uint rank = 0u;
@@ -71,7 +74,7 @@ void main() {
   SiftKeypoint k = refined[index];
 
   const float sigma = ORI_SIG * k.scale;
-  const int radius = cvRound(ORI_RADIUS * k.scale);
+  const int radius = patchRadius(k.scale);
   const float expf_scale = -1.0 / (2.0 * sigma * sigma);
   float temphist[BINS];
   for (int b = 0; b < BINS; ++b) temphist[b] = 0.0;
