@@ -32,11 +32,10 @@ case "${1:-}" in
       --sources "$DATA/refs/imagenet" --clutter "$DATA/refs/dvd" --clutter "$DATA/refs/paintings" \
       --clutter "$DATA/refs/books" --preview "$DOCS/synth_preview.png"
     csv="$WORK/synth10k/queries.csv"
-    for part in "validation 601 1200" "test 1201 1800" "published 1 600"; do
-      set -- $part
-      awk -v from="$2" -v to="$3" 'NR == 1 || (NR - 1 >= from && NR - 1 <= to)' "$csv" > "$WORK/synth10k/queries_$1.csv"
-    done
-    mv "$WORK/synth10k/queries_published.csv" "$csv"
+    rows() { awk -v from="$1" -v to="$2" 'NR == 1 || (NR - 1 >= from && NR - 1 <= to)' "$csv"; }  # header + rows from..to
+    rows 601 1200 > "$WORK/synth10k/queries_validation.csv"
+    rows 1201 1800 > "$WORK/synth10k/queries_test.csv"
+    rows 1 600 > "$csv.tmp" && mv "$csv.tmp" "$csv"
     ;;
   index)
     need "$WORK/synth10k/covers.csv" "run: bash scripts/paper.sh synth"
