@@ -90,7 +90,7 @@ case "${1:-}" in
       --backend vulkan --plot "$DOCS/scaling.png" --json "$DOCS/scaling.json"
     ;;
   *)
-    sed -n 2,12p "$0" | sed 's/^# \{0,1\}//'
+    awk 'NR > 1 && !/^#/ { exit } NR > 1' "$0" | sed 's/^# \{0,1\}//'  # the comment block above
     exit 2
     ;;
 esac
