@@ -222,10 +222,12 @@ void VulkanSift::usePolyphaseBase(bool polyphase) {
       upsample_columns_[border] = kernel("sift_upsample_columns", shaders::sift_upsample_columns, border);
     }
   polyphase_ = polyphase;
+  recorded_ = false;
 }
 
 void VulkanSift::fuseSmallOctaves(bool fuse) {
   fuse_small_ = fuse;
+  recorded_ = false;
   prepared_width_ = prepared_height_ = 0;  // the octaves' buffers change
   if (!fuse || small_octaves_) return;
   // Made on first use only: GPUs take the per-level kernels.
@@ -264,10 +266,12 @@ void VulkanSift::usePairedBins(bool paired) {
                          sizeof(KeypointPush),
                          {std::max(1u, context_.device().subgroup_size), 1, 1},  // one subgroup per keypoint
                          {one_range}});
+  recorded_ = false;
 }
 
 void VulkanSift::prepare(int width, int height) {
   if (width == prepared_width_ && height == prepared_height_) return;
+  recorded_ = false;
   const DeviceInfo& dev = context_.device();
   const int base_w = options_.upsample ? width * 2 : width, base_h = options_.upsample ? height * 2 : height;
   const int first_octave = options_.upsample ? -1 : 0;
@@ -540,7 +544,12 @@ Features VulkanSift::extract(const cv::Mat& image) {
   auto* dst = static_cast<uint8_t*>(upload_to.mapped());
   const size_t pitch = inputPitch(gray.cols);
   for (int y = 0; y < gray.rows; ++y) std::memcpy(dst + size_t(y) * pitch, gray.ptr(y), gray.cols);
-  record(gray.cols, gray.rows);
+  if (recorded_ && sequence_.canResubmit()) {
+    sequence_.resubmit();
+  } else {
+    record(gray.cols, gray.rows);
+    recorded_ = true;
+  }
   sequence_.wait();
   times_ = sequence_.stageTimes();
 

@@ -112,13 +112,14 @@ void Sequence::requireRecording(const char* what) const {
 void Sequence::begin() {
   if (phase_ == Phase::Submitted) wait();
   if (phase_ == Phase::Recording) throw VulkanError("Sequence::begin called twice without submit()");
+  recorded_ = false;
   check(vkResetCommandBuffer(commands_, 0), "resetting a command buffer");
   for (VkDescriptorPool p : pools_) vkResetDescriptorPool(context_.handle(), p, 0);
   pool_in_use_ = 0;
   for (VkBufferView v : views_) vkDestroyBufferView(context_.handle(), v, nullptr);
   views_.clear();
+  // Not one-time-submit: resubmit() runs the recording again.
   VkCommandBufferBeginInfo info{VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO};
-  info.flags = VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT;
   check(vkBeginCommandBuffer(commands_, &info), "beginning a command buffer");
   // Queries must be reset before every reuse; doing it in the command buffer keeps it
   // ordered with the writes below.
@@ -356,6 +357,17 @@ void Sequence::submit() {
     record(b);
   }
   check(vkEndCommandBuffer(commands_), "recording commands");
+  recorded_ = true;
+  check(vkResetFences(context_.handle(), 1, &fence_), "resetting a fence");
+  context_.submit(commands_, fence_);
+  phase_ = Phase::Submitted;
+}
+
+void Sequence::resubmit() {
+  if (!canResubmit())
+    throw VulkanError(phase_ == Phase::Recording ? "Sequence::resubmit called while recording"
+                                                 : "Sequence::resubmit called before any submit()");
+  if (phase_ == Phase::Submitted) wait();  // the command buffer must not be pending
   check(vkResetFences(context_.handle(), 1, &fence_), "resetting a fence");
   context_.submit(commands_, fence_);
   phase_ = Phase::Submitted;

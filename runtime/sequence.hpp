@@ -115,6 +115,13 @@ class Sequence {
 
   /// Ends recording and submits (returns at once).
   void submit();
+  /// Submits the commands of the last begin() .. submit() again, as they were recorded: the
+  /// same dispatches over the same buffer ranges, for work repeated on new contents of those
+  /// buffers without recording it anew (returns at once; wait() as after submit()). Throws
+  /// VulkanError while recording or before anything was submitted.
+  void resubmit();
+  /// Whether resubmit() can run: something was submitted since the last begin().
+  bool canResubmit() const { return phase_ != Phase::Recording && recorded_; }
   /// Waits for the submission to finish and reads the timestamps.
   void wait();
   /// submit() then wait().
@@ -163,6 +170,7 @@ class Sequence {
   BarrierTracker tracker_;
   bool automatic_barriers_ = true;
   bool wrote_ = false;
+  bool recorded_ = false;  ///< commands_ holds a whole recording (for resubmit)
   uint32_t dispatches_ = 0, barriers_ = 0;
   Phase phase_ = Phase::Idle;
 };

@@ -271,6 +271,31 @@ void expectIdentical(const Features& a, const Features& b) {
   EXPECT_EQ(cv::norm(a.descriptors, b.descriptors, cv::NORM_INF), 0.0);
 }
 
+// extract() submits its recorded commands again for another image of the same size, and
+// records anew when the size or a setting changes: every result is what a new extractor gives.
+TEST_F(VulkanSiftTest, ReusedRecordingsGiveWhatNewExtractorsGive) {
+  const cv::Mat a = testImage(81), b = testImage(82), c = testImage(83, 333, 251);
+  auto fresh = [&](const cv::Mat& img, bool polyphase) {
+    VulkanSift s(context());
+    s.usePolyphaseBase(polyphase);
+    return s.extract(img);
+  };
+  const bool polyphase = context().device().isCpu();  // the default
+  VulkanSift reused(context());
+  reused.extract(a);
+  expectIdentical(reused.extract(b), fresh(b, polyphase));  // the recording of a, resubmitted
+  expectIdentical(reused.extract(c), fresh(c, polyphase));  // another size
+  expectIdentical(reused.extract(b), fresh(b, polyphase));  // and back
+  reused.usePolyphaseBase(!polyphase);
+  const Features changed = reused.extract(b), before = fresh(b, polyphase);
+  expectIdentical(changed, fresh(b, !polyphase));
+  bool differs = changed.size() != before.size();  // the setting did change the result
+  for (size_t i = 0; !differs && i < changed.size(); ++i)
+    differs = changed.keypoints[i].x != before.keypoints[i].x || changed.keypoints[i].y != before.keypoints[i].y;
+  differs = differs || cv::norm(changed.descriptors, before.descriptors, cv::NORM_INF) > 0;
+  EXPECT_TRUE(differs);
+}
+
 TEST_F(VulkanSiftTest, PerLayerBindingsGiveTheSameResult) {
   cv::Mat img = testImage(70);
   VulkanSift one(context()), split(context());

@@ -131,6 +131,46 @@ TEST_F(SequenceTest, CopiesAndFillsWithOffsets) {
   }
 }
 
+// resubmit() runs the recorded commands again on what the buffers hold now: new input gives
+// new output, timestamps included, without recording.
+TEST_F(SequenceTest, ResubmitRunsTheSameCommandsOnNewContents) {
+  Context& ctx = context();
+  const uint32_t n = 5000;
+  Buffer a(ctx, n * 4, MemoryUsage::Device, "a"), b(ctx, n * 4, MemoryUsage::Device, "b");
+  auto k = copyKernel();
+  Sequence seq(ctx);
+  EXPECT_FALSE(seq.canResubmit());
+  EXPECT_THROW(seq.resubmit(), VulkanError);  // nothing recorded yet
+  seq.begin();
+  EXPECT_THROW(seq.resubmit(), VulkanError);  // while recording
+  seq.timestamp("start");
+  seq.fill(b, test::kPoison);
+  seq.dispatch(*k, {a, b}, {k->groupsFor(n)}, n);
+  seq.timestamp("copy");
+  const auto first = test::randomFloats(n, 1), second = test::randomFloats(n, 2);
+  upload<float>(ctx, a, first);
+  seq.eval();
+  EXPECT_EQ(download<float>(ctx, b, n), first);
+  for (const auto& data : {second, first}) {
+    ASSERT_TRUE(seq.canResubmit());
+    upload<float>(ctx, a, data);
+    seq.resubmit();
+    seq.wait();
+    EXPECT_EQ(download<float>(ctx, b, n), data);
+    if (ctx.device().timestamp_valid_bits) {
+      ASSERT_EQ(seq.stageTimes().size(), 1u);
+      EXPECT_GT(seq.stageTimes()[0].ms, 0.0);
+    }
+  }
+  seq.resubmit();
+  seq.resubmit();  // while the first is pending: waits for it, then submits
+  seq.wait();
+  EXPECT_EQ(seq.dispatchCount(), 1u);
+  seq.begin();  // a new recording ends the old one
+  EXPECT_FALSE(seq.canResubmit());
+  seq.eval();
+}
+
 TEST_F(SequenceTest, MisuseIsAnErrorNotACrash) {
   Context& ctx = context();
   Sequence seq(ctx);
