@@ -54,19 +54,25 @@ struct SmallOctavesPush {
 };
 static_assert(sizeof(SmallOctavesPush) <= 128);
 
+// Row o of the octave table (shaders/sift/octaves.glsl): two uvec4 texels.
+struct OctaveRow {
+  uint32_t width, height, pitch, pad0;
+  uint32_t level_base, level_texels, seen_word, pad1;  // in 4-byte texels
+};
 struct DetectPush {
-  int32_t width, height, pitch, octave;
+  int32_t width, height, pitch, octave, segment;
   float threshold;
   uint32_t capacity, level_texels;
 };
+// The later stages: `segment` of the lists, `base0` where their level binding starts.
 struct RefinePush {
-  int32_t width, height, pitch, octave, first_octave;
+  int32_t segment, first_octave;
   float contrast_threshold, edge_threshold, sigma;
-  uint32_t capacity, level_texels, seen_word;
+  uint32_t capacity, base0;
 };
 struct KeypointPush {
-  int32_t width, height, pitch, octave;
-  uint32_t capacity, level_texels;
+  int32_t segment;
+  uint32_t capacity, base0;
 };
 struct ArgsPush {
   uint32_t octaves, capacity;
@@ -160,14 +166,14 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
     refine_[one_range] =
         context.kernel({"sift_refine",
                         shaders::sift_refine,
-                        {T, T, T, T, T, T, Access::Read, Access::Write, Access::ReadWrite, Access::ReadWrite},
+                        {T, T, T, T, T, T, Access::Read, Access::Write, Access::ReadWrite, Access::ReadWrite, T4},
                         sizeof(RefinePush),
                         list_wg,
                         {layers, one_range}});
     orientation_[one_range] =
         context.kernel({"sift_orientation",
                         shaders::sift_orientation,
-                        {T, T, T, T, T, T, Access::Read, Access::Write, Access::ReadWrite},
+                        {T, T, T, T, T, T, Access::Read, Access::Write, Access::ReadWrite, T4},
                         sizeof(KeypointPush),
                         list_wg,
                         {one_range}});
@@ -262,7 +268,7 @@ void VulkanSift::usePairedBins(bool paired) {
         context_.kernel({paired ? "sift_descriptor_paired" : "sift_descriptor",
                          paired ? shaders::sift_descriptor_paired : shaders::sift_descriptor,
                          {Access::Texels, Access::Texels, Access::Texels, Access::Texels, Access::Texels,
-                          Access::Texels, Access::Read, Access::Write, Access::Read},
+                          Access::Texels, Access::Read, Access::Write, Access::Read, Access::Texels4},
                          sizeof(KeypointPush),
                          {std::max(1u, context_.device().subgroup_size), 1, 1},  // one subgroup per keypoint
                          {one_range}});
@@ -307,12 +313,8 @@ void VulkanSift::prepare(int width, int height) {
   while (fuse_small_ && first_small > 1 && sizes.size() - first_small < kMaxSmallOctaves &&
          uint64_t(sizes[first_small - 1].first) * sizes[first_small - 1].second <= kSmallOctavePixels)
     --first_small;
-  std::vector<Buffer> old = std::move(octave_levels_);
-  old.resize(std::max<size_t>(old.size(), size_t(n_octaves)));
-  octave_levels_.clear();
-  octave_levels_.resize(n_octaves);
   octaves_.clear();
-  uint64_t small_bytes = 0, seen_words = 0;
+  uint64_t all_bytes = 0, seen_words = 0;  // every octave's levels, one after the other
   for (int o = 0; o < n_octaves; ++o) {
     Octave oct;
     oct.width = sizes[o].first;
@@ -322,21 +324,47 @@ void VulkanSift::prepare(int width, int height) {
     seen_words += oct.seenWords(L);
     oct.level_bytes = blur_.imageBytes(oct.pitch, oct.height);
     oct.level_stride = alignUp(oct.level_bytes, align);
-    if (size_t(o) < first_small) {
+    all_bytes += oct.level_stride * (L + 3);
+    octaves_.push_back(oct);
+  }
+  // Where every octave's levels fit one texel binding (14 MB at 400x533), they share one
+  // buffer, and each stage after the pyramid is one dispatch for all octaves: on CPU drivers
+  // a dispatch costs tens of microseconds, and the small octaves' dispatches were mostly that.
+  // Else each octave before the fused small ones has a buffer (and dispatches) of its own.
+  one_binding_ = all_bytes <= rangeLimit();
+  std::vector<Buffer> old = std::move(octave_levels_);
+  old.resize(std::max<size_t>(old.size(), size_t(n_octaves)));
+  octave_levels_.clear();
+  octave_levels_.resize(n_octaves);
+  uint64_t shared_bytes = 0;  // of shared_levels_
+  for (size_t o = 0; o < octaves_.size(); ++o) {
+    Octave& oct = octaves_[o];
+    if (one_binding_ || o >= first_small) {
+      oct.base = shared_bytes;
+      shared_bytes += oct.level_stride * (L + 3);
+    } else {
       octave_levels_[o] = reuse(std::move(old[o]), oct.level_stride * (L + 3), MemoryUsage::Device,
                                 "sift octave " + std::to_string(o));
       oct.levels = &octave_levels_[o];
-    } else {
-      oct.base = small_bytes;
-      small_bytes += oct.level_stride * (L + 3);
     }
-    octaves_.push_back(oct);
   }
-  if (first_small < sizes.size()) {
-    small_bytes += octaves_[first_small].level_stride;  // the scratch image, after the levels
-    small_levels_ = reuse(std::move(small_levels_), small_bytes, MemoryUsage::Device, "sift small octaves");
-    for (size_t o = first_small; o < sizes.size(); ++o) octaves_[o].levels = &small_levels_;
+  if (first_small < sizes.size()) shared_bytes += octaves_[first_small].level_stride;  // fused octaves' scratch
+  if (shared_bytes) {
+    shared_levels_ = reuse(std::move(shared_levels_), shared_bytes, MemoryUsage::Device,
+                           one_binding_ ? "sift levels" : "sift small octaves");
+    for (size_t o = 0; o < octaves_.size(); ++o)
+      if (one_binding_ || o >= first_small) octaves_[o].levels = &shared_levels_;
   }
+  // The kernels after the pyramid read each octave's size and place from this table.
+  std::vector<OctaveRow> table(octaves_.size());
+  for (size_t o = 0; o < octaves_.size(); ++o) {
+    const Octave& oct = octaves_[o];
+    table[o] = {uint32_t(oct.width),        uint32_t(oct.height), uint32_t(oct.pitch), 0, uint32_t(oct.base / 4),
+                uint32_t(oct.level_stride / 4), oct.seen_word,        0};
+  }
+  octave_table_ = reuse(std::move(octave_table_), table.size() * sizeof(OctaveRow), MemoryUsage::Device,
+                        "sift octave table");
+  upload(context_, octave_table_, table.data(), table.size() * sizeof(OctaveRow));
   first_small_ = first_small;
   seen_ = reuse(std::move(seen_), seen_words * 4, MemoryUsage::Device, "sift refined positions");
   input_ = reuse(std::move(input_), inputPitch(width) * height, MemoryUsage::Device, "sift input");
@@ -421,8 +449,10 @@ void VulkanSift::record(int width, int height) {
                    oct.height, oct.pitch, level_sigmas_[i]);
   }
   if (first_small_ < n_octaves) {
+    // Bound from the first fused octave on: offsets in the push constants are relative to it.
+    const uint64_t from = octaves_[first_small_].base;
     const Octave& last = octaves_.back();
-    const uint64_t scratch = last.base + last.level_stride * (L + 3);  // after the fused levels
+    const uint64_t scratch = last.base + last.level_stride * (L + 3) - from;  // after the fused levels
     SmallOctavesPush push{octaves_[first_small_ - 1].pitch,
                           static_cast<int32_t>(n_octaves - first_small_),
                           static_cast<int32_t>(scratch / 8),
@@ -433,89 +463,93 @@ void VulkanSift::record(int width, int height) {
       int32_t* row = push.octaves[o - first_small_];
       row[0] = oct.width;
       row[1] = oct.height;
-      row[2] = static_cast<int32_t>(oct.base / 8);
+      row[2] = static_cast<int32_t>((oct.base - from) / 8);
       row[3] = static_cast<int32_t>(oct.level_stride / 8);
     }
-    seq.dispatch(*small_octaves_, {octaves_[first_small_ - 1].level(L), small_levels_, blur_weights_}, {1},
-                 push);
+    seq.dispatch(*small_octaves_,
+                 {octaves_[first_small_ - 1].level(L),
+                  BufferRange(shared_levels_, from, scratch + octaves_[first_small_].level_stride),
+                  blur_weights_},
+                 {1}, push);
   }
   seq.timestamp("pyramid");
 
-  // The kernels after the pyramid read all L + 3 levels: in one binding when they fit it (the
-  // other five alias it, unread), else one per level (levels past L + 2 alias the last). The
-  // limit is counted in 4-byte texels, so detection's 16-byte texels fit whenever it holds.
-  const uint64_t range_limit =
-      std::min<uint64_t>(context_.device().max_texel_buffer_elements * 4, binding_limit_);
-  struct LevelBindings {
-    uint32_t one_range;  // the kernel variant
-    std::array<BufferRange, 6> levels;
-  };
-  auto levelBindings = [&](const Octave& oct) {
-    const BufferRange all = oct.levelSpan(0, L + 2);
-    LevelBindings b{all.bytes() <= range_limit ? 1u : 0u, {}};
-    for (int i = 0; i < 6; ++i) b.levels[i] = b.one_range ? all : oct.level(std::min(i, L + 2));
-    return b;
-  };
-
   // Only octaves with pixels inside the 5-pixel border can hold keypoints: the first
-  // `searched` (the octaves shrink). The later stages skip the others' dispatches too (each
-  // costs tens of microseconds on CPU drivers, even with nothing to do).
+  // `searched` (the octaves shrink). The later stages skip the others.
   uint32_t searched = 0;
   while (searched < n_octaves && octaves_[searched].width > 10 && octaves_[searched].height > 10) ++searched;
 
-  // Extrema, octave after octave so that each octave's detections are one segment.
+  // Extrema, octave after octave, each octave's parameters push constants, its levels in one
+  // binding where they fit it (the other five alias it, unread), else one per level (levels
+  // past L + 2 alias the last).
+  auto levelBindings = [&](const Octave& first, const Octave& last, uint32_t& one_range) {
+    const BufferRange all(*first.levels, first.base,
+                          last.base + last.level_stride * (L + 2) + last.level_bytes - first.base);
+    one_range = all.bytes() <= rangeLimit() ? 1u : 0u;
+    std::array<BufferRange, 6> levels;
+    for (int i = 0; i < 6; ++i) levels[i] = one_range ? all : first.level(std::min(i, L + 2));
+    return levels;
+  };
+  // The stages after detection run once per group of octaves: all of them in one dispatch
+  // where their levels share one binding (one_binding_), else octave by octave. A group's
+  // items form one segment of each list (the lists' per-octave slots then count segments).
+  const uint32_t group_size = one_binding_ ? std::max(searched, 1u) : 1, segments = (searched + group_size - 1) / group_size;
   const float threshold = std::floor(0.5 * options_.contrast_threshold / L * 255);
   for (uint32_t o = 0; o < searched; ++o) {
     const Octave& oct = octaves_[o];
     const uint32_t inner_h = static_cast<uint32_t>(oct.height - 10);
     // Invocation g tests pixels 8g + 1 .. 8g + 8 (those of them in 5 .. width - 6).
     const uint32_t per_row = static_cast<uint32_t>(oct.width + 1) / kDetectPixels;
-    const LevelBindings b = levelBindings(oct);
-    const auto& g = b.levels;
-    seq.dispatch(*detect_[b.one_range], {g[0], g[1], g[2], g[3], g[4], g[5], detected_, control_},
+    uint32_t one_range = 0;
+    const auto g = levelBindings(oct, oct, one_range);
+    seq.dispatch(*detect_[one_range], {g[0], g[1], g[2], g[3], g[4], g[5], detected_, control_},
                  {(per_row + kKeypointWorkgroup - 1) / kKeypointWorkgroup, inner_h, 1},
-                 DetectPush{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), threshold, capacity_,
-                            oct.levelTexels(Access::Texels4)});
+                 DetectPush{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o),
+                            static_cast<int32_t>(o / group_size), threshold, capacity_,
+                            static_cast<uint32_t>(oct.level_stride / 16)});
   }
   seq.timestamp("detect");
 
-  // Each later stage: arguments from the previous list's counts, then one indirect dispatch
-  // per octave over that octave's segment.
-  const ArgsPush args_push{n_octaves, capacity_};
+  struct Group {
+    int32_t segment;
+    uint32_t one_range, base0;
+    std::array<BufferRange, 6> levels;
+  };
+  std::vector<Group> groups;
+  for (uint32_t o = 0; o < searched; o += group_size) {
+    Group g{static_cast<int32_t>(o / group_size), 0, static_cast<uint32_t>(octaves_[o].base / 4), {}};
+    g.levels = levelBindings(octaves_[o], octaves_[o + group_size - 1], g.one_range);
+    groups.push_back(g);
+  }
+
+  // Each later stage: arguments from the previous list's segment counts, then one indirect
+  // dispatch per group over its segment.
+  const ArgsPush args_push{segments, capacity_};
   seq.dispatch(*args_[kDetected], {control_}, {1}, args_push);
-  for (uint32_t o = 0; o < searched; ++o) {
-    const Octave& oct = octaves_[o];
-    const LevelBindings b = levelBindings(oct);
-    const auto& g = b.levels;
-    RefinePush push{oct.width,
-                    oct.height,
-                    oct.pitch,
-                    static_cast<int32_t>(o),
-                    first_octave,
-                    static_cast<float>(options_.contrast_threshold),
-                    static_cast<float>(options_.edge_threshold),
-                    static_cast<float>(options_.sigma),
-                    capacity_,
-                    oct.levelTexels(Access::Texels),
-                    oct.seen_word};
-    seq.dispatchIndirect(*refine_[b.one_range],
-                         {g[0], g[1], g[2], g[3], g[4], g[5], detected_, refined_, control_, seen_},
-                         BufferRange(control_, argsOffset(kDetected, o), 12), push);
+  for (const Group& g : groups) {
+    const auto& v = g.levels;
+    const RefinePush push{g.segment,
+                          first_octave,
+                          static_cast<float>(options_.contrast_threshold),
+                          static_cast<float>(options_.edge_threshold),
+                          static_cast<float>(options_.sigma),
+                          capacity_,
+                          g.base0};
+    seq.dispatchIndirect(*refine_[g.one_range],
+                         {v[0], v[1], v[2], v[3], v[4], v[5], detected_, refined_, control_, seen_, octave_table_},
+                         BufferRange(control_, argsOffset(kDetected, g.segment), 12), push);
   }
   seq.timestamp("refine");
 
-  // Orientation and descriptors: per octave, over that octave's segment of `list`.
+  // Orientation and descriptors: per group, over its segment of `list`.
   auto overKeypoints = [&](const std::shared_ptr<const Kernel>* variants, const Buffer& in, const Buffer& out,
                            ListId list) {
-    for (uint32_t o = 0; o < searched; ++o) {
-      const Octave& oct = octaves_[o];
-      const LevelBindings b = levelBindings(oct);
-      const auto& g = b.levels;
-      KeypointPush push{oct.width, oct.height,
-                        oct.pitch, static_cast<int32_t>(o),
-                        capacity_, oct.levelTexels(Access::Texels)};
-      seq.dispatchIndirect(*variants[b.one_range], {g[0], g[1], g[2], g[3], g[4], g[5], in, out, control_},
-                           BufferRange(control_, argsOffset(list, o), 12), push);
+    for (const Group& g : groups) {
+      const auto& v = g.levels;
+      seq.dispatchIndirect(*variants[g.one_range],
+                           {v[0], v[1], v[2], v[3], v[4], v[5], in, out, control_, octave_table_},
+                           BufferRange(control_, argsOffset(list, g.segment), 12),
+                           KeypointPush{g.segment, capacity_, g.base0});
     }
   };
   seq.dispatch(*args_[kRefined], {control_}, {1}, args_push);
@@ -526,7 +560,7 @@ void VulkanSift::record(int width, int height) {
   // Refinement has dropped the exact duplicates (detections refined to the same point), as
   // OpenCV does before it keeps the strongest: descriptors are computed for the kept alone.
   seq.dispatch(*select_, {oriented_, selected_, control_}, {1},
-               SelectPush{n_octaves, capacity_, static_cast<uint32_t>(std::max(0, options_.max_features))});
+               SelectPush{segments, capacity_, static_cast<uint32_t>(std::max(0, options_.max_features))});
   seq.dispatch(*args_[kSelected], {control_}, {1}, args_push);
   seq.timestamp("select");
   overKeypoints(descriptor_, selected_, descriptors_, kSelected);

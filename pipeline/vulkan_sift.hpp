@@ -2,6 +2,7 @@
 // submission, with keypoint counts kept on the device until the end (shaders/sift/).
 #pragma once
 
+#include <algorithm>
 #include <memory>
 #include <vector>
 
@@ -31,11 +32,14 @@ class VulkanSift : public FeatureExtractor {
   const SiftOptions& options() const override { return options_; }
   /// Keypoints the last extract() lost to the capacity (0 normally).
   uint32_t lastDropped() const { return dropped_; }
-  /// Pretend the device binds at most `bytes` per texel buffer when choosing between the
-  /// one-binding and per-level kernels (tests exercise the per-level path with it).
+  /// Pretend the device binds at most `bytes` per texel buffer when choosing how the stages
+  /// after the pyramid bind the levels: all octaves' in one binding (one dispatch per stage),
+  /// an octave's in one (a dispatch per octave), or one level per binding. The results are
+  /// the same; tests exercise the other paths with it.
   void limitBindingRange(uint64_t bytes) {
     binding_limit_ = bytes;
     recorded_ = false;
+    prepared_width_ = prepared_height_ = 0;  // the levels' layout depends on it
   }
   /// Descriptor histograms with paired bins (two floats per 64-bit word: half the scattered
   /// updates per sample, which run lane by lane on CPU drivers; needs shaderInt64) or plain
@@ -86,16 +90,12 @@ class VulkanSift : public FeatureExtractor {
     uint32_t seen_word = 0;
     uint64_t seenWords(int layers) const { return (uint64_t(layers) * pitch * height + 31) / 32; }
     BufferRange level(int i) const { return BufferRange(*levels, base + i * level_stride, level_bytes); }
-    /// Texels of a level binding from one level to the next (the kernels' level_texels).
-    uint32_t levelTexels(Access texels) const {
-      return static_cast<uint32_t>(level_stride / texelBytes(texels));
-    }
-    /// Levels first .. last in one range.
-    BufferRange levelSpan(int first, int last) const {
-      return BufferRange(*levels, base + first * level_stride, (last - first) * level_stride + level_bytes);
-    }
   };
   void prepare(int width, int height);
+  /// Bytes one texel binding may span (device limit or limitBindingRange).
+  uint64_t rangeLimit() const {
+    return std::min<uint64_t>(uint64_t(context_.device().max_texel_buffer_elements) * 4, binding_limit_);
+  }
   void record(int width, int height);
   /// Level 0 of octave 0 from the doubled input in the polyphase kernels (usePolyphaseBase).
   void recordPolyphaseBase(BufferRange input, int width, int height);
@@ -119,8 +119,13 @@ class VulkanSift : public FeatureExtractor {
   // lavapipe at 400x533). Cleared by prepare() and by every setting.
   bool recorded_ = false;
   std::vector<Octave> octaves_;
-  std::vector<Buffer> octave_levels_;   // per octave not fused: its levels
-  Buffer small_levels_, blur_weights_;  // the fused octaves' levels and scratch; their blurs' weights
+  // The levels: every octave's in shared_levels_ where they fit one binding (one_binding_),
+  // else each octave's before the fused small ones in octave_levels_, the others (and their
+  // scratch image) in shared_levels_.
+  bool one_binding_ = false;
+  std::vector<Buffer> octave_levels_;
+  Buffer shared_levels_, blur_weights_;  // the latter: the fused octaves' blur weights
+  Buffer octave_table_;                  // the kernels' octave sizes and places (sift/octaves.glsl)
   bool fuse_small_ = false;
   size_t first_small_ = 0;  // the first fused octave (octaves_.size(): none)
   Buffer input_, staging_, tmp_, seen_, detected_, refined_, oriented_, selected_, descriptors_, control_;

@@ -1,4 +1,4 @@
-// SIFT descriptors of one octave's selected keypoints (OpenCV's calcSIFTDescriptor): 4x4
+// SIFT descriptors of selected keypoints (OpenCV's calcSIFTDescriptor), of one octave or all: 4x4
 // spatial x 8 orientation bins of Gaussian-weighted gradients, trilinear interpolation,
 // clipped at 0.2, renormalised and scaled by 512 with saturation to 0..255 (integer values
 // as OpenCV stores them, also in its float descriptors).
@@ -26,13 +26,12 @@ layout(std430, binding = 6) readonly buffer Selected { SiftKeypoint selected[]; 
 layout(std430, binding = 7) writeonly buffer Descriptors { float descriptors[]; };  // 128 per keypoint
 layout(std430, binding = 8) readonly buffer Control { SiftControl control; };
 layout(push_constant) uniform Params {
-  int width;
-  int height;
-  int pitch;
-  int octave;
+  int segment;      // the selected list's segment it describes
   uint capacity;
-  uint level_texels;  // ONE_RANGE: texels from one Gaussian level to the next in binding 0
+  uint base0;  // 4-byte texels from octave 0's level 0 to the level binding's start
 };
+#define OCTAVES_BINDING 9
+#include "sift/octaves.glsl"
 
 const int D = 4;                     // SIFT_DESCR_WIDTH
 const int N = 8;                     // SIFT_DESCR_HIST_BINS
@@ -70,9 +69,10 @@ void addPair(inout uint64_t w, vec2 v) { w = packUint2x32(floatBitsToUint(pairOf
 void main() {
   const uint i = gl_WorkGroupID.x;
   const int lane = int(gl_SubgroupInvocationID), lanes = int(gl_SubgroupSize);
-  const uint index = control.lists[SIFT_SELECTED].start[octave] + i;
-  if (i >= control.lists[SIFT_SELECTED].count[octave] || index >= capacity) return;
+  const uint index = control.lists[SIFT_SELECTED].start[segment] + i;
+  if (i >= control.lists[SIFT_SELECTED].count[segment] || index >= capacity) return;
   const SiftKeypoint k = selected[index];
+  useOctave(k.level_octave, 4u);
 
   // As calcDescriptors: the descriptor is computed at (360 - angle) on the keypoint's layer,
   // at its refined position rounded to the pixel.

@@ -21,17 +21,23 @@ layout(constant_id = 3) const int LAYERS = 3;  // at most 3: six Gaussian levels
 layout(constant_id = 4) const bool ONE_RANGE = true;
 const int PIXELS = 8;  // per invocation, written out in main()
 
-layout(std430, binding = 6) writeonly buffer Detected { uint detected[]; };  // x | y << 13 | layer << 26
+// x | y << 13 | layer << 26 | octave << 28
+layout(std430, binding = 6) writeonly buffer Detected { uint detected[]; };
 layout(std430, binding = 7) buffer Control { SiftControl control; };
+// One dispatch per octave, its parameters push constants: each invocation reads them, and
+// from the octave table (sift/octaves.glsl, for the later stages) CPU drivers would load them
+// lane by lane, a fifth of this kernel.
 layout(push_constant) uniform Params {
   int width;
   int height;
   int pitch;
   int octave;
+  int segment;  // the detected list's count it appends to
   float threshold;
   uint capacity;
   uint level_texels;  // ONE_RANGE: texels from one Gaussian level to the next in binding 0
 };
+const uint level_base = 0u;  // binding 0 starts at the octave's level 0
 
 #include "sift/levels.glsl"
 
@@ -117,12 +123,12 @@ void test(Column left, Column mid, Column right, int i, bool inside, int raw_thr
 void append(int x0, int y, uint hits) {
   const uint n = uint(bitCount(hits));
   uint slot = atomicAdd(control.lists[SIFT_DETECTED].total, n);
-  atomicAdd(control.lists[SIFT_DETECTED].count[octave], n);
+  atomicAdd(control.lists[SIFT_DETECTED].count[segment], n);
   while (hits != 0u) {
     const int bit = findLSB(hits);
     hits &= hits - 1u;
     const int x = x0 + bit / LAYERS, layer = bit % LAYERS + 1;
-    if (slot < capacity) detected[slot] = uint(x) | (uint(y) << 13) | (uint(layer) << 26);
+    if (slot < capacity) detected[slot] = uint(x) | (uint(y) << 13) | (uint(layer) << 26) | (uint(octave) << 28);
     ++slot;
   }
 }

@@ -2,12 +2,12 @@
 // the SIFT kernels after the pyramid. DoG layer l is level l + 1 minus level l, computed where
 // it is read (detect, refine): the difference of two stored levels is exact, the same float
 // the pyramid used to store, and not storing it saved a float write and a load per pixel of
-// every level's column pass. With ONE_RANGE, binding 0 spans all levels
-// and a level is an offset (push constant level_texels: texels from one level to the next),
-// so a level chosen per lane costs one read; without it (levels too large for one binding),
+// every level's column pass. With ONE_RANGE, binding 0 spans all levels (of one octave or
+// of several) and a level is an offset (level_texels from one level to the next, from the
+// octave's level_base), so a level chosen per lane costs one read; without it (levels too large for one binding),
 // bindings 0 .. 5 hold one level each.
-// The including shader declares ONE_RANGE (a bool specialization constant) and its push
-// constants (with level_texels) first.
+// The including shader declares ONE_RANGE (a bool specialization constant) and includes
+// sift/octaves.glsl (level_base, level_texels) first.
 #ifndef JAGUAR_SIFT_LEVELS_GLSL
 #define JAGUAR_SIFT_LEVELS_GLSL
 
@@ -22,7 +22,7 @@ layout(binding = 5) uniform usamplerBuffer g5;
 
 // Texel t of Gaussian level `level` (level_texels counts texels of the view's format).
 uvec4 levelFetch(int level, int t) {
-  if (ONE_RANGE) return texelFetch(g0, level * int(level_texels) + t);
+  if (ONE_RANGE) return texelFetch(g0, int(level_base) + level * int(level_texels) + t);
   switch (level) {  // a constant after unrolling where the caller's level is
     case 0: return texelFetch(g0, t);
     case 1: return texelFetch(g1, t);

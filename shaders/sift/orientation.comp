@@ -1,8 +1,9 @@
 #version 450
-// Dominant orientations of one octave's refined extrema (OpenCV's calcOrientationHist and the
-// peak search after it): a 36-bin histogram of Gaussian-weighted gradients, smoothed, and one
-// keypoint per peak >= 0.8 of the maximum, appended to the oriented list. One invocation per
-// extremum; dispatched indirectly with the octave's count.
+// Dominant orientations of refined extrema (OpenCV's calcOrientationHist and the peak search
+// after it): a 36-bin histogram of Gaussian-weighted gradients, smoothed, and one keypoint
+// per peak >= 0.8 of the maximum, appended to the oriented list. One invocation per extremum
+// of a segment of the refined list (one octave's, or all of them); dispatched indirectly with
+// its count.
 //
 // A patch's rows and columns grow with its extremum's scale (radius 4.5 scale: 9 to 18 in
 // an octave), and a subgroup runs as long as its largest patch: CPU drivers run every lane
@@ -17,13 +18,12 @@ layout(std430, binding = 6) readonly buffer Refined { SiftKeypoint refined[]; };
 layout(std430, binding = 7) writeonly buffer Oriented { SiftKeypoint oriented[]; };
 layout(std430, binding = 8) buffer Control { SiftControl control; };
 layout(push_constant) uniform Params {
-  int width;
-  int height;
-  int pitch;
-  int octave;
+  int segment;      // the refined list's segment it reads, the oriented list's it appends to
   uint capacity;
-  uint level_texels;  // ONE_RANGE: texels from one Gaussian level to the next in binding 0
+  uint base0;  // 4-byte texels from octave 0's level 0 to the level binding's start
 };
+#define OCTAVES_BINDING 9
+#include "sift/octaves.glsl"
 
 const int BINS = 36;
 const float ORI_RADIUS = 3.0 * 1.5;  // SIFT_ORI_RADIUS
@@ -67,11 +67,12 @@ uint rankedItem(uint start, uint count) {
 }
 
 void main() {
-  const uint start = control.lists[SIFT_REFINED].start[octave], count = control.lists[SIFT_REFINED].count[octave];
+  const uint start = control.lists[SIFT_REFINED].start[segment], count = control.lists[SIFT_REFINED].count[segment];
   const uint i = rankedItem(start, count);
   const uint index = start + i;
   if (i >= count || index >= capacity) return;
   SiftKeypoint k = refined[index];
+  useOctave(k.level_octave, 4u);
 
   const float sigma = ORI_SIG * k.scale;
   const int radius = patchRadius(k.scale);
@@ -119,7 +120,7 @@ void main() {
       if (abs(angle - 360.0) < 1.1920929e-07) angle = 0.0;
       k.angle = angle;
       const uint slot = atomicAdd(control.lists[SIFT_ORIENTED].total, 1u);
-      atomicAdd(control.lists[SIFT_ORIENTED].count[octave], 1u);
+      atomicAdd(control.lists[SIFT_ORIENTED].count[segment], 1u);
       if (slot < capacity) oriented[slot] = k;
     }
   }

@@ -1,7 +1,8 @@
 #version 450
-// Sub-pixel refinement, contrast and edge tests of one octave's detected extrema (OpenCV's
+// Sub-pixel refinement, contrast and edge tests of detected extrema (OpenCV's
 // adjustLocalExtrema, step by step). Survivors are appended to the refined list as
-// keypoints. One invocation per detection; dispatched indirectly with the octave's count.
+// keypoints. One invocation per detection of a segment of the detected list (one octave's,
+// or all of them); dispatched indirectly with its count.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 #include "sift/sift_common.glsl"
@@ -12,26 +13,24 @@ layout(constant_id = 4) const bool ONE_RANGE = true;
 
 // Bindings 0 .. 5: the octave's Gaussian levels (sift/levels.glsl); DoG layer l is
 // G[l+1] - G[l], as OpenCV computes it.
-layout(std430, binding = 6) readonly buffer Detected { uint detected[]; };  // x | y << 13 | layer << 26
+layout(std430, binding = 6) readonly buffer Detected { uint detected[]; };  // as detect.comp packs them
 layout(std430, binding = 7) writeonly buffer Refined { SiftKeypoint refined[]; };
 layout(std430, binding = 8) buffer Control { SiftControl control; };
 // One bit per layer and pixel of the octave, from word seen_word on, zero before the dispatch:
 // set by the first survivor refined to that position.
 layout(std430, binding = 9) buffer Seen { uint seen[]; };
 layout(push_constant) uniform Params {
-  int width;
-  int height;
-  int pitch;
-  int octave;        // pyramid octave index
+  int segment;       // the detected list's segment it reads, the refined list's it appends to
   int first_octave;  // -1 when the image was doubled, else 0
   float contrast_threshold;
   float edge_threshold;
   float sigma;
   uint capacity;
-  uint level_texels;  // ONE_RANGE: texels from one Gaussian level to the next in binding 0
-  uint seen_word;
+  uint base0;  // 4-byte texels from octave 0's level 0 to the level binding's start
 };
 
+#define OCTAVES_BINDING 10
+#include "sift/octaves.glsl"
 #include "sift/levels.glsl"
 
 const int BORDER = 5;       // SIFT_IMG_BORDER
@@ -56,10 +55,11 @@ vec3 solve3(float a00, float a01, float a02, float a10, float a11, float a12, fl
 
 void main() {
   const uint i = gl_GlobalInvocationID.x;
-  const uint index = control.lists[SIFT_DETECTED].start[octave] + i;
-  if (i >= control.lists[SIFT_DETECTED].count[octave] || index >= capacity) return;
+  const uint index = control.lists[SIFT_DETECTED].start[segment] + i;
+  if (i >= control.lists[SIFT_DETECTED].count[segment] || index >= capacity) return;
   const uint packed = detected[index];
-  const int c0 = int(packed & 0x1fffu), r0 = int((packed >> 13) & 0x1fffu), layer0 = int(packed >> 26);
+  const int c0 = int(packed & 0x1fffu), r0 = int((packed >> 13) & 0x1fffu), layer0 = int((packed >> 26) & 3u);
+  useOctave(int(packed >> 28), 4u);
 
   // Sub-pixel refinement (adjustLocalExtrema).
   const float img_scale = 1.0 / 255.0;
@@ -139,6 +139,6 @@ void main() {
   k.pad1 = 0.0;
   k.pad2 = 0.0;
   const uint slot = atomicAdd(control.lists[SIFT_REFINED].total, 1u);
-  atomicAdd(control.lists[SIFT_REFINED].count[octave], 1u);
+  atomicAdd(control.lists[SIFT_REFINED].count[segment], 1u);
   if (slot < capacity) refined[slot] = k;
 }

@@ -303,6 +303,25 @@ TEST_F(VulkanSiftTest, PerLayerBindingsGiveTheSameResult) {
   expectIdentical(one.extract(img), split.extract(img));
 }
 
+// The stages after the pyramid, one dispatch for all octaves (their levels in one binding,
+// the default where they fit) or one per octave (each octave's levels in a binding): the
+// same keypoints and descriptors, on an image whose small octaves hold keypoints too.
+TEST_F(VulkanSiftTest, PerOctaveDispatchesGiveTheSameResult) {
+  cv::Mat img = toGray8(testImage(71));
+  cv::RNG rng(71);
+  for (int i = 0; i < 10; ++i)
+    cv::circle(img, {rng.uniform(40, 335), rng.uniform(40, 460)}, rng.uniform(15, 35), rng.uniform(0, 255), -1);
+  VulkanSift all(context()), each(context());
+  // Octave 0 (750 x 1000, six 16-bit levels) fits, all octaves together (a third more) do not.
+  const uint64_t octave0 = 6 * uint64_t(DeviceBlur::pitchFor(750)) * 1000 * 2 + 6 * 256;
+  each.limitBindingRange(octave0);
+  const Features a = all.extract(img);
+  expectIdentical(a, each.extract(img));
+  size_t beyond = 0;  // keypoints of octaves 2.. (the doubled image's octave 0 is OpenCV's -1)
+  for (const Keypoint& k : a.keypoints) beyond += static_cast<int8_t>(k.octave & 255) >= 1;
+  EXPECT_GT(beyond, 10u);
+}
+
 // The small octaves built in one dispatch (sift/small_octaves.comp) give what their per-level
 // kernels give, bit for bit, on an image whose small octaves hold keypoints (large blobs).
 TEST_F(VulkanSiftTest, FusedSmallOctavesGiveTheSameResult) {
