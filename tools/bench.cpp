@@ -231,10 +231,9 @@ CLI::App* addSiftCommand(CLI::App& app, SiftArgs& a) {
   cmd->footer(
       "Without IMAGES, generated textured covers of each resolution are used. An image is resized so that "
       "its pixel count equals the resolution's, keeping its aspect ratio (../shared/data/README.md). Times "
-      "are host wall clock per extract() call (upload, all kernels, readback), medians over all images and "
-      "repeats after one warm-up call per image, the two implementations taking turns; the Vulkan stage "
-      "table "
-      "gives device timestamps.");
+      "are host wall clock per extract() call (upload, all kernels, readback): each image's median over the "
+      "repeats after one warm-up call, averaged over the images, the two implementations taking turns; the "
+      "Vulkan stage table gives device timestamps, averaged the same way.");
   cmd->add_option("images", a.images, "images to extract from (any format OpenCV reads)")
       ->check(CLI::ExistingFile);
   // One comma-separated string, split later: a vector option would swallow the image paths.
@@ -314,11 +313,16 @@ int runSift(const SiftArgs& a) {
     }
     // The implementations take turns on each image, so that both see the same machine: the
     // shared 2-core VMs drift by 2x within a minute, and the ratio is what is compared.
+    // Each image's median, averaged over the images: a median over all images' runs together
+    // falls between the images' clusters of times, and jumps with small changes in one of them.
     constexpr int kImpls = 2;
-    std::vector<double> ms[kImpls], features[kImpls];
-    std::map<std::string, std::vector<double>> stage_ms;
+    double mean_ms[kImpls] = {};
+    std::vector<double> features[kImpls];
+    std::map<std::string, double> stage_ms;  // mean of the images' medians
     for (const cv::Mat& img : images) {
       for (FeatureExtractor* impl : impls) impl->extract(img);  // warm-up: pipelines, buffers
+      std::vector<double> ms[kImpls];
+      std::map<std::string, std::vector<double>> image_stage_ms;
       for (int r = 0; r < a.repeats; ++r)
         for (int k = 0; k < kImpls; ++k) {
           const auto t0 = Clock::now();
@@ -326,12 +330,15 @@ int runSift(const SiftArgs& a) {
           ms[k].push_back(msSince(t0));
           features[k].push_back(double(f.size()));
           if (impls[k] == &vulkan)
-            for (const StageTime& t : impls[k]->lastTimes()) stage_ms[t.label].push_back(t.ms);
+            for (const StageTime& t : impls[k]->lastTimes()) image_stage_ms[t.label].push_back(t.ms);
         }
+      for (int k = 0; k < kImpls; ++k) mean_ms[k] += tools::median(ms[k]) / double(images.size());
+      for (const auto& [label, times] : image_stage_ms)
+        stage_ms[label] += tools::median(times) / double(images.size());
     }
-    const double base_ms = tools::median(ms[0]);
+    const double base_ms = mean_ms[0];
     for (int k = 0; k < kImpls; ++k) {
-      const double median_ms = tools::median(ms[k]);
+      const double median_ms = mean_ms[k];
       const double ratio = base_ms > 0 ? median_ms / base_ms : 0;
       table.push_back({res, impls[k]->name(), tools::fixed(median_ms, 1),
                        tools::fixed(tools::median(features[k]), 0), tools::fixed(ratio, 2)});
@@ -343,7 +350,7 @@ int runSift(const SiftArgs& a) {
     }
     for (const auto& label : {"pyramid", "detect", "refine", "orientation", "select", "descriptors"})
       if (stage_ms.count(label))
-        stages.push_back({res, label, tools::fixed(tools::median(stage_ms[label]), 2)});
+        stages.push_back({res, label, tools::fixed(stage_ms[label], 2)});
   }
   std::printf("\n");
   tools::printTable(table);
