@@ -166,7 +166,8 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
     refine_[one_range] =
         context.kernel({"sift_refine",
                         shaders::sift_refine,
-                        {T, T, T, T, T, T, Access::Read, Access::Write, Access::ReadWrite, Access::ReadWrite, T4},
+                        {T, T, T, T, T, T, Access::Read, Access::Write, Access::ReadWrite, Access::ReadWrite,
+                         T4},
                         sizeof(RefinePush),
                         list_wg,
                         {layers, one_range}});
@@ -233,8 +234,7 @@ void VulkanSift::usePolyphaseBase(bool polyphase) {
 
 void VulkanSift::fuseSmallOctaves(bool fuse) {
   fuse_small_ = fuse;
-  recorded_ = false;
-  prepared_width_ = prepared_height_ = 0;  // the octaves' buffers change
+  prepared_width_ = prepared_height_ = 0;  // the octaves' buffers change (prepare() records anew)
   if (!fuse || small_octaves_) return;
   // Made on first use only: GPUs take the per-level kernels.
   const int L = options_.octave_layers;
@@ -348,7 +348,8 @@ void VulkanSift::prepare(int width, int height) {
       oct.levels = &octave_levels_[o];
     }
   }
-  if (first_small < sizes.size()) shared_bytes += octaves_[first_small].level_stride;  // fused octaves' scratch
+  if (first_small < sizes.size())
+    shared_bytes += octaves_[first_small].level_stride;  // the fused octaves' scratch image
   if (shared_bytes) {
     shared_levels_ = reuse(std::move(shared_levels_), shared_bytes, MemoryUsage::Device,
                            one_binding_ ? "sift levels" : "sift small octaves");
@@ -359,8 +360,8 @@ void VulkanSift::prepare(int width, int height) {
   std::vector<OctaveRow> table(octaves_.size());
   for (size_t o = 0; o < octaves_.size(); ++o) {
     const Octave& oct = octaves_[o];
-    table[o] = {uint32_t(oct.width),        uint32_t(oct.height), uint32_t(oct.pitch), 0, uint32_t(oct.base / 4),
-                uint32_t(oct.level_stride / 4), oct.seen_word,        0};
+    table[o] = {uint32_t(oct.width), uint32_t(oct.height), uint32_t(oct.pitch), 0,
+                uint32_t(oct.base / 4), uint32_t(oct.level_stride / 4), oct.seen_word, 0};
   }
   octave_table_ = reuse(std::move(octave_table_), table.size() * sizeof(OctaveRow), MemoryUsage::Device,
                         "sift octave table");
@@ -479,77 +480,85 @@ void VulkanSift::record(int width, int height) {
   uint32_t searched = 0;
   while (searched < n_octaves && octaves_[searched].width > 10 && octaves_[searched].height > 10) ++searched;
 
-  // Extrema, octave after octave, each octave's parameters push constants, its levels in one
-  // binding where they fit it (the other five alias it, unread), else one per level (levels
-  // past L + 2 alias the last).
-  auto levelBindings = [&](const Octave& first, const Octave& last, uint32_t& one_range) {
+  // The levels of octaves first .. last in one binding where they fit it (the other five
+  // alias it, unread), else (first alone) one per level (levels past L + 2 alias the last).
+  struct LevelBindings {
+    uint32_t one_range;  // the kernel variant
+    std::array<BufferRange, 6> levels;
+  };
+  auto levelBindings = [&](const Octave& first, const Octave& last) {
     const BufferRange all(*first.levels, first.base,
                           last.base + last.level_stride * (L + 2) + last.level_bytes - first.base);
-    one_range = all.bytes() <= rangeLimit() ? 1u : 0u;
-    std::array<BufferRange, 6> levels;
-    for (int i = 0; i < 6; ++i) levels[i] = one_range ? all : first.level(std::min(i, L + 2));
-    return levels;
+    LevelBindings b{all.bytes() <= rangeLimit() ? 1u : 0u, {}};
+    for (int i = 0; i < 6; ++i) b.levels[i] = b.one_range ? all : first.level(std::min(i, L + 2));
+    return b;
   };
   // The stages after detection run once per group of octaves: all of them in one dispatch
-  // where their levels share one binding (one_binding_), else octave by octave. A group's
-  // items form one segment of each list (the lists' per-octave slots then count segments).
-  const uint32_t group_size = one_binding_ ? std::max(searched, 1u) : 1, segments = (searched + group_size - 1) / group_size;
-  const float threshold = std::floor(0.5 * options_.contrast_threshold / L * 255);
-  for (uint32_t o = 0; o < searched; ++o) {
-    const Octave& oct = octaves_[o];
-    const uint32_t inner_h = static_cast<uint32_t>(oct.height - 10);
-    // Invocation g tests pixels 8g + 1 .. 8g + 8 (those of them in 5 .. width - 6).
-    const uint32_t per_row = static_cast<uint32_t>(oct.width + 1) / kDetectPixels;
-    uint32_t one_range = 0;
-    const auto g = levelBindings(oct, oct, one_range);
-    seq.dispatch(*detect_[one_range], {g[0], g[1], g[2], g[3], g[4], g[5], detected_, control_},
-                 {(per_row + kKeypointWorkgroup - 1) / kKeypointWorkgroup, inner_h, 1},
-                 DetectPush{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o),
-                            static_cast<int32_t>(o / group_size), threshold, capacity_,
-                            static_cast<uint32_t>(oct.level_stride / 16)});
-  }
-  seq.timestamp("detect");
-
+  // where their levels share one binding (one_binding_), else octave by octave. Group g's
+  // items form segment g of each list (the lists' per-octave slots count segments).
   struct Group {
-    int32_t segment;
-    uint32_t one_range, base0;
-    std::array<BufferRange, 6> levels;
+    uint32_t first, last;
+    uint32_t base0;  // where its level binding starts (4-byte texels, as the octave table)
+    LevelBindings bindings;
   };
   std::vector<Group> groups;
-  for (uint32_t o = 0; o < searched; o += group_size) {
-    Group g{static_cast<int32_t>(o / group_size), 0, static_cast<uint32_t>(octaves_[o].base / 4), {}};
-    g.levels = levelBindings(octaves_[o], octaves_[o + group_size - 1], g.one_range);
-    groups.push_back(g);
-  }
+  for (uint32_t o = 0; o < searched; ++o)
+    if (!one_binding_ || o == 0)
+      groups.push_back({o, o, static_cast<uint32_t>(octaves_[o].base / 4), {}});
+    else
+      groups.back().last = o;
+  for (Group& g : groups) g.bindings = levelBindings(octaves_[g.first], octaves_[g.last]);
+  const uint32_t segments = static_cast<uint32_t>(groups.size());
+
+  // Extrema, octave after octave, each octave's parameters push constants (see detect.comp).
+  const float threshold = std::floor(0.5 * options_.contrast_threshold / L * 255);
+  for (uint32_t s = 0; s < segments; ++s)
+    for (uint32_t o = groups[s].first; o <= groups[s].last; ++o) {
+      const Octave& oct = octaves_[o];
+      const uint32_t inner_h = static_cast<uint32_t>(oct.height - 10);
+      // Invocation g tests pixels 8g + 1 .. 8g + 8 (those of them in 5 .. width - 6).
+      const uint32_t per_row = static_cast<uint32_t>(oct.width + 1) / kDetectPixels;
+      const LevelBindings b = levelBindings(oct, oct);
+      const auto& g = b.levels;
+      seq.dispatch(*detect_[b.one_range], {g[0], g[1], g[2], g[3], g[4], g[5], detected_, control_},
+                   {(per_row + kKeypointWorkgroup - 1) / kKeypointWorkgroup, inner_h, 1},
+                   DetectPush{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o),
+                              static_cast<int32_t>(s), threshold, capacity_,
+                              static_cast<uint32_t>(oct.level_stride / 16)});
+    }
+  seq.timestamp("detect");
 
   // Each later stage: arguments from the previous list's segment counts, then one indirect
   // dispatch per group over its segment.
   const ArgsPush args_push{segments, capacity_};
   seq.dispatch(*args_[kDetected], {control_}, {1}, args_push);
-  for (const Group& g : groups) {
-    const auto& v = g.levels;
-    const RefinePush push{g.segment,
+  for (uint32_t s = 0; s < segments; ++s) {
+    const Group& g = groups[s];
+    const auto& v = g.bindings.levels;
+    const RefinePush push{static_cast<int32_t>(s),
                           first_octave,
                           static_cast<float>(options_.contrast_threshold),
                           static_cast<float>(options_.edge_threshold),
                           static_cast<float>(options_.sigma),
                           capacity_,
                           g.base0};
-    seq.dispatchIndirect(*refine_[g.one_range],
-                         {v[0], v[1], v[2], v[3], v[4], v[5], detected_, refined_, control_, seen_, octave_table_},
-                         BufferRange(control_, argsOffset(kDetected, g.segment), 12), push);
+    seq.dispatchIndirect(*refine_[g.bindings.one_range],
+                         {v[0], v[1], v[2], v[3], v[4], v[5], detected_, refined_, control_, seen_,
+                          octave_table_},
+                         BufferRange(control_, argsOffset(kDetected, s), 12), push);
   }
   seq.timestamp("refine");
 
   // Orientation and descriptors: per group, over its segment of `list`.
   auto overKeypoints = [&](const std::shared_ptr<const Kernel>* variants, const Buffer& in, const Buffer& out,
                            ListId list) {
-    for (const Group& g : groups) {
-      const auto& v = g.levels;
-      seq.dispatchIndirect(*variants[g.one_range],
+    for (uint32_t s = 0; s < segments; ++s) {
+      const Group& g = groups[s];
+      const auto& v = g.bindings.levels;
+      seq.dispatchIndirect(*variants[g.bindings.one_range],
                            {v[0], v[1], v[2], v[3], v[4], v[5], in, out, control_, octave_table_},
-                           BufferRange(control_, argsOffset(list, g.segment), 12),
-                           KeypointPush{g.segment, capacity_, g.base0});
+                           BufferRange(control_, argsOffset(list, s), 12),
+                           KeypointPush{static_cast<int32_t>(s), capacity_, g.base0});
     }
   };
   seq.dispatch(*args_[kRefined], {control_}, {1}, args_push);

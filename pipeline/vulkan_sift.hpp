@@ -38,8 +38,7 @@ class VulkanSift : public FeatureExtractor {
   /// the same; tests exercise the other paths with it.
   void limitBindingRange(uint64_t bytes) {
     binding_limit_ = bytes;
-    recorded_ = false;
-    prepared_width_ = prepared_height_ = 0;  // the levels' layout depends on it
+    prepared_width_ = prepared_height_ = 0;  // the levels' layout depends on it (prepare() records anew)
   }
   /// Descriptor histograms with paired bins (two floats per 64-bit word: half the scattered
   /// updates per sample, which run lane by lane on CPU drivers; needs shaderInt64) or plain

@@ -358,9 +358,7 @@ void Sequence::submit() {
   }
   check(vkEndCommandBuffer(commands_), "recording commands");
   recorded_ = true;
-  check(vkResetFences(context_.handle(), 1, &fence_), "resetting a fence");
-  context_.submit(commands_, fence_);
-  phase_ = Phase::Submitted;
+  launch();
 }
 
 void Sequence::resubmit() {
@@ -368,6 +366,10 @@ void Sequence::resubmit() {
     throw VulkanError(phase_ == Phase::Recording ? "Sequence::resubmit called while recording"
                                                  : "Sequence::resubmit called before any submit()");
   if (phase_ == Phase::Submitted) wait();  // the command buffer must not be pending
+  launch();
+}
+
+void Sequence::launch() {
   check(vkResetFences(context_.handle(), 1, &fence_), "resetting a fence");
   context_.submit(commands_, fence_);
   phase_ = Phase::Submitted;

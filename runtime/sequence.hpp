@@ -148,6 +148,7 @@ class Sequence {
  private:
   enum class Phase { Idle, Recording, Submitted };
   void requireRecording(const char* what) const;
+  void launch();  ///< submits commands_ with the fence (submit, resubmit)
   VkDescriptorSet bind(const Kernel& kernel, std::initializer_list<BufferRange> bindings,
                        std::vector<BarrierTracker::Use>& uses);
   void record(const BarrierTracker::Barrier& b);

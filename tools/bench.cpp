@@ -338,13 +338,12 @@ int runSift(const SiftArgs& a) {
     }
     const double base_ms = mean_ms[0];
     for (int k = 0; k < kImpls; ++k) {
-      const double median_ms = mean_ms[k];
-      const double ratio = base_ms > 0 ? median_ms / base_ms : 0;
-      table.push_back({res, impls[k]->name(), tools::fixed(median_ms, 1),
+      const double ratio = base_ms > 0 ? mean_ms[k] / base_ms : 0;
+      table.push_back({res, impls[k]->name(), tools::fixed(mean_ms[k], 1),
                        tools::fixed(tools::median(features[k]), 0), tools::fixed(ratio, 2)});
       json << (json.tellp() > 0 ? ",\n" : "") << "  {\"resolution\": " << tools::jsonString(res)
            << ", \"impl\": " << tools::jsonString(impls[k]->name())
-           << ", \"ms_median\": " << tools::fixed(median_ms, 3)
+           << ", \"ms_median\": " << tools::fixed(mean_ms[k], 3)
            << ", \"features\": " << tools::median(features[k])
            << ", \"ratio_vs_opencv\": " << tools::fixed(ratio, 4) << "}";
     }

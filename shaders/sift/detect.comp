@@ -25,8 +25,9 @@ const int PIXELS = 8;  // per invocation, written out in main()
 layout(std430, binding = 6) writeonly buffer Detected { uint detected[]; };
 layout(std430, binding = 7) buffer Control { SiftControl control; };
 // One dispatch per octave, its parameters push constants: each invocation reads them, and
-// from the octave table (sift/octaves.glsl, for the later stages) CPU drivers would load them
-// lane by lane, a fifth of this kernel.
+// CPU drivers would load them from the later stages' octave table (sift/octaves.glsl) lane by
+// lane (as a storage buffer: detection 5.3 -> 6.1 ms on lavapipe at 400x533). Octaves 1-6 in
+// one dispatch, their parameters picked from push-constant arrays, were slower still.
 layout(push_constant) uniform Params {
   int width;
   int height;
@@ -128,7 +129,8 @@ void append(int x0, int y, uint hits) {
     const int bit = findLSB(hits);
     hits &= hits - 1u;
     const int x = x0 + bit / LAYERS, layer = bit % LAYERS + 1;
-    if (slot < capacity) detected[slot] = uint(x) | (uint(y) << 13) | (uint(layer) << 26) | (uint(octave) << 28);
+    if (slot < capacity)
+      detected[slot] = uint(x) | (uint(y) << 13) | (uint(layer) << 26) | (uint(octave) << 28);
     ++slot;
   }
 }

@@ -4,10 +4,10 @@
 // the pyramid used to store, and not storing it saved a float write and a load per pixel of
 // every level's column pass. With ONE_RANGE, binding 0 spans all levels (of one octave or
 // of several) and a level is an offset (level_texels from one level to the next, from the
-// octave's level_base), so a level chosen per lane costs one read; without it (levels too large for one binding),
-// bindings 0 .. 5 hold one level each.
-// The including shader declares ONE_RANGE (a bool specialization constant) and includes
-// sift/octaves.glsl (level_base, level_texels) first.
+// octave's level_base), so a level chosen per lane costs one read; without it (levels too
+// large for one binding), bindings 0 .. 5 hold one level each.
+// The including shader declares ONE_RANGE (a bool specialization constant) and level_base
+// and level_texels first (sift/octaves.glsl, or detect.comp's push constants).
 #ifndef JAGUAR_SIFT_LEVELS_GLSL
 #define JAGUAR_SIFT_LEVELS_GLSL
 

@@ -5,15 +5,16 @@
 //
 // The including shader declares push constants `segment` (the slot of the lists' per-octave
 // counts that it reads and appends to: the octave itself where each octave has its own
-// dispatch, 0 where one dispatch serves them all) and `base0` (level_base where the level
-// binding starts), defines OCTAVES_BINDING, includes this before sift/levels.glsl, and
-// calls useOctave() with each item's octave before it reads a level.
+// dispatch, 0 where one dispatch serves them all) and `base0` (the level_base of the
+// dispatch's first octave, where its level binding starts), defines OCTAVES_BINDING,
+// includes this before sift/levels.glsl, and calls useOctave() with each item's octave
+// before it reads a level.
 #ifndef JAGUAR_SIFT_OCTAVES_GLSL
 #define JAGUAR_SIFT_OCTAVES_GLSL
 
 // Row o: texel 2o = (width, height, pitch, 0), texel 2o + 1 = (level_base: 4-byte texels
-// from octave 0's level 0 to this octave's, level_texels: 4-byte texels from one level to the
-// next, seen_word: refinement's first word of the octave's seen bits, 0). A texel buffer of
+// from the start of the octave's buffer to its level 0, level_texels: 4-byte texels from one
+// level to the next, seen_word: refinement's first word of the octave's seen bits, 0). A texel buffer of
 // uvec4 (Access::Texels4): the octave differs per lane, and a storage-buffer load at an index
 // that is not a constant or a push constant runs lane by lane on CPU drivers, a gather here.
 layout(binding = OCTAVES_BINDING) uniform usamplerBuffer octave_table;

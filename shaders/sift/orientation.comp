@@ -67,7 +67,8 @@ uint rankedItem(uint start, uint count) {
 }
 
 void main() {
-  const uint start = control.lists[SIFT_REFINED].start[segment], count = control.lists[SIFT_REFINED].count[segment];
+  const uint start = control.lists[SIFT_REFINED].start[segment];
+  const uint count = control.lists[SIFT_REFINED].count[segment];
   const uint i = rankedItem(start, count);
   const uint index = start + i;
   if (i >= count || index >= capacity) return;

@@ -291,7 +291,8 @@ TEST_F(VulkanSiftTest, ReusedRecordingsGiveWhatNewExtractorsGive) {
   expectIdentical(changed, fresh(b, !polyphase));
   bool differs = changed.size() != before.size();  // the setting did change the result
   for (size_t i = 0; !differs && i < changed.size(); ++i)
-    differs = changed.keypoints[i].x != before.keypoints[i].x || changed.keypoints[i].y != before.keypoints[i].y;
+    differs =
+        changed.keypoints[i].x != before.keypoints[i].x || changed.keypoints[i].y != before.keypoints[i].y;
   differs = differs || cv::norm(changed.descriptors, before.descriptors, cv::NORM_INF) > 0;
   EXPECT_TRUE(differs);
 }
@@ -310,7 +311,8 @@ TEST_F(VulkanSiftTest, PerOctaveDispatchesGiveTheSameResult) {
   cv::Mat img = toGray8(testImage(71));
   cv::RNG rng(71);
   for (int i = 0; i < 10; ++i)
-    cv::circle(img, {rng.uniform(40, 335), rng.uniform(40, 460)}, rng.uniform(15, 35), rng.uniform(0, 255), -1);
+    cv::circle(img, {rng.uniform(40, 335), rng.uniform(40, 460)}, rng.uniform(15, 35), rng.uniform(0, 255),
+               -1);
   VulkanSift all(context()), each(context());
   // Octave 0 (750 x 1000, six 16-bit levels) fits, all octaves together (a third more) do not.
   const uint64_t octave0 = 6 * uint64_t(DeviceBlur::pitchFor(750)) * 1000 * 2 + 6 * 256;
