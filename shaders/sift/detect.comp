@@ -26,7 +26,7 @@ layout(std430, binding = 6) writeonly buffer Detected { uint detected[]; };
 layout(std430, binding = 7) buffer Control { SiftControl control; };
 // One dispatch per octave, its parameters push constants: each invocation reads them, and
 // CPU drivers would load them from the later stages' octave table (sift/octaves.glsl) lane by
-// lane (as a storage buffer: detection 5.3 -> 6.1 ms on lavapipe at 400x533). Octaves 1-6 in
+// lane (as a storage buffer: detection about 5.3 -> 6.1 ms on lavapipe at 400x533). Octaves 1-6 in
 // one dispatch, their parameters picked from push-constant arrays, were slower still.
 layout(push_constant) uniform Params {
   int width;
