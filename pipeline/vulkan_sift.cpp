@@ -88,10 +88,36 @@ struct BasePush {
   int32_t width, height, segments, unused;
   float weights[kMaxBlurRadius + 1];
 };
-constexpr int kMaxPolyphaseRadius = 13;  // upsample_rows' window: 3 texels of 16 pixels
+// The polyphase kernels' interior taps (radius + 2, the push constants' 28 weights) and
+// upsample_rows' window (3 texels of 16 pixels) hold radius 26.
+constexpr int kMaxPolyphaseRadius = 26;
 constexpr uint32_t kBlurLines = 64;      // rows (columns) per workgroup of the base kernels
 // Rows padded to 16 bytes, so that upsample_rows reads 16 source pixels a texel.
 uint64_t inputPitch(int width) { return alignUp(uint64_t(width), 16); }
+
+// The polyphase kernels' interior taps for a blur of the 2x-resized line (sift/upsample_rows.comp):
+// doubled pixel 2 e (at source e - 0.25) is sum_j h_0[j + K] src[e + j], j = -K .. radius + 1 - K,
+// K = radius / 2 + 1: the blur's weights w[|d|] over the doubled pixels 2 e + d, each of which
+// interpolates two source pixels (0.25 and 0.75 of e' - 1 and e' for d = 2 e', 0.75 and 0.25
+// of e' and e' + 1 for d = 2 e' + 1), composed into one weight per source pixel. Phase 1 (2 e + 1)
+// takes the mirror image, h_1[j] = h_0[-j].
+std::vector<float> polyphaseTaps(double sigma) {
+  const std::vector<float> w = deviceBlurWeights(sigma);
+  const int radius = static_cast<int>(w.size()) - 1, K = radius / 2 + 1;
+  std::vector<double> h(radius + 2, 0.0);
+  for (int d = -radius; d <= radius; ++d) {
+    const double wd = w[std::abs(d)];
+    const int e = d >= 0 ? d / 2 : -((1 - d) / 2);  // floor(d / 2)
+    if ((d & 1) == 0) {
+      h[e - 1 + K] += 0.25 * wd;
+      h[e + K] += 0.75 * wd;
+    } else {
+      h[e + K] += 0.75 * wd;
+      h[e + 1 + K] += 0.25 * wd;
+    }
+  }
+  return std::vector<float>(h.begin(), h.end());
+}
 
 Groups imageGroups(int w, int h) {
   return {(static_cast<uint32_t>(w) + 15) / 16, (static_cast<uint32_t>(h) + 15) / 16, 1};
@@ -147,6 +173,7 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
                           {options.upsample ? 1u : 0u}});
   // CPU devices: its windows are sized for CPU lanes, and no GPU has run it yet.
   usePolyphaseBase(options.upsample && context.device().isCpu());
+  usePolyphaseLevels(options.upsample && context.device().isCpu());
   downsample_ = context.kernel(
       {"sift_downsample", shaders::sift_downsample, {Access::Texels4, Access::Write}, 16, image_wg, {}});
   fuseSmallOctaves(context.device().isCpu());
@@ -210,11 +237,8 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
 
 VulkanSift::~VulkanSift() = default;
 
-void VulkanSift::usePolyphaseBase(bool polyphase) {
-  if (polyphase && !options_.upsample)
-    throw std::invalid_argument("the polyphase base image is for upsampled inputs (SiftOptions::upsample)");
-  const int radius = gaussianRadius(base_sigma_);
-  if (polyphase && radius > kMaxPolyphaseRadius) polyphase = false;  // its windows hold radius 13
+VulkanSift::PolyphaseLevel VulkanSift::polyphaseLevel(double sigma) const {
+  const int radius = gaussianRadius(sigma);
   auto kernel = [&](const char* name, const auto& spirv, uint32_t border) {
     return context_.kernel({name,
                             spirv,
@@ -223,12 +247,42 @@ void VulkanSift::usePolyphaseBase(bool polyphase) {
                             {kBlurLines, 1, 1},
                             {uint32_t(radius), border}});
   };
-  if (polyphase && !upsample_rows_[0])
-    for (uint32_t border = 0; border < 2; ++border) {
-      upsample_rows_[border] = kernel("sift_upsample_rows", shaders::sift_upsample_rows, border);
-      upsample_columns_[border] = kernel("sift_upsample_columns", shaders::sift_upsample_columns, border);
-    }
+  PolyphaseLevel level;
+  level.sigma = sigma;
+  for (uint32_t border = 0; border < 2; ++border) {
+    level.rows[border] = kernel("sift_upsample_rows", shaders::sift_upsample_rows, border);
+    level.columns[border] = kernel("sift_upsample_columns", shaders::sift_upsample_columns, border);
+  }
+  return level;
+}
+
+void VulkanSift::usePolyphaseBase(bool polyphase) {
+  if (polyphase && !options_.upsample)
+    throw std::invalid_argument("the polyphase base image is for upsampled inputs (SiftOptions::upsample)");
+  if (polyphase && (gaussianRadius(base_sigma_) > kMaxPolyphaseRadius || !context_.device().shader_int64))
+    polyphase = false;
+  if (polyphase && polyphase_levels_.empty()) polyphase_levels_.push_back(polyphaseLevel(base_sigma_));
   polyphase_ = polyphase;
+  recorded_ = false;
+}
+
+void VulkanSift::usePolyphaseLevels(bool levels) {
+  // Level i's total blur of the doubled input: the base blur and every step up to it, in
+  // quadrature (Gaussians compose so).
+  std::vector<double> totals(level_sigmas_.size());
+  double sum2 = base_sigma_ * base_sigma_;
+  totals[0] = base_sigma_;
+  for (size_t i = 1; i < level_sigmas_.size(); ++i) {
+    sum2 += level_sigmas_[i] * level_sigmas_[i];
+    totals[i] = std::sqrt(sum2);
+  }
+  if (levels && (!options_.upsample || gaussianRadius(totals.back()) > kMaxPolyphaseRadius)) levels = false;
+  if (levels && polyphase_levels_.size() < totals.size()) {
+    if (polyphase_levels_.empty()) polyphase_levels_.push_back(polyphaseLevel(base_sigma_));
+    for (size_t i = polyphase_levels_.size(); i < totals.size(); ++i)
+      polyphase_levels_.push_back(polyphaseLevel(totals[i]));
+  }
+  polyphase_all_levels_ = levels;
   recorded_ = false;
 }
 
@@ -377,13 +431,16 @@ void VulkanSift::prepare(int width, int height) {
   prepared_height_ = height;
 }
 
-void VulkanSift::recordPolyphaseBase(BufferRange input, int width, int height) {
+void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, const PolyphaseLevel& level,
+                                      BufferRange out) {
   Sequence& seq = sequence_;
   const Octave& o0 = octaves_[0];
-  const int radius = gaussianRadius(base_sigma_);
-  BasePush push{width, height, 0, 0, {}};
-  const std::vector<float> w = deviceBlurWeights(base_sigma_);
-  std::copy(w.begin(), w.end(), push.weights);
+  const int radius = gaussianRadius(level.sigma);
+  // The interior variants take the polyphase taps, the border variants the blur's weights.
+  BasePush interior_push{width, height, 0, 0, {}}, border_push = interior_push;
+  const std::vector<float> taps = polyphaseTaps(level.sigma), w = deviceBlurWeights(level.sigma);
+  std::copy(taps.begin(), taps.end(), interior_push.weights);
+  std::copy(w.begin(), w.end(), border_push.weights);
   // Which segments read their window without reflection or clamping (the kernels' interior
   // variant): [lo, hi] of n, the rest take the border variant. e ranges over floor(d / 2) of
   // the window's offsets d.
@@ -396,22 +453,21 @@ void VulkanSift::recordPolyphaseBase(BufferRange input, int width, int height) {
     const int interior = std::max(0, hi - lo + 1);
     const uint32_t groups = (lines + kBlurLines - 1) / kBlurLines;
     if (interior > 0) {
-      push.segments = lo << 16;
-      seq.dispatch(interior_k, {bindings[0], bindings[1]}, {groups, uint32_t(interior), 1}, push);
+      interior_push.segments = lo << 16;
+      seq.dispatch(interior_k, {bindings[0], bindings[1]}, {groups, uint32_t(interior), 1}, interior_push);
     }
     if (n - interior > 0) {
-      push.segments = interior > 0 ? lo | (interior << 16) : 0;
-      seq.dispatch(border_k, {bindings[0], bindings[1]}, {groups, uint32_t(n - interior), 1}, push);
+      border_push.segments = interior > 0 ? lo | (interior << 16) : 0;
+      seq.dispatch(border_k, {bindings[0], bindings[1]}, {groups, uint32_t(n - interior), 1}, border_push);
     }
   };
   // Rows: segments of 16 source pixels (32 outputs) per source row, into the scratch image.
   const BufferRange rows(tmp_, 0, blur_.imageBytes(o0.pitch, height));
-  split((width + 15) / 16, 16, 32, width, *upsample_rows_[0], *upsample_rows_[1], {input, rows},
-        uint32_t(height));
+  split((width + 15) / 16, 16, 32, width, *level.rows[0], *level.rows[1], {input, rows}, uint32_t(height));
   // Columns: segments of 16 output rows (8 source rows) per 8 columns.
-  push.width = o0.width;
-  split((o0.height + 15) / 16, 8, 16, height, *upsample_columns_[0], *upsample_columns_[1],
-        {rows, o0.level(0)}, uint32_t(o0.width + 7) / 8);
+  interior_push.width = border_push.width = o0.width;
+  split((o0.height + 15) / 16, 8, 16, height, *level.columns[0], *level.columns[1], {rows, out},
+        uint32_t(o0.width + 7) / 8);
 }
 
 void VulkanSift::record(int width, int height) {
@@ -430,8 +486,13 @@ void VulkanSift::record(int width, int height) {
   // Gaussian pyramid.
   const Octave& o0 = octaves_[0];
   const BufferRange input(input_, 0, inputPitch(width) * height);
+  // The first octave's levels made from the input directly (polyphase kernels), the others
+  // each from the level before it.
+  int direct_levels = 0;
   if (polyphase_) {
-    recordPolyphaseBase(input, width, height);
+    direct_levels = polyphase_all_levels_ ? L + 3 : 1;
+    for (int i = 0; i < direct_levels; ++i)
+      recordPolyphaseLevel(input, width, height, polyphase_levels_[i], o0.level(i));
   } else {
     seq.dispatch(*init_, {input, o0.level(0)}, imageGroups((o0.width + 7) / 8, o0.height),
                  std::array<int32_t, 4>{width, height, o0.pitch, static_cast<int32_t>(inputPitch(width))});
@@ -445,7 +506,7 @@ void VulkanSift::record(int width, int height) {
       seq.dispatch(*downsample_, {prev.level(L), oct.level(0)}, imageGroups((oct.width + 7) / 8, oct.height),
                    std::array<int32_t, 4>{prev.pitch, oct.width, oct.height, oct.pitch});
     }
-    for (int i = 1; i < L + 3; ++i)
+    for (int i = std::max(1, o == 0 ? direct_levels : 0); i < L + 3; ++i)
       blur_.record(seq, oct.level(i - 1), BufferRange(tmp_, 0, oct.level_bytes), oct.level(i), oct.width,
                    oct.height, oct.pitch, level_sigmas_[i]);
   }

@@ -73,9 +73,19 @@ class VulkanSift : public FeatureExtractor {
   /// pass writing the doubled image), the default on CPU devices; else resized
   /// (sift/init.comp), then blurred.
   /// The two round at other points, so their levels differ by about a unit of 1/256. Ignored
-  /// where the base blur's radius exceeds 13 (sigma over about 3.2); throws
-  /// std::invalid_argument without upsampling.
+  /// without shaderInt64 (the kernels store 64-bit words) or where the base blur's radius
+  /// exceeds 26 (sigma over about 6.4); throws std::invalid_argument without upsampling.
   void usePolyphaseBase(bool polyphase);
+  /// With the polyphase base, the first octave's other levels the same way: each from the
+  /// input directly, blurred by its total sigma (the base blur and the steps to it, composed),
+  /// where OpenCV blurs each level into the next. Gaussians compose, so the levels are the
+  /// same but for rounding (once per level here, at every step there) and the kernels' cut
+  /// tails. A level's rows are blurred at the input's height, and the interior taps fold the
+  /// resize in (RADIUS + 2 a phase): on lavapipe at 400x533 the first octave takes about 0.8
+  /// of the time of blurring each level into the next, though the radii grow (5 to 20).
+  /// The default on CPU devices with upsampling; ignored without the polyphase base, or
+  /// where the last level's radius exceeds 26.
+  void usePolyphaseLevels(bool levels);
 
  private:
   struct Octave {
@@ -96,8 +106,16 @@ class VulkanSift : public FeatureExtractor {
     return std::min<uint64_t>(uint64_t(context_.device().max_texel_buffer_elements) * 4, binding_limit_);
   }
   void record(int width, int height);
-  /// Level 0 of octave 0 from the doubled input in the polyphase kernels (usePolyphaseBase).
-  void recordPolyphaseBase(BufferRange input, int width, int height);
+  /// A first-octave level's kernels (sift/upsample_rows.comp, upsample_columns.comp: [1] the
+  /// border variants) and its total blur of the doubled input.
+  struct PolyphaseLevel {
+    double sigma = 0;
+    std::shared_ptr<const Kernel> rows[2], columns[2];
+  };
+  PolyphaseLevel polyphaseLevel(double sigma) const;
+  /// A first-octave level from the doubled input in the polyphase kernels (usePolyphaseBase).
+  void recordPolyphaseLevel(BufferRange input, int width, int height, const PolyphaseLevel& level,
+                            BufferRange out);
 
   Context& context_;
   SiftOptions options_;
@@ -106,8 +124,8 @@ class VulkanSift : public FeatureExtractor {
   double base_sigma_ = 0;             // blur of the (doubled) input to reach sigma
   DeviceBlur blur_;
   std::shared_ptr<const Kernel> init_, downsample_, select_, small_octaves_;
-  std::shared_ptr<const Kernel> upsample_rows_[2], upsample_columns_[2];  // [1]: the border variant
-  bool polyphase_ = false;
+  std::vector<PolyphaseLevel> polyphase_levels_;  // level 0's, then (usePolyphaseLevels) the others'
+  bool polyphase_ = false, polyphase_all_levels_ = false;
   // [1]: the octave's levels in one binding
   std::shared_ptr<const Kernel> detect_[2], refine_[2], orientation_[2], descriptor_[2];
   std::shared_ptr<const Kernel> args_[4];  // per list: detected, refined, oriented, selected

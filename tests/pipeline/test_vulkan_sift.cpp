@@ -388,28 +388,48 @@ TEST_F(VulkanSiftTest, TheGpuShapedPyramidGivesTheSameResult) {
       [](VulkanSift& any) { any.usePolyphaseBase(false); });
 }
 
+// Nearly every keypoint of `a` is in `b`, within 0.1 px and 1 degree, with nearly the same
+// descriptor.
+void expectNearlyTheSame(const Features& a, const Features& b) {
+  ASSERT_GT(a.size(), 100u);
+  std::vector<double> distances;
+  for (size_t i = 0; i < a.size(); ++i)
+    for (size_t j = 0; j < b.size(); ++j) {
+      const Keypoint &p = a.keypoints[i], &q = b.keypoints[j];
+      const float turn = std::abs(p.angle - q.angle);
+      if (std::abs(p.x - q.x) < 0.1f && std::abs(p.y - q.y) < 0.1f && std::min(turn, 360 - turn) < 1.0f) {
+        distances.push_back(cv::norm(a.descriptors.row(int(i)), b.descriptors.row(int(j))));
+        break;
+      }
+    }
+  EXPECT_GE(distances.size(), a.size() * 95 / 100) << "of " << a.size();
+  std::nth_element(distances.begin(), distances.begin() + distances.size() / 2, distances.end());
+  EXPECT_LE(distances[distances.size() / 2], 2.0);  // descriptor entries are 0 .. 255
+}
+
 // The doubled base image by the polyphase kernels (resize and blur composed) against resize,
-// then blur: they round at other points (about a unit of 1/256 in the levels), so nearly every
-// keypoint is found by both, within 0.1 px and 1 degree, with nearly the same descriptor.
+// then blur: they round at other points (about a unit of 1/256 in the levels).
 TEST_F(VulkanSiftTest, PolyphaseBaseAgreesWithResizeThenBlur) {
   for (const cv::Mat& img : {testImage(78), testImage(79, 333, 251)}) {
     VulkanSift polyphase(context()), separate(context());
+    polyphase.usePolyphaseLevels(false);
     separate.usePolyphaseBase(false);
-    const Features a = separate.extract(img), b = polyphase.extract(img);
-    ASSERT_GT(a.size(), 100u);
-    std::vector<double> distances;
-    for (size_t i = 0; i < a.size(); ++i)
-      for (size_t j = 0; j < b.size(); ++j) {
-        const Keypoint &p = a.keypoints[i], &q = b.keypoints[j];
-        const float turn = std::abs(p.angle - q.angle);
-        if (std::abs(p.x - q.x) < 0.1f && std::abs(p.y - q.y) < 0.1f && std::min(turn, 360 - turn) < 1.0f) {
-          distances.push_back(cv::norm(a.descriptors.row(int(i)), b.descriptors.row(int(j))));
-          break;
-        }
-      }
-    EXPECT_GE(distances.size(), a.size() * 95 / 100) << "of " << a.size();
-    std::nth_element(distances.begin(), distances.begin() + distances.size() / 2, distances.end());
-    EXPECT_LE(distances[distances.size() / 2], 2.0);  // descriptor entries are 0 .. 255
+    expectNearlyTheSame(separate.extract(img), polyphase.extract(img));
+  }
+}
+
+// The first octave's levels each made from the input directly (usePolyphaseLevels, the
+// default on CPU devices) against each blurred into the next: Gaussians compose, so they
+// differ by rounding (once per level against at every step) and the kernels' cut tails.
+TEST_F(VulkanSiftTest, PolyphaseLevelsAgreeWithBlurringEachIntoTheNext) {
+  if (!context().device().shader_int64) GTEST_SKIP() << "no shaderInt64: no polyphase kernels";
+  for (const cv::Mat& img : {testImage(78), testImage(79, 333, 251)}) {
+    VulkanSift direct(context()), chained(context());
+    direct.usePolyphaseBase(true);
+    direct.usePolyphaseLevels(true);
+    chained.usePolyphaseBase(true);
+    chained.usePolyphaseLevels(false);
+    expectNearlyTheSame(chained.extract(img), direct.extract(img));
   }
 }
 
@@ -449,8 +469,9 @@ TEST_F(VulkanSiftTest, AnyAspectRatioAndSizeChangesBetweenCalls) {
     SCOPED_TRACE(testing::Message() << w << "x" << h);
     cv::Mat img = testImage(40 + w, w, h);
     Features a = cpu.extract(img), b = gpu.extract(img);
-    // The pyramid's 16-bit levels move a few near-threshold extrema.
-    EXPECT_NEAR(double(b.size()), double(a.size()), 0.03 * a.size() + 1);
+    // The pyramid's 16-bit levels, and the first octave's made directly from the input
+    // (usePolyphaseLevels), move a few near-threshold extrema: 4% more at 333x251.
+    EXPECT_NEAR(double(b.size()), double(a.size()), 0.05 * a.size() + 1);
     if (a.size()) {
       EXPECT_GT(compare(a, b).found, 0.95);
     }
