@@ -462,6 +462,25 @@ TEST_F(VulkanSiftTest, TheLargestImageFitsWithUpsampling) {
   EXPECT_EQ(f.image_width, 4096);
 }
 
+// Other layer counts and sigmas than OpenCV's defaults: fewer or more pyramid levels and wider
+// blurs (sigma 2.4: the first octave's last level past the polyphase kernels' radius, so
+// chained blurs after the polyphase base).
+TEST_F(VulkanSiftTest, OtherLayerCountsAndSigmasAgreeWithOpenCv) {
+  for (auto [layers, sigma] : {std::pair{2, 1.6}, {3, 2.0}, {3, 2.4}}) {
+    SCOPED_TRACE(testing::Message() << layers << " layers, sigma " << sigma);
+    SiftOptions options;
+    options.octave_layers = layers;
+    options.sigma = sigma;
+    VulkanSift gpu(context(), options);
+    OpenCvSift cpu(options);
+    const cv::Mat img = testImage(90 + layers);
+    const Features a = cpu.extract(img), b = gpu.extract(img);
+    ASSERT_GT(a.size(), 50u);
+    EXPECT_NEAR(double(b.size()), double(a.size()), 0.05 * a.size() + 1);
+    EXPECT_GT(compare(a, b).found, 0.9);
+  }
+}
+
 TEST_F(VulkanSiftTest, AnyAspectRatioAndSizeChangesBetweenCalls) {
   VulkanSift gpu(context());
   OpenCvSift cpu;
