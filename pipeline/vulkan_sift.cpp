@@ -5,7 +5,9 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <iomanip>
 #include <jaguar/shaders.hpp>
+#include <sstream>
 #include <stdexcept>
 
 #include "pipeline/gaussian_blur.hpp"
@@ -160,8 +162,17 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
   const float s = static_cast<float>(options.sigma), init = static_cast<float>(options.input_blur);
   base_sigma_ = std::sqrt(std::max(s * s - init * init * (options.upsample ? 4.0f : 1.0f), 0.01f));
   for (double sigma : level_sigmas_) gaussianRadius(sigma);
+  auto decimal = [](double v) {
+    std::ostringstream s;
+    s << std::setprecision(3) << v;
+    return s.str();
+  };
   if (gaussianRadius(level_sigmas_.back()) > kMaxBlurRadius)
-    throw std::invalid_argument("SIFT sigma too large for the device blur");
+    throw std::invalid_argument("SIFT sigma too large for the device blur: the step to the last level (sigma " +
+                                decimal(level_sigmas_.back()) + ", from sigma " + decimal(options.sigma) +
+                                " and " + std::to_string(L) + " octave layers) needs a blur radius of " +
+                                std::to_string(gaussianRadius(level_sigmas_.back())) + ", over " +
+                                std::to_string(kMaxBlurRadius) + "; use more layers or a smaller sigma");
 
   const std::array<uint32_t, 3> image_wg{16, 16, 1}, list_wg{kKeypointWorkgroup, 1, 1};
   const uint32_t layers = static_cast<uint32_t>(L);

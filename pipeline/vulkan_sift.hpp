@@ -17,7 +17,8 @@ namespace jaguar {
 
 /// OpenCV's SIFT, step for step, on the device. Gaussian levels are kept in 16-bit fixed point
 /// (value x 256), which moves a few near-threshold extrema (97-99% of OpenCV's keypoints are
-/// the same); descriptors are interchangeable with OpenCvSift's. Limits: octave_layers <= 3;
+/// the same); descriptors are interchangeable with OpenCvSift's. Limits: octave_layers <= 3,
+/// each blur step within radius 27 (std::invalid_argument otherwise: one layer at sigma 1.6);
 /// every Gaussian level must fit the device's maxStorageBufferRange and maxTexelBufferElements
 /// (lavapipe, 128 MiB: 4096x4096 with upsampling). One extract() at a time: not thread-safe.
 class VulkanSift : public FeatureExtractor {

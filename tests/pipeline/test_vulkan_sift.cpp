@@ -481,6 +481,19 @@ TEST_F(VulkanSiftTest, OtherLayerCountsAndSigmasAgreeWithOpenCv) {
   }
 }
 
+// One layer per octave needs a blur step past the device blur's radius: a clear error.
+TEST_F(VulkanSiftTest, OneLayerPerOctaveIsAClearError) {
+  SiftOptions options;
+  options.octave_layers = 1;
+  try {
+    VulkanSift gpu(context(), options);
+    FAIL() << "no error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("1 octave layers) needs a blur radius of 45, over 27"), std::string::npos)
+        << e.what();
+  }
+}
+
 TEST_F(VulkanSiftTest, AnyAspectRatioAndSizeChangesBetweenCalls) {
   VulkanSift gpu(context());
   OpenCvSift cpu;
