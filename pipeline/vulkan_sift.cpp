@@ -161,6 +161,14 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
   // createInitialImage: float arithmetic, as there.
   const float s = static_cast<float>(options.sigma), init = static_cast<float>(options.input_blur);
   base_sigma_ = std::sqrt(std::max(s * s - init * init * (options.upsample ? 4.0f : 1.0f), 0.01f));
+  // Level i's total blur of the (doubled) input: the base blur and every step up to it, in
+  // quadrature (Gaussians compose so).
+  total_sigmas_.assign(L + 3, base_sigma_);
+  double sum2 = base_sigma_ * base_sigma_;
+  for (int i = 1; i < L + 3; ++i) {
+    sum2 += level_sigmas_[i] * level_sigmas_[i];
+    total_sigmas_[i] = std::sqrt(sum2);
+  }
   for (double sigma : level_sigmas_) gaussianRadius(sigma);
   auto decimal = [](double v) {
     std::ostringstream s;
@@ -248,52 +256,45 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
 
 VulkanSift::~VulkanSift() = default;
 
-VulkanSift::PolyphaseLevel VulkanSift::polyphaseLevel(double sigma) const {
-  const int radius = gaussianRadius(sigma);
-  auto kernel = [&](const char* name, const auto& spirv, uint32_t border) {
-    return context_.kernel({name,
-                            spirv,
-                            {Access::Texels4, Access::Write},
-                            sizeof(BasePush),
-                            {kBlurLines, 1, 1},
-                            {uint32_t(radius), border}});
-  };
-  PolyphaseLevel level;
-  level.sigma = sigma;
-  for (uint32_t border = 0; border < 2; ++border) {
-    level.rows[border] = kernel("sift_upsample_rows", shaders::sift_upsample_rows, border);
-    level.columns[border] = kernel("sift_upsample_columns", shaders::sift_upsample_columns, border);
+bool VulkanSift::makePolyphaseLevels(size_t count) {
+  const DeviceInfo& dev = context_.device();
+  // The radii grow with the level: the last one made decides.
+  if (!options_.upsample || !dev.shader_int64 ||
+      gaussianRadius(total_sigmas_[count - 1]) > kMaxPolyphaseRadius)
+    return false;
+  for (size_t i = polyphase_levels_.size(); i < count; ++i) {
+    PolyphaseLevel level;
+    level.radius = gaussianRadius(total_sigmas_[i]);
+    // The interior variants take the polyphase taps, the border variants the blur's weights.
+    const std::vector<float> taps = polyphaseTaps(total_sigmas_[i]), w = deviceBlurWeights(total_sigmas_[i]);
+    std::copy(taps.begin(), taps.end(), level.interior_weights.begin());
+    std::copy(w.begin(), w.end(), level.border_weights.begin());
+    for (uint32_t border = 0; border < 2; ++border) {
+      auto kernel = [&](const char* name, const auto& spirv) {
+        return context_.kernel({name,
+                                spirv,
+                                {Access::Texels4, Access::Write},
+                                sizeof(BasePush),
+                                {kBlurLines, 1, 1},
+                                {uint32_t(level.radius), border}});
+      };
+      level.rows[border] = kernel("sift_upsample_rows", shaders::sift_upsample_rows);
+      level.columns[border] = kernel("sift_upsample_columns", shaders::sift_upsample_columns);
+    }
+    polyphase_levels_.push_back(std::move(level));
   }
-  return level;
+  return true;
 }
 
 void VulkanSift::usePolyphaseBase(bool polyphase) {
   if (polyphase && !options_.upsample)
     throw std::invalid_argument("the polyphase base image is for upsampled inputs (SiftOptions::upsample)");
-  if (polyphase && (gaussianRadius(base_sigma_) > kMaxPolyphaseRadius || !context_.device().shader_int64))
-    polyphase = false;
-  if (polyphase && polyphase_levels_.empty()) polyphase_levels_.push_back(polyphaseLevel(base_sigma_));
-  polyphase_ = polyphase;
+  polyphase_ = polyphase && makePolyphaseLevels(1);
   recorded_ = false;
 }
 
 void VulkanSift::usePolyphaseLevels(bool levels) {
-  // Level i's total blur of the doubled input: the base blur and every step up to it, in
-  // quadrature (Gaussians compose so).
-  std::vector<double> totals(level_sigmas_.size());
-  double sum2 = base_sigma_ * base_sigma_;
-  totals[0] = base_sigma_;
-  for (size_t i = 1; i < level_sigmas_.size(); ++i) {
-    sum2 += level_sigmas_[i] * level_sigmas_[i];
-    totals[i] = std::sqrt(sum2);
-  }
-  if (levels && (!options_.upsample || gaussianRadius(totals.back()) > kMaxPolyphaseRadius)) levels = false;
-  if (levels && polyphase_levels_.size() < totals.size()) {
-    if (polyphase_levels_.empty()) polyphase_levels_.push_back(polyphaseLevel(base_sigma_));
-    for (size_t i = polyphase_levels_.size(); i < totals.size(); ++i)
-      polyphase_levels_.push_back(polyphaseLevel(totals[i]));
-  }
-  polyphase_all_levels_ = levels;
+  polyphase_all_levels_ = levels && makePolyphaseLevels(total_sigmas_.size());
   recorded_ = false;
 }
 
@@ -446,12 +447,10 @@ void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, 
                                       BufferRange out) {
   Sequence& seq = sequence_;
   const Octave& o0 = octaves_[0];
-  const int radius = gaussianRadius(level.sigma);
-  // The interior variants take the polyphase taps, the border variants the blur's weights.
+  const int radius = level.radius;
   BasePush interior_push{width, height, 0, 0, {}}, border_push = interior_push;
-  const std::vector<float> taps = polyphaseTaps(level.sigma), w = deviceBlurWeights(level.sigma);
-  std::copy(taps.begin(), taps.end(), interior_push.weights);
-  std::copy(w.begin(), w.end(), border_push.weights);
+  std::copy(level.interior_weights.begin(), level.interior_weights.end(), interior_push.weights);
+  std::copy(level.border_weights.begin(), level.border_weights.end(), border_push.weights);
   // Which segments read their window without reflection or clamping (the kernels' interior
   // variant): [lo, hi] of n, the rest take the border variant. e ranges over floor(d / 2) of
   // the window's offsets d.

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <algorithm>
+#include <array>
 #include <memory>
 #include <vector>
 
@@ -84,8 +85,8 @@ class VulkanSift : public FeatureExtractor {
   /// tails. A level's rows are blurred at the input's height, and the interior taps fold the
   /// resize in (RADIUS + 2 a phase): on lavapipe at 400x533 the first octave takes about 0.8
   /// of the time of blurring each level into the next, though the radii grow (5 to 20).
-  /// The default on CPU devices with upsampling; ignored without the polyphase base, or
-  /// where the last level's radius exceeds 26.
+  /// The default on CPU devices with upsampling; ignored without the polyphase base, without
+  /// shaderInt64, or where the last level's radius exceeds 26.
   void usePolyphaseLevels(bool levels);
 
  private:
@@ -108,12 +109,16 @@ class VulkanSift : public FeatureExtractor {
   }
   void record(int width, int height);
   /// A first-octave level's kernels (sift/upsample_rows.comp, upsample_columns.comp: [1] the
-  /// border variants) and its total blur of the doubled input.
+  /// border variants) for its total blur of the doubled input, and their weights.
   struct PolyphaseLevel {
-    double sigma = 0;
+    int radius = 0;
+    // The interior variants' polyphase taps, the border variants' blur weights w[0 .. radius].
+    std::array<float, kMaxBlurRadius + 1> interior_weights{}, border_weights{};
     std::shared_ptr<const Kernel> rows[2], columns[2];
   };
-  PolyphaseLevel polyphaseLevel(double sigma) const;
+  /// The polyphase kernels of the first `count` levels, made where missing; false where they
+  /// cannot serve (no upsampling, no shaderInt64, or a radius past kMaxPolyphaseRadius).
+  bool makePolyphaseLevels(size_t count);
   /// A first-octave level from the doubled input in the polyphase kernels (usePolyphaseBase).
   void recordPolyphaseLevel(BufferRange input, int width, int height, const PolyphaseLevel& level,
                             BufferRange out);
@@ -123,6 +128,7 @@ class VulkanSift : public FeatureExtractor {
   uint32_t capacity_;
   std::vector<double> level_sigmas_;  // blur from level i-1 to level i (OpenCV's sig[i])
   double base_sigma_ = 0;             // blur of the (doubled) input to reach sigma
+  std::vector<double> total_sigmas_;  // level i's total blur of the (doubled) input
   DeviceBlur blur_;
   std::shared_ptr<const Kernel> init_, downsample_, select_, small_octaves_;
   std::vector<PolyphaseLevel> polyphase_levels_;  // level 0's, then (usePolyphaseLevels) the others'

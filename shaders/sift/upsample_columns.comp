@@ -37,6 +37,9 @@ const int ROWS = 8 + 2 * K;           // source rows 8 t - K .. 8 t + 7 + K
 
 int pitchTexels() { return (width + 7) / 8; }
 
+// Eight raw 16-bit pixels as the two 64-bit words of a store.
+u64vec2 packed8(vec4 a, vec4 b) { return u64vec2(packUint2x32(pack4Raw(a)), packUint2x32(pack4Raw(b))); }
+
 void main() {
   const int g = int(gl_GlobalInvocationID.x);
   const int gy = int(gl_GlobalInvocationID.y);
@@ -63,7 +66,7 @@ void main() {
         a += weights[k] * (lo[j + RADIUS - k] + lo[j + RADIUS + k]);
         b += weights[k] * (hi[j + RADIUS - k] + hi[j + RADIUS + k]);
       }
-      dst[y * P + g] = u64vec2(packUint2x32(pack4Raw(a)), packUint2x32(pack4Raw(b)));
+      dst[y * P + g] = packed8(a, b);
     }
   } else {
     vec4 rl[ROWS], rh[ROWS];  // source row 8 t - K + i
@@ -82,7 +85,7 @@ void main() {
         a += weights[i] * rl[r];
         b += weights[i] * rh[r];
       }
-      dst[y * P + g] = u64vec2(packUint2x32(pack4Raw(a)), packUint2x32(pack4Raw(b)));
+      dst[y * P + g] = packed8(a, b);
     }
   }
 }
