@@ -51,7 +51,7 @@ constexpr uint64_t kSmallOctavePixels = 4096;
 constexpr size_t kMaxSmallOctaves = 6;
 constexpr uint32_t kSmallWorkgroup = 64;
 struct SmallOctavesPush {
-  int32_t src_pitch, count, tmp, unused;
+  int32_t src_pitch, count, tmp, src_stride;  // src_stride: quads from level to level
   int32_t octaves[kMaxSmallOctaves][4];  // width, height, first quad, quads per level
 };
 static_assert(sizeof(SmallOctavesPush) <= 128);
@@ -194,7 +194,7 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
   usePolyphaseBase(options.upsample && context.device().isCpu());
   usePolyphaseLevels(options.upsample && context.device().isCpu());
   downsample_ = context.kernel(
-      {"sift_downsample", shaders::sift_downsample, {Access::Texels4, Access::Write}, 16, image_wg, {}});
+      {"sift_downsample", shaders::sift_downsample, {Access::Texels4, Access::Write}, 24, image_wg, {}});
   fuseSmallOctaves(context.device().isCpu());
   // Two variants each: the Gaussian levels a kernel reads in one binding (the fast path: a
   // level chosen per lane is an offset, not a choice among bindings) or one binding per level,
@@ -301,7 +301,7 @@ void VulkanSift::usePolyphaseLevels(bool levels) {
 void VulkanSift::fuseSmallOctaves(bool fuse) {
   fuse_small_ = fuse;
   prepared_width_ = prepared_height_ = 0;  // the octaves' buffers change (prepare() records anew)
-  if (!fuse || small_octaves_) return;
+  if (!fuse || (small_octaves_ && small_copied_ == copied_levels_)) return;
   // Made on first use only: GPUs take the per-level kernels.
   const int L = options_.octave_layers;
   const uint32_t layers = static_cast<uint32_t>(L);
@@ -322,7 +322,15 @@ void VulkanSift::fuseSmallOctaves(bool fuse) {
                                     {Access::Read, Access::ReadWrite, Access::Read},
                                     sizeof(SmallOctavesPush),
                                     {kSmallWorkgroup, 1, 1},
-                                    {static_cast<uint32_t>(max_radius), layers + 2, layers}});
+                                    {static_cast<uint32_t>(max_radius), layers + 2, layers,
+                                     static_cast<uint32_t>(copied_levels_)}});
+  small_copied_ = copied_levels_;
+}
+
+void VulkanSift::useDownsampledLevels(bool downsampled) {
+  copied_levels_ = downsampled ? 3 : 1;
+  recorded_ = false;
+  fuseSmallOctaves(fuse_small_);  // its kernel copies as many
 }
 
 void VulkanSift::usePairedBins(bool paired) {
@@ -480,6 +488,24 @@ void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, 
         uint32_t(o0.width + 7) / 8);
 }
 
+void VulkanSift::recordDownsample(const Octave& prev, const Octave& oct) {
+  const int L = options_.octave_layers, n = copied_levels_;
+  // The n levels in one dispatch where their ranges fit a binding, else one each.
+  auto span = [&](const Octave& o, int first) {
+    return BufferRange(*o.levels, o.base + first * o.level_stride, (n - 1) * o.level_stride + o.level_bytes);
+  };
+  const uint64_t storage_limit = context_.device().max_storage_buffer_range;
+  const bool together = span(prev, L).bytes() <= rangeLimit() && span(oct, 0).bytes() <= storage_limit;
+  Groups groups = imageGroups((oct.width + 7) / 8, oct.height);
+  groups.z = together ? uint32_t(n) : 1u;
+  for (int i = 0; i < (together ? 1 : n); ++i)
+    sequence_.dispatch(*downsample_,
+                       {together ? span(prev, L) : prev.level(L + i), together ? span(oct, 0) : oct.level(i)}, groups,
+                       std::array<int32_t, 6>{prev.pitch, oct.width, oct.height, oct.pitch,
+                                              static_cast<int32_t>(prev.level_stride / 16),
+                                              static_cast<int32_t>(oct.level_stride / 16)});
+}
+
 void VulkanSift::record(int width, int height) {
   Sequence& seq = sequence_;
   const int L = options_.octave_layers;
@@ -511,12 +537,8 @@ void VulkanSift::record(int width, int height) {
   }
   for (uint32_t o = 0; o < first_small_; ++o) {
     const Octave& oct = octaves_[o];
-    if (o > 0) {
-      const Octave& prev = octaves_[o - 1];
-      seq.dispatch(*downsample_, {prev.level(L), oct.level(0)}, imageGroups((oct.width + 7) / 8, oct.height),
-                   std::array<int32_t, 4>{prev.pitch, oct.width, oct.height, oct.pitch});
-    }
-    for (int i = std::max(1, o == 0 ? direct_levels : 0); i < L + 3; ++i)
+    if (o > 0) recordDownsample(octaves_[o - 1], oct);
+    for (int i = std::max(o == 0 ? 1 : copied_levels_, o == 0 ? direct_levels : 0); i < L + 3; ++i)
       blur_.record(seq, oct.level(i - 1), BufferRange(tmp_, 0, oct.level_bytes), oct.level(i), oct.width,
                    oct.height, oct.pitch, level_sigmas_[i]);
   }
@@ -525,10 +547,11 @@ void VulkanSift::record(int width, int height) {
     const uint64_t from = octaves_[first_small_].base;
     const Octave& last = octaves_.back();
     const uint64_t scratch = last.base + last.level_stride * (L + 3) - from;  // after the fused levels
-    SmallOctavesPush push{octaves_[first_small_ - 1].pitch,
+    const Octave& prev = octaves_[first_small_ - 1];
+    SmallOctavesPush push{prev.pitch,
                           static_cast<int32_t>(n_octaves - first_small_),
                           static_cast<int32_t>(scratch / 8),
-                          0,
+                          static_cast<int32_t>(prev.level_stride / 8),
                           {}};
     for (size_t o = first_small_; o < n_octaves; ++o) {
       const Octave& oct = octaves_[o];
@@ -539,7 +562,8 @@ void VulkanSift::record(int width, int height) {
       row[3] = static_cast<int32_t>(oct.level_stride / 8);
     }
     seq.dispatch(*small_octaves_,
-                 {octaves_[first_small_ - 1].level(L),
+                 {BufferRange(*prev.levels, prev.base + L * prev.level_stride,
+                              (copied_levels_ - 1) * prev.level_stride + prev.level_bytes),
                   BufferRange(shared_levels_, from, scratch + octaves_[first_small_].level_stride),
                   blur_weights_},
                  {1}, push);

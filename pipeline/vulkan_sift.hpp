@@ -88,6 +88,13 @@ class VulkanSift : public FeatureExtractor {
   /// The default on CPU devices with upsampling; ignored without the polyphase base, without
   /// shaderInt64, or where the last level's radius exceeds 26.
   void usePolyphaseLevels(bool levels);
+  /// Each octave after the first takes its first three levels as every second pixel of the
+  /// previous octave's last three, where OpenCV takes the base so and blurs it into the next
+  /// two: level L + j of an octave is blurred to 2 sigma 2^(j / L), twice level j's sigma.
+  /// The same levels but for rounding (none here) and aliasing (a Gaussian of sigma >= 3.2
+  /// passes under 1e-5 of the amplitude at the half-size grid's Nyquist frequency): two blurs
+  /// fewer per octave. The default; else the octave's base alone, as OpenCV.
+  void useDownsampledLevels(bool downsampled);
 
  private:
   struct Octave {
@@ -108,6 +115,8 @@ class VulkanSift : public FeatureExtractor {
     return std::min<uint64_t>(uint64_t(context_.device().max_texel_buffer_elements) * 4, binding_limit_);
   }
   void record(int width, int height);
+  /// The next octave's first copied_levels_ levels from `prev`'s (sift/downsample.comp).
+  void recordDownsample(const Octave& prev, const Octave& oct);
   /// A first-octave level's kernels (sift/upsample_rows.comp, upsample_columns.comp: [1] the
   /// border variants) for its total blur of the doubled input, and their weights.
   struct PolyphaseLevel {
@@ -151,6 +160,8 @@ class VulkanSift : public FeatureExtractor {
   Buffer shared_levels_, blur_weights_;  // the latter: the fused octaves' blur weights
   Buffer octave_table_;                  // the kernels' octave sizes and places (sift/octaves.glsl)
   bool fuse_small_ = false;
+  int copied_levels_ = 3;   // useDownsampledLevels
+  int small_copied_ = 0;    // copied_levels_ of small_octaves_
   size_t first_small_ = 0;  // the first fused octave (octaves_.size(): none)
   Buffer input_, staging_, tmp_, seen_, detected_, refined_, oriented_, selected_, descriptors_, control_;
   uint32_t dropped_ = 0;

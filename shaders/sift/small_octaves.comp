@@ -1,7 +1,8 @@
 #version 450
 // The last, small octaves of the SIFT pyramid in one dispatch of one workgroup: for each
-// octave, its base (as downsample.comp takes it) and its LEVELS blurs (gaussian_blur16.comp's
-// row and column passes, border path), with barriers between the passes. Octaves 4 .. 8 of a
+// octave, its first COPIED levels (as downsample.comp takes them) and the blurs of the others
+// up to level LEVELS (gaussian_blur16.comp's row and column passes, border path), with
+// barriers between the passes. Octaves 4 .. 8 of a
 // 400x533 frame hold about 4,400 pixels a level, but as separate kernels they were 55
 // dispatches, each costing lavapipe more than its work (about 35 us each, 1.9 ms in all).
 //
@@ -14,11 +15,13 @@
 
 layout(constant_id = 3) const int RADIUS = 13;  // the largest radius of the LEVELS blurs
 layout(constant_id = 4) const int LEVELS = 5;   // blurs per octave: levels 1 .. LEVELS
-layout(constant_id = 5) const int SOURCE = 3;   // the level downsampled into the next octave's base
+layout(constant_id = 5) const int SOURCE = 3;   // the first level downsampled into the next octave
+layout(constant_id = 6) const int COPIED = 1;   // levels downsampled: SOURCE .. SOURCE + COPIED - 1
 const int OUTPUTS = 16;                         // row pass: pixels per item
 const int MAX_OCTAVES = 6;
 
-layout(std430, binding = 0) readonly buffer Src { uvec2 src[]; };  // the previous octave's level SOURCE
+// The previous octave's levels SOURCE .. SOURCE + COPIED - 1, src_stride quads apart.
+layout(std430, binding = 0) readonly buffer Src { uvec2 src[]; };
 // All small octaves' levels, then the row pass's scratch image; as quads and as words.
 layout(std430, binding = 1) coherent buffer Quads { uvec2 quads[]; };
 layout(std430, binding = 1) coherent buffer Words { uint words[]; };
@@ -27,7 +30,7 @@ layout(push_constant) uniform Params {
   int src_pitch;
   int count;       // small octaves
   int tmp;         // the scratch image's first quad
-  int unused;
+  int src_stride;
   ivec4 octaves[MAX_OCTAVES];  // width, height, first quad, quads from one level to the next
 };
 
@@ -50,26 +53,28 @@ void main() {
     const int w = octaves[o].x, h = octaves[o].y, base = octaves[o].z, stride = octaves[o].w;
     const int pitch = pitchOf(w), row_quads = pitch / 4;
 
-    // The base: every second pixel of the previous octave's level SOURCE (downsample.comp).
-    for (int item = t; item < row_quads * h; item += T) {
-      const int y = item / row_quads, x0 = (item - y * row_quads) * 4;
+    // Levels 0 .. COPIED - 1: every second pixel of the previous octave's levels from SOURCE
+    // on (downsample.comp).
+    for (int item = t; item < row_quads * h * COPIED; item += T) {
+      const int c = item / (row_quads * h), rest = item - c * (row_quads * h);
+      const int y = rest / row_quads, x0 = (rest - y * row_quads) * 4;
       if (x0 >= w) continue;
       uvec2 a, b = uvec2(0u);
       if (o == 0) {
-        const int s0 = (2 * y * src_pitch + 2 * x0) >> 2;
+        const int s0 = c * src_stride + ((2 * y * src_pitch + 2 * x0) >> 2);
         a = src[s0];
         if (x0 + 2 < w) b = src[s0 + 1];
       } else {
         const int prev_pitch = pitchOf(octaves[o - 1].x);
-        const int s0 = octaves[o - 1].z + SOURCE * octaves[o - 1].w + ((2 * y * prev_pitch + 2 * x0) >> 2);
+        const int s0 = octaves[o - 1].z + (SOURCE + c) * octaves[o - 1].w + ((2 * y * prev_pitch + 2 * x0) >> 2);
         a = quads[s0];
         if (x0 + 2 < w) b = quads[s0 + 1];
       }
-      quads[base + ((y * pitch + x0) >> 2)] = everySecond(a, b);
+      quads[base + c * stride + ((y * pitch + x0) >> 2)] = everySecond(a, b);
     }
     sync();
 
-    for (int l = 1; l <= LEVELS; ++l) {
+    for (int l = COPIED; l <= LEVELS; ++l) {
       float wk[RADIUS + 1];
       [[unroll]] for (int k = 0; k <= RADIUS; ++k) wk[k] = weights[(l - 1) * (RADIUS + 1) + k];
       const int from = base + (l - 1) * stride, to = base + l * stride;

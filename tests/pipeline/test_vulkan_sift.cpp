@@ -433,6 +433,25 @@ TEST_F(VulkanSiftTest, PolyphaseLevelsAgreeWithBlurringEachIntoTheNext) {
   }
 }
 
+// Each later octave's first three levels as every second pixel of the previous octave's last
+// three (useDownsampledLevels, the default) against its base alone so and two blurs from it
+// (OpenCV's way): the same sigmas, so the same levels but for the blurs' rounding and aliasing.
+// With and without the fused small octaves, on an image whose later octaves hold keypoints.
+TEST_F(VulkanSiftTest, DownsampledLevelsAgreeWithBlurringTheBase) {
+  for (bool fuse : {true, false})
+    for (const cv::Mat& img : {testImage(80), testImage(81, 333, 251)}) {
+      VulkanSift downsampled(context()), blurred(context());
+      downsampled.fuseSmallOctaves(fuse);
+      blurred.fuseSmallOctaves(fuse);
+      blurred.useDownsampledLevels(false);
+      const Features a = blurred.extract(img);
+      size_t later = 0;  // keypoints of octaves 1.. (the doubled image's octave 0 is OpenCV's -1)
+      for (const Keypoint& k : a.keypoints) later += static_cast<int8_t>(k.octave & 255) >= 0;
+      EXPECT_GT(later, a.size() / 10);
+      expectNearlyTheSame(a, downsampled.extract(img));
+    }
+}
+
 // The two descriptor kernels (paired 64-bit bins, plain float bins) sum in another order
 // only: the same keypoints, descriptors within one unit of 0..255 in a few entries.
 TEST_F(VulkanSiftTest, PairedAndPlainDescriptorBinsAgree) {
