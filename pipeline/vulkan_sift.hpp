@@ -95,6 +95,13 @@ class VulkanSift : public FeatureExtractor {
   /// passes under 1e-5 of the amplitude at the half-size grid's Nyquist frequency): two blurs
   /// fewer per octave. The default; else the octave's base alone, as OpenCV.
   void useDownsampledLevels(bool downsampled);
+  /// Times every dispatch (Sequence::timeEachDispatch; the marks serialise dispatches on
+  /// drivers that overlap them): lastDispatchTimes() holds the last extract()'s, in order.
+  void timeEachDispatch(bool on) {
+    sequence_.timeEachDispatch(on);
+    recorded_ = false;
+  }
+  const std::vector<StageTime>& lastDispatchTimes() const { return sequence_.dispatchTimes(); }
 
  private:
   struct Octave {

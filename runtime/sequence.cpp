@@ -126,6 +126,7 @@ void Sequence::begin() {
   if (query_pool_) vkCmdResetQueryPool(commands_, query_pool_, 0, max_timestamps_);
   tracker_.reset();
   mark_labels_.clear();
+  mark_is_dispatch_.clear();
   wrote_ = false;
   dispatches_ = barriers_ = 0;
   phase_ = Phase::Recording;
@@ -282,7 +283,7 @@ void Sequence::dispatch(const Kernel& kernel, std::initializer_list<BufferRange>
   recordUses(uses);
   pushAndBind(kernel, set, push, push_bytes);
   if (g.x && g.y && g.z) vkCmdDispatch(commands_, g.x, g.y, g.z);
-  ++dispatches_;
+  afterDispatch(kernel);
 }
 
 void Sequence::dispatchIndirect(const Kernel& kernel, std::initializer_list<BufferRange> bindings,
@@ -299,7 +300,7 @@ void Sequence::dispatchIndirect(const Kernel& kernel, std::initializer_list<Buff
   recordUses(uses);
   pushAndBind(kernel, set, push, push_bytes);
   vkCmdDispatchIndirect(commands_, args.buffer->handle(), args.offset);
-  ++dispatches_;
+  afterDispatch(kernel);
 }
 
 void Sequence::fill(BufferRange r, uint32_t value) {
@@ -337,12 +338,44 @@ void Sequence::barrier() {
 
 void Sequence::timestamp(const std::string& label) {
   requireRecording("timestamp");
+  mark(label, false);
+}
+
+void Sequence::mark(const std::string& label, bool dispatch) {
   if (!query_pool_) return;
   if (mark_labels_.size() >= max_timestamps_)
     throw VulkanError("more than " + std::to_string(max_timestamps_) + " timestamps in one sequence");
   vkCmdWriteTimestamp(commands_, VK_PIPELINE_STAGE_BOTTOM_OF_PIPE_BIT, query_pool_,
                       static_cast<uint32_t>(mark_labels_.size()));
   mark_labels_.push_back(label);
+  mark_is_dispatch_.push_back(dispatch);
+}
+
+void Sequence::afterDispatch(const Kernel& kernel) {
+  ++dispatches_;
+  if (!time_each_) return;
+  std::string label = kernel.name() + "(";
+  for (size_t i = 0; i < kernel.desc().constants.size(); ++i) {
+    if (i) label += ',';
+    label += std::to_string(kernel.desc().constants[i]);
+  }
+  mark(label + ")", true);
+}
+
+void Sequence::timeEachDispatch(bool on) {
+  if (phase_ == Phase::Recording) throw VulkanError("Sequence::timeEachDispatch called while recording");
+  time_each_ = on;
+  if (!on || !query_pool_ || max_timestamps_ >= kEachDispatchTimestamps) return;
+  if (phase_ == Phase::Submitted) wait();
+  VkDevice device = context_.handle();
+  vkDestroyQueryPool(device, query_pool_, nullptr);
+  query_pool_ = VK_NULL_HANDLE;
+  VkQueryPoolCreateInfo q{VK_STRUCTURE_TYPE_QUERY_POOL_CREATE_INFO};
+  q.queryType = VK_QUERY_TYPE_TIMESTAMP;
+  q.queryCount = kEachDispatchTimestamps;
+  check(vkCreateQueryPool(device, &q, nullptr, &query_pool_), "creating a timestamp query pool");
+  max_timestamps_ = kEachDispatchTimestamps;
+  recorded_ = false;  // the recording's resets and writes name the old pool
 }
 
 void Sequence::submit() {
@@ -382,6 +415,7 @@ void Sequence::wait() {
         "waiting for work on " + context_.device().name);
   mark_ns_.clear();
   stage_times_.clear();
+  dispatch_times_.clear();
   const uint32_t n = static_cast<uint32_t>(mark_labels_.size());
   if (!query_pool_ || n == 0) return;
   std::vector<uint64_t> ticks(n);
@@ -395,8 +429,16 @@ void Sequence::wait() {
     const uint64_t delta = ((ticks[i] & mask) - (ticks[0] & mask)) & mask;  // wraps within the valid bits
     mark_ns_.push_back(static_cast<double>(delta) * period);
   }
-  for (uint32_t i = 1; i < n; ++i)
-    stage_times_.push_back({mark_labels_[i], (mark_ns_[i] - mark_ns_[i - 1]) * 1e-6});
+  // Stage times between timestamp()'s marks only; dispatch times since the mark before.
+  int last_stage = -1;
+  for (uint32_t i = 0; i < n; ++i) {
+    if (mark_is_dispatch_[i]) {
+      if (i > 0) dispatch_times_.push_back({mark_labels_[i], (mark_ns_[i] - mark_ns_[i - 1]) * 1e-6});
+      continue;
+    }
+    if (last_stage >= 0) stage_times_.push_back({mark_labels_[i], (mark_ns_[i] - mark_ns_[last_stage]) * 1e-6});
+    last_stage = static_cast<int>(i);
+  }
 }
 
 }  // namespace jaguar

@@ -133,6 +133,15 @@ class Sequence {
   /// Device times between consecutive timestamp() marks of the last finished submission.
   /// Empty when the queue has no timestamps.
   const std::vector<StageTime>& stageTimes() const { return stage_times_; }
+  /// With timeEachDispatch: each dispatch's device time (since the mark before it), labelled
+  /// with its kernel's name and specialization constants ("name(c3,c4,...)"), in order.
+  const std::vector<StageTime>& dispatchTimes() const { return dispatch_times_; }
+  /// Whether every dispatch recorded from the next begin() on is followed by a timestamp
+  /// (dispatchTimes), for per-kernel profiles; stageTimes() stay those of timestamp()'s marks.
+  /// The marks serialise the dispatches on drivers that would overlap them. Grows the query
+  /// pool to kEachDispatchTimestamps on first use; call between submissions.
+  void timeEachDispatch(bool on);
+  static constexpr uint32_t kEachDispatchTimestamps = 1024;
   /// Raw mark times in ns, relative to the first mark.
   const std::vector<double>& markTimesNs() const { return mark_ns_; }
   bool timestampsSupported() const { return query_pool_ != VK_NULL_HANDLE; }
@@ -154,6 +163,8 @@ class Sequence {
   void record(const BarrierTracker::Barrier& b);
   void recordUses(const std::vector<BarrierTracker::Use>& uses);
   void pushAndBind(const Kernel& kernel, VkDescriptorSet set, const void* push, uint32_t push_bytes);
+  void mark(const std::string& label, bool dispatch);  ///< a timestamp (timestamp, timeEachDispatch)
+  void afterDispatch(const Kernel& kernel);
   VkDescriptorPool newPool();
 
   Context& context_;
@@ -166,6 +177,9 @@ class Sequence {
   VkQueryPool query_pool_ = VK_NULL_HANDLE;
   uint32_t max_timestamps_;
   std::vector<std::string> mark_labels_;
+  std::vector<bool> mark_is_dispatch_;  ///< per mark: timeEachDispatch's (else timestamp()'s)
+  bool time_each_ = false;
+  std::vector<StageTime> dispatch_times_;
   std::vector<double> mark_ns_;
   std::vector<StageTime> stage_times_;
   BarrierTracker tracker_;

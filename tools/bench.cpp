@@ -224,6 +224,7 @@ struct SiftArgs {
   int repeats = 10;
   int max_features = SiftOptions{}.max_features;
   std::string json;
+  bool per_dispatch = false;
 };
 
 CLI::App* addSiftCommand(CLI::App& app, SiftArgs& a) {
@@ -247,6 +248,8 @@ CLI::App* addSiftCommand(CLI::App& app, SiftArgs& a) {
       ->check(CLI::Range(0, 100000));
   cmd->add_option("--json", a.json,
                   "also write the rows as JSON: [{resolution, impl, ms_median, features, ratio_vs_opencv}]");
+  cmd->add_flag("--per-dispatch", a.per_dispatch,
+                "also time every Vulkan dispatch (a timestamp after each) and print them by kernel");
   return cmd;
 }
 
@@ -286,11 +289,13 @@ int runSift(const SiftArgs& a) {
   options.max_features = a.max_features;
   OpenCvSift opencv(options);
   VulkanSift vulkan(context, options);
+  vulkan.timeEachDispatch(a.per_dispatch);
   FeatureExtractor* impls[2] = {&opencv, &vulkan};
 
   std::vector<std::vector<std::string>> table = {
       {"resolution", "impl", "ms median", "features", "ratio vs OpenCV"}};
   std::vector<std::vector<std::string>> stages = {{"resolution", "stage", "device ms median"}};
+  std::vector<std::vector<std::string>> kernels = {{"resolution", "kernel (constants)", "dispatches", "device ms median"}};
   std::ostringstream json;
   std::vector<std::string> resolutions;
   std::istringstream list(a.resolutions);
@@ -319,22 +324,34 @@ int runSift(const SiftArgs& a) {
     double mean_ms[kImpls] = {};
     std::vector<double> features[kImpls];
     std::map<std::string, double> stage_ms;  // mean of the images' medians
+    std::map<std::string, std::pair<double, double>> kernel_ms;  // dispatches, ms: as stage_ms
     for (const cv::Mat& img : images) {
       for (FeatureExtractor* impl : impls) impl->extract(img);  // warm-up: pipelines, buffers
       std::vector<double> ms[kImpls];
       std::map<std::string, std::vector<double>> image_stage_ms;
+      std::map<std::string, std::vector<double>> image_kernel_ms;  // per call: each kernel's sum
+      std::map<std::string, double> image_kernel_count;
       for (int r = 0; r < a.repeats; ++r)
         for (int k = 0; k < kImpls; ++k) {
           const auto t0 = Clock::now();
           const Features f = impls[k]->extract(img);
           ms[k].push_back(msSince(t0));
           features[k].push_back(double(f.size()));
-          if (impls[k] == &vulkan)
-            for (const StageTime& t : impls[k]->lastTimes()) image_stage_ms[t.label].push_back(t.ms);
+          if (impls[k] != &vulkan) continue;
+          for (const StageTime& t : impls[k]->lastTimes()) image_stage_ms[t.label].push_back(t.ms);
+          std::map<std::string, double> sums;
+          for (const StageTime& t : vulkan.lastDispatchTimes()) sums[t.label] += t.ms;
+          for (const auto& [label, sum] : sums) image_kernel_ms[label].push_back(sum);
+          if (r == 0)
+            for (const StageTime& t : vulkan.lastDispatchTimes()) image_kernel_count[t.label] += 1;
         }
       for (int k = 0; k < kImpls; ++k) mean_ms[k] += tools::median(ms[k]) / double(images.size());
       for (const auto& [label, times] : image_stage_ms)
         stage_ms[label] += tools::median(times) / double(images.size());
+      for (const auto& [label, times] : image_kernel_ms) {
+        kernel_ms[label].first += image_kernel_count[label] / double(images.size());
+        kernel_ms[label].second += tools::median(times) / double(images.size());
+      }
     }
     const double base_ms = mean_ms[0];
     for (int k = 0; k < kImpls; ++k) {
@@ -350,11 +367,20 @@ int runSift(const SiftArgs& a) {
     for (const auto& label : {"pyramid", "detect", "refine", "orientation", "select", "descriptors"})
       if (stage_ms.count(label))
         stages.push_back({res, label, tools::fixed(stage_ms[label], 2)});
+    std::vector<std::pair<std::string, std::pair<double, double>>> by_time(kernel_ms.begin(), kernel_ms.end());
+    std::sort(by_time.begin(), by_time.end(),
+              [](const auto& x, const auto& y) { return x.second.second > y.second.second; });
+    for (const auto& [label, v] : by_time)
+      kernels.push_back({res, label, tools::fixed(v.first, 1), tools::fixed(v.second, 2)});
   }
   std::printf("\n");
   tools::printTable(table);
   std::printf("\nVulkan device time by stage:\n");
   tools::printTable(stages);
+  if (a.per_dispatch) {
+    std::printf("\nVulkan device time by kernel (--per-dispatch: a timestamp after every dispatch):\n");
+    tools::printTable(kernels);
+  }
   tools::requireCleanValidation(context);
   if (!a.json.empty()) {
     std::ofstream out(a.json);

@@ -109,6 +109,46 @@ TEST_F(SequenceTest, TimestampsIncreaseAndAreNonZero) {
   }
 }
 
+// timeEachDispatch: a time per dispatch, labelled with its kernel and constants, while the
+// stage times stay those between timestamp()'s marks; 64 queries are not enough for it.
+TEST_F(SequenceTest, EachDispatchTimedOnRequest) {
+  Context& ctx = context();
+  if (ctx.device().timestamp_valid_bits == 0) GTEST_SKIP() << "queue has no timestamps";
+  const uint32_t n = 1 << 16;
+  Buffer a(ctx, n * 4, MemoryUsage::Device, "a"), b(ctx, n * 4, MemoryUsage::Device, "b");
+  auto k = copyKernel();
+  Sequence seq(ctx, 4);
+  seq.timeEachDispatch(true);
+  seq.begin();
+  seq.timestamp("start");
+  for (int i = 0; i < 50; ++i) seq.dispatch(*k, {i % 2 ? b : a, i % 2 ? a : b}, {k->groupsFor(n)}, n);
+  seq.timestamp("copies");
+  seq.dispatch(*k, {a, b}, {k->groupsFor(n)}, n);
+  seq.timestamp("last");
+  seq.eval();
+  ASSERT_EQ(seq.dispatchTimes().size(), 51u);
+  const std::string label = k->name() + "()";  // no specialization constants past the workgroup size
+  double sum = 0;
+  for (const StageTime& t : seq.dispatchTimes()) {
+    EXPECT_EQ(t.label, label);
+    sum += t.ms;
+  }
+  ASSERT_EQ(seq.stageTimes().size(), 2u);
+  EXPECT_EQ(seq.stageTimes()[0].label, "copies");
+  // The stages span the dispatches and the gaps between adjacent marks.
+  EXPECT_GT(sum, 0.0);
+  EXPECT_LE(sum, seq.stageTimes()[0].ms + seq.stageTimes()[1].ms + 1e-9);
+  EXPECT_LE(seq.dispatchTimes().back().ms, seq.stageTimes()[1].ms + 1e-9);
+  seq.timeEachDispatch(false);  // marks of timestamp() only again
+  seq.begin();
+  seq.timestamp("start");
+  seq.dispatch(*k, {a, b}, {k->groupsFor(n)}, n);
+  seq.timestamp("copy");
+  seq.eval();
+  EXPECT_TRUE(seq.dispatchTimes().empty());
+  EXPECT_EQ(seq.stageTimes().size(), 1u);
+}
+
 TEST_F(SequenceTest, CopiesAndFillsWithOffsets) {
   Context& ctx = context();
   Buffer a(ctx, 1024, MemoryUsage::Device, "a"), b(ctx, 1024, MemoryUsage::Device, "b");
