@@ -194,7 +194,7 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
   usePolyphaseBase(options.upsample && context.device().isCpu());
   usePolyphaseLevels(options.upsample && context.device().isCpu());
   downsample_ = context.kernel(
-      {"sift_downsample", shaders::sift_downsample, {Access::Texels4, Access::Write}, 24, image_wg, {}});
+      {"sift_downsample", shaders::sift_downsample, {Access::Texels4, Access::Write}, 28, image_wg, {}});
   fuseSmallOctaves(context.device().isCpu());
   // Two variants each: the Gaussian levels a kernel reads in one binding (the fast path: a
   // level chosen per lane is an offset, not a choice among bindings) or one binding per level,
@@ -496,14 +496,13 @@ void VulkanSift::recordDownsample(const Octave& prev, const Octave& oct) {
   };
   const uint64_t storage_limit = context_.device().max_storage_buffer_range;
   const bool together = span(prev, L).bytes() <= rangeLimit() && span(oct, 0).bytes() <= storage_limit;
-  Groups groups = imageGroups((oct.width + 7) / 8, oct.height);
-  groups.z = together ? uint32_t(n) : 1u;
   for (int i = 0; i < (together ? 1 : n); ++i)
     sequence_.dispatch(*downsample_,
-                       {together ? span(prev, L) : prev.level(L + i), together ? span(oct, 0) : oct.level(i)}, groups,
-                       std::array<int32_t, 6>{prev.pitch, oct.width, oct.height, oct.pitch,
+                       {together ? span(prev, L) : prev.level(L + i), together ? span(oct, 0) : oct.level(i)},
+                       imageGroups((oct.width + 7) / 8, oct.height),
+                       std::array<int32_t, 7>{prev.pitch, oct.width, oct.height, oct.pitch,
                                               static_cast<int32_t>(prev.level_stride / 16),
-                                              static_cast<int32_t>(oct.level_stride / 16)});
+                                              static_cast<int32_t>(oct.level_stride / 16), together ? n : 1});
 }
 
 void VulkanSift::record(int width, int height) {
