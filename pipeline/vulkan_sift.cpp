@@ -269,17 +269,17 @@ bool VulkanSift::makePolyphaseLevels(size_t count) {
     const std::vector<float> taps = polyphaseTaps(total_sigmas_[i]), w = deviceBlurWeights(total_sigmas_[i]);
     std::copy(taps.begin(), taps.end(), level.interior_weights.begin());
     std::copy(w.begin(), w.end(), level.border_weights.begin());
-    for (uint32_t border = 0; border < 2; ++border) {
+    for (uint32_t variant = 0; variant < 3; ++variant) {
       auto kernel = [&](const char* name, const auto& spirv) {
         return context_.kernel({name,
                                 spirv,
                                 {Access::Texels4, Access::Write},
                                 sizeof(BasePush),
                                 {kBlurLines, 1, 1},
-                                {uint32_t(level.radius), border}});
+                                {uint32_t(level.radius), variant}});
       };
-      level.rows[border] = kernel("sift_upsample_rows", shaders::sift_upsample_rows);
-      level.columns[border] = kernel("sift_upsample_columns", shaders::sift_upsample_columns);
+      if (variant < 2) level.rows[variant] = kernel("sift_upsample_rows", shaders::sift_upsample_rows);
+      level.columns[variant] = kernel("sift_upsample_columns", shaders::sift_upsample_columns);
     }
     polyphase_levels_.push_back(std::move(level));
   }
@@ -451,6 +451,13 @@ void VulkanSift::prepare(int width, int height) {
   prepared_height_ = height;
 }
 
+// Source rows upsample_columns' EDGES variant needs at each end of a column, and more: the
+// shader's EDGE_WINDOW (its ends' windows then stay apart).
+int edgeRows(int radius) {
+  const int top = 16 * (1 + ((radius + 1) / 2) / 8), edge = std::max(top, 2 * ((15 + radius) / 2) + 2);
+  return edge + radius;
+}
+
 void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, const PolyphaseLevel& level,
                                       BufferRange out) {
   Sequence& seq = sequence_;
@@ -463,7 +470,8 @@ void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, 
   // variant): [lo, hi] of n, the rest take the border variant. e ranges over floor(d / 2) of
   // the window's offsets d.
   auto split = [&](int n, int per_source, int outputs, int source_len, const Kernel& interior_k,
-                   const Kernel& border_k, std::array<BufferRange, 2> bindings, uint32_t lines) {
+                   const Kernel& border_k, const Kernel* edges_k, std::array<BufferRange, 2> bindings,
+                   uint32_t lines) {
     const int emin = -(radius + 1) / 2, emax = (outputs - 1 + radius) / 2;
     const int lo = (1 - emin + per_source - 1) / per_source;  // per_source * s + emin - 1 >= 0
     const int hi_bound = source_len - 2 - emax;               // per_source * s + emax + 1 <= len - 1
@@ -474,17 +482,22 @@ void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, 
       interior_push.segments = lo << 16;
       seq.dispatch(interior_k, {bindings[0], bindings[1]}, {groups, uint32_t(interior), 1}, interior_push);
     }
-    if (n - interior > 0) {
+    if (edges_k && interior > 0 && source_len >= edgeRows(radius)) {
+      border_push.segments = outputs * (lo + interior);  // the bottom's first row
+      seq.dispatch(*edges_k, {bindings[0], bindings[1]}, {groups, 2, 1}, border_push);
+    } else if (n - interior > 0) {
       border_push.segments = interior > 0 ? lo | (interior << 16) : 0;
       seq.dispatch(border_k, {bindings[0], bindings[1]}, {groups, uint32_t(n - interior), 1}, border_push);
     }
   };
   // Rows: segments of 16 source pixels (32 outputs) per source row, into the scratch image.
   const BufferRange rows(tmp_, 0, blur_.imageBytes(o0.pitch, height));
-  split((width + 15) / 16, 16, 32, width, *level.rows[0], *level.rows[1], {input, rows}, uint32_t(height));
+  split((width + 15) / 16, 16, 32, width, *level.rows[0], *level.rows[1], nullptr, {input, rows},
+        uint32_t(height));
   // Columns: segments of 16 output rows (8 source rows) per 8 columns.
   interior_push.width = border_push.width = o0.width;
-  split((o0.height + 15) / 16, 8, 16, height, *level.columns[0], *level.columns[1], {rows, out},
+  split((o0.height + 15) / 16, 8, 16, height, *level.columns[0], *level.columns[1],
+        polyphase_edges_ ? level.columns[2].get() : nullptr, {rows, out},
         uint32_t(o0.width + 7) / 8);
 }
 

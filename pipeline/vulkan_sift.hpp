@@ -88,6 +88,16 @@ class VulkanSift : public FeatureExtractor {
   /// The default on CPU devices with upsampling; ignored without the polyphase base, without
   /// shaderInt64, or where the last level's radius exceeds 26.
   void usePolyphaseLevels(bool levels);
+  /// The polyphase column kernels' end rows (the rows before the first segment that reads no
+  /// reflected or clamped row, and after the last) by one kernel that reads each source row
+  /// once and interpolates and reflects at compile-time places (upsample_columns.comp's EDGES),
+  /// where the border segments' kernel reflects, reads and interpolates per window row: the
+  /// same levels, bit for bit. The default; columns shorter than the edge windows take the
+  /// border segments regardless.
+  void usePolyphaseEdges(bool edges) {
+    polyphase_edges_ = edges;
+    recorded_ = false;
+  }
   /// Each octave after the first takes its first three levels as every second pixel of the
   /// previous octave's last three, where OpenCV takes the base so and blurs it into the next
   /// two: level L + j of an octave is blurred to 2 sigma 2^(j / L), twice level j's sigma.
@@ -130,7 +140,8 @@ class VulkanSift : public FeatureExtractor {
     int radius = 0;
     // The interior variants' polyphase taps, the border variants' blur weights w[0 .. radius].
     std::array<float, kMaxBlurRadius + 1> interior_weights{}, border_weights{};
-    std::shared_ptr<const Kernel> rows[2], columns[2];
+    // [0] interior, [1] border segments; columns[2]: both ends of every column (EDGES).
+    std::shared_ptr<const Kernel> rows[2], columns[3];
   };
   /// The polyphase kernels of the first `count` levels, made where missing; false where they
   /// cannot serve (no upsampling, no shaderInt64, or a radius past kMaxPolyphaseRadius).
@@ -168,6 +179,7 @@ class VulkanSift : public FeatureExtractor {
   Buffer octave_table_;                  // the kernels' octave sizes and places (sift/octaves.glsl)
   bool fuse_small_ = false;
   int copied_levels_ = 3;   // useDownsampledLevels
+  bool polyphase_edges_ = true;
   int small_copied_ = 0;    // copied_levels_ of small_octaves_
   size_t first_small_ = 0;  // the first fused octave (octaves_.size(): none)
   Buffer input_, staging_, tmp_, seen_, detected_, refined_, oriented_, selected_, descriptors_, control_;

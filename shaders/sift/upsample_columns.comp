@@ -7,13 +7,20 @@
 //   segments read their 8 + 2 K source rows once and filter them polyphase, as
 //   upsample_rows.comp does (`weights`: h_0); BORDER segments reflect and clamp each window
 //   row's index, read its two source rows, interpolate and blur (`weights`: w[0 .. RADIUS]).
+//   EDGES (VARIANT 2; y: 0 the top, 1 the bottom) does what BORDER does for all the rows before
+//   the interior segments (TOP of them) or after them (from `segments` on), bit for bit, where
+//   the interior segments leave the column's ends apart: each source row read once, the
+//   interpolation and the reflection at compile-time places (the bottom mirrored: a column read
+//   upwards from its end is interpolated and reflected as the top is), where BORDER reads two
+//   source rows per window row and reflects and interpolates each.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_ARB_gpu_shader_int64 : require  // 8 pixels a store in two components
 #include "common.glsl"
 
 layout(constant_id = 3) const int RADIUS = 5;
-layout(constant_id = 4) const bool BORDER = false;
+layout(constant_id = 4) const int VARIANT = 0;  // 0 interior, 1 BORDER, 2 EDGES
+const bool BORDER = VARIANT == 1;
 
 layout(binding = 0) uniform usamplerBuffer src;  // upsample_rows' output, 8 pixels a texel (Access::Texels4)
 // 8 pixels each, as two 64-bit words: CPU drivers store lane by lane and component by component.
@@ -21,7 +28,7 @@ layout(std430, binding = 1) writeonly buffer Dst { u64vec2 dst[]; };
 layout(push_constant) uniform Params {
   int width;     // pixels per row (the doubled width)
   int height;    // source rows; the output has 2 height
-  int segments;  // split | skip << 16 over the segments of 16 output rows
+  int segments;  // split | skip << 16 over the segments of 16 output rows; EDGES: the bottom's first row
   int unused;
   float weights[28];  // interior: h_0[j + K], j = -K .. RADIUS + 1 - K; BORDER: w[0 .. RADIUS]
 };
@@ -34,15 +41,63 @@ const int WINDOW = OUT + 2 * RADIUS;  // doubled rows the outputs read
 const int K = RADIUS / 2 + 1;         // phase 0 reads source rows e - K .. e + RADIUS + 1 - K
 const int TAPS = RADIUS + 2;
 const int ROWS = 8 + 2 * K;           // source rows 8 t - K .. 8 t + 7 + K
+// EDGES: the rows before the first interior segment (VulkanSift's split of the segments), and
+// at most as many after the last one; their window (output rows 0 .. EDGE + RADIUS - 1 from
+// the end) and its source rows.
+const int TOP = 16 * (1 + ((RADIUS + 1) / 2) / 8);
+const int BOTTOM = 2 * ((15 + RADIUS) / 2) + 2;  // at most, for any height
+const int EDGE = TOP > BOTTOM ? TOP : BOTTOM;
+const int EDGE_WINDOW = EDGE + RADIUS;
+const int EDGE_ROWS = (EDGE_WINDOW - 1) / 2 + 2;
 
 int pitchTexels() { return (width + 7) / 8; }
 
 // Eight raw 16-bit pixels as the two 64-bit words of a store.
 u64vec2 packed8(vec4 a, vec4 b) { return u64vec2(packUint2x32(pack4Raw(a)), packUint2x32(pack4Raw(b))); }
 
+void edges(int g, int P) {
+  const bool bottom = gl_WorkGroupID.y == 1;
+  vec4 sl[EDGE_ROWS], sh[EDGE_ROWS];  // source rows from the end: s[i] is row i or height - 1 - i
+  [[unroll]] for (int i = 0; i < EDGE_ROWS; ++i) {
+    const int row = clamp(bottom ? height - 1 - i : i, 0, height - 1);
+    const uvec4 r = texelFetch(src, row * P + g);
+    sl[i] = unpack4Raw(r.xy);
+    sh[i] = unpack4Raw(r.zw);
+  }
+  // Doubled row d from the end (d = 0: the first or last row), as BORDER interpolates it:
+  // d / 2 - 0.25 clamped, so row 0 is s[0] and rows 2 e + 1, 2 e + 2 weigh s[e] and s[e + 1] by
+  // 0.75, 0.25 and 0.25, 0.75.
+  vec4 lo[EDGE_WINDOW], hi[EDGE_WINDOW];
+  lo[0] = sl[0] * 0.25 + sl[0] * 0.75;
+  hi[0] = sh[0] * 0.25 + sh[0] * 0.75;
+  [[unroll]] for (int d = 1; d < EDGE_WINDOW; ++d) {
+    const int e = (d - 1) >> 1;
+    const float f = (d & 1) == 1 ? 0.25 : 0.75;
+    lo[d] = sl[e] * (1.0 - f) + sl[e + 1] * f;
+    hi[d] = sh[e] * (1.0 - f) + sh[e + 1] * f;
+  }
+  // Output row m from the end: the window's rows m - k reflect (BORDER_REFLECT_101) to k - m.
+  // BORDER sums the row above (m - k at the top, m + k at the bottom) first.
+  const int rows = bottom ? 2 * height - segments : TOP;
+  [[unroll]] for (int m = 0; m < EDGE; ++m) {
+    if (m >= rows) break;
+    vec4 a = weights[0] * lo[m], b = weights[0] * hi[m];
+    [[unroll]] for (int k = 1; k <= RADIUS; ++k) {
+      const int near = abs(m - k), far = m + k;
+      a += weights[k] * (bottom ? lo[far] + lo[near] : lo[near] + lo[far]);
+      b += weights[k] * (bottom ? hi[far] + hi[near] : hi[near] + hi[far]);
+    }
+    dst[(bottom ? 2 * height - 1 - m : m) * P + g] = packed8(a, b);
+  }
+}
+
 void main() {
   const int g = int(gl_GlobalInvocationID.x);
   const int gy = int(gl_GlobalInvocationID.y);
+  if (VARIANT == 2) {
+    if (8 * g < width) edges(g, pitchTexels());
+    return;
+  }
   const int t = gy + (gy >= (segments & 0xffff) ? segments >> 16 : 0);
   if (8 * g >= width || OUT * t >= 2 * height) return;
   const int P = pitchTexels();

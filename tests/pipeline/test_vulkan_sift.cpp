@@ -452,6 +452,22 @@ TEST_F(VulkanSiftTest, DownsampledLevelsAgreeWithBlurringTheBase) {
     }
 }
 
+// The polyphase column kernels' end rows by the EDGES kernel (each source row read once) or by
+// the border segments (reflection and interpolation per window row): bit for bit the same, on
+// heights of every remainder the segments leave at the bottom, and one too short for EDGES.
+TEST_F(VulkanSiftTest, PolyphaseEdgesGiveTheSameResult) {
+  if (!context().device().shader_int64) GTEST_SKIP() << "no shaderInt64: no polyphase kernels";
+  const std::pair<int, int> sizes[] = {{375, 500}, {333, 251}, {301, 206}, {150, 97}, {212, 133},
+                                       {90, 122},  {300, 50}};
+  for (const auto& [w, h] : sizes) {
+    SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h));
+    VulkanSift edges(context()), segments(context());
+    segments.usePolyphaseEdges(false);
+    const cv::Mat img = testImage(82, w, h);
+    expectIdentical(edges.extract(img), segments.extract(img));
+  }
+}
+
 // The two descriptor kernels (paired 64-bit bins, plain float bins) sum in another order
 // only: the same keypoints, descriptors within one unit of 0..255 in a few entries.
 TEST_F(VulkanSiftTest, PairedAndPlainDescriptorBinsAgree) {
