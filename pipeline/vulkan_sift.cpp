@@ -270,16 +270,18 @@ bool VulkanSift::makePolyphaseLevels(size_t count) {
     std::copy(taps.begin(), taps.end(), level.interior_weights.begin());
     std::copy(w.begin(), w.end(), level.border_weights.begin());
     for (uint32_t variant = 0; variant < 3; ++variant) {
-      auto kernel = [&](const char* name, const auto& spirv) {
+      // The column kernels bind the next octave's level too (HALF; else unused, the level again).
+      auto kernel = [&](const char* name, const auto& spirv, bool columns) {
         return context_.kernel({name,
                                 spirv,
-                                {Access::Texels4, Access::Write},
+                                columns ? std::vector<Access>{Access::Texels4, Access::Write, Access::Write}
+                                        : std::vector<Access>{Access::Texels4, Access::Write},
                                 sizeof(BasePush),
                                 {kBlurLines, 1, 1},
-                                {uint32_t(level.radius), variant}});
+                                {uint32_t(level.radius), variant, 0u}});
       };
-      if (variant < 2) level.rows[variant] = kernel("sift_upsample_rows", shaders::sift_upsample_rows);
-      level.columns[variant] = kernel("sift_upsample_columns", shaders::sift_upsample_columns);
+      if (variant < 2) level.rows[variant] = kernel("sift_upsample_rows", shaders::sift_upsample_rows, false);
+      level.columns[variant] = kernel("sift_upsample_columns", shaders::sift_upsample_columns, true);
     }
     polyphase_levels_.push_back(std::move(level));
   }
@@ -458,8 +460,8 @@ int edgeRows(int radius) {
   return edge + radius;
 }
 
-void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, const PolyphaseLevel& level,
-                                      BufferRange out) {
+void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, PolyphaseLevel& level,
+                                      BufferRange out, const BufferRange* half) {
   Sequence& seq = sequence_;
   const Octave& o0 = octaves_[0];
   const int radius = level.radius;
@@ -469,9 +471,16 @@ void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, 
   // Which segments read their window without reflection or clamping (the kernels' interior
   // variant): [lo, hi] of n, the rest take the border variant. e ranges over floor(d / 2) of
   // the window's offsets d.
+  auto dispatch = [&](const Kernel& k, std::array<BufferRange, 2> bindings, const BufferRange* also, Groups g,
+                      const BasePush& push) {
+    if (also)
+      seq.dispatch(k, {bindings[0], bindings[1], *also}, g, push);
+    else
+      seq.dispatch(k, {bindings[0], bindings[1]}, g, push);
+  };
   auto split = [&](int n, int per_source, int outputs, int source_len, const Kernel& interior_k,
                    const Kernel& border_k, const Kernel* edges_k, std::array<BufferRange, 2> bindings,
-                   uint32_t lines) {
+                   const BufferRange* also, uint32_t lines) {
     const int emin = -(radius + 1) / 2, emax = (outputs - 1 + radius) / 2;
     const int lo = (1 - emin + per_source - 1) / per_source;  // per_source * s + emin - 1 >= 0
     const int hi_bound = source_len - 2 - emax;               // per_source * s + emax + 1 <= len - 1
@@ -480,25 +489,34 @@ void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, 
     const uint32_t groups = (lines + kBlurLines - 1) / kBlurLines;
     if (interior > 0) {
       interior_push.segments = lo << 16;
-      seq.dispatch(interior_k, {bindings[0], bindings[1]}, {groups, uint32_t(interior), 1}, interior_push);
+      dispatch(interior_k, bindings, also, {groups, uint32_t(interior), 1}, interior_push);
     }
     if (edges_k && interior > 0 && source_len >= edgeRows(radius)) {
       border_push.segments = outputs * (lo + interior);  // the bottom's first row
-      seq.dispatch(*edges_k, {bindings[0], bindings[1]}, {groups, 2, 1}, border_push);
+      dispatch(*edges_k, bindings, also, {groups, 2, 1}, border_push);
     } else if (n - interior > 0) {
       border_push.segments = interior > 0 ? lo | (interior << 16) : 0;
-      seq.dispatch(border_k, {bindings[0], bindings[1]}, {groups, uint32_t(n - interior), 1}, border_push);
+      dispatch(border_k, bindings, also, {groups, uint32_t(n - interior), 1}, border_push);
     }
   };
   // Rows: segments of 16 source pixels (32 outputs) per source row, into the scratch image.
   const BufferRange rows(tmp_, 0, blur_.imageBytes(o0.pitch, height));
-  split((width + 15) / 16, 16, 32, width, *level.rows[0], *level.rows[1], nullptr, {input, rows},
+  split((width + 15) / 16, 16, 32, width, *level.rows[0], *level.rows[1], nullptr, {input, rows}, nullptr,
         uint32_t(height));
   // Columns: segments of 16 output rows (8 source rows) per 8 columns.
   interior_push.width = border_push.width = o0.width;
-  split((o0.height + 15) / 16, 8, 16, height, *level.columns[0], *level.columns[1],
-        polyphase_edges_ ? level.columns[2].get() : nullptr, {rows, out},
-        uint32_t(o0.width + 7) / 8);
+  // With `half`, the kernels that also write the next octave's level (made on first use).
+  auto& columns = half ? level.half_columns : level.columns;
+  for (uint32_t variant = 0; variant < 3 && half; ++variant)
+    if (!columns[variant])
+      columns[variant] = context_.kernel({"sift_upsample_columns",
+                                          shaders::sift_upsample_columns,
+                                          {Access::Texels4, Access::Write, Access::Write},
+                                          sizeof(BasePush),
+                                          {kBlurLines, 1, 1},
+                                          {uint32_t(level.radius), variant, 1u}});
+  split((o0.height + 15) / 16, 8, 16, height, *columns[0], *columns[1],
+        polyphase_edges_ ? columns[2].get() : nullptr, {rows, out}, half ? half : &out, uint32_t(o0.width + 7) / 8);
 }
 
 void VulkanSift::recordDownsample(const Octave& prev, const Octave& oct) {
@@ -537,10 +555,16 @@ void VulkanSift::record(int width, int height) {
   // The first octave's levels made from the input directly (polyphase kernels), the others
   // each from the level before it.
   int direct_levels = 0;
+  // The first octave's last three levels write the second one's first three themselves where
+  // all are polyphase levels and the second octave is not one of the fused small ones.
+  const bool decimate_first =
+      fuse_first_downsample_ && polyphase_ && polyphase_all_levels_ && copied_levels_ == 3 && first_small_ > 1;
   if (polyphase_) {
     direct_levels = polyphase_all_levels_ ? L + 3 : 1;
-    for (int i = 0; i < direct_levels; ++i)
-      recordPolyphaseLevel(input, width, height, polyphase_levels_[i], o0.level(i));
+    for (int i = 0; i < direct_levels; ++i) {
+      const BufferRange next = i >= L && decimate_first ? octaves_[1].level(i - L) : BufferRange();
+      recordPolyphaseLevel(input, width, height, polyphase_levels_[i], o0.level(i), next.buffer ? &next : nullptr);
+    }
   } else {
     seq.dispatch(*init_, {input, o0.level(0)}, imageGroups((o0.width + 7) / 8, o0.height),
                  std::array<int32_t, 4>{width, height, o0.pitch, static_cast<int32_t>(inputPitch(width))});
@@ -549,7 +573,7 @@ void VulkanSift::record(int width, int height) {
   }
   for (uint32_t o = 0; o < first_small_; ++o) {
     const Octave& oct = octaves_[o];
-    if (o > 0) recordDownsample(octaves_[o - 1], oct);
+    if (o > 0 && !(o == 1 && decimate_first)) recordDownsample(octaves_[o - 1], oct);
     for (int i = std::max(o == 0 ? 1 : copied_levels_, o == 0 ? direct_levels : 0); i < L + 3; ++i)
       blur_.record(seq, oct.level(i - 1), BufferRange(tmp_, 0, oct.level_bytes), oct.level(i), oct.width,
                    oct.height, oct.pitch, level_sigmas_[i]);

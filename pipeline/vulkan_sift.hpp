@@ -105,6 +105,14 @@ class VulkanSift : public FeatureExtractor {
   /// passes under 1e-5 of the amplitude at the half-size grid's Nyquist frequency): two blurs
   /// fewer per octave. The default; else the octave's base alone, as OpenCV.
   void useDownsampledLevels(bool downsampled);
+  /// With the first octave's polyphase levels and the downsampled levels, the first octave's
+  /// last three levels' column kernels also write the second octave's first three (every
+  /// second pixel of every second row, upsample_columns' HALF) where sift/downsample.comp copied
+  /// them after: bit for bit the same, a dispatch and a pass over three levels fewer. The default.
+  void fuseFirstDownsample(bool fuse) {
+    fuse_first_downsample_ = fuse;
+    recorded_ = false;
+  }
   /// Times every dispatch (Sequence::timeEachDispatch; the marks serialise dispatches on
   /// drivers that overlap them): lastDispatchTimes() holds the last extract()'s, in order.
   void timeEachDispatch(bool on) {
@@ -140,15 +148,17 @@ class VulkanSift : public FeatureExtractor {
     int radius = 0;
     // The interior variants' polyphase taps, the border variants' blur weights w[0 .. radius].
     std::array<float, kMaxBlurRadius + 1> interior_weights{}, border_weights{};
-    // [0] interior, [1] border segments; columns[2]: both ends of every column (EDGES).
-    std::shared_ptr<const Kernel> rows[2], columns[3];
+    // [0] interior, [1] border segments; columns[2]: both ends of every column (EDGES);
+    // half_columns: the same, also writing the next octave's level (HALF), made on first use.
+    std::shared_ptr<const Kernel> rows[2], columns[3], half_columns[3];
   };
   /// The polyphase kernels of the first `count` levels, made where missing; false where they
   /// cannot serve (no upsampling, no shaderInt64, or a radius past kMaxPolyphaseRadius).
   bool makePolyphaseLevels(size_t count);
-  /// A first-octave level from the doubled input in the polyphase kernels (usePolyphaseBase).
-  void recordPolyphaseLevel(BufferRange input, int width, int height, const PolyphaseLevel& level,
-                            BufferRange out);
+  /// A first-octave level from the doubled input in the polyphase kernels (usePolyphaseBase);
+  /// with `half`, its every second pixel of every second row there too (the next octave's).
+  void recordPolyphaseLevel(BufferRange input, int width, int height, PolyphaseLevel& level, BufferRange out,
+                            const BufferRange* half);
 
   Context& context_;
   SiftOptions options_;
@@ -180,6 +190,7 @@ class VulkanSift : public FeatureExtractor {
   bool fuse_small_ = false;
   int copied_levels_ = 3;   // useDownsampledLevels
   bool polyphase_edges_ = true;
+  bool fuse_first_downsample_ = true;
   int small_copied_ = 0;    // copied_levels_ of small_octaves_
   size_t first_small_ = 0;  // the first fused octave (octaves_.size(): none)
   Buffer input_, staging_, tmp_, seen_, detected_, refined_, oriented_, selected_, descriptors_, control_;

@@ -13,6 +13,9 @@
 //   interpolation and the reflection at compile-time places (the bottom mirrored: a column read
 //   upwards from its end is interpolated and reflected as the top is), where BORDER reads two
 //   source rows per window row and reflects and interpolates each.
+//   HALF (levels L .. L + 2 of the first octave, VulkanSift::useDownsampledLevels): every
+//   second pixel of every second row also goes to `half_level`, the next octave's level (its
+//   width the source's, its pitch that rounded up to 8), as sift/downsample.comp would copy it.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_ARB_gpu_shader_int64 : require  // 8 pixels a store in two components
@@ -20,11 +23,13 @@
 
 layout(constant_id = 3) const int RADIUS = 5;
 layout(constant_id = 4) const int VARIANT = 0;  // 0 interior, 1 BORDER, 2 EDGES
+layout(constant_id = 5) const bool HALF = false;
 const bool BORDER = VARIANT == 1;
 
 layout(binding = 0) uniform usamplerBuffer src;  // upsample_rows' output, 8 pixels a texel (Access::Texels4)
 // 8 pixels each, as two 64-bit words: CPU drivers store lane by lane and component by component.
 layout(std430, binding = 1) writeonly buffer Dst { u64vec2 dst[]; };
+layout(std430, binding = 2) writeonly buffer Half { uint64_t half_level[]; };  // HALF: 4 pixels each
 layout(push_constant) uniform Params {
   int width;     // pixels per row (the doubled width)
   int height;    // source rows; the output has 2 height
@@ -54,6 +59,16 @@ int pitchTexels() { return (width + 7) / 8; }
 
 // Eight raw 16-bit pixels as the two 64-bit words of a store.
 u64vec2 packed8(vec4 a, vec4 b) { return u64vec2(packUint2x32(pack4Raw(a)), packUint2x32(pack4Raw(b))); }
+
+// Output row y of columns 8 g .. 8 g + 7 (a, b): stored, and with HALF its even pixels of an
+// even row into the next octave's level (pixels 4 g .. 4 g + 3 of row y / 2).
+void store(int y, int g, int P, vec4 a, vec4 b) {
+  dst[y * P + g] = packed8(a, b);
+  if (HALF && (y & 1) == 0) {
+    const int half_pitch = (width / 2 + 7) / 8 * 8;
+    half_level[((y >> 1) * half_pitch >> 2) + g] = packUint2x32(pack4Raw(vec4(a.x, a.z, b.x, b.z)));
+  }
+}
 
 void edges(int g, int P) {
   const bool bottom = gl_WorkGroupID.y == 1;
@@ -87,7 +102,7 @@ void edges(int g, int P) {
       a += weights[k] * (bottom ? lo[far] + lo[near] : lo[near] + lo[far]);
       b += weights[k] * (bottom ? hi[far] + hi[near] : hi[near] + hi[far]);
     }
-    dst[(bottom ? 2 * height - 1 - m : m) * P + g] = packed8(a, b);
+    store(bottom ? 2 * height - 1 - m : m, g, P, a, b);
   }
 }
 
@@ -121,7 +136,7 @@ void main() {
         a += weights[k] * (lo[j + RADIUS - k] + lo[j + RADIUS + k]);
         b += weights[k] * (hi[j + RADIUS - k] + hi[j + RADIUS + k]);
       }
-      dst[y * P + g] = packed8(a, b);
+      store(y, g, P, a, b);
     }
   } else {
     vec4 rl[ROWS], rh[ROWS];  // source row 8 t - K + i
@@ -140,7 +155,7 @@ void main() {
         a += weights[i] * rl[r];
         b += weights[i] * rh[r];
       }
-      dst[y * P + g] = packed8(a, b);
+      store(y, g, P, a, b);
     }
   }
 }

@@ -468,6 +468,13 @@ TEST_F(VulkanSiftTest, PolyphaseEdgesGiveTheSameResult) {
   }
 }
 
+// The second octave's first three levels written by the first octave's column kernels
+// (fuseFirstDownsample) or copied by sift/downsample.comp after them: bit for bit the same.
+TEST_F(VulkanSiftTest, FusedFirstDownsampleGivesTheSameResult) {
+  if (!context().device().shader_int64) GTEST_SKIP() << "no shaderInt64: no polyphase kernels";
+  expectVariantIdentical(context(), 84, [](VulkanSift& copied) { copied.fuseFirstDownsample(false); });
+}
+
 // The two descriptor kernels (paired 64-bit bins, plain float bins) sum in another order
 // only: the same keypoints, descriptors within one unit of 0..255 in a few entries.
 TEST_F(VulkanSiftTest, PairedAndPlainDescriptorBinsAgree) {
