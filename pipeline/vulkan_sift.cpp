@@ -86,12 +86,14 @@ struct SelectPush {
 uint64_t alignUp(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
 
 // sift/upsample_rows.comp, upsample_columns.comp.
+constexpr int kBaseWeights = 29;
 struct BasePush {
-  int32_t width, height, segments, unused;
-  float weights[kMaxBlurRadius + 1];
+  int32_t width, height, segments;
+  float weights[kBaseWeights];
 };
-// The polyphase kernels' interior taps (radius + 2, the push constants' 28 weights) and
-// upsample_rows' window (3 texels of 16 pixels) hold radius 26.
+static_assert(sizeof(BasePush) <= 128);
+// The polyphase kernels' interior taps (radius + 3 for even radii, the push constants' 29
+// weights) and upsample_rows' window (3 texels of 16 pixels) hold radius 26.
 constexpr int kMaxPolyphaseRadius = 26;
 constexpr uint32_t kBlurLines = 64;      // rows (columns) per workgroup of the base kernels
 // Rows padded to 16 bytes, so that upsample_rows reads 16 source pixels a texel.
@@ -103,7 +105,7 @@ uint64_t inputPitch(int width) { return alignUp(uint64_t(width), 16); }
 // interpolates two source pixels (0.25 and 0.75 of e' - 1 and e' for d = 2 e', 0.75 and 0.25
 // of e' and e' + 1 for d = 2 e' + 1), composed into one weight per source pixel. Phase 1 (2 e + 1)
 // takes the mirror image, h_1[j] = h_0[-j].
-std::vector<float> polyphaseTaps(double sigma) {
+std::vector<double> polyphaseTaps(double sigma) {
   const std::vector<float> w = deviceBlurWeights(sigma);
   const int radius = static_cast<int>(w.size()) - 1, K = radius / 2 + 1;
   std::vector<double> h(radius + 2, 0.0);
@@ -118,7 +120,23 @@ std::vector<float> polyphaseTaps(double sigma) {
       h[e + 1 + K] += 0.25 * wd;
     }
   }
-  return std::vector<float>(h.begin(), h.end());
+  return h;
+}
+
+// The interior kernels' weights: with the phases' sum and difference, doubled pixels 2 e and
+// 2 e + 1 are P + M and P - M, P = g[0] src[e] + sum_j g[j] (src[e + j] + src[e - j]) and
+// M = sum_j d[j] (src[e + j] - src[e - j]), j = 1 .. K, g[j] = (h_0[j] + h_0[-j]) / 2 and
+// d[j] = (h_0[j] - h_0[-j]) / 2 (h_1[j] = h_0[-j]): three multiply-adds per tap and output pair
+// where the phases took four. Returns g[0 .. K], then d[1 .. K] (K = radius / 2 + 1 bounds both
+// phases' offsets: -K .. radius + 1 - K).
+std::vector<float> polyphaseSumDifferenceTaps(double sigma) {
+  const std::vector<double> h = polyphaseTaps(sigma);
+  const int radius = static_cast<int>(h.size()) - 2, K = radius / 2 + 1;
+  auto h0 = [&](int j) { return j >= -K && j <= radius + 1 - K ? h[j + K] : 0.0; };
+  std::vector<float> out(2 * K + 1);
+  for (int j = 0; j <= K; ++j) out[j] = static_cast<float>(j == 0 ? h0(0) : (h0(j) + h0(-j)) / 2);
+  for (int j = 1; j <= K; ++j) out[K + j] = static_cast<float>((h0(j) - h0(-j)) / 2);
+  return out;
 }
 
 Groups imageGroups(int w, int h) {
@@ -266,7 +284,8 @@ bool VulkanSift::makePolyphaseLevels(size_t count) {
     PolyphaseLevel level;
     level.radius = gaussianRadius(total_sigmas_[i]);
     // The interior variants take the polyphase taps, the border variants the blur's weights.
-    const std::vector<float> taps = polyphaseTaps(total_sigmas_[i]), w = deviceBlurWeights(total_sigmas_[i]);
+    const std::vector<float> taps = polyphaseSumDifferenceTaps(total_sigmas_[i]);
+    const std::vector<float> w = deviceBlurWeights(total_sigmas_[i]);
     std::copy(taps.begin(), taps.end(), level.interior_weights.begin());
     std::copy(w.begin(), w.end(), level.border_weights.begin());
     for (uint32_t variant = 0; variant < 3; ++variant) {
@@ -465,7 +484,7 @@ void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, 
   Sequence& seq = sequence_;
   const Octave& o0 = octaves_[0];
   const int radius = level.radius;
-  BasePush interior_push{width, height, 0, 0, {}}, border_push = interior_push;
+  BasePush interior_push{width, height, 0, {}}, border_push = interior_push;
   std::copy(level.interior_weights.begin(), level.interior_weights.end(), interior_push.weights);
   std::copy(level.border_weights.begin(), level.border_weights.end(), border_push.weights);
   // Which segments read their window without reflection or clamping (the kernels' interior

@@ -147,7 +147,8 @@ class VulkanSift : public FeatureExtractor {
   struct PolyphaseLevel {
     int radius = 0;
     // The interior variants' polyphase taps, the border variants' blur weights w[0 .. radius].
-    std::array<float, kMaxBlurRadius + 1> interior_weights{}, border_weights{};
+    std::array<float, 29> interior_weights{};  // polyphaseSumDifferenceTaps
+    std::array<float, kMaxBlurRadius + 1> border_weights{};
     // [0] interior, [1] border segments; columns[2]: both ends of every column (EDGES);
     // half_columns: the same, also writing the next octave's level (HALF), made on first use.
     std::shared_ptr<const Kernel> rows[2], columns[3], half_columns[3];

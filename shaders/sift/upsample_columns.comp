@@ -34,8 +34,9 @@ layout(push_constant) uniform Params {
   int width;     // pixels per row (the doubled width)
   int height;    // source rows; the output has 2 height
   int segments;  // split | skip << 16 over the segments of 16 output rows; EDGES: the bottom's first row
-  int unused;
-  float weights[28];  // interior: h_0[j + K], j = -K .. RADIUS + 1 - K; BORDER: w[0 .. RADIUS]
+  // Interior: g[0 .. K], then d[1 .. K] (VulkanSift's polyphaseSumDifferenceTaps: phase sum and
+  // difference); BORDER and EDGES: the blur's w[0 .. RADIUS].
+  float weights[29];
 };
 
 #include "sift/fixed16.glsl"
@@ -44,7 +45,6 @@ layout(push_constant) uniform Params {
 const int OUT = 16;                   // output rows per invocation
 const int WINDOW = OUT + 2 * RADIUS;  // doubled rows the outputs read
 const int K = RADIUS / 2 + 1;         // phase 0 reads source rows e - K .. e + RADIUS + 1 - K
-const int TAPS = RADIUS + 2;
 const int ROWS = 8 + 2 * K;           // source rows 8 t - K .. 8 t + 7 + K
 // EDGES: the rows before the first interior segment (VulkanSift's split of the segments), and
 // at most as many after the last one; their window (output rows 0 .. EDGE + RADIUS - 1 from
@@ -145,17 +145,23 @@ void main() {
       rl[i] = unpack4Raw(r.xy);
       rh[i] = unpack4Raw(r.zw);
     }
-    // Output row 16 t + 2 e + q: phase q's taps over source rows 8 t + e + j (rl[e + K + j]).
-    [[unroll]] for (int j = 0; j < OUT; ++j) {
-      const int y = OUT * t + j, e = j >> 1;
-      if (y >= 2 * height) break;
-      vec4 a = vec4(0.0), b = vec4(0.0);
-      [[unroll]] for (int i = 0; i < TAPS; ++i) {
-        const int r = e + K + ((j & 1) == 0 ? i - K : K - i);
-        a += weights[i] * rl[r];
-        b += weights[i] * rh[r];
+    // Output rows 16 t + 2 e and 2 e + 1: the phases' sum and difference, as upsample_rows.comp
+    // (source row 8 t + e + j is rl[e + K + j]).
+    [[unroll]] for (int e = 0; e < OUT / 2; ++e) {
+      const int c = e + K;
+      vec4 sl = weights[0] * rl[c], dl = vec4(0.0);
+      [[unroll]] for (int j = 1; j <= K; ++j) {
+        sl += weights[j] * (rl[c + j] + rl[c - j]);
+        dl += weights[K + j] * (rl[c + j] - rl[c - j]);
       }
-      store(y, g, P, a, b);
+      vec4 sh = weights[0] * rh[c], dh = vec4(0.0);
+      [[unroll]] for (int j = 1; j <= K; ++j) {
+        sh += weights[j] * (rh[c + j] + rh[c - j]);
+        dh += weights[K + j] * (rh[c + j] - rh[c - j]);
+      }
+      const int y = OUT * t + 2 * e;
+      if (y < 2 * height) store(y, g, P, sl + dl, sh + dh);
+      if (y + 1 < 2 * height) store(y + 1, g, P, sl - dl, sh - dh);
     }
   }
 }

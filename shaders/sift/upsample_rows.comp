@@ -10,8 +10,9 @@
 //   skip << 16, as gaussian_blur.glsl's). Interior segments read their window in three
 //   16-byte texels and filter it polyphase: doubled pixel 2 e + q is sum_j h_q[j] src[e + j],
 //   the interpolation folded into the blur's taps (RADIUS + 2 a phase, where interpolating
-//   and then blurring took 2 RADIUS + 1 and the interpolation); `weights` holds h_0, and h_1 is
-//   its mirror image. BORDER segments (the window crosses a row end) reflect and clamp each
+//   and then blurring took 2 RADIUS + 1 and the interpolation); h_1 is h_0's mirror image, so
+//   the two phases are a symmetric filter's output plus and minus an antisymmetric one's
+//   (`weights`), three multiply-adds a tap and pair of outputs where the phases took four. BORDER segments (the window crosses a row end) reflect and clamp each
 //   index, interpolate and blur; `weights` holds the blur's w[0 .. RADIUS].
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
@@ -28,8 +29,9 @@ layout(push_constant) uniform Params {
   int width;     // source pixels per row; the output has 2 width
   int height;    // source rows
   int segments;  // split | skip << 16
-  int unused;
-  float weights[28];  // interior: h_0[j + K], j = -K .. RADIUS + 1 - K; BORDER: w[0 .. RADIUS]
+  // Interior: g[0 .. K], then d[1 .. K] (VulkanSift's polyphaseSumDifferenceTaps: phase sum and
+  // difference); BORDER and EDGES: the blur's w[0 .. RADIUS].
+  float weights[29];
 };
 
 #include "sift/fixed16.glsl"
@@ -38,7 +40,6 @@ layout(push_constant) uniform Params {
 const int OUT = 32;                // outputs per invocation
 const int WINDOW = OUT + 2 * RADIUS;  // doubled pixels the outputs read
 const int K = RADIUS / 2 + 1;         // phase 0 reads source pixels e - K .. e + RADIUS + 1 - K
-const int TAPS = RADIUS + 2;
 
 int srcPitch() { return (width + 15) & ~15; }
 int dstPitch() { return (2 * width + 7) / 8 * 8; }
@@ -79,13 +80,17 @@ void main() {
       p[16 + i] = byteIn(t1, i);
       p[32 + i] = byteIn(t2, i);
     }
-    // Doubled pixel 32 s + 2 e + q (p[16 + e] is source pixel 16 s + e): phase q's taps, h_1[j]
-    // = h_0[-j] (the two phases sit at e - 0.25 and e + 0.25, mirror images about e).
-    [[unroll]] for (int c = 0; c < OUT; ++c) {
-      const int e = c >> 1;
-      float sum = 0.0;
-      [[unroll]] for (int i = 0; i < TAPS; ++i) sum += weights[i] * p[16 + e + ((c & 1) == 0 ? i - K : K - i)];
-      o[c] = sum;
+    // Doubled pixels 32 s + 2 e and 2 e + 1 (p[16 + e] is source pixel 16 s + e): the phases sit
+    // at e - 0.25 and e + 0.25, mirror images about e (h_1[j] = h_0[-j]), so they are the sum
+    // and the difference of a symmetric and an antisymmetric filter.
+    [[unroll]] for (int e = 0; e < OUT / 2; ++e) {
+      float sum = weights[0] * p[16 + e], difference = 0.0;
+      [[unroll]] for (int j = 1; j <= K; ++j) {
+        sum += weights[j] * (p[16 + e + j] + p[16 + e - j]);
+        difference += weights[K + j] * (p[16 + e + j] - p[16 + e - j]);
+      }
+      o[2 * e] = sum + difference;
+      o[2 * e + 1] = sum - difference;
     }
   }
   const int out_row = y * dstPitch(), first = OUT * s;
