@@ -123,11 +123,14 @@ void rowOutputs(int row, int first, float window[WINDOW]) {
       [[unroll]] for (int k = 1; k <= RADIUS; ++k) sum += weights[k] * (window[j + c + RADIUS - k] + window[j + c + RADIUS + k]);
       out8[c >> 2][c & 3] = sum;
     }
-    if (first + j >= pitch) continue;  // the row's padding absorbs the overhang
-    if (STEP == 8)
-      STORE8((row + first + j) >> 3, out8[0], out8[1]);
-    else
-      STORE4((row + first + j) >> 2, out8[0]);
+    // The row's padding absorbs the overhang. (A guard, not a continue or break: on CPU
+    // drivers a jump out of an unrolled loop costs more than the sums past the end.)
+    if (first + j < pitch) {
+      if (STEP == 8)
+        STORE8((row + first + j) >> 3, out8[0], out8[1]);
+      else
+        STORE4((row + first + j) >> 2, out8[0]);
+    }
   }
 }
 
@@ -145,16 +148,17 @@ void verticalPass() {
     [[unroll]] for (int h = 0; h < CHUNK / 4; ++h) window[h][k] = v[h];
   }
   [[unroll]] for (int j = 0; j < OUTPUTS; ++j) {
-    if (first + j >= height) break;
     vec4 sum[2];
     [[unroll]] for (int h = 0; h < CHUNK / 4; ++h) {
       sum[h] = weights[0] * window[h][j + RADIUS];
       [[unroll]] for (int k = 1; k <= RADIUS; ++k) sum[h] += weights[k] * (window[h][j + RADIUS - k] + window[h][j + RADIUS + k]);
     }
-    if (CHUNK == 8)
-      STORE8((first + j) * cpitch + group, sum[0], sum[1]);
-    else
-      STORE4((first + j) * cpitch + group, sum[0]);
+    if (first + j < height) {  // a guard, as in the horizontal pass
+      if (CHUNK == 8)
+        STORE8((first + j) * cpitch + group, sum[0], sum[1]);
+      else
+        STORE4((first + j) * cpitch + group, sum[0]);
+    }
   }
 }
 
