@@ -251,14 +251,15 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
                             sizeof(SelectPush),
                             {256, 1, 1},
                             {}});
-  // Descriptors run one workgroup per selected keypoint; the other stages one invocation each.
-  for (uint32_t list = 0; list < 4; ++list)
+  // Refinement and orientation run one invocation per item; sift/select.comp does this work
+  // for the oriented and selected lists.
+  for (uint32_t list : {kDetected, kRefined})
     args_[list] = context.kernel({"sift_dispatch_args",
                                   shaders::sift_dispatch_args,
                                   {Access::ReadWrite},
                                   sizeof(ArgsPush),
                                   {1, 1, 1},
-                                  {list, list == kSelected ? 1u : kKeypointWorkgroup}});
+                                  {list, kKeypointWorkgroup}});
 
   detected_ = Buffer(context, uint64_t(capacity) * sizeof(uint32_t), MemoryUsage::Device, "sift detections");
   refined_ =
@@ -715,12 +716,10 @@ void VulkanSift::record(int width, int height) {
   overKeypoints(orientation_, refined_, oriented_, kRefined);
   seq.timestamp("orientation");
 
-  seq.dispatch(*args_[kOriented], {control_}, {1}, args_push);
   // Refinement has dropped the exact duplicates (detections refined to the same point), as
   // OpenCV does before it keeps the strongest: descriptors are computed for the kept alone.
   seq.dispatch(*select_, {oriented_, selected_, control_}, {1},
                SelectPush{segments, capacity_, static_cast<uint32_t>(std::max(0, options_.max_features))});
-  seq.dispatch(*args_[kSelected], {control_}, {1}, args_push);
   seq.timestamp("select");
   overKeypoints(descriptor_, selected_, descriptors_, kSelected);
   seq.timestamp("descriptors");

@@ -173,7 +173,7 @@ class VulkanSift : public FeatureExtractor {
   bool polyphase_ = false, polyphase_all_levels_ = false;
   // [1]: the octave's levels in one binding
   std::shared_ptr<const Kernel> detect_[2], refine_[2], orientation_[2], descriptor_[2];
-  std::shared_ptr<const Kernel> args_[4];  // per list: detected, refined, oriented, selected
+  std::shared_ptr<const Kernel> args_[2];  // per list: detected, refined (sift/select.comp does the others')
   Sequence sequence_;
   int prepared_width_ = 0, prepared_height_ = 0;
   // sequence_ holds the commands for the prepared size and the current settings: extract()

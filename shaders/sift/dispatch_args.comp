@@ -1,7 +1,7 @@
 #version 450
-// Segment starts and indirect-dispatch arguments per octave of one list (MODE: SIFT_DETECTED,
-// SIFT_REFINED or SIFT_ORIENTED), from its per-octave counts. One invocation: there are at
-// most SIFT_MAX_OCTAVES numbers to add.
+// Segment starts and indirect-dispatch arguments per octave of one list (MODE: SIFT_DETECTED or
+// SIFT_REFINED; sift/select.comp does the oriented and selected lists'), from its per-octave
+// counts. One invocation: there are at most SIFT_MAX_OCTAVES numbers to add.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 #include "sift/control.glsl"

@@ -4,7 +4,9 @@
 // One workgroup of 256: an exact radix select (4 passes of 8 bits) finds the bits of the
 // max_features-th largest response (responses are positive floats, so their bits order like
 // the values); then each octave's keypoints at or above it are copied, octave after
-// octave, to the selected list.
+// octave, to the selected list. It also does sift/dispatch_args.comp's work for the lists it
+// reads and writes (the oriented list's segment starts, the selected list's starts and the
+// descriptors' indirect arguments, one workgroup per keypoint): two dispatches fewer.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 #include "sift/sift_common.glsl"
@@ -61,10 +63,11 @@ void main() {
 
   if (lid == 0u) s_base = 0u;
   barrier();
+  uint start = 0u;  // of segment o of the oriented list
   for (uint o = 0u; o < octaves; ++o) {
     if (lid == 0u) s_count = 0u;
     barrier();
-    const uint start = control.lists[SIFT_ORIENTED].start[o];
+    if (o > 0u) start += control.lists[SIFT_ORIENTED].count[o - 1u];
     const uint end = min(start + control.lists[SIFT_ORIENTED].count[o], n);
     const uint base = s_base;
     for (uint i = start + lid; i < end; i += GROUP) {
@@ -73,10 +76,23 @@ void main() {
     }
     barrier();
     if (lid == 0u) {
+      control.lists[SIFT_ORIENTED].start[o] = start;
       control.lists[SIFT_SELECTED].count[o] = s_count;
+      control.lists[SIFT_SELECTED].start[o] = base;
+      control.lists[SIFT_SELECTED].args[o * 3u + 0u] = s_count;  // within the capacity: at most n in all
+      control.lists[SIFT_SELECTED].args[o * 3u + 1u] = 1u;
+      control.lists[SIFT_SELECTED].args[o * 3u + 2u] = 1u;
       s_base += s_count;
     }
     barrier();
   }
-  if (lid == 0u) control.lists[SIFT_SELECTED].total = s_base;
+  if (lid == 0u) {
+    control.lists[SIFT_SELECTED].total = s_base;
+    for (uint o = octaves; o < SIFT_MAX_OCTAVES; ++o) {
+      control.lists[SIFT_SELECTED].start[o] = s_base;
+      control.lists[SIFT_SELECTED].args[o * 3u + 0u] = 0u;
+      control.lists[SIFT_SELECTED].args[o * 3u + 1u] = 1u;
+      control.lists[SIFT_SELECTED].args[o * 3u + 2u] = 1u;
+    }
+  }
 }
