@@ -49,7 +49,7 @@ class VulkanSift : public FeatureExtractor {
   /// without shaderInt64.
   void usePairedBins(bool paired);
   /// Whether the last, small octaves (at most 4,096 pixels each) are built in one
-  /// dispatch (sift/small_octaves.comp) instead of eleven each: the default on CPU devices,
+  /// dispatch (sift/small_octaves.comp) instead of ten or more each: the default on CPU devices,
   /// where a dispatch costs more than such an octave's work. The results are the same.
   void fuseSmallOctaves(bool fuse);
   /// The pyramid's blurs store 64-bit words (DeviceBlur::useStore64): the default on CPU
