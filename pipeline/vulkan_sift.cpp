@@ -19,6 +19,9 @@ namespace {
 
 constexpr int kMaxOctaves = 16;  // SIFT_MAX_OCTAVES in shaders/sift/control.glsl
 constexpr uint32_t kKeypointWorkgroup = 64;
+// Detection's invocations per workgroup (a row's runs of eight pixels): 16 took 4.12-4.20 ms at
+// 400x533 on lavapipe where 8 and 32 took 4.4 and 64 (the list kernels' size) 4.9.
+constexpr uint32_t kDetectWorkgroup = 16;
 
 // Mirrors SiftKeypoint in shaders/sift/sift_common.glsl.
 struct DeviceKeypoint {
@@ -95,7 +98,9 @@ static_assert(sizeof(BasePush) <= 128);
 // The polyphase kernels' interior taps (radius + 3 for even radii, the push constants' 29
 // weights) and upsample_rows' window (3 texels of 16 pixels) hold radius 26.
 constexpr int kMaxPolyphaseRadius = 26;
-constexpr uint32_t kBlurLines = 64;      // rows (columns) per workgroup of the base kernels
+// Rows (columns) per workgroup of the polyphase kernels: 16 took the pyramid 12.9-13.2 ms at
+// 400x533 on lavapipe where 64 took 13.6-13.8.
+constexpr uint32_t kBlurLines = 16;
 // Rows padded to 16 bytes, so that upsample_rows reads 16 source pixels a texel.
 uint64_t inputPitch(int width) { return alignUp(uint64_t(width), 16); }
 
@@ -225,7 +230,7 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
                                          shaders::sift_detect,
                                          {T4, T4, T4, T4, T4, T4, Access::Write, Access::ReadWrite},
                                          sizeof(DetectPush),
-                                         list_wg,
+                                         {kDetectWorkgroup, 1, 1},
                                          {layers, one_range}});
     refine_[one_range] =
         context.kernel({"sift_refine",
@@ -672,7 +677,7 @@ void VulkanSift::record(int width, int height) {
       const LevelBindings b = levelBindings(oct, oct);
       const auto& g = b.levels;
       seq.dispatch(*detect_[b.one_range], {g[0], g[1], g[2], g[3], g[4], g[5], detected_, control_},
-                   {(per_row + kKeypointWorkgroup - 1) / kKeypointWorkgroup, inner_h, 1},
+                   {(per_row + kDetectWorkgroup - 1) / kDetectWorkgroup, inner_h, 1},
                    DetectPush{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o),
                               static_cast<int32_t>(s), threshold, capacity_,
                               static_cast<uint32_t>(oct.level_stride / 16)});
