@@ -49,10 +49,10 @@ uint64_t argsOffset(ListId list, uint32_t octave) {
 constexpr uint32_t kDetectPixels = 8;  // pixels per invocation of detect.comp (PIXELS, written out there)
 
 // Fused small octaves (sift/small_octaves.comp): at most this many pixels each, at most this
-// many of them (MAX_OCTAVES there), one workgroup of this size.
+// many of them (MAX_OCTAVES there), one workgroup of one subgroup (its barriers then cost
+// nothing on CPU drivers: 0.51 ms at 400x533 on lavapipe where 64 invocations took 0.88).
 constexpr uint64_t kSmallOctavePixels = 4096;
 constexpr size_t kMaxSmallOctaves = 6;
-constexpr uint32_t kSmallWorkgroup = 64;
 struct SmallOctavesPush {
   int32_t src_pitch, count, tmp, src_stride;  // src_stride: quads from level to level
   int32_t octaves[kMaxSmallOctaves][4];  // width, height, first quad, quads per level
@@ -348,7 +348,7 @@ void VulkanSift::fuseSmallOctaves(bool fuse) {
                                     shaders::sift_small_octaves,
                                     {Access::Read, Access::ReadWrite, Access::Read},
                                     sizeof(SmallOctavesPush),
-                                    {kSmallWorkgroup, 1, 1},
+                                    {std::max(1u, context_.device().subgroup_size), 1, 1},
                                     {static_cast<uint32_t>(max_radius), layers + 2, layers,
                                      static_cast<uint32_t>(copied_levels_)}});
   small_copied_ = copied_levels_;
