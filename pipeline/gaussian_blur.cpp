@@ -10,7 +10,6 @@
 namespace jaguar {
 
 namespace {
-constexpr uint32_t kBlurWorkgroup = 64;  // lines per workgroup
 // Fewer interior row segments than this are not worth a second dispatch.
 constexpr int kMinInteriorSegments = 4;
 }  // namespace
@@ -60,6 +59,9 @@ cv::Mat CpuGaussianBlur::blur(const cv::Mat& image, double sigma) {
 DeviceBlur::DeviceBlur(Context& context, BlurStorage storage) : context_(context), storage_(storage) {
   const DeviceInfo& dev = context.device();
   useOutputs(dev.isCpu() ? 16 : 4);
+  // Lines per workgroup: on lavapipe 16 took a SIFT pyramid 0.3 ms less than 64 (fewer idle
+  // lanes in a row's last workgroup); GPUs want wide workgroups.
+  lines_ = dev.isCpu() ? 16 : 64;
   if (storage == BlurStorage::Fixed16) useStore64(dev.isCpu() && dev.shader_int64);
 }
 
@@ -108,7 +110,7 @@ const Kernel& DeviceBlur::kernel(int radius, Pass pass, int edge_pad, int edge_s
                                               : Access::Texels2,
           Access::Write},
          sizeof(int32_t) * 4 + sizeof(float) * (kMaxBlurRadius + 1),
-         {kBlurWorkgroup, 1, 1},
+         {lines_, 1, 1},
          {static_cast<uint32_t>(radius), outputs_, pass != Pass::Column ? 1u : 0u,
           pass == Pass::RowInterior ? 1u : 0u, pass == Pass::RowEdges ? uint32_t(edge_pad) : ~0u,
           uint32_t(edge_segments), octets_ ? 1u : 0u}});
@@ -132,7 +134,7 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
   const std::vector<float> w = deviceBlurWeights(sigma);
   std::copy(w.begin(), w.end(), push.weights);
   const uint32_t W = static_cast<uint32_t>(width), H = static_cast<uint32_t>(height);
-  const uint32_t row_groups = (H + kBlurWorkgroup - 1) / kBlurWorkgroup;
+  const uint32_t row_groups = (H + lines_ - 1) / lines_;
 
   // Rows: the segments whose window lies inside the row, [lo, hi), in the interior variant;
   // the others, [0, lo) and [hi, n), in the border variant. One dispatch when few are interior.
@@ -169,7 +171,7 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
   push.segments = 0;
   const uint32_t column_groups = (W + C - 1) / C;
   seq.dispatch(kernel(radius, Pass::Column), {tmp, dst},
-               {(column_groups + kBlurWorkgroup - 1) / kBlurWorkgroup, (H + outputs_ - 1) / outputs_, 1},
+               {(column_groups + lines_ - 1) / lines_, (H + outputs_ - 1) / outputs_, 1},
                push);
 }
 

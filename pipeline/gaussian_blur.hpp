@@ -81,6 +81,7 @@ class DeviceBlur {
   Context& context_;
   BlurStorage storage_;
   uint32_t outputs_ = 0;  // set by useOutputs
+  uint32_t lines_ = 64;   // rows (columns) per workgroup: 16 on CPU devices
   bool store64_ = false;
   bool octets_ = false;
   std::map<int, std::shared_ptr<const Kernel>> kernels_;
