@@ -254,7 +254,8 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
                             shaders::sift_select,
                             {Access::Read, Access::Write, Access::ReadWrite},
                             sizeof(SelectPush),
-                            {256, 1, 1},
+                            // One subgroup on CPU devices: 0.23-0.25 ms where 256 invocations took 0.27-0.28.
+                            {dev.isCpu() ? std::max(1u, dev.subgroup_size) : 256u, 1, 1},
                             {}});
   // Refinement and orientation run one invocation per item; sift/select.comp does this work
   // for the oriented and selected lists.

@@ -21,7 +21,7 @@ layout(push_constant) uniform Params {
   uint max_features;  // 0 keeps all
 };
 
-const uint GROUP = 256;  // the workgroup size (local_size_x must be 256)
+const uint GROUP = gl_WorkGroupSize.x;  // one subgroup on CPU devices (barriers cost nothing then), 256 on GPUs
 shared uint histogram[256];
 shared uint s_prefix, s_mask, s_remaining, s_count, s_base;
 
@@ -37,7 +37,7 @@ void main() {
     }
     barrier();
     for (int shift = 24; shift >= 0; shift -= 8) {
-      histogram[lid] = 0u;
+      for (uint b = lid; b < 256u; b += GROUP) histogram[b] = 0u;
       barrier();
       const uint prefix = s_prefix, mask = s_mask;
       for (uint i = lid; i < n; i += GROUP) {
