@@ -59,10 +59,17 @@ cv::Mat CpuGaussianBlur::blur(const cv::Mat& image, double sigma) {
 DeviceBlur::DeviceBlur(Context& context, BlurStorage storage) : context_(context), storage_(storage) {
   const DeviceInfo& dev = context.device();
   useOutputs(dev.isCpu() ? 16 : 4);
-  // Lines per workgroup: on lavapipe 16 took a SIFT pyramid 0.3 ms less than 64 (fewer idle
-  // lanes in a row's last workgroup); GPUs want wide workgroups.
-  lines_ = dev.isCpu() ? 16 : 64;
+  cpu_ = dev.isCpu();
   if (storage == BlurStorage::Fixed16) useStore64(dev.isCpu() && dev.shader_int64);
+}
+
+uint32_t DeviceBlur::linesFor(uint32_t lines) const {
+  // CPU devices: 16 or 64, whichever leaves fewer lanes idle in the last workgroup (64 on a
+  // tie): on lavapipe 16 took a SIFT pyramid at 400x533 0.3 ms less than 64, where a dispatch
+  // has 50-533 lines; where none are idle a workgroup's call makes 16 slower. GPUs: 64.
+  if (!cpu_) return 64;
+  auto idle = [&](uint32_t w) { return (lines + w - 1) / w * w - lines; };
+  return idle(16) < idle(64) ? 16 : 64;
 }
 
 void DeviceBlur::useOutputs(uint32_t outputs) {
@@ -92,8 +99,9 @@ void DeviceBlur::useStore64(bool store64) {
   store64_ = store64;
 }
 
-const Kernel& DeviceBlur::kernel(int radius, Pass pass, int edge_pad, int edge_segments) {
-  const int key = ((edge_segments * 8 + edge_pad) * 32 + radius) * 4 + static_cast<int>(pass);
+const Kernel& DeviceBlur::kernel(int radius, Pass pass, uint32_t lines, int edge_pad, int edge_segments) {
+  const int key = (((edge_segments * 8 + edge_pad) * 32 + radius) * 4 + static_cast<int>(pass)) * 2 +
+                  (lines == 16 ? 0 : 1);
   const bool fixed16 = storage_ == BlurStorage::Fixed16;
   auto& k = kernels_[key];
   if (!k)
@@ -110,7 +118,7 @@ const Kernel& DeviceBlur::kernel(int radius, Pass pass, int edge_pad, int edge_s
                                               : Access::Texels2,
           Access::Write},
          sizeof(int32_t) * 4 + sizeof(float) * (kMaxBlurRadius + 1),
-         {lines_, 1, 1},
+         {lines, 1, 1},
          {static_cast<uint32_t>(radius), outputs_, pass != Pass::Column ? 1u : 0u,
           pass == Pass::RowInterior ? 1u : 0u, pass == Pass::RowEdges ? uint32_t(edge_pad) : ~0u,
           uint32_t(edge_segments), octets_ ? 1u : 0u}});
@@ -134,7 +142,7 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
   const std::vector<float> w = deviceBlurWeights(sigma);
   std::copy(w.begin(), w.end(), push.weights);
   const uint32_t W = static_cast<uint32_t>(width), H = static_cast<uint32_t>(height);
-  const uint32_t row_groups = (H + lines_ - 1) / lines_;
+  const uint32_t row_lines = linesFor(H), row_groups = (H + row_lines - 1) / row_lines;
 
   // Rows: the segments whose window lies inside the row, [lo, hi), in the interior variant;
   // the others, [0, lo) and [hi, n), in the border variant. One dispatch when few are interior.
@@ -155,24 +163,24 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
       edge_segments = S;
   if (interior >= kMinInteriorSegments) {
     push.segments = lo << 16;  // split 0, skip lo
-    seq.dispatch(kernel(radius, Pass::RowInterior), {src, tmp}, {row_groups, uint32_t(interior), 1}, push);
+    seq.dispatch(kernel(radius, Pass::RowInterior, row_lines), {src, tmp}, {row_groups, uint32_t(interior), 1},
+                 push);
     if (edge_segments > 0) {
       push.segments = 0;
-      seq.dispatch(kernel(radius, Pass::RowEdges, pitch - width, edge_segments), {src, tmp},
+      seq.dispatch(kernel(radius, Pass::RowEdges, row_lines, pitch - width, edge_segments), {src, tmp},
                    {row_groups, 2, 1}, push);
     } else {
       push.segments = lo | (interior << 16);
-      seq.dispatch(kernel(radius, Pass::RowBorder), {src, tmp}, {row_groups, uint32_t(n - interior), 1},
-                   push);
+      seq.dispatch(kernel(radius, Pass::RowBorder, row_lines), {src, tmp},
+                   {row_groups, uint32_t(n - interior), 1}, push);
     }
   } else {
-    seq.dispatch(kernel(radius, Pass::RowBorder), {src, tmp}, {row_groups, uint32_t(n), 1}, push);
+    seq.dispatch(kernel(radius, Pass::RowBorder, row_lines), {src, tmp}, {row_groups, uint32_t(n), 1}, push);
   }
   push.segments = 0;
-  const uint32_t column_groups = (W + C - 1) / C;
-  seq.dispatch(kernel(radius, Pass::Column), {tmp, dst},
-               {(column_groups + lines_ - 1) / lines_, (H + outputs_ - 1) / outputs_, 1},
-               push);
+  const uint32_t column_groups = (W + C - 1) / C, column_lines = linesFor(column_groups);
+  seq.dispatch(kernel(radius, Pass::Column, column_lines), {tmp, dst},
+               {(column_groups + column_lines - 1) / column_lines, (H + outputs_ - 1) / outputs_, 1}, push);
 }
 
 VulkanGaussianBlur::VulkanGaussianBlur(Context& context)

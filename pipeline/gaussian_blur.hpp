@@ -76,12 +76,15 @@ class DeviceBlur {
 
  private:
   enum class Pass { Column, RowBorder, RowInterior, RowEdges };
-  /// RowEdges only: `edge_pad` = pitch - width (0 .. 7), `edge_segments` per end of a row.
-  const Kernel& kernel(int radius, Pass pass, int edge_pad = 0, int edge_segments = 1);
+  /// `lines` per workgroup (16 or 64); RowEdges only: `edge_pad` = pitch - width (0 .. 7),
+  /// `edge_segments` per end of a row.
+  const Kernel& kernel(int radius, Pass pass, uint32_t lines, int edge_pad = 0, int edge_segments = 1);
+  /// Lines per workgroup for a pass over `lines` rows or columns.
+  uint32_t linesFor(uint32_t lines) const;
   Context& context_;
   BlurStorage storage_;
   uint32_t outputs_ = 0;  // set by useOutputs
-  uint32_t lines_ = 64;   // rows (columns) per workgroup: 16 on CPU devices
+  bool cpu_ = false;  // linesFor
   bool store64_ = false;
   bool octets_ = false;
   std::map<int, std::shared_ptr<const Kernel>> kernels_;

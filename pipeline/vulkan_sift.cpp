@@ -19,9 +19,6 @@ namespace {
 
 constexpr int kMaxOctaves = 16;  // SIFT_MAX_OCTAVES in shaders/sift/control.glsl
 constexpr uint32_t kKeypointWorkgroup = 64;
-// Detection's invocations per workgroup (a row's runs of eight pixels): 16 took 4.12-4.20 ms at
-// 400x533 on lavapipe where 8 and 32 took 4.4 and 64 (the list kernels' size) 4.9.
-constexpr uint32_t kDetectWorkgroup = 16;
 
 // Mirrors SiftKeypoint in shaders/sift/sift_common.glsl.
 struct DeviceKeypoint {
@@ -98,9 +95,14 @@ static_assert(sizeof(BasePush) <= 128);
 // The polyphase kernels' interior taps (radius + 3 for even radii, the push constants' 29
 // weights) and upsample_rows' window (3 texels of 16 pixels) hold radius 26.
 constexpr int kMaxPolyphaseRadius = 26;
-// Rows (columns) per workgroup of the polyphase kernels: 16 took the pyramid 12.9-13.2 ms at
-// 400x533 on lavapipe where 64 took 13.6-13.8.
-constexpr uint32_t kBlurLines = 16;
+// Lines (rows or columns) per workgroup for a pass over `lines` of them on a CPU device: 16 or
+// 64, whichever leaves fewer lanes idle in the last workgroup, 64 on a tie. On lavapipe at
+// 400x533 (lines 100-533) 16 took the pyramid 12.9-13.2 ms where 64 took 13.6-13.8; at
+// 1536x1024 (lines 384-1024, none idle) 16 was 5% slower: a workgroup costs a call.
+uint32_t linesPerWorkgroup(uint32_t lines) {
+  auto idle = [&](uint32_t w) { return (lines + w - 1) / w * w - lines; };
+  return idle(16) < idle(64) ? 16 : 64;
+}
 // Rows padded to 16 bytes, so that upsample_rows reads 16 source pixels a texel.
 uint64_t inputPitch(int width) { return alignUp(uint64_t(width), 16); }
 
@@ -226,12 +228,13 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
   // pixels, so as 16-byte texels.
   const Access T = Access::Texels, T4 = Access::Texels4;
   for (uint32_t one_range : {0u, 1u}) {
-    detect_[one_range] = context.kernel({"sift_detect",
-                                         shaders::sift_detect,
-                                         {T4, T4, T4, T4, T4, T4, Access::Write, Access::ReadWrite},
-                                         sizeof(DetectPush),
-                                         {kDetectWorkgroup, 1, 1},
-                                         {layers, one_range}});
+    for (uint32_t wide : {0u, 1u})  // 16 or 64 invocations a workgroup (linesPerWorkgroup)
+      detect_[one_range][wide] = context.kernel({"sift_detect",
+                                                 shaders::sift_detect,
+                                                 {T4, T4, T4, T4, T4, T4, Access::Write, Access::ReadWrite},
+                                                 sizeof(DetectPush),
+                                                 {wide ? 64u : 16u, 1, 1},
+                                                 {layers, one_range}});
     refine_[one_range] =
         context.kernel({"sift_refine",
                         shaders::sift_refine,
@@ -295,20 +298,6 @@ bool VulkanSift::makePolyphaseLevels(size_t count) {
     const std::vector<float> w = deviceBlurWeights(total_sigmas_[i]);
     std::copy(taps.begin(), taps.end(), level.interior_weights.begin());
     std::copy(w.begin(), w.end(), level.border_weights.begin());
-    for (uint32_t variant = 0; variant < 3; ++variant) {
-      // The column kernels bind the next octave's level too (HALF; else unused, the level again).
-      auto kernel = [&](const char* name, const auto& spirv, bool columns) {
-        return context_.kernel({name,
-                                spirv,
-                                columns ? std::vector<Access>{Access::Texels4, Access::Write, Access::Write}
-                                        : std::vector<Access>{Access::Texels4, Access::Write},
-                                sizeof(BasePush),
-                                {kBlurLines, 1, 1},
-                                {uint32_t(level.radius), variant, 0u}});
-      };
-      if (variant < 2) level.rows[variant] = kernel("sift_upsample_rows", shaders::sift_upsample_rows, false);
-      level.columns[variant] = kernel("sift_upsample_columns", shaders::sift_upsample_columns, true);
-    }
     polyphase_levels_.push_back(std::move(level));
   }
   return true;
@@ -504,45 +493,47 @@ void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, 
     else
       seq.dispatch(k, {bindings[0], bindings[1]}, g, push);
   };
-  auto split = [&](int n, int per_source, int outputs, int source_len, const Kernel& interior_k,
-                   const Kernel& border_k, const Kernel* edges_k, std::array<BufferRange, 2> bindings,
-                   const BufferRange* also, uint32_t lines) {
+  // The kernels (variant 0 interior, 1 border segments, 2 the columns' EDGES; the column
+  // kernels bind the next octave's level too, HALF with `half`, else unused: the level again),
+  // from the context's cache.
+  auto kernel = [&](bool columns, uint32_t variant, uint32_t wg) -> const Kernel& {
+    auto& slot = level.kernels[columns ? (half ? 2 : 1) : 0][variant][wg == 16 ? 0 : 1];
+    if (!slot)
+      slot = context_.kernel({columns ? "sift_upsample_columns" : "sift_upsample_rows",
+                              columns ? shaders::sift_upsample_columns : shaders::sift_upsample_rows,
+                              columns ? std::vector<Access>{Access::Texels4, Access::Write, Access::Write}
+                                      : std::vector<Access>{Access::Texels4, Access::Write},
+                              sizeof(BasePush),
+                              {wg, 1, 1},
+                              {uint32_t(radius), variant, columns && half ? 1u : 0u}});
+    return *slot;
+  };
+  auto split = [&](bool columns, int n, int per_source, int outputs, int source_len,
+                   std::array<BufferRange, 2> bindings, const BufferRange* also, uint32_t lines) {
     const int emin = -(radius + 1) / 2, emax = (outputs - 1 + radius) / 2;
     const int lo = (1 - emin + per_source - 1) / per_source;  // per_source * s + emin - 1 >= 0
     const int hi_bound = source_len - 2 - emax;               // per_source * s + emax + 1 <= len - 1
     const int hi = hi_bound < 0 ? -1 : std::min(n - 1, hi_bound / per_source);
     const int interior = std::max(0, hi - lo + 1);
-    const uint32_t groups = (lines + kBlurLines - 1) / kBlurLines;
+    const uint32_t wg = linesPerWorkgroup(lines), groups = (lines + wg - 1) / wg;
     if (interior > 0) {
       interior_push.segments = lo << 16;
-      dispatch(interior_k, bindings, also, {groups, uint32_t(interior), 1}, interior_push);
+      dispatch(kernel(columns, 0, wg), bindings, also, {groups, uint32_t(interior), 1}, interior_push);
     }
-    if (edges_k && interior > 0 && source_len >= edgeRows(radius)) {
+    if (columns && polyphase_edges_ && interior > 0 && source_len >= edgeRows(radius)) {
       border_push.segments = outputs * (lo + interior);  // the bottom's first row
-      dispatch(*edges_k, bindings, also, {groups, 2, 1}, border_push);
+      dispatch(kernel(columns, 2, wg), bindings, also, {groups, 2, 1}, border_push);
     } else if (n - interior > 0) {
       border_push.segments = interior > 0 ? lo | (interior << 16) : 0;
-      dispatch(border_k, bindings, also, {groups, uint32_t(n - interior), 1}, border_push);
+      dispatch(kernel(columns, 1, wg), bindings, also, {groups, uint32_t(n - interior), 1}, border_push);
     }
   };
   // Rows: segments of 16 source pixels (32 outputs) per source row, into the scratch image.
   const BufferRange rows(tmp_, 0, blur_.imageBytes(o0.pitch, height));
-  split((width + 15) / 16, 16, 32, width, *level.rows[0], *level.rows[1], nullptr, {input, rows}, nullptr,
-        uint32_t(height));
+  split(false, (width + 15) / 16, 16, 32, width, {input, rows}, nullptr, uint32_t(height));
   // Columns: segments of 16 output rows (8 source rows) per 8 columns.
   interior_push.width = border_push.width = o0.width;
-  // With `half`, the kernels that also write the next octave's level (made on first use).
-  auto& columns = half ? level.half_columns : level.columns;
-  for (uint32_t variant = 0; variant < 3 && half; ++variant)
-    if (!columns[variant])
-      columns[variant] = context_.kernel({"sift_upsample_columns",
-                                          shaders::sift_upsample_columns,
-                                          {Access::Texels4, Access::Write, Access::Write},
-                                          sizeof(BasePush),
-                                          {kBlurLines, 1, 1},
-                                          {uint32_t(level.radius), variant, 1u}});
-  split((o0.height + 15) / 16, 8, 16, height, *columns[0], *columns[1],
-        polyphase_edges_ ? columns[2].get() : nullptr, {rows, out}, half ? half : &out, uint32_t(o0.width + 7) / 8);
+  split(true, (o0.height + 15) / 16, 8, 16, height, {rows, out}, half ? half : &out, uint32_t(o0.width + 7) / 8);
 }
 
 void VulkanSift::recordDownsample(const Octave& prev, const Octave& oct) {
@@ -677,8 +668,9 @@ void VulkanSift::record(int width, int height) {
       const uint32_t per_row = static_cast<uint32_t>(oct.width + 1) / kDetectPixels;
       const LevelBindings b = levelBindings(oct, oct);
       const auto& g = b.levels;
-      seq.dispatch(*detect_[b.one_range], {g[0], g[1], g[2], g[3], g[4], g[5], detected_, control_},
-                   {(per_row + kDetectWorkgroup - 1) / kDetectWorkgroup, inner_h, 1},
+      const uint32_t wg = context_.device().isCpu() ? linesPerWorkgroup(per_row) : 64;
+      seq.dispatch(*detect_[b.one_range][wg == 64 ? 1 : 0],
+                   {g[0], g[1], g[2], g[3], g[4], g[5], detected_, control_}, {(per_row + wg - 1) / wg, inner_h, 1},
                    DetectPush{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o),
                               static_cast<int32_t>(s), threshold, capacity_,
                               static_cast<uint32_t>(oct.level_stride / 16)});

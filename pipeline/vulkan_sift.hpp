@@ -142,16 +142,16 @@ class VulkanSift : public FeatureExtractor {
   void record(int width, int height);
   /// The next octave's first copied_levels_ levels from `prev`'s (sift/downsample.comp).
   void recordDownsample(const Octave& prev, const Octave& oct);
-  /// A first-octave level's kernels (sift/upsample_rows.comp, upsample_columns.comp: [1] the
-  /// border variants) for its total blur of the doubled input, and their weights.
+  /// A first-octave level's kernels (sift/upsample_rows.comp, upsample_columns.comp) for its
+  /// total blur of the doubled input, and their weights.
   struct PolyphaseLevel {
     int radius = 0;
     // The interior variants' polyphase taps, the border variants' blur weights w[0 .. radius].
     std::array<float, 29> interior_weights{};  // polyphaseSumDifferenceTaps
     std::array<float, kMaxBlurRadius + 1> border_weights{};
-    // [0] interior, [1] border segments; columns[2]: both ends of every column (EDGES);
-    // half_columns: the same, also writing the next octave's level (HALF), made on first use.
-    std::shared_ptr<const Kernel> rows[2], columns[3], half_columns[3];
+    // Made on first use: [rows, columns, columns with HALF][variant: interior, border
+    // segments, EDGES][16 or 64 lines a workgroup] (recordPolyphaseLevel).
+    std::shared_ptr<const Kernel> kernels[3][3][2];
   };
   /// The polyphase kernels of the first `count` levels, made where missing; false where they
   /// cannot serve (no upsampling, no shaderInt64, or a radius past kMaxPolyphaseRadius).
@@ -172,7 +172,8 @@ class VulkanSift : public FeatureExtractor {
   std::vector<PolyphaseLevel> polyphase_levels_;  // level 0's, then (usePolyphaseLevels) the others'
   bool polyphase_ = false, polyphase_all_levels_ = false;
   // [1]: the octave's levels in one binding
-  std::shared_ptr<const Kernel> detect_[2], refine_[2], orientation_[2], descriptor_[2];
+  std::shared_ptr<const Kernel> detect_[2][2];  // [one_range][16 or 64 invocations a workgroup]
+  std::shared_ptr<const Kernel> refine_[2], orientation_[2], descriptor_[2];
   std::shared_ptr<const Kernel> args_[2];  // per list: detected, refined (sift/select.comp does the others')
   Sequence sequence_;
   int prepared_width_ = 0, prepared_height_ = 0;
