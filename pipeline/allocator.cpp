@@ -10,7 +10,7 @@ namespace jaguar {
 bool keepFreedMemory() {
 #if defined(__GLIBC__)
   // Setting either also turns off glibc's adaptive threshold.
-  return mallopt(M_MMAP_THRESHOLD, 32 << 20) == 1 && mallopt(M_TRIM_THRESHOLD, 256 << 20) == 1;
+  return mallopt(M_MMAP_THRESHOLD, 32 << 20) == 1 && mallopt(M_TRIM_THRESHOLD, 1 << 30) == 1;  // 1 GiB
 #else
   return false;
 #endif
