@@ -59,15 +59,11 @@ cv::Mat CpuGaussianBlur::blur(const cv::Mat& image, double sigma) {
 DeviceBlur::DeviceBlur(Context& context, BlurStorage storage) : context_(context), storage_(storage) {
   const DeviceInfo& dev = context.device();
   useOutputs(dev.isCpu() ? 16 : 4);
-  cpu_ = dev.isCpu();
   if (storage == BlurStorage::Fixed16) useStore64(dev.isCpu() && dev.shader_int64);
 }
 
-uint32_t DeviceBlur::linesFor(uint32_t lines) const {
-  // CPU devices: 16 or 64, whichever leaves fewer lanes idle in the last workgroup (64 on a
-  // tie): on lavapipe 16 took a SIFT pyramid at 400x533 0.3 ms less than 64, where a dispatch
-  // has 50-533 lines; where none are idle a workgroup's call makes 16 slower. GPUs: 64.
-  if (!cpu_) return 64;
+uint32_t workgroupLines(uint32_t lines, bool cpu) {
+  if (!cpu) return 64;
   auto idle = [&](uint32_t w) { return (lines + w - 1) / w * w - lines; };
   return idle(16) < idle(64) ? 16 : 64;
 }
@@ -142,7 +138,8 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
   const std::vector<float> w = deviceBlurWeights(sigma);
   std::copy(w.begin(), w.end(), push.weights);
   const uint32_t W = static_cast<uint32_t>(width), H = static_cast<uint32_t>(height);
-  const uint32_t row_lines = linesFor(H), row_groups = (H + row_lines - 1) / row_lines;
+  const bool cpu = context_.device().isCpu();
+  const uint32_t row_lines = workgroupLines(H, cpu), row_groups = (H + row_lines - 1) / row_lines;
 
   // Rows: the segments whose window lies inside the row, [lo, hi), in the interior variant;
   // the others, [0, lo) and [hi, n), in the border variant. One dispatch when few are interior.
@@ -163,8 +160,8 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
       edge_segments = S;
   if (interior >= kMinInteriorSegments) {
     push.segments = lo << 16;  // split 0, skip lo
-    seq.dispatch(kernel(radius, Pass::RowInterior, row_lines), {src, tmp}, {row_groups, uint32_t(interior), 1},
-                 push);
+    seq.dispatch(kernel(radius, Pass::RowInterior, row_lines), {src, tmp},
+                 {row_groups, uint32_t(interior), 1}, push);
     if (edge_segments > 0) {
       push.segments = 0;
       seq.dispatch(kernel(radius, Pass::RowEdges, row_lines, pitch - width, edge_segments), {src, tmp},
@@ -178,7 +175,7 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
     seq.dispatch(kernel(radius, Pass::RowBorder, row_lines), {src, tmp}, {row_groups, uint32_t(n), 1}, push);
   }
   push.segments = 0;
-  const uint32_t column_groups = (W + C - 1) / C, column_lines = linesFor(column_groups);
+  const uint32_t column_groups = (W + C - 1) / C, column_lines = workgroupLines(column_groups, cpu);
   seq.dispatch(kernel(radius, Pass::Column, column_lines), {tmp, dst},
                {(column_groups + column_lines - 1) / column_lines, (H + outputs_ - 1) / outputs_, 1}, push);
 }

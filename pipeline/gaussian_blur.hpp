@@ -26,6 +26,12 @@ std::vector<double> gaussianWeights(double sigma, int radius);
 /// The weights w[0 .. gaussianRadius(sigma)] as the device kernels take them (floats): one
 /// source for every kernel that must match the blur bit for bit.
 std::vector<float> deviceBlurWeights(double sigma);
+/// Lines (rows, columns, runs of pixels) per workgroup for a pass over `lines` of them: on CPU
+/// devices 16 or 64, whichever leaves fewer lanes idle in the last workgroup, 64 on a tie (on
+/// lavapipe at 400x533, 50-533 lines, 16 took the SIFT pyramid's polyphase kernels 0.6 ms and
+/// its blurs 0.2-0.3 ms less than 64; where none are idle a workgroup's call made 16 slower, 5%
+/// at 1536x1024); 64 on GPUs.
+uint32_t workgroupLines(uint32_t lines, bool cpu);
 
 /// How images are stored for DeviceBlur.
 enum class BlurStorage {
@@ -79,12 +85,9 @@ class DeviceBlur {
   /// `lines` per workgroup (16 or 64); RowEdges only: `edge_pad` = pitch - width (0 .. 7),
   /// `edge_segments` per end of a row.
   const Kernel& kernel(int radius, Pass pass, uint32_t lines, int edge_pad = 0, int edge_segments = 1);
-  /// Lines per workgroup for a pass over `lines` rows or columns.
-  uint32_t linesFor(uint32_t lines) const;
   Context& context_;
   BlurStorage storage_;
   uint32_t outputs_ = 0;  // set by useOutputs
-  bool cpu_ = false;  // linesFor
   bool store64_ = false;
   bool octets_ = false;
   std::map<int, std::shared_ptr<const Kernel>> kernels_;

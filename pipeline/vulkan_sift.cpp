@@ -52,7 +52,7 @@ constexpr uint64_t kSmallOctavePixels = 4096;
 constexpr size_t kMaxSmallOctaves = 6;
 struct SmallOctavesPush {
   int32_t src_pitch, count, tmp, src_stride;  // src_stride: quads from level to level
-  int32_t octaves[kMaxSmallOctaves][4];  // width, height, first quad, quads per level
+  int32_t octaves[kMaxSmallOctaves][4];       // width, height, first quad, quads per level
 };
 static_assert(sizeof(SmallOctavesPush) <= 128);
 
@@ -86,23 +86,14 @@ struct SelectPush {
 uint64_t alignUp(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
 
 // sift/upsample_rows.comp, upsample_columns.comp.
-constexpr int kBaseWeights = 29;
 struct BasePush {
   int32_t width, height, segments;
-  float weights[kBaseWeights];
+  float weights[VulkanSift::kPolyphaseWeights];
 };
 static_assert(sizeof(BasePush) <= 128);
 // The polyphase kernels' interior taps (radius + 3 for even radii, the push constants' 29
 // weights) and upsample_rows' window (3 texels of 16 pixels) hold radius 26.
 constexpr int kMaxPolyphaseRadius = 26;
-// Lines (rows or columns) per workgroup for a pass over `lines` of them on a CPU device: 16 or
-// 64, whichever leaves fewer lanes idle in the last workgroup, 64 on a tie. On lavapipe at
-// 400x533 (lines 100-533) 16 took the pyramid 12.9-13.2 ms where 64 took 13.6-13.8; at
-// 1536x1024 (lines 384-1024, none idle) 16 was 5% slower: a workgroup costs a call.
-uint32_t linesPerWorkgroup(uint32_t lines) {
-  auto idle = [&](uint32_t w) { return (lines + w - 1) / w * w - lines; };
-  return idle(16) < idle(64) ? 16 : 64;
-}
 // Rows padded to 16 bytes, so that upsample_rows reads 16 source pixels a texel.
 uint64_t inputPitch(int width) { return alignUp(uint64_t(width), 16); }
 
@@ -201,11 +192,12 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
     return s.str();
   };
   if (gaussianRadius(level_sigmas_.back()) > kMaxBlurRadius)
-    throw std::invalid_argument("SIFT sigma too large for the device blur: the step to the last level (sigma " +
-                                decimal(level_sigmas_.back()) + ", from sigma " + decimal(options.sigma) +
-                                " and " + std::to_string(L) + " octave layers) needs a blur radius of " +
-                                std::to_string(gaussianRadius(level_sigmas_.back())) + ", over " +
-                                std::to_string(kMaxBlurRadius) + "; use more layers or a smaller sigma");
+    throw std::invalid_argument(
+        "SIFT sigma too large for the device blur: the step to the last level (sigma " +
+        decimal(level_sigmas_.back()) + ", from sigma " + decimal(options.sigma) + " and " +
+        std::to_string(L) + " octave layers) needs a blur radius of " +
+        std::to_string(gaussianRadius(level_sigmas_.back())) + ", over " + std::to_string(kMaxBlurRadius) +
+        "; use more layers or a smaller sigma");
 
   const std::array<uint32_t, 3> image_wg{16, 16, 1}, list_wg{kKeypointWorkgroup, 1, 1};
   const uint32_t layers = static_cast<uint32_t>(L);
@@ -228,13 +220,6 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
   // pixels, so as 16-byte texels.
   const Access T = Access::Texels, T4 = Access::Texels4;
   for (uint32_t one_range : {0u, 1u}) {
-    for (uint32_t wide : {0u, 1u})  // 16 or 64 invocations a workgroup (linesPerWorkgroup)
-      detect_[one_range][wide] = context.kernel({"sift_detect",
-                                                 shaders::sift_detect,
-                                                 {T4, T4, T4, T4, T4, T4, Access::Write, Access::ReadWrite},
-                                                 sizeof(DetectPush),
-                                                 {wide ? 64u : 16u, 1, 1},
-                                                 {layers, one_range}});
     refine_[one_range] =
         context.kernel({"sift_refine",
                         shaders::sift_refine,
@@ -318,7 +303,9 @@ void VulkanSift::usePolyphaseLevels(bool levels) {
 void VulkanSift::fuseSmallOctaves(bool fuse) {
   fuse_small_ = fuse;
   prepared_width_ = prepared_height_ = 0;  // the octaves' buffers change (prepare() records anew)
-  if (!fuse || (small_octaves_ && small_copied_ == copied_levels_)) return;
+  // The kernel copies copied_levels_ levels (its last specialization constant).
+  if (!fuse || (small_octaves_ && small_octaves_->desc().constants.back() == uint32_t(copied_levels_)))
+    return;
   // Made on first use only: GPUs take the per-level kernels.
   const int L = options_.octave_layers;
   const uint32_t layers = static_cast<uint32_t>(L);
@@ -334,14 +321,13 @@ void VulkanSift::fuseSmallOctaves(bool fuse) {
   blur_weights_ =
       Buffer(context_, weights.size() * sizeof(float), MemoryUsage::Device, "sift small-octave weights");
   upload(context_, blur_weights_, weights.data(), weights.size() * sizeof(float));
-  small_octaves_ = context_.kernel({"sift_small_octaves",
-                                    shaders::sift_small_octaves,
-                                    {Access::Read, Access::ReadWrite, Access::Read},
-                                    sizeof(SmallOctavesPush),
-                                    {std::max(1u, context_.device().subgroup_size), 1, 1},
-                                    {static_cast<uint32_t>(max_radius), layers + 2, layers,
-                                     static_cast<uint32_t>(copied_levels_)}});
-  small_copied_ = copied_levels_;
+  small_octaves_ = context_.kernel(
+      {"sift_small_octaves",
+       shaders::sift_small_octaves,
+       {Access::Read, Access::ReadWrite, Access::Read},
+       sizeof(SmallOctavesPush),
+       {std::max(1u, context_.device().subgroup_size), 1, 1},
+       {static_cast<uint32_t>(max_radius), layers + 2, layers, static_cast<uint32_t>(copied_levels_)}});
 }
 
 void VulkanSift::useDownsampledLevels(bool downsampled) {
@@ -515,7 +501,8 @@ void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, 
     const int hi_bound = source_len - 2 - emax;               // per_source * s + emax + 1 <= len - 1
     const int hi = hi_bound < 0 ? -1 : std::min(n - 1, hi_bound / per_source);
     const int interior = std::max(0, hi - lo + 1);
-    const uint32_t wg = linesPerWorkgroup(lines), groups = (lines + wg - 1) / wg;
+    // The polyphase kernels run on CPU devices only.
+    const uint32_t wg = workgroupLines(lines, true), groups = (lines + wg - 1) / wg;
     if (interior > 0) {
       interior_push.segments = lo << 16;
       dispatch(kernel(columns, 0, wg), bindings, also, {groups, uint32_t(interior), 1}, interior_push);
@@ -533,7 +520,8 @@ void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, 
   split(false, (width + 15) / 16, 16, 32, width, {input, rows}, nullptr, uint32_t(height));
   // Columns: segments of 16 output rows (8 source rows) per 8 columns.
   interior_push.width = border_push.width = o0.width;
-  split(true, (o0.height + 15) / 16, 8, 16, height, {rows, out}, half ? half : &out, uint32_t(o0.width + 7) / 8);
+  split(true, (o0.height + 15) / 16, 8, 16, height, {rows, out}, half ? half : &out,
+        uint32_t(o0.width + 7) / 8);
 }
 
 void VulkanSift::recordDownsample(const Octave& prev, const Octave& oct) {
@@ -574,13 +562,14 @@ void VulkanSift::record(int width, int height) {
   int direct_levels = 0;
   // The first octave's last three levels write the second one's first three themselves where
   // all are polyphase levels and the second octave is not one of the fused small ones.
-  const bool decimate_first =
-      fuse_first_downsample_ && polyphase_ && polyphase_all_levels_ && copied_levels_ == 3 && first_small_ > 1;
+  const bool decimate_first = fuse_first_downsample_ && polyphase_ && polyphase_all_levels_ &&
+                              copied_levels_ == 3 && first_small_ > 1;
   if (polyphase_) {
     direct_levels = polyphase_all_levels_ ? L + 3 : 1;
     for (int i = 0; i < direct_levels; ++i) {
       const BufferRange next = i >= L && decimate_first ? octaves_[1].level(i - L) : BufferRange();
-      recordPolyphaseLevel(input, width, height, polyphase_levels_[i], o0.level(i), next.buffer ? &next : nullptr);
+      recordPolyphaseLevel(input, width, height, polyphase_levels_[i], o0.level(i),
+                           next.buffer ? &next : nullptr);
     }
   } else {
     seq.dispatch(*init_, {input, o0.level(0)}, imageGroups((o0.width + 7) / 8, o0.height),
@@ -591,7 +580,7 @@ void VulkanSift::record(int width, int height) {
   for (uint32_t o = 0; o < first_small_; ++o) {
     const Octave& oct = octaves_[o];
     if (o > 0 && !(o == 1 && decimate_first)) recordDownsample(octaves_[o - 1], oct);
-    for (int i = std::max(o == 0 ? 1 : copied_levels_, o == 0 ? direct_levels : 0); i < L + 3; ++i)
+    for (int i = o == 0 ? std::max(1, direct_levels) : copied_levels_; i < L + 3; ++i)
       blur_.record(seq, oct.level(i - 1), BufferRange(tmp_, 0, oct.level_bytes), oct.level(i), oct.width,
                    oct.height, oct.pitch, level_sigmas_[i]);
   }
@@ -614,12 +603,12 @@ void VulkanSift::record(int width, int height) {
       row[2] = static_cast<int32_t>((oct.base - from) / 8);
       row[3] = static_cast<int32_t>(oct.level_stride / 8);
     }
-    seq.dispatch(*small_octaves_,
-                 {BufferRange(*prev.levels, prev.base + L * prev.level_stride,
-                              (copied_levels_ - 1) * prev.level_stride + prev.level_bytes),
-                  BufferRange(shared_levels_, from, scratch + octaves_[first_small_].level_stride),
-                  blur_weights_},
-                 {1}, push);
+    seq.dispatch(
+        *small_octaves_,
+        {BufferRange(*prev.levels, prev.base + L * prev.level_stride,
+                     (copied_levels_ - 1) * prev.level_stride + prev.level_bytes),
+         BufferRange(shared_levels_, from, scratch + octaves_[first_small_].level_stride), blur_weights_},
+        {1}, push);
   }
   seq.timestamp("pyramid");
 
@@ -668,12 +657,22 @@ void VulkanSift::record(int width, int height) {
       const uint32_t per_row = static_cast<uint32_t>(oct.width + 1) / kDetectPixels;
       const LevelBindings b = levelBindings(oct, oct);
       const auto& g = b.levels;
-      const uint32_t wg = context_.device().isCpu() ? linesPerWorkgroup(per_row) : 64;
-      seq.dispatch(*detect_[b.one_range][wg == 64 ? 1 : 0],
-                   {g[0], g[1], g[2], g[3], g[4], g[5], detected_, control_}, {(per_row + wg - 1) / wg, inner_h, 1},
-                   DetectPush{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o),
-                              static_cast<int32_t>(s), threshold, capacity_,
-                              static_cast<uint32_t>(oct.level_stride / 16)});
+      const uint32_t wg = workgroupLines(per_row, context_.device().isCpu());
+      // Made on first use: GPUs take the 64-wide ones only, and few images the per-level ones.
+      auto& detect = detect_[b.one_range][wg == 64 ? 1 : 0];
+      if (!detect)
+        detect = context_.kernel({"sift_detect",
+                                  shaders::sift_detect,
+                                  {Access::Texels4, Access::Texels4, Access::Texels4, Access::Texels4,
+                                   Access::Texels4, Access::Texels4, Access::Write, Access::ReadWrite},
+                                  sizeof(DetectPush),
+                                  {wg, 1, 1},
+                                  {static_cast<uint32_t>(L), b.one_range}});
+      seq.dispatch(
+          *detect, {g[0], g[1], g[2], g[3], g[4], g[5], detected_, control_},
+          {(per_row + wg - 1) / wg, inner_h, 1},
+          DetectPush{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), static_cast<int32_t>(s),
+                     threshold, capacity_, static_cast<uint32_t>(oct.level_stride / 16)});
     }
   seq.timestamp("detect");
 
@@ -691,10 +690,10 @@ void VulkanSift::record(int width, int height) {
                           static_cast<float>(options_.sigma),
                           capacity_,
                           g.base0};
-    seq.dispatchIndirect(*refine_[g.bindings.one_range],
-                         {v[0], v[1], v[2], v[3], v[4], v[5], detected_, refined_, control_, seen_,
-                          octave_table_},
-                         BufferRange(control_, argsOffset(kDetected, s), 12), push);
+    seq.dispatchIndirect(
+        *refine_[g.bindings.one_range],
+        {v[0], v[1], v[2], v[3], v[4], v[5], detected_, refined_, control_, seen_, octave_table_},
+        BufferRange(control_, argsOffset(kDetected, s), 12), push);
   }
   seq.timestamp("refine");
 

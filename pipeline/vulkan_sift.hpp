@@ -120,6 +120,9 @@ class VulkanSift : public FeatureExtractor {
     recorded_ = false;
   }
   const std::vector<StageTime>& lastDispatchTimes() const { return sequence_.dispatchTimes(); }
+  /// Weights the polyphase kernels' push constants carry: radius + 3 taps for even radii, so
+  /// kMaxPolyphaseRadius 26.
+  static constexpr int kPolyphaseWeights = 29;
 
  private:
   struct Octave {
@@ -147,14 +150,15 @@ class VulkanSift : public FeatureExtractor {
   struct PolyphaseLevel {
     int radius = 0;
     // The interior variants' polyphase taps, the border variants' blur weights w[0 .. radius].
-    std::array<float, 29> interior_weights{};  // polyphaseSumDifferenceTaps
+    std::array<float, kPolyphaseWeights> interior_weights{};  // polyphaseSumDifferenceTaps
     std::array<float, kMaxBlurRadius + 1> border_weights{};
     // Made on first use: [rows, columns, columns with HALF][variant: interior, border
     // segments, EDGES][16 or 64 lines a workgroup] (recordPolyphaseLevel).
     std::shared_ptr<const Kernel> kernels[3][3][2];
   };
-  /// The polyphase kernels of the first `count` levels, made where missing; false where they
-  /// cannot serve (no upsampling, no shaderInt64, or a radius past kMaxPolyphaseRadius).
+  /// The weights of the first `count` polyphase levels, made where missing (their kernels are
+  /// made on first use); false where they cannot serve (no upsampling, no shaderInt64, or a
+  /// radius past kMaxPolyphaseRadius).
   bool makePolyphaseLevels(size_t count);
   /// A first-octave level from the doubled input in the polyphase kernels (usePolyphaseBase);
   /// with `half`, its every second pixel of every second row there too (the next octave's).
@@ -172,7 +176,7 @@ class VulkanSift : public FeatureExtractor {
   std::vector<PolyphaseLevel> polyphase_levels_;  // level 0's, then (usePolyphaseLevels) the others'
   bool polyphase_ = false, polyphase_all_levels_ = false;
   // [1]: the octave's levels in one binding
-  std::shared_ptr<const Kernel> detect_[2][2];  // [one_range][16 or 64 invocations a workgroup]
+  std::shared_ptr<const Kernel> detect_[2][2];  // [one_range][16 or 64 invocations a workgroup], on first use
   std::shared_ptr<const Kernel> refine_[2], orientation_[2], descriptor_[2];
   std::shared_ptr<const Kernel> args_[2];  // per list: detected, refined (sift/select.comp does the others')
   Sequence sequence_;
@@ -190,10 +194,9 @@ class VulkanSift : public FeatureExtractor {
   Buffer shared_levels_, blur_weights_;  // the latter: the fused octaves' blur weights
   Buffer octave_table_;                  // the kernels' octave sizes and places (sift/octaves.glsl)
   bool fuse_small_ = false;
-  int copied_levels_ = 3;   // useDownsampledLevels
+  int copied_levels_ = 3;  // useDownsampledLevels
   bool polyphase_edges_ = true;
   bool fuse_first_downsample_ = true;
-  int small_copied_ = 0;    // copied_levels_ of small_octaves_
   size_t first_small_ = 0;  // the first fused octave (octaves_.size(): none)
   Buffer input_, staging_, tmp_, seen_, detected_, refined_, oriented_, selected_, descriptors_, control_;
   uint32_t dropped_ = 0;

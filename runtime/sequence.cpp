@@ -86,12 +86,18 @@ Sequence::Sequence(Context& context, uint32_t max_timestamps)
   check(vkAllocateCommandBuffers(device, &alloc, &commands_), "allocating a command buffer");
   VkFenceCreateInfo fence_info{VK_STRUCTURE_TYPE_FENCE_CREATE_INFO};
   check(vkCreateFence(device, &fence_info, nullptr, &fence_), "creating a fence");
-  if (context.device().timestamp_valid_bits > 0 && max_timestamps > 0) {
-    VkQueryPoolCreateInfo q{VK_STRUCTURE_TYPE_QUERY_POOL_CREATE_INFO};
-    q.queryType = VK_QUERY_TYPE_TIMESTAMP;
-    q.queryCount = max_timestamps;
-    check(vkCreateQueryPool(device, &q, nullptr, &query_pool_), "creating a timestamp query pool");
-  }
+  if (context.device().timestamp_valid_bits > 0 && max_timestamps > 0) createQueryPool(max_timestamps);
+}
+
+void Sequence::createQueryPool(uint32_t count) {
+  VkDevice device = context_.handle();
+  if (query_pool_) vkDestroyQueryPool(device, query_pool_, nullptr);
+  query_pool_ = VK_NULL_HANDLE;
+  VkQueryPoolCreateInfo q{VK_STRUCTURE_TYPE_QUERY_POOL_CREATE_INFO};
+  q.queryType = VK_QUERY_TYPE_TIMESTAMP;
+  q.queryCount = count;
+  check(vkCreateQueryPool(device, &q, nullptr, &query_pool_), "creating a timestamp query pool");
+  max_timestamps_ = count;
 }
 
 Sequence::~Sequence() {
@@ -367,14 +373,7 @@ void Sequence::timeEachDispatch(bool on) {
   time_each_ = on;
   if (!on || !query_pool_ || max_timestamps_ >= kEachDispatchTimestamps) return;
   if (phase_ == Phase::Submitted) wait();
-  VkDevice device = context_.handle();
-  vkDestroyQueryPool(device, query_pool_, nullptr);
-  query_pool_ = VK_NULL_HANDLE;
-  VkQueryPoolCreateInfo q{VK_STRUCTURE_TYPE_QUERY_POOL_CREATE_INFO};
-  q.queryType = VK_QUERY_TYPE_TIMESTAMP;
-  q.queryCount = kEachDispatchTimestamps;
-  check(vkCreateQueryPool(device, &q, nullptr, &query_pool_), "creating a timestamp query pool");
-  max_timestamps_ = kEachDispatchTimestamps;
+  createQueryPool(kEachDispatchTimestamps);
   recorded_ = false;  // the recording's resets and writes name the old pool
 }
 
@@ -436,7 +435,8 @@ void Sequence::wait() {
       if (i > 0) dispatch_times_.push_back({mark_labels_[i], (mark_ns_[i] - mark_ns_[i - 1]) * 1e-6});
       continue;
     }
-    if (last_stage >= 0) stage_times_.push_back({mark_labels_[i], (mark_ns_[i] - mark_ns_[last_stage]) * 1e-6});
+    if (last_stage >= 0)
+      stage_times_.push_back({mark_labels_[i], (mark_ns_[i] - mark_ns_[last_stage]) * 1e-6});
     last_stage = static_cast<int>(i);
   }
 }

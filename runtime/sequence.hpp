@@ -165,6 +165,7 @@ class Sequence {
   void pushAndBind(const Kernel& kernel, VkDescriptorSet set, const void* push, uint32_t push_bytes);
   void mark(const std::string& label, bool dispatch);  ///< a timestamp (timestamp, timeEachDispatch)
   void afterDispatch(const Kernel& kernel);
+  void createQueryPool(uint32_t count);  ///< replaces query_pool_ (none while commands use it)
   VkDescriptorPool newPool();
 
   Context& context_;

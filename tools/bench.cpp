@@ -295,7 +295,8 @@ int runSift(const SiftArgs& a) {
   std::vector<std::vector<std::string>> table = {
       {"resolution", "impl", "ms median", "features", "ratio vs OpenCV"}};
   std::vector<std::vector<std::string>> stages = {{"resolution", "stage", "device ms median"}};
-  std::vector<std::vector<std::string>> kernels = {{"resolution", "kernel (constants)", "dispatches", "device ms median"}};
+  std::vector<std::vector<std::string>> kernels = {
+      {"resolution", "kernel (constants)", "dispatches", "device ms median"}};
   std::ostringstream json;
   std::vector<std::string> resolutions;
   std::istringstream list(a.resolutions);
@@ -323,7 +324,7 @@ int runSift(const SiftArgs& a) {
     constexpr int kImpls = 2;
     double mean_ms[kImpls] = {};
     std::vector<double> features[kImpls];
-    std::map<std::string, double> stage_ms;  // mean of the images' medians
+    std::map<std::string, double> stage_ms;                      // mean of the images' medians
     std::map<std::string, std::pair<double, double>> kernel_ms;  // dispatches, ms: as stage_ms
     for (const cv::Mat& img : images) {
       for (FeatureExtractor* impl : impls) impl->extract(img);  // warm-up: pipelines, buffers
@@ -365,9 +366,9 @@ int runSift(const SiftArgs& a) {
            << ", \"ratio_vs_opencv\": " << tools::fixed(ratio, 4) << "}";
     }
     for (const auto& label : {"pyramid", "detect", "refine", "orientation", "select", "descriptors"})
-      if (stage_ms.count(label))
-        stages.push_back({res, label, tools::fixed(stage_ms[label], 2)});
-    std::vector<std::pair<std::string, std::pair<double, double>>> by_time(kernel_ms.begin(), kernel_ms.end());
+      if (stage_ms.count(label)) stages.push_back({res, label, tools::fixed(stage_ms[label], 2)});
+    std::vector<std::pair<std::string, std::pair<double, double>>> by_time(kernel_ms.begin(),
+                                                                           kernel_ms.end());
     std::sort(by_time.begin(), by_time.end(),
               [](const auto& x, const auto& y) { return x.second.second > y.second.second; });
     for (const auto& [label, v] : by_time)

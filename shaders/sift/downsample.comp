@@ -34,6 +34,7 @@ void main() {
   for (int z = 0; z < levels; ++z) {
     const int t0 = z * src_stride + ((2 * y * src_pitch + 2 * x0) >> 3);
     const uvec4 a = texelFetch(src, t0), b = x0 + 4 < dst_width ? texelFetch(src, t0 + 1) : uvec4(0u);
-    dst[z * dst_stride + ((y * dst_pitch + x0) >> 3)] = uvec4(everySecond(a.xy, a.zw), everySecond(b.xy, b.zw));
+    dst[z * dst_stride + ((y * dst_pitch + x0) >> 3)] =
+        uvec4(everySecond(a.xy, a.zw), everySecond(b.xy, b.zw));
   }
 }

@@ -1,10 +1,10 @@
 #version 450
 // Keeps the max_features strongest oriented keypoints, ties with the last one included, as
 // cv::KeyPointsFilter::retainBest does, so that descriptors are computed for those alone.
-// One workgroup of 256: an exact radix select (4 passes of 8 bits) finds the bits of the
-// max_features-th largest response (responses are positive floats, so their bits order like
-// the values); then each octave's keypoints at or above it are copied, octave after
-// octave, to the selected list. It also does sift/dispatch_args.comp's work for the lists it
+// One workgroup (one subgroup on CPU devices, 256 invocations on GPUs): an exact radix select
+// (4 passes of 8 bits) finds the bits of the max_features-th largest response (responses are
+// positive floats, so their bits order like the values); then each octave's keypoints at or
+// above it are copied, octave after octave, to the selected list. It also does sift/dispatch_args.comp's work for the lists it
 // reads and writes (the oriented list's segment starts, the selected list's starts and the
 // descriptors' indirect arguments, one workgroup per keypoint): two dispatches fewer.
 #extension GL_GOOGLE_include_directive : require
@@ -21,7 +21,7 @@ layout(push_constant) uniform Params {
   uint max_features;  // 0 keeps all
 };
 
-const uint GROUP = gl_WorkGroupSize.x;  // one subgroup on CPU devices (barriers cost nothing then), 256 on GPUs
+const uint GROUP = gl_WorkGroupSize.x;  // CPU devices: one subgroup, whose barriers cost nothing
 shared uint histogram[256];
 shared uint s_prefix, s_mask, s_remaining, s_count, s_base;
 
