@@ -479,7 +479,7 @@ void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, 
     else
       seq.dispatch(k, {bindings[0], bindings[1]}, g, push);
   };
-  // The kernels (variant 0 interior, 1 border segments, 2 the columns' EDGES; the column
+  // The kernels (variant 0 interior, 1 border segments, 2 EDGES: both ends of a line; the column
   // kernels bind the next octave's level too, HALF with `half`, else unused: the level again),
   // from the context's cache.
   auto kernel = [&](bool columns, uint32_t variant, uint32_t wg) -> const Kernel& {
@@ -507,9 +507,12 @@ void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, 
       interior_push.segments = lo << 16;
       dispatch(kernel(columns, 0, wg), bindings, also, {groups, uint32_t(interior), 1}, interior_push);
     }
-    if (columns && polyphase_edges_ && interior > 0 && source_len >= edgeRows(radius)) {
-      border_push.segments = outputs * (lo + interior);  // the bottom's first row
-      dispatch(kernel(columns, 2, wg), bindings, also, {groups, 2, 1}, border_push);
+    // The EDGES kernels: the columns' where both ends' windows stay apart, the rows' where
+    // each end's four texels lie in its row (sift/upsample_rows.comp).
+    const bool edges = columns ? source_len >= edgeRows(radius) : source_len >= 64;
+    if (polyphase_edges_ && interior > 0 && edges) {
+      border_push.segments = outputs * (lo + interior);  // the end's first output
+      dispatch(kernel(columns, 2, wg), bindings, also, {groups, columns ? 2u : 1u, 1}, border_push);
     } else if (n - interior > 0) {
       border_push.segments = interior > 0 ? lo | (interior << 16) : 0;
       dispatch(kernel(columns, 1, wg), bindings, also, {groups, uint32_t(n - interior), 1}, border_push);

@@ -88,12 +88,13 @@ class VulkanSift : public FeatureExtractor {
   /// The default on CPU devices with upsampling; ignored without the polyphase base, without
   /// shaderInt64, or where the last level's radius exceeds 26.
   void usePolyphaseLevels(bool levels);
-  /// The polyphase column kernels' end rows (the rows before the first segment that reads no
-  /// reflected or clamped row, and after the last) by one kernel that reads each source row
-  /// once and interpolates and reflects at compile-time places (upsample_columns.comp's EDGES),
-  /// where the border segments' kernel reflects, reads and interpolates per window row: the
-  /// same levels, bit for bit. The default; columns shorter than the edge windows take the
-  /// border segments regardless.
+  /// The polyphase kernels' line ends (the rows before the first column segment that reads no
+  /// reflected or clamped row, and after the last; the same for each row's pixels) by a kernel
+  /// that reads each source row or pixel once and interpolates and reflects at compile-time
+  /// places (the EDGES variants of upsample_columns.comp and upsample_rows.comp), where the
+  /// border segments' kernels reflect, read and interpolate per window row or pixel: the same
+  /// levels, bit for bit. The default; columns shorter than the edge windows and rows narrower
+  /// than 64 pixels take the border segments regardless.
   void usePolyphaseEdges(bool edges) {
     polyphase_edges_ = edges;
     recorded_ = false;

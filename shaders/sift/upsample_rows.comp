@@ -12,15 +12,24 @@
 //   the interpolation folded into the blur's taps (RADIUS + 2 a phase, where interpolating
 //   and then blurring took 2 RADIUS + 1 and the interpolation); h_1 is h_0's mirror image, so
 //   the two phases are a symmetric filter's output plus and minus an antisymmetric one's
-//   (`weights`), three multiply-adds a tap and pair of outputs where the phases took four. BORDER segments (the window crosses a row end) reflect and clamp each
-//   index, interpolate and blur; `weights` holds the blur's w[0 .. RADIUS].
+//   (`weights`), three multiply-adds a tap and pair of outputs where the phases took four.
+//   BORDER segments (the window crosses a row end) reflect and clamp each index, interpolate
+//   and blur, two texel fetches per window pixel; `weights` holds the blur's w[0 .. RADIUS].
+//   EDGES (VARIANT 2, one invocation a row) does what BORDER does for the outputs
+//   before the interior segments and for those from `segments` on, bit for bit: four texel
+//   fetches a row end, the interpolation and the reflection at compile-time places. The end is
+//   read backwards from the row's last pixel, so it is interpolated and reflected as the start
+//   is; its pixels sit at a byte offset of the texels that only the width gives, undone by a
+//   shift in four selects per pixel, and its 8-pixel stores end at the pitch, two to six
+//   pixels past the row (the mirror images of the last ones, as BORDER computes them).
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_ARB_gpu_shader_int64 : require  // 8 pixels a store in two components
 #include "common.glsl"
 
 layout(constant_id = 3) const int RADIUS = 5;
-layout(constant_id = 4) const bool BORDER = false;
+layout(constant_id = 4) const int VARIANT = 0;  // 0 interior, 1 BORDER, 2 EDGES
+const bool BORDER = VARIANT == 1;
 
 layout(binding = 0) uniform usamplerBuffer src;  // 8-bit pixels, rows padded to 16 (Access::Texels4)
 // 8 pixels each, as two 64-bit words: CPU drivers store lane by lane and component by component.
@@ -28,7 +37,7 @@ layout(std430, binding = 1) writeonly buffer Dst { u64vec2 dst[]; };
 layout(push_constant) uniform Params {
   int width;     // source pixels per row; the output has 2 width
   int height;    // source rows
-  int segments;  // split | skip << 16
+  int segments;  // split | skip << 16; EDGES: the first output after the interior segments
   // Interior: g[0 .. K], then d[1 .. K] (VulkanSift's polyphaseSumDifferenceTaps: phase sum and
   // difference); BORDER and EDGES: the blur's w[0 .. RADIUS].
   float weights[29];
@@ -47,8 +56,92 @@ int dstPitch() { return (2 * width + 7) / 8 * 8; }
 // Source pixel i (row-major, padded rows) of a texel t's 16.
 float byteIn(uvec4 t, int i) { return float((t[(i >> 2) & 3] >> ((i & 3) * 8)) & 0xffu); }
 
+// EDGES: the outputs before the first interior segment (VulkanSift's split), and at most as many
+// 8-pixel stores as follow the last one (the pitch's padding included), computed from the
+// row's start or end.
+const int LEFT = OUT * ((1 + (RADIUS + 1) / 2 + 15) / 16);
+const int END_STORES = (2 * ((OUT - 1 + RADIUS) / 2) + 8) / 8;
+const int END_OUT = 8 * END_STORES;
+const int EDGE_OUT = END_OUT > LEFT ? END_OUT : LEFT;
+// The outputs' windows' doubled pixels and source pixels (at most 48 for radius 26: the end's
+// shift keeps 49).
+const int EDGE_DOUBLED = EDGE_OUT + RADIUS;
+const int EDGE_SOURCE = (EDGE_DOUBLED - 2) / 2 + 2;
+
+// Row y's outputs at its start, or at its end (`end` a constant where edges() calls it).
+void rowEnd(int y, bool end) {
+  const int n = end ? END_OUT : LEFT;
+  const int row = y * srcPitch(), last = row + width - 1;
+  // Source pixels from the row's start, or from its end backwards: q[i] is pixel i or
+  // width - 1 - i. The end's four texels hold the last pixel at byte 48 + (last & 15).
+  const int first_texel = end ? (last >> 4) - 3 : row >> 4;
+  float b[64];
+  [[unroll]] for (int t = 0; t < 4; ++t) {
+    const uvec4 texel = texelFetch(src, first_texel + t);
+    [[unroll]] for (int i = 0; i < 16; ++i) b[16 * t + i] = byteIn(texel, i);
+  }
+  if (end) {  // each shift its own loop: one chosen by an outer loop's counter put b in scratch memory
+    const int shift = last & 15;
+    const bool t8 = (shift & 8) != 0, t4 = (shift & 4) != 0, t2 = (shift & 2) != 0, t1 = (shift & 1) != 0;
+    [[unroll]] for (int j = 0; j < 56; ++j) b[j] = t8 ? b[j + 8] : b[j];
+    [[unroll]] for (int j = 0; j < 60; ++j) b[j] = t4 ? b[j + 4] : b[j];
+    [[unroll]] for (int j = 0; j < 62; ++j) b[j] = t2 ? b[j + 2] : b[j];
+    [[unroll]] for (int j = 0; j < 63; ++j) b[j] = t1 ? b[j + 1] : b[j];
+  }
+  float q[EDGE_SOURCE];
+  [[unroll]] for (int i = 0; i < EDGE_SOURCE; ++i) q[i] = end ? b[48 - i] : b[i];
+  // Doubled pixel d from the start or end, as BORDER interpolates it: d / 2 - 0.25 clamped,
+  // so d = 0 is q[0] and 2 e + 1, 2 e + 2 weigh q[e] and q[e + 1] by 0.75, 0.25 and 0.25, 0.75
+  // (exact products and sums of 8-bit values: the same floats in either direction).
+  float u[EDGE_DOUBLED];
+  u[0] = q[0] * 0.25 + q[0] * 0.75;
+  [[unroll]] for (int d = 1; d < n + RADIUS; ++d) {
+    const int e = (d - 1) >> 1;
+    const float f = (d & 1) == 1 ? 0.25 : 0.75;
+    u[d] = q[e] * (1.0 - f) + q[e + 1] * f;
+  }
+  // Output m from the start or end: the window's doubled pixels m - k reflect to k - m
+  // (BORDER_REFLECT_101). Sums in BORDER's order; a pair's two terms commute exactly.
+  float o[EDGE_OUT];
+  [[unroll]] for (int m = 0; m < n; ++m) {
+    float sum = weights[0] * u[m];
+    [[unroll]] for (int k = 1; k <= RADIUS; ++k) sum += weights[k] * (u[abs(m - k)] + u[m + k]);
+    o[m] = sum;
+  }
+  const int P = dstPitch(), out_row = y * P;
+  if (!end) {
+    [[unroll]] for (int j = 0; j < LEFT; j += 8)
+      dst[(out_row + j) >> 3] = u64vec2(packUint2x32(pack4(vec4(o[j], o[j + 1], o[j + 2], o[j + 3]))),
+                                        packUint2x32(pack4(vec4(o[j + 4], o[j + 5], o[j + 6], o[j + 7]))));
+    return;
+  }
+  // The end's store g (from the pitch backwards) covers outputs x = pitch - 8 - 8 g + i, that
+  // is m = 2 width - 1 - x = 8 g + 7 - i - pad (pad = pitch - 2 width: 0, 2, 4 or 6). Past the
+  // row (m < 0) BORDER's reflected window gives output -m's value. at[k] is output k - 6,
+  // shifted by 6 - pad in two selects.
+  float at[END_OUT + 6];
+  [[unroll]] for (int k = 0; k < END_OUT + 6; ++k) at[k] = o[abs(k - 6)];
+  const int offset = 6 - (P - 2 * width);
+  const bool t4 = (offset & 4) != 0, t2 = (offset & 2) != 0;
+  [[unroll]] for (int k = 0; k + 4 < END_OUT + 6; ++k) at[k] = t4 ? at[k + 4] : at[k];
+  [[unroll]] for (int k = 0; k + 2 < END_OUT + 6; ++k) at[k] = t2 ? at[k + 2] : at[k];
+  const int stores = (P - segments) / 8;
+  [[unroll]] for (int g = 0; g < END_STORES; ++g)
+    if (g < stores)
+      dst[(out_row + P - 8 - 8 * g) >> 3] =
+          u64vec2(packUint2x32(pack4(vec4(at[8 * g + 7], at[8 * g + 6], at[8 * g + 5], at[8 * g + 4]))),
+                  packUint2x32(pack4(vec4(at[8 * g + 3], at[8 * g + 2], at[8 * g + 1], at[8 * g]))));
+}
+
 void main() {
   const int y = int(gl_GlobalInvocationID.x);
+  if (VARIANT == 2) {
+    if (y < height) {
+      rowEnd(y, false);
+      rowEnd(y, true);
+    }
+    return;
+  }
   const int gy = int(gl_GlobalInvocationID.y);
   const int s = gy + (gy >= (segments & 0xffff) ? segments >> 16 : 0);
   if (y >= height || 16 * s >= width) return;

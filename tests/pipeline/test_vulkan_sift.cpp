@@ -452,13 +452,16 @@ TEST_F(VulkanSiftTest, DownsampledLevelsAgreeWithBlurringTheBase) {
     }
 }
 
-// The polyphase column kernels' end rows by the EDGES kernel (each source row read once) or by
-// the border segments (reflection and interpolation per window row): bit for bit the same, on
-// heights of every remainder the segments leave at the bottom, and one too short for EDGES.
+// The polyphase kernels' row ends and column ends by their EDGES kernels (each source pixel
+// or row read once) or by the border segments (reflection and interpolation per window pixel
+// or row): bit for bit the same, on heights of every remainder the column segments leave at
+// the bottom, widths of every remainder of 16 (the row end's offset in its texels, the pitch's
+// padding), and sizes too small for EDGES.
 TEST_F(VulkanSiftTest, PolyphaseEdgesGiveTheSameResult) {
   if (!context().device().shader_int64) GTEST_SKIP() << "no shaderInt64: no polyphase kernels";
-  const std::pair<int, int> sizes[] = {{375, 500}, {333, 251}, {301, 206}, {150, 97}, {212, 133},
-                                       {90, 122},  {300, 50}};
+  std::vector<std::pair<int, int>> sizes = {{375, 500}, {333, 251}, {301, 206}, {150, 97}, {212, 133},
+                                            {90, 122},  {300, 50},  {63, 240}};
+  for (int w = 64; w < 80; ++w) sizes.push_back({w, 240});
   for (const auto& [w, h] : sizes) {
     SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h));
     VulkanSift edges(context()), segments(context());
