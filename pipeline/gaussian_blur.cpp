@@ -62,10 +62,20 @@ DeviceBlur::DeviceBlur(Context& context, BlurStorage storage) : context_(context
   if (storage == BlurStorage::Fixed16) useStore64(dev.isCpu() && dev.shader_int64);
 }
 
-uint32_t workgroupLines(uint32_t lines, bool cpu) {
-  if (!cpu) return 64;
-  auto idle = [&](uint32_t w) { return (lines + w - 1) / w * w - lines; };
-  return idle(16) < idle(64) ? 16 : 64;
+uint32_t workgroupLines(uint32_t lines, const DeviceInfo& device) {
+  if (!device.isCpu()) return 64;
+  const uint32_t most = std::min({kMaxWorkgroupLines, device.max_compute_workgroup_invocations,
+                                  device.max_compute_workgroup_size[0]});
+  // The lanes a pass runs: each workgroup's invocations rounded up to whole subgroups of 8.
+  auto lanes = [&](uint32_t w) { return (lines + w - 1) / w * ((w + 7) / 8 * 8); };
+  uint32_t best = 64;
+  if (lanes(16) < lanes(best)) best = 16;
+  // The lines in k workgroups of (about) one size; on a tie the larger workgroups.
+  for (uint32_t k = (lines + most - 1) / most; k <= std::max(1u, lines / 8); ++k) {
+    const uint32_t w = (lines + k - 1) / k;
+    if (lanes(w) < lanes(best) || (lanes(w) == lanes(best) && w > best)) best = w;
+  }
+  return best;
 }
 
 void DeviceBlur::useOutputs(uint32_t outputs) {
@@ -96,8 +106,8 @@ void DeviceBlur::useStore64(bool store64) {
 }
 
 const Kernel& DeviceBlur::kernel(int radius, Pass pass, uint32_t lines, int edge_pad, int edge_segments) {
-  const int key = (((edge_segments * 8 + edge_pad) * 32 + radius) * 4 + static_cast<int>(pass)) * 2 +
-                  (lines == 16 ? 0 : 1);
+  const int key = (((edge_segments * 8 + edge_pad) * 32 + radius) * 4 + static_cast<int>(pass)) * 1024 +
+                  static_cast<int>(lines);
   const bool fixed16 = storage_ == BlurStorage::Fixed16;
   auto& k = kernels_[key];
   if (!k)
@@ -138,8 +148,8 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
   const std::vector<float> w = deviceBlurWeights(sigma);
   std::copy(w.begin(), w.end(), push.weights);
   const uint32_t W = static_cast<uint32_t>(width), H = static_cast<uint32_t>(height);
-  const bool cpu = context_.device().isCpu();
-  const uint32_t row_lines = workgroupLines(H, cpu), row_groups = (H + row_lines - 1) / row_lines;
+  const DeviceInfo& device = context_.device();
+  const uint32_t row_lines = workgroupLines(H, device), row_groups = (H + row_lines - 1) / row_lines;
 
   // Rows: the segments whose window lies inside the row, [lo, hi), in the interior variant;
   // the others, [0, lo) and [hi, n), in the border variant. One dispatch when few are interior.
@@ -175,7 +185,7 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
     seq.dispatch(kernel(radius, Pass::RowBorder, row_lines), {src, tmp}, {row_groups, uint32_t(n), 1}, push);
   }
   push.segments = 0;
-  const uint32_t column_groups = (W + C - 1) / C, column_lines = workgroupLines(column_groups, cpu);
+  const uint32_t column_groups = (W + C - 1) / C, column_lines = workgroupLines(column_groups, device);
   seq.dispatch(kernel(radius, Pass::Column, column_lines), {tmp, dst},
                {(column_groups + column_lines - 1) / column_lines, (H + outputs_ - 1) / outputs_, 1}, push);
 }

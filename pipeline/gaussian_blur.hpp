@@ -26,12 +26,18 @@ std::vector<double> gaussianWeights(double sigma, int radius);
 /// The weights w[0 .. gaussianRadius(sigma)] as the device kernels take them (floats): one
 /// source for every kernel that must match the blur bit for bit.
 std::vector<float> deviceBlurWeights(double sigma);
-/// Lines (rows, columns, runs of pixels) per workgroup for a pass over `lines` of them: on CPU
-/// devices 16 or 64, whichever leaves fewer lanes idle in the last workgroup, 64 on a tie (on
-/// lavapipe at 400x533, 50-533 lines, 16 took the SIFT pyramid's polyphase kernels 0.6 ms and
-/// its blurs 0.2-0.3 ms less than 64; where none are idle a workgroup's call made 16 slower, 5%
-/// at 1536x1024); 64 on GPUs.
-uint32_t workgroupLines(uint32_t lines, bool cpu);
+/// Lines (rows, columns, runs of pixels) per workgroup for a pass over `lines` of them. On CPU
+/// devices the size that leaves the fewest lanes idle, CPU drivers running a workgroup as whole
+/// subgroups of 8 lanes: 16, 64, or the lines split into equal workgroups of at most
+/// kMaxWorkgroupLines and the device's limits (all 100 of a row in one workgroup of 13
+/// subgroups, 4 lanes idle, where 16 a workgroup left 12 and 64 left 28); the larger on a tie
+/// (a workgroup is a call: where none were idle, 16 took 5% longer than 64 at 1536x1024). On
+/// lavapipe at 400x533 the split took SIFT's detection 4.26 -> 3.61 ms and its pyramid 11.8 ->
+/// 11.0 against the better of 16 and 64. 64 on GPUs.
+/// 256, not 128: a landscape photo at 400x533 has rows of 133 runs (136 lanes in one
+/// workgroup, 144 in two): detection 3.51-3.65 ms against 3.75-3.80.
+inline constexpr uint32_t kMaxWorkgroupLines = 256;
+uint32_t workgroupLines(uint32_t lines, const DeviceInfo& device);
 
 /// How images are stored for DeviceBlur.
 enum class BlurStorage {
@@ -82,7 +88,7 @@ class DeviceBlur {
 
  private:
   enum class Pass { Column, RowBorder, RowInterior, RowEdges };
-  /// `lines` per workgroup (16 or 64); RowEdges only: `edge_pad` = pitch - width (0 .. 7),
+  /// `lines` per workgroup (workgroupLines); RowEdges only: `edge_pad` = pitch - width (0 .. 7),
   /// `edge_segments` per end of a row.
   const Kernel& kernel(int radius, Pass pass, uint32_t lines, int edge_pad = 0, int edge_segments = 1);
   Context& context_;

@@ -483,7 +483,7 @@ void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, 
   // kernels bind the next octave's level too, HALF with `half`, else unused: the level again),
   // from the context's cache.
   auto kernel = [&](bool columns, uint32_t variant, uint32_t wg) -> const Kernel& {
-    auto& slot = level.kernels[columns ? (half ? 2 : 1) : 0][variant][wg == 16 ? 0 : 1];
+    auto& slot = level.kernels[columns ? (half ? 2 : 1) : 0][variant][wg];
     if (!slot)
       slot = context_.kernel({columns ? "sift_upsample_columns" : "sift_upsample_rows",
                               columns ? shaders::sift_upsample_columns : shaders::sift_upsample_rows,
@@ -502,7 +502,7 @@ void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, 
     const int hi = hi_bound < 0 ? -1 : std::min(n - 1, hi_bound / per_source);
     const int interior = std::max(0, hi - lo + 1);
     // The polyphase kernels run on CPU devices only.
-    const uint32_t wg = workgroupLines(lines, true), groups = (lines + wg - 1) / wg;
+    const uint32_t wg = workgroupLines(lines, context_.device()), groups = (lines + wg - 1) / wg;
     if (interior > 0) {
       interior_push.segments = lo << 16;
       dispatch(kernel(columns, 0, wg), bindings, also, {groups, uint32_t(interior), 1}, interior_push);
@@ -660,9 +660,9 @@ void VulkanSift::record(int width, int height) {
       const uint32_t per_row = static_cast<uint32_t>(oct.width + 1) / kDetectPixels;
       const LevelBindings b = levelBindings(oct, oct);
       const auto& g = b.levels;
-      const uint32_t wg = workgroupLines(per_row, context_.device().isCpu());
+      const uint32_t wg = workgroupLines(per_row, context_.device());
       // Made on first use: GPUs take the 64-wide ones only, and few images the per-level ones.
-      auto& detect = detect_[b.one_range][wg == 64 ? 1 : 0];
+      auto& detect = detect_[b.one_range][wg];
       if (!detect)
         detect = context_.kernel({"sift_detect",
                                   shaders::sift_detect,

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <array>
+#include <map>
 #include <memory>
 #include <vector>
 
@@ -154,8 +155,8 @@ class VulkanSift : public FeatureExtractor {
     std::array<float, kPolyphaseWeights> interior_weights{};  // polyphaseSumDifferenceTaps
     std::array<float, kMaxBlurRadius + 1> border_weights{};
     // Made on first use: [rows, columns, columns with HALF][variant: interior, border
-    // segments, EDGES][16 or 64 lines a workgroup] (recordPolyphaseLevel).
-    std::shared_ptr<const Kernel> kernels[3][3][2];
+    // segments, EDGES][lines a workgroup] (recordPolyphaseLevel).
+    std::map<uint32_t, std::shared_ptr<const Kernel>> kernels[3][3];
   };
   /// The weights of the first `count` polyphase levels, made where missing (their kernels are
   /// made on first use); false where they cannot serve (no upsampling, no shaderInt64, or a
@@ -177,7 +178,8 @@ class VulkanSift : public FeatureExtractor {
   std::vector<PolyphaseLevel> polyphase_levels_;  // level 0's, then (usePolyphaseLevels) the others'
   bool polyphase_ = false, polyphase_all_levels_ = false;
   // [1]: the octave's levels in one binding
-  std::shared_ptr<const Kernel> detect_[2][2];  // [one_range][16 or 64 invocations a workgroup], on first use
+  // [one_range][invocations a workgroup], made on first use.
+  std::map<uint32_t, std::shared_ptr<const Kernel>> detect_[2];
   std::shared_ptr<const Kernel> refine_[2], orientation_[2], descriptor_[2];
   std::shared_ptr<const Kernel> args_[2];  // per list: detected, refined (sift/select.comp does the others')
   Sequence sequence_;
