@@ -44,9 +44,15 @@ layout(constant_id = 3) const bool ONE_RANGE = true;
 #include "sift/levels.glsl"  // bindings 0 .. 5: the octave's Gaussian levels
 #include "sift/row_gradients.glsl"
 
-// Narrows [lo, hi] to the integers dx with a * dx in (below, above), widened by one column
-// on each side against rounding.
+// Narrows [lo, hi] to the integers dx with a * dx in (below, above), the bounds widened by
+// 1e-5 against rounding (the samples' own test, in floats, may take a point a few ulps
+// outside; the bounds are a few units at most). Each column more than that is a sample a row
+// that fails the test at the full cost of one: two more on each side, as this took before,
+// were a tenth of the kernel on lavapipe (the same samples pass the test either way).
 void columnRange(float a, float below, float above, inout int lo, inout int hi) {
+  const float margin = 1e-5;
+  below -= margin;
+  above += margin;
   if (abs(a) < 1e-6) {
     if (!(below < 0.0 && 0.0 < above)) hi = lo - 1;  // no column satisfies it
     return;
@@ -57,8 +63,8 @@ void columnRange(float a, float below, float above, inout int lo, inout int hi) 
     x0 = x1;
     x1 = t;
   }
-  lo = max(lo, int(floor(x0)) - 1);
-  hi = min(hi, int(ceil(x1)) + 1);
+  lo = max(lo, int(floor(x0)) + 1);
+  hi = min(hi, int(ceil(x1)) - 1);
 }
 
 #ifdef PAIRED_BINS
