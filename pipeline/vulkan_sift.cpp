@@ -752,9 +752,15 @@ Features VulkanSift::extract(const cv::Mat& image) {
   for (int list = kDetected; list <= kOriented; ++list)
     dropped_ += control.lists[list].total > capacity_ ? control.lists[list].total - capacity_ : 0;
   std::vector<DeviceKeypoint> raw = download<DeviceKeypoint>(context_, selected_, stored);
-  cv::Mat all_descriptors(static_cast<int>(stored), 128, CV_32F);
-  if (stored)
-    download(context_, descriptors_, all_descriptors.ptr<float>(), uint64_t(stored) * 128 * sizeof(float));
+  // The descriptors are copied once, in their sorted order, from the buffer where the host sees
+  // it (as download() reads it), else from a download.
+  std::vector<float> downloaded;
+  const float* all_descriptors = static_cast<const float*>(descriptors_.mapped());
+  if (!all_descriptors && stored) {
+    downloaded.resize(size_t(stored) * 128);
+    download(context_, descriptors_, downloaded.data(), downloaded.size() * sizeof(float));
+    all_descriptors = downloaded.data();
+  }
 
   // The device kept detectAndCompute's keypoints (exact duplicates dropped, then the strongest
   // with ties), appended in no fixed order: sorted here by response, ties in keypointLess order.
@@ -778,7 +784,8 @@ Features VulkanSift::extract(const cv::Mat& image) {
   f.keypoints.reserve(order.size());
   for (size_t r = 0; r < order.size(); ++r) {
     f.keypoints.push_back(keypoints[order[r]]);
-    all_descriptors.row(static_cast<int>(order[r])).copyTo(f.descriptors.row(static_cast<int>(r)));
+    std::memcpy(f.descriptors.ptr<float>(static_cast<int>(r)), all_descriptors + size_t(order[r]) * 128,
+                128 * sizeof(float));
   }
   times_.push_back(
       {"total (host clock)",
