@@ -94,6 +94,14 @@ static_assert(sizeof(BasePush) <= 128);
 // The polyphase kernels' interior taps (radius + 3 for even radii, the push constants' 29
 // weights) and upsample_rows' window (3 texels of 16 pixels) hold radius 26.
 constexpr int kMaxPolyphaseRadius = 26;
+// upsample_rows.comp's levels per dispatch (its R0 .. R5), and at most the bytes of their images.
+constexpr size_t kRowsLevels = 6;
+constexpr uint64_t kMaxRowsScratch = 48ull << 20;
+// One level's rows image (the doubled width, the source's height), 256-byte aligned: the
+// shader's rowsImage().
+uint64_t polyphaseRowsBytes(int width, int height) {
+  return (uint64_t((2 * width + 7) / 8 * 8) * uint64_t(height) * 2 + 255) / 256 * 256;
+}
 // Rows padded to 16 bytes, so that upsample_rows reads 16 source pixels a texel.
 uint64_t inputPitch(int width) { return alignUp(uint64_t(width), 16); }
 
@@ -292,7 +300,7 @@ void VulkanSift::usePolyphaseBase(bool polyphase) {
   if (polyphase && !options_.upsample)
     throw std::invalid_argument("the polyphase base image is for upsampled inputs (SiftOptions::upsample)");
   polyphase_ = polyphase && makePolyphaseLevels(1);
-  recorded_ = false;
+  prepared_width_ = prepared_height_ = 0;  // prepare() sizes the rows images anew
 }
 
 void VulkanSift::usePolyphaseLevels(bool levels) {
@@ -448,7 +456,13 @@ void VulkanSift::prepare(int width, int height) {
   input_ = reuse(std::move(input_), inputPitch(width) * height, MemoryUsage::Device, "sift input");
   if (!input_.mapped())
     staging_ = reuse(std::move(staging_), input_.size(), MemoryUsage::Upload, "sift input staging");
-  tmp_ = reuse(std::move(tmp_), blur_.imageBytes(DeviceBlur::pitchFor(base_w), base_h), MemoryUsage::Device,
+  // The polyphase row passes' images, up to six at once within kMaxRowsScratch and a binding
+  // (one for the largest inputs, where tmp_ holds the blurs' rows image anyway).
+  const uint64_t rows_image = polyphaseRowsBytes(width, height);
+  const uint64_t rows_scratch = std::min<uint64_t>(kMaxRowsScratch, dev.max_storage_buffer_range);
+  rows_images_ = polyphase_ ? size_t(std::clamp<uint64_t>(rows_scratch / rows_image, 1, kRowsLevels)) : 1;
+  const uint64_t blur_rows = blur_.imageBytes(DeviceBlur::pitchFor(base_w), base_h);
+  tmp_ = reuse(std::move(tmp_), std::max<uint64_t>(blur_rows, rows_images_ * rows_image), MemoryUsage::Device,
                "sift blur rows");
   prepared_width_ = width;
   prepared_height_ = height;
@@ -461,70 +475,115 @@ int edgeRows(int radius) {
   return edge + radius;
 }
 
-void VulkanSift::recordPolyphaseLevel(BufferRange input, int width, int height, PolyphaseLevel& level,
-                                      BufferRange out, const BufferRange* half) {
+// Which segments of a line read their window without reflection or clamping (the kernels'
+// interior variant) at a radius: [lo, lo + interior) of n; the others take the border variant
+// or EDGES. e ranges over floor(d / 2) of the window's offsets d.
+struct SegmentSplit {
+  int lo = 0, interior = 0, n = 0;
+};
+SegmentSplit splitSegments(int radius, int n, int per_source, int outputs, int source_len) {
+  const int emin = -(radius + 1) / 2, emax = (outputs - 1 + radius) / 2;
+  const int lo = (1 - emin + per_source - 1) / per_source;  // per_source * s + emin - 1 >= 0
+  const int hi_bound = source_len - 2 - emax;               // per_source * s + emax + 1 <= len - 1
+  const int hi = hi_bound < 0 ? -1 : std::min(n - 1, hi_bound / per_source);
+  return {lo, std::max(0, hi - lo + 1), n};
+}
+
+void VulkanSift::recordPolyphaseRows(BufferRange input, int width, int height, size_t first, size_t count) {
+  Sequence& seq = sequence_;
+  // The levels' radii grow: the last one splits the segments, for all of them.
+  const int split_radius = polyphase_levels_[first + count - 1].radius;
+  const SegmentSplit sp = splitSegments(split_radius, (width + 15) / 16, 16, 32, width);
+  // Segments of 16 source pixels (32 outputs) per source row, into the levels' rows images.
+  const uint64_t image = polyphaseRowsBytes(width, height);
+  const BufferRange images(tmp_, 0, count * image);
+  std::vector<float> weights(count * 64, 0.f);
+  for (size_t i = 0; i < count; ++i) {
+    const PolyphaseLevel& level = polyphase_levels_[first + i];
+    std::copy(level.interior_weights.begin(), level.interior_weights.end(), weights.begin() + 64 * i);
+    std::copy(level.border_weights.begin(), level.border_weights.end(), weights.begin() + 64 * i + 32);
+  }
+  if (!polyphase_weights_)
+    polyphase_weights_ =
+        Buffer(context_, kRowsLevels * 64 * sizeof(float), MemoryUsage::Device, "sift polyphase weights");
+  upload(context_, polyphase_weights_, weights.data(), weights.size() * sizeof(float));
+  const BufferRange level_weights(polyphase_weights_, 0, weights.size() * sizeof(float));
+  // The polyphase kernels run on CPU devices only.
+  const uint32_t wg = workgroupLines(uint32_t(height), context_.device()),
+                 groups = (uint32_t(height) + wg - 1) / wg;
+  // Levels first .. first + levels - 1 in one kernel (variant 0 interior, 1 border segments,
+  // 2 EDGES), from the context's cache.
+  auto kernel = [&](uint32_t variant, size_t from, size_t levels) -> const Kernel& {
+    std::vector<uint32_t> constants{uint32_t(polyphase_levels_[from].radius), variant, uint32_t(levels)};
+    for (size_t i = 1; i < kRowsLevels; ++i)
+      constants.push_back(i < levels ? uint32_t(polyphase_levels_[from + i].radius) : 0u);
+    constants.push_back(uint32_t(split_radius));
+    return *context_.kernel({"sift_upsample_rows",
+                             shaders::sift_upsample_rows,
+                             {Access::Texels4, Access::Write, Access::Read},
+                             sizeof(BasePush),
+                             {wg, 1, 1},
+                             constants});
+  };
+  BasePush push{width, height, 0, {}};
+  if (sp.interior > 0) {
+    push.segments = sp.lo << 16;
+    seq.dispatch(kernel(0, first, count), {input, images, level_weights}, {groups, uint32_t(sp.interior), 1},
+                 push);
+  }
+  // EDGES where each end's four texels lie in its row (sift/upsample_rows.comp).
+  if (polyphase_edges_ && sp.interior > 0 && width >= 64) {
+    push.segments = 32 * (sp.lo + sp.interior);  // the end's first output
+    seq.dispatch(kernel(2, first, count), {input, images, level_weights}, {groups, 1, 1}, push);
+  } else if (sp.n - sp.interior > 0) {
+    push.segments = sp.interior > 0 ? sp.lo | (sp.interior << 16) : 0;
+    for (size_t i = 0; i < count; ++i) {
+      const PolyphaseLevel& level = polyphase_levels_[first + i];
+      std::copy(level.border_weights.begin(), level.border_weights.end(), push.weights);
+      seq.dispatch(kernel(1, first + i, 1), {input, BufferRange(tmp_, i * image, image), level_weights},
+                   {groups, uint32_t(sp.n - sp.interior), 1}, push);
+    }
+  }
+}
+
+void VulkanSift::recordPolyphaseColumns(BufferRange rows, int height, PolyphaseLevel& level, BufferRange out,
+                                        const BufferRange* half) {
   Sequence& seq = sequence_;
   const Octave& o0 = octaves_[0];
   const int radius = level.radius;
-  BasePush interior_push{width, height, 0, {}}, border_push = interior_push;
+  BasePush interior_push{o0.width, height, 0, {}}, border_push = interior_push;
   std::copy(level.interior_weights.begin(), level.interior_weights.end(), interior_push.weights);
   std::copy(level.border_weights.begin(), level.border_weights.end(), border_push.weights);
-  // Which segments read their window without reflection or clamping (the kernels' interior
-  // variant): [lo, hi] of n, the rest take the border variant. e ranges over floor(d / 2) of
-  // the window's offsets d.
-  auto dispatch = [&](const Kernel& k, std::array<BufferRange, 2> bindings, const BufferRange* also, Groups g,
-                      const BasePush& push) {
-    if (also)
-      seq.dispatch(k, {bindings[0], bindings[1], *also}, g, push);
-    else
-      seq.dispatch(k, {bindings[0], bindings[1]}, g, push);
-  };
-  // The kernels (variant 0 interior, 1 border segments, 2 EDGES: both ends of a line; the column
-  // kernels bind the next octave's level too, HALF with `half`, else unused: the level again),
-  // from the context's cache.
-  auto kernel = [&](bool columns, uint32_t variant, uint32_t wg) -> const Kernel& {
-    auto& slot = level.kernels[columns ? (half ? 2 : 1) : 0][variant][wg];
+  // The kernels (variant 0 interior, 1 border segments, 2 EDGES: both ends of a column; they
+  // bind the next octave's level too, HALF with `half`, else unused: the level again).
+  auto kernel = [&](uint32_t variant, uint32_t wg) -> const Kernel& {
+    auto& slot = level.kernels[half ? 1 : 0][variant][wg];
     if (!slot)
-      slot = context_.kernel({columns ? "sift_upsample_columns" : "sift_upsample_rows",
-                              columns ? shaders::sift_upsample_columns : shaders::sift_upsample_rows,
-                              columns ? std::vector<Access>{Access::Texels4, Access::Write, Access::Write}
-                                      : std::vector<Access>{Access::Texels4, Access::Write},
+      slot = context_.kernel({"sift_upsample_columns",
+                              shaders::sift_upsample_columns,
+                              {Access::Texels4, Access::Write, Access::Write},
                               sizeof(BasePush),
                               {wg, 1, 1},
-                              {uint32_t(radius), variant, columns && half ? 1u : 0u}});
+                              {uint32_t(radius), variant, half ? 1u : 0u}});
     return *slot;
   };
-  auto split = [&](bool columns, int n, int per_source, int outputs, int source_len,
-                   std::array<BufferRange, 2> bindings, const BufferRange* also, uint32_t lines) {
-    const int emin = -(radius + 1) / 2, emax = (outputs - 1 + radius) / 2;
-    const int lo = (1 - emin + per_source - 1) / per_source;  // per_source * s + emin - 1 >= 0
-    const int hi_bound = source_len - 2 - emax;               // per_source * s + emax + 1 <= len - 1
-    const int hi = hi_bound < 0 ? -1 : std::min(n - 1, hi_bound / per_source);
-    const int interior = std::max(0, hi - lo + 1);
-    // The polyphase kernels run on CPU devices only.
-    const uint32_t wg = workgroupLines(lines, context_.device()), groups = (lines + wg - 1) / wg;
-    if (interior > 0) {
-      interior_push.segments = lo << 16;
-      dispatch(kernel(columns, 0, wg), bindings, also, {groups, uint32_t(interior), 1}, interior_push);
-    }
-    // The EDGES kernels: the columns' where both ends' windows stay apart, the rows' where
-    // each end's four texels lie in its row (sift/upsample_rows.comp).
-    const bool edges = columns ? source_len >= edgeRows(radius) : source_len >= 64;
-    if (polyphase_edges_ && interior > 0 && edges) {
-      border_push.segments = outputs * (lo + interior);  // the end's first output
-      dispatch(kernel(columns, 2, wg), bindings, also, {groups, columns ? 2u : 1u, 1}, border_push);
-    } else if (n - interior > 0) {
-      border_push.segments = interior > 0 ? lo | (interior << 16) : 0;
-      dispatch(kernel(columns, 1, wg), bindings, also, {groups, uint32_t(n - interior), 1}, border_push);
-    }
-  };
-  // Rows: segments of 16 source pixels (32 outputs) per source row, into the scratch image.
-  const BufferRange rows(tmp_, 0, blur_.imageBytes(o0.pitch, height));
-  split(false, (width + 15) / 16, 16, 32, width, {input, rows}, nullptr, uint32_t(height));
-  // Columns: segments of 16 output rows (8 source rows) per 8 columns.
-  interior_push.width = border_push.width = o0.width;
-  split(true, (o0.height + 15) / 16, 8, 16, height, {rows, out}, half ? half : &out,
-        uint32_t(o0.width + 7) / 8);
+  // Segments of 16 output rows (8 source rows) per 8 columns.
+  const SegmentSplit sp = splitSegments(radius, (o0.height + 15) / 16, 8, 16, height);
+  const uint32_t lines = uint32_t(o0.width + 7) / 8;
+  const uint32_t wg = workgroupLines(lines, context_.device()), groups = (lines + wg - 1) / wg;
+  const BufferRange also = half ? *half : out;
+  if (sp.interior > 0) {
+    interior_push.segments = sp.lo << 16;
+    seq.dispatch(kernel(0, wg), {rows, out, also}, {groups, uint32_t(sp.interior), 1}, interior_push);
+  }
+  // EDGES where both ends' windows stay apart.
+  if (polyphase_edges_ && sp.interior > 0 && height >= edgeRows(radius)) {
+    border_push.segments = 16 * (sp.lo + sp.interior);  // the bottom's first row
+    seq.dispatch(kernel(2, wg), {rows, out, also}, {groups, 2, 1}, border_push);
+  } else if (sp.n - sp.interior > 0) {
+    border_push.segments = sp.interior > 0 ? sp.lo | (sp.interior << 16) : 0;
+    seq.dispatch(kernel(1, wg), {rows, out, also}, {groups, uint32_t(sp.n - sp.interior), 1}, border_push);
+  }
 }
 
 void VulkanSift::recordDownsample(const Octave& prev, const Octave& oct) {
@@ -569,10 +628,16 @@ void VulkanSift::record(int width, int height) {
                               copied_levels_ == 3 && first_small_ > 1;
   if (polyphase_) {
     direct_levels = polyphase_all_levels_ ? L + 3 : 1;
-    for (int i = 0; i < direct_levels; ++i) {
-      const BufferRange next = i >= L && decimate_first ? octaves_[1].level(i - L) : BufferRange();
-      recordPolyphaseLevel(input, width, height, polyphase_levels_[i], o0.level(i),
-                           next.buffer ? &next : nullptr);
+    // The row passes of up to rows_images_ levels at once, then their column passes.
+    const uint64_t rows_image = polyphaseRowsBytes(width, height);
+    for (int first = 0; first < direct_levels; first += int(rows_images_)) {
+      const int count = std::min(int(rows_images_), direct_levels - first);
+      recordPolyphaseRows(input, width, height, size_t(first), size_t(count));
+      for (int i = first; i < first + count; ++i) {
+        const BufferRange next = i >= L && decimate_first ? octaves_[1].level(i - L) : BufferRange();
+        recordPolyphaseColumns(BufferRange(tmp_, (i - first) * rows_image, rows_image), height,
+                               polyphase_levels_[i], o0.level(i), next.buffer ? &next : nullptr);
+      }
     }
   } else {
     seq.dispatch(*init_, {input, o0.level(0)}, imageGroups((o0.width + 7) / 8, o0.height),

@@ -154,18 +154,23 @@ class VulkanSift : public FeatureExtractor {
     // The interior variants' polyphase taps, the border variants' blur weights w[0 .. radius].
     std::array<float, kPolyphaseWeights> interior_weights{};  // polyphaseSumDifferenceTaps
     std::array<float, kMaxBlurRadius + 1> border_weights{};
-    // Made on first use: [rows, columns, columns with HALF][variant: interior, border
-    // segments, EDGES][lines a workgroup] (recordPolyphaseLevel).
-    std::map<uint32_t, std::shared_ptr<const Kernel>> kernels[3][3];
+    // Made on first use: [columns, columns with HALF][variant: interior, border segments,
+    // EDGES][lines a workgroup] (recordPolyphaseColumns; the rows' kernels, which serve several
+    // levels, from the context's cache).
+    std::map<uint32_t, std::shared_ptr<const Kernel>> kernels[2][3];
   };
   /// The weights of the first `count` polyphase levels, made where missing (their kernels are
   /// made on first use); false where they cannot serve (no upsampling, no shaderInt64, or a
   /// radius past kMaxPolyphaseRadius).
   bool makePolyphaseLevels(size_t count);
-  /// A first-octave level from the doubled input in the polyphase kernels (usePolyphaseBase);
-  /// with `half`, its every second pixel of every second row there too (the next octave's).
-  void recordPolyphaseLevel(BufferRange input, int width, int height, PolyphaseLevel& level, BufferRange out,
-                            const BufferRange* half);
+  /// The row passes of first-octave levels first .. first + count - 1 (count <= rows_images_)
+  /// from the doubled input in the polyphase kernels (usePolyphaseBase), into their images of
+  /// tmp_: both kinds of segments of all the levels in one dispatch each where EDGES serves.
+  void recordPolyphaseRows(BufferRange input, int width, int height, size_t first, size_t count);
+  /// A first-octave level's column pass from its rows image, into `out`; with `half`, its every
+  /// second pixel of every second row there too (the next octave's).
+  void recordPolyphaseColumns(BufferRange rows, int height, PolyphaseLevel& level, BufferRange out,
+                              const BufferRange* half);
 
   Context& context_;
   SiftOptions options_;
@@ -202,6 +207,8 @@ class VulkanSift : public FeatureExtractor {
   bool fuse_first_downsample_ = true;
   size_t first_small_ = 0;  // the first fused octave (octaves_.size(): none)
   Buffer input_, staging_, tmp_, seen_, detected_, refined_, oriented_, selected_, descriptors_, control_;
+  Buffer polyphase_weights_;  // the rows kernels' level_weights: 64 floats a level
+  size_t rows_images_ = 1;    // polyphase row passes tmp_ holds at once (prepare())
   uint32_t dropped_ = 0;
   uint64_t binding_limit_ = ~0ull;
 };
