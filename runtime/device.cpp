@@ -195,13 +195,13 @@ DeviceInfo describeDevice(VkPhysicalDevice device, uint32_t index) {
     }
   }
 
-  const VkSubgroupFeatureFlags needed_ops =
-      VK_SUBGROUP_FEATURE_BASIC_BIT | VK_SUBGROUP_FEATURE_ARITHMETIC_BIT | VK_SUBGROUP_FEATURE_BALLOT_BIT;
+  const VkSubgroupFeatureFlags needed_ops = VK_SUBGROUP_FEATURE_BASIC_BIT | VK_SUBGROUP_FEATURE_ARITHMETIC_BIT |
+                                           VK_SUBGROUP_FEATURE_BALLOT_BIT | VK_SUBGROUP_FEATURE_SHUFFLE_BIT;
   if (!info.compute_queue_family)
     info.unusable_reason = "no compute queue";
   else if (!(subgroup.supportedStages & VK_SHADER_STAGE_COMPUTE_BIT) ||
            (subgroup.supportedOperations & needed_ops) != needed_ops)
-    info.unusable_reason = "no subgroup basic/arithmetic/ballot operations in compute shaders";
+    info.unusable_reason = "no subgroup basic/arithmetic/ballot/shuffle operations in compute shaders";
   else if (info.max_compute_shared_memory_size < 16384 || info.max_compute_workgroup_invocations < 256)
     info.unusable_reason = "compute limits too small (needs 16 KiB shared memory, 256 invocations)";
   return info;

@@ -4,7 +4,7 @@
 // as OpenCV stores them, also in its float descriptors).
 //
 // One workgroup per keypoint, of exactly one subgroup: the lanes share the patch's rows and
-// their histograms are summed with subgroupAdd. (One lane per keypoint left most lanes idle
+// their histograms are summed across the lanes (laneSum). (One lane per keypoint left most lanes idle
 // behind the largest patch of their group, and CPU drivers run masked lanes all the same.)
 //
 // The body of descriptor.comp and descriptor_paired.comp. With PAIRED_BINS (64-bit integers
@@ -16,7 +16,7 @@
 #ifndef JAGUAR_SIFT_DESCRIPTOR_GLSL
 #define JAGUAR_SIFT_DESCRIPTOR_GLSL
 #extension GL_KHR_shader_subgroup_basic : require
-#extension GL_KHR_shader_subgroup_arithmetic : require
+#extension GL_KHR_shader_subgroup_shuffle : require
 #extension GL_EXT_control_flow_attributes : require  // [[unroll]]: a step's two samples
 #include "common.glsl"
 #include "sift/sift_common.glsl"
@@ -65,6 +65,21 @@ void columnRange(float a, float below, float above, inout int lo, inout int hi) 
   }
   lo = max(lo, int(floor(x0)) + 1);
   hi = min(hi, int(ceil(x1)) - 1);
+}
+
+// The sum over the subgroup's lanes, in every lane, by butterfly steps (lanes a power of two):
+// on CPU drivers a shuffle by a constant lane pattern is one vector permute, where subgroupAdd
+// was a loop over the lanes (this reduction of 128 sums was a twentieth of the kernel).
+float laneSum(float v) {
+  const uint lanes = gl_SubgroupSize;
+  if (lanes > 1u) v += subgroupShuffleXor(v, 1u);
+  if (lanes > 2u) v += subgroupShuffleXor(v, 2u);
+  if (lanes > 4u) v += subgroupShuffleXor(v, 4u);
+  if (lanes > 8u) v += subgroupShuffleXor(v, 8u);
+  if (lanes > 16u) v += subgroupShuffleXor(v, 16u);
+  if (lanes > 32u) v += subgroupShuffleXor(v, 32u);
+  if (lanes > 64u) v += subgroupShuffleXor(v, 64u);
+  return v;
 }
 
 #ifdef PAIRED_BINS
@@ -189,11 +204,11 @@ void main() {
       vec2 prev = pairOf(hist[idx + N - 1]);  // bin N - 1's second share wraps to bin 0
       for (int o = 0; o < N; ++o) {
         const vec2 cur = pairOf(hist[idx + o]);
-        const float v = subgroupAdd(cur.x + prev.y);
+        const float v = laneSum(cur.x + prev.y);
         prev = cur;
 #else
       for (int o = 0; o < N; ++o) {
-        const float v = subgroupAdd(hist[idx + o] + (o < 2 ? hist[idx + N + o] : 0.0));
+        const float v = laneSum(hist[idx + o] + (o < 2 ? hist[idx + N + o] : 0.0));
 #endif
         raw[(a * D + b) * N + o] = v;
         nrm2 += v * v;
