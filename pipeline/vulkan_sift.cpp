@@ -293,6 +293,17 @@ bool VulkanSift::makePolyphaseLevels(size_t count) {
     std::copy(w.begin(), w.end(), level.border_weights.begin());
     polyphase_levels_.push_back(std::move(level));
   }
+  // The row kernels read every level's weights from one buffer, 64 floats a level (256 bytes:
+  // a chunk of levels binds from its first, at any storage-buffer offset alignment).
+  std::vector<float> weights(polyphase_levels_.size() * 64, 0.f);
+  for (size_t i = 0; i < polyphase_levels_.size(); ++i) {
+    const PolyphaseLevel& level = polyphase_levels_[i];
+    std::copy(level.interior_weights.begin(), level.interior_weights.end(), weights.begin() + 64 * i);
+    std::copy(level.border_weights.begin(), level.border_weights.end(), weights.begin() + 64 * i + 32);
+  }
+  polyphase_weights_ =
+      Buffer(context_, weights.size() * sizeof(float), MemoryUsage::Device, "sift polyphase weights");
+  upload(context_, polyphase_weights_, weights.data(), weights.size() * sizeof(float));
   return true;
 }
 
@@ -460,7 +471,9 @@ void VulkanSift::prepare(int width, int height) {
   // (one for the largest inputs, where tmp_ holds the blurs' rows image anyway).
   const uint64_t rows_image = polyphaseRowsBytes(width, height);
   const uint64_t rows_scratch = std::min<uint64_t>(kMaxRowsScratch, dev.max_storage_buffer_range);
-  rows_images_ = polyphase_ ? size_t(std::clamp<uint64_t>(rows_scratch / rows_image, 1, kRowsLevels)) : 1;
+  rows_images_ = polyphase_ ? size_t(std::clamp<uint64_t>(rows_scratch / rows_image, 1,
+                                                          std::min(kRowsLevels, rows_images_limit_)))
+                            : 1;
   const uint64_t blur_rows = blur_.imageBytes(DeviceBlur::pitchFor(base_w), base_h);
   tmp_ = reuse(std::move(tmp_), std::max<uint64_t>(blur_rows, rows_images_ * rows_image), MemoryUsage::Device,
                "sift blur rows");
@@ -489,25 +502,14 @@ SegmentSplit splitSegments(int radius, int n, int per_source, int outputs, int s
   return {lo, std::max(0, hi - lo + 1), n};
 }
 
-void VulkanSift::recordPolyphaseRows(BufferRange input, int width, int height, size_t first, size_t count) {
+void VulkanSift::recordPolyphaseRows(BufferRange input, int width, int height, size_t first, size_t count,
+                                     int split_radius) {
   Sequence& seq = sequence_;
-  // The levels' radii grow: the last one splits the segments, for all of them.
-  const int split_radius = polyphase_levels_[first + count - 1].radius;
   const SegmentSplit sp = splitSegments(split_radius, (width + 15) / 16, 16, 32, width);
   // Segments of 16 source pixels (32 outputs) per source row, into the levels' rows images.
   const uint64_t image = polyphaseRowsBytes(width, height);
   const BufferRange images(tmp_, 0, count * image);
-  std::vector<float> weights(count * 64, 0.f);
-  for (size_t i = 0; i < count; ++i) {
-    const PolyphaseLevel& level = polyphase_levels_[first + i];
-    std::copy(level.interior_weights.begin(), level.interior_weights.end(), weights.begin() + 64 * i);
-    std::copy(level.border_weights.begin(), level.border_weights.end(), weights.begin() + 64 * i + 32);
-  }
-  if (!polyphase_weights_)
-    polyphase_weights_ =
-        Buffer(context_, kRowsLevels * 64 * sizeof(float), MemoryUsage::Device, "sift polyphase weights");
-  upload(context_, polyphase_weights_, weights.data(), weights.size() * sizeof(float));
-  const BufferRange level_weights(polyphase_weights_, 0, weights.size() * sizeof(float));
+  const BufferRange level_weights(polyphase_weights_, first * 64 * sizeof(float), count * 64 * sizeof(float));
   // The polyphase kernels run on CPU devices only.
   const uint32_t wg = workgroupLines(uint32_t(height), context_.device()),
                  groups = (uint32_t(height) + wg - 1) / wg;
@@ -628,11 +630,14 @@ void VulkanSift::record(int width, int height) {
                               copied_levels_ == 3 && first_small_ > 1;
   if (polyphase_) {
     direct_levels = polyphase_all_levels_ ? L + 3 : 1;
-    // The row passes of up to rows_images_ levels at once, then their column passes.
+    // The row passes of up to rows_images_ levels at once, then their column passes. The
+    // levels' radii grow: the last one splits every level's row segments, however many a
+    // dispatch takes.
     const uint64_t rows_image = polyphaseRowsBytes(width, height);
+    const int split_radius = polyphase_levels_[direct_levels - 1].radius;
     for (int first = 0; first < direct_levels; first += int(rows_images_)) {
       const int count = std::min(int(rows_images_), direct_levels - first);
-      recordPolyphaseRows(input, width, height, size_t(first), size_t(count));
+      recordPolyphaseRows(input, width, height, size_t(first), size_t(count), split_radius);
       for (int i = first; i < first + count; ++i) {
         const BufferRange next = i >= L && decimate_first ? octaves_[1].level(i - L) : BufferRange();
         recordPolyphaseColumns(BufferRange(tmp_, (i - first) * rows_image, rows_image), height,

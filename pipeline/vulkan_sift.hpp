@@ -43,6 +43,13 @@ class VulkanSift : public FeatureExtractor {
     binding_limit_ = bytes;
     prepared_width_ = prepared_height_ = 0;  // the levels' layout depends on it (prepare() records anew)
   }
+  /// Make the first octave's polyphase row passes at most `levels` levels a dispatch (the
+  /// default: up to six, as many rows images as 48 MiB holds; the largest inputs take one). The
+  /// results are the same; tests exercise the chunked path with it.
+  void limitRowsImages(size_t levels) {
+    rows_images_limit_ = std::max<size_t>(1, levels);
+    prepared_width_ = prepared_height_ = 0;  // tmp_ holds the rows images (prepare() sizes it)
+  }
   /// Descriptor histograms with paired bins (two floats per 64-bit word: half the scattered
   /// updates per sample, which run lane by lane on CPU drivers; needs shaderInt64) or plain
   /// float bins. The default: paired on CPU devices that have shaderInt64, plain elsewhere.
@@ -165,8 +172,10 @@ class VulkanSift : public FeatureExtractor {
   bool makePolyphaseLevels(size_t count);
   /// The row passes of first-octave levels first .. first + count - 1 (count <= rows_images_)
   /// from the doubled input in the polyphase kernels (usePolyphaseBase), into their images of
-  /// tmp_: both kinds of segments of all the levels in one dispatch each where EDGES serves.
-  void recordPolyphaseRows(BufferRange input, int width, int height, size_t first, size_t count);
+  /// tmp_: both kinds of segments of all the levels in one dispatch each where EDGES serves,
+  /// the segments split by `split_radius` (the largest of all the levels).
+  void recordPolyphaseRows(BufferRange input, int width, int height, size_t first, size_t count,
+                           int split_radius);
   /// A first-octave level's column pass from its rows image, into `out`; with `half`, its every
   /// second pixel of every second row there too (the next octave's).
   void recordPolyphaseColumns(BufferRange rows, int height, PolyphaseLevel& level, BufferRange out,
@@ -207,8 +216,9 @@ class VulkanSift : public FeatureExtractor {
   bool fuse_first_downsample_ = true;
   size_t first_small_ = 0;  // the first fused octave (octaves_.size(): none)
   Buffer input_, staging_, tmp_, seen_, detected_, refined_, oriented_, selected_, descriptors_, control_;
-  Buffer polyphase_weights_;  // the rows kernels' level_weights: 64 floats a level
+  Buffer polyphase_weights_;  // the rows kernels' level_weights: 64 floats a level (makePolyphaseLevels)
   size_t rows_images_ = 1;    // polyphase row passes tmp_ holds at once (prepare())
+  size_t rows_images_limit_ = ~size_t(0);  // limitRowsImages
   uint32_t dropped_ = 0;
   uint64_t binding_limit_ = ~0ull;
 };

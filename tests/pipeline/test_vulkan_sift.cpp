@@ -471,6 +471,14 @@ TEST_F(VulkanSiftTest, PolyphaseEdgesGiveTheSameResult) {
   }
 }
 
+// The first octave's polyphase row passes for all six levels in one dispatch, four and two,
+// or one level each (as the largest inputs take them): bit for bit the same.
+TEST_F(VulkanSiftTest, RowsImagesAtATimeGiveTheSameResult) {
+  if (!context().device().shader_int64) GTEST_SKIP() << "no shaderInt64: no polyphase kernels";
+  for (size_t levels : {4, 1})
+    expectVariantIdentical(context(), 86, [levels](VulkanSift& chunked) { chunked.limitRowsImages(levels); });
+}
+
 // The second octave's first three levels written by the first octave's column kernels
 // (fuseFirstDownsample) or copied by sift/downsample.comp after them: bit for bit the same.
 TEST_F(VulkanSiftTest, FusedFirstDownsampleGivesTheSameResult) {
