@@ -64,17 +64,14 @@ DeviceBlur::DeviceBlur(Context& context, BlurStorage storage) : context_(context
 
 uint32_t workgroupLines(uint32_t lines, const DeviceInfo& device) {
   if (!device.isCpu()) return 64;
+  // Whole subgroups only: a workgroup of w lines runs as many lanes as one of w rounded up to
+  // 8, and no fewer workgroups. The fewest lanes for all the lines; on a tie the larger.
   const uint32_t most = std::min({kMaxWorkgroupLines, device.max_compute_workgroup_invocations,
                                   device.max_compute_workgroup_size[0]});
-  // The lanes a pass runs: each workgroup's invocations rounded up to whole subgroups of 8.
-  auto lanes = [&](uint32_t w) { return (lines + w - 1) / w * ((w + 7) / 8 * 8); };
-  uint32_t best = 64;
-  if (lanes(16) < lanes(best)) best = 16;
-  // The lines in k workgroups of (about) one size; on a tie the larger workgroups.
-  for (uint32_t k = (lines + most - 1) / most; k <= std::max(1u, lines / 8); ++k) {
-    const uint32_t w = (lines + k - 1) / k;
-    if (lanes(w) < lanes(best) || (lanes(w) == lanes(best) && w > best)) best = w;
-  }
+  auto lanes = [&](uint32_t w) { return (lines + w - 1) / w * w; };
+  uint32_t best = 8;
+  for (uint32_t w = 16; w <= most; w += 8)
+    if (lanes(w) <= lanes(best)) best = w;
   return best;
 }
 

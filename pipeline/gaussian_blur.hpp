@@ -27,15 +27,15 @@ std::vector<double> gaussianWeights(double sigma, int radius);
 /// source for every kernel that must match the blur bit for bit.
 std::vector<float> deviceBlurWeights(double sigma);
 /// Lines (rows, columns, runs of pixels) per workgroup for a pass over `lines` of them. On CPU
-/// devices the size that leaves the fewest lanes idle, CPU drivers running a workgroup as whole
-/// subgroups of 8 lanes: 16, 64, or the lines split into equal workgroups of at most
-/// kMaxWorkgroupLines and the device's limits (all 100 of a row in one workgroup of 13
-/// subgroups, 4 lanes idle, where 16 a workgroup left 12 and 64 left 28); the larger on a tie
-/// (a workgroup is a call: where none were idle, 16 took 5% longer than 64 at 1536x1024). On
-/// lavapipe at 400x533 the split took SIFT's detection 4.26 -> 3.61 ms and its pyramid 11.8 ->
-/// 11.0 against the better of 16 and 64. 64 on GPUs.
-/// 256, not 128: a landscape photo at 400x533 has rows of 133 runs (136 lanes in one
-/// workgroup, 144 in two): detection 3.51-3.65 ms against 3.75-3.80.
+/// devices the multiple of 8 (up to kMaxWorkgroupLines and the device's limits) that leaves the
+/// fewest lanes idle, CPU drivers running a workgroup as whole subgroups of 8 lanes, the larger
+/// on a tie (a workgroup is a call: where none were idle, 16 took 5% longer than 64 at
+/// 1536x1024): all 100 runs of a row in one workgroup of 104 idle 4 lanes, where 16 a
+/// workgroup idled 12 and 64 idled 28. On lavapipe at 400x533 that took SIFT's detection 4.26
+/// -> 3.61 ms and its pyramid 11.8 -> 11.0 against the better of 16 and 64. Multiples of 8
+/// lose nothing to other sizes and keep the kernels' variants (each a pipeline to compile) few.
+/// 64 on GPUs. 256, not 128: a landscape photo at 400x533 has rows of 133 runs (136 lanes in
+/// one workgroup, 144 in two): detection 3.51-3.65 ms against 3.75-3.80.
 inline constexpr uint32_t kMaxWorkgroupLines = 256;
 uint32_t workgroupLines(uint32_t lines, const DeviceInfo& device);
 
