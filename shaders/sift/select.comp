@@ -4,9 +4,10 @@
 // One workgroup (one subgroup on CPU devices, 256 invocations on GPUs): an exact radix select
 // (4 passes of 8 bits) finds the bits of the max_features-th largest response (responses are
 // positive floats, so their bits order like the values); then each octave's keypoints at or
-// above it are copied, octave after octave, to the selected list. It also does sift/dispatch_args.comp's work for the lists it
-// reads and writes (the oriented list's segment starts, the selected list's starts and the
-// descriptors' indirect arguments, one workgroup per keypoint): two dispatches fewer.
+// above it are copied, octave after octave, to the selected list. It also does
+// sift/dispatch_args.comp's work for the lists it reads and writes (the oriented list's
+// segment starts, the selected list's starts and the descriptors' indirect arguments, one
+// workgroup per keypoint): two dispatches fewer.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 #include "sift/sift_common.glsl"

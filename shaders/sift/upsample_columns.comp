@@ -5,8 +5,9 @@
 // (BORDER_REFLECT_101 on the doubled column).
 //   invocation x: 8 columns (one 16-byte texel a row); y: segment of 16 output rows. Interior
 //   segments read their 8 + 2 K source rows once and filter them polyphase, as
-//   upsample_rows.comp does (`weights`: the phases' sum and difference taps); BORDER segments reflect and clamp each window
-//   row's index, read its two source rows, interpolate and blur (`weights`: w[0 .. RADIUS]).
+//   upsample_rows.comp does (`weights`: the phases' sum and difference taps); BORDER segments
+//   reflect and clamp each window row's index, read its two source rows, interpolate and blur
+//   (`weights`: w[0 .. RADIUS]).
 //   EDGES (VARIANT 2; y: 0 the top, 1 the bottom) does what BORDER does for all the rows before
 //   the interior segments (TOP of them) or after them (from `segments` on), bit for bit, where
 //   the interior segments leave the column's ends apart: each source row read once, the

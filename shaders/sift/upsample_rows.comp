@@ -46,7 +46,7 @@ layout(binding = 0) uniform usamplerBuffer src;  // 8-bit pixels, rows padded to
 // 8 pixels each, as two 64-bit words: CPU drivers store lane by lane and component by component.
 layout(std430, binding = 1) writeonly buffer Dst { u64vec2 dst[]; };
 // Interior and EDGES: 64 a level, its interior taps (as `weights` below) from 0, its blur
-// weights from 32. BORDER binds the rows here again, unread.
+// weights from 32 (BORDER takes its level's from the push constants instead).
 layout(std430, binding = 2) readonly buffer LevelWeights { float level_weights[]; };
 layout(push_constant) uniform Params {
   int width;     // source pixels per row; the output has 2 width
