@@ -62,17 +62,9 @@ DeviceBlur::DeviceBlur(Context& context, BlurStorage storage) : context_(context
   if (storage == BlurStorage::Fixed16) useStore64(dev.isCpu() && dev.shader_int64);
 }
 
-uint32_t workgroupLines(uint32_t lines, const DeviceInfo& device) {
-  if (!device.isCpu()) return 64;
-  // Whole subgroups only: a workgroup of w lines runs as many lanes as one of w rounded up to
-  // 8, and no fewer workgroups. The fewest lanes for all the lines; on a tie the larger.
-  const uint32_t most = std::min({kMaxWorkgroupLines, device.max_compute_workgroup_invocations,
-                                  device.max_compute_workgroup_size[0]});
-  auto lanes = [&](uint32_t w) { return (lines + w - 1) / w * w; };
-  uint32_t best = 8;
-  for (uint32_t w = 16; w <= most; w += 8)
-    if (lanes(w) <= lanes(best)) best = w;
-  return best;
+uint32_t lineWorkgroup(const DeviceInfo& device) {
+  // CPU drivers run a workgroup as whole subgroups (8 lanes on lavapipe) in one call.
+  return std::min(64u, device.max_compute_workgroup_invocations);
 }
 
 void DeviceBlur::useOutputs(uint32_t outputs) {
@@ -102,9 +94,8 @@ void DeviceBlur::useStore64(bool store64) {
   store64_ = store64;
 }
 
-const Kernel& DeviceBlur::kernel(int radius, Pass pass, uint32_t lines, int edge_pad, int edge_segments) {
-  const int key = (((edge_segments * 8 + edge_pad) * 32 + radius) * 4 + static_cast<int>(pass)) * 1024 +
-                  static_cast<int>(lines);
+const Kernel& DeviceBlur::kernel(int radius, Pass pass) {
+  const int key = radius * 4 + static_cast<int>(pass);
   const bool fixed16 = storage_ == BlurStorage::Fixed16;
   auto& k = kernels_[key];
   if (!k)
@@ -121,10 +112,9 @@ const Kernel& DeviceBlur::kernel(int radius, Pass pass, uint32_t lines, int edge
                                               : Access::Texels2,
           Access::Write},
          sizeof(int32_t) * 4 + sizeof(float) * (kMaxBlurRadius + 1),
-         {lines, 1, 1},
+         {lineWorkgroup(context_.device()), 1, 1},
          {static_cast<uint32_t>(radius), outputs_, pass != Pass::Column ? 1u : 0u,
-          pass == Pass::RowInterior ? 1u : 0u, pass == Pass::RowEdges ? uint32_t(edge_pad) : ~0u,
-          uint32_t(edge_segments), octets_ ? 1u : 0u}});
+          pass == Pass::RowInterior ? 1u : 0u, pass == Pass::RowEdges ? 1u : 0u, octets_ ? 1u : 0u}});
   return *k;
 }
 
@@ -144,9 +134,7 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
   } push{width, height, pitch, 0, {}};
   const std::vector<float> w = deviceBlurWeights(sigma);
   std::copy(w.begin(), w.end(), push.weights);
-  const uint32_t W = static_cast<uint32_t>(width), H = static_cast<uint32_t>(height);
-  const DeviceInfo& device = context_.device();
-  const uint32_t row_lines = workgroupLines(H, device), row_groups = (H + row_lines - 1) / row_lines;
+  const uint64_t H = static_cast<uint64_t>(height);
 
   // Rows: the segments whose window lies inside the row, [lo, hi), in the interior variant;
   // the others, [0, lo) and [hi, n), in the border variant. One dispatch when few are interior.
@@ -157,34 +145,34 @@ void DeviceBlur::record(Sequence& seq, BufferRange src, BufferRange tmp, BufferR
                                 std::to_string(0xffff * O) + " pixels");
   const int lo = (margin + O - 1) / O, hi = std::max(lo, (width - margin) / O);
   const int interior = std::min(hi, n) - lo;
-  // The end segments in chunks (RowEdges), S at each end: the first S cover all that lies
-  // before the interior, the last S (up to pitch - 1) meet the interior or overlap it (the same
-  // sums, so the same values), and no window reaches the row's other end. S = 1 where that
-  // suffices, else 2 (gaps of up to 2 segments: e.g. a 200-pixel row at radius 13).
-  int edge_segments = 0;
-  for (int S = 2; S >= 1; --S)
-    if (lo <= S && width >= S * O + radius && pitch >= S * O + margin && hi * O >= pitch - S * O)
-      edge_segments = S;
+  // The end segments (RowEdges), two at each end (gaussian_blur.glsl's rowEnds): the first two
+  // cover all that lies before the interior, the last two (up to the pitch) meet the interior
+  // or overlap it (the same sums, so the same values), no window reaches the row's other end,
+  // and what each end reads lies in its row.
+  constexpr int S = 2;
+  const int edge_pixels = (S * O + radius + 7 + C - 1) / C * C;
+  const bool edges = lo <= S && width >= S * O + radius && pitch >= edge_pixels && hi * O >= pitch - S * O;
+  auto rows = [&](Pass pass, uint64_t segments) {
+    const Kernel& k = kernel(radius, pass);
+    seq.dispatch(k, {src, tmp}, k.gridFor(H * segments), push);
+  };
   if (interior >= kMinInteriorSegments) {
     push.segments = lo << 16;  // split 0, skip lo
-    seq.dispatch(kernel(radius, Pass::RowInterior, row_lines), {src, tmp},
-                 {row_groups, uint32_t(interior), 1}, push);
-    if (edge_segments > 0) {
+    rows(Pass::RowInterior, uint64_t(interior));
+    if (edges) {
       push.segments = 0;
-      seq.dispatch(kernel(radius, Pass::RowEdges, row_lines, pitch - width, edge_segments), {src, tmp},
-                   {row_groups, 2, 1}, push);
+      rows(Pass::RowEdges, 2);
     } else {
       push.segments = lo | (interior << 16);
-      seq.dispatch(kernel(radius, Pass::RowBorder, row_lines), {src, tmp},
-                   {row_groups, uint32_t(n - interior), 1}, push);
+      rows(Pass::RowBorder, uint64_t(n - interior));
     }
   } else {
-    seq.dispatch(kernel(radius, Pass::RowBorder, row_lines), {src, tmp}, {row_groups, uint32_t(n), 1}, push);
+    rows(Pass::RowBorder, uint64_t(n));
   }
   push.segments = 0;
-  const uint32_t column_groups = (W + C - 1) / C, column_lines = workgroupLines(column_groups, device);
-  seq.dispatch(kernel(radius, Pass::Column, column_lines), {tmp, dst},
-               {(column_groups + column_lines - 1) / column_lines, (H + outputs_ - 1) / outputs_, 1}, push);
+  const uint64_t column_groups = (uint64_t(width) + C - 1) / C;
+  const Kernel& columns = kernel(radius, Pass::Column);
+  seq.dispatch(columns, {tmp, dst}, columns.gridFor(column_groups * ((H + outputs_ - 1) / outputs_)), push);
 }
 
 VulkanGaussianBlur::VulkanGaussianBlur(Context& context)

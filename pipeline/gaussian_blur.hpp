@@ -26,18 +26,11 @@ std::vector<double> gaussianWeights(double sigma, int radius);
 /// The weights w[0 .. gaussianRadius(sigma)] as the device kernels take them (floats): one
 /// source for every kernel that must match the blur bit for bit.
 std::vector<float> deviceBlurWeights(double sigma);
-/// Lines (rows, columns, runs of pixels) per workgroup for a pass over `lines` of them. On CPU
-/// devices the multiple of 8 (up to kMaxWorkgroupLines and the device's limits) that leaves the
-/// fewest lanes idle, CPU drivers running a workgroup as whole subgroups of 8 lanes, the larger
-/// on a tie (a workgroup is a call: where none were idle, 16 took 5% longer than 64 at
-/// 1536x1024): all 100 runs of a row in one workgroup of 104 idle 4 lanes, where 16 a
-/// workgroup idled 12 and 64 idled 28. On lavapipe at 400x533 that took SIFT's detection 4.26
-/// -> 3.61 ms and its pyramid 11.8 -> 11.0 against the better of 16 and 64. Multiples of 8
-/// lose nothing to other sizes and keep the kernels' variants (each a pipeline to compile) few.
-/// 64 on GPUs. 256, not 128: a landscape photo at 400x533 has rows of 133 runs (136 lanes in
-/// one workgroup, 144 in two): detection 3.51-3.65 ms against 3.75-3.80.
-inline constexpr uint32_t kMaxWorkgroupLines = 256;
-uint32_t workgroupLines(uint32_t lines, const DeviceInfo& device);
+/// Invocations per workgroup of the kernels whose jobs are lines x segments of an image (the
+/// blur's passes, SIFT's polyphase and detection kernels), run as one 1D grid of invocations
+/// (shaders/common.glsl's lineAndRow): a shape per device, never per image size, so that a
+/// new frame size compiles nothing. Only a job's last workgroup idles lanes.
+uint32_t lineWorkgroup(const DeviceInfo& device);
 
 /// How images are stored for DeviceBlur.
 enum class BlurStorage {
@@ -49,9 +42,9 @@ enum class BlurStorage {
 /// Records separable Gaussian blurs on the device. One pipeline per (radius, pass), made on
 /// first use: columns, and rows in three variants, one for the segments whose window lies
 /// inside the row (read in chunks: quads, or octets with useOctets), one for each row's first
-/// and last segments (read in chunks, the reflection's indices constants: one pipeline per
-/// pitch - width too), and one for the border segments of rows too short for those (reflected
-/// per pixel).
+/// and last two segments (read in chunks, reflected at compile-time places), and one for the
+/// border segments of rows too short for those (reflected per pixel). None depends on the
+/// image's size.
 class DeviceBlur {
  public:
   /// Outputs per invocation: 16 on CPU devices (loads are gathers there), 4 on GPUs (useOutputs).
@@ -88,9 +81,7 @@ class DeviceBlur {
 
  private:
   enum class Pass { Column, RowBorder, RowInterior, RowEdges };
-  /// `lines` per workgroup (workgroupLines); RowEdges only: `edge_pad` = pitch - width (0 .. 7),
-  /// `edge_segments` per end of a row.
-  const Kernel& kernel(int radius, Pass pass, uint32_t lines, int edge_pad = 0, int edge_segments = 1);
+  const Kernel& kernel(int radius, Pass pass);
   Context& context_;
   BlurStorage storage_;
   uint32_t outputs_ = 0;  // set by useOutputs

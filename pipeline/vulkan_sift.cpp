@@ -7,6 +7,7 @@
 #include <cstring>
 #include <iomanip>
 #include <jaguar/shaders.hpp>
+#include <opencv2/imgproc.hpp>
 #include <sstream>
 #include <stdexcept>
 
@@ -228,14 +229,13 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
   // pixels, so as 16-byte texels.
   const Access T = Access::Texels, T4 = Access::Texels4;
   for (uint32_t one_range : {0u, 1u}) {
-    refine_[one_range] =
-        context.kernel({"sift_refine",
-                        shaders::sift_refine,
-                        {T, T, T, T, T, T, Access::Read, Access::Write, Access::ReadWrite, Access::ReadWrite,
-                         T4},
-                        sizeof(RefinePush),
-                        list_wg,
-                        {layers, one_range}});
+    refine_[one_range] = context.kernel(
+        {"sift_refine",
+         shaders::sift_refine,
+         {T, T, T, T, T, T, Access::Read, Access::Write, Access::ReadWrite, Access::ReadWrite, T4},
+         sizeof(RefinePush),
+         list_wg,
+         {layers, one_range}});
     orientation_[one_range] =
         context.kernel({"sift_orientation",
                         shaders::sift_orientation,
@@ -316,7 +316,7 @@ void VulkanSift::usePolyphaseBase(bool polyphase) {
 
 void VulkanSift::usePolyphaseLevels(bool levels) {
   polyphase_all_levels_ = levels && makePolyphaseLevels(total_sigmas_.size());
-  recorded_ = false;
+  prepared_width_ = prepared_height_ = 0;  // the rows images' chunks depend on it (prepare())
 }
 
 void VulkanSift::fuseSmallOctaves(bool fuse) {
@@ -456,8 +456,8 @@ void VulkanSift::prepare(int width, int height) {
   std::vector<OctaveRow> table(octaves_.size());
   for (size_t o = 0; o < octaves_.size(); ++o) {
     const Octave& oct = octaves_[o];
-    table[o] = {uint32_t(oct.width), uint32_t(oct.height), uint32_t(oct.pitch), 0,
-                uint32_t(oct.base / 4), uint32_t(oct.level_stride / 4), oct.seen_word, 0};
+    table[o] = {uint32_t(oct.width),    uint32_t(oct.height),           uint32_t(oct.pitch), 0,
+                uint32_t(oct.base / 4), uint32_t(oct.level_stride / 4), oct.seen_word,       0};
   }
   octave_table_ = reuse(std::move(octave_table_), table.size() * sizeof(OctaveRow), MemoryUsage::Device,
                         "sift octave table");
@@ -467,18 +467,81 @@ void VulkanSift::prepare(int width, int height) {
   input_ = reuse(std::move(input_), inputPitch(width) * height, MemoryUsage::Device, "sift input");
   if (!input_.mapped())
     staging_ = reuse(std::move(staging_), input_.size(), MemoryUsage::Upload, "sift input staging");
-  // The polyphase row passes' images, up to six at once within kMaxRowsScratch and a binding
-  // (one for the largest inputs, where tmp_ holds the blurs' rows image anyway).
   const uint64_t rows_image = polyphaseRowsBytes(width, height);
-  const uint64_t rows_scratch = std::min<uint64_t>(kMaxRowsScratch, dev.max_storage_buffer_range);
-  rows_images_ = polyphase_ ? size_t(std::clamp<uint64_t>(rows_scratch / rows_image, 1,
-                                                          std::min(kRowsLevels, rows_images_limit_)))
-                            : 1;
+  rows_images_ = rowsChunk(width, height);
   const uint64_t blur_rows = blur_.imageBytes(DeviceBlur::pitchFor(base_w), base_h);
   tmp_ = reuse(std::move(tmp_), std::max<uint64_t>(blur_rows, rows_images_ * rows_image), MemoryUsage::Device,
                "sift blur rows");
   prepared_width_ = width;
   prepared_height_ = height;
+}
+
+size_t VulkanSift::rowsChunk(int width, int height) const {
+  if (!polyphase_) return 1;
+  // The polyphase row passes' images, up to six at once within kMaxRowsScratch and a binding
+  // (one for the largest inputs, where tmp_ holds the blurs' rows image anyway).
+  const uint64_t rows_scratch =
+      std::min<uint64_t>(kMaxRowsScratch, context_.device().max_storage_buffer_range);
+  const size_t fit = size_t(std::clamp<uint64_t>(rows_scratch / polyphaseRowsBytes(width, height), 1,
+                                                 std::min(kRowsLevels, rows_images_limit_)));
+  // A divisor of the level count, so that the chunks (and their kernels) are a few known ones
+  // whatever the size: with three layers all six levels, three, two or one at a time.
+  const size_t direct = polyphase_all_levels_ ? total_sigmas_.size() : 1;
+  size_t chunk = 1;
+  for (size_t d = 1; d <= std::min(fit, direct); ++d)
+    if (direct % d == 0) chunk = d;
+  return chunk;
+}
+
+std::vector<cv::Size> VulkanSift::warmUpSizes(int64_t max_pixels) const {
+  // Which kernels a frame takes depends on its octaves' widths and heights: rows too narrow
+  // for the end-segment kernels (and the polyphase rows' EDGES, under 64 pixels), columns
+  // too short for the polyphase EDGES (under about 56 rows), later octaves small enough to
+  // be fused (and then a second octave that the first one's columns do not write), and, for
+  // large frames, the polyphase rows' chunk. Small, thin, ordinary and the largest frames,
+  // both ways round, take them all.
+  std::vector<cv::Size> sizes = {{16, 16},   {24, 24},   {40, 100},  {100, 40},  {64, 64},
+                                 {90, 122},  {40, 600},  {600, 40},  {24, 600},  {600, 24},
+                                 {48, 1000}, {1000, 48}, {333, 251}, {480, 640}, {640, 480}};
+  const auto fits = [&](cv::Size s) {
+    return s.width >= 16 && s.height >= 16 && s.width <= 4096 && s.height <= 4096 &&
+           int64_t(s.width) * s.height <= max_pixels;
+  };
+  // The largest frame (16:9), which also leaves the buffers at their largest; then a square
+  // frame for each other chunk of the polyphase row passes that smaller frames take.
+  const double unit = std::sqrt(double(max_pixels) / (16 * 9));
+  std::vector<size_t> chunks;
+  const auto add = [&](cv::Size s) {
+    const size_t chunk = rowsChunk(s.width, s.height);
+    if (!fits(s) || std::find(chunks.begin(), chunks.end(), chunk) != chunks.end()) return;
+    chunks.push_back(chunk);
+    sizes.push_back(s);
+  };
+  add(cv::Size(int(unit * 16), int(unit * 9)));
+  for (const cv::Size& s : sizes) chunks.push_back(rowsChunk(s.width, s.height));
+  for (int side = int(std::sqrt(double(max_pixels))); side >= 16; side = side * 15 / 16)
+    add(cv::Size(std::min(side, 4096), std::min(side, 4096)));
+  sizes.erase(std::remove_if(sizes.begin(), sizes.end(), [&](cv::Size s) { return !fits(s); }), sizes.end());
+  return sizes;
+}
+
+void VulkanSift::warmUp(int64_t max_pixels, int part, int parts,
+                        const std::function<void(int, int)>& progress) {
+  if (parts < 1 || part < 0 || part >= parts)
+    throw std::invalid_argument("VulkanSift::warmUp: part " + std::to_string(part) + " of " +
+                                std::to_string(parts));
+  std::vector<cv::Size> sizes;
+  const std::vector<cv::Size> all = warmUpSizes(max_pixels);
+  for (size_t i = size_t(part); i < all.size(); i += size_t(parts)) sizes.push_back(all[i]);
+  // Blurred noise: blobs everywhere, so every stage after detection has keypoints to work on.
+  cv::RNG rng(29 + uint64_t(part));
+  for (size_t i = 0; i < sizes.size(); ++i) {
+    cv::Mat noise(sizes[i], CV_8U), image;
+    rng.fill(noise, cv::RNG::UNIFORM, 0, 256);
+    cv::GaussianBlur(noise, image, cv::Size(0, 0), 1.5);
+    extract(image);
+    if (progress) progress(int(i + 1), int(sizes.size()));
+  }
 }
 
 // Source rows upsample_columns' EDGES variant needs at each end of a column, and more: the
@@ -510,9 +573,8 @@ void VulkanSift::recordPolyphaseRows(BufferRange input, int width, int height, s
   const uint64_t image = polyphaseRowsBytes(width, height);
   const BufferRange images(tmp_, 0, count * image);
   const BufferRange level_weights(polyphase_weights_, first * 64 * sizeof(float), count * 64 * sizeof(float));
-  // The polyphase kernels run on CPU devices only.
-  const uint32_t wg = workgroupLines(uint32_t(height), context_.device()),
-                 groups = (uint32_t(height) + wg - 1) / wg;
+  const uint32_t wg = lineWorkgroup(context_.device());
+  const uint64_t rows = uint64_t(height);
   // Levels first .. first + levels - 1 in one kernel (variant 0 interior, 1 border segments,
   // 2 EDGES), from the context's cache.
   auto kernel = [&](uint32_t variant, size_t from, size_t levels) -> const Kernel& {
@@ -530,20 +592,22 @@ void VulkanSift::recordPolyphaseRows(BufferRange input, int width, int height, s
   BasePush push{width, height, 0, {}};
   if (sp.interior > 0) {
     push.segments = sp.lo << 16;
-    seq.dispatch(kernel(0, first, count), {input, images, level_weights}, {groups, uint32_t(sp.interior), 1},
-                 push);
+    const Kernel& k = kernel(0, first, count);
+    seq.dispatch(k, {input, images, level_weights}, k.gridFor(rows * uint64_t(sp.interior)), push);
   }
   // EDGES where each end's four texels lie in its row (sift/upsample_rows.comp).
   if (polyphase_edges_ && sp.interior > 0 && width >= 64) {
     push.segments = 32 * (sp.lo + sp.interior);  // the end's first output
-    seq.dispatch(kernel(2, first, count), {input, images, level_weights}, {groups, 1, 1}, push);
+    const Kernel& k = kernel(2, first, count);
+    seq.dispatch(k, {input, images, level_weights}, k.gridFor(rows), push);
   } else if (sp.n - sp.interior > 0) {
     push.segments = sp.interior > 0 ? sp.lo | (sp.interior << 16) : 0;
     for (size_t i = 0; i < count; ++i) {
       const PolyphaseLevel& level = polyphase_levels_[first + i];
       std::copy(level.border_weights.begin(), level.border_weights.end(), push.weights);
-      seq.dispatch(kernel(1, first + i, 1), {input, BufferRange(tmp_, i * image, image), level_weights},
-                   {groups, uint32_t(sp.n - sp.interior), 1}, push);
+      const Kernel& k = kernel(1, first + i, 1);
+      seq.dispatch(k, {input, BufferRange(tmp_, i * image, image), level_weights},
+                   k.gridFor(rows * uint64_t(sp.n - sp.interior)), push);
     }
   }
 }
@@ -558,33 +622,36 @@ void VulkanSift::recordPolyphaseColumns(BufferRange rows, int height, PolyphaseL
   std::copy(level.border_weights.begin(), level.border_weights.end(), border_push.weights);
   // The kernels (variant 0 interior, 1 border segments, 2 EDGES: both ends of a column; they
   // bind the next octave's level too, HALF with `half`, else unused: the level again).
-  auto kernel = [&](uint32_t variant, uint32_t wg) -> const Kernel& {
-    auto& slot = level.kernels[half ? 1 : 0][variant][wg];
+  auto kernel = [&](uint32_t variant) -> const Kernel& {
+    auto& slot = level.kernels[half ? 1 : 0][variant];
     if (!slot)
       slot = context_.kernel({"sift_upsample_columns",
                               shaders::sift_upsample_columns,
                               {Access::Texels4, Access::Write, Access::Write},
                               sizeof(BasePush),
-                              {wg, 1, 1},
+                              {lineWorkgroup(context_.device()), 1, 1},
                               {uint32_t(radius), variant, half ? 1u : 0u}});
     return *slot;
   };
   // Segments of 16 output rows (8 source rows) per 8 columns.
   const SegmentSplit sp = splitSegments(radius, (o0.height + 15) / 16, 8, 16, height);
-  const uint32_t lines = uint32_t(o0.width + 7) / 8;
-  const uint32_t wg = workgroupLines(lines, context_.device()), groups = (lines + wg - 1) / wg;
+  const uint64_t lines = uint64_t(o0.width + 7) / 8;
   const BufferRange also = half ? *half : out;
+  auto dispatch = [&](uint32_t variant, uint64_t segments, const BasePush& push) {
+    const Kernel& k = kernel(variant);
+    seq.dispatch(k, {rows, out, also}, k.gridFor(lines * segments), push);
+  };
   if (sp.interior > 0) {
     interior_push.segments = sp.lo << 16;
-    seq.dispatch(kernel(0, wg), {rows, out, also}, {groups, uint32_t(sp.interior), 1}, interior_push);
+    dispatch(0, uint64_t(sp.interior), interior_push);
   }
   // EDGES where both ends' windows stay apart.
   if (polyphase_edges_ && sp.interior > 0 && height >= edgeRows(radius)) {
     border_push.segments = 16 * (sp.lo + sp.interior);  // the bottom's first row
-    seq.dispatch(kernel(2, wg), {rows, out, also}, {groups, 2, 1}, border_push);
+    dispatch(2, 2, border_push);
   } else if (sp.n - sp.interior > 0) {
     border_push.segments = sp.interior > 0 ? sp.lo | (sp.interior << 16) : 0;
-    seq.dispatch(kernel(1, wg), {rows, out, also}, {groups, uint32_t(sp.n - sp.interior), 1}, border_push);
+    dispatch(1, uint64_t(sp.n - sp.interior), border_push);
   }
 }
 
@@ -730,20 +797,19 @@ void VulkanSift::record(int width, int height) {
       const uint32_t per_row = static_cast<uint32_t>(oct.width + 1) / kDetectPixels;
       const LevelBindings b = levelBindings(oct, oct);
       const auto& g = b.levels;
-      const uint32_t wg = workgroupLines(per_row, context_.device());
-      // Made on first use: GPUs take the 64-wide ones only, and few images the per-level ones.
-      auto& detect = detect_[b.one_range][wg];
+      // Made on first use: few images take the per-level ones.
+      auto& detect = detect_[b.one_range];
       if (!detect)
         detect = context_.kernel({"sift_detect",
                                   shaders::sift_detect,
                                   {Access::Texels4, Access::Texels4, Access::Texels4, Access::Texels4,
                                    Access::Texels4, Access::Texels4, Access::Write, Access::ReadWrite},
                                   sizeof(DetectPush),
-                                  {wg, 1, 1},
+                                  {lineWorkgroup(context_.device()), 1, 1},
                                   {static_cast<uint32_t>(L), b.one_range}});
       seq.dispatch(
           *detect, {g[0], g[1], g[2], g[3], g[4], g[5], detected_, control_},
-          {(per_row + wg - 1) / wg, inner_h, 1},
+          detect->gridFor(uint64_t(per_row) * inner_h),
           DetectPush{oct.width, oct.height, oct.pitch, static_cast<int32_t>(o), static_cast<int32_t>(s),
                      threshold, capacity_, static_cast<uint32_t>(oct.level_stride / 16)});
     }

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <array>
+#include <functional>
 #include <map>
 #include <memory>
 #include <vector>
@@ -35,6 +36,17 @@ class VulkanSift : public FeatureExtractor {
   const SiftOptions& options() const override { return options_; }
   /// Keypoints the last extract() lost to the capacity (0 normally).
   uint32_t lastDropped() const { return dropped_; }
+  /// Frame sizes that between them take every kernel extract() can use for frames of at most
+  /// `max_pixels` (16 .. 4096 a side): each kernel's compiled form is size-free, but which
+  /// kernels a frame takes depends on its size (narrow rows, short columns, small later
+  /// octaves, the polyphase row passes' chunks).
+  std::vector<cv::Size> warmUpSizes(int64_t max_pixels) const;
+  /// Extracts features of a generated texture at each of warmUpSizes(max_pixels), so that every
+  /// kernel is made and has run once (CPU drivers compile at the first dispatch). Extractors
+  /// warming up at once on one context may share the work: this one takes the sizes whose
+  /// index is `part` modulo `parts`. `progress` (optional) hears each size done.
+  void warmUp(int64_t max_pixels, int part = 0, int parts = 1,
+              const std::function<void(int done, int total)>& progress = {});
   /// Pretend the device binds at most `bytes` per texel buffer when choosing how the stages
   /// after the pyramid bind the levels: all octaves' in one binding (one dispatch per stage),
   /// an octave's in one (a dispatch per octave), or one level per binding. The results are
@@ -147,6 +159,9 @@ class VulkanSift : public FeatureExtractor {
     BufferRange level(int i) const { return BufferRange(*levels, base + i * level_stride, level_bytes); }
   };
   void prepare(int width, int height);
+  /// First-octave levels whose polyphase row passes one dispatch takes (tmp_ holds their
+  /// images): a divisor of the level count, so that the chunks are few and known.
+  size_t rowsChunk(int width, int height) const;
   /// Bytes one texel binding may span (device limit or limitBindingRange).
   uint64_t rangeLimit() const {
     return std::min<uint64_t>(uint64_t(context_.device().max_texel_buffer_elements) * 4, binding_limit_);
@@ -162,9 +177,9 @@ class VulkanSift : public FeatureExtractor {
     std::array<float, kPolyphaseWeights> interior_weights{};  // polyphaseSumDifferenceTaps
     std::array<float, kMaxBlurRadius + 1> border_weights{};
     // Made on first use: [columns, columns with HALF][variant: interior, border segments,
-    // EDGES][lines a workgroup] (recordPolyphaseColumns; the rows' kernels, which serve several
-    // levels, from the context's cache).
-    std::map<uint32_t, std::shared_ptr<const Kernel>> kernels[2][3];
+    // EDGES] (recordPolyphaseColumns; the rows' kernels, which serve several levels, from the
+    // context's cache).
+    std::shared_ptr<const Kernel> kernels[2][3];
   };
   /// The weights of the first `count` polyphase levels, made where missing (their kernels are
   /// made on first use); false where they cannot serve (no upsampling, no shaderInt64, or a
@@ -191,9 +206,8 @@ class VulkanSift : public FeatureExtractor {
   std::shared_ptr<const Kernel> init_, downsample_, select_, small_octaves_;
   std::vector<PolyphaseLevel> polyphase_levels_;  // level 0's, then (usePolyphaseLevels) the others'
   bool polyphase_ = false, polyphase_all_levels_ = false;
-  // [1]: the octave's levels in one binding
-  // [one_range][invocations a workgroup], made on first use.
-  std::map<uint32_t, std::shared_ptr<const Kernel>> detect_[2];
+  // [1]: the octave's levels in one binding; made on first use.
+  std::shared_ptr<const Kernel> detect_[2];
   std::shared_ptr<const Kernel> refine_[2], orientation_[2], descriptor_[2];
   std::shared_ptr<const Kernel> args_[2];  // per list: detected, refined (sift/select.comp does the others')
   Sequence sequence_;

@@ -25,6 +25,17 @@ Buffer::Buffer(Context& context, uint64_t bytes, MemoryUsage usage, std::string 
                            "; use smaller batches or images");
   VkBufferCreateInfo info{VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO};
   info.size = bytes;
+  // llvmpipe (lavapipe) compiles a variant of a kernel, at the dispatch that first meets it, for
+  // each combination of its texel bindings' buffers being a power of two bytes long or not, and
+  // of their views' ranges having bits 8-15 clear or not (they alias a texture's last mip level
+  // there): a 512x512 frame would cost seconds of compiling where other sizes cost nothing. On
+  // CPU devices every buffer is made 256 bytes longer and never a power of two long, and a
+  // texel view whose range has those bits clear reaches 256 bytes further (Sequence).
+  if (dev.isCpu()) {
+    info.size += kTexelViewSlack;
+    while ((info.size & (info.size - 1)) == 0) info.size += 16;
+  }
+  vk_bytes_ = info.size;
   info.usage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_SRC_BIT |
                VK_BUFFER_USAGE_TRANSFER_DST_BIT | VK_BUFFER_USAGE_INDIRECT_BUFFER_BIT |
                VK_BUFFER_USAGE_UNIFORM_TEXEL_BUFFER_BIT;
@@ -57,6 +68,7 @@ Buffer::Buffer(Buffer&& o) noexcept
       buffer_(std::exchange(o.buffer_, VK_NULL_HANDLE)),
       allocation_(std::exchange(o.allocation_, {})),
       size_(std::exchange(o.size_, 0)),
+      vk_bytes_(std::exchange(o.vk_bytes_, 0)),
       usage_(o.usage_),
       name_(std::move(o.name_)) {}
 
@@ -67,6 +79,7 @@ Buffer& Buffer::operator=(Buffer&& o) noexcept {
     buffer_ = std::exchange(o.buffer_, VK_NULL_HANDLE);
     allocation_ = std::exchange(o.allocation_, {});
     size_ = std::exchange(o.size_, 0);
+    vk_bytes_ = std::exchange(o.vk_bytes_, 0);
     usage_ = o.usage_;
     name_ = std::move(o.name_);
   }

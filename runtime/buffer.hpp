@@ -15,6 +15,9 @@ namespace jaguar {
 
 class Context;
 
+/// Bytes past size() that a Buffer on a CPU device keeps for texel views (buffer.cpp).
+inline constexpr uint64_t kTexelViewSlack = 256;
+
 /// A VkBuffer and its memory. Move-only; frees itself. Usable as storage buffer, indirect
 /// argument buffer and copy source/destination.
 class Buffer {
@@ -31,6 +34,9 @@ class Buffer {
 
   VkBuffer handle() const { return buffer_; }
   uint64_t size() const { return size_; }
+  /// Bytes of the VkBuffer: size(), and on CPU devices a little more (buffer.cpp: llvmpipe's
+  /// shader variants), which a texel view may reach into.
+  uint64_t vkBytes() const { return vk_bytes_; }
   MemoryUsage usage() const { return usage_; }
   const std::string& name() const { return name_; }
   explicit operator bool() const { return buffer_ != VK_NULL_HANDLE; }
@@ -47,7 +53,7 @@ class Buffer {
   Context* context_ = nullptr;
   VkBuffer buffer_ = VK_NULL_HANDLE;
   Allocation allocation_;
-  uint64_t size_ = 0;
+  uint64_t size_ = 0, vk_bytes_ = 0;
   MemoryUsage usage_ = MemoryUsage::Device;
   std::string name_;
 };

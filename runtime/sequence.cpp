@@ -191,6 +191,12 @@ VkDescriptorSet Sequence::bind(const Kernel& kernel, std::initializer_list<Buffe
       view_info.format = texelFormat(a);
       view_info.offset = r.offset;
       view_info.range = bytes;
+      // A range with bits 8-15 clear gets an llvmpipe variant of its own (buffer.cpp): it reads
+      // into the buffer's slack instead, which no kernel indexes.
+      if (dev.isCpu() && ((bytes >> 8) & 0xff) == 0 &&
+          r.offset + bytes + kTexelViewSlack <= r.buffer->vkBytes() &&
+          (bytes + kTexelViewSlack) / texel <= dev.max_texel_buffer_elements)
+        view_info.range = bytes + kTexelViewSlack;
       VkBufferView view = VK_NULL_HANDLE;
       check(vkCreateBufferView(context_.handle(), &view_info, nullptr, &view),
             "creating a texel view of buffer '" + r.buffer->name() + "'");

@@ -9,15 +9,16 @@
 // each), and each invocation computes OUTPUTS (a multiple of 4) outputs from one window of
 // OUTPUTS + 2 RADIUS inputs; RADIUS and OUTPUTS are specialization constants, so the loops
 // unroll and the window lives in registers.
-//   horizontal: invocation x = row, y = segment of OUTPUTS pixels along the row;
-//   vertical:   invocation x = group of 4 columns (vec4s), y = segment of OUTPUTS rows.
+//   horizontal: invocations over (row, segment of OUTPUTS pixels along the row) pairs;
+//   vertical:   over (group of 4 or 8 columns, segment of OUTPUTS rows) pairs,
+// lines first, as one 1D grid (common.glsl's lineAndRow): no constant depends on the image's size.
 // Every window index of a row goes through the border reflection (CPU drivers run both sides
 // of a branch, so a border test would add its loads to the interior's), except in the
 // INTERIOR variant: the host dispatches it over the segments whose window needs none, which
-// it then reads as quads. The end-segment variant (EDGE_PAD >= 0) computes each row's first
-// and last EDGE_SEGMENTS segments from quads too, the reflected pixels picked among them by
-// constant indices (EDGE_PAD = pitch - width fixes them); the border variant, which reflects
-// every index, serves rows too short for that.
+// it then reads as quads. The end-segment variant (EDGES) computes each row's first
+// and last two segments from chunks too, reflected at compile-time places once the row's end
+// is shifted into place (gaussian_blur.glsl); the border variant, which reflects every index,
+// serves rows too short for that.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
@@ -25,10 +26,9 @@ layout(constant_id = 3) const int RADIUS = 7;
 layout(constant_id = 4) const int OUTPUTS = 16;
 layout(constant_id = 5) const bool HORIZONTAL = true;
 layout(constant_id = 6) const bool INTERIOR = false;  // row pass over interior segments only
-// >= 0: the row pass over each row's two end segments, with pitch - width = EDGE_PAD (gaussian_blur.glsl)
-layout(constant_id = 7) const int EDGE_PAD = -1;
-layout(constant_id = 8) const int EDGE_SEGMENTS = 1;  // segments per end of a row there
-layout(constant_id = 9) const int OCTETS = 0;  // 1: read octets, where LOAD8 exists (gaussian_blur.glsl)
+// The row pass over each row's two ends (gaussian_blur.glsl's rowEnds)
+layout(constant_id = 7) const bool EDGES = false;
+layout(constant_id = 8) const int OCTETS = 0;  // 1: read octets, where LOAD8 exists (gaussian_blur.glsl)
 
 layout(binding = 0) uniform usamplerBuffer src;  // float bits, Access::Texels
 layout(std430, binding = 1) writeonly buffer Dst { vec4 dst[]; };

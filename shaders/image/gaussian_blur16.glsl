@@ -15,10 +15,9 @@ layout(constant_id = 3) const int RADIUS = 7;
 layout(constant_id = 4) const int OUTPUTS = 16;
 layout(constant_id = 5) const bool HORIZONTAL = true;
 layout(constant_id = 6) const bool INTERIOR = false;  // row pass over interior segments only
-// >= 0: the row pass over each row's two end segments, with pitch - width = EDGE_PAD (gaussian_blur.glsl)
-layout(constant_id = 7) const int EDGE_PAD = -1;
-layout(constant_id = 8) const int EDGE_SEGMENTS = 1;  // segments per end of a row there
-layout(constant_id = 9) const int OCTETS = 0;  // 1: read octets, where LOAD8 exists (gaussian_blur.glsl)
+// The row pass over each row's two ends (gaussian_blur.glsl's rowEnds)
+layout(constant_id = 7) const bool EDGES = false;
+layout(constant_id = 8) const int OCTETS = 0;  // 1: read octets, where LOAD8 exists (gaussian_blur.glsl)
 
 // LOAD1 (the row pass's border segments) reads Access::Texels, two pixels each; LOAD4 (the
 // other variants where OUTPUTS is not a multiple of 8: GPUs) Access::Texels2, four pixels

@@ -136,8 +136,10 @@ void append(int x0, int y, uint hits) {
 }
 
 void main() {
-  const int y = int(gl_GlobalInvocationID.y) + BORDER;
-  const int x0 = int(gl_GlobalInvocationID.x) * PIXELS + 1;
+  // Invocations over (run of PIXELS, row) pairs of the rows inside the border, runs first.
+  const ivec2 item = lineAndRow((width + 1) / PIXELS);
+  const int y = item.y + BORDER;
+  const int x0 = item.x * PIXELS + 1;
   if (y >= height - BORDER || x0 >= width - BORDER) return;
   // Pixel x0 + i takes columns x0 + i - 1 .. x0 + i + 1: column k = x0 - 1 + k of a, b
   // below. Written out, so that every index is a constant. Columns past the row's end read

@@ -3,12 +3,13 @@
 // first): the rows, doubled and blurred along x at the source's height, doubled along y
 // (cv::resize INTER_LINEAR: source row y / 2 - 0.25, clamped) and blurred along y
 // (BORDER_REFLECT_101 on the doubled column).
-//   invocation x: 8 columns (one 16-byte texel a row); y: segment of 16 output rows. Interior
+//   invocations over (8 columns: one 16-byte texel a row, segment of 16 output rows) pairs,
+//   columns first (common.glsl's lineAndRow). Interior
 //   segments read their 8 + 2 K source rows once and filter them polyphase, as
 //   upsample_rows.comp does (`weights`: the phases' sum and difference taps); BORDER segments
 //   reflect and clamp each window row's index, read its two source rows, interpolate and blur
 //   (`weights`: w[0 .. RADIUS]).
-//   EDGES (VARIANT 2; y: 0 the top, 1 the bottom) does what BORDER does for all the rows before
+//   EDGES (VARIANT 2; segment 0 the top, 1 the bottom) does what BORDER does for all the rows before
 //   the interior segments (TOP of them) or after them (from `segments` on), bit for bit, where
 //   the interior segments leave the column's ends apart: each source row read once, the
 //   interpolation and the reflection at compile-time places (the bottom mirrored: a column read
@@ -71,8 +72,7 @@ void store(int y, int g, int P, vec4 a, vec4 b) {
   }
 }
 
-void edges(int g, int P) {
-  const bool bottom = gl_WorkGroupID.y == 1;
+void edges(int g, int P, bool bottom) {
   vec4 sl[EDGE_ROWS], sh[EDGE_ROWS];  // source rows from the end: s[i] is row i or height - 1 - i
   [[unroll]] for (int i = 0; i < EDGE_ROWS; ++i) {
     const int row = clamp(bottom ? height - 1 - i : i, 0, height - 1);
@@ -107,15 +107,22 @@ void edges(int g, int P) {
   }
 }
 
+// The interior segments t end where the window's last source row, 8 t + EMAX + 1, leaves one
+// before the column's end (VulkanSift's splitSegments).
+const int EMAX = (OUT - 1 + RADIUS) / 2;
+
 void main() {
-  const int g = int(gl_GlobalInvocationID.x);
-  const int gy = int(gl_GlobalInvocationID.y);
+  // Invocations over (8 columns, segment of 16 output rows) pairs, columns first; EDGES:
+  // segment 0 the top, 1 the bottom.
+  const ivec2 item = lineAndRow(pitchTexels());
+  const int g = item.x;
+  const int gy = item.y;
   if (VARIANT == 2) {
-    if (8 * g < width) edges(g, pitchTexels());
+    if (gy < 2) edges(g, pitchTexels(), gy == 1);
     return;
   }
   const int t = gy + (gy >= (segments & 0xffff) ? segments >> 16 : 0);
-  if (8 * g >= width || OUT * t >= 2 * height) return;
+  if (8 * g >= width || OUT * t >= 2 * height || (VARIANT == 0 && 8 * t + EMAX + 2 > height)) return;
   const int P = pitchTexels();
   if (BORDER) {
     vec4 lo[WINDOW], hi[WINDOW];  // columns 8 g .. 8 g + 3 and 8 g + 4 .. 8 g + 7 of the doubled rows

@@ -6,8 +6,8 @@
 // height: upsample_columns.comp doubles and blurs it along y. Both resize and blur are linear
 // and separable, so this is their composition without the doubled image: half the rows of the
 // row pass, and no pass that writes the doubled image.
-//   invocation x: source row; y: segment of 16 source pixels, 32 outputs (`segments`: split |
-//   skip << 16, as gaussian_blur.glsl's). Interior segments read their window in three
+//   invocations over (source row, segment of 16 source pixels, 32 outputs) pairs, rows first
+//   (common.glsl's lineAndRow; `segments`: split | skip << 16, as gaussian_blur.glsl's). Interior segments read their window in three
 //   16-byte texels and filter it polyphase: doubled pixel 2 e + q is sum_j h_q[j] src[e + j],
 //   the interpolation folded into the blur's taps (RADIUS + 2 a phase, where interpolating
 //   and then blurring took 2 RADIUS + 1 and the interpolation); h_1 is h_0's mirror image, so
@@ -202,19 +202,25 @@ void interiorLevel(int l, int y, int s, float p[48]) {
   store32(y * dstPitch() + 8 * l * rowsImage(), OUT * s, o);
 }
 
+// The interior segments s end where the window's last source pixel, 16 s + EMAX + 1, leaves one
+// before the row's end (VulkanSift's splitSegments).
+const int EMAX = (OUT - 1 + SPLIT) / 2;
+
 void main() {
   if (VARIANT != 1) loadWeights();
-  const int y = int(gl_GlobalInvocationID.x);
+  // Invocations over (source row, segment) pairs, rows first; EDGES: the rows alone.
+  const ivec2 item = lineAndRow(height);
+  const int y = item.x;
   if (VARIANT == 2) {
-    if (y < height) {
+    if (item.y == 0) {
       rowEnd(y, false);
       rowEnd(y, true);
     }
     return;
   }
-  const int gy = int(gl_GlobalInvocationID.y);
+  const int gy = item.y;
   const int s = gy + (gy >= (segments & 0xffff) ? segments >> 16 : 0);
-  if (y >= height || 16 * s >= width) return;
+  if (16 * s >= width || (!BORDER && 16 * s + EMAX + 2 > width)) return;
   const int row = y * srcPitch();
   if (BORDER) {
     float u[WINDOW];  // the doubled row at 32 s - RADIUS + k
