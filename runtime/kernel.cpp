@@ -1,6 +1,7 @@
 #include "runtime/kernel.hpp"
 
 #include <algorithm>
+#include <chrono>
 
 #include "runtime/context.hpp"
 #include "runtime/error.hpp"
@@ -101,7 +102,9 @@ Kernel::Kernel(Context& context, const KernelDesc& desc)
   info.stage.pName = "main";
   info.stage.pSpecializationInfo = &spec;
   info.layout = layout_;
+  const auto t0 = std::chrono::steady_clock::now();
   VkResult r = vkCreateComputePipelines(device_, context.pipelineCache(), 1, &info, nullptr, &pipeline_);
+  compile_ms_ = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   vkDestroyShaderModule(device_, module, nullptr);
   check(r, "compiling the compute pipeline of kernel " + desc.name);
 }

@@ -78,6 +78,8 @@ class Kernel {
   VkPipeline pipeline() const { return pipeline_; }
   VkPipelineLayout layout() const { return layout_; }
   VkDescriptorSetLayout setLayout() const { return set_layout_; }
+  /// Milliseconds vkCreateComputePipelines took (a warm start makes the slowest first).
+  double compileMs() const { return compile_ms_; }
 
   /// Workgroups to cover `items` along x when each invocation handles `per_invocation`.
   uint32_t groupsFor(uint64_t items, uint32_t per_invocation = 1) const;
@@ -93,6 +95,7 @@ class Kernel {
   VkDescriptorSetLayout set_layout_ = VK_NULL_HANDLE;
   VkPipelineLayout layout_ = VK_NULL_HANDLE;
   VkPipeline pipeline_ = VK_NULL_HANDLE;
+  double compile_ms_ = 0;
 };
 
 }  // namespace jaguar
