@@ -3,10 +3,13 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <jaguar/shaders.hpp>
+#include <map>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
+#include <thread>
 
 #include "pipeline/vulkan_sift.hpp"
 
@@ -57,6 +60,8 @@ void RecognizeOptions::check() const {
       throw std::invalid_argument("RecognizeOptions::equalised_retry_scales must lie in (0, 1]");
   if (retry_min_pixels < 256)
     throw std::invalid_argument("RecognizeOptions::retry_min_pixels must be >= 256");
+  if (max_frame_pixels < 4096)
+    throw std::invalid_argument("RecognizeOptions::max_frame_pixels must be at least 4096");
 }
 
 std::vector<RetryStep> RecognizeOptions::retries() const {
@@ -106,6 +111,45 @@ void Recognizer::setDatabase(const ReferenceDatabase& database) {
 
 std::string Recognizer::backend() const { return context_ ? "vulkan" : "cpu"; }
 
+size_t preloadListedKernels(Context& context) {
+  std::map<std::pair<uint64_t, uint32_t>, std::span<const uint32_t>> shaders;
+  for (const shaders::Shader& s : shaders::all())
+    shaders[{spirvHash(s.spirv), uint32_t(s.spirv.size())}] = s.spirv;
+  return context.preloadKernels(
+      [&](uint64_t hash, uint32_t words) {
+        const auto it = shaders.find({hash, words});
+        return it == shaders.end() ? std::span<const uint32_t>() : it->second;
+      },
+      std::max(1u, std::thread::hardware_concurrency()));
+}
+
+void Recognizer::warmUp(const RecognizeOptions& options, int part, int parts,
+                        const std::function<void(int, int)>& progress) {
+  options.check();
+  auto* sift = dynamic_cast<VulkanSift*>(extractor_.get());
+  const int sizes = sift ? int(sift->warmUpSizes(options.max_frame_pixels).size()) : 0;
+  const int mine = sizes > part ? (sizes - part + parts - 1) / parts : 0;
+  // The recognition: one share's (the kernels are the context's), or every share's on the CPU.
+  const bool recognition = part == 0 || !sift;
+  const int total = mine + (recognition ? 1 : 0);
+  if (sift)
+    sift->warmUp(options.max_frame_pixels, part, parts, [&](int done, int) {
+      if (progress) progress(done, total);
+    });
+  if (!recognition) return;
+  // The paper's shortlist of a frame of generated blobs, without retries: the encoder, and the
+  // matcher that verifies either shortlist's candidates (the retries' sizes are among the
+  // extractor's above).
+  cv::RNG rng(31);
+  cv::Mat noise(360, 480, CV_8UC3), frame;
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 256);
+  cv::GaussianBlur(noise, frame, cv::Size(0, 0), 1.5);
+  RecognizeOptions o = options.withoutRetries();
+  o.mode = RecognitionMode::Paper;
+  recognize(frame, o);
+  if (progress) progress(total, total);
+}
+
 Recognition Recognizer::recognize(std::span<const uint8_t> encoded, const RecognizeOptions& options) {
   const auto t0 = Clock::now();
   if (encoded.empty()) throw std::invalid_argument("empty image");
@@ -125,8 +169,42 @@ Recognition Recognizer::recognize(const cv::Mat& image, const RecognizeOptions& 
   return run(image, options, 0);
 }
 
+namespace {
+
+// An answer found on a resized copy of the frame (sx, sy: its width and height over the
+// frame's) in the frame's pixels: corners and homography mapped back (pixel centres at
+// integers: x = (x' + 0.5) / s - 0.5), the scale relative to the frame.
+void toFramePixels(Recognition& r, double sx, double sy, const cv::Mat& frame) {
+  const cv::Matx33d back(1 / sx, 0, 0.5 / sx - 0.5, 0, 1 / sy, 0.5 / sy - 0.5, 0, 0, 1);
+  const auto map = [&](std::array<cv::Point2f, 4>& corners) {
+    for (cv::Point2f& p : corners)
+      p = {float(back(0, 0) * p.x + back(0, 2)), float(back(1, 1) * p.y + back(1, 2))};
+  };
+  if (r.match) {
+    map(r.match->corners);
+    r.match->homography = back * r.match->homography;
+  }
+  for (Recognition::Candidate& c : r.candidates) map(c.corners);
+  r.frame_width = frame.cols;
+  r.frame_height = frame.rows;
+  r.scale *= sx;
+}
+
+}  // namespace
+
 Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& options, double decode_ms) {
   options.check();
+  if (int64_t(image.cols) * image.rows > options.max_frame_pixels) {
+    // Downscaled to the largest size within the limit, then recognised as a frame of its own.
+    const auto t = Clock::now();
+    const double s = std::sqrt(double(options.max_frame_pixels) / (double(image.cols) * image.rows));
+    const int w = std::max(1, int(image.cols * s)), h = std::max(1, int(image.rows * s));
+    cv::Mat smaller;
+    cv::resize(image, smaller, cv::Size(w, h), 0, 0, cv::INTER_AREA);
+    Recognition r = run(smaller, options, decode_ms + msSince(t));
+    toFramePixels(r, double(w) / image.cols, double(h) / image.rows, image);
+    return r;
+  }
   std::optional<Features> features;  // the full-size frame's, for the Fisher retry
   Recognition r = once(image, options, decode_ms, &features);
   // Voting only: the paper's pipeline (--mode paper) stays the paper's.
@@ -186,21 +264,7 @@ Recognition Recognizer::retryChecked(const cv::Mat& image, const RecognizeOption
     smaller = equalised;
   }
   Recognition second = once(smaller, options, msSince(t));
-  // Back to the frame's pixels (centres at integers: x = (x' + 0.5) / s - 0.5).
-  const double sx = double(w) / image.cols, sy = double(h) / image.rows;
-  const cv::Matx33d back(1 / sx, 0, 0.5 / sx - 0.5, 0, 1 / sy, 0.5 / sy - 0.5, 0, 0, 1);
-  const auto map = [&](std::array<cv::Point2f, 4>& corners) {
-    for (cv::Point2f& p : corners)
-      p = {float(back(0, 0) * p.x + back(0, 2)), float(back(1, 1) * p.y + back(1, 2))};
-  };
-  if (second.match) {
-    map(second.match->corners);
-    second.match->homography = back * second.match->homography;
-  }
-  for (Recognition::Candidate& c : second.candidates) map(c.corners);
-  second.frame_width = image.cols;
-  second.frame_height = image.rows;
-  second.scale = double(w) / image.cols;
+  toFramePixels(second, double(w) / image.cols, double(h) / image.rows, image);
   second.equalised = step.equalise;
   return second;
 }

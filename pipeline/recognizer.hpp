@@ -8,6 +8,7 @@
 #pragma once
 
 #include <array>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -121,6 +122,10 @@ struct RecognizeOptions {
   /// and none on the real sets; it answered no frame wrongly (README "Datasets, evaluation").
   /// Its cost, for frames without a match only: encoding, search and k more verifications.
   bool fisher_retry = true;
+  /// Frames of more pixels are downscaled to this many (aspect kept, INTER_AREA) before SIFT,
+  /// as a phone's client would, and the answer's corners mapped back to the frame's pixels:
+  /// the device's work, memory and set of kernels are bounded by it. 1920 x 1080 by default.
+  int64_t max_frame_pixels = 1920 * 1080;
   /// The retries in the order they are tried.
   std::vector<RetryStep> retries() const;
   /// These options with every retry off: the first try alone.
@@ -173,6 +178,11 @@ struct Recognition {
   std::vector<StageTime> device_times;
 };
 
+/// Makes, on every core at once, the kernels that the context's pipeline cache file lists (an
+/// earlier run's: Context::preloadKernels over the embedded shaders): a warm start then finds
+/// them made. Returns how many.
+size_t preloadListedKernels(Context& context);
+
 /// Not thread-safe: one recognize() at a time (the server runs one per in-flight pipeline).
 class Recognizer {
  public:
@@ -205,6 +215,14 @@ class Recognizer {
   FisherEncoder& encoder() { return *encoder_; }
 
   std::string backend() const;
+
+  /// Makes every device kernel that recognising frames of up to options.max_frame_pixels can
+  /// use, and runs each once (CPU drivers compile at the first dispatch), on generated frames:
+  /// afterwards no frame size compiles anything (Context::pipelinesCreated stays). Recognizers
+  /// of one context warming up at once share the work: this one takes share `part` of
+  /// `parts`. The CPU backend runs a recognition or two. `progress` (optional) hears each step.
+  void warmUp(const RecognizeOptions& options, int part = 0, int parts = 1,
+              const std::function<void(int done, int total)>& progress = {});
 
  private:
   Recognition run(const cv::Mat& image, const RecognizeOptions& options, double decode_ms);

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "index_builder/builder.hpp"
 #include "pipeline/recognizer.hpp"
@@ -110,6 +111,42 @@ TEST_F(RecognizerTest, VulkanRecognisesThemToo) {
     }
   }
   EXPECT_TRUE(Recognizer(*index, nullptr).recognize(photo(kFirstSeed, 5).query).device_times.empty());
+}
+
+// After warmUp no frame size makes a kernel: frames of many sizes and shapes (odd ones
+// among them, and one over max_frame_pixels, which is downscaled first) are recognised with
+// their corners in the frame's pixels, and the context's count of pipelines stays.
+TEST_F(RecognizerTest, AfterTheWarmUpNoFrameSizeMakesAKernel) {
+  Recognizer recognizer(*index, &context(), ExtractorPolicy::AllowOther);
+  RecognizeOptions o;
+  o.max_frame_pixels = 640 * 480;
+  recognizer.warmUp(o);
+  const uint64_t warm = context().pipelinesCreated();
+  EXPECT_GT(warm, 40u);
+  const std::vector<cv::Size> sizes = {{300, 400}, {400, 300}, {240, 427}, {427, 240}, {333, 333},
+                                       {517, 389}, {250, 301}, {640, 480}, {480, 640}, {960, 1280}};
+  for (size_t i = 0; i < sizes.size(); ++i) {
+    const uint64_t seed = kFirstSeed + i % kCovers;
+    const synth::WarpedPair pair = photo(seed, 40 + i);
+    cv::Matx33d to_frame;
+    const cv::Mat frame = test::fitIntoFrame(pair.query, sizes[i], to_frame);
+    const std::string what = std::to_string(frame.cols) + "x" + std::to_string(frame.rows);
+    const Recognition r = recognizer.recognize(frame, o);
+    ASSERT_TRUE(r.match) << what;
+    EXPECT_EQ(r.match->id, "cover" + std::to_string(seed - kFirstSeed)) << what;
+    EXPECT_EQ(r.frame_width, frame.cols);
+    if (frame.total() > size_t(o.max_frame_pixels)) {
+      EXPECT_LT(r.scale, 0.8) << what << ": downscaled first";
+    }
+    expectCornersNear(*r.match, to_frame * pair.H, what);
+    EXPECT_EQ(context().pipelinesCreated(), warm) << what;
+  }
+  // Frames no cover fits well in take the kernels of narrow rows and short columns.
+  for (const cv::Size size : {cv::Size(48, 500), cv::Size(500, 36), cv::Size(20, 20), cv::Size(1200, 300)}) {
+    cv::Matx33d to_frame;
+    recognizer.recognize(test::fitIntoFrame(photo(kFirstSeed, 3).query, size, to_frame), o);
+    EXPECT_EQ(context().pipelinesCreated(), warm) << size;
+  }
 }
 
 TEST_F(RecognizerTest, AnObjectNotInTheIndexIsNoMatch) {

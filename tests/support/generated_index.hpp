@@ -1,9 +1,12 @@
 // A small index of generated covers, as the recognition and server tests need one.
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <functional>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <string>
 #include <vector>
 
@@ -52,6 +55,22 @@ inline IndexFile writeIndexOf(const std::filesystem::path& dir, const std::vecto
   const std::string index = (dir / "index.jgi").string();
   writeIndex(index, buildIndex(sources, options, backend, {}, [](const std::string&) {}));
   return IndexFile::open(index);
+}
+
+/// `photo` scaled to fit a frame of `size` (aspect kept) and centred on grey, as a phone of
+/// another shape frames the same view; `to_frame` maps the photo's pixels to the frame's
+/// (pixel centres at integers).
+inline cv::Mat fitIntoFrame(const cv::Mat& photo, cv::Size size, cv::Matx33d& to_frame) {
+  const double s = std::min(double(size.width) / photo.cols, double(size.height) / photo.rows);
+  const int w = std::max(1, int(std::lround(photo.cols * s))),
+            h = std::max(1, int(std::lround(photo.rows * s)));
+  cv::Mat scaled, frame(size, photo.type(), cv::Scalar::all(128));
+  cv::resize(photo, scaled, cv::Size(w, h), 0, 0, s < 1 ? cv::INTER_AREA : cv::INTER_LINEAR);
+  const int ox = (size.width - w) / 2, oy = (size.height - h) / 2;
+  scaled.copyTo(frame(cv::Rect(ox, oy, w, h)));
+  const double sx = double(w) / photo.cols, sy = double(h) / photo.rows;
+  to_frame = cv::Matx33d(sx, 0, 0.5 * sx - 0.5 + ox, 0, sy, 0.5 * sy - 0.5 + oy, 0, 0, 1);
+  return frame;
 }
 
 /// writeIndexOf the covers cover(first_seed + i), i < count.

@@ -52,11 +52,16 @@ inline void addVerificationOptions(CLI::App& app, RecognizeOptions& options) {
 
 }  // namespace detail
 
-/// Adds the retries' and the verification's options, writing into `options`; call
-/// finishRecognizeOptions after parsing.
+/// Adds the retries', the verification's and the frame limit's options, writing into
+/// `options`; call finishRecognizeOptions after parsing.
 inline void addRecognizeOptions(CLI::App& app, RecognizeOptions& options) {
   detail::addRetryOptions(app, options);
   detail::addVerificationOptions(app, options);
+  app.add_option("--max-frame-pixels", options.max_frame_pixels,
+                 "frames of more pixels are downscaled to this many before feature extraction (the "
+                 "answer's corners stay in the frame's pixels)")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t(4096), int64_t(4096) * 4096));
 }
 
 /// "--equalised-retry-scales 0" means none; then checks every field (std::invalid_argument).
