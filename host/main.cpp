@@ -89,6 +89,16 @@ int main(int argc, char** argv) {
   app.add_option("--log-level", log_level, "error, warn, or info (info: one line per request)")
       ->capture_default_str()
       ->check(CLI::IsMember({"error", "warn", "info"}));
+  std::string pipeline_cache;
+  app.add_option("--pipeline-cache", pipeline_cache,
+                 "file the compiled device kernels persist in across restarts (written once warm; one "
+                 "written for another device or driver, or corrupt, is ignored with a warning). Default: "
+                 "pipelines-<device>.bin in $JAGUAR_PIPELINE_CACHE, else $XDG_CACHE_HOME/jaguar or "
+                 "~/.cache/jaguar; JAGUAR_PIPELINE_CACHE=off keeps none");
+  bool no_warm_up = false;
+  app.add_flag("--no-warm-up", no_warm_up,
+               "report ready at once and make kernels on first use (the first frame of each kind then "
+               "waits for them; for tests and debugging)");
   std::string token_file;
   app.add_option("--token-file", token_file,
                  "file whose first line is the bearer token for POST/DELETE /v1/images (or set "
@@ -97,6 +107,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   o.log_requests = log_level == "info";
   o.recognize.mode = parseMode(mode);
+  o.warm_up = !no_warm_up;
 
   try {
     tools::finishRecognizeOptions(o.recognize);
@@ -105,7 +116,9 @@ int main(int argc, char** argv) {
     std::unique_ptr<Context> context;
     if (backend != "cpu") {
       try {
-        context = std::make_unique<Context>();
+        ContextOptions context_options = ContextOptions::fromEnvironment();
+        if (!pipeline_cache.empty()) context_options.pipeline_cache_file = pipeline_cache;
+        context = std::make_unique<Context>(context_options);
       } catch (const std::exception& e) {
         if (backend == "vulkan") throw;
         if (log_level != "error")
@@ -127,10 +140,11 @@ int main(int argc, char** argv) {
       std::fprintf(
           stderr,
           "jaguar-server: %zu references from %s, backend %s, shortlist %s, k %d, updates %s; listening on "
-          "http://%s:%d\n",
+          "http://%s:%d%s\n",
           references, index_path.c_str(), context ? context->device().name.c_str() : "cpu",
           modeName(o.recognize.mode), o.recognize.k, o.admin_token.empty() ? "off" : "on (bearer token)",
-          o.host.c_str(), server.port());
+          o.host.c_str(), server.port(),
+          o.warm_up ? "; warming up (GET /readyz answers 200 once ready)" : "");
     std::signal(SIGINT, onSignal);
     std::signal(SIGTERM, onSignal);
     while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));

@@ -33,7 +33,8 @@ const double kLatencyBucketsMs[] = {1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 20
 
 // The path as a metric label: ids folded, unknown paths as "other" (bounded label values).
 std::string pathLabel(const std::string& path) {
-  if (path == "/v1/recognize" || path == "/v1/images" || path == "/healthz" || path == "/metrics")
+  if (path == "/v1/recognize" || path == "/v1/images" || path == "/healthz" || path == "/readyz" ||
+      path == "/metrics")
     return path;
   if (path.rfind("/v1/images/", 0) == 0) return "/v1/images/{id}";
   return "other";
@@ -115,6 +116,9 @@ RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Con
   const int n =
       options_.pipelines > 0 ? options_.pipelines : int(std::max(1u, std::thread::hardware_concurrency()));
   pipelines_ = n;
+  // A warm start: the kernels the last run made, made again on every core before the
+  // recognizers ask for theirs one by one.
+  if (context_ && options_.warm_up && context_->listedKernels() > 0) preloadListedKernels(*context_);
   for (int i = 0; i < n; ++i)
     idle_.push_back(std::make_unique<Pipeline>(
         Pipeline{current_, std::make_unique<Recognizer>(*current_, context, policy)}));
@@ -239,6 +243,26 @@ std::string idProblem(const std::string& id) {
 
 }  // namespace
 
+bool RecognitionServer::servingYet(httplib::Response& res) {
+  if (ready_) return true;
+  std::string failed;
+  {
+    std::lock_guard lock(ready_mutex_);
+    failed = warm_error_;
+  }
+  if (!failed.empty()) {
+    error(res, 503, "warm_up_failed", "the server could not make its kernels: " + failed);
+    return false;
+  }
+  res.set_header("Retry-After", "1");
+  const int done = warm_done_.load(), total = warm_total_.load();
+  error(res, 503, "warming_up",
+        "the server is making its kernels (warm-up" +
+            (total > 0 ? " step " + std::to_string(done) + " of " + std::to_string(total) : std::string()) +
+            "); retry shortly, or wait until GET /readyz answers 200");
+  return false;
+}
+
 void RecognitionServer::recognize(const httplib::Request& req, httplib::Response& res) {
   const auto t0 = Clock::now();
   const uint64_t id = next_request_++;
@@ -254,6 +278,7 @@ void RecognitionServer::recognize(const httplib::Request& req, httplib::Response
   }
   const std::span<const uint8_t> body = bytesOf(req.body);
   if (!acceptableImage(body, options_.max_pixels, res)) return;
+  if (!servingYet(res)) return;
   try {
     bool overloaded = false;
     Lease pipeline = acquire(overloaded);
@@ -359,6 +384,7 @@ void RecognitionServer::addImage(const httplib::Request& req, httplib::Response&
   const cv::Mat decoded = cv::imdecode(cv::Mat(1, int(image.size()), CV_8U, const_cast<char*>(image.data())),
                                        cv::IMREAD_UNCHANGED);
   if (decoded.empty()) return error(res, 400, "bad_image", "the image does not decode");
+  if (!servingYet(res)) return;
 
   bool overloaded = false;
   Lease pipeline(nullptr, Returner{this});  // its extractor and encoder
@@ -446,9 +472,30 @@ void RecognitionServer::routes() {
   s.Get("/healthz", [this](const httplib::Request&, httplib::Response& res) {
     reply(res, 200,
           {{"status", "ok"},
+           {"ready", ready()},
            {"references", index()->size()},
            {"backend", context_ ? "vulkan" : "cpu"},
            {"updates", !options_.admin_token.empty()}});
+  });
+  // Readiness (for load balancers and scripts): 503 with the reason until warm, then 200.
+  s.Get("/readyz", [this](const httplib::Request&, httplib::Response& res) {
+    const uint64_t created = context_ ? context_->pipelinesCreated() : 0;
+    if (ready()) {
+      reply(res, 200, {{"status", "ready"}, {"warm_up_s", warmUpSeconds()}, {"pipelines_created", created}});
+      return;
+    }
+    std::string failed;
+    {
+      std::lock_guard lock(ready_mutex_);
+      failed = warm_error_;
+    }
+    res.set_header("Retry-After", "1");
+    reply(res, 503,
+          {{"status", failed.empty() ? "warming_up" : "warm_up_failed"},
+           {"reason", failed.empty() ? "making and running every kernel recognitions can use" : failed},
+           {"steps_done", warm_done_.load()},
+           {"steps", warm_total_.load()},
+           {"pipelines_created", created}});
   });
   // Known paths with another method: 405 naming the allowed one.
   auto wrong = [](const char* allowed) {
@@ -460,7 +507,7 @@ void RecognitionServer::routes() {
   s.Get("/v1/recognize", wrong("POST"));
   s.Put("/v1/recognize", wrong("POST"));
   s.Delete("/v1/recognize", wrong("POST"));
-  for (const char* p : {"/healthz", "/metrics"}) {
+  for (const char* p : {"/healthz", "/readyz", "/metrics"}) {
     s.Post(p, wrong("GET"));
     s.Put(p, wrong("GET"));
     s.Delete(p, wrong("GET"));
@@ -543,6 +590,14 @@ std::string RecognitionServer::metricsText() {
   line("# HELP jaguar_pipelines_busy Recognition pipelines at work.");
   line("# TYPE jaguar_pipelines_busy gauge");
   line("jaguar_pipelines_busy " + std::to_string(busy));
+  line("# HELP jaguar_ready Whether the warm-up is done and recognitions are served (1) or not (0).");
+  line("# TYPE jaguar_ready gauge");
+  line(std::string("jaguar_ready ") + (ready() ? "1" : "0"));
+  line(
+      "# HELP jaguar_device_pipelines_created_total Device kernels compiled since start (none after ready).");
+  line("# TYPE jaguar_device_pipelines_created_total counter");
+  line("jaguar_device_pipelines_created_total " +
+       std::to_string(context_ ? context_->pipelinesCreated() : 0));
   return out;
 }
 
@@ -563,10 +618,84 @@ void RecognitionServer::start() {
   // The socket already listens (connections queue); wait until the loop accepts them.
   while (!http_->is_running() && !*ended) std::this_thread::sleep_for(std::chrono::milliseconds(1));
   if (*ended) throw std::runtime_error("the HTTP server stopped at once on port " + std::to_string(port_));
+  started_ = Clock::now();
+  if (!options_.warm_up) {
+    ready_ = true;
+    return;
+  }
+  warm_thread_ = std::thread([this] { warmUp(); });
+}
+
+void RecognitionServer::warmUp() {
+  // Every pipeline is idle until ready (requests are refused before): each warms a share, at
+  // once, so that a second core shortens what a cold start spends compiling.
+  std::vector<Pipeline*> pipelines;
+  {
+    std::lock_guard lock(mutex_);
+    for (auto& p : idle_) pipelines.push_back(p.get());
+  }
+  const int n = int(pipelines.size());
+  std::vector<int> done(size_t(n), 0), total(size_t(n), 0);
+  std::mutex progress_mutex;
+  std::string failure;
+  std::vector<std::thread> threads;
+  for (int i = 0; i < n; ++i)
+    threads.emplace_back([&, i] {
+      try {
+        pipelines[size_t(i)]->recognizer->warmUp(options_.recognize, i, n, [&](int d, int t) {
+          if (stopping_) throw std::runtime_error("stopped");
+          std::lock_guard lock(progress_mutex);
+          done[size_t(i)] = d;
+          total[size_t(i)] = t;
+          int all_done = 0, all = 0;
+          for (int j = 0; j < n; ++j) all_done += done[size_t(j)], all += total[size_t(j)];
+          warm_done_ = all_done;
+          warm_total_ = all;
+        });
+      } catch (const std::exception& e) {
+        std::lock_guard lock(progress_mutex);
+        if (failure.empty()) failure = e.what();
+      }
+    });
+  for (std::thread& t : threads) t.join();
+  if (stopping_) return;
+  // Persisted now, so that a crash later still leaves the next start a warm cache.
+  if (failure.empty() && context_) context_->savePipelineCache();
+  const double seconds = std::chrono::duration<double>(Clock::now() - started_).count();
+  {
+    std::lock_guard lock(ready_mutex_);
+    warm_seconds_ = seconds;
+    warm_error_ = failure;
+    if (failure.empty()) ready_ = true;
+  }
+  ready_changed_.notify_all();
+  const unsigned long long kernels = context_ ? context_->pipelinesCreated() : 0;
+  if (!failure.empty())
+    std::fprintf(stderr, "jaguar-server: error: the warm-up failed after %.1f s: %s\n", seconds,
+                 failure.c_str());
+  else if (options_.log_requests)
+    std::fprintf(stderr, "jaguar-server: ready in %.1f s (%llu device kernels made)\n", seconds, kernels);
+}
+
+bool RecognitionServer::waitUntilReady() {
+  std::unique_lock lock(ready_mutex_);
+  ready_changed_.wait(lock, [&] { return ready_ || !warm_error_.empty() || stopping_; });
+  return ready_;
+}
+
+double RecognitionServer::warmUpSeconds() const {
+  std::lock_guard lock(ready_mutex_);
+  return warm_seconds_;
 }
 
 void RecognitionServer::stop() {
   if (!http_) return;
+  {
+    std::lock_guard lock(ready_mutex_);
+    stopping_ = true;
+  }
+  ready_changed_.notify_all();
+  if (warm_thread_.joinable()) warm_thread_.join();  // the warm-up ends at its next step
   http_->stop();  // stops accepting; the thread pool finishes the requests in flight
   if (thread_.joinable()) thread_.join();
 }

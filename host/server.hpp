@@ -2,6 +2,7 @@
 #pragma once
 
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <map>
 #include <memory>
@@ -47,6 +48,10 @@ struct ServerOptions {
   /// Every request's recognition settings (shortlist mode, k, min_inliers); a request's query
   /// parameters mode, k and min_inliers override them.
   RecognizeOptions recognize;
+  /// Before it reports ready (GET /readyz), the server makes and runs every kernel its
+  /// recognitions can use (Recognizer::warmUp), so that no frame size stalls a request; until
+  /// then recognitions and updates answer 503. Off: ready at once, kernels made on first use.
+  bool warm_up = true;
   void check() const;
 };
 
@@ -63,8 +68,15 @@ class RecognitionServer {
                     const ServerOptions& options);
   ~RecognitionServer();
 
-  /// Binds (throws std::runtime_error when it cannot) and serves on a thread of its own.
+  /// Binds (throws std::runtime_error when it cannot) and serves on a thread of its own; the
+  /// warm-up (ServerOptions::warm_up) runs on threads of its own meanwhile.
   void start();
+  /// Whether the warm-up is done (recognitions are served).
+  bool ready() const { return ready_.load(); }
+  /// Blocks until ready (true), or until the warm-up failed or the server stopped (false).
+  bool waitUntilReady();
+  /// Seconds from start() to ready (0 before).
+  double warmUpSeconds() const;
   /// Stops accepting, lets requests in flight finish, joins.
   void stop();
   int port() const { return port_; }
@@ -89,6 +101,10 @@ class RecognitionServer {
   /// busy and the queue is full.
   Lease acquire(bool& overloaded);
   void routes();
+  /// Makes every pipeline warm (all at once, sharing the work), then ready.
+  void warmUp();
+  /// False (with a 503 set) while warming up.
+  bool servingYet(httplib::Response& res);
   void recognize(const httplib::Request& req, httplib::Response& res);
   bool authorised(const httplib::Request& req, httplib::Response& res) const;
   void addImage(const httplib::Request& req, httplib::Response& res);
@@ -124,6 +140,16 @@ class RecognitionServer {
   };
   std::map<std::string, Histogram> stages_;
   int pipelines_ = 0;  // in all; those not in idle_ are lent out
+
+  // Readiness: the warm-up's thread, its progress (steps done of total), its failure.
+  std::thread warm_thread_;
+  std::atomic<bool> ready_{false}, stopping_{false};
+  std::atomic<int> warm_done_{0}, warm_total_{0};
+  std::chrono::steady_clock::time_point started_;
+  double warm_seconds_ = 0;  // under ready_mutex_
+  std::string warm_error_;   // under ready_mutex_
+  mutable std::mutex ready_mutex_;
+  std::condition_variable ready_changed_;
 };
 
 }  // namespace jaguar

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # One command from a fresh Debian 12 machine to the main program: installs the packages,
 # builds, makes a small synthetic index (20 generated covers) and a photo-like query of one,
-# and starts jaguar-server on it. Extra arguments go to the server (try --help, --port).
+# starts jaguar-server on it and waits until it is ready (its kernels made: GET /readyz).
+# Extra arguments go to the server (try --help, --port).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -17,17 +18,42 @@ token="$demo/admin-token"
 if [ ! -s "$token" ]; then
   (umask 077 && head -c 16 /dev/urandom | od -An -tx1 | tr -d ' \n' >"$token")
 fi
+for arg in "$@"; do
+  case "$arg" in -h | --help | --version) exec ./build/host/jaguar-server "$@" ;; esac
+done
 port=8080
 args=("$@")
 for ((i = 0; i < ${#args[@]}; i++)); do
-  [ "${args[$i]}" = "--port" ] && [ $((i + 1)) -lt ${#args[@]} ] && port="${args[$((i + 1))]}"
+  case "${args[$i]}" in
+    --port) [ $((i + 1)) -lt ${#args[@]} ] && port="${args[$((i + 1))]}" ;;
+    --port=*) port="${args[$i]#--port=}" ;;
+  esac
+done
+
+./build/host/jaguar-server --index "$demo/demo.jgi" --token-file "$token" "$@" &
+server=$!
+trap 'kill -TERM "$server" 2>/dev/null; wait "$server"; exit' INT TERM
+# Ready: GET /readyz answers 200 once every kernel is made (the first start compiles them, a
+# later one reads them from the pipeline cache).
+ready() {
+  { exec 3<>"/dev/tcp/127.0.0.1/$port"; } 2>/dev/null || return 1
+  printf 'GET /readyz HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n' >&3
+  local status
+  status=$(head -n 1 <&3)
+  exec 3>&-
+  [[ "$status" == "HTTP/1.1 200"* ]]
+}
+echo "run.sh: waiting for the server to be ready (the first start compiles its kernels: up to a minute on a CPU)"
+until ready; do
+  kill -0 "$server" 2>/dev/null || { wait "$server"; exit $?; }
+  sleep 0.5
 done
 echo
-echo "In another terminal, recognise the sample query ($demo/query.jpg shows cover-07):"
+echo "Ready. In another terminal, recognise the sample query ($demo/query.jpg shows cover-07):"
 echo "  curl -H 'Content-Type: image/jpeg' --data-binary @$demo/query.jpg http://127.0.0.1:$port/v1/recognize"
 echo "Add a reference (token in $token), then remove it:"
 echo "  curl -H \"Authorization: Bearer \$(cat $token)\" -F image=@$demo/new-cover.png -F id=my-cover \\"
 echo "       -F name='My cover' -F 'metadata={\"price\": 3}' http://127.0.0.1:$port/v1/images"
 echo "  curl -X DELETE -H \"Authorization: Bearer \$(cat $token)\" http://127.0.0.1:$port/v1/images/my-cover"
 echo
-exec ./build/host/jaguar-server --index "$demo/demo.jgi" --token-file "$token" "$@"
+wait "$server"

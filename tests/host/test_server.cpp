@@ -7,10 +7,12 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <thread>
 
 #include "host/server.hpp"
 #include "tests/support/generated_index.hpp"
+#include "tests/support/vulkan_test.hpp"
 #include "tools/synth/synthetic_image.hpp"
 
 // After Eigen: httplib.h pulls in <resolv.h>, whose _res macro breaks Eigen's headers.
@@ -65,6 +67,7 @@ class ServerTest : public ::testing::Test {
     server = std::make_unique<RecognitionServer>(served ? served : index, nullptr,
                                                  ExtractorPolicy::RequireSame, o);
     server->start();
+    ASSERT_TRUE(server->waitUntilReady());
   }
   httplib::Client client() const {
     httplib::Client c("127.0.0.1", server->port());
@@ -80,6 +83,94 @@ class ServerTest : public ::testing::Test {
   std::shared_ptr<const IndexFile> served;  // when set, served instead of `index`
   std::unique_ptr<RecognitionServer> server;
 };
+
+// The server on the device: not ready (503 with the reason, recognitions refused) until its
+// warm-up has made and run every kernel; then ready, and frames of many sizes make none.
+class VulkanServerTest : public test::VulkanTest {
+ protected:
+  static void SetUpTestSuite() {
+    dir = std::filesystem::temp_directory_path() / ("jaguar_vulkan_server_" + std::to_string(::getpid()));
+    index = std::make_shared<const IndexFile>(test::writeGeneratedIndex(dir, kCovers, kFirstSeed, cover));
+  }
+  static void TearDownTestSuite() {
+    index.reset();
+    std::filesystem::remove_all(dir);
+  }
+  static inline std::filesystem::path dir;
+  static inline std::shared_ptr<const IndexFile> index;
+};
+
+// A counter's value in the metrics page.
+double metric(const std::string& page, const std::string& name) {
+  const size_t at = page.find("\n" + name + " ");
+  return at == std::string::npos ? -1 : std::atof(page.c_str() + at + name.size() + 2);
+}
+
+TEST_F(VulkanServerTest, ReadyOnlyOnceWarmAndThenNoFrameSizeMakesAKernel) {
+  ServerOptions o;
+  o.port = 0;
+  o.log_requests = false;
+  o.pipelines = 2;
+  o.recognize.max_frame_pixels = 400 * 300;
+  RecognitionServer server(index, &context(), ExtractorPolicy::AllowOther, o);
+  server.start();
+  httplib::Client c("127.0.0.1", server.port());
+  c.set_read_timeout(120, 0);
+  // The warm-up makes some 60 kernels: the first answers come long before it ends.
+  const auto early = c.Get("/readyz");
+  ASSERT_TRUE(early);
+  EXPECT_EQ(early->status, 503);
+  const json reason = json::parse(early->body);
+  EXPECT_EQ(reason["status"], "warming_up");
+  EXPECT_FALSE(reason["reason"].get<std::string>().empty());
+  const std::string jpeg = photo(kFirstSeed, 40).first;
+  const auto refused = c.Post("/v1/recognize", jpeg, "image/jpeg");
+  ASSERT_TRUE(refused);
+  if (!server.ready()) {
+    EXPECT_EQ(refused->status, 503);
+    EXPECT_EQ(refused->get_header_value("X-Error-Kind"), "warming_up");
+    EXPECT_EQ(refused->get_header_value("Retry-After"), "1");
+  }
+  const auto health = c.Get("/healthz");  // liveness all along
+  ASSERT_TRUE(health);
+  EXPECT_EQ(health->status, 200);
+
+  ASSERT_TRUE(server.waitUntilReady());
+  const auto ready = c.Get("/readyz");
+  ASSERT_TRUE(ready);
+  EXPECT_EQ(ready->status, 200);
+  const auto metrics = c.Get("/metrics");
+  ASSERT_TRUE(metrics);
+  EXPECT_EQ(metric(metrics->body, "jaguar_ready"), 1);
+  const double kernels = metric(metrics->body, "jaguar_device_pipelines_created_total");
+  EXPECT_EQ(kernels, double(context().pipelinesCreated()));
+  EXPECT_EQ(json::parse(ready->body)["pipelines_created"].get<double>(), kernels);
+  const std::vector<cv::Size> sizes = {{240, 320}, {320, 240}, {200, 356}, {356, 200},
+                                       {277, 277}, {301, 401}, {640, 480}};
+  for (size_t i = 0; i < sizes.size(); ++i) {
+    const int cover_index = int(i % kCovers);
+    std::vector<uint8_t> bytes;
+    {
+      const std::string original = photo(kFirstSeed + uint64_t(cover_index), 60 + i).first;
+      const cv::Mat decoded = cv::imdecode(
+          cv::Mat(1, int(original.size()), CV_8U, const_cast<char*>(original.data())), cv::IMREAD_COLOR);
+      cv::Matx33d to_frame;
+      cv::imencode(".jpg", test::fitIntoFrame(decoded, sizes[i], to_frame), bytes,
+                   {cv::IMWRITE_JPEG_QUALITY, 90});
+    }
+    const auto res = c.Post("/v1/recognize", std::string(bytes.begin(), bytes.end()), "image/jpeg");
+    ASSERT_TRUE(res);
+    ASSERT_EQ(res->status, 200) << res->body;
+    const json j = json::parse(res->body);
+    ASSERT_FALSE(j["match"].is_null()) << sizes[i] << ": " << res->body;
+    EXPECT_EQ(j["match"]["id"], "cover" + std::to_string(cover_index)) << sizes[i];
+  }
+  const auto after = c.Get("/metrics");
+  ASSERT_TRUE(after);
+  EXPECT_EQ(metric(after->body, "jaguar_device_pipelines_created_total"), kernels);
+  EXPECT_EQ(double(context().pipelinesCreated()), kernels);
+  server.stop();
+}
 
 TEST_F(ServerTest, RecognisesPhotosWithCornersWithinThreePixels) {
   start();
@@ -174,6 +265,22 @@ TEST_F(ServerTest, BadInputsGetTheirStatusAndTheServerGoesOn) {
   res = post(c, jpeg);
   ASSERT_TRUE(res);
   EXPECT_EQ(json::parse(res->body)["match"]["id"], "cover0");
+}
+
+TEST_F(ServerTest, ReadinessIsReportedOnceWarm) {
+  start();  // waits until ready
+  httplib::Client c = client();
+  const auto ready = c.Get("/readyz");
+  ASSERT_TRUE(ready);
+  EXPECT_EQ(ready->status, 200);
+  EXPECT_EQ(json::parse(ready->body)["status"], "ready");
+  EXPECT_EQ(json::parse(ready->body)["pipelines_created"], 0);  // the CPU backend has no kernels
+  const auto health = c.Get("/healthz");
+  ASSERT_TRUE(health);
+  EXPECT_EQ(json::parse(health->body)["ready"], true);
+  const auto wrong = c.Post("/readyz", "", "text/plain");
+  ASSERT_TRUE(wrong);
+  EXPECT_EQ(wrong->status, 405);
 }
 
 TEST_F(ServerTest, ListsImages) {

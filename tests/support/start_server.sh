@@ -1,16 +1,31 @@
 # Sourced by the shell tests: start_server SERVER INDEX starts jaguar-server (CPU backend) on
-# a free port, its stderr in $log; sets $pid and $port, or fails showing the log.
+# a free port, its stderr in $log, and waits until GET /readyz answers 200; sets $pid and
+# $port, or fails showing the log.
 start_server() {
   log=$(mktemp)
   "$1" --index "$2" --port 0 --backend cpu 2>"$log" &
   pid=$!
   port=
-  for _ in $(seq 1 200); do
+  for _ in $(seq 1 600); do
     port=$(sed -n 's/.*listening on http:\/\/127.0.0.1:\([0-9]*\).*/\1/p' "$log")
-    [ -n "$port" ] && return 0
+    [ -n "$port" ] && break
     sleep 0.05
   done
-  echo "server did not start:"
+  if [ -z "$port" ]; then
+    echo "server did not start:"
+    cat "$log"
+    return 1
+  fi
+  for _ in $(seq 1 1200); do
+    if { exec 9<>"/dev/tcp/127.0.0.1/$port"; } 2>/dev/null; then
+      printf 'GET /readyz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n' >&9
+      status=$(head -n 1 <&9)
+      exec 9>&-
+      [[ "$status" == "HTTP/1.1 200"* ]] && return 0
+    fi
+    sleep 0.05
+  done
+  echo "server not ready within 60 s:"
   cat "$log"
   return 1
 }
