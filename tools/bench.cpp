@@ -24,6 +24,7 @@
 #include "tools/bench_encode.hpp"
 #include "tools/bench_load.hpp"
 #include "tools/bench_search.hpp"
+#include "tools/bench_stream.hpp"
 #include "tools/common/tool_common.hpp"
 #include "tools/synth/synthetic_image.hpp"
 
@@ -417,6 +418,8 @@ int main(int argc, char** argv) {
   CLI::App* latency = bench::addLatencyCommand(app, latency_args);
   bench::ScalingArgs scaling_args;
   CLI::App* scaling = bench::addScalingCommand(app, scaling_args);
+  bench::StreamArgs stream_args;
+  CLI::App* stream = bench::addStreamCommand(app, stream_args);
   CLI11_PARSE(app, argc, argv);
 
   return tools::runMain("jaguar-bench", [&] {
@@ -428,6 +431,7 @@ int main(int argc, char** argv) {
     if (*load) return bench::runLoad(load_args);
     if (*latency) return bench::runLatency(latency_args);
     if (*scaling) return bench::runScaling(scaling_args);
+    if (*stream) return bench::runStream(stream_args);
     return 1;
   });
 }

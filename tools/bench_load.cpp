@@ -25,6 +25,7 @@
 
 #include "host/server.hpp"
 #include "runtime/sequence.hpp"
+#include "tools/bench_server.hpp"
 #include "tools/common/labelled_queries.hpp"
 #include "tools/common/plot.hpp"
 #include "tools/common/recognize_options.hpp"
@@ -107,6 +108,7 @@ std::unique_ptr<RecognitionServer> startServer(std::shared_ptr<const IndexFile> 
   auto server =
       std::make_unique<RecognitionServer>(std::move(index), context, ExtractorPolicy::AllowOther, o);
   server->start();
+  if (!server->waitUntilReady()) throw std::runtime_error("the server's warm-up failed");
   return server;
 }
 
@@ -128,19 +130,6 @@ struct Row {
   int correct = 0, wrong = 0, errors = 0;
   double throughput() const { return seconds > 0 ? requests / seconds : 0; }
 };
-
-// Nearest-rank percentile of a sorted sample.
-double percentile(const std::vector<double>& sorted, double p) {
-  if (sorted.empty()) return 0;
-  const size_t rank = size_t(std::ceil(p / 100.0 * double(sorted.size())));
-  return sorted[std::min(sorted.size() - 1, rank == 0 ? 0 : rank - 1)];
-}
-
-double mean(const std::vector<double>& v) {
-  double s = 0;
-  for (double x : v) s += x;
-  return v.empty() ? 0 : s / double(v.size());
-}
 
 // `requests` requests (query (first + i) % n) from `clients` threads, each with one keep-alive
 // connection to ports[client % ports.size()].
@@ -215,14 +204,6 @@ std::vector<Query> loadQueries(const std::vector<std::string>& sources, const st
     queries.push_back({std::move(bytes), png ? "image/png" : "image/jpeg", q.reference});
   }
   return queries;
-}
-
-double stddev(const std::vector<double>& v) {
-  if (v.size() < 2) return 0;
-  const double m = mean(v);
-  double s = 0;
-  for (double x : v) s += (x - m) * (x - m);
-  return std::sqrt(s / double(v.size() - 1));
 }
 
 std::string meanStd(const std::vector<double>& v) {
@@ -501,65 +482,6 @@ int runLatency(const LatencyArgs& a) {
   return 0;
 }
 
-namespace {
-
-// A jaguar-server process on an ephemeral port: started, its port read from its log, stopped
-// with SIGTERM.
-class ServerProcess {
- public:
-  ServerProcess(const std::string& program, const std::vector<std::string>& args) {
-    char name[] = "/tmp/jaguar-bench-server-XXXXXX";
-    const int fd = ::mkstemp(name);
-    if (fd < 0) throw std::runtime_error("cannot create a log file in /tmp");
-    log_ = name;
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      ::dup2(fd, STDERR_FILENO);
-      std::vector<char*> argv = {const_cast<char*>(program.c_str())};
-      for (const std::string& s : args) argv.push_back(const_cast<char*>(s.c_str()));
-      argv.push_back(nullptr);
-      ::execv(program.c_str(), argv.data());
-      std::_Exit(127);
-    }
-    ::close(fd);
-    for (int i = 0; i < 1200 && port_ == 0; ++i) {  // up to 60 s (a cold pipeline cache)
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-      std::ifstream in(log_);
-      const std::string text((std::istreambuf_iterator<char>(in)), {});
-      const size_t at = text.find("listening on http://127.0.0.1:");
-      if (at != std::string::npos) port_ = std::atoi(text.c_str() + at + 30);
-      if (text.find("error:") != std::string::npos) throw std::runtime_error(program + " failed: " + text);
-    }
-    if (port_ == 0) throw std::runtime_error(program + " did not start within 60 s (log: " + log_ + ")");
-  }
-  ~ServerProcess() {
-    if (pid_ > 0) {
-      ::kill(pid_, SIGTERM);
-      int status = 0;
-      ::waitpid(pid_, &status, 0);
-    }
-    std::remove(log_.c_str());
-  }
-  int port() const { return port_; }
-
- private:
-  pid_t pid_ = -1;
-  int port_ = 0;
-  std::string log_;
-};
-
-std::string siblingServer() {
-  char self[4096];
-  const ssize_t n = ::readlink("/proc/self/exe", self, sizeof self - 1);
-  if (n <= 0) return "jaguar-server";
-  self[n] = 0;
-  const std::filesystem::path p =
-      std::filesystem::path(self).parent_path().parent_path() / "host" / "jaguar-server";
-  return std::filesystem::exists(p) ? p.string() : "jaguar-server";
-}
-
-}  // namespace
-
 CLI::App* addScalingCommand(CLI::App& app, ScalingArgs& a) {
   CLI::App* cmd = app.add_subcommand(
       "scaling",
@@ -615,6 +537,7 @@ int runScaling(const ScalingArgs& a) {
             program,
             std::vector<std::string>{"--index", a.index, "--port", "0", "--pipelines", "1", "--backend",
                                      a.backend, "--allow-other-extractor", "--log-level", "info"}));
+        servers.back()->waitReady();
         ports.push_back(servers.back()->port());
         drive("127.0.0.1", {ports.back()}, queries, labelled, 1, 1, 1);  // warm-up
       }
