@@ -124,8 +124,10 @@ struct RecognizeOptions {
   bool fisher_retry = true;
   /// Frames of more pixels are downscaled to this many (aspect kept, INTER_AREA) before SIFT,
   /// as a phone's client would, and the answer's corners mapped back to the frame's pixels:
-  /// the device's work, memory and set of kernels are bounded by it. 1920 x 1080 by default.
-  int64_t max_frame_pixels = 1920 * 1080;
+  /// the device's work, memory and set of kernels are bounded by it. 640 x 480 by default: on
+  /// the shared photos (800 x 600) recognition at 640 x 480 is as accurate as at their own
+  /// size, for about half the time (docs/accuracy.md).
+  int64_t max_frame_pixels = 640 * 480;
   /// The retries in the order they are tried.
   std::vector<RetryStep> retries() const;
   /// These options with every retry off: the first try alone.

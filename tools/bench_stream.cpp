@@ -80,7 +80,9 @@ double metric(const std::string& page, const std::string& name) {
 struct Row {
   std::string backend;
   double cold_s = 0, cached_s = 0;
-  std::vector<double> latency_ms;
+  std::vector<double> latency_ms;   // sorted once the stream is done
+  std::vector<double> frame_ms;     // in stream order
+  std::vector<bool> frame_matched;  // in stream order
   double kernels_at_ready = 0, kernels_after = 0;
   int correct = 0, labelled = 0, errors = 0;
 };
@@ -110,6 +112,9 @@ CLI::App* addStreamCommand(CLI::App& app, StreamArgs& a) {
   cmd->add_option("--pipelines", a.pipelines, "the server's --pipelines (0: one per core)")
       ->capture_default_str();
   cmd->add_option("--server", a.server, "the jaguar-server program (default: the one built beside this)");
+  cmd->add_option("--server-arg", a.server_args,
+                  "an argument for each jaguar-server (repeat it: --server-arg=--max-frame-pixels "
+                  "--server-arg=307200)");
   cmd->add_option("--json", a.json, "also write the rows to this JSON file");
   cmd->footer(
       "Each server runs with --pipeline-cache in a fresh temporary folder (the driver's own disk cache "
@@ -162,13 +167,15 @@ int runStream(const StreamArgs& a) {
                                            "--pipeline-cache",
                                            (dir / "pipelines.bin").string(),
                                            "--allow-other-extractor"};
+    std::vector<std::string> all_args = args;
+    all_args.insert(all_args.end(), a.server_args.begin(), a.server_args.end());
     std::fprintf(stderr, "  %s: cold start ...\n", backend.c_str());
     {
-      ServerProcess cold(program, args, 60, true);
+      ServerProcess cold(program, all_args, 60, true);
       row.cold_s = cold.waitReady();
     }
     std::fprintf(stderr, "  %s: start with the cache file (%.1f s cold) ...\n", backend.c_str(), row.cold_s);
-    ServerProcess server(program, args, 60, true);
+    ServerProcess server(program, all_args, 60, true);
     row.cached_s = server.waitReady();
     httplib::Client c("127.0.0.1", server.port());
     c.set_keep_alive(true);
@@ -187,14 +194,21 @@ int runStream(const StreamArgs& a) {
       const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
       if (!res || res->status != 200) {
         ++row.errors;
+        row.frame_ms.push_back(-1);
+        row.frame_matched.push_back(false);
         continue;
       }
       row.latency_ms.push_back(ms);
-      if (!f.reference.empty() || labelled) {
-        const json j = json::parse(res->body);
-        const std::string got = j["match"].is_null() ? "" : j["match"]["id"].get<std::string>();
+      row.frame_ms.push_back(ms);
+      const json j = json::parse(res->body);
+      row.frame_matched.push_back(!j["match"].is_null());
+      if (labelled) {
+        // A label names a reference by id or by name (its file name, for indexed folders).
+        const bool none = j["match"].is_null();
+        const std::string id = none ? "" : j["match"]["id"].get<std::string>(),
+                          name = none ? "" : j["match"]["name"].get<std::string>();
         ++row.labelled;
-        row.correct += got == f.reference;
+        row.correct += f.reference.empty() ? none : (id == f.reference || name == f.reference);
       }
     }
     row.kernels_after = kernels();
@@ -239,6 +253,38 @@ int runStream(const StreamArgs& a) {
                            {"errors", r.errors}});
   }
   tools::printTable(table);
+  // Where the time goes: each size's frames, matched or not (a frame without a match takes
+  // every retry).
+  std::printf("\nby frame size (ms, median of the frames with a match / without)\n");
+  std::vector<std::vector<std::string>> by_size = {{"size"}};
+  for (const Row& r : rows) {
+    by_size[0].push_back(r.backend + " matched");
+    by_size[0].push_back(r.backend + " none");
+  }
+  for (size_t k = 0; k < sizes.size(); ++k) {
+    std::vector<std::string> line = {std::to_string(sizes[k].width) + "x" + std::to_string(sizes[k].height)};
+    for (const Row& r : rows) {
+      std::vector<double> hit, miss;
+      for (size_t i = k; i < r.frame_ms.size(); i += sizes.size())
+        if (r.frame_ms[i] >= 0) (r.frame_matched[i] ? hit : miss).push_back(r.frame_ms[i]);
+      const auto cell = [](const std::vector<double>& v) {
+        return v.empty() ? std::string("-")
+                         : tools::fixed(tools::median(v), 1) + " (" + std::to_string(v.size()) + ")";
+      };
+      line.push_back(cell(hit));
+      line.push_back(cell(miss));
+    }
+    by_size.push_back(line);
+  }
+  tools::printTable(by_size);
+  for (size_t i = 0; i < rows.size(); ++i) {
+    json frames_json = json::array();
+    for (size_t k = 0; k < rows[i].frame_ms.size(); ++k)
+      frames_json.push_back({{"size", {frames[k].size.width, frames[k].size.height}},
+                             {"ms", rows[i].frame_ms[k]},
+                             {"matched", bool(rows[i].frame_matched[k])}});
+    out["rows"][i]["frames"] = frames_json;
+  }
   if (!a.json.empty()) {
     std::ofstream f(a.json);
     f << out.dump(2) << "\n";

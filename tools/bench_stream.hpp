@@ -20,6 +20,7 @@ struct StreamArgs {
   std::string backends = "cpu,vulkan";
   int pipelines = 0;
   std::string server, json;
+  std::vector<std::string> server_args;  // passed on to each jaguar-server
 };
 CLI::App* addStreamCommand(CLI::App& app, StreamArgs& args);
 int runStream(const StreamArgs& args);
