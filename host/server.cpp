@@ -1,9 +1,13 @@
 #include "host/server.hpp"
 
+#include "host/answer_json.hpp"
+#include "host/image_check.hpp"
+#include "host/metrics.hpp"
 #include "index_builder/builder.hpp"
 
 // After Eigen: httplib.h pulls in <resolv.h>, whose _res macro breaks Eigen's headers.
 #include <httplib.h>
+#include <sys/socket.h>
 
 #include <algorithm>
 #include <chrono>
@@ -16,6 +20,9 @@ namespace jaguar {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+// Connections the kernel holds for the accept loop.
+constexpr int kListenBacklog = 1024;
 using nlohmann::json;
 
 void reply(httplib::Response& res, int status, const json& body) {
@@ -26,38 +33,6 @@ void reply(httplib::Response& res, int status, const json& body) {
 void error(httplib::Response& res, int status, const std::string& kind, const std::string& message) {
   reply(res, status, {{"error", {{"kind", kind}, {"message", message}}}});
   res.set_header("X-Error-Kind", kind);  // for the metrics (countRequest)
-}
-
-// Upper bounds (ms) of the latency histogram buckets.
-const double kLatencyBucketsMs[] = {1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000};
-
-// The path as a metric label: ids folded, unknown paths as "other" (bounded label values).
-std::string pathLabel(const std::string& path) {
-  if (path == "/v1/recognize" || path == "/v1/images" || path == "/healthz" || path == "/readyz" ||
-      path == "/metrics")
-    return path;
-  if (path.rfind("/v1/images/", 0) == 0) return "/v1/images/{id}";
-  return "other";
-}
-
-uint32_t bigEndian(const uint8_t* p, int bytes) {
-  uint32_t v = 0;
-  for (int i = 0; i < bytes; ++i) v = (v << 8) | p[i];
-  return v;
-}
-
-// Whether a JPEG ends with its end-of-image marker and a PNG with its IEND chunk (within a
-// little trailing padding): decoders fill a truncated image with grey rather than fail.
-bool looksComplete(std::span<const uint8_t> b) {
-  const size_t tail = std::min<size_t>(b.size(), 4096);
-  if (b.size() >= 2 && b[0] == 0xFF && b[1] == 0xD8) {
-    for (size_t i = b.size() - tail; i + 1 < b.size(); ++i)
-      if (b[i] == 0xFF && b[i + 1] == 0xD9) return true;
-    return false;
-  }
-  static const char iend[] = "IEND";
-  return std::search(b.end() - std::ptrdiff_t(std::min<size_t>(tail, 64)), b.end(), iend, iend + 4) !=
-         b.end();
 }
 
 }  // namespace
@@ -71,41 +46,6 @@ void ServerOptions::check() const {
   if (max_pixels < 256) throw std::invalid_argument("max_pixels must be at least 256");
   if (read_timeout_s < 1) throw std::invalid_argument("read_timeout_s must be at least 1");
   if (idle_timeout_s < 1) throw std::invalid_argument("idle_timeout_s must be at least 1");
-}
-
-bool imageDimensions(std::span<const uint8_t> b, int64_t& width, int64_t& height) {
-  static const uint8_t png[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1A, '\n'};
-  if (b.size() >= 24 && std::equal(png, png + 8, b.begin())) {
-    if (!std::equal(b.begin() + 12, b.begin() + 16, "IHDR")) return false;
-    width = bigEndian(&b[16], 4);
-    height = bigEndian(&b[20], 4);
-    return true;
-  }
-  if (b.size() < 4 || b[0] != 0xFF || b[1] != 0xD8) return false;
-  size_t i = 2;
-  while (i + 4 <= b.size()) {
-    if (b[i] != 0xFF) return false;
-    const uint8_t marker = b[i + 1];
-    if (marker == 0xFF) {  // fill byte
-      ++i;
-      continue;
-    }
-    if (marker == 0x01 || (marker >= 0xD0 && marker <= 0xD7)) {  // no length
-      i += 2;
-      continue;
-    }
-    const size_t length = bigEndian(&b[i + 2], 2);
-    const bool sof = marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 && marker != 0xCC;
-    if (sof) {
-      if (i + 9 > b.size()) return false;
-      height = bigEndian(&b[i + 5], 2);
-      width = bigEndian(&b[i + 7], 2);
-      return true;
-    }
-    if (marker == 0xDA || length < 2) return false;  // scan data before any frame header
-    i += 2 + length;
-  }
-  return false;
 }
 
 RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Context* context,
@@ -134,6 +74,14 @@ RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Con
   // Headers and body go out in separate writes: without this, Nagle's algorithm holds the body
   // for the client's delayed ACK (~40 ms a response on Linux loopback, measured).
   http_->set_tcp_nodelay(true);
+  // The listening socket: SO_REUSEADDR (a restart binds at once) but not the library's
+  // SO_REUSEPORT, with which a second server bound the same port and took half its
+  // connections; kept to widen its backlog in start().
+  http_->set_socket_options([this](socket_t sock) {
+    int yes = 1;
+    ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+    listen_socket_ = sock;
+  });
   routes();
 }
 
@@ -172,6 +120,17 @@ RecognitionServer::Lease RecognitionServer::acquire(bool& overloaded) {
   return p;
 }
 
+RecognitionServer::Hold RecognitionServer::holdPipelines() {
+  Hold hold;
+  for (int i = 0; i < pipelines_; ++i) {
+    std::unique_lock lock(mutex_);
+    available_.wait(lock, [&] { return !idle_.empty(); });
+    hold.leases_.emplace_back(idle_.back().release(), Returner{this});
+    idle_.pop_back();
+  }
+  return hold;
+}
+
 void RecognitionServer::Returner::operator()(Pipeline* p) const {
   {
     std::lock_guard lock(server->mutex_);
@@ -182,46 +141,8 @@ void RecognitionServer::Returner::operator()(Pipeline* p) const {
 
 namespace {
 
-// Checks that pass before an image body is decoded; false (with the error set) otherwise.
-bool acceptableImage(std::span<const uint8_t> body, int64_t max_pixels, httplib::Response& res) {
-  int64_t w = 0, h = 0;
-  if (body.empty()) {
-    error(res, 400, "empty_body", "the body must be a JPEG or PNG image");
-    return false;
-  }
-  if (!imageDimensions(body, w, h)) {
-    error(res, 400, "not_an_image", "the body is not a JPEG or PNG image");
-    return false;
-  }
-  if (!looksComplete(body)) {
-    error(res, 400, "truncated_image", "the image is truncated (no end marker)");
-    return false;
-  }
-  if (w * h > max_pixels || w <= 0 || h <= 0) {
-    error(res, 422, "too_many_pixels",
-          "the image header says " + std::to_string(w) + "x" + std::to_string(h) + "; at most " +
-              std::to_string(max_pixels) + " pixels are accepted");
-    return false;
-  }
-  return true;
-}
-
 std::span<const uint8_t> bytesOf(const std::string& s) {
   return {reinterpret_cast<const uint8_t*>(s.data()), s.size()};
-}
-
-json metadataJson(const std::string& text) {
-  if (text.empty()) return nullptr;
-  json j = json::parse(text, nullptr, /*allow_exceptions=*/false);
-  return j.is_discarded() ? json(text) : j;  // written by another tool: as a string
-}
-
-json referenceJson(const ReferenceInfo& r) {
-  return {{"id", r.id},
-          {"name", r.name},
-          {"size", {r.width, r.height}},
-          {"searchable", r.searchable},
-          {"metadata", metadataJson(r.metadata)}};
 }
 
 // Equal strings, in time independent of where they differ (the length is not secret).
@@ -269,15 +190,16 @@ void RecognitionServer::recognize(const httplib::Request& req, httplib::Response
   res.set_header("X-Request-Id", std::to_string(id));
   RecognizeOptions o = options_.recognize;
   try {
-    if (req.has_param("mode")) o.mode = parseMode(req.get_param_value("mode"));
-    if (req.has_param("k")) o.k = std::stoi(req.get_param_value("k"));
-    if (req.has_param("min_inliers")) o.min_inliers = std::stoi(req.get_param_value("min_inliers"));
+    if (req.has_param("mode")) o.shortlist.mode = parseMode(req.get_param_value("mode"));
+    if (req.has_param("k")) o.shortlist.k = std::stoi(req.get_param_value("k"));
+    if (req.has_param("min_inliers")) o.verify.min_inliers = std::stoi(req.get_param_value("min_inliers"));
     o.check();
   } catch (const std::exception& e) {
     return error(res, 400, "bad_option", std::string("mode / k / min_inliers: ") + e.what());
   }
   const std::span<const uint8_t> body = bytesOf(req.body);
-  if (!acceptableImage(body, options_.max_pixels, res)) return;
+  if (const ImageProblem p = checkImageBody(body, options_.max_pixels))
+    return error(res, p.status, p.kind, p.message);
   if (!servingYet(res)) return;
   try {
     bool overloaded = false;
@@ -288,38 +210,8 @@ void RecognitionServer::recognize(const httplib::Request& req, httplib::Response
     }
     const Recognition r = pipeline->recognizer->recognize(body, o);
     pipeline.reset();  // back in the pool before the answer is built
-    observeStages(r.times);
-    json out;
-    if (r.match) {
-      const auto& m = *r.match;
-      json corners = json::array();
-      for (const auto& c : m.corners) corners.push_back({c.x, c.y});
-      out["match"] = {{"id", m.id},           {"name", m.name},
-                      {"corners", corners},   {"size", {m.width, m.height}},
-                      {"inliers", m.inliers}, {"metadata", metadataJson(m.metadata)}};
-    } else {
-      out["match"] = nullptr;
-    }
-    out["candidates"] = json::array();
-    for (const auto& c : r.candidates)
-      out["candidates"].push_back({{"id", c.id},
-                                   {"distance", c.distance},
-                                   {"score", c.score},
-                                   {"matches", c.matches},
-                                   {"inliers", c.inliers}});
-    out["mode"] = modeName(r.mode);
-    out["features"] = r.features;
-    out["scale"] = r.scale;  // 1, or the scale of the retry that answered (RecognizeOptions::retries)
-    out["equalised"] = r.equalised;
-    json times = json::object();
-    for (const StageTime& t : r.times) times[t.label] = t.ms;
-    out["timings_ms"] = times;
-    if (!r.device_times.empty()) {
-      json device = json::object();
-      for (const StageTime& t : r.device_times) device[t.label] = t.ms;
-      out["device_ms"] = device;
-    }
-    reply(res, 200, out);
+    metrics_.observeStages(r.times);
+    reply(res, 200, recognitionJson(r));
   } catch (const std::invalid_argument& e) {
     error(res, 400, "bad_image", e.what());
   } catch (const std::exception& e) {
@@ -380,7 +272,8 @@ void RecognitionServer::addImage(const httplib::Request& req, httplib::Response&
   }
   if (index()->find(id) >= 0)
     return error(res, 409, "exists", "a reference with id \"" + id + "\" exists; DELETE it first");
-  if (!acceptableImage(bytesOf(image), options_.max_pixels, res)) return;
+  if (const ImageProblem p = checkImageBody(bytesOf(image), options_.max_pixels))
+    return error(res, p.status, p.kind, p.message);
   const cv::Mat decoded = cv::imdecode(cv::Mat(1, int(image.size()), CV_8U, const_cast<char*>(image.data())),
                                        cv::IMREAD_UNCHANGED);
   if (decoded.empty()) return error(res, 400, "bad_image", "the image does not decode");
@@ -516,7 +409,9 @@ void RecognitionServer::routes() {
   s.Delete("/v1/images", wrong("GET, POST"));
   s.Put(R"(/v1/images/(.+))", wrong("GET, DELETE"));
   s.Post(R"(/v1/images/(.+))", wrong("GET, DELETE"));
-  s.set_logger([this](const httplib::Request& req, const httplib::Response& res) { countRequest(req, res); });
+  s.set_logger([this](const httplib::Request& req, const httplib::Response& res) {
+    metrics_.countRequest(req.path, res.status, res.get_header_value("X-Error-Kind"));
+  });
   // Everything else (unknown paths, oversize bodies) as a JSON error.
   s.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
     if (!res.body.empty()) return;
@@ -531,74 +426,16 @@ void RecognitionServer::routes() {
   });
 }
 
-void RecognitionServer::countRequest(const httplib::Request& req, const httplib::Response& res) {
-  std::lock_guard lock(metrics_mutex_);
-  ++requests_[{pathLabel(req.path), res.status}];
-  const std::string kind = res.get_header_value("X-Error-Kind");
-  if (!kind.empty()) ++errors_[kind];
-}
-
-void RecognitionServer::observeStages(const std::vector<StageTime>& times) {
-  std::lock_guard lock(metrics_mutex_);
-  for (const StageTime& t : times) {
-    Histogram& h = stages_[t.label];
-    h.buckets.resize(std::size(kLatencyBucketsMs), 0);
-    for (size_t b = 0; b < std::size(kLatencyBucketsMs); ++b)
-      if (t.ms <= kLatencyBucketsMs[b]) ++h.buckets[b];
-    h.sum += t.ms;
-    ++h.count;
-  }
-}
-
 std::string RecognitionServer::metricsText() {
-  int waiting = 0, busy = 0;
+  ServerMetrics::Gauges g;
   {
     std::lock_guard lock(mutex_);
-    waiting = waiting_;
-    busy = pipelines_ - int(idle_.size());
+    g.queue_depth = waiting_;
+    g.pipelines_busy = pipelines_ - int(idle_.size());
   }
-  std::lock_guard lock(metrics_mutex_);
-  std::string out;
-  auto line = [&](const std::string& s) { out += s + "\n"; };
-  line("# HELP jaguar_requests_total Requests answered, by path and HTTP status.");
-  line("# TYPE jaguar_requests_total counter");
-  for (const auto& [key, n] : requests_)
-    line("jaguar_requests_total{path=\"" + key.first + "\",status=\"" + std::to_string(key.second) + "\"} " +
-         std::to_string(n));
-  line("# HELP jaguar_errors_total Error answers, by kind.");
-  line("# TYPE jaguar_errors_total counter");
-  for (const auto& [kind, n] : errors_)
-    line("jaguar_errors_total{kind=\"" + kind + "\"} " + std::to_string(n));
-  line("# HELP jaguar_stage_latency_ms Time of each recognition stage, and the total, in ms.");
-  line("# TYPE jaguar_stage_latency_ms histogram");
-  for (const auto& [stage, h] : stages_) {
-    for (size_t b = 0; b < h.buckets.size(); ++b) {
-      char le[32];
-      std::snprintf(le, sizeof le, "%g", kLatencyBucketsMs[b]);
-      line("jaguar_stage_latency_ms_bucket{stage=\"" + stage + "\",le=\"" + le + "\"} " +
-           std::to_string(h.buckets[b]));
-    }
-    line("jaguar_stage_latency_ms_bucket{stage=\"" + stage + "\",le=\"+Inf\"} " + std::to_string(h.count));
-    char sum[64];
-    std::snprintf(sum, sizeof sum, "%.3f", h.sum);
-    line("jaguar_stage_latency_ms_sum{stage=\"" + stage + "\"} " + sum);
-    line("jaguar_stage_latency_ms_count{stage=\"" + stage + "\"} " + std::to_string(h.count));
-  }
-  line("# HELP jaguar_queue_depth Recognition requests waiting for a pipeline.");
-  line("# TYPE jaguar_queue_depth gauge");
-  line("jaguar_queue_depth " + std::to_string(waiting));
-  line("# HELP jaguar_pipelines_busy Recognition pipelines at work.");
-  line("# TYPE jaguar_pipelines_busy gauge");
-  line("jaguar_pipelines_busy " + std::to_string(busy));
-  line("# HELP jaguar_ready Whether the warm-up is done and recognitions are served (1) or not (0).");
-  line("# TYPE jaguar_ready gauge");
-  line(std::string("jaguar_ready ") + (ready() ? "1" : "0"));
-  line(
-      "# HELP jaguar_device_pipelines_created_total Device kernels compiled since start (none after ready).");
-  line("# TYPE jaguar_device_pipelines_created_total counter");
-  line("jaguar_device_pipelines_created_total " +
-       std::to_string(context_ ? context_->pipelinesCreated() : 0));
-  return out;
+  g.ready = ready();
+  g.device_pipelines_created = context_ ? context_->pipelinesCreated() : 0;
+  return metrics_.text(g);
 }
 
 void RecognitionServer::start() {
@@ -610,6 +447,9 @@ void RecognitionServer::start() {
   if (port_ <= 0)
     throw std::runtime_error("cannot listen on " + options_.host + ":" + std::to_string(options_.port) +
                              " (in use, or not an address of this machine)");
+  // The library listens with a backlog of 5: connections arriving while the accept loop waits
+  // for a core (many phones at once, a busy machine) were reset. Listening again sets it.
+  if (listen_socket_ >= 0) ::listen(listen_socket_, kListenBacklog);
   auto ended = std::make_shared<std::atomic<bool>>(false);
   thread_ = std::thread([this, ended] {
     http_->listen_after_bind();

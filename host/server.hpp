@@ -11,6 +11,7 @@
 #include <thread>
 #include <vector>
 
+#include "host/metrics.hpp"
 #include "index_builder/index_file.hpp"
 #include "pipeline/recognizer.hpp"
 #include "runtime/context.hpp"
@@ -55,10 +56,6 @@ struct ServerOptions {
   void check() const;
 };
 
-/// Width and height from a JPEG (SOF marker) or PNG (IHDR) header, without decoding; false
-/// when the bytes are neither or the header is cut short.
-bool imageDimensions(std::span<const uint8_t> bytes, int64_t& width, int64_t& height);
-
 class RecognitionServer {
  public:
   /// `context` null: the CPU backend; it must outlive the server. Updates (POST and DELETE
@@ -77,6 +74,7 @@ class RecognitionServer {
   bool waitUntilReady();
   /// Seconds from start() to ready (0 before).
   double warmUpSeconds() const;
+
   /// Stops accepting, lets requests in flight finish, joins.
   void stop();
   int port() const { return port_; }
@@ -97,6 +95,19 @@ class RecognitionServer {
   };
   /// A pipeline lent out: back in the pool when the lease ends (whatever ends it).
   using Lease = std::unique_ptr<Pipeline, Returner>;
+
+ public:
+  /// Every recognition pipeline out of the pool while a Hold lives: recognitions meanwhile
+  /// wait in the queue, or with it full answer 503. For tests of the overload path, which
+  /// would otherwise depend on how fast requests are served.
+  class Hold {
+    friend class RecognitionServer;
+    std::vector<Lease> leases_;
+  };
+  /// Takes every pipeline (waiting for those at work to come back).
+  Hold holdPipelines();
+
+ private:
   /// An idle pipeline switched to the current index; empty with `overloaded` when every one is
   /// busy and the queue is full.
   Lease acquire(bool& overloaded);
@@ -117,6 +128,7 @@ class RecognitionServer {
   std::unique_ptr<httplib::Server> http_;
   std::thread thread_;
   int port_ = 0;
+  int listen_socket_ = -1;  // set while binding (the socket options' callback)
 
   mutable std::mutex mutex_;
   std::condition_variable available_;
@@ -126,19 +138,8 @@ class RecognitionServer {
   std::atomic<uint64_t> next_request_{1};
   std::mutex update_mutex_;  // one index update at a time
 
-  // Prometheus metrics (GET /metrics), under metrics_mutex_.
-  void countRequest(const httplib::Request& req, const httplib::Response& res);
-  void observeStages(const std::vector<StageTime>& times);
-  std::string metricsText();
-  std::mutex metrics_mutex_;
-  std::map<std::pair<std::string, int>, uint64_t> requests_;  // (path, status)
-  std::map<std::string, uint64_t> errors_;                    // by kind
-  struct Histogram {
-    std::vector<uint64_t> buckets;  // cumulative at the end, per kLatencyBucketsMs bound
-    double sum = 0;
-    uint64_t count = 0;
-  };
-  std::map<std::string, Histogram> stages_;
+  std::string metricsText();  // GET /metrics
+  ServerMetrics metrics_;
   int pipelines_ = 0;  // in all; those not in idle_ are lent out
 
   // Readiness: the warm-up's thread, its progress (steps done of total), its failure.

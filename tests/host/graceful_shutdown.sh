@@ -5,18 +5,20 @@
 set -euo pipefail
 server=$1 index=$2 query=$3
 source "$(dirname "$0")/../support/start_server.sh"
-start_server "$server" "$index"
+# A read timeout far beyond the test's pauses: the half-sent request must not time out.
+start_server "$server" "$index" --read-timeout 300
 trap 'rm -f "$log"' EXIT
-# A request by hand over bash's /dev/tcp: headers and half the body, then SIGTERM, a pause in
-# which the server begins to stop, then the rest: the request is surely in flight.
+# A request by hand over bash's /dev/tcp: headers and half the body, then SIGTERM, then (once
+# the server says it is stopping) the rest: the request is surely in flight.
 exec 3<>"/dev/tcp/127.0.0.1/$port"
 size=$(stat -c %s "$query")
 half=$((size / 2))
 printf 'POST /v1/recognize HTTP/1.1\r\nHost: x\r\nContent-Type: image/jpeg\r\nContent-Length: %d\r\nConnection: close\r\n\r\n' "$size" >&3
 head -c "$half" "$query" >&3
 kill -TERM "$pid"
-sleep 0.5
-grep -q "stopping" "$log" || { echo "SIGTERM not seen within 0.5 s:"; cat "$log"; exit 1; }
+# The server logs "stopping" once it has seen the signal (a busy machine may take a while).
+for _ in $(seq 1 600); do grep -q "stopping" "$log" && break; sleep 0.05; done
+grep -q "stopping" "$log" || { echo "SIGTERM not seen within 30 s:"; cat "$log"; exit 1; }
 tail -c +$((half + 1)) "$query" >&3
 response=$(cat <&3)
 exec 3>&-

@@ -5,9 +5,11 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 #include <thread>
 
 #include "host/server.hpp"
@@ -71,7 +73,10 @@ class ServerTest : public ::testing::Test {
   }
   httplib::Client client() const {
     httplib::Client c("127.0.0.1", server->port());
-    c.set_read_timeout(30, 0);
+    // Generous: these tests are about answers, not speed, and a busy machine is slow.
+    c.set_connection_timeout(60, 0);
+    c.set_read_timeout(300, 0);
+    c.set_write_timeout(60, 0);
     return c;
   }
   static httplib::Result post(httplib::Client& c, const std::string& body, const char* type = "image/jpeg") {
@@ -319,11 +324,13 @@ TEST_F(ServerTest, MetricsCountRequestsErrorsAndStageTimes) {
 }
 
 TEST_F(ServerTest, ConcurrentClientsAllGetCorrectAnswers) {
-  start();
+  start();  // two pipelines, a queue of 16: room for every client, so no answer may be a 503
   constexpr int kClients = 16, kRequests = 20;
   std::vector<std::pair<std::string, cv::Matx33d>> photos;
   for (int i = 0; i < kCovers; ++i) photos.push_back(photo(kFirstSeed + uint64_t(i), 60 + uint64_t(i)));
   std::atomic<int> correct{0};
+  std::mutex mutex;
+  std::vector<std::string> problems;
   std::vector<std::thread> threads;
   for (int t = 0; t < kClients; ++t)
     threads.emplace_back([&, t] {
@@ -332,37 +339,82 @@ TEST_F(ServerTest, ConcurrentClientsAllGetCorrectAnswers) {
       for (int r = 0; r < kRequests; ++r) {
         const int i = (t + r) % kCovers;
         const auto res = post(c, photos[size_t(i)].first);
-        if (res && res->status == 200 && json::parse(res->body)["match"]["id"] == "cover" + std::to_string(i))
+        std::string problem;
+        if (!res)
+          problem = "no answer (" + httplib::to_string(res.error()) + ")";
+        else if (res->status != 200)
+          problem = std::to_string(res->status) + ": " + res->body;
+        else if (json::parse(res->body)["match"]["id"] != "cover" + std::to_string(i))
+          problem = "wrong answer: " + res->body;
+        if (problem.empty()) {
           ++correct;
+        } else {
+          std::lock_guard lock(mutex);
+          problems.push_back("client " + std::to_string(t) + ", request " + std::to_string(r) + ": " +
+                             problem);
+        }
       }
     });
   for (std::thread& t : threads) t.join();
   EXPECT_EQ(correct.load(), kClients * kRequests);
+  for (size_t i = 0; i < std::min<size_t>(problems.size(), 5); ++i) ADD_FAILURE() << problems[i];
 }
 
+// With every pipeline held, a request waits in the queue; with the queue full the next one
+// is answered 503 with Retry-After at once; released, the waiting one is served. No step
+// depends on how fast the machine is.
 TEST_F(ServerTest, AFullQueueAnswers503WithRetryAfter) {
   ServerOptions o;
   o.pipelines = 1;
-  o.queue = 0;
+  o.queue = 1;
   start(o);
   const std::string jpeg = photo(kFirstSeed + 1, 5).first;
-  std::atomic<int> ok{0}, busy{0}, other{0};
-  std::vector<std::thread> threads;
-  for (int t = 0; t < 6; ++t)
-    threads.emplace_back([&] {
-      httplib::Client c = client();
-      const auto res = post(c, jpeg);
-      if (res && res->status == 200)
-        ++ok;
-      else if (res && res->status == 503 && res->get_header_value("Retry-After") == "1")
-        ++busy;
-      else
-        ++other;
-    });
-  for (std::thread& t : threads) t.join();
-  EXPECT_GE(ok.load(), 1);
-  EXPECT_GE(busy.load(), 1);
-  EXPECT_EQ(other.load(), 0);
+  std::optional<RecognitionServer::Hold> hold = server->holdPipelines();
+  int waited_status = 0;
+  std::string waited_body;
+  std::thread waiting([&] {
+    httplib::Client c = client();
+    const auto res = post(c, jpeg);
+    waited_status = res ? res->status : -1;
+    waited_body = res ? res->body : httplib::to_string(res.error());
+  });
+  httplib::Client c = client();
+  for (;;) {  // until the request waits for a pipeline
+    const auto metrics = c.Get("/metrics");
+    ASSERT_TRUE(metrics);
+    if (metrics->body.find("\njaguar_queue_depth 1\n") != std::string::npos) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  const auto busy = post(c, jpeg);
+  ASSERT_TRUE(busy);
+  EXPECT_EQ(busy->status, 503);
+  EXPECT_EQ(busy->get_header_value("Retry-After"), "1");
+  EXPECT_EQ(json::parse(busy->body)["error"]["kind"], "overloaded");
+  hold.reset();
+  waiting.join();
+  ASSERT_EQ(waited_status, 200) << waited_body;
+  EXPECT_EQ(json::parse(waited_body)["match"]["id"], "cover1");
+  const auto after = post(c, jpeg);  // and the pool is whole again
+  ASSERT_TRUE(after);
+  EXPECT_EQ(after->status, 200);
+}
+
+// A second server cannot take a port in use (the library's SO_REUSEPORT would have let it,
+// and taken half the first one's connections).
+TEST_F(ServerTest, ASecondServerOnTheSamePortIsRefused) {
+  start();
+  ServerOptions o;
+  o.port = server->port();
+  o.log_requests = false;
+  o.pipelines = 1;
+  o.warm_up = false;
+  RecognitionServer second(index, nullptr, ExtractorPolicy::RequireSame, o);
+  try {
+    second.start();
+    FAIL() << "a second server listens on port " << o.port;
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("cannot listen on"), std::string::npos) << e.what();
+  }
 }
 
 // Updates rewrite the index file: each such test serves a copy of its own.

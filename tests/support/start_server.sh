@@ -1,9 +1,9 @@
-# Sourced by the shell tests: start_server SERVER INDEX starts jaguar-server (CPU backend) on
-# a free port, its stderr in $log, and waits until GET /readyz answers 200; sets $pid and
-# $port, or fails showing the log.
+# Sourced by the shell tests: start_server SERVER INDEX [ARGS...] starts jaguar-server (CPU
+# backend, ARGS added) on a free port, its stderr in $log, and waits until GET /readyz answers
+# 200; sets $pid and $port, or fails showing the log.
 start_server() {
   log=$(mktemp)
-  "$1" --index "$2" --port 0 --backend cpu 2>"$log" &
+  "$1" --index "$2" --port 0 --backend cpu "${@:3}" 2>"$log" &
   pid=$!
   port=
   for _ in $(seq 1 600); do

@@ -7,7 +7,7 @@ server=$1 client=$2 index=$3 query=$4 expected=$5
 source "$(dirname "$0")/../support/start_server.sh"
 start_server "$server" "$index"
 trap 'kill "$pid" 2>/dev/null || true; rm -f "$log"' EXIT
-out=$("$client" recognize --server "http://127.0.0.1:$port" "$query" --max-bytes 8000)
+out=$("$client" recognize --server "http://127.0.0.1:$port" "$query" --max-bytes 8000 --timeout 300)
 echo "$out"
 [[ "$out" == *"$query: $expected ("* ]] || { echo "expected $expected"; exit 1; }
 bytes=$(sed -n 's/.*JPEG \([0-9]*\) bytes.*/\1/p' <<<"$out")
