@@ -7,9 +7,9 @@
 #include <fstream>
 #include <memory>
 
+#include "host/recognize_options.hpp"
 #include "host/server.hpp"
 #include "pipeline/allocator.hpp"
-#include "tools/common/recognize_options.hpp"
 
 using namespace jaguar;
 
@@ -73,7 +73,7 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber);
   app.add_flag("--allow-other-extractor", allow_other,
                "accept the other SIFT implementation than the index was built with");
-  std::string mode = modeName(o.recognize.mode);
+  std::string mode = modeName(o.recognize.shortlist.mode);
   app.add_option(
          "--mode", mode,
          "shortlist of every request (a request's ?mode= overrides): voting (descriptor-level voting "
@@ -81,10 +81,10 @@ int main(int argc, char** argv) {
          "vectors)")
       ->capture_default_str()
       ->check(CLI::IsMember({"voting", "paper"}));
-  app.add_option("--k", o.recognize.k, "candidates verified per request (?k= overrides)")
+  app.add_option("--k", o.recognize.shortlist.k, "candidates verified per request (?k= overrides)")
       ->capture_default_str()
       ->check(CLI::Range(1, 100));
-  tools::addRecognizeOptions(app, o.recognize);
+  cli::addRecognizeOptions(app, o.recognize);
   std::string log_level = "info";
   app.add_option("--log-level", log_level, "error, warn, or info (info: one line per request)")
       ->capture_default_str()
@@ -106,11 +106,11 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   CLI11_PARSE(app, argc, argv);
   o.log_requests = log_level == "info";
-  o.recognize.mode = parseMode(mode);
+  o.recognize.shortlist.mode = parseMode(mode);
   o.warm_up = !no_warm_up;
 
   try {
-    tools::finishRecognizeOptions(o.recognize);
+    cli::finishRecognizeOptions(o.recognize);
     o.admin_token = adminToken(token_file);
     auto index = std::make_shared<const IndexFile>(IndexFile::open(index_path));
     std::unique_ptr<Context> context;
@@ -129,7 +129,7 @@ int main(int argc, char** argv) {
     const ExtractorPolicy policy =
         allow_other || backend == "auto" ? ExtractorPolicy::AllowOther : ExtractorPolicy::RequireSame;
     const size_t references = index->size();
-    if (o.recognize.mode == RecognitionMode::Voting && !index->vocabulary() && log_level != "error")
+    if (o.recognize.shortlist.mode == RecognitionMode::Voting && !index->vocabulary() && log_level != "error")
       std::fprintf(stderr,
                    "jaguar-server: warning: %s has no vocabulary, so requests get the paper's Fisher-vector "
                    "shortlist (weaker in clutter); add one with: jaguar-index vocab %s\n",
@@ -142,8 +142,8 @@ int main(int argc, char** argv) {
           "jaguar-server: %zu references from %s, backend %s, shortlist %s, k %d, updates %s; listening on "
           "http://%s:%d%s\n",
           references, index_path.c_str(), context ? context->device().name.c_str() : "cpu",
-          modeName(o.recognize.mode), o.recognize.k, o.admin_token.empty() ? "off" : "on (bearer token)",
-          o.host.c_str(), server.port(),
+          modeName(o.recognize.shortlist.mode), o.recognize.shortlist.k,
+          o.admin_token.empty() ? "off" : "on (bearer token)", o.host.c_str(), server.port(),
           o.warm_up ? "; warming up (GET /readyz answers 200 once ready)" : "");
     std::signal(SIGINT, onSignal);
     std::signal(SIGTERM, onSignal);

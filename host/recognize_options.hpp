@@ -1,50 +1,53 @@
-// Recognition's command-line options shared by jaguar-server, jaguar-eval, jaguar-recognize
-// and jaguar-bench latency: the voting retries (RecognizeOptions::retry_scale,
-// equalised_retry_scales, fisher_retry) and the verification's checks (guided_min_inliers,
-// plausible_views, min_cells).
+// Recognition's command-line options, declared once for jaguar-server and the programs that
+// recognise as it does (jaguar-eval, jaguar-recognize, jaguar-bench latency): the voting
+// retries (RecognizeOptions::retry_scale, equalised_retry_scales, fisher_retry), the
+// verification's checks (guided_min_inliers, plausible_views, min_cells) and the frame limit.
 #pragma once
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <sstream>
+#include <stdexcept>
+#include <string>
 
 #include "pipeline/recognizer.hpp"
 
-namespace jaguar::tools {
+namespace jaguar::cli {
 
 namespace detail {
 
 /// --retry-scale, --equalised-retry-scales and --fisher-retry.
 inline void addRetryOptions(CLI::App& app, RecognizeOptions& options) {
-  app.add_option("--retry-scale", options.retry_scale,
+  app.add_option("--retry-scale", options.retry.scale,
                  "voting: a frame without a match is tried again, downscaled by this factor (0: never)")
       ->capture_default_str();
   app.add_option(
-         "--equalised-retry-scales", options.equalised_retry_scales,
+         "--equalised-retry-scales", options.retry.equalised_scales,
          "voting: then, still without a match, contrast-equalised (CLAHE) at each of these scales in turn "
          "(comma-separated; 0: none)")
       ->delimiter(',')
       ->capture_default_str();
-  app.add_option("--fisher-retry", options.fisher_retry,
+  app.add_option("--fisher-retry", options.retry.fisher,
                  "voting: last, still without a match, verify the paper's Fisher-vector shortlist of the "
                  "full-size frame's features (on/off)")
       ->type_name("{on,off}")
-      ->default_str(options.fisher_retry ? "on"
+      ->default_str(options.retry.fisher ? "on"
                                          : "off");  // CLI11 reads on/off (and true/false, 1/0) as a bool
 }
 
 /// --guided-min, --plausible-views and --min-cells.
 inline void addVerificationOptions(CLI::App& app, RecognizeOptions& options) {
-  app.add_option("--guided-min", options.guided_min_inliers,
+  app.add_option("--guided-min", options.verify.guided_min_inliers,
                  "verification: a candidate with at least this many RANSAC inliers, but short of confirming "
                  "itself, is matched again near its homography's projections (0: off)")
       ->capture_default_str();
-  app.add_option("--plausible-views", options.plausible_views,
+  app.add_option("--plausible-views", options.verify.plausible_views,
                  "verification: a homography must map the reference onto a convex, unmirrored view in front "
                  "of the camera (on/off)")
       ->type_name("{on,off}")
-      ->default_str(options.plausible_views ? "on" : "off");
+      ->default_str(options.verify.plausible_views ? "on" : "off");
   app.add_option(
-         "--min-cells", options.min_cells,
+         "--min-cells", options.verify.min_cells,
          "verification: a candidate short of confirming itself needs its inliers in at least this many "
          "cells of a 4x4 grid over the reference (0: off)")
       ->capture_default_str();
@@ -64,10 +67,25 @@ inline void addRecognizeOptions(CLI::App& app, RecognizeOptions& options) {
       ->check(CLI::Range(int64_t(4096), int64_t(4096) * 4096));
 }
 
-/// "--equalised-retry-scales 0" means none; then checks every field (std::invalid_argument).
+/// "--equalised-retry-scales 0" means none; then checks every field (std::invalid_argument,
+/// naming the flag where a flag set it).
 inline void finishRecognizeOptions(RecognizeOptions& options) {
-  std::erase(options.equalised_retry_scales, 0.0);
+  std::erase(options.retry.equalised_scales, 0.0);
+  const auto outside = [](const char* flag, double value, const char* range) {
+    std::ostringstream m;
+    m << flag << ": " << value << " is outside " << range;
+    throw std::invalid_argument(m.str());
+  };
+  if (!(options.retry.scale >= 0 && options.retry.scale < 1))
+    outside("--retry-scale", options.retry.scale, "[0, 1)");
+  for (double s : options.retry.equalised_scales)
+    if (!(s > 0 && s <= 1)) outside("--equalised-retry-scales", s, "(0, 1]");
+  const int guided = options.verify.guided_min_inliers;
+  if (guided < 0 || (guided > 0 && guided < 4))
+    throw std::invalid_argument("--guided-min: " + std::to_string(guided) + " must be 0 (off) or at least 4");
+  if (options.verify.min_cells < 0 || options.verify.min_cells > 16)
+    outside("--min-cells", options.verify.min_cells, "0 .. 16");
   options.check();
 }
 
-}  // namespace jaguar::tools
+}  // namespace jaguar::cli

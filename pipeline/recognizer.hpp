@@ -8,6 +8,7 @@
 #pragma once
 
 #include <array>
+#include <chrono>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -34,7 +35,7 @@ const char* modeName(RecognitionMode mode);
 /// Throws std::invalid_argument for anything but "paper" or "voting".
 RecognitionMode parseMode(const std::string& name);
 
-/// One retry of a frame without a match (RecognizeOptions::retries).
+/// One retry of a frame without a match (RetryOptions::steps).
 struct RetryStep {
   double scale = 1;       ///< the frame is downscaled by this factor
   bool equalise = false;  ///< its grey levels equalised (CLAHE) before SIFT
@@ -42,94 +43,81 @@ struct RetryStep {
                           ///< features instead of voting (scale 1, not equalised)
 };
 
-struct RecognizeOptions {
+/// The shortlist: which references are verified. Defaults and how they were chosen:
+/// docs/accuracy.md ("Settings").
+struct ShortlistOptions {
   /// Voting on references without a vocabulary runs the paper's shortlist instead
   /// (Recognition::mode tells which ran).
   RecognitionMode mode = RecognitionMode::Voting;
-  /// Candidates from the shortlist verified by template matching (the paper: 1, up to 10). 5
-  /// by default: with voting, top-1 on queries/smvs at 400x533 among 11,649 references (4
-  /// tilted views each) was 89.5% at K = 1, 93.0% at K = 5 and 93.0% at K = 10 (synthetic
-  /// against 10k covers: 95.2 / 97.8 / 98.5%); verification stops at the first candidate with
-  /// enough_inliers, so a frame recognised at rank 1 costs one.
+  /// Candidates verified by template matching (the paper: 1); verification stops early at a
+  /// candidate with VerifyOptions::enough_inliers.
   int k = 5;
-  /// RANSAC inliers a candidate needs to be accepted. 20 by default: on generated covers
-  /// (tests/index_builder/test_recognizer.cpp) a true reference gave at least 150 and an
-  /// unrelated one at most 11; ../shared/BASELINE.md saw unrelated real pairs reach 15-25 on
-  /// repetitive textures, so the usual 15 is too weak. Real photos: issue 7's evaluation.
-  int min_inliers = 20;
   /// Voting: each frame feature's vote is checked against the reference features' descriptors
-  /// in its words (InvertedFile::searchChecked); false: plain tf-idf over the words.
+  /// in its word (InvertedFile::searchChecked); false: plain tf-idf over the words.
   bool checked_votes = true;
   /// Voting: words looked up per frame feature (the nearest and its nearest siblings).
   int word_alternatives = 1;
   CheckedVoteOptions votes;
-  /// Verification stops at the first candidate (in shortlist order) with this many inliers:
-  /// the first candidate is verified alone, the rest in one batch only when it falls short.
-  /// 0: verify all k. 50 by default: wrong candidates stayed below 20 (min_inliers) in
-  /// jaguar-eval on every query set, so a candidate with 50 is not worth second-guessing.
+  /// Paper: indexes with fewer references are searched exactly instead of by LSH (a
+  /// cluttered frame's Fisher vector lies too far from its reference's for 15-bit hashes to
+  /// agree); 0: always LSH.
+  int64_t exact_search_below = 200000;
+  /// Throws std::invalid_argument naming the first bad field.
+  void check() const;
+};
+
+/// Verification of a candidate: 2-NN matching with the ratio test, RANSAC, then checks.
+struct VerifyOptions {
+  /// RANSAC inliers a candidate needs to be accepted (unrelated covers reach 15-25 on
+  /// repetitive textures, ../shared/BASELINE.md's trap).
+  int min_inliers = 20;
+  /// A candidate with this many inliers is not second-guessed: the first candidate is
+  /// verified alone, the others in one batch only when it falls short. 0: verify all k.
   int enough_inliers = 50;
   /// Lowe's ratio for the 2-NN matches.
   float ratio = 0.8f;
-  /// Guided matching (pipeline/verification.hpp): a borderline candidate (RANSAC inliers at
-  /// least this many, but fewer than max(min_inliers, enough_inliers)) is matched again by
-  /// position (frame keypoints near the reference keypoints its homography projects, by
-  /// descriptor distance, no ratio test), then RANSAC again, twice at most; it keeps the larger
-  /// inlier count. Candidates with this many ratio-test matches (instead of min_inliers) go
-  /// through RANSAC. 0: off. With plausible_views and min_cells: synthetic queries +1.8 / +1.1 /
-  /// +0.2 points at 200x267 / 300x400 / 400x533 (K = 5), paintings +5 at 200x267, and no wrong
-  /// answer added on any set (README "Datasets, evaluation"); without min_cells it added some.
+  /// Guided matching (pipeline/verification.hpp) of a borderline candidate (at least this many
+  /// RANSAC inliers, fewer than max(min_inliers, enough_inliers)), twice at most; candidates
+  /// with this many ratio-test matches (instead of min_inliers) go through RANSAC. 0: off.
   int guided_min_inliers = 8;
-  /// A candidate's homography must map the reference onto a plausible view (in front of the
-  /// camera, convex, not mirrored: plausibleView), or the candidate counts as unverified
-  /// (inliers 0).
-  bool plausible_views = true;
-  /// A borderline candidate's ratio-test matches kept by its final homography must reach at
-  /// least this many cells of a 4 x 4 grid over the reference (inlierCells), or it counts as
-  /// unverified (inliers 0): inliers packed in a few cells are a word, shape or photo that
-  /// another cover shares. 0: off. Synthetic validation set, 400x533, K = 10: no wrong answer
-  /// with it, 7 with guided matching and plausible views alone, 3 with none of the three, 2
-  /// with 4 cells.
-  int min_cells = 5;
   GuidedMatchOptions guided;
+  /// A homography must map the reference onto a plausible view (plausibleView), or the
+  /// candidate counts as unverified.
+  bool plausible_views = true;
+  /// A borderline candidate's matches kept by its homography must reach at least this many
+  /// cells of a 4 x 4 grid over the reference (inlierCells): inliers packed in a few cells are
+  /// a word, shape or photo another cover shares. 0: off.
+  int min_cells = 5;
   /// RANSAC reprojection threshold in frame pixels.
   double ransac_px = 5.0;
-  /// Indexes with fewer references are searched exactly instead of by LSH. On real query
-  /// photos a frame's Fisher vector lies far from its reference's (squared distance 1.0-1.3 of
-  /// at most 4: clutter), where 15-bit hyperplane LSH almost never shares a bucket: at 11,649
-  /// references LSH gave 11% top-1 on queries/smvs and 4.6% on synthetic queries where exact
-  /// search gave 47.7% (jaguar-eval --exact). Exact search costs ~9 ms per query at 10k on a
-  /// CPU core (jaguar-bench search), so it is the default up to 200k; 0: always LSH.
-  int64_t exact_search_below = 200000;
-  /// Voting: a frame without a match is tried again (the paper's pipeline never retries) until
-  /// one try answers: first downscaled by retry_scale (0: not), then with its grey levels
-  /// equalised (CLAHE, clip limit 2, 8x8 tiles) at each of equalised_retry_scales in turn. A
-  /// try is skipped when its frame would keep fewer than retry_min_pixels. SIFT's 1000 strongest
-  /// features differ at another scale, and equalisation lifts dark or glare-washed covers
-  /// against bright clutter: on queries/smvs, of the 10 frames missed at 400x533 without
-  /// retries (K = 5), 1 was found at 0.75x, 3 more equalised at 1x and 2 more at 0.5x
-  /// (jaguar-eval --retry-scale, --equalised-retry-scales; README "Datasets, evaluation" for
-  /// the gains on every set). A frame without a match pays for every try: at 400x533, 1 +
-  /// 0.56 + 1 + 0.25 times the pixels of one recognition; at 300x400 and below, 1 + 0.56 + 1.
-  double retry_scale = 0.75;
-  std::vector<double> equalised_retry_scales = {1.0, 0.5};
-  int64_t retry_min_pixels = 50000;
-  /// Voting: a frame that none of the tries above answers has the paper's shortlist (Fisher
-  /// vector, exact search or LSH) of its full-size features verified too, as the last try (no
-  /// SIFT again: the first try's features; Recognition::mode is then paper). Voting's shortlist
-  /// loses some covers with little texture among clutter that the global vector still ranks. At
-  /// 400x533 against 10k covers (K = 5) it found 3 of the 8 synthetic queries every voting try
-  /// missed (98.5 -> 99.1%), but none of the 8 of the generator's next 600 (a validation set)
-  /// and none on the real sets; it answered no frame wrongly (README "Datasets, evaluation").
-  /// Its cost, for frames without a match only: encoding, search and k more verifications.
-  bool fisher_retry = true;
+  void check() const;
+};
+
+/// Voting: a frame without a match is tried again (the paper's pipeline never retries) until
+/// one try answers: downscaled by `scale`, then equalised (CLAHE, clip limit 2, 8x8 tiles) at
+/// each of `equalised_scales`, then with the paper's shortlist of the first try's features
+/// (`fisher`). SIFT's strongest features differ at another scale, and equalisation lifts dark
+/// or glare-washed covers against bright clutter. A try whose frame would keep fewer than
+/// `min_pixels` is skipped. A frame without a match pays for every try.
+struct RetryOptions {
+  double scale = 0.75;  ///< 0: no downscaled retry
+  std::vector<double> equalised_scales = {1.0, 0.5};
+  int64_t min_pixels = 50000;
+  bool fisher = true;
+  /// The tries after the first, in order.
+  std::vector<RetryStep> steps() const;
+  void check() const;
+};
+
+struct RecognizeOptions {
+  ShortlistOptions shortlist;
+  VerifyOptions verify;
+  RetryOptions retry;
   /// Frames of more pixels are downscaled to this many (aspect kept, INTER_AREA) before SIFT,
   /// as a phone's client would, and the answer's corners mapped back to the frame's pixels:
-  /// the device's work, memory and set of kernels are bounded by it. 640 x 480 by default: on
-  /// the shared photos (800 x 600) recognition at 640 x 480 is as accurate as at their own
-  /// size, for about half the time (docs/accuracy.md).
+  /// the device's work, memory and set of kernels are bounded by it. 640 x 480: as accurate
+  /// as the shared photos' own 800 x 600, in 1.3-1.9x less time (docs/accuracy.md).
   int64_t max_frame_pixels = 640 * 480;
-  /// The retries in the order they are tried.
-  std::vector<RetryStep> retries() const;
   /// These options with every retry off: the first try alone.
   RecognizeOptions withoutRetries() const;
   /// Throws std::invalid_argument naming the first bad field.
@@ -155,7 +143,7 @@ struct Recognition {
     float score = 0;      ///< voting mode: the reference's vote score (higher is better)
     int matches = 0;      ///< ratio-test matches
     int inliers = 0;      ///< RANSAC inliers (0 when there were too few matches to try)
-    bool guided = false;  ///< inliers come from guided matching (RecognizeOptions::guided_min_inliers)
+    bool guided = false;  ///< inliers come from guided matching (VerifyOptions::guided_min_inliers)
     /// The reference's corners in the frame by this candidate's homography (when inliers > 0),
     /// as in Match.
     std::array<cv::Point2f, 4> corners{};
@@ -165,12 +153,12 @@ struct Recognition {
   RecognitionMode mode = RecognitionMode::Paper;  ///< the shortlist that ran
   int features = 0;                               ///< SIFT features of the frame
   int frame_width = 0, frame_height = 0;
-  /// The scale the answer was found at: 1, or a retry's (RecognizeOptions::retries; the
+  /// The scale the answer was found at: 1, or a retry's (RetryOptions::steps; the
   /// corners and homography are in the frame's pixels either way), and whether that retry
   /// equalised the frame.
   double scale = 1;
   bool equalised = false;
-  /// Whether the Fisher retry answered (RecognizeOptions::fisher_retry; mode is then paper).
+  /// Whether the Fisher retry answered (RetryOptions::fisher; mode is then paper).
   bool fisher = false;
   /// Per stage (ms, host clock): decode, sift, encode (PCA + FV; voting: the words), search,
   /// match, ransac, total.
@@ -203,7 +191,7 @@ class Recognizer {
   /// One retry on its own: `image` downscaled by step.scale (and equalised if step.equalise)
   /// and recognised once, with corners and homography mapped back to `image`'s pixels and
   /// `scale` set. Empty (no candidates, scale 0) when the smaller image would have fewer than
-  /// options.retry_min_pixels, or step.scale is 0.
+  /// options.retry.min_pixels, or step.scale is 0.
   Recognition retry(const cv::Mat& image, const RecognizeOptions& options, const RetryStep& step);
 
   /// Recognise against other references with the same encoding model (an updated index),
@@ -227,15 +215,44 @@ class Recognizer {
               const std::function<void(int done, int total)>& progress = {});
 
  private:
+  using Clock = std::chrono::steady_clock;
+  /// The frame's descriptors as bytes (integers 0..255: exact), for the checked votes and
+  /// guided matching; made on first use.
+  struct FrameBytes {
+    explicit FrameBytes(const Features& f) : features(f) {}
+    const cv::Mat& get();
+    const Features& features;
+    cv::Mat bytes;
+  };
+  /// Host and device time of verification (ms), summed over its batches.
+  struct VerifyTimes {
+    double match_ms = 0, ransac_ms = 0, device_match_ms = 0;
+  };
+  /// A stage's device time: its kernels' timestamp intervals (VulkanSift also reports its host
+  /// total, which is not device time).
+  static double deviceMs(const std::vector<StageTime>& times);
+
+  /// The frame, downscaled first where it is over max_frame_pixels; then the tries.
   Recognition run(const cv::Mat& image, const RecognizeOptions& options, double decode_ms);
-  /// One try. `features`, when given: used instead of extracting when it holds some (their SIFT
-  /// time then counts 0), else set to the extracted ones.
-  Recognition once(const cv::Mat& image, const RecognizeOptions& options, double decode_ms,
-                   std::optional<Features>* features = nullptr);
-  /// retry() with options and step already checked; `features`: as in once(), for a Fisher
-  /// step (the full-size frame's).
-  Recognition retryChecked(const cv::Mat& image, const RecognizeOptions& options, const RetryStep& step,
-                           std::optional<Features>* features = nullptr);
+  /// One try on extracted features: shortlist, then verification; the answer with its stage
+  /// times (decode_ms and sift_ms are the caller's; `extracted`: whether the extractor's last
+  /// times are these features').
+  Recognition attempt(const Features& features, cv::Size frame, const RecognizeOptions& options,
+                      double decode_ms, double sift_ms, bool extracted);
+  /// The shortlist of the frame's features (recognizer_shortlist.cpp): the candidates' rows,
+  /// with r.candidates, r.mode and the encode and search times set.
+  std::vector<size_t> shortlist(const Features& features, FrameBytes& bytes, const ShortlistOptions& options,
+                                Recognition& r);
+  /// Verifies r.candidates[first, last) (recognizer_verify.cpp): their matches, inliers and
+  /// corners, and r.match where one is better than the answer so far.
+  void verifyCandidates(const Features& features, FrameBytes& bytes, const std::vector<size_t>& rows,
+                        size_t first, size_t last, const VerifyOptions& options, Recognition& r,
+                        VerifyTimes& spent);
+  /// The Fisher retry: the paper's shortlist of the first try's features.
+  Recognition fisherRetry(const Features& features, const cv::Mat& image, const RecognizeOptions& options);
+  /// A downscaled (and maybe equalised) try, in `image`'s pixels; scale 0 where the smaller
+  /// frame would keep fewer than options.retry.min_pixels.
+  Recognition scaledRetry(const cv::Mat& image, const RecognizeOptions& options, const RetryStep& step);
 
   const ReferenceDatabase* database_;
   Context* context_;

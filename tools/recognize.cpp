@@ -6,11 +6,11 @@
 #include <memory>
 #include <sstream>
 
+#include "host/recognize_options.hpp"
 #include "index_builder/index_file.hpp"
 #include "pipeline/allocator.hpp"
 #include "pipeline/recognizer.hpp"
 #include "runtime/context.hpp"
-#include "tools/common/recognize_options.hpp"
 #include "tools/common/tool_common.hpp"
 
 using namespace jaguar;
@@ -76,28 +76,28 @@ int main(int argc, char** argv) {
                  "a device)")
       ->capture_default_str()
       ->check(CLI::IsMember({"vulkan", "cpu", "auto"}));
-  std::string mode = modeName(options.mode);
+  std::string mode = modeName(options.shortlist.mode);
   app.add_option(
          "--mode", mode,
          "shortlist: voting (the index's vocabulary; paper where it has none) or paper (Fisher vectors)")
       ->capture_default_str()
       ->check(CLI::IsMember({"voting", "paper"}));
-  app.add_option("--k", options.k, "shortlist candidates verified")
+  app.add_option("--k", options.shortlist.k, "shortlist candidates verified")
       ->capture_default_str()
       ->check(CLI::Range(1, 100));
-  app.add_option("--min-inliers", options.min_inliers, "RANSAC inliers to accept a match")
+  app.add_option("--min-inliers", options.verify.min_inliers, "RANSAC inliers to accept a match")
       ->capture_default_str()
       ->check(CLI::Range(4, 100000));
   app.add_flag(
       "--allow-other-extractor", allow_other,
       "accept the other SIFT implementation than the index was built with (descriptors are interchangeable)");
   app.add_flag("--json", json, "one JSON object per image (the server's response shape)");
-  tools::addRecognizeOptions(app, options);
+  cli::addRecognizeOptions(app, options);
   CLI11_PARSE(app, argc, argv);
 
   return tools::runMain("jaguar-recognize", [&] {
-    options.mode = parseMode(mode);
-    tools::finishRecognizeOptions(options);
+    options.shortlist.mode = parseMode(mode);
+    cli::finishRecognizeOptions(options);
     const IndexFile index = IndexFile::open(index_path, /*verify_checksums=*/false);
     if (backend == "auto") backend = index.model().features.extractor == "vulkan-sift" ? "vulkan" : "cpu";
     std::unique_ptr<Context> context;

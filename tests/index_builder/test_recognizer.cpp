@@ -82,10 +82,10 @@ TEST_F(RecognizerTest, CpuRecognisesWarpedViewsWithCornersWithinThreePixels) {
   Recognizer recognizer(*index, nullptr);
   EXPECT_EQ(recognizer.backend(), "cpu");
   const int fewest = expectEveryCoverRecognised(recognizer);  // exact search (a small index)
-  EXPECT_GE(fewest, 2 * RecognizeOptions{}.min_inliers) << "the threshold leaves little margin";
+  EXPECT_GE(fewest, 2 * RecognizeOptions{}.verify.min_inliers) << "the threshold leaves little margin";
   std::printf("fewest inliers of a correct answer: %d\n", fewest);
   RecognizeOptions lsh;
-  lsh.exact_search_below = 0;
+  lsh.shortlist.exact_search_below = 0;
   expectEveryCoverRecognised(recognizer, lsh);
 }
 
@@ -98,10 +98,10 @@ TEST_F(RecognizerTest, VulkanRecognisesThemToo) {
   // The device's share of each device stage, within that stage's host time: SIFT and matching,
   // and the Fisher vector in paper mode (voting's words are quantised on the CPU).
   RecognizeOptions paper;
-  paper.mode = RecognitionMode::Paper;
+  paper.shortlist.mode = RecognitionMode::Paper;
   for (const RecognizeOptions& o : {RecognizeOptions{}, paper}) {
     const Recognition r = recognizer.recognize(photo(kFirstSeed, 5).query, o);
-    ASSERT_EQ(r.device_times.size(), o.mode == RecognitionMode::Paper ? 3u : 2u);
+    ASSERT_EQ(r.device_times.size(), o.shortlist.mode == RecognitionMode::Paper ? 3u : 2u);
     for (const StageTime& d : r.device_times) {
       const auto host = std::find_if(r.times.begin(), r.times.end(),
                                      [&](const StageTime& t) { return t.label == d.label; });
@@ -152,7 +152,7 @@ TEST_F(RecognizerTest, AfterTheWarmUpNoFrameSizeMakesAKernel) {
 TEST_F(RecognizerTest, AnObjectNotInTheIndexIsNoMatch) {
   Recognizer recognizer(*index, nullptr);
   RecognizeOptions all;
-  all.k = kCovers;  // verify every reference: none may pass
+  all.shortlist.k = kCovers;  // verify every reference: none may pass
   int most = 0;
   for (uint64_t seed : {700u, 701u, 702u}) {
     const Recognition r = recognizer.recognize(photo(seed, seed).query, all);
@@ -160,7 +160,7 @@ TEST_F(RecognizerTest, AnObjectNotInTheIndexIsNoMatch) {
     EXPECT_EQ(r.candidates.size(), size_t(kCovers));
     for (const auto& c : r.candidates) most = std::max(most, c.inliers);
   }
-  EXPECT_LT(most, RecognizeOptions{}.min_inliers);
+  EXPECT_LT(most, RecognizeOptions{}.verify.min_inliers);
   std::printf("most inliers of an unrelated reference: %d\n", most);
   // A flat frame has no features: no candidates, no match, no error.
   const Recognition flat = recognizer.recognize(cv::Mat(300, 300, CV_8UC3, cv::Scalar(40, 80, 120)));
@@ -174,9 +174,9 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
   Recognizer recognizer(*index, nullptr);
   const synth::WarpedPair pair = photo(kFirstSeed + 1, 77);
   RecognizeOptions o;
-  ASSERT_GT(o.retry_scale, 0);  // both on by default
-  ASSERT_FALSE(o.equalised_retry_scales.empty());
-  const std::vector<RetryStep> steps = o.retries();
+  ASSERT_GT(o.retry.scale, 0);  // both on by default
+  ASSERT_FALSE(o.retry.equalised_scales.empty());
+  const std::vector<RetryStep> steps = o.retry.steps();
   ASSERT_EQ(steps.size(), 4u);
   EXPECT_FALSE(steps[0].equalise);
   EXPECT_TRUE(steps[1].equalise);
@@ -184,7 +184,7 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
   EXPECT_TRUE(steps[3].fisher);  // last, at full size
   EXPECT_EQ(steps[3].scale, 1.0);
   for (size_t i = 0; i < 3; ++i) EXPECT_FALSE(steps[i].fisher);
-  o.retry_min_pixels = 256;
+  o.retry.min_pixels = 256;
   const Recognition full = recognizer.recognize(pair.query, o);
   ASSERT_TRUE(full.match);
   EXPECT_EQ(full.scale, 1.0);  // found at once: no retry
@@ -207,21 +207,21 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
   }
   // Too small to retry, or off: nothing.
   RecognizeOptions small = o;
-  small.retry_min_pixels = int64_t(pair.query.total()) + 1;
+  small.retry.min_pixels = int64_t(pair.query.total()) + 1;
   for (const RetryStep& step : steps)
     EXPECT_EQ(recognizer.retry(pair.query, small, step).scale, step.fisher ? 1.0 : 0.0);  // Fisher: full size
   EXPECT_EQ(recognizer.retry(pair.query, o, {0.0, true}).scale, 0.0);
   EXPECT_THROW(recognizer.retry(pair.query, o, {0.5, false, true}), std::invalid_argument);
-  small.retry_scale = 0;
-  small.equalised_retry_scales.clear();
-  EXPECT_EQ(small.retries().size(), 1u);
-  small.fisher_retry = false;
-  EXPECT_TRUE(small.retries().empty());
+  small.retry.scale = 0;
+  small.retry.equalised_scales.clear();
+  EXPECT_EQ(small.retry.steps().size(), 1u);
+  small.retry.fisher = false;
+  EXPECT_TRUE(small.retry.steps().empty());
   // A frame of an object not in the index: no match in any try, so the answer is the first
   // try's shortlist (with every try's times added up).
   const cv::Mat other = photo(700, 700).query;
   const RecognizeOptions once = o.withoutRetries();
-  EXPECT_TRUE(once.retries().empty());
+  EXPECT_TRUE(once.retry.steps().empty());
   const Recognition a = recognizer.recognize(other, once), b = recognizer.recognize(other, o);
   EXPECT_FALSE(a.match);
   EXPECT_FALSE(b.match);
@@ -229,10 +229,10 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
   ASSERT_EQ(a.candidates.size(), b.candidates.size());
   for (size_t i = 0; i < a.candidates.size(); ++i) EXPECT_EQ(a.candidates[i].id, b.candidates[i].id);
   ASSERT_EQ(a.times.size(), b.times.size());
-  o.retry_scale = 1.0;
+  o.retry.scale = 1.0;
   EXPECT_THROW(recognizer.recognize(pair.query, o), std::invalid_argument);
-  o.retry_scale = 0.75;
-  o.equalised_retry_scales = {1.5};
+  o.retry.scale = 0.75;
+  o.retry.equalised_scales = {1.5};
   EXPECT_THROW(recognizer.recognize(pair.query, o), std::invalid_argument);
 }
 
@@ -241,11 +241,11 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
 TEST_F(RecognizerTest, TheFisherRetryAnswersWhereVotingShortlistsNothing) {
   Recognizer recognizer(*index, nullptr);
   RecognizeOptions o;
-  o.votes.max_distance = 1;
-  o.retry_scale = 0;
-  o.equalised_retry_scales.clear();
+  o.shortlist.votes.max_distance = 1;
+  o.retry.scale = 0;
+  o.retry.equalised_scales.clear();
   RecognizeOptions off = o;
-  off.fisher_retry = false;
+  off.retry.fisher = false;
   int found = 0;
   for (int i = 0; i < 3; ++i) {
     const synth::WarpedPair pair = photo(kFirstSeed + uint64_t(i), 77 + uint64_t(i));
@@ -261,7 +261,7 @@ TEST_F(RecognizerTest, TheFisherRetryAnswersWhereVotingShortlistsNothing) {
     EXPECT_EQ(with.scale, 1.0);
     EXPECT_FALSE(with.equalised);
     EXPECT_EQ(with.features, without.features);
-    EXPECT_GE(with.match->inliers, o.min_inliers);
+    EXPECT_GE(with.match->inliers, o.verify.min_inliers);
   }
   EXPECT_EQ(found, 3);
   // On the device: the retry reuses the first try's features, so SIFT's device time counts once
@@ -287,10 +287,10 @@ TEST_F(RecognizerTest, TheFisherRetryAnswersWhereVotingShortlistsNothing) {
 TEST_F(RecognizerTest, InliersInOneCornerOfTheReferenceAreNoAnswer) {
   Recognizer recognizer(*index, nullptr);
   RecognizeOptions o = RecognizeOptions{}.withoutRetries();
-  ASSERT_GT(o.min_cells, 1);  // on by default
-  o.k = kCovers;
+  ASSERT_GT(o.verify.min_cells, 1);  // on by default
+  o.shortlist.k = kCovers;
   RecognizeOptions unchecked = o;
-  unchecked.min_cells = 0;
+  unchecked.verify.min_cells = 0;
   int wrong_without = 0;
   for (int i = 0; i < 3; ++i) {
     cv::Mat other = synth::makeTexturedImage(cover(800 + uint64_t(i)));  // not indexed
@@ -308,7 +308,7 @@ TEST_F(RecognizerTest, InliersInOneCornerOfTheReferenceAreNoAnswer) {
     EXPECT_FALSE(with.match) << i << ": " << with.match->id << " with " << with.match->inliers;
     if (without.match) {
       EXPECT_EQ(without.match->id, "cover" + std::to_string(i));  // the shared corner
-      EXPECT_LT(without.match->inliers, o.enough_inliers) << "not a borderline candidate";
+      EXPECT_LT(without.match->inliers, o.verify.enough_inliers) << "not a borderline candidate";
       ++wrong_without;
       std::printf("cover %d's corner: %d inliers, no answer with the spread test\n", i,
                   without.match->inliers);
@@ -332,10 +332,10 @@ TEST(GuidedMatching, RecognisesAReferenceWhoseHalvesRepeat) {
   Recognizer recognizer(index, nullptr);
   // The ratio test leaves these views 50-65 inliers: an answer here needs 100.
   RecognizeOptions guided = RecognizeOptions{}.withoutRetries();
-  ASSERT_GT(guided.guided_min_inliers, 0);  // on by default
-  guided.min_inliers = 100;
+  ASSERT_GT(guided.verify.guided_min_inliers, 0);  // on by default
+  guided.verify.min_inliers = 100;
   RecognizeOptions plain = guided;
-  plain.guided_min_inliers = 0;
+  plain.verify.guided_min_inliers = 0;
   for (uint64_t seed = 1; seed <= 4; ++seed) {
     synth::WarpOptions warp;
     warp.max_rotation_deg = 30;
@@ -377,7 +377,7 @@ TEST_F(RecognizerTest, EncodedBytesAndBadBytes) {
   const std::vector<uint8_t> truncated(jpeg.begin(), jpeg.begin() + 200);
   EXPECT_THROW(recognizer.recognize(std::span<const uint8_t>(truncated)), std::invalid_argument);
   RecognizeOptions bad;
-  bad.k = 0;
+  bad.shortlist.k = 0;
   EXPECT_THROW(recognizer.recognize(photo(kFirstSeed, 1).query, bad), std::invalid_argument);
 }
 
@@ -391,7 +391,7 @@ TEST_F(RecognizerTest, SwitchesToAnUpdatedIndexButNotToAnotherModel) {
   recognizer.setDatabase(updated);
   EXPECT_EQ(&recognizer.database(), &updated);
   RecognizeOptions all;
-  all.k = kCovers - 1;
+  all.shortlist.k = kCovers - 1;
   EXPECT_FALSE(recognizer.recognize(photo(kFirstSeed + 2, 3).query, all).match);
   const Recognition r = recognizer.recognize(photo(kFirstSeed + 4, 3).query);
   ASSERT_TRUE(r.match);

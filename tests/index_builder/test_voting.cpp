@@ -66,8 +66,8 @@ class VotingTest : public test::TempFolderTest {
           synth::makeQuery(p.look ? p.look(cover) : cover, materials, p.first_seed + uint64_t(j), p.q);
       for (size_t m = 0; m < variants.size(); ++m) {
         const Recognition r = recognizer.recognize(sq.image, variants[m]);
-        EXPECT_EQ(r.mode, r.fisher ? RecognitionMode::Paper : variants[m].mode);
-        EXPECT_TRUE(!r.fisher || (r.match && variants[m].fisher_retry));
+        EXPECT_EQ(r.mode, r.fisher ? RecognitionMode::Paper : variants[m].shortlist.mode);
+        EXPECT_TRUE(!r.fisher || (r.match && variants[m].retry.fisher));
         if (!r.match) continue;
         r.match->id == "cover" + std::to_string(shown) ? ++out[m].correct : ++out[m].wrong;
         out[m].equalised += r.equalised;
@@ -96,11 +96,11 @@ TEST_F(VotingTest, BeatsThePaperShortlistOnCoversInClutter) {
   std::vector<RecognizeOptions> variants(kModes);
   for (int m = 0; m < kModes; ++m) {
     RecognizeOptions& o = variants[size_t(m)];
-    o.mode = m == 0 ? RecognitionMode::Paper : RecognitionMode::Voting;
-    o.checked_votes = m != 2;
-    o.votes.geometry = m != 3;
-    if (m == 4) o.votes.spatial = 0;
-    o.k = 1;
+    o.shortlist.mode = m == 0 ? RecognitionMode::Paper : RecognitionMode::Voting;
+    o.shortlist.checked_votes = m != 2;
+    o.shortlist.votes.geometry = m != 3;
+    if (m == 4) o.shortlist.votes.spatial = 0;
+    o.shortlist.k = 1;
   }
   const std::vector<Tally> t = tally(recognizer, materials, {3, kCovers, kQueries, 7, 1000, q, {}}, variants);
   std::printf(
@@ -131,8 +131,8 @@ TEST_F(VotingTest, SpatialRerankingFindsSmallCoversInClutter) {
   q.max_area = 0.1;
   q.max_tilt_deg = 60;
   RecognizeOptions without, with;
-  without.k = with.k = 1;
-  without.votes.spatial = 0;
+  without.shortlist.k = with.shortlist.k = 1;
+  without.shortlist.votes.spatial = 0;
   const std::vector<Tally> t =
       tally(recognizer, materials, {7, kSmallCovers, kSmallQueries, 11, 3000, q, {}}, {without, with});
   std::printf(
@@ -162,9 +162,9 @@ TEST_F(VotingTest, TheEqualisedRetriesFindDarkCoversInClutter) {
     return out;
   };
   RecognizeOptions without, with;
-  without.k = with.k = 1;
-  without.equalised_retry_scales.clear();
-  without.fisher_retry = with.fisher_retry = false;  // the equalised tries' gain alone
+  without.shortlist.k = with.shortlist.k = 1;
+  without.retry.equalised_scales.clear();
+  without.retry.fisher = with.retry.fisher = false;  // the equalised tries' gain alone
   const std::vector<Tally> t =
       tally(recognizer, materials, {11, kDarkCovers, kDarkQueries, 7, 5000, q, dark}, {without, with});
   std::printf(
@@ -265,7 +265,7 @@ TEST_F(VotingTest, TiltedViewsHelpSteepPhotosAndStayInTheIndex) {
           synth::makeQuery(synth::makeCover(materials, 5, uint64_t(shown)), materials, 2000 + uint64_t(j), q);
       // The views alone: the retries find some steep views without them.
       RecognizeOptions o = RecognizeOptions{}.withoutRetries();
-      o.k = 1;
+      o.shortlist.k = 1;
       const Recognition r = recognizer.recognize(sq.image, o);
       if (r.match) {
         EXPECT_EQ(r.match->id, "cover" + std::to_string(shown)) << "query " << j;

@@ -13,6 +13,7 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
+#include "host/recognize_options.hpp"
 #include "index_builder/builder.hpp"
 #include "index_builder/index_file.hpp"
 #include "index_builder/progress.hpp"
@@ -20,7 +21,6 @@
 #include "pipeline/recognizer.hpp"
 #include "tools/common/labelled_queries.hpp"
 #include "tools/common/plot.hpp"
-#include "tools/common/recognize_options.hpp"
 #include "tools/common/tool_common.hpp"
 #include "tools/eval/gallery.hpp"
 #include "tools/eval/metrics.hpp"
@@ -59,7 +59,7 @@ int main(int argc, char** argv) {
       "shortlist recall (the reference among the first K), corner error (px, where the CSV gives corners)."};
   std::string index_path, queries_path, backend = "cpu", json_path, csv_path, plot_path;
   std::string ks = "1-10", resolutions = "200x267,300x400,400x533";
-  int min_inliers = RecognizeOptions{}.min_inliers, threads = 1, limit = 0, jpeg_quality = 0;
+  int min_inliers = RecognizeOptions{}.verify.min_inliers, threads = 1, limit = 0, jpeg_quality = 0;
   app.add_option("--index", index_path, "index file")->required()->check(CLI::ExistingFile);
   app.add_option(
          "--queries", queries_path,
@@ -97,37 +97,41 @@ int main(int argc, char** argv) {
                  "voting: check votes against the reference descriptors (on), or plain tf-idf (off)")
       ->capture_default_str()
       ->check(CLI::IsMember({"on", "off"}));
-  app.add_option("--vote-distance", tuning.votes.max_distance,
+  app.add_option("--vote-distance", tuning.shortlist.votes.max_distance,
                  "voting: largest descriptor distance of a checked vote")
       ->capture_default_str();
-  app.add_option("--vote-alternatives", tuning.word_alternatives, "voting: words looked up per frame feature")
+  app.add_option("--vote-alternatives", tuning.shortlist.word_alternatives,
+                 "voting: words looked up per frame feature")
       ->capture_default_str();
-  std::string normalise = tuning.votes.normalise ? "on" : "off";
+  std::string normalise = tuning.shortlist.votes.normalise ? "on" : "off";
   app.add_option("--vote-normalise", normalise, "voting: scale checked scores by 1/sqrt(|histogram|)")
       ->capture_default_str()
       ->check(CLI::IsMember({"on", "off"}));
-  std::string geometry = tuning.votes.geometry ? "on" : "off";
+  std::string geometry = tuning.shortlist.votes.geometry ? "on" : "off";
   app.add_option("--vote-geometry", geometry,
                  "voting: re-rank the best references by the votes agreeing on rotation and scale change")
       ->capture_default_str()
       ->check(CLI::IsMember({"on", "off"}));
-  app.add_option("--vote-spatial", tuning.votes.spatial,
+  app.add_option("--vote-spatial", tuning.shortlist.votes.spatial,
                  "voting: the best N re-ranked by the RANSAC inliers of their votes (0: off)")
       ->capture_default_str();
-  app.add_option("--vote-spatial-iterations", tuning.votes.spatial_iterations,
+  app.add_option("--vote-spatial-iterations", tuning.shortlist.votes.spatial_iterations,
                  "voting: RANSAC iterations per candidate of --vote-spatial")
       ->capture_default_str();
-  tools::addRecognizeOptions(app, tuning);
-  app.add_option("--guided-radius", tuning.guided.radius_px, "guided matching: pairing radius (frame pixels)")
+  cli::addRecognizeOptions(app, tuning);
+  app.add_option("--guided-radius", tuning.verify.guided.radius_px,
+                 "guided matching: pairing radius (frame pixels)")
       ->capture_default_str();
-  app.add_option("--guided-distance", tuning.guided.max_distance,
+  app.add_option("--guided-distance", tuning.verify.guided.max_distance,
                  "guided matching: largest descriptor distance of a pair")
       ->capture_default_str();
-  app.add_option("--vote-rerank", tuning.votes.rerank, "voting: references re-ranked by --vote-geometry")
+  app.add_option("--vote-rerank", tuning.shortlist.votes.rerank,
+                 "voting: references re-ranked by --vote-geometry")
       ->capture_default_str();
-  app.add_option("--vote-angle-bins", tuning.votes.angle_bins, "voting: rotation bins of --vote-geometry")
+  app.add_option("--vote-angle-bins", tuning.shortlist.votes.angle_bins,
+                 "voting: rotation bins of --vote-geometry")
       ->capture_default_str();
-  app.add_option("--vote-scale-step", tuning.votes.scale_step,
+  app.add_option("--vote-scale-step", tuning.shortlist.votes.scale_step,
                  "voting: log2 scale-change bin width of --vote-geometry")
       ->capture_default_str();
   bool by_prefix = false;
@@ -190,13 +194,13 @@ int main(int argc, char** argv) {
     for (int t = 0; t < std::max(1, threads); ++t)
       recognizers.push_back(std::make_unique<Recognizer>(index, context.get(), ExtractorPolicy::AllowOther));
     RecognizeOptions options = tuning;
-    options.checked_votes = checked == "on";
-    options.votes.normalise = normalise == "on";
-    options.votes.geometry = geometry == "on";
-    options.k = k_max;
-    options.min_inliers = 4;  // every candidate's inliers are kept; thresholds applied below
-    if (lsh) options.exact_search_below = 0;
-    tools::finishRecognizeOptions(options);  // a bad --retry-scale or --vote-* value, before any work
+    options.shortlist.checked_votes = checked == "on";
+    options.shortlist.votes.normalise = normalise == "on";
+    options.shortlist.votes.geometry = geometry == "on";
+    options.shortlist.k = k_max;
+    options.verify.min_inliers = 4;  // every candidate's inliers are kept; thresholds applied below
+    if (lsh) options.shortlist.exact_search_below = 0;
+    cli::finishRecognizeOptions(options);  // a bad --retry-scale or --vote-* value, before any work
     std::vector<RecognitionMode> modes;
     {
       std::stringstream in(mode_names);
@@ -264,7 +268,7 @@ int main(int argc, char** argv) {
         }
         for (size_t m = 0; m < modes.size(); ++m) {
           RecognizeOptions o = options;
-          o.mode = modes[m];
+          o.shortlist.mode = modes[m];
           const auto t0 = std::chrono::steady_clock::now();
           // The retries are evaluated per K below, from their shortlists.
           const Recognition rec = recognizer.recognize(img, o.withoutRetries());
@@ -277,7 +281,7 @@ int main(int argc, char** argv) {
           // The retries' shortlists, taken per K by eval::answered; a retry is not needed when
           // the tries before it answer at the smallest K already (then they answer at every K).
           if (rec.mode == RecognitionMode::Voting)
-            for (const RetryStep& step : o.retries()) {
+            for (const RetryStep& step : o.retry.steps()) {
               if (eval::answered(out, k_list.front(), min_inliers)) break;
               const Recognition again = recognizer.retry(img, o, step);
               if (again.scale == 0) continue;

@@ -1,0 +1,114 @@
+// Recognizer's verification step: a shortlist's candidates by 2-NN matching with the ratio
+// test and RANSAC, then the checks of pipeline/verification.hpp; the best verified one is the
+// answer.
+#include <opencv2/calib3d.hpp>
+
+#include "pipeline/recognizer.hpp"
+
+namespace jaguar {
+namespace {
+
+// RANSAC over matches (queryIdx: frame, trainIdx: reference) -> reference-to-frame homography
+// (empty if none), its inlier mask and count.
+cv::Mat fitHomography(std::span<const Keypoint> reference, std::span<const Keypoint> frame,
+                      const std::vector<cv::DMatch>& matches, double ransac_px, std::vector<uchar>& mask,
+                      int& inliers) {
+  std::vector<cv::Point2f> from, to;
+  for (const cv::DMatch& d : matches) {
+    from.emplace_back(reference[size_t(d.trainIdx)].x, reference[size_t(d.trainIdx)].y);
+    to.emplace_back(frame[size_t(d.queryIdx)].x, frame[size_t(d.queryIdx)].y);
+  }
+  const cv::Mat H = cv::findHomography(from, to, cv::RANSAC, ransac_px, mask, 2000, 0.995);
+  inliers = H.empty() ? 0 : cv::countNonZero(mask);
+  return H;
+}
+
+}  // namespace
+
+void Recognizer::verifyCandidates(const Features& f, FrameBytes& bytes, const std::vector<size_t>& rows,
+                                  size_t first, size_t last, const VerifyOptions& options, Recognition& r,
+                                  VerifyTimes& spent) {
+  // Candidates short of enough_inliers (or of min_inliers) are borderline: guided matching and
+  // the inliers' spread.
+  const int borderline_below = std::max(options.min_inliers, options.enough_inliers);
+  const bool guided = options.guided_min_inliers > 0 && options.guided_min_inliers < borderline_below;
+  const int needed =  // ratio-test matches worth a RANSAC
+      guided ? std::min(options.guided_min_inliers, options.min_inliers) : options.min_inliers;
+  auto t = Clock::now();
+  std::vector<cv::Mat> trains;
+  for (size_t c = first; c < last; ++c) trains.push_back(database_->descriptors(rows[c]));
+  const std::vector<std::vector<cv::DMatch>> matches =
+      matcher_->matchBatch(f.descriptors, trains, MatchOptions{options.ratio});
+  spent.match_ms += msSince(t);
+  if (context_) spent.device_match_ms += deviceMs(matcher_->lastTimes());
+  t = Clock::now();
+  for (size_t c = first; c < last; ++c) {
+    Recognition::Candidate& cand = r.candidates[c];
+    const std::vector<cv::DMatch>& m_c = matches[c - first];
+    cand.matches = int(m_c.size());
+    if (cand.matches < needed) continue;  // cannot reach the threshold
+    const auto ref_keypoints = database_->keypoints(rows[c]);
+    const ReferenceInfo& info = database_->reference(rows[c]);
+    const auto plausible = [&](const cv::Mat& H) {
+      return !options.plausible_views || plausibleView(cv::Matx33d(H), info.width, info.height);
+    };
+    std::vector<uchar> mask;
+    cv::Mat H = fitHomography(ref_keypoints, f.keypoints, m_c, options.ransac_px, mask, cand.inliers);
+    if (H.empty()) continue;
+    if (!plausible(H)) {  // no photo shows the reference so: not verified
+      cand.inliers = 0;
+      continue;
+    }
+    const bool borderline = cand.inliers < borderline_below;
+    if (guided && borderline && cand.inliers >= options.guided_min_inliers) {
+      for (int round = 0; round < 2; ++round) {
+        const std::vector<cv::DMatch> next = guidedMatches(f.keypoints, bytes.get(), ref_keypoints,
+                                                           trains[c - first], cv::Matx33d(H), options.guided);
+        if (int(next.size()) <= cand.inliers) break;
+        std::vector<uchar> next_mask;
+        int inliers = 0;
+        const cv::Mat G =
+            fitHomography(ref_keypoints, f.keypoints, next, options.ransac_px, next_mask, inliers);
+        if (G.empty() || inliers <= cand.inliers || !plausible(G)) break;
+        H = G;
+        cand.inliers = inliers;
+        cand.guided = true;
+      }
+    }
+    // The spread of the ratio-test matches the final homography keeps (`mask` is RANSAC's over
+    // them until guided matching replaces the homography): guided pairs were found by the
+    // homography itself, so they are no evidence of where the reference is seen.
+    if (borderline && options.min_cells > 0 &&
+        inlierCells(m_c,
+                    cand.guided ? reprojectionInliers(cv::Matx33d(H), m_c, ref_keypoints, f.keypoints,
+                                                      options.ransac_px)
+                                : mask,
+                    ref_keypoints, info.width, info.height) < options.min_cells) {
+      cand.inliers = 0;  // packed in a few cells (a shared word, shape or photo): not verified
+      continue;
+    }
+    // Corners of the reference's pixel area (pixel centres at integers: -0.5 .. w - 0.5).
+    const std::vector<cv::Point2f> corners = {{-0.5f, -0.5f},
+                                              {float(info.width) - 0.5f, -0.5f},
+                                              {float(info.width) - 0.5f, float(info.height) - 0.5f},
+                                              {-0.5f, float(info.height) - 0.5f}};
+    std::vector<cv::Point2f> projected;
+    cv::perspectiveTransform(corners, projected, H);
+    for (int i = 0; i < 4; ++i) cand.corners[size_t(i)] = projected[size_t(i)];
+    if (cand.inliers < options.min_inliers || (r.match && cand.inliers <= r.match->inliers)) continue;
+    Recognition::Match m;
+    m.row = rows[c];
+    m.id = info.id;
+    m.name = info.name;
+    m.width = info.width;
+    m.height = info.height;
+    m.metadata = info.metadata;
+    m.inliers = cand.inliers;
+    m.homography = cv::Matx33d(H);
+    m.corners = cand.corners;
+    r.match = m;
+  }
+  spent.ransac_ms += msSince(t);
+}
+
+}  // namespace jaguar
