@@ -12,9 +12,12 @@
 #include <stdexcept>
 
 #include "pipeline/gaussian_blur.hpp"
+#include "pipeline/vulkan_sift_polyphase.hpp"
 #include "runtime/error.hpp"
 
 namespace jaguar {
+
+using namespace sift_polyphase;
 
 namespace {
 
@@ -86,65 +89,8 @@ struct SelectPush {
 
 uint64_t alignUp(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
 
-// sift/upsample_rows.comp, upsample_columns.comp.
-struct BasePush {
-  int32_t width, height, segments;
-  float weights[VulkanSift::kPolyphaseWeights];
-};
-static_assert(sizeof(BasePush) <= 128);
-// The polyphase kernels' interior taps (radius + 3 for even radii, the push constants' 29
-// weights) and upsample_rows' window (3 texels of 16 pixels) hold radius 26.
-constexpr int kMaxPolyphaseRadius = 26;
-// upsample_rows.comp's levels per dispatch (its R0 .. R5), and at most the bytes of their images.
-constexpr size_t kRowsLevels = 6;
-constexpr uint64_t kMaxRowsScratch = 48ull << 20;
-// One level's rows image (the doubled width, the source's height), 256-byte aligned: the
-// shader's rowsImage().
-uint64_t polyphaseRowsBytes(int width, int height) {
-  return (uint64_t((2 * width + 7) / 8 * 8) * uint64_t(height) * 2 + 255) / 256 * 256;
-}
 // Rows padded to 16 bytes, so that upsample_rows reads 16 source pixels a texel.
 uint64_t inputPitch(int width) { return alignUp(uint64_t(width), 16); }
-
-// The polyphase kernels' interior taps for a blur of the 2x-resized line (sift/upsample_rows.comp):
-// doubled pixel 2 e (at source e - 0.25) is sum_j h_0[j + K] src[e + j], j = -K .. radius + 1 - K,
-// K = radius / 2 + 1: the blur's weights w[|d|] over the doubled pixels 2 e + d, each of which
-// interpolates two source pixels (0.25 and 0.75 of e' - 1 and e' for d = 2 e', 0.75 and 0.25
-// of e' and e' + 1 for d = 2 e' + 1), composed into one weight per source pixel. Phase 1 (2 e + 1)
-// takes the mirror image, h_1[j] = h_0[-j].
-std::vector<double> polyphaseTaps(double sigma) {
-  const std::vector<float> w = deviceBlurWeights(sigma);
-  const int radius = static_cast<int>(w.size()) - 1, K = radius / 2 + 1;
-  std::vector<double> h(radius + 2, 0.0);
-  for (int d = -radius; d <= radius; ++d) {
-    const double wd = w[std::abs(d)];
-    const int e = d >= 0 ? d / 2 : -((1 - d) / 2);  // floor(d / 2)
-    if ((d & 1) == 0) {
-      h[e - 1 + K] += 0.25 * wd;
-      h[e + K] += 0.75 * wd;
-    } else {
-      h[e + K] += 0.75 * wd;
-      h[e + 1 + K] += 0.25 * wd;
-    }
-  }
-  return h;
-}
-
-// The interior kernels' weights: with the phases' sum and difference, doubled pixels 2 e and
-// 2 e + 1 are P + M and P - M, P = g[0] src[e] + sum_j g[j] (src[e + j] + src[e - j]) and
-// M = sum_j d[j] (src[e + j] - src[e - j]), j = 1 .. K, g[j] = (h_0[j] + h_0[-j]) / 2 and
-// d[j] = (h_0[j] - h_0[-j]) / 2 (h_1[j] = h_0[-j]): three multiply-adds per tap and output pair
-// where the phases took four. Returns g[0 .. K], then d[1 .. K] (K = radius / 2 + 1 bounds both
-// phases' offsets: -K .. radius + 1 - K).
-std::vector<float> polyphaseSumDifferenceTaps(double sigma) {
-  const std::vector<double> h = polyphaseTaps(sigma);
-  const int radius = static_cast<int>(h.size()) - 2, K = radius / 2 + 1;
-  auto h0 = [&](int j) { return j >= -K && j <= radius + 1 - K ? h[j + K] : 0.0; };
-  std::vector<float> out(2 * K + 1);
-  for (int j = 0; j <= K; ++j) out[j] = static_cast<float>(j == 0 ? h0(0) : (h0(j) + h0(-j)) / 2);
-  for (int j = 1; j <= K; ++j) out[K + j] = static_cast<float>((h0(j) - h0(-j)) / 2);
-  return out;
-}
 
 Groups imageGroups(int w, int h) {
   return {(static_cast<uint32_t>(w) + 15) / 16, (static_cast<uint32_t>(h) + 15) / 16, 1};
@@ -162,13 +108,43 @@ bool keypointLess(const Keypoint& a, const Keypoint& b) {
 
 }  // namespace
 
+SiftShape SiftShape::forDevice(const DeviceInfo& device, const SiftOptions& options) {
+  SiftShape s;
+  const bool cpu = device.isCpu();
+  s.blur_outputs = cpu ? 16 : 4;
+  s.octets = cpu;
+  s.store64 = cpu && device.shader_int64;
+  s.paired_bins = cpu && device.shader_int64;
+  s.fuse_small_octaves = cpu;
+  s.polyphase_base = s.polyphase_levels = cpu && options.upsample && device.shader_int64;
+  return s;
+}
+
+void SiftShape::check(const DeviceInfo& device, const SiftOptions& options) const {
+  auto fail = [](const std::string& why) { throw std::invalid_argument("SiftShape: " + why); };
+  if (blur_outputs != 4 && blur_outputs != 8 && blur_outputs != 16) fail("blur_outputs must be 4, 8 or 16");
+  if (octets && blur_outputs % 8) fail("octets need blur_outputs a multiple of 8");
+  if ((store64 || paired_bins || polyphase_base) && !device.shader_int64)
+    fail("store64, paired_bins and polyphase_base need shaderInt64, which " + device.name + " lacks");
+  if (polyphase_base && !options.upsample)
+    fail("polyphase_base is for upsampled inputs (SiftOptions::upsample)");
+  if (polyphase_levels && !polyphase_base) fail("polyphase_levels needs polyphase_base");
+  if (rows_images_limit == 0) fail("rows_images_limit must be positive");
+}
+
 VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t capacity)
+    : VulkanSift(context, options, SiftShape::forDevice(context.device(), options), capacity) {}
+
+VulkanSift::VulkanSift(Context& context, const SiftOptions& options, const SiftShape& shape,
+                       uint32_t capacity)
     : context_(context),
       options_(options),
+      shape_(shape),
       capacity_(capacity),
       blur_(context, BlurStorage::Fixed16),
       sequence_(context, 16) {
   options.check();
+  shape.check(context.device(), options);
   if (options.octave_layers > 3)
     throw std::invalid_argument("VulkanSift supports octave_layers up to 3 (got " +
                                 std::to_string(options.octave_layers) + ")");
@@ -216,12 +192,15 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
                           16,
                           image_wg,
                           {options.upsample ? 1u : 0u}});
-  // CPU devices: its windows are sized for CPU lanes, and no GPU has run it yet.
-  usePolyphaseBase(options.upsample && context.device().isCpu());
-  usePolyphaseLevels(options.upsample && context.device().isCpu());
+  blur_.useOutputs(shape.blur_outputs);
+  blur_.useOctets(shape.octets);
+  blur_.useStore64(shape.store64);
+  usePolyphaseBase(shape.polyphase_base);
+  usePolyphaseLevels(shape.polyphase_levels);
   downsample_ = context.kernel(
       {"sift_downsample", shaders::sift_downsample, {Access::Texels4, Access::Write}, 28, image_wg, {}});
-  fuseSmallOctaves(context.device().isCpu());
+  useDownsampledLevels(shape.downsampled_levels);
+  fuseSmallOctaves(shape.fuse_small_octaves);
   // Two variants each: the Gaussian levels a kernel reads in one binding (the fast path: a
   // level chosen per lane is an offset, not a choice among bindings) or one binding per level,
   // for octaves whose levels exceed maxTexelBufferElements together. Every kernel after the
@@ -245,7 +224,7 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
                         {one_range}});
   }
   const DeviceInfo& dev = context.device();
-  usePairedBins(dev.isCpu() && dev.shader_int64);
+  usePairedBins(shape.paired_bins);
   select_ = context.kernel({"sift_select",
                             shaders::sift_select,
                             {Access::Read, Access::Write, Access::ReadWrite},
@@ -277,39 +256,7 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, uint32_t ca
 
 VulkanSift::~VulkanSift() = default;
 
-bool VulkanSift::makePolyphaseLevels(size_t count) {
-  const DeviceInfo& dev = context_.device();
-  // The radii grow with the level: the last one made decides.
-  if (!options_.upsample || !dev.shader_int64 ||
-      gaussianRadius(total_sigmas_[count - 1]) > kMaxPolyphaseRadius)
-    return false;
-  for (size_t i = polyphase_levels_.size(); i < count; ++i) {
-    PolyphaseLevel level;
-    level.radius = gaussianRadius(total_sigmas_[i]);
-    // The interior variants take the polyphase taps, the border variants the blur's weights.
-    const std::vector<float> taps = polyphaseSumDifferenceTaps(total_sigmas_[i]);
-    const std::vector<float> w = deviceBlurWeights(total_sigmas_[i]);
-    std::copy(taps.begin(), taps.end(), level.interior_weights.begin());
-    std::copy(w.begin(), w.end(), level.border_weights.begin());
-    polyphase_levels_.push_back(std::move(level));
-  }
-  // The row kernels read every level's weights from one buffer, 64 floats a level (256 bytes:
-  // a chunk of levels binds from its first, at any storage-buffer offset alignment).
-  std::vector<float> weights(polyphase_levels_.size() * 64, 0.f);
-  for (size_t i = 0; i < polyphase_levels_.size(); ++i) {
-    const PolyphaseLevel& level = polyphase_levels_[i];
-    std::copy(level.interior_weights.begin(), level.interior_weights.end(), weights.begin() + 64 * i);
-    std::copy(level.border_weights.begin(), level.border_weights.end(), weights.begin() + 64 * i + 32);
-  }
-  polyphase_weights_ =
-      Buffer(context_, weights.size() * sizeof(float), MemoryUsage::Device, "sift polyphase weights");
-  upload(context_, polyphase_weights_, weights.data(), weights.size() * sizeof(float));
-  return true;
-}
-
 void VulkanSift::usePolyphaseBase(bool polyphase) {
-  if (polyphase && !options_.upsample)
-    throw std::invalid_argument("the polyphase base image is for upsampled inputs (SiftOptions::upsample)");
   polyphase_ = polyphase && makePolyphaseLevels(1);
   prepared_width_ = prepared_height_ = 0;  // prepare() sizes the rows images anew
 }
@@ -356,9 +303,6 @@ void VulkanSift::useDownsampledLevels(bool downsampled) {
 }
 
 void VulkanSift::usePairedBins(bool paired) {
-  if (paired && !context_.device().shader_int64)
-    throw std::invalid_argument("paired descriptor bins need shaderInt64, which " + context_.device().name +
-                                " lacks");
   for (uint32_t one_range : {0u, 1u})
     descriptor_[one_range] =
         context_.kernel({paired ? "sift_descriptor_paired" : "sift_descriptor",
@@ -483,7 +427,7 @@ size_t VulkanSift::rowsChunk(int width, int height) const {
   const uint64_t rows_scratch =
       std::min<uint64_t>(kMaxRowsScratch, context_.device().max_storage_buffer_range);
   const size_t fit = size_t(std::clamp<uint64_t>(rows_scratch / polyphaseRowsBytes(width, height), 1,
-                                                 std::min(kRowsLevels, rows_images_limit_)));
+                                                 std::min(kRowsLevels, shape_.rows_images_limit)));
   // A divisor of the level count, so that the chunks (and their kernels) are a few known ones
   // whatever the size: with three layers all six levels, three, two or one at a time.
   const size_t direct = polyphase_all_levels_ ? total_sigmas_.size() : 1;
@@ -544,117 +488,6 @@ void VulkanSift::warmUp(int64_t max_pixels, int part, int parts,
   }
 }
 
-// Source rows upsample_columns' EDGES variant needs at each end of a column, and more: the
-// shader's EDGE_WINDOW (its ends' windows then stay apart).
-int edgeRows(int radius) {
-  const int top = 16 * (1 + ((radius + 1) / 2) / 8), edge = std::max(top, 2 * ((15 + radius) / 2) + 2);
-  return edge + radius;
-}
-
-// Which segments of a line read their window without reflection or clamping (the kernels'
-// interior variant) at a radius: [lo, lo + interior) of n; the others take the border variant
-// or EDGES. e ranges over floor(d / 2) of the window's offsets d.
-struct SegmentSplit {
-  int lo = 0, interior = 0, n = 0;
-};
-SegmentSplit splitSegments(int radius, int n, int per_source, int outputs, int source_len) {
-  const int emin = -(radius + 1) / 2, emax = (outputs - 1 + radius) / 2;
-  const int lo = (1 - emin + per_source - 1) / per_source;  // per_source * s + emin - 1 >= 0
-  const int hi_bound = source_len - 2 - emax;               // per_source * s + emax + 1 <= len - 1
-  const int hi = hi_bound < 0 ? -1 : std::min(n - 1, hi_bound / per_source);
-  return {lo, std::max(0, hi - lo + 1), n};
-}
-
-void VulkanSift::recordPolyphaseRows(BufferRange input, int width, int height, size_t first, size_t count,
-                                     int split_radius) {
-  Sequence& seq = sequence_;
-  const SegmentSplit sp = splitSegments(split_radius, (width + 15) / 16, 16, 32, width);
-  // Segments of 16 source pixels (32 outputs) per source row, into the levels' rows images.
-  const uint64_t image = polyphaseRowsBytes(width, height);
-  const BufferRange images(tmp_, 0, count * image);
-  const BufferRange level_weights(polyphase_weights_, first * 64 * sizeof(float), count * 64 * sizeof(float));
-  const uint32_t wg = lineWorkgroup(context_.device());
-  const uint64_t rows = uint64_t(height);
-  // Levels first .. first + levels - 1 in one kernel (variant 0 interior, 1 border segments,
-  // 2 EDGES), from the context's cache.
-  auto kernel = [&](uint32_t variant, size_t from, size_t levels) -> const Kernel& {
-    std::vector<uint32_t> constants{uint32_t(polyphase_levels_[from].radius), variant, uint32_t(levels)};
-    for (size_t i = 1; i < kRowsLevels; ++i)
-      constants.push_back(i < levels ? uint32_t(polyphase_levels_[from + i].radius) : 0u);
-    constants.push_back(uint32_t(split_radius));
-    return *context_.kernel({"sift_upsample_rows",
-                             shaders::sift_upsample_rows,
-                             {Access::Texels4, Access::Write, Access::Read},
-                             sizeof(BasePush),
-                             {wg, 1, 1},
-                             constants});
-  };
-  BasePush push{width, height, 0, {}};
-  if (sp.interior > 0) {
-    push.segments = sp.lo << 16;
-    const Kernel& k = kernel(0, first, count);
-    seq.dispatch(k, {input, images, level_weights}, k.gridFor(rows * uint64_t(sp.interior)), push);
-  }
-  // EDGES where each end's four texels lie in its row (sift/upsample_rows.comp).
-  if (polyphase_edges_ && sp.interior > 0 && width >= 64) {
-    push.segments = 32 * (sp.lo + sp.interior);  // the end's first output
-    const Kernel& k = kernel(2, first, count);
-    seq.dispatch(k, {input, images, level_weights}, k.gridFor(rows), push);
-  } else if (sp.n - sp.interior > 0) {
-    push.segments = sp.interior > 0 ? sp.lo | (sp.interior << 16) : 0;
-    for (size_t i = 0; i < count; ++i) {
-      const PolyphaseLevel& level = polyphase_levels_[first + i];
-      std::copy(level.border_weights.begin(), level.border_weights.end(), push.weights);
-      const Kernel& k = kernel(1, first + i, 1);
-      seq.dispatch(k, {input, BufferRange(tmp_, i * image, image), level_weights},
-                   k.gridFor(rows * uint64_t(sp.n - sp.interior)), push);
-    }
-  }
-}
-
-void VulkanSift::recordPolyphaseColumns(BufferRange rows, int height, PolyphaseLevel& level, BufferRange out,
-                                        const BufferRange* half) {
-  Sequence& seq = sequence_;
-  const Octave& o0 = octaves_[0];
-  const int radius = level.radius;
-  BasePush interior_push{o0.width, height, 0, {}}, border_push = interior_push;
-  std::copy(level.interior_weights.begin(), level.interior_weights.end(), interior_push.weights);
-  std::copy(level.border_weights.begin(), level.border_weights.end(), border_push.weights);
-  // The kernels (variant 0 interior, 1 border segments, 2 EDGES: both ends of a column; they
-  // bind the next octave's level too, HALF with `half`, else unused: the level again).
-  auto kernel = [&](uint32_t variant) -> const Kernel& {
-    auto& slot = level.kernels[half ? 1 : 0][variant];
-    if (!slot)
-      slot = context_.kernel({"sift_upsample_columns",
-                              shaders::sift_upsample_columns,
-                              {Access::Texels4, Access::Write, Access::Write},
-                              sizeof(BasePush),
-                              {lineWorkgroup(context_.device()), 1, 1},
-                              {uint32_t(radius), variant, half ? 1u : 0u}});
-    return *slot;
-  };
-  // Segments of 16 output rows (8 source rows) per 8 columns.
-  const SegmentSplit sp = splitSegments(radius, (o0.height + 15) / 16, 8, 16, height);
-  const uint64_t lines = uint64_t(o0.width + 7) / 8;
-  const BufferRange also = half ? *half : out;
-  auto dispatch = [&](uint32_t variant, uint64_t segments, const BasePush& push) {
-    const Kernel& k = kernel(variant);
-    seq.dispatch(k, {rows, out, also}, k.gridFor(lines * segments), push);
-  };
-  if (sp.interior > 0) {
-    interior_push.segments = sp.lo << 16;
-    dispatch(0, uint64_t(sp.interior), interior_push);
-  }
-  // EDGES where both ends' windows stay apart.
-  if (polyphase_edges_ && sp.interior > 0 && height >= edgeRows(radius)) {
-    border_push.segments = 16 * (sp.lo + sp.interior);  // the bottom's first row
-    dispatch(2, 2, border_push);
-  } else if (sp.n - sp.interior > 0) {
-    border_push.segments = sp.interior > 0 ? sp.lo | (sp.interior << 16) : 0;
-    dispatch(1, uint64_t(sp.n - sp.interior), border_push);
-  }
-}
-
 void VulkanSift::recordDownsample(const Octave& prev, const Octave& oct) {
   const int L = options_.octave_layers, n = copied_levels_;
   // The n levels in one dispatch where their ranges fit a binding, else one each.
@@ -693,7 +526,7 @@ void VulkanSift::record(int width, int height) {
   int direct_levels = 0;
   // The first octave's last three levels write the second one's first three themselves where
   // all are polyphase levels and the second octave is not one of the fused small ones.
-  const bool decimate_first = fuse_first_downsample_ && polyphase_ && polyphase_all_levels_ &&
+  const bool decimate_first = shape_.fuse_first_downsample && polyphase_ && polyphase_all_levels_ &&
                               copied_levels_ == 3 && first_small_ > 1;
   if (polyphase_) {
     direct_levels = polyphase_all_levels_ ? L + 3 : 1;

@@ -18,6 +18,59 @@
 
 namespace jaguar {
 
+/// How VulkanSift lays its work out on a device. Every shape gives the same keypoints and
+/// descriptors, bit for bit, except where a field says otherwise; forDevice() picks the
+/// fastest for a kind of device, and tests run the others (CI has no GPU: the GPUs' shape runs
+/// on lavapipe too).
+struct SiftShape {
+  /// Outputs per invocation of the pyramid's blurs (DeviceBlur::useOutputs): 4, 8 or 16.
+  uint32_t blur_outputs = 16;
+  /// The blurs read 8 pixels per fetch (16-byte texels), where blur_outputs is a multiple of 8.
+  bool octets = true;
+  /// The blurs store 64-bit words (half the store components CPU drivers store one by one).
+  /// Needs shaderInt64.
+  bool store64 = true;
+  /// Descriptor histograms with paired bins (two floats per 64-bit word: half the scattered
+  /// updates per sample); plain float bins otherwise, which differ only in summation order.
+  /// Needs shaderInt64.
+  bool paired_bins = true;
+  /// The last, small octaves (at most 4,096 pixels each) in one dispatch (sift/small_octaves.comp)
+  /// instead of ten or more each.
+  bool fuse_small_octaves = true;
+  /// With upsampling, the doubled base image by two kernels that resize and blur together
+  /// (sift/upsample_rows.comp, upsample_columns.comp), where it is resized, then blurred: the
+  /// two round at other points, so their levels differ by about a unit of 1/256. Needs
+  /// upsampling and shaderInt64; sigmas whose base blur's radius exceeds 26 take the other.
+  bool polyphase_base = true;
+  /// With the polyphase base, the first octave's other levels each from the input directly,
+  /// blurred by its total sigma, where OpenCV blurs each level into the next: the same levels
+  /// but for rounding and the kernels' cut tails.
+  bool polyphase_levels = true;
+  /// The polyphase kernels' line ends by kernels that read each source row or pixel once
+  /// (their EDGES variants), where the border segments' kernels reflect per window pixel.
+  bool polyphase_edges = true;
+  /// Each octave after the first takes its first three levels as every second pixel of the
+  /// previous octave's last three, where OpenCV takes the base so and blurs it into the next
+  /// two: the same levels but for rounding (none here) and aliasing (a Gaussian of sigma >=
+  /// 3.2 passes under 1e-5 at the half-size grid's Nyquist frequency).
+  bool downsampled_levels = true;
+  /// With the polyphase levels and downsampled levels, the first octave's last three levels'
+  /// column kernels also write the second octave's first three.
+  bool fuse_first_downsample = true;
+  /// Tests: pretend the device binds at most this many bytes per texel buffer, so that the
+  /// stages after the pyramid take the per-octave or per-level bindings.
+  uint64_t binding_limit = ~0ull;
+  /// Tests: the first octave's polyphase row passes at most this many levels a dispatch.
+  size_t rows_images_limit = ~size_t(0);
+
+  /// The fastest known shape: CPU devices take every fusion above; GPUs 4 blur outputs per
+  /// invocation, quads, 32-bit stores, plain bins and the per-level kernels (the fused and
+  /// polyphase kernels' windows are sized for CPU lanes, and no GPU has run them yet).
+  static SiftShape forDevice(const DeviceInfo& device, const SiftOptions& options);
+  /// Throws std::invalid_argument naming a field the device or the options cannot take.
+  void check(const DeviceInfo& device, const SiftOptions& options) const;
+};
+
 /// OpenCV's SIFT, step for step, on the device. Gaussian levels are kept in 16-bit fixed point
 /// (value x 256), which moves a few near-threshold extrema (97-99% of OpenCV's keypoints are
 /// the same); descriptors are interchangeable with OpenCvSift's. Limits: octave_layers <= 3,
@@ -29,6 +82,8 @@ class VulkanSift : public FeatureExtractor {
   /// `capacity`: entries of each device list (detections, refined extrema, oriented
   /// keypoints); more are counted and dropped (lastDropped() says how many).
   explicit VulkanSift(Context& context, const SiftOptions& options = {}, uint32_t capacity = 32768);
+  /// With another shape than the device's (tests, benchmarks).
+  VulkanSift(Context& context, const SiftOptions& options, const SiftShape& shape, uint32_t capacity = 32768);
   ~VulkanSift() override;
 
   Features extract(const cv::Mat& image) override;
@@ -47,93 +102,7 @@ class VulkanSift : public FeatureExtractor {
   /// index is `part` modulo `parts`. `progress` (optional) hears each size done.
   void warmUp(int64_t max_pixels, int part = 0, int parts = 1,
               const std::function<void(int done, int total)>& progress = {});
-  /// Pretend the device binds at most `bytes` per texel buffer when choosing how the stages
-  /// after the pyramid bind the levels: all octaves' in one binding (one dispatch per stage),
-  /// an octave's in one (a dispatch per octave), or one level per binding. The results are
-  /// the same; tests exercise the other paths with it.
-  void limitBindingRange(uint64_t bytes) {
-    binding_limit_ = bytes;
-    prepared_width_ = prepared_height_ = 0;  // the levels' layout depends on it (prepare() records anew)
-  }
-  /// Make the first octave's polyphase row passes at most `levels` levels a dispatch (the
-  /// default: up to six, as many rows images as 48 MiB holds; the largest inputs take one). The
-  /// results are the same; tests exercise the chunked path with it.
-  void limitRowsImages(size_t levels) {
-    rows_images_limit_ = std::max<size_t>(1, levels);
-    prepared_width_ = prepared_height_ = 0;  // tmp_ holds the rows images (prepare() sizes it)
-  }
-  /// Descriptor histograms with paired bins (two floats per 64-bit word: half the scattered
-  /// updates per sample, which run lane by lane on CPU drivers; needs shaderInt64) or plain
-  /// float bins. The default: paired on CPU devices that have shaderInt64, plain elsewhere.
-  /// The two differ only in summation order. Throws std::invalid_argument for paired bins
-  /// without shaderInt64.
-  void usePairedBins(bool paired);
-  /// Whether the last, small octaves (at most 4,096 pixels each) are built in one
-  /// dispatch (sift/small_octaves.comp) instead of ten or more each: the default on CPU devices,
-  /// where a dispatch costs more than such an octave's work. The results are the same.
-  void fuseSmallOctaves(bool fuse);
-  /// The pyramid's blurs store 64-bit words (DeviceBlur::useStore64): the default on CPU
-  /// devices with shaderInt64. The results are the same.
-  void useStore64(bool store64) {
-    blur_.useStore64(store64);
-    recorded_ = false;
-  }
-  /// The pyramid's blurs read 8 pixels per fetch (DeviceBlur::useOctets): the default on CPU
-  /// devices.
-  void useOctets(bool octets) {
-    blur_.useOctets(octets);
-    recorded_ = false;
-  }
-  /// The pyramid's blurs compute this many outputs per invocation (DeviceBlur::useOutputs):
-  /// 16 on CPU devices, 4 on GPUs. The results are the same.
-  void useBlurOutputs(uint32_t outputs) {
-    blur_.useOutputs(outputs);
-    recorded_ = false;
-  }
-  /// With upsampling, the doubled base image by two kernels that resize and blur together
-  /// (sift/upsample_rows.comp, upsample_columns.comp: half the rows of the row pass, and no
-  /// pass writing the doubled image), the default on CPU devices; else resized
-  /// (sift/init.comp), then blurred.
-  /// The two round at other points, so their levels differ by about a unit of 1/256. Ignored
-  /// without shaderInt64 (the kernels store 64-bit words) or where the base blur's radius
-  /// exceeds 26 (sigma over about 6.4); throws std::invalid_argument without upsampling.
-  void usePolyphaseBase(bool polyphase);
-  /// With the polyphase base, the first octave's other levels the same way: each from the
-  /// input directly, blurred by its total sigma (the base blur and the steps to it, composed),
-  /// where OpenCV blurs each level into the next. Gaussians compose, so the levels are the
-  /// same but for rounding (once per level here, at every step there) and the kernels' cut
-  /// tails. A level's rows are blurred at the input's height, and the interior taps fold the
-  /// resize in (RADIUS + 2 a phase): on lavapipe at 400x533 the first octave takes about 0.8
-  /// of the time of blurring each level into the next, though the radii grow (5 to 20).
-  /// The default on CPU devices with upsampling; ignored without the polyphase base, without
-  /// shaderInt64, or where the last level's radius exceeds 26.
-  void usePolyphaseLevels(bool levels);
-  /// The polyphase kernels' line ends (the rows before the first column segment that reads no
-  /// reflected or clamped row, and after the last; the same for each row's pixels) by a kernel
-  /// that reads each source row or pixel once and interpolates and reflects at compile-time
-  /// places (the EDGES variants of upsample_columns.comp and upsample_rows.comp), where the
-  /// border segments' kernels reflect, read and interpolate per window row or pixel: the same
-  /// levels, bit for bit. The default; columns shorter than the edge windows and rows narrower
-  /// than 64 pixels take the border segments regardless.
-  void usePolyphaseEdges(bool edges) {
-    polyphase_edges_ = edges;
-    recorded_ = false;
-  }
-  /// Each octave after the first takes its first three levels as every second pixel of the
-  /// previous octave's last three, where OpenCV takes the base so and blurs it into the next
-  /// two: level L + j of an octave is blurred to 2 sigma 2^(j / L), twice level j's sigma.
-  /// The same levels but for rounding (none here) and aliasing (a Gaussian of sigma >= 3.2
-  /// passes under 1e-5 of the amplitude at the half-size grid's Nyquist frequency): two blurs
-  /// fewer per octave. The default; else the octave's base alone, as OpenCV.
-  void useDownsampledLevels(bool downsampled);
-  /// With the first octave's polyphase levels and the downsampled levels, the first octave's
-  /// last three levels' column kernels also write the second octave's first three (every
-  /// second pixel of every second row, upsample_columns' HALF) where sift/downsample.comp copied
-  /// them after: bit for bit the same, a dispatch and a pass over three levels fewer. The default.
-  void fuseFirstDownsample(bool fuse) {
-    fuse_first_downsample_ = fuse;
-    recorded_ = false;
-  }
+  const SiftShape& shape() const { return shape_; }
   /// Times every dispatch (Sequence::timeEachDispatch; the marks serialise dispatches on
   /// drivers that overlap them): lastDispatchTimes() holds the last extract()'s, in order.
   void timeEachDispatch(bool on) {
@@ -146,6 +115,13 @@ class VulkanSift : public FeatureExtractor {
   static constexpr int kPolyphaseWeights = 29;
 
  private:
+  // The shape's parts, each with what it needs made (kernels, weights) and what it changes
+  // reset (the recording, or the prepared size's buffers).
+  void usePairedBins(bool paired);
+  void fuseSmallOctaves(bool fuse);
+  void usePolyphaseBase(bool polyphase);
+  void usePolyphaseLevels(bool levels);
+  void useDownsampledLevels(bool downsampled);
   struct Octave {
     int width = 0, height = 0, pitch = 0;  // pitch: pixels per row, a multiple of 8 (DeviceBlur::pitchFor)
     // octave_layers + 3 Gaussian levels (16-bit fixed point), level_stride apart, from byte
@@ -164,7 +140,8 @@ class VulkanSift : public FeatureExtractor {
   size_t rowsChunk(int width, int height) const;
   /// Bytes one texel binding may span (device limit or limitBindingRange).
   uint64_t rangeLimit() const {
-    return std::min<uint64_t>(uint64_t(context_.device().max_texel_buffer_elements) * 4, binding_limit_);
+    return std::min<uint64_t>(uint64_t(context_.device().max_texel_buffer_elements) * 4,
+                              shape_.binding_limit);
   }
   void record(int width, int height);
   /// The next octave's first copied_levels_ levels from `prev`'s (sift/downsample.comp).
@@ -198,6 +175,7 @@ class VulkanSift : public FeatureExtractor {
 
   Context& context_;
   SiftOptions options_;
+  SiftShape shape_;
   uint32_t capacity_;
   std::vector<double> level_sigmas_;  // blur from level i-1 to level i (OpenCV's sig[i])
   double base_sigma_ = 0;             // blur of the (doubled) input to reach sigma
@@ -226,15 +204,12 @@ class VulkanSift : public FeatureExtractor {
   Buffer octave_table_;                  // the kernels' octave sizes and places (sift/octaves.glsl)
   bool fuse_small_ = false;
   int copied_levels_ = 3;  // useDownsampledLevels
-  bool polyphase_edges_ = true;
-  bool fuse_first_downsample_ = true;
+
   size_t first_small_ = 0;  // the first fused octave (octaves_.size(): none)
   Buffer input_, staging_, tmp_, seen_, detected_, refined_, oriented_, selected_, descriptors_, control_;
   Buffer polyphase_weights_;  // the rows kernels' level_weights: 64 floats a level (makePolyphaseLevels)
   size_t rows_images_ = 1;    // polyphase row passes tmp_ holds at once (prepare())
-  size_t rows_images_limit_ = ~size_t(0);  // limitRowsImages
   uint32_t dropped_ = 0;
-  uint64_t binding_limit_ = ~0ull;
 };
 
 }  // namespace jaguar

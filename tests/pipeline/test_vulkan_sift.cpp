@@ -17,6 +17,23 @@ namespace {
 
 class VulkanSiftTest : public test::VulkanTest {};
 
+// The device's shape with `change` made to it.
+SiftShape shapeWith(const std::function<void(SiftShape&)>& change) {
+  SiftShape s = SiftShape::forDevice(VulkanSiftTest::context().device(), SiftOptions{});
+  change(s);
+  return s;
+}
+
+// The shape CPU devices take (every fusion, the polyphase kernels): where a test compares a
+// part of it with the alternative, both sides then differ on every device.
+void cpuShape(SiftShape& s) {
+  s.blur_outputs = 16;
+  s.octets = true;
+  s.fuse_small_octaves = true;
+  s.polyphase_base = s.polyphase_levels = true;
+  s.store64 = s.paired_bins = true;
+}
+
 cv::Mat testImage(uint64_t seed, int w = 375, int h = 500) {
   synth::TextureOptions t;
   t.seed = seed;
@@ -272,35 +289,21 @@ void expectIdentical(const Features& a, const Features& b) {
 }
 
 // extract() submits its recorded commands again for another image of the same size, and
-// records anew when the size or a setting changes: every result is what a new extractor gives.
+// records anew when the size changes: every result is what a new extractor gives.
 TEST_F(VulkanSiftTest, ReusedRecordingsGiveWhatNewExtractorsGive) {
   const cv::Mat a = testImage(81), b = testImage(82), c = testImage(83, 333, 251);
-  auto fresh = [&](const cv::Mat& img, bool polyphase) {
-    VulkanSift s(context());
-    s.usePolyphaseBase(polyphase);
-    return s.extract(img);
-  };
-  const bool polyphase = context().device().isCpu();  // the default
+  auto fresh = [&](const cv::Mat& img) { return VulkanSift(context()).extract(img); };
   VulkanSift reused(context());
   reused.extract(a);
-  expectIdentical(reused.extract(b), fresh(b, polyphase));  // the recording of a, resubmitted
-  expectIdentical(reused.extract(c), fresh(c, polyphase));  // another size
-  expectIdentical(reused.extract(b), fresh(b, polyphase));  // and back
-  reused.usePolyphaseBase(!polyphase);
-  const Features changed = reused.extract(b), before = fresh(b, polyphase);
-  expectIdentical(changed, fresh(b, !polyphase));
-  bool differs = changed.size() != before.size();  // the setting did change the result
-  for (size_t i = 0; !differs && i < changed.size(); ++i)
-    differs =
-        changed.keypoints[i].x != before.keypoints[i].x || changed.keypoints[i].y != before.keypoints[i].y;
-  differs = differs || cv::norm(changed.descriptors, before.descriptors, cv::NORM_INF) > 0;
-  EXPECT_TRUE(differs);
+  expectIdentical(reused.extract(b), fresh(b));  // the recording of a, resubmitted
+  expectIdentical(reused.extract(c), fresh(c));  // another size
+  expectIdentical(reused.extract(b), fresh(b));  // and back
 }
 
 TEST_F(VulkanSiftTest, PerLayerBindingsGiveTheSameResult) {
   cv::Mat img = testImage(70);
-  VulkanSift one(context()), split(context());
-  split.limitBindingRange(1);  // every octave takes the one-binding-per-layer kernels
+  // Every octave takes the one-binding-per-layer kernels.
+  VulkanSift one(context()), split(context(), {}, shapeWith([](SiftShape&s) { s.binding_limit = 1; }));
   expectIdentical(one.extract(img), split.extract(img));
 }
 
@@ -313,10 +316,9 @@ TEST_F(VulkanSiftTest, PerOctaveDispatchesGiveTheSameResult) {
   for (int i = 0; i < 10; ++i)
     cv::circle(img, {rng.uniform(40, 335), rng.uniform(40, 460)}, rng.uniform(15, 35), rng.uniform(0, 255),
                -1);
-  VulkanSift all(context()), each(context());
   // Octave 0 (750 x 1000, six 16-bit levels) fits, all octaves together (a third more) do not.
   const uint64_t octave0 = 6 * uint64_t(DeviceBlur::pitchFor(750)) * 1000 * 2 + 6 * 256;
-  each.limitBindingRange(octave0);
+  VulkanSift all(context()), each(context(), {}, shapeWith([&](SiftShape&s) { s.binding_limit = octave0; }));
   const Features a = all.extract(img);
   expectIdentical(a, each.extract(img));
   size_t beyond = 0;  // keypoints of octaves 2.. (the doubled image's octave 0 is OpenCV's -1)
@@ -332,9 +334,8 @@ TEST_F(VulkanSiftTest, FusedSmallOctavesGiveTheSameResult) {
   for (int i = 0; i < 12; ++i)
     cv::circle(img, {rng.uniform(30, 300), rng.uniform(30, 220)}, rng.uniform(12, 30), rng.uniform(0, 255),
                -1);
-  VulkanSift fused(context()), separate(context());
-  fused.fuseSmallOctaves(true);
-  separate.fuseSmallOctaves(false);
+  VulkanSift fused(context(), {}, shapeWith([](SiftShape&s) { s.fuse_small_octaves = true; })),
+      separate(context(), {}, shapeWith([](SiftShape&s) { s.fuse_small_octaves = false; }));
   const Features a = fused.extract(img);
   expectIdentical(a, separate.extract(img));
   size_t in_small = 0;  // octaves 4.. of the doubled 666x502 image (41x31 and smaller) are fused
@@ -347,9 +348,8 @@ TEST_F(VulkanSiftTest, FusedSmallOctavesGiveTheSameResult) {
 TEST_F(VulkanSiftTest, SixtyFourBitBlurStoresGiveTheSameResult) {
   if (!context().device().shader_int64) GTEST_SKIP() << "no shaderInt64";
   cv::Mat img = testImage(73);
-  VulkanSift wide(context()), narrow(context());
-  wide.useStore64(true);
-  narrow.useStore64(false);
+  VulkanSift wide(context(), {}, shapeWith([](SiftShape&s) { s.store64 = true; })),
+      narrow(context(), {}, shapeWith([](SiftShape&s) { s.store64 = false; }));
   expectIdentical(wide.extract(img), narrow.extract(img));
 }
 
@@ -357,21 +357,22 @@ TEST_F(VulkanSiftTest, SixtyFourBitBlurStoresGiveTheSameResult) {
 // images: one of the default size and one whose rows end in a partial octet. `both` sets up
 // the two alike first.
 void expectVariantIdentical(
-    Context& context, uint64_t seed, const std::function<void(VulkanSift&)>& variant,
-    const std::function<void(VulkanSift&)>& both = [](VulkanSift&) {}) {
-  for (const cv::Mat& img : {testImage(seed), testImage(seed + 1, 333, 251)}) {
-    VulkanSift changed(context), standard(context);
-    both(changed);
-    both(standard);
-    variant(changed);
-    expectIdentical(changed.extract(img), standard.extract(img));
-  }
+    Context& context, uint64_t seed, const std::function<void(SiftShape&)>& variant,
+    const std::function<void(SiftShape&)>& both = [](SiftShape&) {}) {
+  const SiftShape standard = shapeWith(both);
+  SiftShape changed = standard;
+  variant(changed);
+  for (const cv::Mat& img : {testImage(seed), testImage(seed + 1, 333, 251)})
+    expectIdentical(VulkanSift(context, {}, changed).extract(img),
+                    VulkanSift(context, {}, standard).extract(img));
 }
 
 // The blur's octet reads (CPU devices) and its quad reads write the same pyramid: the same
 // keypoints and descriptors, bit for bit.
 TEST_F(VulkanSiftTest, OctetBlurReadsGiveTheSameResult) {
-  expectVariantIdentical(context(), 74, [](VulkanSift& quads) { quads.useOctets(false); });
+  if (!context().device().shader_int64) GTEST_SKIP() << "no shaderInt64: no 64-bit blur stores";
+  expectVariantIdentical(
+      context(), 74, [](SiftShape& quads) { quads.octets = false; }, cpuShape);
 }
 
 // The pyramid as a GPU builds it (4 blur outputs per invocation, quads, 32-bit stores, every
@@ -380,12 +381,19 @@ TEST_F(VulkanSiftTest, OctetBlurReadsGiveTheSameResult) {
 TEST_F(VulkanSiftTest, TheGpuShapedPyramidGivesTheSameResult) {
   expectVariantIdentical(
       context(), 76,
-      [](VulkanSift& gpu) {
-        gpu.useBlurOutputs(4);
-        gpu.useStore64(false);
-        gpu.fuseSmallOctaves(false);
+      [](SiftShape& gpu) {
+        gpu.blur_outputs = 4;
+        gpu.octets = false;
+        gpu.store64 = false;
+        gpu.fuse_small_octaves = false;
       },
-      [](VulkanSift& any) { any.usePolyphaseBase(false); });
+      [](SiftShape& any) {
+        any.blur_outputs = 16;
+        any.octets = true;
+        any.store64 = VulkanSiftTest::context().device().shader_int64;
+        any.fuse_small_octaves = true;
+        any.polyphase_base = any.polyphase_levels = false;
+      });
 }
 
 // Nearly every keypoint of `a` is in `b`, within 0.1 px and 1 degree, with nearly the same
@@ -410,10 +418,14 @@ void expectNearlyTheSame(const Features& a, const Features& b) {
 // The doubled base image by the polyphase kernels (resize and blur composed) against resize,
 // then blur: they round at other points (about a unit of 1/256 in the levels).
 TEST_F(VulkanSiftTest, PolyphaseBaseAgreesWithResizeThenBlur) {
+  if (!context().device().shader_int64) GTEST_SKIP() << "no shaderInt64: no polyphase kernels";
   for (const cv::Mat& img : {testImage(78), testImage(79, 333, 251)}) {
-    VulkanSift polyphase(context()), separate(context());
-    polyphase.usePolyphaseLevels(false);
-    separate.usePolyphaseBase(false);
+    VulkanSift polyphase(context(), {}, shapeWith([](SiftShape& s) {
+                           s.polyphase_base = true;
+                           s.polyphase_levels = false;
+                         }));
+    VulkanSift separate(context(), {},
+                        shapeWith([](SiftShape& s) { s.polyphase_base = s.polyphase_levels = false; }));
     expectNearlyTheSame(separate.extract(img), polyphase.extract(img));
   }
 }
@@ -424,11 +436,12 @@ TEST_F(VulkanSiftTest, PolyphaseBaseAgreesWithResizeThenBlur) {
 TEST_F(VulkanSiftTest, PolyphaseLevelsAgreeWithBlurringEachIntoTheNext) {
   if (!context().device().shader_int64) GTEST_SKIP() << "no shaderInt64: no polyphase kernels";
   for (const cv::Mat& img : {testImage(78), testImage(79, 333, 251)}) {
-    VulkanSift direct(context()), chained(context());
-    direct.usePolyphaseBase(true);
-    direct.usePolyphaseLevels(true);
-    chained.usePolyphaseBase(true);
-    chained.usePolyphaseLevels(false);
+    VulkanSift direct(context(), {},
+                      shapeWith([](SiftShape& s) { s.polyphase_base = s.polyphase_levels = true; }));
+    VulkanSift chained(context(), {}, shapeWith([](SiftShape& s) {
+                         s.polyphase_base = true;
+                         s.polyphase_levels = false;
+                       }));
     expectNearlyTheSame(chained.extract(img), direct.extract(img));
   }
 }
@@ -440,10 +453,11 @@ TEST_F(VulkanSiftTest, PolyphaseLevelsAgreeWithBlurringEachIntoTheNext) {
 TEST_F(VulkanSiftTest, DownsampledLevelsAgreeWithBlurringTheBase) {
   for (bool fuse : {true, false})
     for (const cv::Mat& img : {testImage(80), testImage(81, 333, 251)}) {
-      VulkanSift downsampled(context()), blurred(context());
-      downsampled.fuseSmallOctaves(fuse);
-      blurred.fuseSmallOctaves(fuse);
-      blurred.useDownsampledLevels(false);
+      VulkanSift downsampled(context(), {}, shapeWith([&](SiftShape& s) { s.fuse_small_octaves = fuse; }));
+      VulkanSift blurred(context(), {}, shapeWith([&](SiftShape& s) {
+                           s.fuse_small_octaves = fuse;
+                           s.downsampled_levels = false;
+                         }));
       const Features a = blurred.extract(img);
       size_t later = 0;  // keypoints of octaves 1.. (the doubled image's octave 0 is OpenCV's -1)
       for (const Keypoint& k : a.keypoints) later += static_cast<int8_t>(k.octave & 255) >= 0;
@@ -459,13 +473,14 @@ TEST_F(VulkanSiftTest, DownsampledLevelsAgreeWithBlurringTheBase) {
 // padding), and sizes too small for EDGES.
 TEST_F(VulkanSiftTest, PolyphaseEdgesGiveTheSameResult) {
   if (!context().device().shader_int64) GTEST_SKIP() << "no shaderInt64: no polyphase kernels";
-  std::vector<std::pair<int, int>> sizes = {{375, 500}, {333, 251}, {301, 206}, {150, 97}, {212, 133},
-                                            {90, 122},  {300, 50},  {63, 240}};
+  std::vector<std::pair<int, int>> sizes = {{375, 500}, {333, 251}, {301, 206}, {150, 97},
+                                            {212, 133}, {90, 122},  {300, 50},  {63, 240}};
   for (int w = 64; w < 80; ++w) sizes.push_back({w, 240});
   for (const auto& [w, h] : sizes) {
     SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h));
-    VulkanSift edges(context()), segments(context());
-    segments.usePolyphaseEdges(false);
+    SiftShape with_edges = shapeWith(cpuShape), without = with_edges;
+    without.polyphase_edges = false;
+    VulkanSift edges(context(), {}, with_edges), segments(context(), {}, without);
     const cv::Mat img = testImage(82, w, h);
     expectIdentical(edges.extract(img), segments.extract(img));
   }
@@ -476,14 +491,16 @@ TEST_F(VulkanSiftTest, PolyphaseEdgesGiveTheSameResult) {
 TEST_F(VulkanSiftTest, RowsImagesAtATimeGiveTheSameResult) {
   if (!context().device().shader_int64) GTEST_SKIP() << "no shaderInt64: no polyphase kernels";
   for (size_t levels : {4, 1})
-    expectVariantIdentical(context(), 86, [levels](VulkanSift& chunked) { chunked.limitRowsImages(levels); });
+    expectVariantIdentical(
+        context(), 86, [levels](SiftShape& chunked) { chunked.rows_images_limit = levels; }, cpuShape);
 }
 
 // The second octave's first three levels written by the first octave's column kernels
 // (fuseFirstDownsample) or copied by sift/downsample.comp after them: bit for bit the same.
 TEST_F(VulkanSiftTest, FusedFirstDownsampleGivesTheSameResult) {
   if (!context().device().shader_int64) GTEST_SKIP() << "no shaderInt64: no polyphase kernels";
-  expectVariantIdentical(context(), 84, [](VulkanSift& copied) { copied.fuseFirstDownsample(false); });
+  expectVariantIdentical(
+      context(), 84, [](SiftShape& copied) { copied.fuse_first_downsample = false; }, cpuShape);
 }
 
 // The two descriptor kernels (paired 64-bit bins, plain float bins) sum in another order
@@ -491,9 +508,8 @@ TEST_F(VulkanSiftTest, FusedFirstDownsampleGivesTheSameResult) {
 TEST_F(VulkanSiftTest, PairedAndPlainDescriptorBinsAgree) {
   if (!context().device().shader_int64) GTEST_SKIP() << "no shaderInt64: only plain bins";
   cv::Mat img = testImage(71);
-  VulkanSift paired(context()), plain(context());
-  paired.usePairedBins(true);
-  plain.usePairedBins(false);
+  VulkanSift paired(context(), {}, shapeWith([](SiftShape&s) { s.paired_bins = true; })),
+      plain(context(), {}, shapeWith([](SiftShape&s) { s.paired_bins = false; }));
   Features a = paired.extract(img), b = plain.extract(img);
   ASSERT_EQ(a.size(), b.size());
   ASSERT_GT(a.size(), 100u);
@@ -542,7 +558,8 @@ TEST_F(VulkanSiftTest, OneLayerPerOctaveIsAClearError) {
     VulkanSift gpu(context(), options);
     FAIL() << "no error";
   } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("1 octave layers) needs a blur radius of 45, over 27"), std::string::npos)
+    EXPECT_NE(std::string(e.what()).find("1 octave layers) needs a blur radius of 45, over 27"),
+              std::string::npos)
         << e.what();
   }
 }
