@@ -1,5 +1,6 @@
-// jaguar-bench load: the real server on loopback under concurrent keep-alive clients, per
-// backend: throughput and latency percentiles (tools/bench_load.cpp).
+// The subcommands of jaguar-bench that drive the server: load (concurrent keep-alive clients:
+// throughput and latency percentiles, tools/bench_load.cpp), latency (per stage, both backends,
+// tools/bench_latency.cpp) and scaling (clients and server processes, tools/bench_scaling.cpp).
 #pragma once
 
 #include <CLI/CLI.hpp>
@@ -14,13 +15,11 @@ struct LoadArgs {
   std::string index;
   std::vector<std::string> queries;
   std::string clients = "1,2,4,8";
-  // CPU first. (Before pipeline/allocator.hpp, OpenCV's SIFT ran 1.6-2.6x slower once a
-  // lavapipe context had run in the process; the order no longer matters, the habit stays.)
-  std::string backends = "cpu,vulkan";
-  std::string pipelines = "0";  // 0: the server's default (one per core)
-  int requests = 40;            // per (backend, pipelines, clients) row
+  std::string backends = "cpu,vulkan";  // measured in this order
+  std::string pipelines = "0";          // 0: the server's default (one per core)
+  int requests = 40;                    // per (backend, pipelines, clients) row
   int warmup = 4;
-  int k = RecognizeOptions{}.k;
+  int k = ShortlistOptions{}.k;
   std::string url;  // a running server instead of one started here
   std::string json;
   bool require_correct = false;  // exit 1 on a wrong answer (labelled queries)
@@ -32,11 +31,9 @@ struct LatencyArgs {
   std::string index;
   std::vector<std::string> queries;
   std::string resolution;  // empty: as stored
-  int requests = 100, warmup = 5, k = RecognizeOptions{}.k;
-  std::string mode = modeName(RecognizeOptions{}.mode);
-  // CPU first. (Before pipeline/allocator.hpp, OpenCV's SIFT ran 1.6-2.6x slower once a
-  // lavapipe context had run in the process; the order no longer matters, the habit stays.)
-  std::string backends = "cpu,vulkan";
+  int requests = 100, warmup = 5, k = ShortlistOptions{}.k;
+  std::string mode = modeName(ShortlistOptions{}.mode);
+  std::string backends = "cpu,vulkan";  // taking turns, request by request
   std::string json;
   RecognizeOptions recognize;  // the defaults, with --retry-scale and --equalised-retry-scales
 };

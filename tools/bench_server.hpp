@@ -1,13 +1,19 @@
-// What the benchmarks that drive jaguar-server share: summary statistics of latency samples, and
-// the server as a separate process (tools/bench_server.cpp).
+// What the benchmarks that drive jaguar-server share (load, latency, scaling, stream): summary
+// statistics of latency samples, query photos as request bodies, clients that drive a server
+// over HTTP, the server in this process or as a process of its own (tools/bench_server.cpp).
 #pragma once
 
 #include <sys/types.h>
 
+#include <CLI/CLI.hpp>
 #include <algorithm>
 #include <cmath>
+#include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
+
+#include "host/server.hpp"
 
 namespace jaguar::bench {
 
@@ -61,6 +67,50 @@ class ServerProcess {
   std::string log_;
   double started_ = 0;  // steady clock, seconds
 };
+
+/// A comma-separated list of numbers (std::invalid_argument naming `what` otherwise).
+std::vector<int> intList(const std::string& s, const char* what);
+std::vector<std::string> stringList(const std::string& s);
+/// The backends of a comma list, each "vulkan" or "cpu".
+std::vector<std::string> backendList(const std::string& list, const char* option);
+/// A Context for the Vulkan backend (described into `device`); none for the CPU backend.
+std::unique_ptr<Context> contextFor(const std::string& backend, std::string& device);
+/// "0.75x, 1x equalised, 0.5x equalised, Fisher shortlist", or "none".
+std::string retryList(const RecognizeOptions& options);
+/// The recognition server in this process on a free loopback port, request logs off, warm
+/// (pipelines 0: one per core); `recognize`: its settings (a request's k and mode override them).
+std::unique_ptr<RecognitionServer> startServer(std::shared_ptr<const IndexFile> index, Context* context,
+                                               int pipelines, int queue,
+                                               const RecognizeOptions& recognize = {});
+void writeJson(const std::string& path, const nlohmann::json& j);
+/// "12.34 +- 1.23"
+std::string meanStd(const std::vector<double>& v);
+
+/// A request body and the reference it shows ("" unlabelled).
+struct Query {
+  std::string bytes, type, reference;
+};
+/// One row of a load table: requests, their latencies and answers.
+struct Row {
+  std::string backend;
+  int pipelines = 0, clients = 0, requests = 0;
+  double seconds = 0;
+  std::vector<double> latency_ms, server_ms;
+  int correct = 0, wrong = 0, errors = 0;
+  double throughput() const { return seconds > 0 ? requests / seconds : 0; }
+};
+
+/// `requests` requests (query (first + i) % n) from `clients` threads, each with one
+/// keep-alive connection to ports[client % ports.size()].
+Row drive(const std::string& host, const std::vector<int>& ports, const std::vector<Query>& queries,
+          bool labelled, int clients, int requests, int k, const std::string& mode = "", int first = 0);
+/// The query files as request bodies: as stored, or (resolution "WxH") resized to that pixel
+/// count and encoded as JPEG at quality 90, as the AR client sends them.
+std::vector<Query> loadQueries(const std::vector<std::string>& sources, const std::string& resolution,
+                               bool& labelled);
+/// The options latency and scaling share: the index, the queries, their resolution.
+void addIndexAndQueries(CLI::App& cmd, std::string& index, std::vector<std::string>& queries,
+                        std::string& resolution);
 
 /// The jaguar-server built beside the running program (build/host/jaguar-server next to
 /// build/tools/), else "jaguar-server" from the PATH.

@@ -77,7 +77,7 @@ double metric(const std::string& page, const std::string& name) {
   return at == std::string::npos ? 0 : std::atof(page.c_str() + at + name.size() + 2);
 }
 
-struct Row {
+struct StreamRow {
   std::string backend;
   double cold_s = 0, cached_s = 0;
   std::vector<double> latency_ms;   // sorted once the stream is done
@@ -144,12 +144,12 @@ int runStream(const StreamArgs& a) {
   }
   decoded.clear();
   const std::string program = a.server.empty() ? siblingServer() : a.server;
-  std::vector<Row> rows;
+  std::vector<StreamRow> rows;
   std::stringstream backends(a.backends);
   for (std::string backend; std::getline(backends, backend, ',');) {
     if (backend != "cpu" && backend != "vulkan")
       throw std::invalid_argument("--backends: \"" + backend + "\" is neither cpu nor vulkan");
-    Row row;
+    StreamRow row;
     row.backend = backend;
     char dir_template[] = "/tmp/jaguar-bench-stream-XXXXXX";
     if (!::mkdtemp(dir_template)) throw std::runtime_error("cannot make a folder in /tmp");
@@ -229,7 +229,7 @@ int runStream(const StreamArgs& a) {
   json out = {
       {"frames", frames.size()}, {"sizes", size_list}, {"photos", photos.size()}, {"rows", json::array()}};
   int errors = 0;
-  for (const Row& r : rows) {
+  for (const StreamRow& r : rows) {
     const double p50 = percentile(r.latency_ms, 50), p99 = percentile(r.latency_ms, 99),
                  max = r.latency_ms.empty() ? 0 : r.latency_ms.back();
     const double after = r.kernels_after - r.kernels_at_ready;
@@ -257,13 +257,13 @@ int runStream(const StreamArgs& a) {
   // every retry).
   std::printf("\nby frame size (ms, median of the frames with a match / without)\n");
   std::vector<std::vector<std::string>> by_size = {{"size"}};
-  for (const Row& r : rows) {
+  for (const StreamRow& r : rows) {
     by_size[0].push_back(r.backend + " matched");
     by_size[0].push_back(r.backend + " none");
   }
   for (size_t k = 0; k < sizes.size(); ++k) {
     std::vector<std::string> line = {std::to_string(sizes[k].width) + "x" + std::to_string(sizes[k].height)};
-    for (const Row& r : rows) {
+    for (const StreamRow& r : rows) {
       std::vector<double> hit, miss;
       for (size_t i = k; i < r.frame_ms.size(); i += sizes.size())
         if (r.frame_ms[i] >= 0) (r.frame_matched[i] ? hit : miss).push_back(r.frame_ms[i]);
