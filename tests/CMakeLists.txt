@@ -27,24 +27,29 @@ file(GLOB JAGUAR_TOOLS_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DI
 jaguar_add_test_suite(jaguar_tools_tests SOURCES ${JAGUAR_TOOLS_TEST_SOURCES} LIBS jaguar_eval jaguar_tool_queries jaguar_client jaguar_synth)
 
 # The programs as a user runs them, validation on: they fail on any validation message,
-# and jaguar-demo fails when the Vulkan and CPU blurs disagree.
+# and jaguar-demo fails when the Vulkan and CPU blurs disagree. A program run to fail passes
+# only with a non-zero exit status (not a crash) and its message (support/expect_output.sh),
+# so that a missing fixture or another failure fails the test.
+set(JAGUAR_EXPECT_FAILURE bash ${CMAKE_CURRENT_SOURCE_DIR}/support/expect_output.sh fails)
+set(JAGUAR_EXPECT_SUCCESS bash ${CMAKE_CURRENT_SOURCE_DIR}/support/expect_output.sh succeeds)
 add_test(NAME tools.demo COMMAND jaguar-demo --width 200 --height 150 --repeats 2)
 add_test(NAME tools.demo_cpu_only COMMAND jaguar-demo --backend cpu --repeats 1)
 add_test(NAME tools.runtime_bench COMMAND jaguar-runtime-bench --size-mib 4 --repeats 3 --batch 10)
 add_test(NAME tools.info COMMAND jaguar-info)
-add_test(NAME tools.info_bad_device COMMAND jaguar-info)
-add_test(NAME tools.no_vulkan_loader COMMAND jaguar-demo --repeats 1)
-add_test(NAME tools.bad_option COMMAND jaguar-demo --width 3)
+add_test(NAME tools.info_bad_device COMMAND ${JAGUAR_EXPECT_FAILURE}
+  "JAGUAR_VK_DEVICE=\"no-such-device\" matches no Vulkan device" $<TARGET_FILE:jaguar-info>)
+add_test(NAME tools.no_vulkan_loader COMMAND ${JAGUAR_EXPECT_FAILURE} "no Vulkan loader found.*install libvulkan1"
+  $<TARGET_FILE:jaguar-demo> --repeats 1)
+add_test(NAME tools.bad_option COMMAND ${JAGUAR_EXPECT_FAILURE} "--width: Value 3 not in range 16 to 4096"
+  $<TARGET_FILE:jaguar-demo> --width 3)
 set_tests_properties(tools.demo tools.demo_cpu_only tools.runtime_bench PROPERTIES
   ENVIRONMENT "${JAGUAR_TEST_ENV}")
 # Judged by exit code: a PASS_REGULAR_EXPRESSION would make CTest ignore it.
 set_tests_properties(tools.info PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}")
 set_tests_properties(tools.info_bad_device PROPERTIES
-  ENVIRONMENT "${JAGUAR_TEST_ENV};JAGUAR_VK_DEVICE=no-such-device" WILL_FAIL TRUE)
+  ENVIRONMENT "${JAGUAR_TEST_ENV};JAGUAR_VK_DEVICE=no-such-device")
 set_tests_properties(tools.no_vulkan_loader PROPERTIES
-  ENVIRONMENT "JAGUAR_VK_LOADER=/nonexistent/libvulkan.so.1"
-  PASS_REGULAR_EXPRESSION "no Vulkan loader found.*install libvulkan1")
-set_tests_properties(tools.bad_option PROPERTIES WILL_FAIL TRUE)
+  ENVIRONMENT "JAGUAR_VK_LOADER=/nonexistent/libvulkan.so.1")
 add_test(NAME tools.bench_match COMMAND jaguar-bench match --queries 200 --train 200 --repeats 2)
 set_tests_properties(tools.bench_match PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}")
 add_test(NAME tools.bench_sift COMMAND jaguar-bench sift --resolutions 160x213 --repeats 1)
@@ -64,22 +69,24 @@ add_test(NAME tools.index_build COMMAND jaguar-index build --images ${JAGUAR_IND
   --out ${JAGUAR_INDEX_TEST_DIR}/test.jgi --pca-dims 16 --components 4 --lsh-tables 4)
 add_test(NAME tools.index_info COMMAND jaguar-index info ${JAGUAR_INDEX_TEST_DIR}/test.jgi)
 add_test(NAME tools.index_verify COMMAND jaguar-index verify ${JAGUAR_INDEX_TEST_DIR}/test.jgi)
-add_test(NAME tools.index_add_duplicate COMMAND jaguar-index add ${JAGUAR_INDEX_TEST_DIR}/test.jgi
-  ${JAGUAR_INDEX_TEST_DIR}/images/frame.png)
+add_test(NAME tools.index_add_duplicate COMMAND ${JAGUAR_EXPECT_FAILURE} "duplicate id \"frame\""
+  $<TARGET_FILE:jaguar-index> add ${JAGUAR_INDEX_TEST_DIR}/test.jgi ${JAGUAR_INDEX_TEST_DIR}/images/frame.png)
 add_test(NAME tools.index_remove COMMAND jaguar-index remove ${JAGUAR_INDEX_TEST_DIR}/test.jgi frame)
-add_test(NAME tools.index_remove_unknown COMMAND jaguar-index remove ${JAGUAR_INDEX_TEST_DIR}/test.jgi frame)
+add_test(NAME tools.index_remove_unknown COMMAND ${JAGUAR_EXPECT_FAILURE} "no reference with id \"frame\""
+  $<TARGET_FILE:jaguar-index> remove ${JAGUAR_INDEX_TEST_DIR}/test.jgi frame)
 add_test(NAME tools.index_add COMMAND jaguar-index add ${JAGUAR_INDEX_TEST_DIR}/test.jgi
   ${JAGUAR_INDEX_TEST_DIR}/images/frame.png)
 add_test(NAME tools.index_verify_after_updates COMMAND jaguar-index verify ${JAGUAR_INDEX_TEST_DIR}/test.jgi)
 add_test(NAME tools.recognize COMMAND jaguar-recognize --index ${JAGUAR_INDEX_TEST_DIR}/test.jgi
   ${JAGUAR_INDEX_TEST_DIR}/images/frame.png ${JAGUAR_INDEX_TEST_DIR}/images/reference.png --json)
-add_test(NAME tools.recognize_not_an_image COMMAND jaguar-recognize --index ${JAGUAR_INDEX_TEST_DIR}/test.jgi
-  ${CMAKE_CURRENT_SOURCE_DIR}/CMakeLists.txt)
-add_test(NAME tools.recognize_bad_retry_scale COMMAND jaguar-recognize --index ${JAGUAR_INDEX_TEST_DIR}/test.jgi
-  ${JAGUAR_INDEX_TEST_DIR}/images/frame.png --equalised-retry-scales 1,2)
+add_test(NAME tools.recognize_not_an_image COMMAND ${JAGUAR_EXPECT_FAILURE}
+  "CMakeLists.txt: the image does not decode" $<TARGET_FILE:jaguar-recognize>
+  --index ${JAGUAR_INDEX_TEST_DIR}/test.jgi ${CMAKE_CURRENT_SOURCE_DIR}/CMakeLists.txt)
+add_test(NAME tools.recognize_bad_retry_scale COMMAND ${JAGUAR_EXPECT_FAILURE}
+  "--equalised-retry-scales: 2 is outside \\(0, 1\\]" $<TARGET_FILE:jaguar-recognize>
+  --index ${JAGUAR_INDEX_TEST_DIR}/test.jgi ${JAGUAR_INDEX_TEST_DIR}/images/frame.png --equalised-retry-scales 1,2)
 set_tests_properties(tools.recognize tools.recognize_not_an_image tools.recognize_bad_retry_scale PROPERTIES
   FIXTURES_REQUIRED index_file DEPENDS tools.index_verify_after_updates ENVIRONMENT "${JAGUAR_TEST_ENV}")
-set_tests_properties(tools.recognize_not_an_image tools.recognize_bad_retry_scale PROPERTIES WILL_FAIL TRUE)
 add_test(NAME tools.demo_data COMMAND jaguar-demo-data --out ${CMAKE_BINARY_DIR}/demo-data-test --covers 3 --query-of 1 --queries 4)
 # The load test on the demo data: both backends, answers checked against queries.csv (a wrong
 # answer or a failed request exits 1).
@@ -105,16 +112,16 @@ add_test(NAME tools.client_simulate COMMAND jaguar-client simulate --sessions 3 
 add_test(NAME tools.server_graceful_shutdown COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/host/graceful_shutdown.sh
   $<TARGET_FILE:jaguar-server> ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi ${CMAKE_BINARY_DIR}/demo-data-test/query.jpg)
 set_tests_properties(tools.server_graceful_shutdown PROPERTIES FIXTURES_REQUIRED demo_index)
-add_test(NAME tools.server_missing_index COMMAND jaguar-server --index /nonexistent/index.jgi)
-set_tests_properties(tools.server_missing_index PROPERTIES WILL_FAIL TRUE)
-add_test(NAME tools.index_missing_folder COMMAND jaguar-index build --images /nonexistent/folder --out x.jgi)
+add_test(NAME tools.server_missing_index COMMAND ${JAGUAR_EXPECT_FAILURE}
+  "--index: File does not exist: /nonexistent/index.jgi" $<TARGET_FILE:jaguar-server> --index /nonexistent/index.jgi)
+add_test(NAME tools.index_missing_folder COMMAND ${JAGUAR_EXPECT_FAILURE}
+  "no folder or CSV file /nonexistent/folder" $<TARGET_FILE:jaguar-index> build --images /nonexistent/folder
+  --out x.jgi)
 set_tests_properties(tools.index_images PROPERTIES FIXTURES_SETUP index_images ENVIRONMENT "${JAGUAR_TEST_ENV}")
 set_tests_properties(tools.index_build PROPERTIES FIXTURES_REQUIRED index_images FIXTURES_SETUP index_file
   ENVIRONMENT "${JAGUAR_TEST_ENV}")
 set_tests_properties(tools.index_info tools.index_verify tools.index_add_duplicate PROPERTIES
   FIXTURES_REQUIRED index_file)
-set_tests_properties(tools.index_add_duplicate tools.index_remove_unknown tools.index_missing_folder
-  PROPERTIES WILL_FAIL TRUE)
 set_tests_properties(tools.index_remove PROPERTIES FIXTURES_REQUIRED index_file
   DEPENDS "tools.index_info;tools.index_verify;tools.index_add_duplicate")
 set_tests_properties(tools.index_remove_unknown PROPERTIES FIXTURES_REQUIRED index_file DEPENDS tools.index_remove)
@@ -136,31 +143,30 @@ add_test(NAME tools.eval COMMAND jaguar-eval --index ${JAGUAR_SYNTH_TEST_DIR}/sy
 # An index without a vocabulary: voting is refused with the fix named, until jaguar-index vocab.
 add_test(NAME tools.synth_index_plain COMMAND jaguar-index build --images ${JAGUAR_SYNTH_TEST_DIR}/covers.csv
   --out ${JAGUAR_SYNTH_TEST_DIR}/plain.jgi --backend cpu --pca-dims 16 --components 4 --lsh-tables 4 --no-vocabulary)
-add_test(NAME tools.eval_without_vocabulary COMMAND jaguar-eval --index ${JAGUAR_SYNTH_TEST_DIR}/plain.jgi
-  --queries ${JAGUAR_SYNTH_TEST_DIR}/queries.csv --k 1 --resolutions 200x267)
+add_test(NAME tools.eval_without_vocabulary COMMAND ${JAGUAR_EXPECT_FAILURE}
+  "has no vocabulary for --mode voting: add one with jaguar-index vocab" $<TARGET_FILE:jaguar-eval>
+  --index ${JAGUAR_SYNTH_TEST_DIR}/plain.jgi --queries ${JAGUAR_SYNTH_TEST_DIR}/queries.csv --k 1 --resolutions 200x267)
 add_test(NAME tools.index_vocab COMMAND jaguar-index vocab ${JAGUAR_SYNTH_TEST_DIR}/plain.jgi --vocab-depth 3)
-add_test(NAME tools.eval_after_vocab COMMAND jaguar-eval --index ${JAGUAR_SYNTH_TEST_DIR}/plain.jgi
-  --queries ${JAGUAR_SYNTH_TEST_DIR}/queries.csv --k 1 --resolutions 200x267 --mode voting)
+add_test(NAME tools.eval_after_vocab COMMAND ${JAGUAR_EXPECT_SUCCESS} "voting  all" $<TARGET_FILE:jaguar-eval>
+  --index ${JAGUAR_SYNTH_TEST_DIR}/plain.jgi --queries ${JAGUAR_SYNTH_TEST_DIR}/queries.csv --k 1 --resolutions 200x267
+  --mode voting)
 set_tests_properties(tools.synth_index_plain PROPERTIES FIXTURES_REQUIRED synth_set)
 set_tests_properties(tools.eval_without_vocabulary PROPERTIES DEPENDS tools.synth_index_plain
-  FIXTURES_REQUIRED synth_set PASS_REGULAR_EXPRESSION "has no vocabulary for --mode voting: add one with jaguar-index vocab")
+  FIXTURES_REQUIRED synth_set)
 set_tests_properties(tools.index_vocab PROPERTIES DEPENDS tools.eval_without_vocabulary FIXTURES_REQUIRED synth_set)
-set_tests_properties(tools.eval_after_vocab PROPERTIES DEPENDS tools.index_vocab FIXTURES_REQUIRED synth_set
-  PASS_REGULAR_EXPRESSION "voting  all")
+set_tests_properties(tools.eval_after_vocab PROPERTIES DEPENDS tools.index_vocab FIXTURES_REQUIRED synth_set)
 # jaguar-index merge refuses references whose ids the index already holds (the positive case:
 # VotingTest.MergedReferencesAreQuantisedAndRecognised).
-add_test(NAME tools.index_merge_duplicate COMMAND jaguar-index merge ${JAGUAR_SYNTH_TEST_DIR}/synth.jgi
-  ${JAGUAR_SYNTH_TEST_DIR}/plain.jgi)
+add_test(NAME tools.index_merge_duplicate COMMAND ${JAGUAR_EXPECT_FAILURE} "duplicate id \"synth-000000\""
+  $<TARGET_FILE:jaguar-index> merge ${JAGUAR_SYNTH_TEST_DIR}/synth.jgi ${JAGUAR_SYNTH_TEST_DIR}/plain.jgi)
 set_tests_properties(tools.index_merge_duplicate PROPERTIES FIXTURES_REQUIRED "synth_set;synth_index"
-  DEPENDS "tools.eval_after_vocab;tools.eval" PASS_REGULAR_EXPRESSION "duplicate id \"synth-000000\"")
-add_test(NAME tools.eval_unknown_label COMMAND jaguar-eval --index ${JAGUAR_SYNTH_TEST_DIR}/synth.jgi
-  --queries ${CMAKE_BINARY_DIR}/demo-data-test/queries.csv)
+  DEPENDS "tools.eval_after_vocab;tools.eval")
+add_test(NAME tools.eval_unknown_label COMMAND ${JAGUAR_EXPECT_FAILURE} "is neither an id nor a name in the index"
+  $<TARGET_FILE:jaguar-eval> --index ${JAGUAR_SYNTH_TEST_DIR}/synth.jgi --queries ${CMAKE_BINARY_DIR}/demo-data-test/queries.csv)
 set_tests_properties(tools.synth PROPERTIES FIXTURES_SETUP synth_set)
 set_tests_properties(tools.synth_index PROPERTIES FIXTURES_REQUIRED synth_set FIXTURES_SETUP synth_index)
 set_tests_properties(tools.eval PROPERTIES FIXTURES_REQUIRED synth_index)
-set_tests_properties(tools.eval_unknown_label PROPERTIES FIXTURES_REQUIRED "synth_index;demo_data"
-  PASS_REGULAR_EXPRESSION "is neither an id nor a name in the index")
+set_tests_properties(tools.eval_unknown_label PROPERTIES FIXTURES_REQUIRED "synth_index;demo_data")
 # Evaluation programs read ../shared/data, which tests never need: only the error path here.
-add_test(NAME tools.eval_features_without_data COMMAND jaguar-eval-features --data /nonexistent/homography)
-set_tests_properties(tools.eval_features_without_data PROPERTIES
-  PASS_REGULAR_EXPRESSION "no folder /nonexistent/homography")
+add_test(NAME tools.eval_features_without_data COMMAND ${JAGUAR_EXPECT_FAILURE} "no folder /nonexistent/homography"
+  $<TARGET_FILE:jaguar-eval-features> --data /nonexistent/homography)
