@@ -5,8 +5,8 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
-#include "pipeline/recognizer.hpp"
-#include "pipeline/references.hpp"
+#include "recognition/recognizer.hpp"
+#include "retrieval/references.hpp"
 
 namespace jaguar {
 

@@ -10,7 +10,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "pipeline/recognizer.hpp"
+#include "recognition/recognizer.hpp"
 
 namespace jaguar::cli {
 

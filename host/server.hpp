@@ -13,7 +13,7 @@
 
 #include "host/metrics.hpp"
 #include "index_builder/index_file.hpp"
-#include "pipeline/recognizer.hpp"
+#include "recognition/recognizer.hpp"
 #include "runtime/context.hpp"
 
 namespace httplib {

@@ -9,7 +9,7 @@
 
 #include "index_builder/index_file.hpp"
 #include "index_builder/training.hpp"
-#include "pipeline/lsh.hpp"
+#include "retrieval/lsh.hpp"
 #include "runtime/context.hpp"
 
 namespace jaguar {

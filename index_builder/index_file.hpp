@@ -29,8 +29,8 @@
 
 #include "pipeline/encoding.hpp"
 #include "pipeline/features.hpp"
-#include "pipeline/references.hpp"
-#include "pipeline/search.hpp"
+#include "retrieval/references.hpp"
+#include "retrieval/search.hpp"
 
 namespace jaguar {
 

@@ -96,7 +96,7 @@ struct EncodingModel {
   void check() const;
 
   /// A self-describing little-endian byte string (magic, format version, settings, arrays);
-  /// the index file (issue 5) stores it as a section.
+  /// the index file stores it as a section.
   std::vector<uint8_t> serialize() const;
   /// The inverse; throws std::runtime_error saying what is wrong (magic, version, truncation,
   /// shapes) for anything serialize() did not write.

@@ -1,7 +1,8 @@
 # Every Vulkan test runs with the Khronos validation layer and synchronization validation
 # on; tests/support fails a test on any validation message.
-add_library(jaguar_test_support STATIC support/vulkan_test.cpp)
-target_link_libraries(jaguar_test_support PUBLIC jaguar_runtime GTest::gtest)
+add_subdirectory(shaders)
+add_library(jaguar_test_support STATIC support/vulkan_test.cpp support/primitives.cpp)
+target_link_libraries(jaguar_test_support PUBLIC jaguar_runtime jaguar_test_shaders jaguar_tool_shaders GTest::gtest)
 
 set(JAGUAR_TEST_ENV "JAGUAR_VK_VALIDATION=1;JAGUAR_PIPELINE_CACHE=${CMAKE_BINARY_DIR}/pipeline-cache")
 
@@ -17,6 +18,11 @@ file(GLOB JAGUAR_RUNTIME_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_
 file(GLOB JAGUAR_PIPELINE_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/pipeline/test_*.cpp")
 jaguar_add_test_suite(jaguar_runtime_tests SOURCES ${JAGUAR_RUNTIME_TEST_SOURCES} LIBS jaguar_pipeline)
 jaguar_add_test_suite(jaguar_pipeline_tests SOURCES ${JAGUAR_PIPELINE_TEST_SOURCES} LIBS jaguar_pipeline jaguar_synth VLFeat::vl)
+file(GLOB JAGUAR_RETRIEVAL_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/retrieval/test_*.cpp")
+jaguar_add_test_suite(jaguar_retrieval_tests SOURCES ${JAGUAR_RETRIEVAL_TEST_SOURCES} LIBS jaguar_retrieval jaguar_synth)
+file(GLOB JAGUAR_RECOGNITION_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/recognition/test_*.cpp")
+jaguar_add_test_suite(jaguar_recognition_tests SOURCES ${JAGUAR_RECOGNITION_TEST_SOURCES}
+  LIBS jaguar_recognition jaguar_index_builder jaguar_synth)
 file(GLOB JAGUAR_INDEX_BUILDER_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/index_builder/test_*.cpp")
 jaguar_add_test_suite(jaguar_index_builder_tests SOURCES ${JAGUAR_INDEX_BUILDER_TEST_SOURCES}
   LIBS jaguar_index_builder jaguar_synth VLFeat::vl)
@@ -24,7 +30,8 @@ file(GLOB JAGUAR_HOST_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR
 jaguar_add_test_suite(jaguar_host_tests SOURCES ${JAGUAR_HOST_TEST_SOURCES} LIBS jaguar_host jaguar_synth)
 add_subdirectory(synth)
 file(GLOB JAGUAR_TOOLS_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/tools/test_*.cpp")
-jaguar_add_test_suite(jaguar_tools_tests SOURCES ${JAGUAR_TOOLS_TEST_SOURCES} LIBS jaguar_eval jaguar_tool_queries jaguar_client jaguar_synth)
+jaguar_add_test_suite(jaguar_tools_tests SOURCES ${JAGUAR_TOOLS_TEST_SOURCES}
+  LIBS jaguar_eval jaguar_tool_queries jaguar_client jaguar_synth jaguar_recognition)
 
 # The programs as a user runs them, validation on: they fail on any validation message,
 # and jaguar-demo fails when the Vulkan and CPU blurs disagree. A program run to fail passes

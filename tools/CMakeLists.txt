@@ -1,4 +1,5 @@
 add_subdirectory(synth)
+add_subdirectory(shaders)
 
 add_library(jaguar_tool_common STATIC common/tool_common.cpp)
 target_link_libraries(jaguar_tool_common PUBLIC jaguar_runtime CLI11::CLI11)
@@ -7,7 +8,7 @@ add_executable(jaguar-info info.cpp)
 target_link_libraries(jaguar-info PRIVATE jaguar_tool_common)
 
 add_executable(jaguar-runtime-bench runtime_bench.cpp)
-target_link_libraries(jaguar-runtime-bench PRIVATE jaguar_tool_common jaguar_pipeline)
+target_link_libraries(jaguar-runtime-bench PRIVATE jaguar_tool_common jaguar_pipeline jaguar_tool_shaders)
 
 add_executable(jaguar-demo demo.cpp)
 target_link_libraries(jaguar-demo PRIVATE jaguar_tool_common jaguar_pipeline jaguar_synth)
@@ -40,7 +41,7 @@ target_link_libraries(jaguar-eval-features PRIVATE jaguar_tool_common jaguar_pip
 install(TARGETS jaguar-eval-features RUNTIME DESTINATION bin)
 
 add_executable(jaguar-recognize recognize.cpp)
-target_link_libraries(jaguar-recognize PRIVATE jaguar_tool_common jaguar_index_builder)
+target_link_libraries(jaguar-recognize PRIVATE jaguar_tool_common jaguar_recognition jaguar_index_builder)
 install(TARGETS jaguar-recognize RUNTIME DESTINATION bin)
 
 # Evaluation: metrics (tested) and the PNG line plots of the evaluation and benchmarks.
@@ -49,7 +50,8 @@ target_include_directories(jaguar_eval PUBLIC "${PROJECT_SOURCE_DIR}" ${OpenCV_I
 target_link_libraries(jaguar_eval PUBLIC ${OpenCV_LIBS})
 
 add_executable(jaguar-eval eval/eval_main.cpp)
-target_link_libraries(jaguar-eval PRIVATE jaguar_tool_common jaguar_tool_queries jaguar_eval jaguar_index_builder)
+target_link_libraries(jaguar-eval PRIVATE jaguar_tool_common jaguar_tool_queries jaguar_eval jaguar_recognition
+                                          jaguar_index_builder)
 install(TARGETS jaguar-eval RUNTIME DESTINATION bin)
 
 # The reference AR client's geometry adapter (issue 8).

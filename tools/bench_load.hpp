@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "pipeline/recognizer.hpp"
+#include "recognition/recognizer.hpp"
 
 namespace jaguar::bench {
 

@@ -19,8 +19,8 @@
 #include <thread>
 #include <utility>
 
-#include "pipeline/lsh.hpp"
-#include "pipeline/search.hpp"
+#include "retrieval/lsh.hpp"
+#include "retrieval/search.hpp"
 #include "runtime/context.hpp"
 #include "runtime/error.hpp"
 #include "tools/common/tool_common.hpp"

@@ -9,7 +9,7 @@
 #include "host/recognize_options.hpp"
 #include "index_builder/index_file.hpp"
 #include "pipeline/allocator.hpp"
-#include "pipeline/recognizer.hpp"
+#include "recognition/recognizer.hpp"
 #include "runtime/context.hpp"
 #include "tools/common/tool_common.hpp"
 

@@ -5,7 +5,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "index_builder/builder.hpp"
-#include "pipeline/search.hpp"
+#include "retrieval/search.hpp"
 #include "tests/support/generated_index.hpp"
 #include "tests/support/temp_folder.hpp"
 #include "tools/synth/synthetic_image.hpp"

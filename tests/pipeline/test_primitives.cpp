@@ -2,10 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
-#include <jaguar/shaders.hpp>
+#include <jaguar/test_shaders.hpp>
 #include <numeric>
 
-#include "pipeline/primitives.hpp"
+#include "tests/support/primitives.hpp"
 #include "tests/support/vulkan_test.hpp"
 
 namespace jaguar {
@@ -79,7 +79,7 @@ TEST_F(PrimitivesTest, CompactionFeedsAnIndirectDispatch) {
   Primitives prim = Primitives::forDevice(ctx);
   const uint32_t wg = 64;
   auto square = ctx.kernel({"square_counted",
-                            shaders::runtime_square_counted,
+                            test_shaders::runtime_square_counted,
                             {Access::Read, Access::Read, Access::Write},
                             0,
                             {wg, 1, 1},

@@ -18,7 +18,7 @@
 #include "index_builder/index_file.hpp"
 #include "index_builder/progress.hpp"
 #include "pipeline/allocator.hpp"
-#include "pipeline/recognizer.hpp"
+#include "recognition/recognizer.hpp"
 #include "tools/common/labelled_queries.hpp"
 #include "tools/common/plot.hpp"
 #include "tools/common/tool_common.hpp"

@@ -1,4 +1,4 @@
-// The failure gallery of jaguar-eval (issue 9): one row per failed query — the query photo, the
+// The failure gallery of jaguar-eval: one row per failed query — the query photo, the
 // reference it was answered with, and the reference it shows — as one PNG.
 #pragma once
 

@@ -3,7 +3,8 @@
 #include <cmath>
 #include <random>
 
-#include "pipeline/vocabulary.hpp"
+#include "retrieval/inverted_file.hpp"
+#include "retrieval/vocabulary.hpp"
 
 namespace jaguar {
 namespace {

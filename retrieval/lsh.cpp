@@ -1,4 +1,4 @@
-#include "pipeline/lsh.hpp"
+#include "retrieval/lsh.hpp"
 
 #include <algorithm>
 #include <bit>

@@ -1,4 +1,4 @@
-#include "pipeline/recognizer.hpp"
+#include "recognition/recognizer.hpp"
 
 #include <algorithm>
 #include <chrono>

@@ -1,4 +1,4 @@
-#include "pipeline/verification.hpp"
+#include "recognition/verification.hpp"
 
 #include <algorithm>
 #include <bit>

@@ -3,7 +3,7 @@
 // answer.
 #include <opencv2/calib3d.hpp>
 
-#include "pipeline/recognizer.hpp"
+#include "recognition/recognizer.hpp"
 
 namespace jaguar {
 namespace {

@@ -8,7 +8,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "index_builder/builder.hpp"
-#include "pipeline/recognizer.hpp"
+#include "recognition/recognizer.hpp"
 #include "tests/support/generated_index.hpp"
 #include "tests/support/vulkan_test.hpp"
 #include "tools/synth/synthetic_image.hpp"

@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "pipeline/search.hpp"
+#include "retrieval/search.hpp"
 
 namespace jaguar {
 

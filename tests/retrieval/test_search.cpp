@@ -9,8 +9,8 @@
 #include <set>
 #include <thread>
 
-#include "pipeline/lsh.hpp"
-#include "pipeline/search.hpp"
+#include "retrieval/lsh.hpp"
+#include "retrieval/search.hpp"
 #include "runtime/error.hpp"
 #include "tests/support/vulkan_test.hpp"
 

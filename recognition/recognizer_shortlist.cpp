@@ -2,7 +2,7 @@
 // voting in the vocabulary's inverted file or by the paper's Fisher vector.
 #include <Eigen/Core>
 
-#include "pipeline/recognizer.hpp"
+#include "recognition/recognizer.hpp"
 
 namespace jaguar {
 

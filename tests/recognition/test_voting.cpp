@@ -8,7 +8,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "index_builder/builder.hpp"
-#include "pipeline/recognizer.hpp"
+#include "recognition/recognizer.hpp"
 #include "tests/support/generated_index.hpp"
 #include "tests/support/temp_folder.hpp"
 #include "tools/synth/dataset.hpp"

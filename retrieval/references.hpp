@@ -8,8 +8,9 @@
 
 #include "pipeline/encoding.hpp"
 #include "pipeline/features.hpp"
-#include "pipeline/search.hpp"
-#include "pipeline/vocabulary.hpp"
+#include "retrieval/inverted_file.hpp"
+#include "retrieval/search.hpp"
+#include "retrieval/vocabulary.hpp"
 
 namespace jaguar {
 

@@ -1,16 +1,10 @@
-// Descriptor-level voting, the shortlist that survives clutter (issue 9): a visual vocabulary
-// (a hierarchical k-means tree over RootSIFT descriptors, Nister & Stewenius 2006) quantises
-// every SIFT descriptor to a word; an inverted file lists, per word, the references that hold
-// it, and ranks references by the tf-idf cosine of their word histograms with the frame's.
+// The inverted file of descriptor-level voting: per word of the vocabulary
+// (retrieval/vocabulary.hpp), the references' features that hold it; a frame's words rank the
+// references by the tf-idf cosine of their word histograms, or by votes checked against the
+// features' descriptors and keypoints (searchChecked).
 //
-// Why: a Fisher vector sums all of a frame's descriptors, so when a cover fills a quarter of
-// a cluttered frame the clutter dominates it and the true reference falls out of the
-// shortlist (issue 7: shortlist recall = top-1 accuracy, 55-65%). Voting counts the words the
-// frame shares with each reference: clutter adds votes spread thin over many references, while
-// the cover's own features vote for it.
-//
-// Both structures have a byte format for the index file (index_builder/index_file.hpp). The
-// inverted file is borrowed from those bytes (a memory-mapped file is shared, not copied).
+// It has a byte format for the index file (index_builder/index_file.hpp), and is borrowed from
+// those bytes (a memory-mapped file is shared, not copied).
 #pragma once
 
 #include <cstdint>
@@ -22,72 +16,6 @@
 #include "pipeline/features.hpp"
 
 namespace jaguar {
-
-struct VocabularyOptions {
-  /// Children per tree node.
-  int branching = 10;
-  /// Tree levels: at most branching^depth words. 6 by default: ~490k words at 10k references
-  /// (7M features; ~250 MB of centres). On 150 synthetic cluttered queries against 10k covers
-  /// (jaguar-eval, 400x533) top-1 at K = 1 / 10 was 73.7 / 80.5% with depth 5 (98k words;
-  /// trained on 1M samples), 82.0 / 88.7% with 6 (2M), 82.7 / 91.7% with 7 (4M; 934k words,
-  /// twice the memory); the paper's
-  /// Fisher-vector shortlist gave 61.7 / 69.2%.
-  int depth = 6;
-  /// k-means iterations per node.
-  int iterations = 8;
-  /// Descriptors sampled (evenly over the references) to train the tree.
-  int64_t max_samples = 2'000'000;
-  uint64_t seed = 1;
-  /// Throws std::invalid_argument naming the first bad field.
-  void check() const;
-};
-
-/// Called as training or quantisation progresses: (done, total).
-using VocabularyProgress = std::function<void(size_t, size_t)>;
-
-/// The vocabulary tree. Descriptors are OpenCV-layout SIFT (CV_8U or CV_32F, N x 128); they are
-/// compared as RootSIFT (the square root of the L1-normalised descriptor, Arandjelovic &
-/// Zisserman 2012), whose L2 distance is the Hellinger kernel's.
-class Vocabulary {
- public:
-  Vocabulary() = default;
-  Vocabulary(Vocabulary&&) = default;  // the owned centres' buffer moves along
-  Vocabulary& operator=(Vocabulary&&) = default;
-  Vocabulary(const Vocabulary&) = delete;  // a copy would point into the original
-  /// Hierarchical k-means (k-means++ seeding) on `descriptors`. A node becomes a leaf (a word)
-  /// at `depth` or when it holds fewer than 2 x branching samples. Deterministic for a seed.
-  /// Throws std::invalid_argument for bad options or fewer than `branching` descriptors.
-  static Vocabulary train(const cv::Mat& descriptors, const VocabularyOptions& options,
-                          const VocabularyProgress& progress = {});
-
-  /// The word of each descriptor row (greedy descent), into `words` (descriptors.rows x
-  /// alternatives entries: row i's nearest word at i * alternatives, then the next nearest
-  /// leaves under the same node, nearest first, the nearest repeated where there are fewer).
-  /// Uses every core for many rows. Throws std::invalid_argument unless 1 <= alternatives <=
-  /// branching.
-  void quantize(const cv::Mat& descriptors, uint32_t* words, int alternatives = 1) const;
-  std::vector<uint32_t> quantize(const cv::Mat& descriptors, int alternatives = 1) const;
-
-  uint32_t words() const { return words_; }
-  int branching() const { return branching_; }
-  int depth() const { return depth_; }
-
-  std::vector<uint8_t> serialize() const;
-  /// Throws std::runtime_error naming what is wrong for bytes serialize() did not write.
-  /// `borrow`: the centres (most of the bytes: ~280 MB for 500k words) stay in `bytes`, which
-  /// must then outlive the vocabulary (a memory-mapped index is shared by every process).
-  static Vocabulary deserialize(std::span<const uint8_t> bytes, bool borrow = false);
-
- private:
-  int branching_ = 0, depth_ = 0;
-  uint32_t words_ = 0;
-  // Node n's children c = 0..branching-1: centre at centres_[(n * branching + c) * 128], squared
-  // norm at norms_[n * branching + c], and child_[n * branching + c]: >= 0 an inner node,
-  // -(w + 1) word w, kNoChild for an unused slot.
-  std::span<const float> centres_;  // owned_ or borrowed
-  std::vector<float> owned_, norms_;
-  std::vector<int32_t> child_;
-};
 
 /// One search answer: a reference row and its score (tf-idf cosine, 0..1).
 struct VoteHit {

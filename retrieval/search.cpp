@@ -1,4 +1,4 @@
-#include "pipeline/search.hpp"
+#include "retrieval/search.hpp"
 
 #include <algorithm>
 #include <array>

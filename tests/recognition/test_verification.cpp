@@ -6,7 +6,7 @@
 #include <opencv2/imgproc.hpp>
 #include <random>
 
-#include "pipeline/verification.hpp"
+#include "recognition/verification.hpp"
 #include "tests/support/descriptors.hpp"
 
 namespace jaguar {

@@ -1,7 +1,7 @@
 // Online recognition: a camera frame -> which reference it shows and where. Two shortlists:
 //  - paper (the paper's server pipeline): decode -> SIFT -> PCA -> Fisher vector -> LSH (or
 //    exact) top-K;
-//  - voting (the default, issue 9): decode -> SIFT -> vocabulary words -> inverted-file tf-idf
+//  - voting (the default): decode -> SIFT -> vocabulary words -> inverted-file tf-idf
 //    top-K (pipeline/vocabulary.hpp), which survives clutter that swamps a global vector;
 // then template matching (2-NN + ratio test, RANSAC homography) against each candidate -> the
 // best verified one.
@@ -17,10 +17,10 @@
 
 #include "pipeline/encoding.hpp"
 #include "pipeline/features.hpp"
-#include "pipeline/lsh.hpp"
 #include "pipeline/matcher.hpp"
-#include "pipeline/references.hpp"
-#include "pipeline/verification.hpp"
+#include "recognition/verification.hpp"
+#include "retrieval/lsh.hpp"
+#include "retrieval/references.hpp"
 #include "runtime/context.hpp"
 
 namespace jaguar {
@@ -68,8 +68,8 @@ struct ShortlistOptions {
 
 /// Verification of a candidate: 2-NN matching with the ratio test, RANSAC, then checks.
 struct VerifyOptions {
-  /// RANSAC inliers a candidate needs to be accepted (unrelated covers reach 15-25 on
-  /// repetitive textures, ../shared/BASELINE.md's trap).
+  /// RANSAC inliers a candidate needs to be accepted (unrelated real covers reach 15-25 on
+  /// repetitive textures: the usual 15 is too weak).
   int min_inliers = 20;
   /// A candidate with this many inliers is not second-guessed: the first candidate is
   /// verified alone, the others in one batch only when it falls short. 0: verify all k.
