@@ -1,5 +1,8 @@
-# cmake -DSPV=in.spv -DOUT=out.cpp -DSYMBOL=name -P EmbedSpirv.cmake
-# Writes the SPIR-V words of SPV as a C++ array named jaguar::shaders::SYMBOL.
+# cmake -DSPV=in.spv -DOUT=out.cpp -DSYMBOL=name [-DNAMESPACE=ns] -P EmbedSpirv.cmake
+# Writes the SPIR-V words of SPV as a C++ array named jaguar::<ns>::SYMBOL (ns: shaders).
+if(NOT NAMESPACE)
+  set(NAMESPACE shaders)
+endif()
 file(READ "${SPV}" hex HEX)
 string(LENGTH "${hex}" n)
 math(EXPR rem "${n} % 8")
@@ -13,7 +16,7 @@ file(WRITE "${OUT}.tmp" "// Generated from ${SPV}; do not edit.
 #include <cstdint>
 #include <span>
 
-namespace jaguar::shaders {
+namespace jaguar::${NAMESPACE} {
 namespace {
 alignas(4) const uint32_t kWords[] = {
 ${words}
@@ -21,6 +24,6 @@ ${words}
 }  // namespace
 extern const std::span<const uint32_t> ${SYMBOL};
 const std::span<const uint32_t> ${SYMBOL}{kWords};
-}  // namespace jaguar::shaders
+}  // namespace jaguar::${NAMESPACE}
 ")
 file(RENAME "${OUT}.tmp" "${OUT}")

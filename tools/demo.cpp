@@ -1,6 +1,6 @@
 // jaguar-demo: runs the first pipeline stage (the Gaussian blur of the SIFT pyramid) on a
-// generated camera frame, on the Vulkan device and on the CPU, and compares them. The main
-// program until the server exists (issue 6).
+// generated camera frame, on the Vulkan device and on the CPU, and compares them: a quick check
+// that a device works and computes what the CPU does.
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <cstdio>

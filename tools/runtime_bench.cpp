@@ -5,7 +5,7 @@
 #include <chrono>
 #include <cstdio>
 #include <fstream>
-#include <jaguar/shaders.hpp>
+#include <jaguar/tool_shaders.hpp>
 
 #include "runtime/buffer.hpp"
 #include "runtime/context.hpp"
@@ -66,7 +66,7 @@ int main(int argc, char** argv) {
 
     // --- overhead -------------------------------------------------------------------------
     Buffer word(ctx, 16, MemoryUsage::Device, "counter");
-    auto touch = ctx.kernel({"touch", shaders::runtime_touch, {Access::ReadWrite}, 0, {64, 1, 1}, {}});
+    auto touch = ctx.kernel({"touch", tool_shaders::runtime_touch, {Access::ReadWrite}, 0, {64, 1, 1}, {}});
     Sequence seq(ctx);
     auto warm = [&] {
       seq.begin();
@@ -127,13 +127,17 @@ int main(int argc, char** argv) {
     for (uint32_t wg : workgroups) {
       const std::string shape = " / invocation, workgroup " + std::to_string(wg);
       auto copy1 = ctx.kernel(
-          {"copy_float", shaders::runtime_copy_float, {Access::Read, Access::Write}, 4, {wg, 1, 1}, {}});
+          {"copy_float", tool_shaders::runtime_copy_float, {Access::Read, Access::Write}, 4, {wg, 1, 1}, {}});
       bandwidth("copy kernel, 1 float" + shape, [&](Sequence& s) {
         s.dispatch(*copy1, {src, dst}, copy1->gridFor(n), n);
       });
       for (uint32_t vec4s : {1u, 4u}) {
-        auto k = ctx.kernel(
-            {"copy_vec4", shaders::runtime_copy_vec4, {Access::Read, Access::Write}, 4, {wg, 1, 1}, {vec4s}});
+        auto k = ctx.kernel({"copy_vec4",
+                             tool_shaders::runtime_copy_vec4,
+                             {Access::Read, Access::Write},
+                             4,
+                             {wg, 1, 1},
+                             {vec4s}});
         const uint32_t n4 = n / 4;
         bandwidth("copy kernel, " + std::to_string(4 * vec4s) + " floats (vec4)" + shape,
                   [&, k](Sequence& s) {

@@ -4,7 +4,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
-#include <jaguar/shaders.hpp>
+#include <jaguar/test_shaders.hpp>
 
 #include "runtime/context.hpp"
 #include "runtime/error.hpp"
@@ -62,7 +62,7 @@ TEST_F(ContextTest, UnknownDeviceOverrideIsAClearError) {
 
 // A kernel for the pipeline cache tests: made through the context, it counts and is listed.
 KernelDesc saxpy(uint32_t workgroup) {
-  return {"saxpy", shaders::runtime_saxpy, {Access::Read, Access::ReadWrite}, 8, {workgroup, 1, 1}, {}};
+  return {"saxpy", test_shaders::runtime_saxpy, {Access::Read, Access::ReadWrite}, 8, {workgroup, 1, 1}, {}};
 }
 
 class PipelineCacheFileTest : public test::VulkanTest {
@@ -113,8 +113,8 @@ TEST_F(PipelineCacheFileTest, KernelsAreCountedAndTheFileListsThemForTheNextStar
   EXPECT_EQ(c->listedKernels(), 2u);
   const size_t made = c->preloadKernels(
       [](uint64_t hash, uint32_t words) {
-        return hash == spirvHash(shaders::runtime_saxpy) && words == shaders::runtime_saxpy.size()
-                   ? shaders::runtime_saxpy
+        return hash == spirvHash(test_shaders::runtime_saxpy) && words == test_shaders::runtime_saxpy.size()
+                   ? test_shaders::runtime_saxpy
                    : std::span<const uint32_t>();
       },
       2);

@@ -2,7 +2,8 @@
 
 #include <cmath>
 #include <cstring>
-#include <jaguar/shaders.hpp>
+#include <jaguar/test_shaders.hpp>
+#include <jaguar/tool_shaders.hpp>
 
 #include "runtime/buffer.hpp"
 #include "runtime/error.hpp"
@@ -33,7 +34,7 @@ TEST_F(KernelTest, Vec4SaxpyMatchesTheCpuForEveryShape) {
         auto y = test::randomFloats(n_vec4 * 4, seed++);
         const float a = 0.75f + static_cast<float>(seed % 7);
         auto kernel = ctx.kernel({"saxpy",
-                                  shaders::runtime_saxpy,
+                                  test_shaders::runtime_saxpy,
                                   {Access::Read, Access::ReadWrite},
                                   sizeof(SaxpyPush),
                                   {wg, 1, 1},
@@ -62,8 +63,12 @@ TEST_F(KernelTest, SpecializationConstantsChangeTheResult) {
   Buffer out(ctx, n * 4, MemoryUsage::Device, "pattern");
   for (auto [scale, offset] : {std::pair{1u, 0u}, {3u, 7u}, {0u, 42u}, {1000u, 1u}}) {
     SCOPED_TRACE(testing::Message() << "scale " << scale << " offset " << offset);
-    auto k = ctx.kernel(
-        {"affine_pattern", shaders::runtime_affine_pattern, {Access::Write}, 4, {64, 1, 1}, {scale, offset}});
+    auto k = ctx.kernel({"affine_pattern",
+                         test_shaders::runtime_affine_pattern,
+                         {Access::Write},
+                         4,
+                         {64, 1, 1},
+                         {scale, offset}});
     Sequence seq(ctx);
     seq.begin();
     seq.fill(out, test::kPoison);
@@ -76,7 +81,8 @@ TEST_F(KernelTest, SpecializationConstantsChangeTheResult) {
 
 TEST_F(KernelTest, KernelsAreCachedByDescription) {
   Context& ctx = context();
-  KernelDesc d{"affine_pattern", shaders::runtime_affine_pattern, {Access::Write}, 4, {64, 1, 1}, {2, 5}};
+  KernelDesc d{
+      "affine_pattern", test_shaders::runtime_affine_pattern, {Access::Write}, 4, {64, 1, 1}, {2, 5}};
   auto a = ctx.kernel(d);
   auto b = ctx.kernel(d);
   EXPECT_EQ(a.get(), b.get());
@@ -85,7 +91,8 @@ TEST_F(KernelTest, KernelsAreCachedByDescription) {
   d.local_size = {128, 1, 1};
   EXPECT_NE(
       d.hash(),
-      KernelDesc({"affine_pattern", shaders::runtime_affine_pattern, {Access::Write}, 4, {64, 1, 1}, {2, 6}})
+      KernelDesc(
+          {"affine_pattern", test_shaders::runtime_affine_pattern, {Access::Write}, 4, {64, 1, 1}, {2, 6}})
           .hash());
 }
 
@@ -94,13 +101,14 @@ TEST_F(KernelTest, WorkgroupBeyondTheDeviceLimitIsRefused) {
   const uint32_t too_many = ctx.device().max_compute_workgroup_invocations * 2;
   try {
     ctx.kernel(
-        {"saxpy", shaders::runtime_saxpy, {Access::Read, Access::ReadWrite}, 8, {too_many, 1, 1}, {1}});
+        {"saxpy", test_shaders::runtime_saxpy, {Access::Read, Access::ReadWrite}, 8, {too_many, 1, 1}, {1}});
     FAIL() << "a workgroup of " << too_many << " was accepted";
   } catch (const DeviceLimitError& e) {
     EXPECT_NE(std::string(e.what()).find("saxpy"), std::string::npos) << e.what();
   }
   EXPECT_THROW(
-      ctx.kernel({"saxpy", shaders::runtime_saxpy, {Access::Read, Access::ReadWrite}, 256, {64, 1, 1}, {1}}),
+      ctx.kernel(
+          {"saxpy", test_shaders::runtime_saxpy, {Access::Read, Access::ReadWrite}, 256, {64, 1, 1}, {1}}),
       DeviceLimitError);  // more push constants than any device offers
 }
 
@@ -111,7 +119,7 @@ TEST_F(KernelTest, StorageRangeBeyondTheDeviceLimitIsAClearError) {
   Buffer big(ctx, limit + (1 << 20), MemoryUsage::Device, "oversized");
   Buffer small(ctx, 1 << 20, MemoryUsage::Device, "small");
   auto k = ctx.kernel(
-      {"copy_float", shaders::runtime_copy_float, {Access::Read, Access::Write}, 4, {64, 1, 1}, {}});
+      {"copy_float", tool_shaders::runtime_copy_float, {Access::Read, Access::Write}, 4, {64, 1, 1}, {}});
   Sequence seq(ctx);
   seq.begin();
   try {
@@ -131,7 +139,7 @@ TEST_F(KernelTest, StorageRangeBeyondTheDeviceLimitIsAClearError) {
 // The kernel of shaders/runtime/copy_texels.comp for texels of `access`.
 std::shared_ptr<const Kernel> texelCopy(Context& ctx, Access access) {
   return ctx.kernel({"copy_texels",
-                     shaders::runtime_copy_texels,
+                     test_shaders::runtime_copy_texels,
                      {access, Access::Write},
                      4,
                      {64, 1, 1},
@@ -142,8 +150,12 @@ std::shared_ptr<const Kernel> texelCopy(Context& ctx, Access access) {
 // `texels` texels of `range` copied to out through a texel binding of `access`.
 void recordPatternCopy(Context& ctx, Sequence& seq, Buffer& pattern, uint32_t words, uint32_t scale,
                        uint32_t offset, Access access, BufferRange range, Buffer& out, uint32_t texels) {
-  auto write = ctx.kernel(
-      {"affine_pattern", shaders::runtime_affine_pattern, {Access::Write}, 4, {64, 1, 1}, {scale, offset}});
+  auto write = ctx.kernel({"affine_pattern",
+                           test_shaders::runtime_affine_pattern,
+                           {Access::Write},
+                           4,
+                           {64, 1, 1},
+                           {scale, offset}});
   auto copy = texelCopy(ctx, access);
   seq.fill(out, test::kPoison);
   seq.dispatch(*write, {pattern}, {write->groupsFor(words)}, words);
@@ -227,7 +239,7 @@ TEST_F(KernelTest, WrongBindingOrPushCountIsRefused) {
   Context& ctx = context();
   Buffer b(ctx, 64, MemoryUsage::Device, "b");
   auto k = ctx.kernel(
-      {"copy_float", shaders::runtime_copy_float, {Access::Read, Access::Write}, 4, {64, 1, 1}, {}});
+      {"copy_float", tool_shaders::runtime_copy_float, {Access::Read, Access::Write}, 4, {64, 1, 1}, {}});
   Sequence seq(ctx);
   seq.begin();
   EXPECT_THROW(seq.dispatch(*k, {b}, {1}, 1u), VulkanError);

@@ -1,6 +1,6 @@
 #include <gtest/gtest.h>
 
-#include <jaguar/shaders.hpp>
+#include <jaguar/tool_shaders.hpp>
 
 #include "runtime/buffer.hpp"
 #include "runtime/error.hpp"
@@ -14,7 +14,7 @@ class SequenceTest : public test::VulkanTest {
  protected:
   std::shared_ptr<const Kernel> copyKernel() {
     return context().kernel(
-        {"copy_float", shaders::runtime_copy_float, {Access::Read, Access::Write}, 4, {64, 1, 1}, {}});
+        {"copy_float", tool_shaders::runtime_copy_float, {Access::Read, Access::Write}, 4, {64, 1, 1}, {}});
   }
 };
 

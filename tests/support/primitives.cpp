@@ -1,6 +1,6 @@
-#include "pipeline/primitives.hpp"
+#include "tests/support/primitives.hpp"
 
-#include <jaguar/shaders.hpp>
+#include <jaguar/test_shaders.hpp>
 
 #include "runtime/error.hpp"
 
@@ -14,25 +14,25 @@ PrimitiveShape PrimitiveShape::forDevice(const DeviceInfo& device) {
 Primitives::Primitives(Context& context, PrimitiveShape shape) : context_(context), shape_(shape) {
   const std::array<uint32_t, 3> wg{shape.workgroup, 1, 1};
   reduce_ = context.kernel({"reduce_sum",
-                            shaders::runtime_reduce_sum,
+                            test_shaders::runtime_reduce_sum,
                             {Access::Read, Access::Write},
                             4,
                             wg,
                             {shape.items_per_invocation}});
   scan_block_ = context.kernel({"scan_block",
-                                shaders::runtime_scan_block,
+                                test_shaders::runtime_scan_block,
                                 {Access::ReadWrite, Access::Write},
                                 4,
                                 wg,
                                 {shape.items_per_invocation}});
   scan_add_ = context.kernel({"scan_add",
-                              shaders::runtime_scan_add,
+                              test_shaders::runtime_scan_add,
                               {Access::ReadWrite, Access::Read},
                               4,
                               wg,
                               {shape.items_per_invocation}});
   compact_ = context.kernel({"compact_append",
-                             shaders::runtime_compact_append,
+                             test_shaders::runtime_compact_append,
                              {Access::Read, Access::Write, Access::ReadWrite},
                              8,
                              wg,
@@ -122,7 +122,7 @@ void Primitives::compactAbove(Sequence& seq, BufferRange values, uint32_t n, flo
 void Primitives::indirectArgs(Sequence& seq, BufferRange count, BufferRange args,
                               uint32_t items_per_group) const {
   auto kernel = context_.kernel({"indirect_args",
-                                 shaders::runtime_indirect_args,
+                                 test_shaders::runtime_indirect_args,
                                  {Access::Read, Access::Write},
                                  0,
                                  {1, 1, 1},

@@ -1,6 +1,7 @@
-// Device building blocks that several stages share: sums, prefix sums, compaction by
-// atomic append and indirect-dispatch arguments. Each records into a Sequence; nothing
-// travels to the host until the caller reads a result.
+// Device building blocks the runtime's tests exercise it with: sums, prefix sums, compaction
+// by atomic append and indirect-dispatch arguments. Each records into a Sequence; nothing
+// travels to the host until the caller reads a result. No stage uses them (SIFT keeps its
+// own lists and indirect arguments), so they live with the tests.
 #pragma once
 
 #include <cstdint>

@@ -1,4 +1,4 @@
-// A simulated AR session with known truth (issue 8): a poster on a table, a 400-frame camera
+// A simulated AR session with known truth: a poster on a table, a 400-frame camera
 // trajectory in the paper's three phases, a noisy point cloud with outliers, a drifting view
 // matrix and noisy server corners; the geometry adapter's size and pose errors (Table 3).
 #pragma once

@@ -33,7 +33,7 @@ struct Resolution {
 std::vector<Resolution> parseResolutions(const std::string& list);
 
 /// The photo resized so that its pixel count is the resolution's, keeping its aspect ratio
-/// (../shared/data/README.md); sx, sy: the scale factors applied.
+/// (the paper's convention: 400x533 means 213,200 pixels); sx, sy: the scale factors applied.
 cv::Mat resizeToPixels(const cv::Mat& image, const Resolution& resolution, double& sx, double& sy);
 
 }  // namespace jaguar::tools
