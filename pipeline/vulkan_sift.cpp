@@ -437,7 +437,7 @@ size_t VulkanSift::rowsChunk(int width, int height) const {
   return chunk;
 }
 
-std::vector<cv::Size> VulkanSift::warmUpSizes(int64_t max_pixels) const {
+std::vector<cv::Size> VulkanSift::warmUpSizes(int64_t max_pixels, int min_side) const {
   // Which kernels a frame takes depends on its octaves' widths and heights: rows too narrow
   // for the end-segment kernels (and the polyphase rows' EDGES, under 64 pixels), columns
   // too short for the polyphase EDGES (under about 56 rows), later octaves small enough to
@@ -448,8 +448,8 @@ std::vector<cv::Size> VulkanSift::warmUpSizes(int64_t max_pixels) const {
                                  {90, 122},  {40, 600},  {600, 40},  {24, 600},  {600, 24},
                                  {48, 1000}, {1000, 48}, {333, 251}, {480, 640}, {640, 480}};
   const auto fits = [&](cv::Size s) {
-    return s.width >= 16 && s.height >= 16 && s.width <= 4096 && s.height <= 4096 &&
-           int64_t(s.width) * s.height <= max_pixels;
+    return s.width >= std::max(16, min_side) && s.height >= std::max(16, min_side) && s.width <= 4096 &&
+           s.height <= 4096 && int64_t(s.width) * s.height <= max_pixels;
   };
   // The largest frame (16:9), which also leaves the buffers at their largest; then a square
   // frame for each other chunk of the polyphase row passes that smaller frames take.
@@ -469,13 +469,13 @@ std::vector<cv::Size> VulkanSift::warmUpSizes(int64_t max_pixels) const {
   return sizes;
 }
 
-void VulkanSift::warmUp(int64_t max_pixels, int part, int parts,
+void VulkanSift::warmUp(int64_t max_pixels, int min_side, int part, int parts,
                         const std::function<void(int, int)>& progress) {
   if (parts < 1 || part < 0 || part >= parts)
     throw std::invalid_argument("VulkanSift::warmUp: part " + std::to_string(part) + " of " +
                                 std::to_string(parts));
   std::vector<cv::Size> sizes;
-  const std::vector<cv::Size> all = warmUpSizes(max_pixels);
+  const std::vector<cv::Size> all = warmUpSizes(max_pixels, min_side);
   for (size_t i = size_t(part); i < all.size(); i += size_t(parts)) sizes.push_back(all[i]);
   // Blurred noise: blobs everywhere, so every stage after detection has keypoints to work on.
   cv::RNG rng(29 + uint64_t(part));

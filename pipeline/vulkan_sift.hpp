@@ -92,15 +92,15 @@ class VulkanSift : public FeatureExtractor {
   /// Keypoints the last extract() lost to the capacity (0 normally).
   uint32_t lastDropped() const { return dropped_; }
   /// Frame sizes that between them take every kernel extract() can use for frames of at most
-  /// `max_pixels` (16 .. 4096 a side): each kernel's compiled form is size-free, but which
-  /// kernels a frame takes depends on its size (narrow rows, short columns, small later
-  /// octaves, the polyphase row passes' chunks).
-  std::vector<cv::Size> warmUpSizes(int64_t max_pixels) const;
+  /// `max_pixels` and `min_side` .. 4096 pixels a side: each kernel's compiled form is
+  /// size-free, but which kernels a frame takes depends on its size (narrow rows, short
+  /// columns, small later octaves, the polyphase row passes' chunks).
+  std::vector<cv::Size> warmUpSizes(int64_t max_pixels, int min_side = 16) const;
   /// Extracts features of a generated texture at each of warmUpSizes(max_pixels), so that every
   /// kernel is made and has run once (CPU drivers compile at the first dispatch). Extractors
   /// warming up at once on one context may share the work: this one takes the sizes whose
   /// index is `part` modulo `parts`. `progress` (optional) hears each size done.
-  void warmUp(int64_t max_pixels, int part = 0, int parts = 1,
+  void warmUp(int64_t max_pixels, int min_side = 16, int part = 0, int parts = 1,
               const std::function<void(int done, int total)>& progress = {});
   const SiftShape& shape() const { return shape_; }
   /// Times every dispatch (Sequence::timeEachDispatch; the marks serialise dispatches on

@@ -134,13 +134,13 @@ void Recognizer::warmUp(const RecognizeOptions& options, int part, int parts,
                         const std::function<void(int, int)>& progress) {
   options.check();
   auto* sift = dynamic_cast<VulkanSift*>(extractor_.get());
-  const int sizes = sift ? int(sift->warmUpSizes(options.max_frame_pixels).size()) : 0;
+  const int sizes = sift ? int(sift->warmUpSizes(options.max_frame_pixels, kMinFrameSide).size()) : 0;
   const int mine = sizes > part ? (sizes - part + parts - 1) / parts : 0;
   // The recognition: one share's (the kernels are the context's), or every share's on the CPU.
   const bool recognition = part == 0 || !sift;
   const int total = mine + (recognition ? 1 : 0);
   if (sift)
-    sift->warmUp(options.max_frame_pixels, part, parts, [&](int done, int) {
+    sift->warmUp(options.max_frame_pixels, kMinFrameSide, part, parts, [&](int done, int) {
       if (progress) progress(done, total);
     });
   if (!recognition) return;
@@ -201,11 +201,19 @@ void toFramePixels(Recognition& r, double sx, double sy, const cv::Mat& frame) {
 
 Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& options, double decode_ms) {
   options.check();
+  const std::string size = std::to_string(image.cols) + "x" + std::to_string(image.rows);
+  if (std::min(image.cols, image.rows) < kMinFrameSide)
+    throw std::invalid_argument("the frame is " + size + "; recognition needs at least " +
+                                std::to_string(kMinFrameSide) + " pixels a side");
   if (int64_t(image.cols) * image.rows > options.max_frame_pixels) {
     // Downscaled to the largest size within the limit, then recognised as a frame of its own.
     const auto t = Clock::now();
     const double s = std::sqrt(double(options.max_frame_pixels) / (double(image.cols) * image.rows));
     const int w = std::max(1, int(image.cols * s)), h = std::max(1, int(image.rows * s));
+    if (std::min(w, h) < kMinFrameSide)
+      throw std::invalid_argument(
+          "the frame is " + size + ": downscaled to " + std::to_string(options.max_frame_pixels) +
+          " pixels it would be narrower than " + std::to_string(kMinFrameSide) + " pixels");
     cv::Mat smaller;
     cv::resize(image, smaller, cv::Size(w, h), 0, 0, cv::INTER_AREA);
     Recognition r = run(smaller, options, decode_ms + msSince(t));

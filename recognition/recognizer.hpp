@@ -109,6 +109,11 @@ struct RetryOptions {
   void check() const;
 };
 
+/// Frames narrower or shorter than this are refused: nothing is recognisable in them, and
+/// SIFT's kernels for rows and columns that short (border segments, fused second octaves)
+/// need not be made and warmed for a server.
+inline constexpr int kMinFrameSide = 80;
+
 struct RecognizeOptions {
   ShortlistOptions shortlist;
   VerifyOptions verify;
@@ -183,7 +188,8 @@ class Recognizer {
              ExtractorPolicy policy = ExtractorPolicy::RequireSame);
   ~Recognizer();
 
-  /// JPEG or PNG bytes. Throws std::invalid_argument for bytes that do not decode.
+  /// JPEG or PNG bytes. Throws std::invalid_argument for bytes that do not decode, or a frame
+  /// under kMinFrameSide pixels a side (also after its downscaling to max_frame_pixels).
   Recognition recognize(std::span<const uint8_t> encoded, const RecognizeOptions& options = {});
   /// A decoded image (colour or grey, 8-bit).
   Recognition recognize(const cv::Mat& image, const RecognizeOptions& options = {});

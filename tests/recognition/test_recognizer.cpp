@@ -141,12 +141,23 @@ TEST_F(RecognizerTest, AfterTheWarmUpNoFrameSizeMakesAKernel) {
     expectCornersNear(*r.match, to_frame * pair.H, what);
     EXPECT_EQ(context().pipelinesCreated(), warm) << what;
   }
-  // Frames no cover fits well in take the kernels of narrow rows and short columns.
-  for (const cv::Size size : {cv::Size(48, 500), cv::Size(500, 36), cv::Size(20, 20), cv::Size(1200, 300)}) {
+  // Frames no cover fits well in: the narrowest and shortest recognised, and strips.
+  for (const cv::Size size : {cv::Size(80, 500), cv::Size(500, 80), cv::Size(80, 80), cv::Size(1200, 300)}) {
     cv::Matx33d to_frame;
     recognizer.recognize(test::fitIntoFrame(photo(kFirstSeed, 3).query, size, to_frame), o);
     EXPECT_EQ(context().pipelinesCreated(), warm) << size;
   }
+  // Narrower ones are refused, with the reason (a strip too narrow to downscale too).
+  for (const cv::Size size : {cv::Size(79, 500), cv::Size(500, 40), cv::Size(4000, 81)}) {
+    cv::Matx33d to_frame;
+    try {
+      recognizer.recognize(test::fitIntoFrame(photo(kFirstSeed, 3).query, size, to_frame), o);
+      ADD_FAILURE() << size << " was recognised";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("80 pixels"), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_EQ(context().pipelinesCreated(), warm);
 }
 
 TEST_F(RecognizerTest, AnObjectNotInTheIndexIsNoMatch) {
