@@ -28,6 +28,10 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3
 find_package(Eigen3 3.3 CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(Threads REQUIRED)
+# SPIRV-Cross (Debian libspirv-cross-c-shared-dev): reflection of each kernel's SPIR-V, so a
+# kernel's description is checked against what its shader declares.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(SPIRV_CROSS REQUIRED IMPORTED_TARGET spirv-cross-c-shared)
 
 include(cmake/Shaders.cmake)
 

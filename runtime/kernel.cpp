@@ -5,6 +5,7 @@
 
 #include "runtime/context.hpp"
 #include "runtime/error.hpp"
+#include "runtime/spirv_layout.hpp"
 
 namespace jaguar {
 
@@ -55,6 +56,26 @@ Kernel::Kernel(Context& context, const KernelDesc& desc)
                            " bytes of push constants (a multiple of 4, at most " +
                            std::to_string(dev.max_push_constants_size) + " on " + dev.name + ")");
   if (desc.spirv.empty()) throw VulkanError("kernel " + desc.name + ": no SPIR-V");
+  // The description against what the shader declares: each binding's kind, and room for its
+  // push constants.
+  const SpirvLayout layout = readSpirvLayout(desc.spirv);
+  const size_t n = std::max(layout.bindings.size(), desc.bindings.size());
+  for (size_t i = 0; i < n; ++i) {
+    const SpirvLayout::Binding declared =
+        i < layout.bindings.size() ? layout.bindings[i] : SpirvLayout::Binding::None;
+    const SpirvLayout::Binding described = i >= desc.bindings.size() ? SpirvLayout::Binding::None
+                                           : texelBytes(desc.bindings[i])
+                                               ? SpirvLayout::Binding::TexelBuffer
+                                               : SpirvLayout::Binding::StorageBuffer;
+    if (declared != described)
+      throw VulkanError("kernel " + desc.name + ": binding " + std::to_string(i) + ": its shader declares " +
+                        bindingKindName(declared) + ", the description (KernelDesc::bindings) " +
+                        bindingKindName(described));
+  }
+  if (layout.push_constant_bytes > desc.push_constant_bytes)
+    throw VulkanError("kernel " + desc.name + ": its shader's push constants span " +
+                      std::to_string(layout.push_constant_bytes) + " bytes, the description gives " +
+                      std::to_string(desc.push_constant_bytes) + " (KernelDesc::push_constant_bytes)");
 
   std::vector<VkDescriptorSetLayoutBinding> bindings(desc.bindings.size());
   for (uint32_t i = 0; i < bindings.size(); ++i) {

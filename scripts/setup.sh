@@ -11,6 +11,8 @@ PACKAGES=(
   libvulkan-dev mesa-vulkan-drivers vulkan-validationlayers vulkan-tools
   # shader compiler and SPIR-V validator (build time)
   glslang-tools spirv-tools
+  # SPIR-V reflection: each kernel's description checked against its shader
+  libspirv-cross-c-shared-dev
   # CPU pipeline (oracle and "cloud CPU" baseline)
   libopencv-dev libeigen3-dev libflann-dev
   # jaguar-synth: TrueType titles on generated covers (OpenCV's freetype module) and the fonts

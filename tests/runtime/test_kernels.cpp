@@ -9,6 +9,7 @@
 #include "runtime/error.hpp"
 #include "runtime/kernel.hpp"
 #include "runtime/sequence.hpp"
+#include "runtime/spirv_layout.hpp"
 #include "tests/support/vulkan_test.hpp"
 
 namespace jaguar {
@@ -246,6 +247,49 @@ TEST_F(KernelTest, WrongBindingOrPushCountIsRefused) {
   EXPECT_THROW(seq.dispatch(*k, {b, b}, {1}, uint64_t{1}), VulkanError);
   seq.submit();
   seq.wait();
+}
+
+}  // namespace
+}  // namespace jaguar
+
+namespace jaguar {
+namespace {
+
+// What a shader declares, read from its SPIR-V: storage and texel bindings, push-constant bytes.
+TEST(SpirvLayout, ReadsBindingsAndPushConstants) {
+  const SpirvLayout saxpy = readSpirvLayout(test_shaders::runtime_saxpy);
+  EXPECT_EQ(saxpy.bindings, (std::vector<SpirvLayout::Binding>{SpirvLayout::Binding::StorageBuffer,
+                                                               SpirvLayout::Binding::StorageBuffer}));
+  EXPECT_EQ(saxpy.push_constant_bytes, 8u);  // uint n_vec4; float a
+  const SpirvLayout texels = readSpirvLayout(test_shaders::runtime_copy_texels);
+  EXPECT_EQ(texels.bindings, (std::vector<SpirvLayout::Binding>{SpirvLayout::Binding::TexelBuffer,
+                                                                SpirvLayout::Binding::StorageBuffer}));
+  EXPECT_EQ(texels.push_constant_bytes, 4u);
+  const uint32_t junk[] = {1, 2, 3, 4, 5, 6};
+  EXPECT_THROW(readSpirvLayout(junk), std::invalid_argument);
+}
+
+// A description that drifts from its shader fails where the kernel is made, saying how.
+TEST_F(KernelTest, ADescriptionThatDisagreesWithItsShaderIsRefused) {
+  Context& ctx = context();
+  auto refused = [&](const KernelDesc& d, const std::string& words) {
+    try {
+      ctx.kernel(d);
+      ADD_FAILURE() << d.name << " was made";
+    } catch (const VulkanError& e) {
+      EXPECT_NE(std::string(e.what()).find(words), std::string::npos) << e.what();
+    }
+  };
+  const std::span<const uint32_t> saxpy = test_shaders::runtime_saxpy;
+  refused({"saxpy texels", saxpy, {Access::Texels, Access::ReadWrite}, 8, {64, 1, 1}, {}},
+          "binding 0: its shader declares a storage buffer, the description (KernelDesc::bindings) a texel "
+          "buffer");
+  refused({"saxpy short", saxpy, {Access::Read}, 8, {64, 1, 1}, {}},
+          "binding 1: its shader declares a storage buffer, the description (KernelDesc::bindings) none");
+  refused({"saxpy long", saxpy, {Access::Read, Access::ReadWrite, Access::Read}, 8, {64, 1, 1}, {}},
+          "binding 2: its shader declares none");
+  refused({"saxpy push", saxpy, {Access::Read, Access::ReadWrite}, 4, {64, 1, 1}, {}},
+          "push constants span 8 bytes, the description gives 4");
 }
 
 }  // namespace
