@@ -16,6 +16,14 @@ namespace jaguar {
 
 namespace {
 
+// The push constants of match/bf_knn2*.comp and match/knn2_merge.comp.
+struct KnnPush {
+  uint32_t query_count, work_base;
+};
+struct MergePush {
+  uint32_t query_count, stride, item_base;
+};
+
 constexpr uint64_t kFloatRowBytes = kDescriptorLength * sizeof(float);
 constexpr uint64_t kByteRowBytes = kDescriptorLength;
 constexpr uint32_t kNoIndex = 0xFFFFFFFFu;  // NONE in the shaders
@@ -218,16 +226,20 @@ VulkanMatcher::VulkanMatcher(Context& context, const MatcherShape& shape)
   knn_float_ = context.kernel({"bf_knn2",
                                shaders::match_bf_knn2,
                                knn_access,
-                               8,
+                               sizeof(KnnPush),
                                wg,
                                {shape_.queries_per_invocation, shape_.tile_rows}});
   if (shape_.byte_kernel)
-    knn_bytes_ = context.kernel(
-        {"bf_knn2_u8", shaders::match_bf_knn2_u8, knn_access, 8, wg, {shape_.queries_per_invocation}});
+    knn_bytes_ = context.kernel({"bf_knn2_u8",
+                                 shaders::match_bf_knn2_u8,
+                                 knn_access,
+                                 sizeof(KnnPush),
+                                 wg,
+                                 {shape_.queries_per_invocation}});
   merge_ = context.kernel({"knn2_merge",
                            shaders::match_knn2_merge,
                            {Access::Read, Access::Read, Access::ReadWrite},
-                           12,
+                           sizeof(MergePush),
                            {kMergeWorkgroup, 1, 1},
                            {}});
 }
@@ -375,7 +387,7 @@ std::vector<std::vector<NearestTwo>> VulkanMatcher::nearestTwoBatch(const cv::Ma
     const BufferRange results(result_, c * result_chunk_bytes, result_chunk_bytes);
     const BufferRange partials = direct ? results : BufferRange(partial_, 0, partial_bytes);
     for (const Window& w : windows) {
-      const struct { uint32_t query_count, work_base; } push{static_cast<uint32_t>(qn), w.first_item};
+      const KnnPush push{static_cast<uint32_t>(qn), w.first_item};
       sequence_.dispatch(
           knn,
           {queries, BufferRange(train_, w.begin * row_bytes, (w.end - w.begin) * row_bytes), plan_, partials},
@@ -383,9 +395,7 @@ std::vector<std::vector<NearestTwo>> VulkanMatcher::nearestTwoBatch(const cv::Ma
     }
     if (n_chunks == 1) sequence_.timestamp(bytes ? "nearest two (bytes)" : "nearest two");
     if (!direct) {
-      const struct {
-        uint32_t query_count, stride, item_base;
-      } push{static_cast<uint32_t>(qn), static_cast<uint32_t>(chunk_pad), merge_base};
+      const MergePush push{static_cast<uint32_t>(qn), static_cast<uint32_t>(chunk_pad), merge_base};
       sequence_.dispatch(
           *merge_, {partials, plan_, results},
           {static_cast<uint32_t>(ceilDiv(qn, kMergeWorkgroup)), static_cast<uint32_t>(merges.size()), 1},

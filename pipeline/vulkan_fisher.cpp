@@ -12,6 +12,17 @@
 #include "runtime/error.hpp"
 
 namespace jaguar {
+
+namespace {
+// The push constants of encode/pca_project.comp and gmm_posteriors.comp (the rows), and of
+// fisher_normalize.comp (the vector's length).
+struct RowsPush {
+  uint32_t rows;
+};
+struct LengthPush {
+  uint32_t length;
+};
+}  // namespace
 namespace {
 
 constexpr uint32_t kPoison = 0xDEADBEEFu;
@@ -75,13 +86,13 @@ VulkanFisherEncoder::VulkanFisherEncoder(Context& context, EncodingModel model, 
   project_ = context.kernel({"pca_project",
                              shaders::encode_pca_project,
                              {Access::Read, Access::Read, Access::ReadWrite},
-                             4,
+                             sizeof(RowsPush),
                              wg,
                              {shape_.rows_per_invocation, dp4, k_count}});
   posteriors_kernel_ = context.kernel({"gmm_posteriors",
                                        shaders::encode_gmm_posteriors,
                                        {Access::Read, Access::Read, Access::Read, Access::ReadWrite},
-                                       4,
+                                       sizeof(RowsPush),
                                        wg,
                                        {shape_.rows_per_invocation, dp4, k_count}});
   accumulate_ = context.kernel(
@@ -94,7 +105,7 @@ VulkanFisherEncoder::VulkanFisherEncoder(Context& context, EncodingModel model, 
   normalize_ = context.kernel({"fisher_normalize",
                                shaders::encode_fisher_normalize,
                                {Access::ReadWrite},
-                               4,
+                               sizeof(LengthPush),
                                {kNormalizeWorkgroup, 1, 1},
                                {}});
 
@@ -148,7 +159,8 @@ void VulkanFisherEncoder::run(const std::vector<cv::Mat>& sets, const Chunk& chu
   ensureCapacity(context_, projected_, rows * dp * sizeof(float), "encoder projections");
   ensureCapacity(context_, posteriors_, rows * k_count * sizeof(float), "encoder posteriors");
   ensureCapacity(context_, segments_, segments.size() * sizeof(uint32_t), "encoder segments");
-  ensureCapacity(context_, fisher_, std::max<uint64_t>(chunk.sets, 1) * length * sizeof(float), "encoder fisher vectors");
+  ensureCapacity(context_, fisher_, std::max<uint64_t>(chunk.sets, 1) * length * sizeof(float),
+                 "encoder fisher vectors");
   if (chunk.rows > 0) upload<float>(context_, descriptors_, host);
   upload<uint32_t>(context_, segments_, segments);
 
@@ -164,11 +176,11 @@ void VulkanFisherEncoder::run(const std::vector<cv::Mat>& sets, const Chunk& chu
   if (chunk.rows > 0) {
     const uint32_t n = static_cast<uint32_t>(chunk.rows);
     sequence_.dispatch(*project_, {descriptors, pca_, projected},
-                       project_->gridFor(ceilDiv(n, shape_.rows_per_invocation) * (dp / 4)), n);
+                       project_->gridFor(ceilDiv(n, shape_.rows_per_invocation) * (dp / 4)), RowsPush{n});
     sequence_.timestamp("pca");
     if (fisher) {
       sequence_.dispatch(*posteriors_kernel_, {projected, gmm_, gmm_scalars_, posteriors},
-                         posteriors_kernel_->gridFor(n, shape_.rows_per_invocation), n);
+                         posteriors_kernel_->gridFor(n, shape_.rows_per_invocation), RowsPush{n});
       sequence_.timestamp("posteriors");
     }
   }
@@ -178,7 +190,7 @@ void VulkanFisherEncoder::run(const std::vector<cv::Mat>& sets, const Chunk& chu
                        {accumulate_->groupsFor(lanes), static_cast<uint32_t>(chunk.sets), 1});
     sequence_.timestamp("fisher statistics");
     sequence_.dispatch(*normalize_, {fisher_out}, {static_cast<uint32_t>(chunk.sets), 1, 1},
-                       static_cast<uint32_t>(length));
+                       LengthPush{static_cast<uint32_t>(length)});
     sequence_.timestamp("normalise");
   }
   sequence_.eval();

@@ -80,6 +80,15 @@ struct KeypointPush {
   int32_t segment;
   uint32_t capacity, base0;
 };
+// sift/init.comp: the input's size, the base image's pitch, the input's.
+struct InitPush {
+  int32_t width, height, pitch, input_pitch;
+};
+// sift/downsample.comp: the previous octave's pitch, this one's size and pitch, both level
+// strides (in 8-pixel units) and how many levels one dispatch copies.
+struct DownsamplePush {
+  int32_t src_pitch, width, height, pitch, src_stride, dst_stride, levels;
+};
 struct ArgsPush {
   uint32_t octaves, capacity;
 };
@@ -189,7 +198,7 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, const SiftS
   init_ = context.kernel({"sift_init",
                           shaders::sift_init,
                           {Access::Texels, Access::Write},
-                          16,
+                          sizeof(InitPush),
                           image_wg,
                           {options.upsample ? 1u : 0u}});
   blur_.useOutputs(shape.blur_outputs);
@@ -197,8 +206,12 @@ VulkanSift::VulkanSift(Context& context, const SiftOptions& options, const SiftS
   blur_.useStore64(shape.store64);
   usePolyphaseBase(shape.polyphase_base);
   usePolyphaseLevels(shape.polyphase_levels);
-  downsample_ = context.kernel(
-      {"sift_downsample", shaders::sift_downsample, {Access::Texels4, Access::Write}, 28, image_wg, {}});
+  downsample_ = context.kernel({"sift_downsample",
+                                shaders::sift_downsample,
+                                {Access::Texels4, Access::Write},
+                                sizeof(DownsamplePush),
+                                image_wg,
+                                {}});
   useDownsampledLevels(shape.downsampled_levels);
   fuseSmallOctaves(shape.fuse_small_octaves);
   // Two variants each: the Gaussian levels a kernel reads in one binding (the fast path: a
@@ -500,9 +513,9 @@ void VulkanSift::recordDownsample(const Octave& prev, const Octave& oct) {
     sequence_.dispatch(*downsample_,
                        {together ? span(prev, L) : prev.level(L + i), together ? span(oct, 0) : oct.level(i)},
                        imageGroups((oct.width + 7) / 8, oct.height),
-                       std::array<int32_t, 7>{prev.pitch, oct.width, oct.height, oct.pitch,
-                                              static_cast<int32_t>(prev.level_stride / 16),
-                                              static_cast<int32_t>(oct.level_stride / 16), together ? n : 1});
+                       DownsamplePush{prev.pitch, oct.width, oct.height, oct.pitch,
+                                      static_cast<int32_t>(prev.level_stride / 16),
+                                      static_cast<int32_t>(oct.level_stride / 16), together ? n : 1});
 }
 
 void VulkanSift::record(int width, int height) {
@@ -546,7 +559,7 @@ void VulkanSift::record(int width, int height) {
     }
   } else {
     seq.dispatch(*init_, {input, o0.level(0)}, imageGroups((o0.width + 7) / 8, o0.height),
-                 std::array<int32_t, 4>{width, height, o0.pitch, static_cast<int32_t>(inputPitch(width))});
+                 InitPush{width, height, o0.pitch, static_cast<int32_t>(inputPitch(width))});
     blur_.record(seq, o0.level(0), BufferRange(tmp_, 0, o0.level_bytes), o0.level(0), o0.width, o0.height,
                  o0.pitch, base_sigma_);
   }
