@@ -31,10 +31,7 @@ struct CheckedVoteOptions {
   /// Words with more postings are skipped (stop words: little evidence, much work).
   int max_postings = 20000;
   /// Scale scores by 1 / sqrt(|tf-idf histogram|): references with many features get more
-  /// chance votes. On 150 synthetic cluttered queries against 10k covers (400x533, K = 1):
-  /// 89.5% with, 88.0% without; plain tf-idf (no check) 82.0%. max_distance 200 and 300 gave
-  /// 86.5 and 87.2% (250: 88.0%), looking up 3 words per feature 88.7%: within the noise of
-  /// one or two queries, so 1 word, at the lower cost.
+  /// chance votes. (How these defaults were chosen: docs/accuracy.md, "Ablations".)
   bool normalise = true;
   /// Weak geometric consistency (Jegou, Douze & Schmid 2008), where the keypoints are given:
   /// the `rerank` best references are scored again by the votes of their largest bin of
@@ -50,11 +47,8 @@ struct CheckedVoteOptions {
   /// Spatial re-ranking: the `spatial` best after the geometric re-ranking are ranked again by
   /// the inliers of a RANSAC homography (6 px, `spatial_iterations`) fitted to their votes' keypoint
   /// pairs (at least 8), the reference's keypoint to the frame's (0: off). Needs `geometry` and
-  /// the keypoints. Top-1 at K = 1 / 5 (jaguar-eval, 400x533, off -> 30): synthetic queries
-  /// against 10k covers 95.2 / 97.8 -> 97.4 / 98.2% (the published 600) and 94.1 / 95.3 ->
-  /// 95.7 / 96.9% (the generator's next 600); queries/smvs against 11,649 references 89.5 /
-  /// 93.0 -> 95.0 / 95.0%; queries/books, paintings and dvd the same at K = 5, one query either
-  /// way at K = 1. 60 gave the same as 30.
+  /// the keypoints: small covers in clutter gather few votes, but the votes that are theirs
+  /// agree on one homography.
   int spatial = 30;
   /// RANSAC iterations of the spatial re-ranking per candidate (at most: OpenCV stops early once
   /// its confidence is reached, which wrong candidates with few inliers never do).

@@ -13,9 +13,8 @@
 
 namespace jaguar {
 
-/// Parameters of LshIndex. The defaults reach recall@10 of 0.99 in 0.3-0.4 ms per query (one
-/// core) at 10 000 references of 5248 dims on the benchmark's synthetic Fisher vectors
-/// (jaguar-bench search; the paper's plain LSH, probes = 0, needs about 10 bits and 1 ms for 0.96).
+/// Parameters of LshIndex. The defaults: multi-probe hyperplane LSH with the paper's 32 tables
+/// (recall and speed against exact search and FLANN: docs/performance.md, "Search").
 struct LshParams {
   /// Hash tables, one hash function each. 32: the paper's setting.
   int tables = 32;

@@ -24,12 +24,9 @@ namespace jaguar {
 struct VocabularyOptions {
   /// Children per tree node.
   int branching = 10;
-  /// Tree levels: at most branching^depth words. 6 by default: ~490k words at 10k references
-  /// (7M features; ~250 MB of centres). On 150 synthetic cluttered queries against 10k covers
-  /// (jaguar-eval, 400x533) top-1 at K = 1 / 10 was 73.7 / 80.5% with depth 5 (98k words;
-  /// trained on 1M samples), 82.0 / 88.7% with 6 (2M), 82.7 / 91.7% with 7 (4M; 934k words,
-  /// twice the memory); the paper's
-  /// Fisher-vector shortlist gave 61.7 / 69.2%.
+  /// Tree levels: at most branching^depth words. 6: ~490k words at 10k references (7M
+  /// features; ~250 MB of centres); 7 words barely better for twice the memory
+  /// (docs/accuracy.md, "Ablations").
   int depth = 6;
   /// k-means iterations per node.
   int iterations = 8;
