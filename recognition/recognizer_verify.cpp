@@ -1,6 +1,8 @@
 // Recognizer's verification step: a shortlist's candidates by 2-NN matching with the ratio
 // test and RANSAC, then the checks of pipeline/verification.hpp; the best verified one is the
 // answer.
+#include <algorithm>
+#include <cmath>
 #include <opencv2/calib3d.hpp>
 
 #include "recognition/recognizer.hpp"
@@ -8,17 +10,34 @@
 namespace jaguar {
 namespace {
 
+// RANSAC's iterations when `useful` inliers is the fewest that can change the outcome: enough
+// that a model with that many among n matches is drawn with RANSAC's own confidence (the
+// number OpenCV stops at once it has such a model), at most `most`. OpenCV draws the same
+// samples in the same order whatever the limit, so the answer differs from `most` iterations'
+// only where a useful model would have been found after this many: the case the confidence
+// leaves out.
+int ransacIterations(int useful, size_t n, double confidence, int most) {
+  if (n == 0 || size_t(useful) >= n) return 1;
+  const double all_inliers = std::pow(double(useful) / double(n), 4);  // a sample of 4 matches
+  const double needed = std::ceil(std::log(1 - confidence) / std::log1p(-all_inliers));
+  return needed >= double(most) ? most : std::max(1, int(needed));
+}
+
 // RANSAC over matches (queryIdx: frame, trainIdx: reference) -> reference-to-frame homography
-// (empty if none), its inlier mask and count.
+// (empty if none), its inlier mask and count. Fewer than `useful` inliers change nothing, so
+// RANSAC stops where a model with that many would have been found (ransacIterations).
 cv::Mat fitHomography(std::span<const Keypoint> reference, std::span<const Keypoint> frame,
-                      const std::vector<cv::DMatch>& matches, double ransac_px, std::vector<uchar>& mask,
-                      int& inliers) {
+                      const std::vector<cv::DMatch>& matches, double ransac_px, int useful,
+                      std::vector<uchar>& mask, int& inliers) {
   std::vector<cv::Point2f> from, to;
   for (const cv::DMatch& d : matches) {
     from.emplace_back(reference[size_t(d.trainIdx)].x, reference[size_t(d.trainIdx)].y);
     to.emplace_back(frame[size_t(d.queryIdx)].x, frame[size_t(d.queryIdx)].y);
   }
-  const cv::Mat H = cv::findHomography(from, to, cv::RANSAC, ransac_px, mask, 2000, 0.995);
+  constexpr double kConfidence = 0.995;
+  const cv::Mat H =
+      cv::findHomography(from, to, cv::RANSAC, ransac_px, mask,
+                         ransacIterations(useful, matches.size(), kConfidence, 2000), kConfidence);
   inliers = H.empty() ? 0 : cv::countNonZero(mask);
   return H;
 }
@@ -53,7 +72,7 @@ void Recognizer::verifyCandidates(const Features& f, FrameBytes& bytes, const st
       return !options.plausible_views || plausibleView(cv::Matx33d(H), info.width, info.height);
     };
     std::vector<uchar> mask;
-    cv::Mat H = fitHomography(ref_keypoints, f.keypoints, m_c, options.ransac_px, mask, cand.inliers);
+    cv::Mat H = fitHomography(ref_keypoints, f.keypoints, m_c, options.ransac_px, needed, mask, cand.inliers);
     if (H.empty()) continue;
     if (!plausible(H)) {  // no photo shows the reference so: not verified
       cand.inliers = 0;
@@ -67,8 +86,8 @@ void Recognizer::verifyCandidates(const Features& f, FrameBytes& bytes, const st
         if (int(next.size()) <= cand.inliers) break;
         std::vector<uchar> next_mask;
         int inliers = 0;
-        const cv::Mat G =
-            fitHomography(ref_keypoints, f.keypoints, next, options.ransac_px, next_mask, inliers);
+        const cv::Mat G = fitHomography(ref_keypoints, f.keypoints, next, options.ransac_px, cand.inliers + 1,
+                                        next_mask, inliers);
         if (G.empty() || inliers <= cand.inliers || !plausible(G)) break;
         H = G;
         cand.inliers = inliers;
