@@ -96,10 +96,12 @@ Recognizer::Recognizer(const ReferenceDatabase& database, Context* context, Extr
     extractor_ = std::make_unique<VulkanSift>(*context, model.features.sift);
     encoder_ = std::make_unique<VulkanFisherEncoder>(*context, model);
     matcher_ = std::make_unique<VulkanMatcher>(*context);
+    spatial_ = std::make_unique<VulkanHomographyRansac>(*context);
   } else {
     extractor_ = std::make_unique<OpenCvSift>(model.features.sift);
     encoder_ = std::make_unique<CpuFisherEncoder>(model);
     matcher_ = std::make_unique<CpuMatcher>();
+    spatial_ = std::make_unique<CpuHomographyRansac>();
   }
   requireCompatible(model.features, FeatureSettings::of(*extractor_), policy);
 }
@@ -326,6 +328,8 @@ Recognition Recognizer::attempt(const Features& f, cv::Size frame, const Recogni
     r.device_times = {{"sift", extracted ? deviceMs(extractor_->lastTimes()) : 0.0}};
     if (r.mode == RecognitionMode::Paper)
       r.device_times.push_back({"encode", deviceMs(encoder_->lastTimes())});
+    else
+      r.device_times.push_back({"search", deviceMs(spatial_->lastTimes())});
     if (!rows.empty()) r.device_times.push_back({"match", spent.device_match_ms});
   }
   return r;

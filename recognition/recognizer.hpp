@@ -17,6 +17,7 @@
 
 #include "pipeline/encoding.hpp"
 #include "pipeline/features.hpp"
+#include "pipeline/homography_ransac.hpp"
 #include "pipeline/matcher.hpp"
 #include "recognition/verification.hpp"
 #include "retrieval/lsh.hpp"
@@ -265,6 +266,7 @@ class Recognizer {
   std::unique_ptr<FeatureExtractor> extractor_;
   std::unique_ptr<FisherEncoder> encoder_;
   std::unique_ptr<DescriptorMatcher> matcher_;
+  std::unique_ptr<HomographyRansac> spatial_;  // the shortlist's spatial re-ranking
   LshIndex lsh_;
   // When LSH finds fewer than k candidates (small or sparse indexes); made on first use, since
   // it reads every vector and a server makes one recognizer per pipeline.

@@ -26,6 +26,7 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
     r.times.push_back({"encode", msSince(t)});
     t = Clock::now();
     std::vector<VoteHit> hits;
+    spatial_->clearTimes();  // the re-ranking may not run
     if (options.checked_votes) {
       if (descriptor_rows_.size() != database_->size()) {
         descriptor_rows_.resize(database_->size());
@@ -34,7 +35,7 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
       }
       hits = inverted->searchChecked(
           bytes.get(), words, options.k, [&](uint32_t row) { return descriptor_rows_[row]; }, options.votes,
-          f.keypoints, [&](uint32_t row) { return database_->keypoints(row).data(); });
+          f.keypoints, [&](uint32_t row) { return database_->keypoints(row).data(); }, spatial_.get());
     } else {
       hits = inverted->search(words, options.k);
     }

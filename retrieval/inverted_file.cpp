@@ -8,7 +8,6 @@
 #include <limits>
 #include <map>
 #include <mutex>
-#include <opencv2/calib3d.hpp>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -210,7 +209,8 @@ std::vector<VoteHit> InvertedFile::searchChecked(const cv::Mat& descriptors, std
                                                  int k, const DescriptorRows& reference,
                                                  const CheckedVoteOptions& options,
                                                  std::span<const Keypoint> keypoints,
-                                                 const KeypointRows& reference_keypoints) const {
+                                                 const KeypointRows& reference_keypoints,
+                                                 HomographyRansac* spatial) const {
   options.check();
   if (k < 1) throw std::invalid_argument("InvertedFile::searchChecked: k must be >= 1");
   if (descriptors.rows > 0 && (descriptors.type() != CV_8U || descriptors.cols != kDims))
@@ -327,28 +327,22 @@ std::vector<VoteHit> InvertedFile::searchChecked(const cv::Mat& descriptors, std
     const size_t n = std::min(shortlist.size(), size_t(options.spatial));
     for (const VoteHit& h : shortlist) slot[h.row] = -1;
     for (size_t s = 0; s < n; ++s) slot[shortlist[s].row] = int32_t(s);
-    std::vector<std::vector<cv::Point2f>> from(n), to(n);
+    std::vector<std::vector<PointPair>> pairs(n);
     for (const Vote& v : votes) {
       const int s = slot[v.row];
       if (s < 0) continue;
       const Keypoint& kq = keypoints[v.query];
       const Keypoint& kr = reference_keypoints(v.row)[v.feature];
-      from[size_t(s)].push_back({kr.x, kr.y});
-      to[size_t(s)].push_back({kq.x, kq.y});
+      pairs[size_t(s)].push_back({kr.x, kr.y, kq.x, kq.y});
     }
-    std::vector<int> inliers(n, 0);
-    parallelFor(
-        int64_t(n),
-        [&](int64_t b, int64_t e) {
-          for (int64_t s = b; s < e; ++s) {
-            if (from[size_t(s)].size() < 8) continue;
-            std::vector<uint8_t> mask;
-            const cv::Mat H = cv::findHomography(from[size_t(s)], to[size_t(s)], cv::RANSAC, 6.0, mask,
-                                                 options.spatial_iterations);
-            if (!H.empty()) inliers[size_t(s)] = cv::countNonZero(mask);
-          }
-        },
-        1);
+    PointPairSets sets;
+    for (const std::vector<PointPair>& p : pairs) sets.add(p);
+    HomographyRansacOptions fit;
+    fit.hypotheses = options.spatial_iterations;
+    fit.threshold_px = 6;
+    fit.min_pairs = 8;
+    CpuHomographyRansac cpu;
+    const std::vector<int> inliers = (spatial ? *spatial : cpu).bestInliers(sets, fit);
     // Most inliers first; ties keep the geometric order (the rows' slots before this sort).
     std::stable_sort(shortlist.begin(), shortlist.begin() + std::ptrdiff_t(n),
                      [&](const VoteHit& a, const VoteHit& b) {

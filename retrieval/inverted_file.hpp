@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "pipeline/features.hpp"
+#include "pipeline/homography_ransac.hpp"
 
 namespace jaguar {
 
@@ -45,13 +46,12 @@ struct CheckedVoteOptions {
   float scale_step = 0.5f;
   float scale_range = 4.0f;
   /// Spatial re-ranking: the `spatial` best after the geometric re-ranking are ranked again by
-  /// the inliers of a RANSAC homography (6 px, `spatial_iterations`) fitted to their votes' keypoint
-  /// pairs (at least 8), the reference's keypoint to the frame's (0: off). Needs `geometry` and
-  /// the keypoints: small covers in clutter gather few votes, but the votes that are theirs
-  /// agree on one homography.
+  /// the most inliers (6 px) of `spatial_iterations` RANSAC hypotheses fitted to their votes'
+  /// keypoint pairs (at least 8), the reference's keypoint to the frame's
+  /// (pipeline/homography_ransac.hpp; 0: off). Needs `geometry` and the keypoints: small covers
+  /// in clutter gather few votes, but the votes that are theirs agree on one homography.
   int spatial = 30;
-  /// RANSAC iterations of the spatial re-ranking per candidate (at most: OpenCV stops early once
-  /// its confidence is reached, which wrong candidates with few inliers never do).
+  /// Hypotheses of the spatial re-ranking per candidate (all are scored).
   int spatial_iterations = 200;
   /// Throws std::invalid_argument naming the first bad field.
   void check() const;
@@ -87,10 +87,12 @@ class InvertedFile {
   /// With the frame's `keypoints` (one per descriptor row) and `reference_keypoints`, and
   /// options.geometry, the best references are re-ranked by geometric consistency. The frame's
   /// features are taken on all cores: `reference` and `reference_keypoints` must be thread-safe.
+  /// `spatial` scores the spatial re-ranking's hypotheses (null: a CpuHomographyRansac).
   std::vector<VoteHit> searchChecked(const cv::Mat& descriptors, std::span<const uint32_t> words, int k,
                                      const DescriptorRows& reference, const CheckedVoteOptions& options = {},
                                      std::span<const Keypoint> keypoints = {},
-                                     const KeypointRows& reference_keypoints = {}) const;
+                                     const KeypointRows& reference_keypoints = {},
+                                     HomographyRansac* spatial = nullptr) const;
 
   uint64_t rows() const { return rows_; }
   uint32_t words() const { return words_; }

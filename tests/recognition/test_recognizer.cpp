@@ -96,12 +96,13 @@ TEST_F(RecognizerTest, VulkanRecognisesThemToo) {
   EXPECT_EQ(recognizer.backend(), "vulkan");
   expectEveryCoverRecognised(recognizer);
   // The device's share of each device stage, within that stage's host time: SIFT and matching,
-  // and the Fisher vector in paper mode (voting's words are quantised on the CPU).
+  // and the Fisher vector in paper mode or the spatial re-ranking in voting (the search).
   RecognizeOptions paper;
   paper.shortlist.mode = RecognitionMode::Paper;
   for (const RecognizeOptions& o : {RecognizeOptions{}, paper}) {
     const Recognition r = recognizer.recognize(photo(kFirstSeed, 5).query, o);
-    ASSERT_EQ(r.device_times.size(), o.shortlist.mode == RecognitionMode::Paper ? 3u : 2u);
+    ASSERT_EQ(r.device_times.size(), 3u);
+    EXPECT_EQ(r.device_times[1].label, o.shortlist.mode == RecognitionMode::Paper ? "encode" : "search");
     for (const StageTime& d : r.device_times) {
       const auto host = std::find_if(r.times.begin(), r.times.end(),
                                      [&](const StageTime& t) { return t.label == d.label; });
