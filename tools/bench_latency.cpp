@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <map>
 #include <memory>
+#include <set>
 #include <stdexcept>
 #include <string>
 #include <thread>
@@ -17,6 +18,7 @@
 #include "tools/bench_server.hpp"
 #include "tools/common/plot.hpp"
 #include "tools/common/tool_common.hpp"
+#include "tools/host_cpu.hpp"
 
 // After Eigen: httplib.h pulls in <resolv.h>, whose _res macro breaks Eigen's headers.
 #include <httplib.h>
@@ -75,21 +77,32 @@ int runLatency(const LatencyArgs& a) {
     std::unique_ptr<RecognitionServer> server;
   };
   std::vector<Backend> backends;
+  // Host CPU time per request: the process's, less the driver's threads (lavapipe's "device"
+  // runs on them), which are the ones the contexts start.
+  HostCpuClock host_cpu;
+  const std::set<pid_t> before_contexts = HostCpuClock::threads();
   for (const std::string& name : backendList(a.backends, "--backends")) {
     Backend b{name, contextFor(name, device), nullptr, nullptr};
     b.recognizer = std::make_unique<Recognizer>(*index, b.context.get(), ExtractorPolicy::AllowOther);
     backends.push_back(std::move(b));
   }
+  host_cpu.driverThreadsSince(before_contexts);
   for (int i = 0; i < a.warmup + a.requests; ++i) {
     const Query& q = queries[size_t(i) % queries.size()];
     for (Backend& b : backends) {
+      const double cpu_before = host_cpu.hostMs();
       const Recognition r = b.recognizer->recognize(
           std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(q.bytes.data()), q.bytes.size()),
           options);
+      const double cpu_ms = host_cpu.hostMs() - cpu_before;
       if (i < a.warmup) continue;
       auto& s = samples[b.name];
       for (const StageTime& t : r.times) add(s, t.label, t.ms);
       for (const StageTime& t : r.device_times) add(s, "device: " + t.label, t.ms);
+      double decode_ms = 0;
+      for (const StageTime& t : r.times)
+        if (t.label == "decode") decode_ms = t.ms;
+      add(s, "host CPU (decode excluded)", std::max(0.0, cpu_ms - decode_ms));
     }
   }
   constexpr int kRound = 10;
@@ -120,10 +133,10 @@ int runLatency(const LatencyArgs& a) {
       "turns), "
       "mode %s, k = %d, retries: %s, %zu "
       "references; "
-      "device: %s; %u CPU threads\n",
+      "device: %s; %u CPU threads; host CPU: the process's CPU time less the driver's %zu threads'\n",
       queries.size(), a.resolution.empty() ? "" : (" at " + a.resolution).c_str(), a.requests, a.warmup,
       a.mode.c_str(), a.k, retryList(options).c_str(), index->size(), device.c_str(),
-      std::thread::hardware_concurrency());
+      std::thread::hardware_concurrency(), host_cpu.driverThreadCount());
   std::vector<std::vector<std::string>> table = {{"stage (ms)"}};
   for (const auto& [backend, _] : samples) table[0].push_back(backend + " mean +- std");
   const bool both = samples.count("vulkan") && samples.count("cpu");
