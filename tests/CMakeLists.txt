@@ -42,7 +42,7 @@ set(JAGUAR_EXPECT_SUCCESS bash ${CMAKE_CURRENT_SOURCE_DIR}/support/expect_output
 add_test(NAME tools.demo COMMAND jaguar-demo --width 200 --height 150 --repeats 2)
 add_test(NAME tools.demo_cpu_only COMMAND jaguar-demo --backend cpu --repeats 1)
 add_test(NAME tools.runtime_bench COMMAND jaguar-runtime-bench --size-mib 4 --repeats 3 --batch 10)
-add_test(NAME tools.info COMMAND jaguar-info)
+add_test(NAME tools.info COMMAND ${JAGUAR_EXPECT_SUCCESS} "spatial re-ranking +device" $<TARGET_FILE:jaguar-info>)
 add_test(NAME tools.info_bad_device COMMAND ${JAGUAR_EXPECT_FAILURE}
   "JAGUAR_VK_DEVICE=\"no-such-device\" matches no Vulkan device" $<TARGET_FILE:jaguar-info>)
 add_test(NAME tools.no_vulkan_loader COMMAND ${JAGUAR_EXPECT_FAILURE} "no Vulkan loader found.*install libvulkan1"

@@ -2,6 +2,9 @@
 #include <CLI/CLI.hpp>
 #include <cstdio>
 
+#include "pipeline/encoding.hpp"
+#include "pipeline/matcher.hpp"
+#include "pipeline/vulkan_sift.hpp"
 #include "runtime/context.hpp"
 #include "runtime/error.hpp"
 #include "tools/common/tool_common.hpp"
@@ -37,6 +40,30 @@ void printDevice(const DeviceInfo& d, bool chosen) {
               d.shader_float16 ? "yes" : "no", d.shader_int64 ? "yes" : "no");
   std::printf("    8-bit / 16-bit storage    %s / %s\n", d.storage_buffer_8bit ? "yes" : "no",
               d.storage_buffer_16bit ? "yes" : "no");
+}
+
+const char* yesNo(bool b) { return b ? "yes" : "no"; }
+
+// Where each stage of a recognition runs with the Vulkan backend on this device, and the work
+// shape its kernels take here (the shapes' forDevice).
+void printStages(const DeviceInfo& d) {
+  const SiftShape sift = SiftShape::forDevice(d, SiftOptions{});
+  const MatcherShape match = MatcherShape::forDevice(d);
+  const EncoderShape encode = EncoderShape::forDevice(d, 32);
+  std::printf("\nrecognition stages with --backend vulkan on [%u]:\n", d.index);
+  std::printf(
+      "    SIFT                      device (polyphase pyramid %s, 64-bit stores %s, paired bins %s, "
+      "fused small octaves %s)\n",
+      yesNo(sift.polyphase_base), yesNo(sift.store64), yesNo(sift.paired_bins),
+      yesNo(sift.fuse_small_octaves));
+  std::printf("    words (vocabulary)        host\n");
+  std::printf("    checked votes, geometry   host\n");
+  std::printf("    spatial re-ranking        device (RANSAC hypotheses in parallel)\n");
+  std::printf("    Fisher vector (paper)     device (%u descriptors x %u components per invocation)\n",
+              encode.rows_per_invocation, encode.components_per_invocation);
+  std::printf("    2-NN matching             device (%s kernel, %u queries per invocation)\n",
+              match.byte_kernel ? "byte" : "float", match.queries_per_invocation);
+  std::printf("    verification RANSAC       host\n");
 }
 
 }  // namespace
@@ -76,6 +103,7 @@ int main(int argc, char** argv) {
     }
     std::printf("\nchosen: [%u] %s%s\n", chosen, devices[chosen].name.c_str(),
                 options.device.empty() ? "" : (" (JAGUAR_VK_DEVICE=" + options.device + ")").c_str());
+    if (!list_only) printStages(devices[chosen]);
     return 0;
   });
 }
