@@ -104,6 +104,17 @@ Recognizer::Recognizer(const ReferenceDatabase& database, Context* context, Extr
     spatial_ = std::make_unique<CpuHomographyRansac>();
   }
   requireCompatible(model.features, FeatureSettings::of(*extractor_), policy);
+  copyVocabulary();
+}
+
+void Recognizer::copyVocabulary() {
+  const Vocabulary* v = database_->vocabulary();
+  if (!context_ || !v || !VulkanVocabulary::fits(context_->device(), *v)) {
+    device_vocabulary_.reset();
+    return;
+  }
+  if (!device_vocabulary_ || device_vocabulary_->source() != v->centres().data())
+    device_vocabulary_ = std::make_unique<VulkanVocabulary>(*context_, *v);
 }
 
 Recognizer::~Recognizer() = default;
@@ -116,6 +127,7 @@ void Recognizer::setDatabase(const ReferenceDatabase& database) {
   exact_.reset();
   descriptor_rows_.clear();
   database_ = &database;
+  copyVocabulary();
 }
 
 std::string Recognizer::backend() const { return context_ ? "vulkan" : "cpu"; }
@@ -326,10 +338,12 @@ Recognition Recognizer::attempt(const Features& f, cv::Size frame, const Recogni
   r.times.push_back({"total", decode_ms + sift_ms + msSince(start)});
   if (context_) {
     r.device_times = {{"sift", extracted ? deviceMs(extractor_->lastTimes()) : 0.0}};
-    if (r.mode == RecognitionMode::Paper)
+    if (r.mode == RecognitionMode::Paper) {
       r.device_times.push_back({"encode", deviceMs(encoder_->lastTimes())});
-    else
+    } else {
+      if (device_vocabulary_) r.device_times.push_back({"encode", deviceMs(device_vocabulary_->lastTimes())});
       r.device_times.push_back({"search", deviceMs(spatial_->lastTimes())});
+    }
     if (!rows.empty()) r.device_times.push_back({"match", spent.device_match_ms});
   }
   return r;

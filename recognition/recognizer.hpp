@@ -22,6 +22,7 @@
 #include "recognition/verification.hpp"
 #include "retrieval/lsh.hpp"
 #include "retrieval/references.hpp"
+#include "retrieval/vulkan_vocabulary.hpp"
 #include "runtime/context.hpp"
 
 namespace jaguar {
@@ -267,6 +268,9 @@ class Recognizer {
   std::unique_ptr<FisherEncoder> encoder_;
   std::unique_ptr<DescriptorMatcher> matcher_;
   std::unique_ptr<HomographyRansac> spatial_;  // the shortlist's spatial re-ranking
+  // The vocabulary's copy on the device (Vulkan, where it fits one binding; else the host's).
+  std::unique_ptr<VulkanVocabulary> device_vocabulary_;
+  void copyVocabulary();
   LshIndex lsh_;
   // When LSH finds fewer than k candidates (small or sparse indexes); made on first use, since
   // it reads every vector and a server makes one recognizer per pipeline.

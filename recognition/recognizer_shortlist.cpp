@@ -22,7 +22,9 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
   if (r.mode == RecognitionMode::Voting) {
     const int alternatives =
         options.checked_votes ? std::min(options.word_alternatives, vocabulary->branching()) : 1;
-    const std::vector<uint32_t> words = vocabulary->quantize(f.descriptors, alternatives);
+    const std::vector<uint32_t> words = device_vocabulary_
+                                            ? device_vocabulary_->quantize(f.descriptors, alternatives)
+                                            : vocabulary->quantize(f.descriptors, alternatives);
     r.times.push_back({"encode", msSince(t)});
     t = Clock::now();
     std::vector<VoteHit> hits;

@@ -22,7 +22,7 @@ namespace {
 static_assert(std::endian::native == std::endian::little);
 
 constexpr int kDims = 128;
-constexpr int32_t kNoChild = std::numeric_limits<int32_t>::min();
+constexpr int32_t kNoChild = Vocabulary::kNoChild;
 constexpr char kVocabularyMagic[8] = {'J', 'A', 'G', 'U', 'A', 'R', 'V', 'B'};
 constexpr uint32_t kFormatVersion = 1;
 

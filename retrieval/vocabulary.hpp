@@ -13,6 +13,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <opencv2/core.hpp>
 #include <span>
 #include <vector>
@@ -66,6 +67,15 @@ class Vocabulary {
   uint32_t words() const { return words_; }
   int branching() const { return branching_; }
   int depth() const { return depth_; }
+
+  /// The tree as quantize() reads it, for a device copy (retrieval/vulkan_vocabulary.hpp):
+  /// node n's child slot c is s = n * branching + c, its centre centres()[s * 128 ..], its
+  /// squared norm norms()[s], and children()[s] >= 0 an inner node, -(w + 1) word w, or
+  /// kNoChild (an unused slot).
+  static constexpr int32_t kNoChild = std::numeric_limits<int32_t>::min();
+  std::span<const float> centres() const { return centres_; }
+  std::span<const float> norms() const { return norms_; }
+  std::span<const int32_t> children() const { return child_; }
 
   std::vector<uint8_t> serialize() const;
   /// Throws std::runtime_error naming what is wrong for bytes serialize() did not write.

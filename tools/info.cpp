@@ -56,7 +56,10 @@ void printStages(const DeviceInfo& d) {
       "fused small octaves %s)\n",
       yesNo(sift.polyphase_base), yesNo(sift.store64), yesNo(sift.paired_bins),
       yesNo(sift.fuse_small_octaves));
-  std::printf("    words (vocabulary)        host\n");
+  std::printf(
+      "    words (vocabulary)        device where its centres fit one binding (%s here) and its branching "
+      "is at most 16; else host\n",
+      mib(d.max_storage_buffer_range).c_str());
   std::printf("    checked votes, geometry   host\n");
   std::printf("    spatial re-ranking        device (RANSAC hypotheses in parallel)\n");
   std::printf("    Fisher vector (paper)     device (%u descriptors x %u components per invocation)\n",

@@ -96,13 +96,16 @@ TEST_F(RecognizerTest, VulkanRecognisesThemToo) {
   EXPECT_EQ(recognizer.backend(), "vulkan");
   expectEveryCoverRecognised(recognizer);
   // The device's share of each device stage, within that stage's host time: SIFT and matching,
-  // and the Fisher vector in paper mode or the spatial re-ranking in voting (the search).
+  // the Fisher vector in paper mode, or in voting the words and the spatial re-ranking.
   RecognizeOptions paper;
   paper.shortlist.mode = RecognitionMode::Paper;
   for (const RecognizeOptions& o : {RecognizeOptions{}, paper}) {
     const Recognition r = recognizer.recognize(photo(kFirstSeed, 5).query, o);
-    ASSERT_EQ(r.device_times.size(), 3u);
-    EXPECT_EQ(r.device_times[1].label, o.shortlist.mode == RecognitionMode::Paper ? "encode" : "search");
+    std::vector<std::string> labels;
+    for (const StageTime& d : r.device_times) labels.push_back(d.label);
+    EXPECT_EQ(labels, o.shortlist.mode == RecognitionMode::Paper
+                          ? (std::vector<std::string>{"sift", "encode", "match"})
+                          : (std::vector<std::string>{"sift", "encode", "search", "match"}));
     for (const StageTime& d : r.device_times) {
       const auto host = std::find_if(r.times.begin(), r.times.end(),
                                      [&](const StageTime& t) { return t.label == d.label; });

@@ -1,0 +1,52 @@
+// Vocabulary::quantize on the device: the tree's centres in device buffers and
+// shaders/search/vocabulary_descend.comp, one invocation per descriptor. The same greedy descent
+// as the CPU's; the distances are summed in another order, so a descriptor almost equally near
+// two centres may take the other (tests bound how often).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <opencv2/core.hpp>
+#include <vector>
+
+#include "retrieval/vocabulary.hpp"
+#include "runtime/buffer.hpp"
+#include "runtime/context.hpp"
+#include "runtime/kernel.hpp"
+#include "runtime/sequence.hpp"
+
+namespace jaguar {
+
+class VulkanVocabulary {
+ public:
+  /// Largest branching the kernel takes (its per-invocation arrays).
+  static constexpr int kMaxBranching = 16;
+  /// Whether `vocabulary` can go on the device: a branching of at most kMaxBranching and its
+  /// centres within one storage-buffer binding. Where not, Vocabulary::quantize is the path.
+  static bool fits(const DeviceInfo& device, const Vocabulary& vocabulary);
+  /// Copies the tree to the device, once per context and vocabulary: instances for the same
+  /// pair share the copy (a server's recognizers). Throws DeviceLimitError where !fits.
+  VulkanVocabulary(Context& context, const Vocabulary& vocabulary);
+
+  /// As Vocabulary::quantize: descriptors.rows x alternatives words (OpenCV-layout SIFT rows,
+  /// CV_8U or CV_32F). Not thread-safe.
+  std::vector<uint32_t> quantize(const cv::Mat& descriptors, int alternatives = 1);
+  /// The vocabulary it copied (its centres' address tells whether a database still uses it).
+  const float* source() const { return source_; }
+  /// Device times of the last quantize.
+  const std::vector<StageTime>& lastTimes() const { return times_; }
+
+ private:
+  Context& context_;
+  int branching_ = 0;
+  const float* source_ = nullptr;
+  std::shared_ptr<const Kernel> kernel_;
+  Sequence sequence_;
+  struct Tree;  // the device copy: centres, norms, children
+  static std::shared_ptr<const Tree> copyOf(Context& context, const Vocabulary& vocabulary);
+  std::shared_ptr<const Tree> tree_;
+  Buffer descriptors_, words_;
+  std::vector<StageTime> times_;
+};
+
+}  // namespace jaguar
