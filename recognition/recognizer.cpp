@@ -104,17 +104,19 @@ Recognizer::Recognizer(const ReferenceDatabase& database, Context* context, Extr
     spatial_ = std::make_unique<CpuHomographyRansac>();
   }
   requireCompatible(model.features, FeatureSettings::of(*extractor_), policy);
-  copyVocabulary();
+  copyToDevice();
 }
 
-void Recognizer::copyVocabulary() {
+void Recognizer::copyToDevice() {
   const Vocabulary* v = database_->vocabulary();
-  if (!context_ || !v || !VulkanVocabulary::fits(context_->device(), *v)) {
+  if (!context_ || !v || !VulkanVocabulary::fits(context_->device(), *v))
     device_vocabulary_.reset();
-    return;
-  }
-  if (!device_vocabulary_ || device_vocabulary_->source() != v->centres().data())
+  else if (!device_vocabulary_ || device_vocabulary_->source() != v->centres().data())
     device_vocabulary_ = std::make_unique<VulkanVocabulary>(*context_, *v);
+  if (!context_ || !VulkanCheckedVotes::fits(context_->device(), *database_))
+    device_votes_.reset();
+  else if (!device_votes_ || device_votes_->source() != database_)
+    device_votes_ = std::make_unique<VulkanCheckedVotes>(*context_, *database_);
 }
 
 Recognizer::~Recognizer() = default;
@@ -127,7 +129,7 @@ void Recognizer::setDatabase(const ReferenceDatabase& database) {
   exact_.reset();
   descriptor_rows_.clear();
   database_ = &database;
-  copyVocabulary();
+  copyToDevice();
 }
 
 std::string Recognizer::backend() const { return context_ ? "vulkan" : "cpu"; }
@@ -342,7 +344,7 @@ Recognition Recognizer::attempt(const Features& f, cv::Size frame, const Recogni
       r.device_times.push_back({"encode", deviceMs(encoder_->lastTimes())});
     } else {
       if (device_vocabulary_) r.device_times.push_back({"encode", deviceMs(device_vocabulary_->lastTimes())});
-      r.device_times.push_back({"search", deviceMs(spatial_->lastTimes())});
+      r.device_times.push_back({"search", votes_device_ms_ + deviceMs(spatial_->lastTimes())});
     }
     if (!rows.empty()) r.device_times.push_back({"match", spent.device_match_ms});
   }

@@ -23,6 +23,7 @@
 #include "retrieval/lsh.hpp"
 #include "retrieval/references.hpp"
 #include "retrieval/vulkan_vocabulary.hpp"
+#include "retrieval/vulkan_votes.hpp"
 #include "runtime/context.hpp"
 
 namespace jaguar {
@@ -268,9 +269,12 @@ class Recognizer {
   std::unique_ptr<FisherEncoder> encoder_;
   std::unique_ptr<DescriptorMatcher> matcher_;
   std::unique_ptr<HomographyRansac> spatial_;  // the shortlist's spatial re-ranking
-  // The vocabulary's copy on the device (Vulkan, where it fits one binding; else the host's).
+  // The vocabulary's and the checked votes' copies on the device (Vulkan, where they fit the
+  // device's bindings; else the host does that part).
   std::unique_ptr<VulkanVocabulary> device_vocabulary_;
-  void copyVocabulary();
+  std::unique_ptr<VulkanCheckedVotes> device_votes_;
+  double votes_device_ms_ = 0;  // the last shortlist's device votes
+  void copyToDevice();
   LshIndex lsh_;
   // When LSH finds fewer than k candidates (small or sparse indexes); made on first use, since
   // it reads every vector and a server makes one recognizer per pipeline.

@@ -29,15 +29,24 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
     t = Clock::now();
     std::vector<VoteHit> hits;
     spatial_->clearTimes();  // the re-ranking may not run
+    votes_device_ms_ = 0;
     if (options.checked_votes) {
-      if (descriptor_rows_.size() != database_->size()) {
-        descriptor_rows_.resize(database_->size());
-        for (size_t row = 0; row < descriptor_rows_.size(); ++row)
-          descriptor_rows_[row] = database_->descriptors(row).data;
+      std::vector<CheckedVote> votes;
+      if (device_votes_ && alternatives == 1) {
+        votes = device_votes_->collect(bytes.get(), words, options.votes);
+        votes_device_ms_ = deviceMs(device_votes_->lastTimes());
+      } else {
+        if (descriptor_rows_.size() != database_->size()) {
+          descriptor_rows_.resize(database_->size());
+          for (size_t row = 0; row < descriptor_rows_.size(); ++row)
+            descriptor_rows_[row] = database_->descriptors(row).data;
+        }
+        votes = inverted->checkedVotes(
+            bytes.get(), words, [&](uint32_t row) { return descriptor_rows_[row]; }, options.votes);
       }
-      hits = inverted->searchChecked(
-          bytes.get(), words, options.k, [&](uint32_t row) { return descriptor_rows_[row]; }, options.votes,
-          f.keypoints, [&](uint32_t row) { return database_->keypoints(row).data(); }, spatial_.get());
+      hits = inverted->rankVotes(
+          votes, options.k, options.votes, f.keypoints,
+          [&](uint32_t row) { return database_->keypoints(row).data(); }, spatial_.get());
     } else {
       hits = inverted->search(words, options.k);
     }

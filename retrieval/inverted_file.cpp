@@ -205,67 +205,74 @@ std::vector<VoteHit> InvertedFile::search(std::span<const uint32_t> words, int k
   return best(score, k);
 }
 
+std::pair<uint64_t, uint64_t> InvertedFile::checkedRange(uint32_t word,
+                                                         const CheckedVoteOptions& options) const {
+  checkWord(word);
+  const uint64_t first = offsets_[word], last = offsets_[word + 1];
+  if (idf_[word] <= 0 || last - first > uint64_t(options.max_postings)) return {first, first};
+  return {first, last};
+}
+
+float InvertedFile::voteValue(uint32_t word, int d2, const CheckedVoteOptions& options) const {
+  const int max_d2 = int(options.max_distance * options.max_distance);
+  return idf_[word] * (1.0f - float(d2) / float(max_d2));
+}
+
 std::vector<VoteHit> InvertedFile::searchChecked(const cv::Mat& descriptors, std::span<const uint32_t> words,
                                                  int k, const DescriptorRows& reference,
                                                  const CheckedVoteOptions& options,
                                                  std::span<const Keypoint> keypoints,
                                                  const KeypointRows& reference_keypoints,
                                                  HomographyRansac* spatial) const {
+  if (options.geometry && reference_keypoints && !keypoints.empty() &&
+      keypoints.size() != size_t(descriptors.rows))
+    throw std::invalid_argument("InvertedFile::searchChecked: one keypoint per descriptor row needed");
+  return rankVotes(checkedVotes(descriptors, words, reference, options), k, options, keypoints,
+                   reference_keypoints, spatial);
+}
+
+std::vector<CheckedVote> InvertedFile::checkedVotes(const cv::Mat& descriptors,
+                                                    std::span<const uint32_t> words,
+                                                    const DescriptorRows& reference,
+                                                    const CheckedVoteOptions& options) const {
   options.check();
-  if (k < 1) throw std::invalid_argument("InvertedFile::searchChecked: k must be >= 1");
   if (descriptors.rows > 0 && (descriptors.type() != CV_8U || descriptors.cols != kDims))
     throw std::invalid_argument("InvertedFile::searchChecked: descriptors must be N x 128 CV_8U");
   const size_t per = descriptors.rows > 0 ? words.size() / size_t(descriptors.rows) : 0;
   if (descriptors.rows > 0 && (per < 1 || per * size_t(descriptors.rows) != words.size()))
     throw std::invalid_argument("InvertedFile::searchChecked: a whole number of words per descriptor needed");
-  const bool geometry = options.geometry && reference_keypoints && !keypoints.empty();
-  if (geometry && keypoints.size() != size_t(descriptors.rows))
-    throw std::invalid_argument("InvertedFile::searchChecked: one keypoint per descriptor row needed");
   const int max_d2 = int(options.max_distance * options.max_distance);
-  struct Vote {
-    uint32_t row, feature, query;
-    float value;
-  };
-  // The frame's features in one range per core, each with its own arrays; the ranges' scores
-  // and votes are then added in range order, so the result does not depend on timing.
-  struct Part {
-    std::vector<float> score;
-    std::vector<Vote> votes;  // every counted vote, for the geometric re-ranking
-  };
-  std::map<int64_t, Part> parts;
+  // The frame's features in one range per core, each with its own votes, joined in range order.
+  std::map<int64_t, std::vector<CheckedVote>> parts;
   std::mutex mutex;
   parallelFor(
       descriptors.rows,
       [&](int64_t begin, int64_t end) {
-        Part part;
-        part.score.assign(rows_, 0.0f);
-        std::vector<float> vote(rows_, 0.0f);  // this query feature's best vote per row
-        std::vector<uint32_t> nearest;         // ... and the reference feature that gave it
-        if (geometry) nearest.assign(rows_, 0);
+        std::vector<CheckedVote> part;
+        std::vector<float> vote(rows_, 0.0f);     // this query feature's best vote per row
+        std::vector<uint32_t> nearest(rows_, 0);  // ... and the reference feature that gave it
         std::vector<uint32_t> touched;
         for (int64_t i = begin; i < end; ++i) {
           const uint8_t* q = descriptors.ptr<uint8_t>(int(i));
           touched.clear();
           for (size_t a = 0; a < per; ++a) {
             const uint32_t word = words[size_t(i) * per + a];
-            checkWord(word);
-            const float idf = idf_[word];
-            if (idf <= 0 || offsets_[word + 1] - offsets_[word] > uint64_t(options.max_postings)) continue;
-            for (uint64_t p = offsets_[word]; p < offsets_[word + 1]; ++p) {
+            const auto [first, last] = checkedRange(word, options);
+            for (uint64_t p = first; p < last; ++p) {
               const Posting& post = postings_[p];
               const int d2 = squaredDistanceBytes(q, reference(post.row) + size_t(post.feature) * kDims);
               if (d2 >= max_d2) continue;
-              const float v = idf * (1.0f - float(d2) / float(max_d2));
+              const float v = voteValue(word, d2, options);
               if (vote[post.row] == 0) touched.push_back(post.row);
               if (v > vote[post.row]) {
                 vote[post.row] = v;
-                if (geometry) nearest[post.row] = post.feature;
+                nearest[post.row] = post.feature;
               }
             }
           }
+          std::sort(touched.begin(), touched.end());
           for (uint32_t r : touched) {  // one vote per query feature and reference
-            part.score[r] += vote[r];
-            if (geometry) part.votes.push_back({r, nearest[r], uint32_t(i), vote[r]});
+            part.push_back({r, nearest[r], uint32_t(i), vote[r]});
             vote[r] = 0;
           }
         }
@@ -273,11 +280,26 @@ std::vector<VoteHit> InvertedFile::searchChecked(const cv::Mat& descriptors, std
         parts.emplace(begin, std::move(part));
       },
       64);
+  std::vector<CheckedVote> votes;
+  for (auto& [begin, part] : parts) votes.insert(votes.end(), part.begin(), part.end());
+  return votes;
+}
+
+std::vector<VoteHit> InvertedFile::rankVotes(const std::vector<CheckedVote>& votes, int k,
+                                             const CheckedVoteOptions& options,
+                                             std::span<const Keypoint> keypoints,
+                                             const KeypointRows& reference_keypoints,
+                                             HomographyRansac* spatial) const {
+  options.check();
+  if (k < 1) throw std::invalid_argument("InvertedFile::searchChecked: k must be >= 1");
+  const bool geometry = options.geometry && reference_keypoints && !keypoints.empty();
+  using Vote = CheckedVote;
   std::vector<float> score(rows_, 0.0f);
-  std::vector<Vote> votes;
-  for (auto& [begin, part] : parts) {
-    for (uint64_t r = 0; r < rows_; ++r) score[r] += part.score[r];
-    votes.insert(votes.end(), part.votes.begin(), part.votes.end());
+  for (const Vote& v : votes) {
+    if (v.row >= rows_ || (geometry && v.query >= keypoints.size()))
+      throw std::invalid_argument("InvertedFile::rankVotes: a vote names row " + std::to_string(v.row) +
+                                  " or frame feature " + std::to_string(v.query) + " out of range");
+    score[v.row] += v.value;
   }
   if (options.normalise)
     for (uint64_t r = 0; r < rows_; ++r) score[r] *= std::sqrt(inverse_norm_[r]);

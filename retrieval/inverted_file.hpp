@@ -57,6 +57,14 @@ struct CheckedVoteOptions {
   void check() const;
 };
 
+/// One checked vote: frame feature `query` for reference `row`, through that reference's
+/// nearest feature (`feature`) among the postings of the query's words, worth `value`.
+struct CheckedVote {
+  uint32_t row = 0, feature = 0, query = 0;
+  float value = 0;
+  bool operator==(const CheckedVote&) const = default;
+};
+
 /// A reference's descriptors (row r: features x 128 bytes, in keypoint order).
 using DescriptorRows = std::function<const uint8_t*(uint32_t row)>;
 /// A reference's keypoints (row r: as many as its descriptors), for CheckedVoteOptions::geometry.
@@ -94,13 +102,32 @@ class InvertedFile {
                                      const KeypointRows& reference_keypoints = {},
                                      HomographyRansac* spatial = nullptr) const;
 
+  /// searchChecked's first half: every checked vote of the frame, by query, then row.
+  std::vector<CheckedVote> checkedVotes(const cv::Mat& descriptors, std::span<const uint32_t> words,
+                                        const DescriptorRows& reference,
+                                        const CheckedVoteOptions& options) const;
+  /// searchChecked's second half: the references' scores from `votes` (by query, then row; as
+  /// checkedVotes gives them), then the re-rankings.
+  std::vector<VoteHit> rankVotes(const std::vector<CheckedVote>& votes, int k,
+                                 const CheckedVoteOptions& options, std::span<const Keypoint> keypoints = {},
+                                 const KeypointRows& reference_keypoints = {},
+                                 HomographyRansac* spatial = nullptr) const;
+
+  /// A reference feature: posting p of word w, w's postings at [offset(w), offset(w + 1)).
+  struct Posting {
+    uint32_t row, feature;
+  };
+  std::span<const Posting> postings() const { return {postings_, size_t(offsets_ ? offsets_[words_] : 0)}; }
+  /// The postings a frame feature of `word` checks: [first, second) of postings(), empty for a
+  /// word of idf 0 or more than options.max_postings postings.
+  std::pair<uint64_t, uint64_t> checkedRange(uint32_t word, const CheckedVoteOptions& options) const;
+  /// The worth of a vote through `word` at squared descriptor distance `d2` (< max_distance^2).
+  float voteValue(uint32_t word, int d2, const CheckedVoteOptions& options) const;
+
   uint64_t rows() const { return rows_; }
   uint32_t words() const { return words_; }
 
  private:
-  struct Posting {
-    uint32_t row, feature;
-  };
   void checkWord(uint32_t word) const;
   uint32_t words_ = 0;
   uint64_t rows_ = 0;

@@ -9,6 +9,7 @@
 
 #include "index_builder/builder.hpp"
 #include "recognition/recognizer.hpp"
+#include "retrieval/vulkan_votes.hpp"
 #include "tests/support/generated_index.hpp"
 #include "tests/support/vulkan_test.hpp"
 #include "tools/synth/synthetic_image.hpp"
@@ -87,6 +88,38 @@ TEST_F(RecognizerTest, CpuRecognisesWarpedViewsWithCornersWithinThreePixels) {
   RecognizeOptions lsh;
   lsh.shortlist.exact_search_below = 0;
   expectEveryCoverRecognised(recognizer, lsh);
+}
+
+TEST_F(RecognizerTest, DeviceVotesAreTheCpuVotes) {
+  const InvertedFile* inverted = index->invertedFile();
+  const Vocabulary* vocabulary = index->vocabulary();
+  ASSERT_TRUE(inverted && vocabulary);
+  ASSERT_TRUE(VulkanCheckedVotes::fits(context().device(), *index));
+  VulkanCheckedVotes device(context(), *index);
+  OpenCvSift sift(index->model().features.sift);
+  CheckedVoteOptions options;
+  size_t votes = 0;
+  for (int i = 0; i < 4; ++i) {
+    const Features f = sift.extract(photo(kFirstSeed + uint64_t(i), 11 + uint64_t(i)).query);
+    cv::Mat bytes;
+    f.descriptors.convertTo(bytes, CV_8U);
+    const std::vector<uint32_t> words = vocabulary->quantize(bytes);
+    const std::vector<CheckedVote> cpu = inverted->checkedVotes(
+        bytes, words, [&](uint32_t row) { return index->descriptors(row).data; }, options);
+    EXPECT_EQ(device.collect(bytes, words, options), cpu) << "photo " << i;
+    votes += cpu.size();
+  }
+  EXPECT_GT(votes, 200u);      // the comparison is of real votes
+  options.max_distance = 120;  // fewer, nearer votes
+  const Features f = sift.extract(photo(kFirstSeed, 3).query);
+  cv::Mat bytes;
+  f.descriptors.convertTo(bytes, CV_8U);
+  const std::vector<uint32_t> words = vocabulary->quantize(bytes);
+  EXPECT_EQ(device.collect(bytes, words, options),
+            inverted->checkedVotes(
+                bytes, words, [&](uint32_t row) { return index->descriptors(row).data; }, options));
+  EXPECT_THROW(device.collect(bytes, std::span<const uint32_t>(words).first(1), options),
+               std::invalid_argument);
 }
 
 TEST_F(RecognizerTest, VulkanRecognisesThemToo) {

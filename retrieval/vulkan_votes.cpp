@@ -1,0 +1,175 @@
+#include "retrieval/vulkan_votes.hpp"
+
+#include <algorithm>
+#include <jaguar/shaders.hpp>
+#include <map>
+#include <mutex>
+#include <stdexcept>
+#include <tuple>
+
+#include "runtime/error.hpp"
+
+namespace jaguar {
+
+namespace {
+
+constexpr uint32_t kWorkgroup = 64;
+constexpr uint64_t kRowBytes = 128;
+constexpr uint64_t kVotesHead = 16;  // the vote count, padded to a uvec4
+
+// The push constants of search/checked_votes.comp.
+struct VotesPush {
+  uint32_t features;
+  uint32_t max_d2;
+  uint32_t capacity;
+};
+
+uint64_t descriptorBytes(const ReferenceDatabase& database) {
+  uint64_t n = 0;
+  for (size_t r = 0; r < database.size(); ++r) n += uint64_t(database.keypoints(r).size());
+  return n * kRowBytes;
+}
+
+}  // namespace
+
+struct VulkanCheckedVotes::Copy {
+  Buffer postings, row_start, descriptors;
+};
+
+bool VulkanCheckedVotes::fits(const DeviceInfo& device, const ReferenceDatabase& database) {
+  const InvertedFile* inverted = database.invertedFile();
+  if (!inverted || database.size() == 0 || database.size() >= (uint64_t(1) << 32)) return false;
+  const uint64_t limit = device.max_storage_buffer_range;
+  const uint64_t descriptors = descriptorBytes(database);
+  return descriptors > 0 && descriptors <= limit && inverted->postings().size_bytes() <= limit &&
+         descriptors / kRowBytes < (uint64_t(1) << 32);
+}
+
+VulkanCheckedVotes::VulkanCheckedVotes(Context& context, const ReferenceDatabase& database)
+    : context_(context), source_(&database), inverted_(database.invertedFile()), sequence_(context) {
+  if (!inverted_) throw std::invalid_argument("VulkanCheckedVotes: the database has no inverted file");
+  if (!fits(context.device(), database))
+    throw DeviceLimitError("VulkanCheckedVotes: the references' " +
+                           std::to_string(descriptorBytes(database)) +
+                           " bytes of descriptors or their postings exceed one storage-buffer binding on " +
+                           context.device().name);
+  kernel_ = context.kernel(
+      {"checked_votes",
+       shaders::search_checked_votes,
+       {Access::Read, Access::Read, Access::Read, Access::Read, Access::Read, Access::ReadWrite},
+       sizeof(VotesPush),
+       {kWorkgroup, 1, 1},
+       {}});
+  copy_ = copyOf(context, database);
+}
+
+std::shared_ptr<const VulkanCheckedVotes::Copy> VulkanCheckedVotes::copyOf(
+    Context& context, const ReferenceDatabase& database) {
+  static std::mutex mutex;
+  static std::map<std::tuple<const Context*, const ReferenceDatabase*, const void*>,
+                  std::weak_ptr<const Copy>>
+      copies;
+  std::lock_guard lock(mutex);
+  const auto key = std::make_tuple(&context, &database,
+                                   static_cast<const void*>(database.invertedFile()->postings().data()));
+  if (auto shared = copies[key].lock()) return shared;
+  auto copy = std::make_shared<Copy>();
+  const auto postings = database.invertedFile()->postings();
+  std::vector<uint32_t> row_start(database.size() + 1, 0);
+  for (size_t r = 0; r < database.size(); ++r)
+    row_start[r + 1] = row_start[r] + uint32_t(database.keypoints(r).size());
+  copy->postings =
+      Buffer(context, std::max<uint64_t>(postings.size_bytes(), 8), MemoryUsage::Device, "vote postings");
+  copy->row_start = Buffer(context, row_start.size() * 4, MemoryUsage::Device, "vote row starts");
+  copy->descriptors =
+      Buffer(context, uint64_t(row_start.back()) * kRowBytes, MemoryUsage::Device, "vote descriptors");
+  if (!postings.empty()) upload(context, copy->postings, postings.data(), postings.size_bytes());
+  upload<uint32_t>(context, copy->row_start, row_start);
+  for (size_t r = 0; r < database.size(); ++r) {
+    const cv::Mat d = database.descriptors(r);
+    if (d.rows == 0) continue;
+    if (d.type() != CV_8U || d.cols != int(kRowBytes) || !d.isContinuous())
+      throw std::invalid_argument(
+          "VulkanCheckedVotes: reference descriptors must be continuous N x 128 CV_8U");
+    upload(context, copy->descriptors, d.data, uint64_t(d.rows) * kRowBytes,
+           uint64_t(row_start[r]) * kRowBytes);
+  }
+  for (auto it = copies.begin(); it != copies.end();)
+    it = it->second.expired() ? copies.erase(it) : std::next(it);
+  copies[key] = copy;
+  return copy;
+}
+
+std::vector<CheckedVote> VulkanCheckedVotes::collect(const cv::Mat& descriptors,
+                                                     std::span<const uint32_t> words,
+                                                     const CheckedVoteOptions& options) {
+  options.check();
+  times_.clear();
+  const uint32_t n = uint32_t(std::max(descriptors.rows, 0));
+  if (n > 0 &&
+      (descriptors.type() != CV_8U || descriptors.cols != int(kRowBytes) || !descriptors.isContinuous()))
+    throw std::invalid_argument("VulkanCheckedVotes::collect: descriptors must be continuous N x 128 CV_8U");
+  if (words.size() != n)
+    throw std::invalid_argument("VulkanCheckedVotes::collect: one word per descriptor needed");
+  if (n == 0) return {};
+  // Each feature's postings, and room for a vote per posting at most.
+  std::vector<uint32_t> ranges(size_t(n) * 2);
+  uint64_t capacity = 0;
+  for (uint32_t i = 0; i < n; ++i) {
+    const auto [first, last] = inverted_->checkedRange(words[i], options);
+    ranges[2 * i] = uint32_t(first);
+    ranges[2 * i + 1] = uint32_t(last);
+    capacity += last - first;
+  }
+  const uint64_t vote_bytes = kVotesHead + std::max<uint64_t>(capacity, 1) * 16;
+  if (vote_bytes > context_.device().max_storage_buffer_range || capacity >= (uint64_t(1) << 32))
+    throw DeviceLimitError("VulkanCheckedVotes::collect: room for " + std::to_string(capacity) +
+                           " votes exceeds one storage-buffer binding on " + context_.device().name);
+  const uint64_t frame_bytes = uint64_t(n) * kRowBytes, range_bytes = uint64_t(n) * 8;
+  ensureCapacity(context_, frame_, frame_bytes, "vote frame descriptors");
+  ensureCapacity(context_, ranges_, range_bytes, "vote ranges");
+  ensureCapacity(context_, votes_, vote_bytes, "votes");
+  upload(context_, frame_, descriptors.data, frame_bytes);
+  upload<uint32_t>(context_, ranges_, ranges);
+  const int max_d2 = int(options.max_distance * options.max_distance);
+  sequence_.begin();
+  sequence_.fill(BufferRange(votes_, 0, kVotesHead), 0);
+  sequence_.timestamp("start");
+  sequence_.dispatch(
+      *kernel_,
+      {BufferRange(frame_, 0, frame_bytes), BufferRange(ranges_, 0, range_bytes), copy_->postings,
+       copy_->row_start, copy_->descriptors, BufferRange(votes_, 0, vote_bytes)},
+      kernel_->gridFor(n), VotesPush{n, uint32_t(max_d2), uint32_t(capacity)});
+  sequence_.timestamp("checked votes");
+  sequence_.eval();
+  times_ = sequence_.stageTimes();
+  const uint32_t count = download<uint32_t>(context_, votes_, 1)[0];
+  if (count > capacity) throw std::logic_error("VulkanCheckedVotes: more votes than postings");
+  const std::vector<uint32_t> raw = download<uint32_t>(context_, votes_, size_t(count) * 4, kVotesHead);
+  // (row, feature, query, d2) in the order the invocations finished: by query, then row, as
+  // the CPU gives them, with the CPU's worth of each.
+  std::vector<CheckedVote> votes(count);
+  for (uint32_t v = 0; v < count; ++v) {
+    const uint32_t* e = &raw[size_t(v) * 4];
+    votes[v] = {e[0], e[1], e[2], inverted_->voteValue(words[e[2]], int(e[3]), options)};
+  }
+  std::sort(votes.begin(), votes.end(), [](const CheckedVote& a, const CheckedVote& b) {
+    return a.query != b.query ? a.query < b.query : a.row < b.row;
+  });
+  // One vote per frame feature and row, as on the CPU, even were a word's postings of a row
+  // not together (the inverted file keeps them so): the best, the first feature among equals.
+  size_t kept = 0;
+  for (size_t v = 0; v < votes.size(); ++v) {
+    if (kept > 0 && votes[kept - 1].query == votes[v].query && votes[kept - 1].row == votes[v].row) {
+      CheckedVote& k = votes[kept - 1];
+      if (votes[v].value > k.value || (votes[v].value == k.value && votes[v].feature < k.feature))
+        k = votes[v];
+      continue;
+    }
+    votes[kept++] = votes[v];
+  }
+  votes.resize(kept);
+  return votes;
+}
+
+}  // namespace jaguar

@@ -1,0 +1,76 @@
+#version 450
+// Vocabulary::quantize on the device (retrieval/vulkan_vocabulary.hpp): invocation i takes
+// descriptor row i to RootSIFT (the square root of the L1-normalised row), descends the tree
+// greedily (at each node the child slot of least |c|^2 - 2 q.c) and writes the nearest leaf of
+// the last node, then its next nearest leaves (the nearest repeated where there are fewer).
+#extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
+#include "common.glsl"
+
+const uint kMaxBranching = 16u;  // VulkanVocabulary::kMaxBranching
+const int kNoChild = int(0x80000000u);
+const uint kMaxLevels = 64u;  // a guard: trees are at most 30 levels deep
+
+layout(std430, binding = 0) readonly buffer Descriptors { vec4 desc[]; };  // rows x 32
+layout(std430, binding = 1) readonly buffer Centres { vec4 centres[]; };   // slots x 32
+layout(std430, binding = 2) readonly buffer Norms { float norms[]; };      // per slot
+layout(std430, binding = 3) readonly buffer Children { int children[]; };  // per slot
+layout(std430, binding = 4) writeonly buffer Words { uint words[]; };      // rows x alternatives
+layout(push_constant) uniform Params {
+  uint rows;
+  uint branching;
+  uint alternatives;
+};
+
+void main() {
+  const uint r = flatInvocationIndex();
+  if (r >= rows) return;
+  vec4 q[32];
+  float sum = 0.0;
+  [[unroll]] for (uint k = 0; k < 32u; ++k) {
+    q[k] = max(desc[r * 32u + k], vec4(0.0));
+    sum += (q[k].x + q[k].y) + (q[k].z + q[k].w);
+  }
+  const float s = sum > 0.0 ? 1.0 / sum : 0.0;
+  [[unroll]] for (uint k = 0; k < 32u; ++k) q[k] = sqrt(q[k] * s);
+
+  float leaf_d[kMaxBranching];
+  uint leaf_w[kMaxBranching];
+  uint node = 0u;
+  for (uint level = 0u; level < kMaxLevels; ++level) {
+    const uint first = node * branching;
+    uint best = first;
+    float best_d = 1.0 / 0.0;
+    uint leaves = 0u;
+    for (uint slot = first; slot < first + branching; ++slot) {
+      const int child = children[slot];
+      if (child == kNoChild) continue;
+      vec4 acc = vec4(0.0);
+      [[unroll]] for (uint k = 0; k < 32u; ++k) acc = fma(q[k], centres[slot * 32u + k], acc);
+      const float d = norms[slot] - 2.0 * ((acc.x + acc.y) + (acc.z + acc.w));
+      if (d < best_d) {
+        best_d = d;
+        best = slot;
+      }
+      if (child < 0) {
+        // Insertion by (distance, word): the nearest leaves first, as the CPU's partial sort.
+        const uint w = uint(-(child + 1));
+        uint at = leaves;
+        while (at > 0u && (leaf_d[at - 1u] > d || (leaf_d[at - 1u] == d && leaf_w[at - 1u] > w))) {
+          leaf_d[at] = leaf_d[at - 1u];
+          leaf_w[at] = leaf_w[at - 1u];
+          --at;
+        }
+        leaf_d[at] = d;
+        leaf_w[at] = w;
+        ++leaves;
+      }
+    }
+    if (children[best] >= 0) {
+      node = uint(children[best]);
+      continue;
+    }
+    for (uint a = 0u; a < alternatives; ++a) words[r * alternatives + a] = leaf_w[min(a, leaves - 1u)];
+    return;
+  }
+}
