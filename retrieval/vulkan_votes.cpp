@@ -22,6 +22,8 @@ struct VotesPush {
   uint32_t features;
   uint32_t max_d2;
   uint32_t capacity;
+  uint32_t row_first, row_end;  // the references of the bound piece of descriptors
+  uint32_t feature_base;        // the piece's first feature (row_start of row_first)
 };
 
 uint64_t descriptorBytes(const ReferenceDatabase& database) {
@@ -33,7 +35,12 @@ uint64_t descriptorBytes(const ReferenceDatabase& database) {
 }  // namespace
 
 struct VulkanCheckedVotes::Copy {
-  Buffer postings, row_start, descriptors;
+  struct Piece {
+    Buffer descriptors;
+    uint32_t row_first = 0, row_end = 0, feature_base = 0;
+  };
+  Buffer postings, row_start;
+  std::vector<Piece> pieces;
 };
 
 bool VulkanCheckedVotes::fits(const DeviceInfo& device, const ReferenceDatabase& database) {
@@ -41,18 +48,25 @@ bool VulkanCheckedVotes::fits(const DeviceInfo& device, const ReferenceDatabase&
   if (!inverted || database.size() == 0 || database.size() >= (uint64_t(1) << 32)) return false;
   const uint64_t limit = device.max_storage_buffer_range;
   const uint64_t descriptors = descriptorBytes(database);
-  return descriptors > 0 && descriptors <= limit && inverted->postings().size_bytes() <= limit &&
-         descriptors / kRowBytes < (uint64_t(1) << 32);
+  if (descriptors == 0 || descriptors / kRowBytes >= (uint64_t(1) << 32)) return false;
+  for (size_t r = 0; r < database.size(); ++r)
+    if (uint64_t(database.keypoints(r).size()) * kRowBytes > limit) return false;
+  return inverted->postings().size_bytes() <= limit;
 }
 
-VulkanCheckedVotes::VulkanCheckedVotes(Context& context, const ReferenceDatabase& database)
+size_t VulkanCheckedVotes::pieces() const { return copy_->pieces.size(); }
+
+VulkanCheckedVotes::VulkanCheckedVotes(Context& context, const ReferenceDatabase& database,
+                                       uint64_t max_binding_bytes)
     : context_(context), source_(&database), inverted_(database.invertedFile()), sequence_(context) {
   if (!inverted_) throw std::invalid_argument("VulkanCheckedVotes: the database has no inverted file");
   if (!fits(context.device(), database))
-    throw DeviceLimitError("VulkanCheckedVotes: the references' " +
-                           std::to_string(descriptorBytes(database)) +
-                           " bytes of descriptors or their postings exceed one storage-buffer binding on " +
-                           context.device().name);
+    throw DeviceLimitError(
+        "VulkanCheckedVotes: the references' postings, or one reference's descriptors, exceed one "
+        "storage-buffer binding on " +
+        context.device().name);
+  const uint64_t device_limit = context.device().max_storage_buffer_range;
+  const uint64_t limit = max_binding_bytes ? std::min(max_binding_bytes, device_limit) : device_limit;
   kernel_ = context.kernel(
       {"checked_votes",
        shaders::search_checked_votes,
@@ -60,18 +74,19 @@ VulkanCheckedVotes::VulkanCheckedVotes(Context& context, const ReferenceDatabase
        sizeof(VotesPush),
        {kWorkgroup, 1, 1},
        {}});
-  copy_ = copyOf(context, database);
+  copy_ = copyOf(context, database, limit);
 }
 
-std::shared_ptr<const VulkanCheckedVotes::Copy> VulkanCheckedVotes::copyOf(
-    Context& context, const ReferenceDatabase& database) {
+std::shared_ptr<const VulkanCheckedVotes::Copy> VulkanCheckedVotes::copyOf(Context& context,
+                                                                           const ReferenceDatabase& database,
+                                                                           uint64_t limit) {
   static std::mutex mutex;
-  static std::map<std::tuple<const Context*, const ReferenceDatabase*, const void*>,
+  static std::map<std::tuple<const Context*, const ReferenceDatabase*, const void*, uint64_t>,
                   std::weak_ptr<const Copy>>
       copies;
   std::lock_guard lock(mutex);
-  const auto key = std::make_tuple(&context, &database,
-                                   static_cast<const void*>(database.invertedFile()->postings().data()));
+  const auto key = std::make_tuple(
+      &context, &database, static_cast<const void*>(database.invertedFile()->postings().data()), limit);
   if (auto shared = copies[key].lock()) return shared;
   auto copy = std::make_shared<Copy>();
   const auto postings = database.invertedFile()->postings();
@@ -81,18 +96,31 @@ std::shared_ptr<const VulkanCheckedVotes::Copy> VulkanCheckedVotes::copyOf(
   copy->postings =
       Buffer(context, std::max<uint64_t>(postings.size_bytes(), 8), MemoryUsage::Device, "vote postings");
   copy->row_start = Buffer(context, row_start.size() * 4, MemoryUsage::Device, "vote row starts");
-  copy->descriptors =
-      Buffer(context, uint64_t(row_start.back()) * kRowBytes, MemoryUsage::Device, "vote descriptors");
   if (!postings.empty()) upload(context, copy->postings, postings.data(), postings.size_bytes());
   upload<uint32_t>(context, copy->row_start, row_start);
-  for (size_t r = 0; r < database.size(); ++r) {
-    const cv::Mat d = database.descriptors(r);
-    if (d.rows == 0) continue;
-    if (d.type() != CV_8U || d.cols != int(kRowBytes) || !d.isContinuous())
-      throw std::invalid_argument(
-          "VulkanCheckedVotes: reference descriptors must be continuous N x 128 CV_8U");
-    upload(context, copy->descriptors, d.data, uint64_t(d.rows) * kRowBytes,
-           uint64_t(row_start[r]) * kRowBytes);
+  // Pieces of whole references, each within one binding.
+  for (uint32_t first = 0; first < database.size();) {
+    uint32_t end = first;
+    while (end < database.size() && uint64_t(row_start[end + 1] - row_start[first]) * kRowBytes <= limit)
+      ++end;
+    if (end == first) ++end;  // a reference above a test's limit (fits() holds it to the device's)
+    Copy::Piece piece;
+    piece.row_first = first;
+    piece.row_end = end;
+    piece.feature_base = row_start[first];
+    const uint64_t bytes = std::max<uint64_t>(uint64_t(row_start[end] - row_start[first]) * kRowBytes, 16);
+    piece.descriptors = Buffer(context, bytes, MemoryUsage::Device, "vote descriptors");
+    for (uint32_t r = first; r < end; ++r) {
+      const cv::Mat d = database.descriptors(r);
+      if (d.rows == 0) continue;
+      if (d.type() != CV_8U || d.cols != int(kRowBytes) || !d.isContinuous())
+        throw std::invalid_argument(
+            "VulkanCheckedVotes: reference descriptors must be continuous N x 128 CV_8U");
+      upload(context, piece.descriptors, d.data, uint64_t(d.rows) * kRowBytes,
+             uint64_t(row_start[r] - row_start[first]) * kRowBytes);
+    }
+    copy->pieces.push_back(std::move(piece));
+    first = end;
   }
   for (auto it = copies.begin(); it != copies.end();)
     it = it->second.expired() ? copies.erase(it) : std::next(it);
@@ -135,11 +163,14 @@ std::vector<CheckedVote> VulkanCheckedVotes::collect(const cv::Mat& descriptors,
   sequence_.begin();
   sequence_.fill(BufferRange(votes_, 0, kVotesHead), 0);
   sequence_.timestamp("start");
-  sequence_.dispatch(
-      *kernel_,
-      {BufferRange(frame_, 0, frame_bytes), BufferRange(ranges_, 0, range_bytes), copy_->postings,
-       copy_->row_start, copy_->descriptors, BufferRange(votes_, 0, vote_bytes)},
-      kernel_->gridFor(n), VotesPush{n, uint32_t(max_d2), uint32_t(capacity)});
+  for (const Copy::Piece& piece : copy_->pieces)
+    sequence_.dispatch(
+        *kernel_,
+        {BufferRange(frame_, 0, frame_bytes), BufferRange(ranges_, 0, range_bytes), copy_->postings,
+         copy_->row_start, piece.descriptors, BufferRange(votes_, 0, vote_bytes)},
+        kernel_->gridFor(n),
+        VotesPush{n, uint32_t(max_d2), uint32_t(capacity), piece.row_first, piece.row_end,
+                  piece.feature_base});
   sequence_.timestamp("checked votes");
   sequence_.eval();
   times_ = sequence_.stageTimes();

@@ -21,13 +21,17 @@ namespace jaguar {
 
 class VulkanCheckedVotes {
  public:
-  /// Whether the database's inverted file and descriptors fit the device's storage-buffer
-  /// bindings (one each). Where not, InvertedFile::checkedVotes is the path.
+  /// Whether the database's postings fit one storage-buffer binding (the descriptors are cut
+  /// into as many as they need, by reference). Where not, InvertedFile::checkedVotes is the path.
   static bool fits(const DeviceInfo& device, const ReferenceDatabase& database);
   /// Copies the postings and the descriptors to the device, once per context and database:
-  /// instances for the same pair share the copy. Throws DeviceLimitError where !fits,
+  /// instances for the same pair share the copy. The descriptors go in pieces of whole
+  /// references of at most `max_binding_bytes` (0: the device's maxStorageBufferRange; tests
+  /// set it small), one dispatch each. Throws DeviceLimitError where !fits,
   /// std::invalid_argument for a database without an inverted file.
-  VulkanCheckedVotes(Context& context, const ReferenceDatabase& database);
+  VulkanCheckedVotes(Context& context, const ReferenceDatabase& database, uint64_t max_binding_bytes = 0);
+  /// Pieces the descriptors take on the device.
+  size_t pieces() const;
 
   /// As InvertedFile::checkedVotes with one word per frame feature (`descriptors`: N x 128
   /// CV_8U, `words`: N). Not thread-safe.
@@ -42,7 +46,8 @@ class VulkanCheckedVotes {
   const ReferenceDatabase* source_;
   const InvertedFile* inverted_;
   struct Copy;  // the device copy: postings, where each row's features start, descriptors
-  static std::shared_ptr<const Copy> copyOf(Context& context, const ReferenceDatabase& database);
+  static std::shared_ptr<const Copy> copyOf(Context& context, const ReferenceDatabase& database,
+                                            uint64_t limit);
   std::shared_ptr<const Copy> copy_;
   std::shared_ptr<const Kernel> kernel_;
   Sequence sequence_;

@@ -3,7 +3,9 @@
 // frame feature i against the postings of its word (ranges[i], in row order, then feature
 // order): per reference row, the nearest of that row's features by squared L2 distance of the
 // descriptor bytes, which votes when it lies below max_d2. Votes go to the list after the count
-// (an atomic counter); the host orders them and weighs them by the word's idf.
+// (an atomic counter); the host orders them and weighs them by the word's idf. The reference
+// descriptors come in pieces of whole references (one dispatch per piece, the postings of other
+// pieces skipped), so that any number fits the device's bindings.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
@@ -12,7 +14,7 @@ layout(std430, binding = 0) readonly buffer Frame { uint frame[]; };       // fe
 layout(std430, binding = 1) readonly buffer Ranges { uvec2 ranges[]; };    // per feature: [x, y)
 layout(std430, binding = 2) readonly buffer Postings { uvec2 postings[]; };  // (row, feature)
 layout(std430, binding = 3) readonly buffer RowStart { uint row_start[]; };  // a row's first feature
-layout(std430, binding = 4) readonly buffer Refs { uint refs[]; };         // all features x 32
+layout(std430, binding = 4) readonly buffer Refs { uint refs[]; };  // a piece's features x 32
 layout(std430, binding = 5) buffer Votes {
   uint count;
   uint pad0, pad1, pad2;
@@ -22,6 +24,8 @@ layout(push_constant) uniform Params {
   uint features;
   uint max_d2;
   uint capacity;
+  uint row_first, row_end;  // the references whose descriptors Refs holds
+  uint feature_base;        // the global index of Refs' first feature
 };
 
 void emit(uint row, uint feature, uint query, uint d2) {
@@ -38,12 +42,13 @@ void main() {
   uint row = 0xFFFFFFFFu, best = max_d2, nearest = 0u;
   for (uint p = range.x; p < range.y; ++p) {
     const uvec2 post = postings[p];
+    if (post.x < row_first || post.x >= row_end) continue;  // another piece's
     if (post.x != row) {
       if (best < max_d2) emit(row, nearest, i, best);
       row = post.x;
       best = max_d2;
     }
-    const uint base = (row_start[post.x] + post.y) * 32u;
+    const uint base = (row_start[post.x] + post.y - feature_base) * 32u;
     uint d2 = 0u;
     [[unroll]] for (uint k = 0; k < 32u; ++k) {
       const ivec4 a = ivec4((uvec4(q[k]) >> uvec4(0u, 8u, 16u, 24u)) & 0xFFu);

@@ -96,6 +96,10 @@ TEST_F(RecognizerTest, DeviceVotesAreTheCpuVotes) {
   ASSERT_TRUE(inverted && vocabulary);
   ASSERT_TRUE(VulkanCheckedVotes::fits(context().device(), *index));
   VulkanCheckedVotes device(context(), *index);
+  EXPECT_EQ(device.pieces(), 1u);
+  // The descriptors in pieces of about two references: one dispatch each.
+  VulkanCheckedVotes pieces(context(), *index, index->keypoints(0).size() * 128 * 2);
+  EXPECT_GE(pieces.pieces(), 3u);
   OpenCvSift sift(index->model().features.sift);
   CheckedVoteOptions options;
   size_t votes = 0;
@@ -107,6 +111,7 @@ TEST_F(RecognizerTest, DeviceVotesAreTheCpuVotes) {
     const std::vector<CheckedVote> cpu = inverted->checkedVotes(
         bytes, words, [&](uint32_t row) { return index->descriptors(row).data; }, options);
     EXPECT_EQ(device.collect(bytes, words, options), cpu) << "photo " << i;
+    EXPECT_EQ(pieces.collect(bytes, words, options), cpu) << "photo " << i << ", in pieces";
     votes += cpu.size();
   }
   EXPECT_GT(votes, 200u);      // the comparison is of real votes
