@@ -4,6 +4,7 @@
 #include <map>
 #include <mutex>
 #include <stdexcept>
+#include <tuple>
 
 #include "runtime/error.hpp"
 
@@ -19,52 +20,74 @@ struct DescendPush {
   uint32_t rows;
   uint32_t branching;
   uint32_t alternatives;
+  uint32_t piece_slots;  // child slots per piece of the centres
 };
+
+// Child slots per piece of the centres: as many as one binding holds, whole.
+uint64_t pieceSlots(uint64_t limit) { return limit / kRowBytes; }
 
 }  // namespace
 
 bool VulkanVocabulary::fits(const DeviceInfo& device, const Vocabulary& vocabulary) {
-  return vocabulary.words() > 0 && vocabulary.branching() <= kMaxBranching &&
-         vocabulary.centres().size_bytes() <= device.max_storage_buffer_range;
+  const uint64_t slots = vocabulary.centres().size() / 128;
+  return vocabulary.words() > 0 && vocabulary.branching() <= kMaxBranching && slots < (uint64_t(1) << 32) &&
+         slots <= kMaxPieces * pieceSlots(device.max_storage_buffer_range);
 }
 
-VulkanVocabulary::VulkanVocabulary(Context& context, const Vocabulary& vocabulary)
+VulkanVocabulary::VulkanVocabulary(Context& context, const Vocabulary& vocabulary, uint64_t max_binding_bytes)
     : context_(context),
       branching_(vocabulary.branching()),
       source_(vocabulary.centres().data()),
       sequence_(context) {
   if (!fits(context.device(), vocabulary))
-    throw DeviceLimitError("VulkanVocabulary: a vocabulary of " +
-                           std::to_string(vocabulary.centres().size_bytes()) +
-                           " bytes of centres and branching " + std::to_string(branching_) +
-                           " does not fit one storage-buffer binding on " + context.device().name);
+    throw DeviceLimitError(
+        "VulkanVocabulary: a vocabulary of " + std::to_string(vocabulary.centres().size_bytes()) +
+        " bytes of centres and branching " + std::to_string(branching_) + " does not fit " +
+        std::to_string(kMaxPieces) + " storage-buffer bindings on " + context.device().name);
+  const uint64_t device_limit = context.device().max_storage_buffer_range;
+  const uint64_t limit = max_binding_bytes ? std::min(max_binding_bytes, device_limit) : device_limit;
+  if (vocabulary.centres().size() / 128 > kMaxPieces * pieceSlots(limit))
+    throw DeviceLimitError("VulkanVocabulary: the centres do not fit " + std::to_string(kMaxPieces) +
+                           " bindings of " + std::to_string(limit) + " bytes");
+  std::vector<Access> bindings(5 + kMaxPieces - 1, Access::Read);
+  bindings[4] = Access::ReadWrite;
   kernel_ = context.kernel({"vocabulary_descend",
                             shaders::search_vocabulary_descend,
-                            {Access::Read, Access::Read, Access::Read, Access::Read, Access::ReadWrite},
+                            bindings,
                             sizeof(DescendPush),
                             {kWorkgroup, 1, 1},
                             {}});
-  tree_ = copyOf(context, vocabulary);
+  tree_ = copyOf(context, vocabulary, limit);
 }
 
 struct VulkanVocabulary::Tree {
-  Buffer centres, norms, children;
+  std::vector<Buffer> centres;  // pieces of piece_slots child slots
+  uint64_t piece_slots = 0;
+  Buffer norms, children;
 };
 
+size_t VulkanVocabulary::pieces() const { return tree_->centres.size(); }
+
 std::shared_ptr<const VulkanVocabulary::Tree> VulkanVocabulary::copyOf(Context& context,
-                                                                       const Vocabulary& vocabulary) {
+                                                                       const Vocabulary& vocabulary,
+                                                                       uint64_t limit) {
   static std::mutex mutex;
-  static std::map<std::pair<const Context*, const float*>, std::weak_ptr<const Tree>> copies;
+  static std::map<std::tuple<const Context*, const float*, uint64_t>, std::weak_ptr<const Tree>> copies;
   std::lock_guard lock(mutex);
-  const auto key = std::make_pair(&context, vocabulary.centres().data());
+  const auto key = std::make_tuple(&context, vocabulary.centres().data(), limit);
   if (auto shared = copies[key].lock()) return shared;
   auto tree = std::make_shared<Tree>();
-  tree->centres =
-      Buffer(context, vocabulary.centres().size_bytes(), MemoryUsage::Device, "vocabulary centres");
+  const std::span<const float> centres = vocabulary.centres();
+  const uint64_t slots = centres.size() / 128;
+  tree->piece_slots = std::min<uint64_t>(pieceSlots(limit), std::max<uint64_t>(slots, 1));
+  for (uint64_t first = 0; first < slots; first += tree->piece_slots) {
+    const uint64_t n = std::min(tree->piece_slots, slots - first);
+    tree->centres.emplace_back(context, n * kRowBytes, MemoryUsage::Device, "vocabulary centres");
+    upload(context, tree->centres.back(), centres.data() + first * 128, n * kRowBytes);
+  }
   tree->norms = Buffer(context, vocabulary.norms().size_bytes(), MemoryUsage::Device, "vocabulary norms");
   tree->children =
       Buffer(context, vocabulary.children().size_bytes(), MemoryUsage::Device, "vocabulary children");
-  upload<float>(context, tree->centres, vocabulary.centres());
   upload<float>(context, tree->norms, vocabulary.norms());
   upload<int32_t>(context, tree->children, vocabulary.children());
   for (auto it = copies.begin(); it != copies.end();)
@@ -95,10 +118,16 @@ std::vector<uint32_t> VulkanVocabulary::quantize(const cv::Mat& descriptors, int
   upload(context_, descriptors_, floats.ptr<float>(), in_bytes);
   sequence_.begin();
   sequence_.timestamp("start");
-  sequence_.dispatch(*kernel_,
-                     {BufferRange(descriptors_, 0, in_bytes), tree_->centres, tree_->norms, tree_->children,
-                      BufferRange(words_, 0, out_bytes)},
-                     kernel_->gridFor(rows), DescendPush{rows, uint32_t(branching_), uint32_t(alternatives)});
+  // Bindings 1, 5, 6, 7: the pieces of the centres (the first again where there are fewer).
+  const auto piece = [&](size_t i) -> const Buffer& {
+    return tree_->centres[i < tree_->centres.size() ? i : 0];
+  };
+  sequence_.dispatch(
+      *kernel_,
+      {BufferRange(descriptors_, 0, in_bytes), piece(0), tree_->norms, tree_->children,
+       BufferRange(words_, 0, out_bytes), piece(1), piece(2), piece(3)},
+      kernel_->gridFor(rows),
+      DescendPush{rows, uint32_t(branching_), uint32_t(alternatives), uint32_t(tree_->piece_slots)});
   sequence_.timestamp("words");
   sequence_.eval();
   times_ = sequence_.stageTimes();

@@ -21,12 +21,19 @@ class VulkanVocabulary {
  public:
   /// Largest branching the kernel takes (its per-invocation arrays).
   static constexpr int kMaxBranching = 16;
+  /// Storage-buffer bindings the centres may take (pieces of whole centres).
+  static constexpr uint64_t kMaxPieces = 4;
   /// Whether `vocabulary` can go on the device: a branching of at most kMaxBranching and its
-  /// centres within one storage-buffer binding. Where not, Vocabulary::quantize is the path.
+  /// centres within kMaxPieces storage-buffer bindings. Where not, Vocabulary::quantize is the
+  /// path.
   static bool fits(const DeviceInfo& device, const Vocabulary& vocabulary);
   /// Copies the tree to the device, once per context and vocabulary: instances for the same
-  /// pair share the copy (a server's recognizers). Throws DeviceLimitError where !fits.
-  VulkanVocabulary(Context& context, const Vocabulary& vocabulary);
+  /// pair share the copy (a server's recognizers). The centres go in pieces of at most
+  /// `max_binding_bytes` (0: the device's maxStorageBufferRange; tests set it small). Throws
+  /// DeviceLimitError where they do not fit.
+  VulkanVocabulary(Context& context, const Vocabulary& vocabulary, uint64_t max_binding_bytes = 0);
+  /// Pieces the centres take on the device.
+  size_t pieces() const;
 
   /// As Vocabulary::quantize: descriptors.rows x alternatives words (OpenCV-layout SIFT rows,
   /// CV_8U or CV_32F). Not thread-safe.
@@ -43,7 +50,7 @@ class VulkanVocabulary {
   std::shared_ptr<const Kernel> kernel_;
   Sequence sequence_;
   struct Tree;  // the device copy: centres, norms, children
-  static std::shared_ptr<const Tree> copyOf(Context& context, const Vocabulary& vocabulary);
+  static std::shared_ptr<const Tree> copyOf(Context& context, const Vocabulary& vocabulary, uint64_t limit);
   std::shared_ptr<const Tree> tree_;
   Buffer descriptors_, words_;
   std::vector<StageTime> times_;

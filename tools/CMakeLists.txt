@@ -5,7 +5,7 @@ add_library(jaguar_tool_common STATIC common/tool_common.cpp)
 target_link_libraries(jaguar_tool_common PUBLIC jaguar_runtime CLI11::CLI11)
 
 add_executable(jaguar-info info.cpp)
-target_link_libraries(jaguar-info PRIVATE jaguar_tool_common jaguar_pipeline)
+target_link_libraries(jaguar-info PRIVATE jaguar_tool_common jaguar_retrieval)
 
 add_executable(jaguar-runtime-bench runtime_bench.cpp)
 target_link_libraries(jaguar-runtime-bench PRIVATE jaguar_tool_common jaguar_pipeline jaguar_tool_shaders)

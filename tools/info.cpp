@@ -5,6 +5,7 @@
 #include "pipeline/encoding.hpp"
 #include "pipeline/matcher.hpp"
 #include "pipeline/vulkan_sift.hpp"
+#include "retrieval/vulkan_vocabulary.hpp"
 #include "runtime/context.hpp"
 #include "runtime/error.hpp"
 #include "tools/common/tool_common.hpp"
@@ -57,10 +58,16 @@ void printStages(const DeviceInfo& d) {
       yesNo(sift.polyphase_base), yesNo(sift.store64), yesNo(sift.paired_bins),
       yesNo(sift.fuse_small_octaves));
   std::printf(
-      "    words (vocabulary)        device where its centres fit one binding (%s here) and its branching "
-      "is at most 16; else host\n",
+      "    words (vocabulary)        device where its centres fit %llu bindings (%s here) and its "
+      "branching is at most %d; else host\n",
+      (unsigned long long)VulkanVocabulary::kMaxPieces,
+      mib(VulkanVocabulary::kMaxPieces * d.max_storage_buffer_range).c_str(),
+      VulkanVocabulary::kMaxBranching);
+  std::printf(
+      "    checked votes             device where the postings fit one binding (%s here), one "
+      "word a feature; else host\n",
       mib(d.max_storage_buffer_range).c_str());
-  std::printf("    checked votes, geometry   host\n");
+  std::printf("    vote geometry, ranking    host\n");
   std::printf("    spatial re-ranking        device (RANSAC hypotheses in parallel)\n");
   std::printf("    Fisher vector (paper)     device (%u descriptors x %u components per invocation)\n",
               encode.rows_per_invocation, encode.components_per_invocation);

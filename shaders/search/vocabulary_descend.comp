@@ -12,7 +12,11 @@ const int kNoChild = int(0x80000000u);
 const uint kMaxLevels = 64u;  // a guard: trees are at most 30 levels deep
 
 layout(std430, binding = 0) readonly buffer Descriptors { vec4 desc[]; };  // rows x 32
-layout(std430, binding = 1) readonly buffer Centres { vec4 centres[]; };   // slots x 32
+// The centres (slots x 32 vec4) in up to four pieces of piece_slots slots each.
+layout(std430, binding = 1) readonly buffer Centres0 { vec4 centres0[]; };
+layout(std430, binding = 5) readonly buffer Centres1 { vec4 centres1[]; };
+layout(std430, binding = 6) readonly buffer Centres2 { vec4 centres2[]; };
+layout(std430, binding = 7) readonly buffer Centres3 { vec4 centres3[]; };
 layout(std430, binding = 2) readonly buffer Norms { float norms[]; };      // per slot
 layout(std430, binding = 3) readonly buffer Children { int children[]; };  // per slot
 layout(std430, binding = 4) writeonly buffer Words { uint words[]; };      // rows x alternatives
@@ -20,7 +24,12 @@ layout(push_constant) uniform Params {
   uint rows;
   uint branching;
   uint alternatives;
+  uint piece_slots;
 };
+
+// q . centre of child slot `slot`, four partial sums added pairwise.
+#define DOT_IN(buffer)                                                                  \
+  [[unroll]] for (uint k = 0; k < 32u; ++k) acc = fma(q[k], buffer[local * 32u + k], acc);
 
 void main() {
   const uint r = flatInvocationIndex();
@@ -46,7 +55,16 @@ void main() {
       const int child = children[slot];
       if (child == kNoChild) continue;
       vec4 acc = vec4(0.0);
-      [[unroll]] for (uint k = 0; k < 32u; ++k) acc = fma(q[k], centres[slot * 32u + k], acc);
+      const uint piece = slot / piece_slots, local = slot - piece * piece_slots;
+      if (piece == 0u) {
+        DOT_IN(centres0)
+      } else if (piece == 1u) {
+        DOT_IN(centres1)
+      } else if (piece == 2u) {
+        DOT_IN(centres2)
+      } else {
+        DOT_IN(centres3)
+      }
       const float d = norms[slot] - 2.0 * ((acc.x + acc.y) + (acc.z + acc.w));
       if (d < best_d) {
         best_d = d;

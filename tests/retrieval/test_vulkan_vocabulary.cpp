@@ -57,6 +57,13 @@ TEST_F(VulkanVocabularyTest, GivesTheCpuWordsOfAlmostEveryDescriptor) {
     EXPECT_GE(agreement(cpu, gpu), 0.995) << alternatives << " alternatives";
     for (uint32_t w : gpu) ASSERT_LT(w, v.words());
   }
+  EXPECT_EQ(device.pieces(), 1u);
+  // The centres in four pieces: the words do not change.
+  const uint64_t quarter = (v.centres().size_bytes() / 4 / 512 + 1) * 512;
+  VulkanVocabulary pieces(context(), v, quarter);
+  EXPECT_EQ(pieces.pieces(), 4u);
+  EXPECT_EQ(pieces.quantize(queries, 3), device.quantize(queries, 3));
+  EXPECT_THROW(VulkanVocabulary(context(), v, quarter / 2), DeviceLimitError);  // eight would be needed
   cv::Mat floats;
   queries.convertTo(floats, CV_32F);
   EXPECT_EQ(device.quantize(floats), device.quantize(queries));
