@@ -170,6 +170,17 @@ void Recognizer::warmUp(const RecognizeOptions& options, int part, int parts,
   RecognizeOptions o = options.withoutRetries();
   o.shortlist.mode = RecognitionMode::Paper;
   recognize(frame, o);
+  // Voting's device stages too (the words, the checked votes, the spatial re-ranking), each
+  // dispatched once: a CPU driver (lavapipe) makes a kernel's code at its first dispatch, which
+  // would otherwise be the first request's (a second).
+  o.shortlist.mode = RecognitionMode::Voting;
+  recognize(frame, o);
+  PointPairSets pairs;
+  std::vector<PointPair> square;
+  for (int i = 0; i < 8; ++i)
+    square.push_back({float(i % 3) * 40, float(i / 3) * 40, float(i % 3) * 40 + 5, float(i / 3) * 40});
+  pairs.add(square);
+  spatial_->bestInliers(pairs, {});
   if (progress) progress(total, total);
 }
 
