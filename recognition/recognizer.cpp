@@ -259,9 +259,10 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
       for (const StageTime& f : from)
         if (f.label == s.label) s.ms += f.ms;
   };
+  const std::vector<Recognition::Candidate> first_try = r.candidates;
   for (const RetryStep& step : options.retry.steps()) {
     Recognition next =
-        step.fisher ? fisherRetry(features, image, options) : scaledRetry(image, options, step);
+        step.fisher ? fisherRetry(features, image, options, first_try) : scaledRetry(image, options, step);
     if (next.scale == 0) continue;  // the smaller frame too small
     add(next.times, r.times);
     add(next.device_times, r.device_times);
@@ -290,10 +291,11 @@ Recognition Recognizer::retry(const cv::Mat& image, const RecognizeOptions& opti
 }
 
 Recognition Recognizer::fisherRetry(const Features& features, const cv::Mat& image,
-                                    const RecognizeOptions& options) {
+                                    const RecognizeOptions& options,
+                                    const std::vector<Recognition::Candidate>& first_try) {
   RecognizeOptions paper = options;
   paper.shortlist.mode = RecognitionMode::Paper;
-  Recognition r = attempt(features, image.size(), paper, 0, 0, false);  // scale 1, not equalised
+  Recognition r = attempt(features, image.size(), paper, 0, 0, false, &first_try);  // scale 1, not equalised
   r.fisher = true;
   return r;
 }
@@ -327,7 +329,8 @@ Recognition Recognizer::scaledRetry(const cv::Mat& image, const RecognizeOptions
 }
 
 Recognition Recognizer::attempt(const Features& f, cv::Size frame, const RecognizeOptions& options,
-                                double decode_ms, double sift_ms, bool extracted) {
+                                double decode_ms, double sift_ms, bool extracted,
+                                const std::vector<Recognition::Candidate>* verified) {
   const auto start = Clock::now();
   Recognition r;
   r.frame_width = frame.width;
@@ -341,10 +344,10 @@ Recognition Recognizer::attempt(const Features& f, cv::Size frame, const Recogni
   // inliers) the frame's descriptors against every other candidate's in one batch.
   VerifyTimes spent;
   if (!rows.empty()) {
-    verifyCandidates(f, bytes, rows, 0, 1, options.verify, r, spent);
+    verifyCandidates(f, bytes, rows, 0, 1, options.verify, r, spent, verified);
     const VerifyOptions& v = options.verify;
     const bool enough = v.enough_inliers > 0 && r.match && r.match->inliers >= v.enough_inliers;
-    if (!enough && rows.size() > 1) verifyCandidates(f, bytes, rows, 1, rows.size(), v, r, spent);
+    if (!enough && rows.size() > 1) verifyCandidates(f, bytes, rows, 1, rows.size(), v, r, spent, verified);
   }
   r.times.push_back({"match", spent.match_ms});
   r.times.push_back({"ransac", spent.ransac_ms});

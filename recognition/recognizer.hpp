@@ -245,20 +245,25 @@ class Recognizer {
   Recognition run(const cv::Mat& image, const RecognizeOptions& options, double decode_ms);
   /// One try on extracted features: shortlist, then verification; the answer with its stage
   /// times (decode_ms and sift_ms are the caller's; `extracted`: whether the extractor's last
-  /// times are these features').
+  /// times are these features'). `verified`: candidates these features were verified against
+  /// before with these options, whose results are taken as they are.
   Recognition attempt(const Features& features, cv::Size frame, const RecognizeOptions& options,
-                      double decode_ms, double sift_ms, bool extracted);
+                      double decode_ms, double sift_ms, bool extracted,
+                      const std::vector<Recognition::Candidate>* verified = nullptr);
   /// The shortlist of the frame's features (recognizer_shortlist.cpp): the candidates' rows,
   /// with r.candidates, r.mode and the encode and search times set.
   std::vector<size_t> shortlist(const Features& features, FrameBytes& bytes, const ShortlistOptions& options,
                                 Recognition& r);
   /// Verifies r.candidates[first, last) (recognizer_verify.cpp): their matches, inliers and
-  /// corners, and r.match where one is better than the answer so far.
+  /// corners, and r.match where one is better than the answer so far; a candidate among
+  /// `verified` (the same features and options before) takes its result from there.
   void verifyCandidates(const Features& features, FrameBytes& bytes, const std::vector<size_t>& rows,
                         size_t first, size_t last, const VerifyOptions& options, Recognition& r,
-                        VerifyTimes& spent);
-  /// The Fisher retry: the paper's shortlist of the first try's features.
-  Recognition fisherRetry(const Features& features, const cv::Mat& image, const RecognizeOptions& options);
+                        VerifyTimes& spent, const std::vector<Recognition::Candidate>* verified);
+  /// The Fisher retry: the paper's shortlist of the first try's features; its candidates that
+  /// the first try verified (`first_try`, which found nothing) are not verified again.
+  Recognition fisherRetry(const Features& features, const cv::Mat& image, const RecognizeOptions& options,
+                          const std::vector<Recognition::Candidate>& first_try);
   /// A downscaled (and maybe equalised) try, in `image`'s pixels; scale 0 where the smaller
   /// frame would keep fewer than options.retry.min_pixels.
   Recognition scaledRetry(const cv::Mat& image, const RecognizeOptions& options, const RetryStep& step);

@@ -46,7 +46,7 @@ cv::Mat fitHomography(std::span<const Keypoint> reference, std::span<const Keypo
 
 void Recognizer::verifyCandidates(const Features& f, FrameBytes& bytes, const std::vector<size_t>& rows,
                                   size_t first, size_t last, const VerifyOptions& options, Recognition& r,
-                                  VerifyTimes& spent) {
+                                  VerifyTimes& spent, const std::vector<Recognition::Candidate>* verified) {
   // Candidates short of enough_inliers (or of min_inliers) are borderline: guided matching and
   // the inliers' spread.
   const int borderline_below = std::max(options.min_inliers, options.enough_inliers);
@@ -54,16 +54,35 @@ void Recognizer::verifyCandidates(const Features& f, FrameBytes& bytes, const st
   const int needed =  // ratio-test matches worth a RANSAC
       guided ? std::min(options.guided_min_inliers, options.min_inliers) : options.min_inliers;
   auto t = Clock::now();
+  // The candidates to match: those not verified before (their results are copied).
+  std::vector<size_t> todo;
+  for (size_t c = first; c < last; ++c) {
+    const auto known = verified
+                           ? std::find_if(verified->begin(), verified->end(),
+                                          [&](const Recognition::Candidate& k) { return k.row == rows[c]; })
+                           : std::vector<Recognition::Candidate>::const_iterator{};
+    if (verified && known != verified->end()) {
+      Recognition::Candidate& cand = r.candidates[c];
+      cand.matches = known->matches;
+      cand.inliers = known->inliers;
+      cand.guided = known->guided;
+      cand.corners = known->corners;
+    } else {
+      todo.push_back(c);
+    }
+  }
   std::vector<cv::Mat> trains;
-  for (size_t c = first; c < last; ++c) trains.push_back(database_->descriptors(rows[c]));
+  for (size_t c : todo) trains.push_back(database_->descriptors(rows[c]));
+  if (todo.empty()) return;
   const std::vector<std::vector<cv::DMatch>> matches =
       matcher_->matchBatch(f.descriptors, trains, MatchOptions{options.ratio});
   spent.match_ms += msSince(t);
   if (context_) spent.device_match_ms += deviceMs(matcher_->lastTimes());
   t = Clock::now();
-  for (size_t c = first; c < last; ++c) {
+  for (size_t k = 0; k < todo.size(); ++k) {
+    const size_t c = todo[k];
     Recognition::Candidate& cand = r.candidates[c];
-    const std::vector<cv::DMatch>& m_c = matches[c - first];
+    const std::vector<cv::DMatch>& m_c = matches[k];
     cand.matches = int(m_c.size());
     if (cand.matches < needed) continue;  // cannot reach the threshold
     const auto ref_keypoints = database_->keypoints(rows[c]);
@@ -81,8 +100,8 @@ void Recognizer::verifyCandidates(const Features& f, FrameBytes& bytes, const st
     const bool borderline = cand.inliers < borderline_below;
     if (guided && borderline && cand.inliers >= options.guided_min_inliers) {
       for (int round = 0; round < 2; ++round) {
-        const std::vector<cv::DMatch> next = guidedMatches(f.keypoints, bytes.get(), ref_keypoints,
-                                                           trains[c - first], cv::Matx33d(H), options.guided);
+        const std::vector<cv::DMatch> next =
+            guidedMatches(f.keypoints, bytes.get(), ref_keypoints, trains[k], cv::Matx33d(H), options.guided);
         if (int(next.size()) <= cand.inliers) break;
         std::vector<uchar> next_mask;
         int inliers = 0;
