@@ -100,10 +100,8 @@ void PointPairSets::add(std::span<const PointPair> set) {
 }
 
 int scoreHypothesis(std::span<const PointPair> pairs, uint32_t s, uint32_t h,
-                    const HomographyRansacOptions& options, bool* usable, std::vector<uint8_t>* mask,
-                    std::array<double, 9>* homography) {
+                    const HomographyRansacOptions& options, bool* usable) {
   if (usable) *usable = false;
-  if (mask) mask->assign(pairs.size(), 0);
   const uint32_t n = uint32_t(pairs.size());
   if (n < 4) return 0;
   // The sample: 4 distinct pairs drawn by the hash.
@@ -142,25 +140,8 @@ int scoreHypothesis(std::span<const PointPair> pairs, uint32_t s, uint32_t h,
   if (H[8] < 0)
     for (float& v : H) v = -v;
   if (usable) *usable = true;
-  if (homography) {
-    // In pixels: B^-1 H A, with A: p -> (p - from origin) * kScale, B: q -> (q - to origin) * kScale.
-    const double k = kScale, fx = origin.from_x, fy = origin.from_y, tx = origin.to_x, ty = origin.to_y;
-    const double A[9] = {k, 0, -k * fx, 0, k, -k * fy, 0, 0, 1};
-    const double Binv[9] = {1 / k, 0, tx, 0, 1 / k, ty, 0, 0, 1};
-    double HA[9];
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c)
-        HA[r * 3 + c] = double(H[size_t(r * 3 + 0)]) * A[0 * 3 + c] +
-                        double(H[size_t(r * 3 + 1)]) * A[1 * 3 + c] +
-                        double(H[size_t(r * 3 + 2)]) * A[2 * 3 + c];
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c)
-        (*homography)[size_t(r * 3 + c)] = Binv[r * 3 + 0] * HA[0 * 3 + c] + Binv[r * 3 + 1] * HA[1 * 3 + c] +
-                                           Binv[r * 3 + 2] * HA[2 * 3 + c];
-  }
   const float t2 = (options.threshold_px * kScale) * (options.threshold_px * kScale);
   int inliers = 0;
-  size_t at = 0;
   for (const PointPair& p : pairs) {
     const float x = (p.from_x - origin.from_x) * kScale, y = (p.from_y - origin.from_y) * kScale;
     const float tx = (p.to_x - origin.to_x) * kScale, ty = (p.to_y - origin.to_y) * kScale;
@@ -170,47 +151,16 @@ int scoreHypothesis(std::span<const PointPair> pairs, uint32_t s, uint32_t h,
     const float ex = X - tx * W, ey = Y - ty * W;
     const float e2 = ex * ex + ey * ey;
     const float limit = t2 * (W * W);
-    const bool in = W > 0 && e2 <= limit;
-    inliers += in ? 1 : 0;
-    if (mask) (*mask)[at] = in ? 1 : 0;
-    ++at;
+    inliers += W > 0 && e2 <= limit ? 1 : 0;
   }
   return inliers;
 }
 
-std::vector<int> HomographyRansac::bestInliers(const PointPairSets& sets,
-                                               const HomographyRansacOptions& options) {
+std::vector<int> CpuHomographyRansac::bestInliers(const PointPairSets& sets,
+                                                  const HomographyRansacOptions& options) {
   options.check();
-  const std::vector<uint32_t> hypotheses(sets.sets(), uint32_t(options.hypotheses));
-  std::vector<int> inliers;
-  for (const BestHypothesis& b : best(sets, hypotheses, options)) inliers.push_back(b.inliers);
-  return inliers;
-}
-
-namespace {
-
-// Checks best()'s arguments; throws std::invalid_argument.
-void checkSets(const PointPairSets& sets, std::span<const uint32_t> hypotheses,
-               const HomographyRansacOptions& options) {
-  options.check();
-  if (hypotheses.size() != sets.sets())
-    throw std::invalid_argument("HomographyRansac::best: one hypothesis count per set needed");
-  for (size_t s = 0; s < sets.sets(); ++s) {
-    if (hypotheses[s] > uint32_t(options.hypotheses))
-      throw std::invalid_argument("HomographyRansac::best: more hypotheses than options.hypotheses");
-    if (sets.offsets[s + 1] - sets.offsets[s] > 65535)
-      throw std::invalid_argument("HomographyRansac::best: a set of more than 65,535 pairs");
-  }
-}
-
-}  // namespace
-
-std::vector<BestHypothesis> CpuHomographyRansac::best(const PointPairSets& sets,
-                                                      std::span<const uint32_t> hypotheses,
-                                                      const HomographyRansacOptions& options) {
-  checkSets(sets, hypotheses, options);
   times_.clear();
-  std::vector<BestHypothesis> best(sets.sets());
+  std::vector<int> best(sets.sets(), 0);
   parallelFor(
       int64_t(sets.sets()),
       [&](int64_t begin, int64_t end) {
@@ -218,11 +168,10 @@ std::vector<BestHypothesis> CpuHomographyRansac::best(const PointPairSets& sets,
           const std::span<const PointPair> set(sets.pairs.data() + sets.offsets[size_t(s)],
                                                sets.offsets[size_t(s) + 1] - sets.offsets[size_t(s)]);
           if (set.size() < size_t(options.min_pairs)) continue;
-          BestHypothesis& b = best[size_t(s)];
-          for (uint32_t h = 0; h < hypotheses[size_t(s)]; ++h) {
-            const int n = scoreHypothesis(set, uint32_t(s), h, options);
-            if (n > b.inliers) b = {n, int(h)};
-          }
+          int top = 0;
+          for (int h = 0; h < options.hypotheses; ++h)
+            top = std::max(top, scoreHypothesis(set, uint32_t(s), uint32_t(h), options));
+          best[size_t(s)] = top;
         }
       },
       1);
@@ -236,21 +185,22 @@ constexpr uint32_t kWorkgroup = 64;
 VulkanHomographyRansac::VulkanHomographyRansac(Context& context) : context_(context), sequence_(context) {
   kernel_ = context.kernel({"homography_ransac",
                             shaders::search_homography_ransac,
-                            {Access::Read, Access::Read, Access::ReadWrite, Access::Read},
+                            {Access::Read, Access::Read, Access::ReadWrite},
                             sizeof(RansacPush),
                             {kWorkgroup, 1, 1},
                             {}});
 }
 
-std::vector<BestHypothesis> VulkanHomographyRansac::best(const PointPairSets& sets,
-                                                         std::span<const uint32_t> hypotheses,
-                                                         const HomographyRansacOptions& options) {
-  checkSets(sets, hypotheses, options);
+std::vector<int> VulkanHomographyRansac::bestInliers(const PointPairSets& sets,
+                                                     const HomographyRansacOptions& options) {
+  options.check();
   times_.clear();
   const size_t n = sets.sets();
   if (n == 0) return {};
+  if (sets.pairs.size() >= (uint64_t(1) << 32) / sizeof(PointPair))
+    throw std::invalid_argument("VulkanHomographyRansac: too many point pairs");
   const uint64_t pair_bytes = std::max<uint64_t>(sets.pairs.size(), 1) * sizeof(PointPair);
-  const uint64_t offset_bytes = sets.offsets.size() * sizeof(uint32_t), set_bytes = n * sizeof(uint32_t);
+  const uint64_t offset_bytes = sets.offsets.size() * sizeof(uint32_t), best_bytes = n * sizeof(uint32_t);
   const uint64_t limit = context_.device().max_storage_buffer_range;
   if (pair_bytes > limit)
     throw DeviceLimitError("VulkanHomographyRansac: " + std::to_string(pair_bytes) +
@@ -258,30 +208,24 @@ std::vector<BestHypothesis> VulkanHomographyRansac::best(const PointPairSets& se
                            context_.device().name);
   ensureCapacity(context_, pairs_, pair_bytes, "ransac pairs");
   ensureCapacity(context_, offsets_, offset_bytes, "ransac offsets");
-  ensureCapacity(context_, limits_, set_bytes, "ransac hypotheses");
-  ensureCapacity(context_, best_, set_bytes, "ransac best");
+  ensureCapacity(context_, best_, best_bytes, "ransac best");
   if (!sets.pairs.empty()) upload<PointPair>(context_, pairs_, sets.pairs);
   upload<uint32_t>(context_, offsets_, sets.offsets);
-  upload<uint32_t>(context_, limits_, hypotheses);
-  const uint32_t most = std::max(*std::max_element(hypotheses.begin(), hypotheses.end()), 1u);
   const float t = options.threshold_px * kScale;
-  const RansacPush push{uint32_t(n), most, options.seed, uint32_t(options.min_pairs), t * t};
-  const BufferRange best(best_, 0, set_bytes);
+  const RansacPush push{uint32_t(n), uint32_t(options.hypotheses), options.seed, uint32_t(options.min_pairs),
+                        t * t};
+  const BufferRange best(best_, 0, best_bytes);
   sequence_.begin();
   sequence_.fill(best, 0);
   sequence_.timestamp("start");
   sequence_.dispatch(*kernel_,
-                     {BufferRange(pairs_, 0, pair_bytes), BufferRange(offsets_, 0, offset_bytes), best,
-                      BufferRange(limits_, 0, set_bytes)},
-                     kernel_->gridFor(uint64_t(n) * uint64_t(most)), push);
-  sequence_.timestamp("ransac");
+                     {BufferRange(pairs_, 0, pair_bytes), BufferRange(offsets_, 0, offset_bytes), best},
+                     kernel_->gridFor(uint64_t(n) * uint64_t(options.hypotheses)), push);
+  sequence_.timestamp("spatial ransac");
   sequence_.eval();
   times_ = sequence_.stageTimes();
-  // Packed as count << 16 | (65535 - hypothesis): the most inliers, then the first hypothesis.
-  std::vector<BestHypothesis> out;
-  for (uint32_t v : download<uint32_t>(context_, best_, n))
-    out.push_back(v >> 16 ? BestHypothesis{int(v >> 16), int(65535 - (v & 0xFFFFu))} : BestHypothesis{});
-  return out;
+  const std::vector<uint32_t> counts = download<uint32_t>(context_, best_, n);
+  return std::vector<int>(counts.begin(), counts.end());
 }
 
 }  // namespace jaguar

@@ -5,7 +5,6 @@
 // and do the same float arithmetic, so they give the same counts.
 #pragma once
 
-#include <array>
 #include <cstdint>
 #include <memory>
 #include <span>
@@ -51,28 +50,14 @@ struct PointPairSets {
 /// The inliers of hypothesis `h` of set `s` (pairs: that set's), and whether its sample was
 /// usable: 4 distinct pairs, no three collinear, and the same orientation of each triangle in
 /// both images (a camera does not mirror a plane). The CPU implementation, and the oracle.
-/// With `mask`, also which pairs are the inliers (1), and with `homography` the hypothesis
-/// (row-major, from -> to in pixels; untouched where the sample is not usable).
 int scoreHypothesis(std::span<const PointPair> pairs, uint32_t s, uint32_t h,
-                    const HomographyRansacOptions& options, bool* usable = nullptr,
-                    std::vector<uint8_t>* mask = nullptr, std::array<double, 9>* homography = nullptr);
-
-/// A set's best hypothesis: the most inliers, and of equals the first.
-struct BestHypothesis {
-  int inliers = 0;
-  int hypothesis = -1;  ///< -1: none had an inlier (or the set is below min_pairs)
-  bool operator==(const BestHypothesis&) const = default;
-};
+                    const HomographyRansacOptions& options, bool* usable = nullptr);
 
 class HomographyRansac {
  public:
   virtual ~HomographyRansac() = default;
   /// Per set, the largest inlier count of its hypotheses (0 below options.min_pairs).
-  std::vector<int> bestInliers(const PointPairSets& sets, const HomographyRansacOptions& options);
-  /// Per set s, its best of hypotheses 0 .. hypotheses[s] - 1 (at most options.hypotheses,
-  /// which bestInliers takes for every set; at most 65,535 pairs a set).
-  virtual std::vector<BestHypothesis> best(const PointPairSets& sets, std::span<const uint32_t> hypotheses,
-                                           const HomographyRansacOptions& options) = 0;
+  virtual std::vector<int> bestInliers(const PointPairSets& sets, const HomographyRansacOptions& options) = 0;
   virtual std::string name() const = 0;
   /// Times (ms) of the last call by stage: device timestamps on Vulkan, none on CPU.
   const std::vector<StageTime>& lastTimes() const { return times_; }
@@ -86,26 +71,24 @@ class HomographyRansac {
 /// scoreHypothesis over every set and hypothesis, the sets on all cores. Thread-safe.
 class CpuHomographyRansac : public HomographyRansac {
  public:
-  std::vector<BestHypothesis> best(const PointPairSets& sets, std::span<const uint32_t> hypotheses,
-                                   const HomographyRansacOptions& options) override;
+  std::vector<int> bestInliers(const PointPairSets& sets, const HomographyRansacOptions& options) override;
   std::string name() const override { return "cpu"; }
 };
 
 /// shaders/search/homography_ransac.comp: one invocation per (set, hypothesis), each set's
-/// best (count, first hypothesis) raised by atomicMax; one submission, the bests read back. Buffers are
-/// reused across calls and grown on demand. Not thread-safe.
+/// best count raised by atomicMax; one submission, the counts read back. Buffers are reused
+/// across calls and grown on demand. Not thread-safe.
 class VulkanHomographyRansac : public HomographyRansac {
  public:
   explicit VulkanHomographyRansac(Context& context);
-  std::vector<BestHypothesis> best(const PointPairSets& sets, std::span<const uint32_t> hypotheses,
-                                   const HomographyRansacOptions& options) override;
+  std::vector<int> bestInliers(const PointPairSets& sets, const HomographyRansacOptions& options) override;
   std::string name() const override { return "vulkan (" + context_.device().name + ")"; }
 
  private:
   Context& context_;
   std::shared_ptr<const Kernel> kernel_;
   Sequence sequence_;
-  Buffer pairs_, offsets_, limits_, best_;  // reused across calls; grown on demand
+  Buffer pairs_, offsets_, best_;  // reused across calls; grown on demand
 };
 
 }  // namespace jaguar

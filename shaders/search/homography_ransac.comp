@@ -1,8 +1,8 @@
 #version 450
 // Batched RANSAC scoring (pipeline/homography_ransac.hpp): invocation i is hypothesis
-// i % hypotheses of set i / hypotheses (below the set's limit). It draws 4 pairs of its set,
-// fits the homography through them, counts the set's pairs it maps within the threshold and
-// raises best[set] to that count and its index (the most inliers, then the first). Operation for operation the CPU's scoreHypothesis (pipeline/homography_ransac.cpp):
+// i % hypotheses of set i / hypotheses. It draws 4 pairs of its set, fits the homography
+// through them, counts the set's pairs it maps within the threshold and raises best[set] to
+// that count. Operation for operation the CPU's scoreHypothesis (pipeline/homography_ransac.cpp):
 // no division, and `precise` keeps every product and sum rounded on its own (no fused
 // multiply-add), so both give the same counts.
 #extension GL_GOOGLE_include_directive : require
@@ -10,8 +10,7 @@
 
 layout(std430, binding = 0) readonly buffer Pairs { vec4 pairs[]; };  // from.xy, to.xy
 layout(std430, binding = 1) readonly buffer Sets { uint offsets[]; };  // sets + 1
-layout(std430, binding = 2) buffer Best { uint best[]; };  // per set: count << 16 | (65535 - h)
-layout(std430, binding = 3) readonly buffer Limits { uint limits[]; };  // per set: its hypotheses
+layout(std430, binding = 2) buffer Best { uint best[]; };              // per set
 layout(push_constant) uniform Params {
   uint sets;
   uint hypotheses;
@@ -58,7 +57,6 @@ void main() {
   const uint i = flatInvocationIndex();
   if (i >= sets * hypotheses) return;
   const uint s = i / hypotheses, h = i - s * hypotheses;
-  if (h >= limits[s]) return;
   const uint first = offsets[s], n = offsets[s + 1] - first;
   if (n < max(min_pairs, 4u)) return;
 
@@ -133,5 +131,5 @@ void main() {
     precise float limit = threshold2 * (W * W);
     inliers += W > 0.0 && e2 <= limit ? 1u : 0u;
   }
-  if (inliers > 0u) atomicMax(best[s], (inliers << 16) | (65535u - h));
+  atomicMax(best[s], inliers);
 }

@@ -1,6 +1,5 @@
 #include <gtest/gtest.h>
 
-#include <algorithm>
 #include <cmath>
 #include <opencv2/calib3d.hpp>
 #include <random>
@@ -76,32 +75,6 @@ TEST(HomographyRansac, AgreesWithOpenCvOnTheInliersOfACleanSet) {
   EXPECT_EQ(CpuHomographyRansac().bestInliers(sets, {})[0], cv::countNonZero(mask));
 }
 
-TEST(HomographyRansac, TheBestHypothesisAndItsHomographyInPixels) {
-  PointPairSets sets;
-  sets.add(plantedSet(40, 60, 0.5f, 7));
-  const std::vector<uint32_t> hypotheses{200};
-  const BestHypothesis b = CpuHomographyRansac().best(sets, hypotheses, {})[0];
-  ASSERT_GE(b.inliers, 38);
-  std::vector<uint8_t> mask;
-  std::array<double, 9> H{};
-  bool usable = false;
-  EXPECT_EQ(scoreHypothesis(sets.pairs, 0, uint32_t(b.hypothesis), {}, &usable, &mask, &H), b.inliers);
-  EXPECT_TRUE(usable);
-  EXPECT_EQ(std::count(mask.begin(), mask.end(), 1), b.inliers);
-  // The homography in pixels takes every inlier within the threshold, and no earlier
-  // hypothesis has as many.
-  for (size_t i = 0; i < mask.size(); ++i) {
-    if (!mask[i]) continue;
-    const PointPair& p = sets.pairs[i];
-    const double w = H[6] * p.from_x + H[7] * p.from_y + H[8];
-    const double x = (H[0] * p.from_x + H[1] * p.from_y + H[2]) / w,
-                 y = (H[3] * p.from_x + H[4] * p.from_y + H[5]) / w;
-    EXPECT_LE(std::hypot(x - p.to_x, y - p.to_y), 6.0 + 1e-3) << i;
-  }
-  for (int h = 0; h < b.hypothesis; ++h)
-    EXPECT_LT(scoreHypothesis(sets.pairs, 0, uint32_t(h), {}), b.inliers);
-}
-
 TEST(HomographyRansac, OptionsAreChecked) {
   PointPairSets sets;
   HomographyRansacOptions o;
@@ -129,13 +102,6 @@ TEST_F(VulkanHomographyRansacTest, GivesTheCpuCountsForEverySet) {
     const std::vector<int> gpu = device.bestInliers(sets, options);
     EXPECT_EQ(gpu, cpu) << hypotheses << " hypotheses";
   }
-  // Each set its own number of hypotheses: the best hypothesis and its count agree too.
-  std::vector<uint32_t> limits;
-  for (size_t s = 0; s < sets.sets(); ++s) limits.push_back(uint32_t(1 + (s * 37) % 333));
-  const std::vector<BestHypothesis> cpu_best = CpuHomographyRansac().best(sets, limits, options);
-  EXPECT_EQ(device.best(sets, limits, options), cpu_best);
-  limits[0] = uint32_t(options.hypotheses) + 1;
-  EXPECT_THROW(device.best(sets, limits, options), std::invalid_argument);
   int found = 0;
   for (int v : CpuHomographyRansac().bestInliers(sets, options)) found += v > 0;
   EXPECT_GT(found, 40);  // the comparison is not of zeros
