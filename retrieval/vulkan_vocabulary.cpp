@@ -1,12 +1,12 @@
 #include "retrieval/vulkan_vocabulary.hpp"
 
 #include <jaguar/shaders.hpp>
-#include <map>
-#include <mutex>
 #include <stdexcept>
 #include <tuple>
 
+#include "pipeline/matcher.hpp"
 #include "runtime/error.hpp"
+#include "runtime/shared_copies.hpp"
 
 namespace jaguar {
 
@@ -71,46 +71,36 @@ size_t VulkanVocabulary::pieces() const { return tree_->centres.size(); }
 std::shared_ptr<const VulkanVocabulary::Tree> VulkanVocabulary::copyOf(Context& context,
                                                                        const Vocabulary& vocabulary,
                                                                        uint64_t limit) {
-  static std::mutex mutex;
-  static std::map<std::tuple<const Context*, const float*, uint64_t>, std::weak_ptr<const Tree>> copies;
-  std::lock_guard lock(mutex);
-  const auto key = std::make_tuple(&context, vocabulary.centres().data(), limit);
-  if (auto shared = copies[key].lock()) return shared;
-  auto tree = std::make_shared<Tree>();
-  const std::span<const float> centres = vocabulary.centres();
-  const uint64_t slots = centres.size() / 128;
-  tree->piece_slots = std::min<uint64_t>(pieceSlots(limit), std::max<uint64_t>(slots, 1));
-  for (uint64_t first = 0; first < slots; first += tree->piece_slots) {
-    const uint64_t n = std::min(tree->piece_slots, slots - first);
-    tree->centres.emplace_back(context, n * kRowBytes, MemoryUsage::Device, "vocabulary centres");
-    upload(context, tree->centres.back(), centres.data() + first * 128, n * kRowBytes);
-  }
-  tree->norms = Buffer(context, vocabulary.norms().size_bytes(), MemoryUsage::Device, "vocabulary norms");
-  tree->children =
-      Buffer(context, vocabulary.children().size_bytes(), MemoryUsage::Device, "vocabulary children");
-  upload<float>(context, tree->norms, vocabulary.norms());
-  upload<int32_t>(context, tree->children, vocabulary.children());
-  for (auto it = copies.begin(); it != copies.end();)
-    it = it->second.expired() ? copies.erase(it) : std::next(it);
-  copies[key] = tree;
-  return tree;
+  static SharedCopies<std::tuple<const Context*, const float*, uint64_t>, Tree> copies;
+  return copies.get(std::make_tuple(&context, vocabulary.centres().data(), limit), [&] {
+    auto tree = std::make_shared<Tree>();
+    const std::span<const float> centres = vocabulary.centres();
+    const uint64_t slots = centres.size() / 128;
+    tree->piece_slots = std::min<uint64_t>(pieceSlots(limit), std::max<uint64_t>(slots, 1));
+    for (uint64_t first = 0; first < slots; first += tree->piece_slots) {
+      const uint64_t n = std::min(tree->piece_slots, slots - first);
+      tree->centres.emplace_back(context, n * kRowBytes, MemoryUsage::Device, "vocabulary centres");
+      upload(context, tree->centres.back(), centres.data() + first * 128, n * kRowBytes);
+    }
+    tree->norms = Buffer(context, vocabulary.norms().size_bytes(), MemoryUsage::Device, "vocabulary norms");
+    tree->children =
+        Buffer(context, vocabulary.children().size_bytes(), MemoryUsage::Device, "vocabulary children");
+    upload<float>(context, tree->norms, vocabulary.norms());
+    upload<int32_t>(context, tree->children, vocabulary.children());
+    return tree;
+  });
 }
 
 std::vector<uint32_t> VulkanVocabulary::quantize(const cv::Mat& descriptors, int alternatives) {
-  if (descriptors.rows > 0 &&
-      (descriptors.cols != 128 || (descriptors.type() != CV_8U && descriptors.type() != CV_32F)))
-    throw std::invalid_argument("VulkanVocabulary::quantize: descriptors must be N x 128, CV_8U or CV_32F");
+  const cv::Mat floats = descriptorsAsFloat(descriptors, "VulkanVocabulary::quantize");
   if (alternatives < 1 || alternatives > branching_)
     throw std::invalid_argument("VulkanVocabulary::quantize: alternatives must lie in [1, branching]");
   times_.clear();
-  const uint32_t rows = uint32_t(std::max(descriptors.rows, 0));
+  const uint32_t rows = uint32_t(floats.rows);
   if (rows == 0) return {};
   if (uint64_t(rows) * kRowBytes > context_.device().max_storage_buffer_range)
     throw DeviceLimitError("VulkanVocabulary::quantize: " + std::to_string(rows) +
                            " descriptors exceed one storage-buffer binding on " + context_.device().name);
-  cv::Mat floats;
-  descriptors.convertTo(floats, CV_32F);
-  if (!floats.isContinuous()) floats = floats.clone();
   const uint64_t in_bytes = uint64_t(rows) * kRowBytes,
                  out_bytes = uint64_t(rows) * uint64_t(alternatives) * 4;
   ensureCapacity(context_, descriptors_, in_bytes, "vocabulary queries");

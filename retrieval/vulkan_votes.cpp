@@ -2,12 +2,12 @@
 
 #include <algorithm>
 #include <jaguar/shaders.hpp>
-#include <map>
-#include <mutex>
 #include <stdexcept>
 #include <tuple>
 
+#include "pipeline/matcher.hpp"
 #include "runtime/error.hpp"
+#include "runtime/shared_copies.hpp"
 
 namespace jaguar {
 
@@ -80,52 +80,50 @@ VulkanCheckedVotes::VulkanCheckedVotes(Context& context, const ReferenceDatabase
 std::shared_ptr<const VulkanCheckedVotes::Copy> VulkanCheckedVotes::copyOf(Context& context,
                                                                            const ReferenceDatabase& database,
                                                                            uint64_t limit) {
-  static std::mutex mutex;
-  static std::map<std::tuple<const Context*, const ReferenceDatabase*, const void*, uint64_t>,
-                  std::weak_ptr<const Copy>>
+  static SharedCopies<std::tuple<const Context*, const ReferenceDatabase*, const void*, uint64_t>, Copy>
       copies;
-  std::lock_guard lock(mutex);
-  const auto key = std::make_tuple(
-      &context, &database, static_cast<const void*>(database.invertedFile()->postings().data()), limit);
-  if (auto shared = copies[key].lock()) return shared;
-  auto copy = std::make_shared<Copy>();
-  const auto postings = database.invertedFile()->postings();
-  std::vector<uint32_t> row_start(database.size() + 1, 0);
-  for (size_t r = 0; r < database.size(); ++r)
-    row_start[r + 1] = row_start[r] + uint32_t(database.keypoints(r).size());
-  copy->postings =
-      Buffer(context, std::max<uint64_t>(postings.size_bytes(), 8), MemoryUsage::Device, "vote postings");
-  copy->row_start = Buffer(context, row_start.size() * 4, MemoryUsage::Device, "vote row starts");
-  if (!postings.empty()) upload(context, copy->postings, postings.data(), postings.size_bytes());
-  upload<uint32_t>(context, copy->row_start, row_start);
-  // Pieces of whole references, each within one binding.
-  for (uint32_t first = 0; first < database.size();) {
-    uint32_t end = first;
-    while (end < database.size() && uint64_t(row_start[end + 1] - row_start[first]) * kRowBytes <= limit)
-      ++end;
-    if (end == first) ++end;  // a reference above a test's limit (fits() holds it to the device's)
-    Copy::Piece piece;
-    piece.row_first = first;
-    piece.row_end = end;
-    piece.feature_base = row_start[first];
-    const uint64_t bytes = std::max<uint64_t>(uint64_t(row_start[end] - row_start[first]) * kRowBytes, 16);
-    piece.descriptors = Buffer(context, bytes, MemoryUsage::Device, "vote descriptors");
-    for (uint32_t r = first; r < end; ++r) {
-      const cv::Mat d = database.descriptors(r);
-      if (d.rows == 0) continue;
-      if (d.type() != CV_8U || d.cols != int(kRowBytes) || !d.isContinuous())
-        throw std::invalid_argument(
-            "VulkanCheckedVotes: reference descriptors must be continuous N x 128 CV_8U");
-      upload(context, piece.descriptors, d.data, uint64_t(d.rows) * kRowBytes,
-             uint64_t(row_start[r] - row_start[first]) * kRowBytes);
-    }
-    copy->pieces.push_back(std::move(piece));
-    first = end;
-  }
-  for (auto it = copies.begin(); it != copies.end();)
-    it = it->second.expired() ? copies.erase(it) : std::next(it);
-  copies[key] = copy;
-  return copy;
+  return copies.get(
+      std::make_tuple(&context, &database,
+                      static_cast<const void*>(database.invertedFile()->postings().data()), limit),
+      [&] {
+        auto copy = std::make_shared<Copy>();
+        const auto postings = database.invertedFile()->postings();
+        std::vector<uint32_t> row_start(database.size() + 1, 0);
+        for (size_t r = 0; r < database.size(); ++r)
+          row_start[r + 1] = row_start[r] + uint32_t(database.keypoints(r).size());
+        copy->postings = Buffer(context, std::max<uint64_t>(postings.size_bytes(), 8), MemoryUsage::Device,
+                                "vote postings");
+        copy->row_start = Buffer(context, row_start.size() * 4, MemoryUsage::Device, "vote row starts");
+        if (!postings.empty()) upload(context, copy->postings, postings.data(), postings.size_bytes());
+        upload<uint32_t>(context, copy->row_start, row_start);
+        // Pieces of whole references, each within one binding.
+        for (uint32_t first = 0; first < database.size();) {
+          uint32_t end = first;
+          while (end < database.size() &&
+                 uint64_t(row_start[end + 1] - row_start[first]) * kRowBytes <= limit)
+            ++end;
+          if (end == first) ++end;  // a reference above a test's limit (fits() holds it to the device's)
+          Copy::Piece piece;
+          piece.row_first = first;
+          piece.row_end = end;
+          piece.feature_base = row_start[first];
+          const uint64_t bytes =
+              std::max<uint64_t>(uint64_t(row_start[end] - row_start[first]) * kRowBytes, 16);
+          piece.descriptors = Buffer(context, bytes, MemoryUsage::Device, "vote descriptors");
+          for (uint32_t r = first; r < end; ++r) {
+            const cv::Mat d = database.descriptors(r);
+            if (d.rows == 0) continue;
+            if (d.type() != CV_8U || d.cols != int(kRowBytes) || !d.isContinuous())
+              throw std::invalid_argument(
+                  "VulkanCheckedVotes: reference descriptors must be continuous N x 128 CV_8U");
+            upload(context, piece.descriptors, d.data, uint64_t(d.rows) * kRowBytes,
+                   uint64_t(row_start[r] - row_start[first]) * kRowBytes);
+          }
+          copy->pieces.push_back(std::move(piece));
+          first = end;
+        }
+        return copy;
+      });
 }
 
 std::vector<CheckedVote> VulkanCheckedVotes::collect(const cv::Mat& descriptors,
@@ -133,10 +131,8 @@ std::vector<CheckedVote> VulkanCheckedVotes::collect(const cv::Mat& descriptors,
                                                      const CheckedVoteOptions& options) {
   options.check();
   times_.clear();
-  const uint32_t n = uint32_t(std::max(descriptors.rows, 0));
-  if (n > 0 &&
-      (descriptors.type() != CV_8U || descriptors.cols != int(kRowBytes) || !descriptors.isContinuous()))
-    throw std::invalid_argument("VulkanCheckedVotes::collect: descriptors must be continuous N x 128 CV_8U");
+  const cv::Mat bytes = descriptorsAsBytes(descriptors, "VulkanCheckedVotes::collect");
+  const uint32_t n = uint32_t(bytes.rows);
   if (words.size() != n)
     throw std::invalid_argument("VulkanCheckedVotes::collect: one word per descriptor needed");
   if (n == 0) return {};
@@ -157,7 +153,7 @@ std::vector<CheckedVote> VulkanCheckedVotes::collect(const cv::Mat& descriptors,
   ensureCapacity(context_, frame_, frame_bytes, "vote frame descriptors");
   ensureCapacity(context_, ranges_, range_bytes, "vote ranges");
   ensureCapacity(context_, votes_, vote_bytes, "votes");
-  upload(context_, frame_, descriptors.data, frame_bytes);
+  upload(context_, frame_, bytes.data, frame_bytes);
   upload<uint32_t>(context_, ranges_, ranges);
   const int max_d2 = int(options.max_distance * options.max_distance);
   sequence_.begin();

@@ -33,8 +33,8 @@ class VulkanCheckedVotes {
   /// Pieces the descriptors take on the device.
   size_t pieces() const;
 
-  /// As InvertedFile::checkedVotes with one word per frame feature (`descriptors`: N x 128
-  /// CV_8U, `words`: N). Not thread-safe.
+  /// As InvertedFile::checkedVotes with one word per frame feature (`descriptors`: N x 128,
+  /// as descriptorsAsBytes takes them; `words`: N). Not thread-safe.
   std::vector<CheckedVote> collect(const cv::Mat& descriptors, std::span<const uint32_t> words,
                                    const CheckedVoteOptions& options);
   /// The database it copied.
