@@ -55,13 +55,15 @@ void Recognizer::verifyCandidates(const Features& f, FrameBytes& bytes, const st
       guided ? std::min(options.guided_min_inliers, options.min_inliers) : options.min_inliers;
   auto t = Clock::now();
   // The candidates to match: those not verified before (their results are copied).
+  const auto verifiedBefore = [&](size_t row) -> const Recognition::Candidate* {
+    if (verified)
+      for (const Recognition::Candidate& k : *verified)
+        if (k.row == row) return &k;
+    return nullptr;
+  };
   std::vector<size_t> todo;
   for (size_t c = first; c < last; ++c) {
-    const auto known = verified
-                           ? std::find_if(verified->begin(), verified->end(),
-                                          [&](const Recognition::Candidate& k) { return k.row == rows[c]; })
-                           : std::vector<Recognition::Candidate>::const_iterator{};
-    if (verified && known != verified->end()) {
+    if (const Recognition::Candidate* known = verifiedBefore(rows[c])) {
       Recognition::Candidate& cand = r.candidates[c];
       cand.matches = known->matches;
       cand.inliers = known->inliers;
@@ -71,9 +73,9 @@ void Recognizer::verifyCandidates(const Features& f, FrameBytes& bytes, const st
       todo.push_back(c);
     }
   }
+  if (todo.empty()) return;
   std::vector<cv::Mat> trains;
   for (size_t c : todo) trains.push_back(database_->descriptors(rows[c]));
-  if (todo.empty()) return;
   const std::vector<std::vector<cv::DMatch>> matches =
       matcher_->matchBatch(f.descriptors, trains, MatchOptions{options.ratio});
   spent.match_ms += msSince(t);
