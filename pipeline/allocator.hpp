@@ -3,9 +3,8 @@
 // Why: glibc serves large allocations (above a threshold that starts at 128 KiB and adapts)
 // with fresh mmap'd pages and returns freed heap tops to the system. A SIFT extraction
 // allocates and frees tens of MiB of pyramid each call, so with fresh pages every call pays
-// the page faults again, which are slow on a VM: OpenCV's SIFT took 2-4x as long in some heap
-// states (docs/performance.md). The cost: up to M_TRIM_THRESHOLD of freed memory stays in the
-// process.
+// the page faults again, which are slow on a VM (docs/performance.md, "SIFT", has the effect).
+// The cost: up to M_TRIM_THRESHOLD of freed memory stays in the process.
 #pragma once
 
 namespace jaguar {

@@ -178,10 +178,10 @@ std::vector<NearestTwo> CpuMatcher::nearestTwo(const cv::Mat& query, const cv::M
 MatcherShape MatcherShape::forDevice(const DeviceInfo& device) {
   MatcherShape s;
   if (device.isCpu()) {
-    // Measured on lavapipe (2 cores, 1000 x 1000, tools/bench.cpp): the byte kernel with 8
-    // queries per invocation takes a third of the float kernel's time; 16 spill out of L1.
-    // Shared-memory tiles only add barriers there. Workgroups of one subgroup keep 1000
-    // queries in 16 workgroups, enough for the one thread per core that lavapipe runs.
+    // Lavapipe loads per lane, so bytes (4x fewer loads than floats) and 8 queries per
+    // invocation sharing each train row pay most (`jaguar-bench match`, docs/performance.md);
+    // 16 spill out of L1. Shared-memory tiles only add barriers there. Workgroups of one
+    // subgroup keep a thousand queries in enough workgroups for its one thread per core.
     s.workgroup = 8;
     s.queries_per_invocation = 8;
     s.tile_rows = 0;

@@ -124,7 +124,7 @@ struct RecognizeOptions {
   /// Frames of more pixels are downscaled to this many (aspect kept, INTER_AREA) before SIFT,
   /// as a phone's client would, and the answer's corners mapped back to the frame's pixels:
   /// the device's work, memory and set of kernels are bounded by it. 640 x 480: as accurate
-  /// as the shared photos' own 800 x 600, in 1.3-1.9x less time (docs/accuracy.md).
+  /// as the shared photos' own 800 x 600, in less time (docs/accuracy.md).
   int64_t max_frame_pixels = 640 * 480;
   /// These options with every retry off: the first try alone.
   RecognizeOptions withoutRetries() const;

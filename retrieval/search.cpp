@@ -195,9 +195,9 @@ struct SelectPush {
 ExactSearchShape ExactSearchShape::forDevice(const DeviceInfo& device) {
   ExactSearchShape s;
   if (device.isCpu()) {
-    // Measured on lavapipe (2 cores, 10 000 x 5248, jaguar-bench search): workgroups of one
-    // subgroup; 4 rows x 8 queries per invocation take 12 ms a query in batches (1 x 1: 54 ms),
-    // 4 rows alone 23 ms for a single query (1: 52 ms). Larger tiles spill.
+    // Lavapipe loads per lane: workgroups of one subgroup, and 4 rows x 8 queries per invocation
+    // so that each value loaded serves many distances (`jaguar-bench search`,
+    // docs/performance.md). Larger tiles spill.
     s.workgroup = 8;
     s.rows_per_invocation = 4;
     s.queries_per_invocation = 8;

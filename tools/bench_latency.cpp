@@ -69,7 +69,7 @@ int runLatency(const LatencyArgs& a) {
   cli::finishRecognizeOptions(options);
   // The backends take turns, request by request in the process and in rounds of kRound
   // requests through HTTP, so that a change of this shared machine's speed during the run
-  // (1.5x within minutes, seen) reaches both columns alike.
+  // reaches both columns alike.
   struct Backend {
     std::string name;
     std::unique_ptr<Context> context;

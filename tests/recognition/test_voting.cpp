@@ -110,8 +110,8 @@ TEST_F(VotingTest, BeatsThePaperShortlistOnCoversInClutter) {
       kQueries, kCovers, t[0].correct, t[1].correct, t[2].correct, t[3].correct, t[4].correct, t[0].wrong,
       t[1].wrong, t[2].wrong, t[3].wrong, t[4].wrong, t[1].fisher, t[2].fisher, t[3].fisher, t[4].fisher);
   for (int m = 0; m < kModes; ++m) EXPECT_EQ(t[size_t(m)].wrong, 0) << m;
-  // Measured (retries on, as by default): paper 10, voting 24, unchecked 24 (1 by the Fisher
-  // retry), without geometry 23, without the spatial re-ranking 24.
+  // Voting well above the paper's shortlist and no worse than any variant with a part off (the
+  // test prints each count).
   EXPECT_GE(t[1].correct, t[0].correct + kQueries / 3);
   EXPECT_GE(t[1].correct, kQueries * 5 / 6);
   EXPECT_GE(t[1].correct, t[2].correct);
@@ -141,7 +141,7 @@ TEST_F(VotingTest, SpatialRerankingFindsSmallCoversInClutter) {
       kSmallQueries, kSmallCovers, t[0].correct, t[1].correct, t[0].wrong, t[1].wrong, t[0].fisher,
       t[1].fisher);
   EXPECT_EQ(t[1].wrong, 0);
-  // Measured (retries on): 15 without, 19 with.
+  // A gain beyond one query's chance (the counts are printed above).
   EXPECT_GE(t[1].correct, t[0].correct + 2);
 }
 
@@ -174,7 +174,7 @@ TEST_F(VotingTest, TheEqualisedRetriesFindDarkCoversInClutter) {
   EXPECT_EQ(t[0].equalised, 0);
   EXPECT_EQ(t[1].wrong, 0);
   EXPECT_EQ(t[1].correct, t[0].correct + t[1].equalised) << "only equalised tries gained";
-  // Measured: 1 without, 9 with (8 of them equalised).
+  // Most dark covers are found only by the equalised tries (the counts are printed above).
   EXPECT_GE(t[1].correct, t[0].correct + 4);
 }
 
@@ -278,7 +278,7 @@ TEST_F(VotingTest, TiltedViewsHelpSteepPhotosAndStayInTheIndex) {
       "(%zu and %zu reference features)\n",
       kTiltQueries, correct[0], correct[1], features[0], features[1]);
   EXPECT_GT(features[1], 2 * features[0]);
-  // Measured (retries off): 16 without, 24 with.
+  // The tilted views find a quarter of the queries more (the counts are printed above).
   EXPECT_GE(correct[1], correct[0] + kTiltQueries / 4);
   EXPECT_GE(correct[1], kTiltQueries * 5 / 6);
 

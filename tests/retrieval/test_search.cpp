@@ -341,7 +341,8 @@ TEST(LshIndex, RecallAgainstExactSearchOnClusteredVectors) {
   const double plain_candidates = index.lastStats().candidates;
   const SearchResult multi = index.search(c.queries, 10);
   const auto [multi1, multi10] = recall(multi, exact);
-  // Measured: plain 1.00 / 0.71 with 15 candidates, multi-probe (10 probes) 1.00 / 0.986 with 48.
+  // Multi-probe must reach what plain hashing misses at 10 (the bounds leave room below what it
+  // reaches).
   EXPECT_GE(plain1, 0.97);
   EXPECT_GE(plain10, 0.60);
   EXPECT_GE(multi1, 0.97);
