@@ -33,7 +33,8 @@ CLI::App* addLatencyCommand(CLI::App& app, LatencyArgs& a) {
   CLI::App* cmd = app.add_subcommand(
       "latency",
       "per-stage latency (mean +- std over --requests recognitions) of the Vulkan and the CPU backend side "
-      "by side with their ratio (the paper's Tables 1-2): in the process (server side), then end to end "
+      "by side with their ratio (the paper's Tables 1-2), each stage's device time and the host CPU time per "
+      "request (decode excluded): in the process (server side), then end to end "
       "through the HTTP server on loopback, one client. The backends take turns (request by request, "
       "then in rounds of 10 through HTTP), so that the machine's changes of speed reach both alike");
   addIndexAndQueries(*cmd, a.index, a.queries, a.resolution);
