@@ -26,6 +26,9 @@ int ransacIterations(int useful, size_t n, double confidence, int most) {
 // RANSAC over matches (queryIdx: frame, trainIdx: reference) -> reference-to-frame homography
 // (empty if none), its inlier mask and count. Fewer than `useful` inliers change nothing, so
 // RANSAC stops where a model with that many would have been found (ransacIterations).
+// OpenCV's USAC (LO-RANSAC with SPRT): its sequential test drops a bad hypothesis after a few
+// matches, where classic RANSAC scored every match of every one of up to 2000 hypotheses, the
+// bulk of a frame without a match.
 cv::Mat fitHomography(std::span<const Keypoint> reference, std::span<const Keypoint> frame,
                       const std::vector<cv::DMatch>& matches, double ransac_px, int useful,
                       std::vector<uchar>& mask, int& inliers) {
@@ -36,7 +39,7 @@ cv::Mat fitHomography(std::span<const Keypoint> reference, std::span<const Keypo
   }
   constexpr double kConfidence = 0.995;
   const cv::Mat H =
-      cv::findHomography(from, to, cv::RANSAC, ransac_px, mask,
+      cv::findHomography(from, to, cv::USAC_DEFAULT, ransac_px, mask,
                          ransacIterations(useful, matches.size(), kConfidence, 2000), kConfidence);
   inliers = H.empty() ? 0 : cv::countNonZero(mask);
   return H;

@@ -19,13 +19,16 @@ namespace {
 
 synth::TextureOptions cover(uint64_t seed) { return test::coverTexture(seed, 300, 400, 150); }
 
-// The answer's corners within 3 px of where the true homography takes a 300 x 400 cover's.
-void expectCornersNear(const Recognition::Match& match, const cv::Matx33d& truth, const std::string& what) {
+// The answer's corners within 3 px of where the true homography takes a 300 x 400 cover's, in
+// the pixels the recognizer found them in: a frame downscaled before SIFT (scale < 1) has its
+// corners mapped back, their error grown by 1 / scale.
+void expectCornersNear(const Recognition::Match& match, const cv::Matx33d& truth, const std::string& what,
+                       double scale = 1.0) {
   const cv::Point2d corners[4] = {{-0.5, -0.5}, {299.5, -0.5}, {299.5, 399.5}, {-0.5, 399.5}};
   for (int c = 0; c < 4; ++c) {
     const cv::Point2d want = synth::applyHomography(truth, corners[c]);
     const cv::Point2f got = match.corners[size_t(c)];
-    EXPECT_LT(std::hypot(got.x - want.x, got.y - want.y), 3.0) << what << ", corner " << c;
+    EXPECT_LT(std::hypot(got.x - want.x, got.y - want.y), 3.0 / std::min(scale, 1.0)) << what << ", corner " << c;
   }
 }
 
@@ -180,7 +183,7 @@ TEST_F(RecognizerTest, AfterTheWarmUpNoFrameSizeMakesAKernel) {
     if (frame.total() > size_t(o.max_frame_pixels)) {
       EXPECT_LT(r.scale, 0.8) << what << ": downscaled first";
     }
-    expectCornersNear(*r.match, to_frame * pair.H, what);
+    expectCornersNear(*r.match, to_frame * pair.H, what, r.scale);
     EXPECT_EQ(context().pipelinesCreated(), warm) << what;
   }
   // Frames no cover fits well in: the narrowest and shortest recognised, and strips.
