@@ -4,10 +4,12 @@
 #include "host/image_check.hpp"
 #include "host/metrics.hpp"
 #include "index_builder/builder.hpp"
+#include "index_builder/reference_id.hpp"
 
 // After Eigen: httplib.h pulls in <resolv.h>, whose _res macro breaks Eigen's headers.
 #include <httplib.h>
 #include <sys/socket.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
@@ -27,12 +29,20 @@ using nlohmann::json;
 
 void reply(httplib::Response& res, int status, const json& body) {
   res.status = status;
-  res.set_content(body.dump(), "application/json");
+  // Text from the request (an id, a name) that is not UTF-8 is replaced (U+FFFD), not thrown.
+  res.set_content(body.dump(-1, ' ', false, json::error_handler_t::replace), "application/json");
 }
 
 void error(httplib::Response& res, int status, const std::string& kind, const std::string& message) {
   reply(res, status, {{"error", {{"kind", kind}, {"message", message}}}});
   res.set_header("X-Error-Kind", kind);  // for the metrics (countRequest)
+}
+
+// A failure of the server's own (not of the request): the client gets a 500 without the
+// internal text, the log gets the text.
+void internalError(httplib::Response& res, const std::string& where, const std::string& what) {
+  std::fprintf(stderr, "jaguar-server: error: %s: %s\n", where.c_str(), what.c_str());
+  error(res, 500, "internal", "the server failed on this request (" + where + "); its log says why");
 }
 
 }  // namespace
@@ -53,6 +63,13 @@ RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Con
     : context_(context), options_(options), current_(std::move(index)) {
   options_.check();
   if (!current_) throw std::invalid_argument("RecognitionServer: no index");
+  if (!options_.admin_token.empty()) {
+    writer_lock_ = IndexLock::acquire(current_->path(), "jaguar-server (pid " + std::to_string(::getpid()) + ")");
+    // A writer that finished between the caller's open and the lock left a newer file: updates
+    // start from it, not from the copy opened before (mapping it again is cheap; its writer
+    // computed the checksums just now).
+    current_ = std::make_shared<const IndexFile>(IndexFile::open(current_->path(), /*verify_checksums=*/false));
+  }
   const int n =
       options_.pipelines > 0 ? options_.pipelines : int(std::max(1u, std::thread::hardware_concurrency()));
   pipelines_ = n;
@@ -153,15 +170,6 @@ bool sameSecret(const std::string& a, const std::string& b) {
   return diff == 0;
 }
 
-// An id a URL path can carry back: 1..256 bytes, no control characters.
-std::string idProblem(const std::string& id) {
-  if (id.empty()) return "the id is empty";
-  if (id.size() > 256) return "the id is longer than 256 bytes";
-  for (unsigned char c : id)
-    if (c < 0x20 || c == 0x7F) return "the id contains a control character";
-  return {};
-}
-
 }  // namespace
 
 bool RecognitionServer::servingYet(httplib::Response& res) {
@@ -215,7 +223,7 @@ void RecognitionServer::recognize(const httplib::Request& req, httplib::Response
   } catch (const std::invalid_argument& e) {
     error(res, 400, "bad_image", e.what());
   } catch (const std::exception& e) {
-    error(res, 500, "internal", e.what());
+    internalError(res, "recognition", e.what());
   }
   if (options_.log_requests)
     std::fprintf(stderr, "request %llu: POST /v1/recognize %d %.1f ms\n", (unsigned long long)id, res.status,
@@ -258,7 +266,10 @@ void RecognitionServer::addImage(const httplib::Request& req, httplib::Response&
   const std::string image = req.get_file_value("image").content;
   const std::string id = req.get_file_value("id").content;
   const std::string name = req.has_file("name") ? req.get_file_value("name").content : id;
-  if (const std::string problem = idProblem(id); !problem.empty()) return error(res, 400, "bad_id", problem);
+  if (const std::string problem = referenceIdProblem(id); !problem.empty())
+    return error(res, 400, "bad_id", problem);
+  if (const std::string problem = referenceNameProblem(name); !problem.empty())
+    return error(res, 400, "bad_name", problem);
   std::string metadata;
   if (req.has_file("metadata")) {
     const std::string& text = req.get_file_value("metadata").content;
@@ -284,7 +295,7 @@ void RecognitionServer::addImage(const httplib::Request& req, httplib::Response&
   try {
     pipeline = acquire(overloaded);
   } catch (const std::exception& e) {
-    return error(res, 500, "internal", e.what());
+    return internalError(res, "waiting for a pipeline", e.what());
   }
   if (overloaded) {
     res.set_header("Retry-After", "1");
@@ -409,6 +420,18 @@ void RecognitionServer::routes() {
   s.Delete("/v1/images", wrong("GET, POST"));
   s.Put(R"(/v1/images/(.+))", wrong("GET, DELETE"));
   s.Post(R"(/v1/images/(.+))", wrong("GET, DELETE"));
+  // An exception no handler caught: a JSON 500 without its text (the library's default puts the
+  // text in an EXCEPTION_WHAT header).
+  s.set_exception_handler([](const httplib::Request& req, httplib::Response& res, std::exception_ptr ep) {
+    std::string what = "unknown exception";
+    try {
+      if (ep) std::rethrow_exception(ep);
+    } catch (const std::exception& e) {
+      what = e.what();
+    } catch (...) {
+    }
+    internalError(res, req.method + " " + req.path, what);
+  });
   s.set_logger([this](const httplib::Request& req, const httplib::Response& res) {
     metrics_.countRequest(req.path, res.status, res.get_header_value("X-Error-Kind"));
   });

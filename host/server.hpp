@@ -13,6 +13,7 @@
 
 #include "host/metrics.hpp"
 #include "index_builder/index_file.hpp"
+#include "index_builder/index_lock.hpp"
 #include "recognition/recognizer.hpp"
 #include "runtime/context.hpp"
 
@@ -44,7 +45,9 @@ struct ServerOptions {
   /// Log one line per request on stderr.
   bool log_requests = true;
   /// Bearer token that POST /v1/images and DELETE /v1/images/{id} require (401 without it);
-  /// empty: updates are disabled (403).
+  /// empty: updates are disabled (403). With a token the server holds the index's writer lock
+  /// (IndexLock) while it lives: a second server with updates, or jaguar-index add, on the
+  /// same file is refused rather than losing one side's updates.
   std::string admin_token;
   /// Every request's recognition settings (shortlist mode, k, min_inliers); a request's query
   /// parameters mode, k and min_inliers override them.
@@ -125,6 +128,7 @@ class RecognitionServer {
 
   Context* context_;
   ServerOptions options_;
+  IndexLock writer_lock_;  // held when updates are on
   std::unique_ptr<httplib::Server> http_;
   std::thread thread_;
   int port_ = 0;

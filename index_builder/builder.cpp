@@ -15,6 +15,7 @@
 #include <thread>
 
 #include "index_builder/csv.hpp"
+#include "index_builder/reference_id.hpp"
 #include "pipeline/parallel.hpp"
 #include "pipeline/vulkan_sift.hpp"
 
@@ -37,7 +38,10 @@ void requireUniqueIds(const std::vector<ImageSource>& sources, const std::vector
   std::set<std::string> seen(existing.begin(), existing.end());
   if (seen.size() != existing.size()) throw std::invalid_argument("the index itself has duplicate ids");
   for (const ImageSource& s : sources) {
-    if (s.id.empty()) throw std::invalid_argument("empty id for " + s.path);
+    if (const std::string p = referenceIdProblem(s.id); !p.empty())
+      throw std::invalid_argument(p + " (" + s.path + ")");
+    if (const std::string p = referenceNameProblem(s.name); !p.empty())
+      throw std::invalid_argument(p + " (" + s.path + ")");
     if (!seen.insert(s.id).second)
       throw std::invalid_argument("duplicate id \"" + s.id + "\" (" + s.path + "); ids must be unique");
   }

@@ -27,8 +27,8 @@ struct ImageSource {
 /// malformed CSV line (naming it) or duplicate ids (naming them), before any image is read.
 std::vector<ImageSource> listImages(const std::string& dir_or_csv);
 
-/// Throws std::invalid_argument naming the first id that occurs twice in `sources` or in
-/// `existing`.
+/// Throws std::invalid_argument naming the first id of `sources` that occurs twice (there or
+/// in `existing`), and the first id or name that cannot be stored (referenceIdProblem).
 void requireUniqueIds(const std::vector<ImageSource>& sources, const std::vector<std::string>& existing = {});
 
 /// Largest IndexBuildOptions::tilt_views.

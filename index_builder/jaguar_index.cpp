@@ -5,9 +5,11 @@
 #include <cstdio>
 #include <filesystem>
 #include <sstream>
+#include <unistd.h>
 
 #include "index_builder/builder.hpp"
 #include "index_builder/index_file.hpp"
+#include "index_builder/index_lock.hpp"
 #include "index_builder/progress.hpp"
 #include "pipeline/allocator.hpp"
 
@@ -19,6 +21,15 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 void logLine(const std::string& line) { std::fprintf(stderr, "jaguar-index: %s\n", line.c_str()); }
+
+// The writer's lock on `path` for this command (a running server that takes updates holds it).
+IndexLock takeLock(const std::string& path) {
+  IndexLock lock = IndexLock::acquire(path, "jaguar-index (pid " + std::to_string(::getpid()) + ")");
+  if (lock.removedTemporaries() > 0)
+    logLine("removed " + std::to_string(lock.removedTemporaries()) + " temporary files of an interrupted write of " +
+            path);
+  return lock;
+}
 
 std::string megabytes(uint64_t bytes) {
   std::ostringstream s;
@@ -180,6 +191,7 @@ int main(int argc, char** argv) {
     if (*cmd_info) return runInfo(info_path);
     if (*cmd_verify) return runVerify(verify_path);
     if (*cmd_vocab) {
+      const IndexLock lock = takeLock(vocab_path);
       const IndexFile f = IndexFile::open(vocab_path, /*verify_checksums=*/true, /*voting=*/false);
       IndexContents index = f.load(IndexFile::Descriptors::Borrowed);  // f lives until written
       ProgressBar bar("quantising");
@@ -200,6 +212,7 @@ int main(int argc, char** argv) {
       requireUniqueIds(sources);  // before any work
       if (sources.empty()) throw std::invalid_argument("no images in " + from);
       logLine(std::to_string(sources.size()) + " images from " + from + ", backend " + build.backend);
+      const IndexLock lock = takeLock(out);
       IndexBackend backend(build.backend, build.sift);
       ProgressBar bar("extracting");
       const IndexContents index = buildIndex(sources, build, backend, std::ref(bar), logLine);
@@ -212,6 +225,7 @@ int main(int argc, char** argv) {
       return index.references.empty() ? 1 : 0;
     }
     if (*cmd_add) {
+      const IndexLock lock = takeLock(add_path);
       const IndexFile f = IndexFile::open(add_path);
       IndexContents index = f.load(IndexFile::Descriptors::Borrowed);  // f lives until written
       std::vector<ImageSource> sources;
@@ -241,6 +255,7 @@ int main(int argc, char** argv) {
       return added == sources.size() ? 0 : 1;
     }
     if (*cmd_merge) {
+      const IndexLock lock = takeLock(merge_path);
       const IndexFile f = IndexFile::open(merge_path);
       IndexContents index = f.load(IndexFile::Descriptors::Borrowed);  // f lives until written
       std::vector<std::unique_ptr<IndexFile>> sources;                 // as do these
@@ -261,6 +276,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (*cmd_remove) {
+      const IndexLock lock = takeLock(remove_path);
       const IndexFile f = IndexFile::open(remove_path);
       IndexContents index = f.load(IndexFile::Descriptors::Borrowed);  // f lives until written
       removeReferences(index, remove_ids);

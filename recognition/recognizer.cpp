@@ -191,8 +191,8 @@ Recognition Recognizer::recognize(std::span<const uint8_t> encoded, const Recogn
   cv::Mat image;
   try {
     image = cv::imdecode(bytes, cv::IMREAD_COLOR);
-  } catch (const cv::Exception& e) {
-    throw std::invalid_argument(std::string("the image does not decode: ") + e.what());
+  } catch (const cv::Exception&) {  // its text names OpenCV's sources, not the client's problem
+    throw std::invalid_argument("the image does not decode (a damaged JPEG or PNG)");
   }
   if (image.empty())
     throw std::invalid_argument("the image does not decode (not a JPEG or PNG, or truncated)");

@@ -81,6 +81,11 @@ add_test(NAME tools.index_add_duplicate COMMAND ${JAGUAR_EXPECT_FAILURE} "duplic
 add_test(NAME tools.index_remove COMMAND jaguar-index remove ${JAGUAR_INDEX_TEST_DIR}/test.jgi frame)
 add_test(NAME tools.index_remove_unknown COMMAND ${JAGUAR_EXPECT_FAILURE} "no reference with id \"frame\""
   $<TARGET_FILE:jaguar-index> remove ${JAGUAR_INDEX_TEST_DIR}/test.jgi frame)
+# While another process holds the index's writer lock (flock(1) here, a server with updates in
+# use), an add that would succeed is refused, and the file is left as it was.
+add_test(NAME tools.index_add_while_locked COMMAND flock ${JAGUAR_INDEX_TEST_DIR}/.test.jgi.lock
+  ${JAGUAR_EXPECT_FAILURE} "test.jgi is being updated by another process: stop it first"
+  $<TARGET_FILE:jaguar-index> add ${JAGUAR_INDEX_TEST_DIR}/test.jgi ${JAGUAR_INDEX_TEST_DIR}/images/frame.png)
 add_test(NAME tools.index_add COMMAND jaguar-index add ${JAGUAR_INDEX_TEST_DIR}/test.jgi
   ${JAGUAR_INDEX_TEST_DIR}/images/frame.png)
 add_test(NAME tools.index_verify_after_updates COMMAND jaguar-index verify ${JAGUAR_INDEX_TEST_DIR}/test.jgi)
@@ -132,7 +137,9 @@ set_tests_properties(tools.index_info tools.index_verify tools.index_add_duplica
 set_tests_properties(tools.index_remove PROPERTIES FIXTURES_REQUIRED index_file
   DEPENDS "tools.index_info;tools.index_verify;tools.index_add_duplicate")
 set_tests_properties(tools.index_remove_unknown PROPERTIES FIXTURES_REQUIRED index_file DEPENDS tools.index_remove)
-set_tests_properties(tools.index_add PROPERTIES FIXTURES_REQUIRED index_file DEPENDS tools.index_remove_unknown
+set_tests_properties(tools.index_add_while_locked PROPERTIES FIXTURES_REQUIRED index_file
+  DEPENDS tools.index_remove_unknown ENVIRONMENT "${JAGUAR_TEST_ENV}")
+set_tests_properties(tools.index_add PROPERTIES FIXTURES_REQUIRED index_file DEPENDS tools.index_add_while_locked
   ENVIRONMENT "${JAGUAR_TEST_ENV}")
 set_tests_properties(tools.index_verify_after_updates PROPERTIES FIXTURES_REQUIRED index_file
   DEPENDS tools.index_add)

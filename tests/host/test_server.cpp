@@ -557,6 +557,7 @@ TEST_F(ServerUpdateTest, BadUpdatesGetTheirStatusAndChangeNothing) {
   } cases[] = {{"an id that exists", "cover2", png, "", 409, "exists"},
                {"an empty id", "", png, "", 400, "bad_id"},
                {"a control character in the id", "a\nb", png, "", 400, "bad_id"},
+               {"an id that is not UTF-8", "\xff\xfe", png, "", 400, "bad_id"},
                {"metadata that is not JSON", "x", png, "{not json", 400, "bad_metadata"},
                {"metadata over 64 KiB", "x", png, json({{"a", std::string(70000, 'a')}}).dump(), 413,
                 "metadata_too_large"},
@@ -579,8 +580,42 @@ TEST_F(ServerUpdateTest, BadUpdatesGetTheirStatusAndChangeNothing) {
   ASSERT_TRUE(res);
   EXPECT_EQ(res->status, 405);
   EXPECT_EQ(res->get_header_value("Allow"), "GET, DELETE");
+  // Bytes of a path that are not UTF-8: a JSON 404, nothing internal.
+  res = c.Get("/v1/images/%ff%fe");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 404) << res->body;
+  EXPECT_EQ(json::parse(res->body)["error"]["kind"], "not_found");
+  EXPECT_FALSE(res->has_header("EXCEPTION_WHAT"));
+  res = c.Get("/v1/images");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
+  EXPECT_EQ(json::parse(res->body)["images"].size(), size_t(kCovers));
   EXPECT_EQ(IndexFile::open(copy.string()).size(), size_t(kCovers));
   EXPECT_EQ(server->index()->size(), size_t(kCovers));
+}
+
+TEST_F(ServerUpdateTest, ASecondWriterOfTheIndexIsRefused) {
+  startWithToken();
+  ServerOptions o;
+  o.port = 0;
+  o.log_requests = false;
+  o.pipelines = 1;
+  o.warm_up = false;
+  o.admin_token = kToken;
+  try {
+    RecognitionServer second(served, nullptr, ExtractorPolicy::RequireSame, o);
+    FAIL() << "a second server took updates of " << copy;
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("is being updated by jaguar-server (pid"), std::string::npos) << e.what();
+  }
+  // jaguar-index add/remove/vocab take the same lock.
+  EXPECT_THROW(IndexLock::acquire(copy.string(), "jaguar-index"), std::runtime_error);
+  // A server without updates only reads (it keeps the file it mapped): it may run beside.
+  o.admin_token.clear();
+  RecognitionServer reader(served, nullptr, ExtractorPolicy::RequireSame, o);
+  server->stop();
+  server.reset();
+  EXPECT_TRUE(IndexLock::acquire(copy.string(), "jaguar-index").held());
 }
 
 // A loopback TCP connection without HTTP: for clients that stall.
