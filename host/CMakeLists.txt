@@ -1,9 +1,15 @@
-# The edge server: cpp-httplib for HTTP/1.1 with keep-alive, nlohmann/json for JSON (README).
+# The edge server. Its HTTP/1.1 transport is Boost.Beast on Boost.Asio (header-only, Debian
+# libboost-dev): event-driven, with parser limits and per-operation deadlines (README). JSON:
+# nlohmann/json. cpp-httplib stays for the HTTP clients (jaguar-client, jaguar-bench, tests).
 find_package(PkgConfig REQUIRED)
-pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)  # GLOBAL: jaguar-client links it too
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)  # GLOBAL: the clients link it
 find_package(nlohmann_json 3 CONFIG REQUIRED)
+find_package(Boost 1.74 REQUIRED)
+add_library(jaguar_http STATIC http.cpp)
+target_include_directories(jaguar_http PUBLIC "${PROJECT_SOURCE_DIR}")
+target_link_libraries(jaguar_http PUBLIC Boost::headers Threads::Threads)
 add_library(jaguar_host STATIC server.cpp answer_json.cpp image_check.cpp metrics.cpp)
-target_link_libraries(jaguar_host PUBLIC jaguar_recognition jaguar_index_builder PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+target_link_libraries(jaguar_host PUBLIC jaguar_http jaguar_recognition jaguar_index_builder nlohmann_json::nlohmann_json)
 
 add_executable(jaguar-server main.cpp)
 target_link_libraries(jaguar-server PRIVATE jaguar_host CLI11::CLI11)

@@ -65,12 +65,21 @@ int main(int argc, char** argv) {
   app.add_option("--max-pixels", o.max_pixels, "largest image (width x height) accepted")
       ->capture_default_str();
   app.add_option("--max-body-bytes", o.max_body_bytes, "largest request body")->capture_default_str();
-  app.add_option("--read-timeout", o.read_timeout_s, "seconds a client may take to send a request")
+  app.add_option("--read-timeout", o.read_timeout_s,
+                 "seconds a client may take to send a request's headers, and again its body (then 408)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  app.add_option("--idle-timeout", o.idle_timeout_s, "seconds an idle (keep-alive) connection stays open")
+  app.add_option("--idle-timeout", o.idle_timeout_s, "seconds a keep-alive connection waits for its next request")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  app.add_option("--max-connections", o.max_connections,
+                 "connections open at once (one more is answered 503); idle ones hold no thread")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1 << 20));
+  app.add_option("--shutdown-grace", o.shutdown_grace_s,
+                 "on SIGTERM/SIGINT, seconds the requests in flight get before connections are closed")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 3600));
   app.add_flag("--allow-other-extractor", allow_other,
                "accept the other SIFT implementation than the index was built with");
   std::string mode = modeName(o.recognize.shortlist.mode);

@@ -6,9 +6,6 @@
 #include "index_builder/builder.hpp"
 #include "index_builder/reference_id.hpp"
 
-// After Eigen: httplib.h pulls in <resolv.h>, whose _res macro breaks Eigen's headers.
-#include <httplib.h>
-#include <sys/socket.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -27,20 +24,21 @@ using Clock = std::chrono::steady_clock;
 constexpr int kListenBacklog = 1024;
 using nlohmann::json;
 
-void reply(httplib::Response& res, int status, const json& body) {
+void reply(http::Response& res, int status, const json& body) {
   res.status = status;
   // Text from the request (an id, a name) that is not UTF-8 is replaced (U+FFFD), not thrown.
-  res.set_content(body.dump(-1, ' ', false, json::error_handler_t::replace), "application/json");
+  res.body = body.dump(-1, ' ', false, json::error_handler_t::replace);
+  res.content_type = "application/json";
 }
 
-void error(httplib::Response& res, int status, const std::string& kind, const std::string& message) {
+void error(http::Response& res, int status, const std::string& kind, const std::string& message) {
   reply(res, status, {{"error", {{"kind", kind}, {"message", message}}}});
-  res.set_header("X-Error-Kind", kind);  // for the metrics (countRequest)
+  res.setHeader("X-Error-Kind", kind);  // for the metrics (countRequest)
 }
 
 // A failure of the server's own (not of the request): the client gets a 500 without the
 // internal text, the log gets the text.
-void internalError(httplib::Response& res, const std::string& where, const std::string& what) {
+void internalError(http::Response& res, const std::string& where, const std::string& what) {
   std::fprintf(stderr, "jaguar-server: error: %s: %s\n", where.c_str(), what.c_str());
   error(res, 500, "internal", "the server failed on this request (" + where + "); its log says why");
 }
@@ -56,6 +54,8 @@ void ServerOptions::check() const {
   if (max_pixels < 256) throw std::invalid_argument("max_pixels must be at least 256");
   if (read_timeout_s < 1) throw std::invalid_argument("read_timeout_s must be at least 1");
   if (idle_timeout_s < 1) throw std::invalid_argument("idle_timeout_s must be at least 1");
+  if (max_connections < 1) throw std::invalid_argument("max_connections must be at least 1");
+  if (shutdown_grace_s < 0) throw std::invalid_argument("shutdown_grace_s must be >= 0");
 }
 
 RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Context* context,
@@ -79,27 +79,29 @@ RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Con
   for (int i = 0; i < n; ++i)
     idle_.push_back(std::make_unique<Pipeline>(
         Pipeline{current_, std::make_unique<Recognizer>(*current_, context, policy)}));
-  http_ = std::make_unique<httplib::Server>();
-  // Threads: every pipeline busy plus the queue waiting plus a few for cheap requests.
-  const size_t threads = size_t(n + options_.queue + 4);
-  http_->new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
-  http_->set_payload_max_length(options_.max_body_bytes);
-  http_->set_read_timeout(options_.read_timeout_s, 0);
-  http_->set_write_timeout(options_.read_timeout_s, 0);
-  http_->set_keep_alive_max_count(1000);
-  http_->set_keep_alive_timeout(options_.idle_timeout_s);
-  // Headers and body go out in separate writes: without this, Nagle's algorithm holds the body
-  // for the client's delayed ACK (~40 ms a response on Linux loopback, measured).
-  http_->set_tcp_nodelay(true);
-  // The listening socket: SO_REUSEADDR (a restart binds at once) but not the library's
-  // SO_REUSEPORT, with which a second server bound the same port and took half its
-  // connections; kept to widen its backlog in start().
-  http_->set_socket_options([this](socket_t sock) {
-    int yes = 1;
-    ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
-    listen_socket_ = sock;
-  });
   routes();
+  http::Limits limits;
+  limits.max_body_bytes = options_.max_body_bytes;
+  limits.header_timeout_s = limits.body_timeout_s = options_.read_timeout_s;
+  limits.idle_timeout_s = options_.idle_timeout_s;
+  limits.write_timeout_s = options_.read_timeout_s;
+  limits.max_connections = options_.max_connections;
+  // Workers: every pipeline busy plus the queue waiting plus a few for cheap requests (more
+  // would wait in the pool's queue, where the pipelines' queue answers 503 first).
+  http_ = std::make_unique<http::Server>(
+      limits, size_t(n + options_.queue + 4),
+      [this](const http::Request& req, http::Response& res) {
+        http::Request routed = req;
+        try {
+          router_.dispatch(routed, res);
+        } catch (const std::exception& e) {
+          res = http::Response();
+          internalError(res, req.method + " " + req.path, e.what());
+        }
+      },
+      [this](const http::Request& req, const http::Response& res) {
+        metrics_.countRequest(req.path, res.status, res.header("X-Error-Kind"));
+      });
 }
 
 RecognitionServer::~RecognitionServer() { stop(); }
@@ -172,7 +174,7 @@ bool sameSecret(const std::string& a, const std::string& b) {
 
 }  // namespace
 
-bool RecognitionServer::servingYet(httplib::Response& res) {
+bool RecognitionServer::servingYet(http::Response& res) {
   if (ready_) return true;
   std::string failed;
   {
@@ -183,7 +185,7 @@ bool RecognitionServer::servingYet(httplib::Response& res) {
     error(res, 503, "warm_up_failed", "the server could not make its kernels: " + failed);
     return false;
   }
-  res.set_header("Retry-After", "1");
+  res.setHeader("Retry-After", "1");
   const int done = warm_done_.load(), total = warm_total_.load();
   error(res, 503, "warming_up",
         "the server is making its kernels (warm-up" +
@@ -192,15 +194,15 @@ bool RecognitionServer::servingYet(httplib::Response& res) {
   return false;
 }
 
-void RecognitionServer::recognize(const httplib::Request& req, httplib::Response& res) {
+void RecognitionServer::recognize(const http::Request& req, http::Response& res) {
   const auto t0 = Clock::now();
   const uint64_t id = next_request_++;
-  res.set_header("X-Request-Id", std::to_string(id));
+  res.setHeader("X-Request-Id", std::to_string(id));
   RecognizeOptions o = options_.recognize;
   try {
-    if (req.has_param("mode")) o.shortlist.mode = parseMode(req.get_param_value("mode"));
-    if (req.has_param("k")) o.shortlist.k = std::stoi(req.get_param_value("k"));
-    if (req.has_param("min_inliers")) o.verify.min_inliers = std::stoi(req.get_param_value("min_inliers"));
+    if (req.hasParam("mode")) o.shortlist.mode = parseMode(req.param("mode"));
+    if (req.hasParam("k")) o.shortlist.k = std::stoi(req.param("k"));
+    if (req.hasParam("min_inliers")) o.verify.min_inliers = std::stoi(req.param("min_inliers"));
     o.check();
   } catch (const std::exception& e) {
     return error(res, 400, "bad_option", std::string("mode / k / min_inliers: ") + e.what());
@@ -213,7 +215,7 @@ void RecognitionServer::recognize(const httplib::Request& req, httplib::Response
     bool overloaded = false;
     Lease pipeline = acquire(overloaded);
     if (overloaded) {
-      res.set_header("Retry-After", "1");
+      res.setHeader("Retry-After", "1");
       return error(res, 503, "overloaded", "every pipeline is busy and the queue is full; retry shortly");
     }
     const Recognition r = pipeline->recognizer->recognize(body, o);
@@ -230,16 +232,16 @@ void RecognitionServer::recognize(const httplib::Request& req, httplib::Response
                  msSince(t0));
 }
 
-bool RecognitionServer::authorised(const httplib::Request& req, httplib::Response& res) const {
+bool RecognitionServer::authorised(const http::Request& req, http::Response& res) const {
   if (options_.admin_token.empty()) {
     error(res, 403, "updates_disabled",
           "this server takes no updates: start it with --token-file FILE or JAGUAR_ADMIN_TOKEN set");
     return false;
   }
-  const std::string header = req.get_header_value("Authorization");
+  const std::string header = req.header("Authorization");
   const std::string prefix = "Bearer ";
   if (header.rfind(prefix, 0) != 0 || !sameSecret(header.substr(prefix.size()), options_.admin_token)) {
-    res.set_header("WWW-Authenticate", "Bearer");
+    res.setHeader("WWW-Authenticate", "Bearer");
     error(res, 401, "unauthorized",
           header.empty() ? "updates need the header Authorization: Bearer <token>" : "wrong token");
     return false;
@@ -256,23 +258,30 @@ void RecognitionServer::publish(const IndexContents& contents) {
   current_ = std::move(fresh);
 }
 
-void RecognitionServer::addImage(const httplib::Request& req, httplib::Response& res) {
+void RecognitionServer::addImage(const http::Request& req, http::Response& res) {
   if (!authorised(req, res)) return;
-  if (!req.is_multipart_form_data() || !req.has_file("image") || !req.has_file("id"))
+  const std::optional<std::vector<http::FormPart>> form = http::parseMultipart(req.header("Content-Type"), req.body);
+  const auto field = [&](const char* name) -> const http::FormPart* {
+    if (form)
+      for (const http::FormPart& p : *form)
+        if (p.name == name) return &p;
+    return nullptr;
+  };
+  if (!form || !field("image") || !field("id"))
     return error(res, 400, "bad_form",
                  "send multipart/form-data with the fields image (JPEG or PNG), id, and optionally name and "
                  "metadata (JSON), e.g. curl -F image=@cover.jpg -F id=cover-1 -F name='A title' "
                  "-F 'metadata={\"price\": 3}'");
-  const std::string image = req.get_file_value("image").content;
-  const std::string id = req.get_file_value("id").content;
-  const std::string name = req.has_file("name") ? req.get_file_value("name").content : id;
+  const std::string& image = field("image")->content;
+  const std::string id = field("id")->content;
+  const std::string name = field("name") ? field("name")->content : id;
   if (const std::string problem = referenceIdProblem(id); !problem.empty())
     return error(res, 400, "bad_id", problem);
   if (const std::string problem = referenceNameProblem(name); !problem.empty())
     return error(res, 400, "bad_name", problem);
   std::string metadata;
-  if (req.has_file("metadata")) {
-    const std::string& text = req.get_file_value("metadata").content;
+  if (const http::FormPart* meta = field("metadata")) {
+    const std::string& text = meta->content;
     if (text.size() > kMaxMetadataBytes)
       return error(res, 413, "metadata_too_large",
                    "metadata of " + std::to_string(text.size()) + " bytes; at most " +
@@ -298,7 +307,7 @@ void RecognitionServer::addImage(const httplib::Request& req, httplib::Response&
     return internalError(res, "waiting for a pipeline", e.what());
   }
   if (overloaded) {
-    res.set_header("Retry-After", "1");
+    res.setHeader("Retry-After", "1");
     return error(res, 503, "overloaded", "every pipeline is busy and the queue is full; retry shortly");
   }
   ReferenceEntry entry;
@@ -325,16 +334,16 @@ void RecognitionServer::addImage(const httplib::Request& req, httplib::Response&
   }
   const std::shared_ptr<const IndexFile> now = index();
   const int64_t row = now->find(id);
-  res.set_header("Location", "/v1/images/" + id);
+  res.setHeader("Location", "/v1/images/" + id);
   reply(res, 201, {{"image", referenceJson(now->reference(size_t(row)))}, {"references", now->size()}});
   if (options_.log_requests)
     std::fprintf(stderr, "added reference %s (%zu features); %zu references\n", id.c_str(),
                  now->keypoints(size_t(row)).size(), now->size());
 }
 
-void RecognitionServer::removeImage(const httplib::Request& req, httplib::Response& res) {
+void RecognitionServer::removeImage(const http::Request& req, http::Response& res) {
   if (!authorised(req, res)) return;
-  const std::string id = req.matches[1];
+  const std::string id = req.path_rest;
   std::lock_guard update(update_mutex_);
   const std::shared_ptr<const IndexFile> base = index();
   if (base->find(id) < 0) return error(res, 404, "not_found", "no reference with id \"" + id + "\"");
@@ -351,29 +360,29 @@ void RecognitionServer::removeImage(const httplib::Request& req, httplib::Respon
 }
 
 void RecognitionServer::routes() {
-  httplib::Server& s = *http_;
-  s.Post("/v1/recognize",
-         [this](const httplib::Request& req, httplib::Response& res) { recognize(req, res); });
-  s.Get("/v1/images", [this](const httplib::Request&, httplib::Response& res) {
+  http::Router& r = router_;
+  using Req = const http::Request&;
+  using Res = http::Response&;
+  r.add("POST", "/v1/recognize", [this](Req req, Res res) { recognize(req, res); });
+  r.add("GET", "/v1/images", [this](Req, Res res) {
     const auto index = this->index();
     json list = json::array();
     for (size_t i = 0; i < index->size(); ++i) list.push_back(referenceJson(index->reference(i)));
     reply(res, 200, {{"images", list}});
   });
-  s.Post("/v1/images", [this](const httplib::Request& req, httplib::Response& res) { addImage(req, res); });
-  s.Get(R"(/v1/images/(.+))", [this](const httplib::Request& req, httplib::Response& res) {
+  r.add("POST", "/v1/images", [this](Req req, Res res) { addImage(req, res); });
+  r.addPrefix("GET", "/v1/images/", [this](Req req, Res res) {
     const auto index = this->index();
-    const int64_t row = index->find(req.matches[1]);
-    if (row < 0)
-      return error(res, 404, "not_found", "no reference with id \"" + std::string(req.matches[1]) + "\"");
+    const int64_t row = index->find(req.path_rest);
+    if (row < 0) return error(res, 404, "not_found", "no reference with id \"" + req.path_rest + "\"");
     reply(res, 200, referenceJson(index->reference(size_t(row))));
   });
-  s.Delete(R"(/v1/images/(.+))",
-           [this](const httplib::Request& req, httplib::Response& res) { removeImage(req, res); });
-  s.Get("/metrics", [this](const httplib::Request&, httplib::Response& res) {
-    res.set_content(metricsText(), "text/plain; version=0.0.4");
+  r.addPrefix("DELETE", "/v1/images/", [this](Req req, Res res) { removeImage(req, res); });
+  r.add("GET", "/metrics", [this](Req, Res res) {
+    res.body = metricsText();
+    res.content_type = "text/plain; version=0.0.4";
   });
-  s.Get("/healthz", [this](const httplib::Request&, httplib::Response& res) {
+  r.add("GET", "/healthz", [this](Req, Res res) {
     reply(res, 200,
           {{"status", "ok"},
            {"ready", ready()},
@@ -382,7 +391,7 @@ void RecognitionServer::routes() {
            {"updates", !options_.admin_token.empty()}});
   });
   // Readiness (for load balancers and scripts): 503 with the reason until warm, then 200.
-  s.Get("/readyz", [this](const httplib::Request&, httplib::Response& res) {
+  r.add("GET", "/readyz", [this](Req, Res res) {
     const uint64_t created = context_ ? context_->pipelinesCreated() : 0;
     if (ready()) {
       reply(res, 200, {{"status", "ready"}, {"warm_up_s", warmUpSeconds()}, {"pipelines_created", created}});
@@ -393,7 +402,7 @@ void RecognitionServer::routes() {
       std::lock_guard lock(ready_mutex_);
       failed = warm_error_;
     }
-    res.set_header("Retry-After", "1");
+    res.setHeader("Retry-After", "1");
     reply(res, 503,
           {{"status", failed.empty() ? "warming_up" : "warm_up_failed"},
            {"reason", failed.empty() ? "making and running every kernel recognitions can use" : failed},
@@ -401,52 +410,8 @@ void RecognitionServer::routes() {
            {"steps", warm_total_.load()},
            {"pipelines_created", created}});
   });
-  // Known paths with another method: 405 naming the allowed one.
-  auto wrong = [](const char* allowed) {
-    return [allowed](const httplib::Request& req, httplib::Response& res) {
-      res.set_header("Allow", allowed);
-      error(res, 405, "method_not_allowed", req.method + " " + req.path + ": use " + allowed);
-    };
-  };
-  s.Get("/v1/recognize", wrong("POST"));
-  s.Put("/v1/recognize", wrong("POST"));
-  s.Delete("/v1/recognize", wrong("POST"));
-  for (const char* p : {"/healthz", "/readyz", "/metrics"}) {
-    s.Post(p, wrong("GET"));
-    s.Put(p, wrong("GET"));
-    s.Delete(p, wrong("GET"));
-  }
-  s.Put("/v1/images", wrong("GET, POST"));
-  s.Delete("/v1/images", wrong("GET, POST"));
-  s.Put(R"(/v1/images/(.+))", wrong("GET, DELETE"));
-  s.Post(R"(/v1/images/(.+))", wrong("GET, DELETE"));
-  // An exception no handler caught: a JSON 500 without its text (the library's default puts the
-  // text in an EXCEPTION_WHAT header).
-  s.set_exception_handler([](const httplib::Request& req, httplib::Response& res, std::exception_ptr ep) {
-    std::string what = "unknown exception";
-    try {
-      if (ep) std::rethrow_exception(ep);
-    } catch (const std::exception& e) {
-      what = e.what();
-    } catch (...) {
-    }
-    internalError(res, req.method + " " + req.path, what);
-  });
-  s.set_logger([this](const httplib::Request& req, const httplib::Response& res) {
-    metrics_.countRequest(req.path, res.status, res.get_header_value("X-Error-Kind"));
-  });
-  // Everything else (unknown paths, oversize bodies) as a JSON error.
-  s.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
-    if (!res.body.empty()) return;
-    if (res.status == 404) return error(res, 404, "not_found", "no such path: " + req.path);
-    if (res.status == 413 && req.get_header_value("Content-Type") == "application/x-www-form-urlencoded")
-      return error(res, 413, "body_too_large",
-                   "a form-encoded body is limited to 8 KiB: send the image with Content-Type: image/jpeg or "
-                   "image/png (curl: -H 'Content-Type: image/jpeg')");
-    if (res.status == 413)
-      return error(res, 413, "body_too_large", "the request body is over the size limit");
-    error(res, res.status, "http", "HTTP error " + std::to_string(res.status));
-  });
+  // Unknown paths are a JSON 404, known ones with another method a 405 naming the allowed
+  // ones (http::Router).
 }
 
 std::string RecognitionServer::metricsText() {
@@ -462,25 +427,8 @@ std::string RecognitionServer::metricsText() {
 }
 
 void RecognitionServer::start() {
-  if (options_.port == 0) {
-    port_ = http_->bind_to_any_port(options_.host.c_str());
-  } else {
-    port_ = http_->bind_to_port(options_.host.c_str(), options_.port) ? options_.port : -1;
-  }
-  if (port_ <= 0)
-    throw std::runtime_error("cannot listen on " + options_.host + ":" + std::to_string(options_.port) +
-                             " (in use, or not an address of this machine)");
-  // The library listens with a backlog of 5: connections arriving while the accept loop waits
-  // for a core (many phones at once, a busy machine) were reset. Listening again sets it.
-  if (listen_socket_ >= 0) ::listen(listen_socket_, kListenBacklog);
-  auto ended = std::make_shared<std::atomic<bool>>(false);
-  thread_ = std::thread([this, ended] {
-    http_->listen_after_bind();
-    *ended = true;
-  });
-  // The socket already listens (connections queue); wait until the loop accepts them.
-  while (!http_->is_running() && !*ended) std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  if (*ended) throw std::runtime_error("the HTTP server stopped at once on port " + std::to_string(port_));
+  port_ = http_->listen(options_.host, options_.port, kListenBacklog);
+  http_->start();
   started_ = Clock::now();
   if (!options_.warm_up) {
     ready_ = true;
@@ -559,8 +507,8 @@ void RecognitionServer::stop() {
   }
   ready_changed_.notify_all();
   if (warm_thread_.joinable()) warm_thread_.join();  // the warm-up ends at its next step
-  http_->stop();  // stops accepting; the thread pool finishes the requests in flight
-  if (thread_.joinable()) thread_.join();
+  // Stops accepting; requests in flight get the grace period, then connections close.
+  http_->stop(std::chrono::seconds(options_.shutdown_grace_s));
 }
 
 }  // namespace jaguar

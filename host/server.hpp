@@ -1,4 +1,5 @@
-// The edge server: HTTP/1.1 (cpp-httplib) in front of a pool of recognition pipelines.
+// The edge server: HTTP/1.1 (host/http.hpp, on Boost.Beast) in front of a pool of recognition
+// pipelines.
 #pragma once
 
 #include <atomic>
@@ -11,17 +12,12 @@
 #include <thread>
 #include <vector>
 
+#include "host/http.hpp"
 #include "host/metrics.hpp"
 #include "index_builder/index_file.hpp"
 #include "index_builder/index_lock.hpp"
 #include "recognition/recognizer.hpp"
 #include "runtime/context.hpp"
-
-namespace httplib {
-class Server;
-struct Request;
-struct Response;
-}  // namespace httplib
 
 namespace jaguar {
 
@@ -33,15 +29,20 @@ struct ServerOptions {
   int pipelines = 0;
   /// Requests that may wait for a pipeline; one more is answered 503 with Retry-After.
   int queue = 16;
-  /// Largest request body (bytes): more is 413.
+  /// Largest request body (bytes), counted as it arrives (chunked too): more is 413.
   size_t max_body_bytes = 8u << 20;
   /// Largest image (width x height) a header may announce: more is 422, before decoding.
   int64_t max_pixels = 4096ll * 4096;
-  /// Seconds a client may take to send a request once it has begun.
+  /// Seconds a client may take to send a request's headers (from the connection's opening),
+  /// and again its body: a client that drips bytes is answered 408 and closed.
   int read_timeout_s = 10;
-  /// Seconds a connection may sit idle (before its first request, or between keep-alive
-  /// requests) before it is closed: each open connection holds a server thread.
+  /// Seconds a keep-alive connection may wait for its next request.
   int idle_timeout_s = 5;
+  /// Connections open at once; one more is answered 503 and closed. Open connections cost a
+  /// few kilobytes each (no thread), so slow and idle clients do not hold recognition up.
+  int max_connections = 512;
+  /// On stop(), seconds the requests in flight get before their connections are closed.
+  int shutdown_grace_s = 10;
   /// Log one line per request on stderr.
   bool log_requests = true;
   /// Bearer token that POST /v1/images and DELETE /v1/images/{id} require (401 without it);
@@ -118,21 +119,20 @@ class RecognitionServer {
   /// Makes every pipeline warm (all at once, sharing the work), then ready.
   void warmUp();
   /// False (with a 503 set) while warming up.
-  bool servingYet(httplib::Response& res);
-  void recognize(const httplib::Request& req, httplib::Response& res);
-  bool authorised(const httplib::Request& req, httplib::Response& res) const;
-  void addImage(const httplib::Request& req, httplib::Response& res);
-  void removeImage(const httplib::Request& req, httplib::Response& res);
+  bool servingYet(http::Response& res);
+  void recognize(const http::Request& req, http::Response& res);
+  bool authorised(const http::Request& req, http::Response& res) const;
+  void addImage(const http::Request& req, http::Response& res);
+  void removeImage(const http::Request& req, http::Response& res);
   /// Writes `contents` over the index file and makes the new file current.
   void publish(const IndexContents& contents);
 
   Context* context_;
   ServerOptions options_;
   IndexLock writer_lock_;  // held when updates are on
-  std::unique_ptr<httplib::Server> http_;
-  std::thread thread_;
+  http::Router router_;
+  std::unique_ptr<http::Server> http_;
   int port_ = 0;
-  int listen_socket_ = -1;  // set while binding (the socket options' callback)
 
   mutable std::mutex mutex_;
   std::condition_variable available_;

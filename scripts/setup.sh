@@ -19,8 +19,8 @@ PACKAGES=(
   libopencv-contrib-dev fonts-dejavu-core fonts-dejavu-extra
   # command-line parsing for every program (--help, typed options, clear errors)
   libcli11-dev
-  # the server: HTTP/1.1 with keep-alive, and JSON
-  libcpp-httplib-dev nlohmann-json3-dev
+  # the server's HTTP/1.1 (Boost.Beast on Asio), the clients' (cpp-httplib), and JSON
+  libboost-dev libcpp-httplib-dev nlohmann-json3-dev
   # tests (VLFeat: the reference our GMM and Fisher vectors are compared with)
   libgtest-dev googletest libvlfeat-dev
 )

@@ -27,7 +27,7 @@ file(GLOB JAGUAR_INDEX_BUILDER_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_S
 jaguar_add_test_suite(jaguar_index_builder_tests SOURCES ${JAGUAR_INDEX_BUILDER_TEST_SOURCES}
   LIBS jaguar_index_builder jaguar_synth VLFeat::vl)
 file(GLOB JAGUAR_HOST_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/host/test_*.cpp")
-jaguar_add_test_suite(jaguar_host_tests SOURCES ${JAGUAR_HOST_TEST_SOURCES} LIBS jaguar_host jaguar_synth)
+jaguar_add_test_suite(jaguar_host_tests SOURCES ${JAGUAR_HOST_TEST_SOURCES} LIBS jaguar_host jaguar_synth PkgConfig::HTTPLIB)
 add_subdirectory(synth)
 file(GLOB JAGUAR_TOOLS_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/tools/test_*.cpp")
 jaguar_add_test_suite(jaguar_tools_tests SOURCES ${JAGUAR_TOOLS_TEST_SOURCES}

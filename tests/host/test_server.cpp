@@ -259,10 +259,15 @@ TEST_F(ServerTest, BadInputsGetTheirStatusAndTheServerGoesOn) {
   res = c.Post("/v1/recognize?k=0", jpeg, "image/jpeg");
   ASSERT_TRUE(res);
   EXPECT_EQ(res->status, 400);
+  // The body is sniffed, whatever its Content-Type says: curl --data-binary @photo.jpg sends
+  // application/x-www-form-urlencoded.
   res = c.Post("/v1/recognize", std::string(20000, 'x'), "application/x-www-form-urlencoded");
   ASSERT_TRUE(res);
-  EXPECT_EQ(res->status, 413);
-  EXPECT_NE(res->body.find("Content-Type: image/jpeg"), std::string::npos) << res->body;
+  EXPECT_EQ(res->status, 400);
+  EXPECT_EQ(json::parse(res->body)["error"]["kind"], "not_an_image") << res->body;
+  res = c.Post("/v1/recognize", jpeg, "application/x-www-form-urlencoded");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(json::parse(res->body)["match"]["id"], "cover0") << res->body;
   // Still answering, and recognising.
   res = c.Get("/healthz");
   ASSERT_TRUE(res);
