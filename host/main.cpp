@@ -62,6 +62,9 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(0, 64));
   app.add_option("--queue", o.queue, "requests waiting for a pipeline before 503")->capture_default_str();
+  app.add_option("--queue-timeout", o.queue_timeout_s, "seconds a request may wait for a pipeline before 503")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 3600));
   app.add_option("--max-pixels", o.max_pixels, "largest image (width x height) accepted")
       ->capture_default_str();
   app.add_option("--max-body-bytes", o.max_body_bytes, "largest request body")->capture_default_str();

@@ -56,6 +56,7 @@ void ServerOptions::check() const {
   if (idle_timeout_s < 1) throw std::invalid_argument("idle_timeout_s must be at least 1");
   if (max_connections < 1) throw std::invalid_argument("max_connections must be at least 1");
   if (shutdown_grace_s < 0) throw std::invalid_argument("shutdown_grace_s must be >= 0");
+  if (queue_timeout_s < 1) throw std::invalid_argument("queue_timeout_s must be at least 1");
 }
 
 RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Context* context,
@@ -123,8 +124,13 @@ RecognitionServer::Lease RecognitionServer::acquire(bool& overloaded) {
         return p;
       }
       ++waiting_;
-      available_.wait(lock, [&] { return !idle_.empty(); });
+      const bool got = available_.wait_for(lock, std::chrono::seconds(options_.queue_timeout_s),
+                                           [&] { return !idle_.empty(); });
       --waiting_;
+      if (!got) {  // waited its deadline in the queue: answered as overload
+        overloaded = true;
+        return p;
+      }
     }
     p.reset(idle_.back().release());
     idle_.pop_back();

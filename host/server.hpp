@@ -29,6 +29,9 @@ struct ServerOptions {
   int pipelines = 0;
   /// Requests that may wait for a pipeline; one more is answered 503 with Retry-After.
   int queue = 16;
+  /// Seconds a request may wait in that queue before it too is answered 503. (The work itself
+  /// is bounded by the frame's size: frames are downscaled to max_frame_pixels before SIFT.)
+  int queue_timeout_s = 10;
   /// Largest request body (bytes), counted as it arrives (chunked too): more is 413.
   size_t max_body_bytes = 8u << 20;
   /// Largest image (width x height) a header may announce: more is 422, before decoding.
@@ -113,7 +116,7 @@ class RecognitionServer {
 
  private:
   /// An idle pipeline switched to the current index; empty with `overloaded` when every one is
-  /// busy and the queue is full.
+  /// busy and the queue is full, or the wait passed queue_timeout_s.
   Lease acquire(bool& overloaded);
   void routes();
   /// Makes every pipeline warm (all at once, sharing the work), then ready.

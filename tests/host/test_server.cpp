@@ -404,6 +404,26 @@ TEST_F(ServerTest, AFullQueueAnswers503WithRetryAfter) {
   EXPECT_EQ(after->status, 200);
 }
 
+// A request waits in the queue at most queue_timeout_s, then it too is answered 503.
+TEST_F(ServerTest, AQueuedRequestWaitsAtMostItsDeadline) {
+  ServerOptions o;
+  o.pipelines = 1;
+  o.queue = 4;
+  o.queue_timeout_s = 1;
+  start(o);
+  std::optional<RecognitionServer::Hold> hold = server->holdPipelines();
+  httplib::Client c = client();
+  const auto t = std::chrono::steady_clock::now();
+  const auto res = post(c, photo(kFirstSeed + 1, 5).first);
+  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 503);
+  EXPECT_EQ(json::parse(res->body)["error"]["kind"], "overloaded");
+  EXPECT_GE(waited, 0.9);
+  EXPECT_LT(waited, 10.0);
+  hold.reset();
+}
+
 // A second server cannot take a port in use (the library's SO_REUSEPORT would have let it,
 // and taken half the first one's connections).
 TEST_F(ServerTest, ASecondServerOnTheSamePortIsRefused) {
