@@ -52,6 +52,7 @@ add_subdirectory(retrieval)
 add_subdirectory(recognition)
 add_subdirectory(index_builder)
 add_subdirectory(host)
+add_subdirectory(fuzz)
 add_subdirectory(tools)
 
 if(JAGUAR_BUILD_TESTS)

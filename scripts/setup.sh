@@ -21,8 +21,9 @@ PACKAGES=(
   libcli11-dev
   # the server's HTTP/1.1 (Boost.Beast on Asio), the clients' (cpp-httplib), and JSON
   libboost-dev libcpp-httplib-dev nlohmann-json3-dev
-  # tests (VLFeat: the reference our GMM and Fisher vectors are compared with)
-  libgtest-dev googletest libvlfeat-dev
+  # tests (VLFeat: the reference our GMM and Fisher vectors are compared with; clang's
+  # libFuzzer and sanitizers for the request path's fuzz target, scripts/fuzz.sh)
+  libgtest-dev googletest libvlfeat-dev clang libclang-rt-dev
 )
 
 SUDO=""

@@ -6,4 +6,6 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 bash scripts/build.sh
 ./build/tools/jaguar-info --list-devices
-cd build && ctest --output-on-failure --parallel "$(nproc)" --timeout 600
+(cd build && ctest --output-on-failure --parallel "$(nproc)" --timeout 600)
+# The request path under libFuzzer with sanitizers, bounded (a longer run: docs/performance.md).
+bash scripts/fuzz.sh 60

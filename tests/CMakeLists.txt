@@ -184,3 +184,8 @@ set_tests_properties(tools.eval_unknown_label PROPERTIES FIXTURES_REQUIRED "synt
 # Evaluation programs read ../shared/data, which tests never need: only the error path here.
 add_test(NAME tools.eval_features_without_data COMMAND ${JAGUAR_EXPECT_FAILURE} "no folder /nonexistent/homography"
   $<TARGET_FILE:jaguar-eval-features> --data /nonexistent/homography)
+
+# The fuzz target's committed corpus, replayed with this build's compiler (scripts/fuzz.sh runs
+# libFuzzer itself on it, with sanitizers).
+add_test(NAME fuzz.replay_corpus COMMAND ${JAGUAR_EXPECT_SUCCESS} "inputs ran"
+  $<TARGET_FILE:jaguar-fuzz-replay> ${PROJECT_SOURCE_DIR}/fuzz/corpus/request)

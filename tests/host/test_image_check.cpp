@@ -1,0 +1,40 @@
+#include <gtest/gtest.h>
+
+#include <string>
+#include <vector>
+
+#include "host/image_check.hpp"
+
+namespace jaguar {
+namespace {
+
+std::vector<uint8_t> bytes(const std::string& s) { return {s.begin(), s.end()}; }
+
+// A PNG signature and IHDR chunk announcing width x height, then an IEND chunk.
+std::vector<uint8_t> pngHeader(uint32_t width, uint32_t height) {
+  std::string s = "\x89PNG\r\n\x1a\n";
+  s += std::string("\0\0\0\x0dIHDR", 8);
+  for (uint32_t v : {width, height})
+    for (int shift = 24; shift >= 0; shift -= 8) s.push_back(char((v >> shift) & 0xFF));
+  s += std::string("\x08\x02\0\0\0", 5) + "crc!" + std::string("\0\0\0\0IEND\xae\x42\x60\x82", 12);
+  return bytes(s);
+}
+
+TEST(ImageCheckTest, SizesAreReadFromTheHeaderAndBounded) {
+  int64_t w = 0, h = 0;
+  ASSERT_TRUE(imageDimensions(pngHeader(640, 480), w, h));
+  EXPECT_EQ(w, 640);
+  EXPECT_EQ(h, 480);
+  EXPECT_FALSE(checkImageBody(pngHeader(640, 480), 640 * 480));
+  EXPECT_EQ(checkImageBody(pngHeader(641, 480), 640 * 480).kind, "too_many_pixels");
+  EXPECT_EQ(checkImageBody(pngHeader(0, 480), 640 * 480).kind, "too_many_pixels");
+  // Found by the fuzz target: 2^32 - 1 squared overflowed the product (undefined behaviour).
+  const ImageProblem huge = checkImageBody(pngHeader(0xFFFFFFFFu, 0xFFFFFFFFu), 4096ll * 4096);
+  EXPECT_EQ(huge.status, 422);
+  EXPECT_EQ(huge.kind, "too_many_pixels");
+  EXPECT_EQ(checkImageBody(bytes(""), 100).kind, "empty_body");
+  EXPECT_EQ(checkImageBody(bytes("GIF89a...."), 100).kind, "not_an_image");
+}
+
+}  // namespace
+}  // namespace jaguar
