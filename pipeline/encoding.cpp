@@ -136,7 +136,10 @@ void requireCompatible(const FeatureSettings& trained, const FeatureSettings& us
   if (trained.extractor != used.extractor && policy != ExtractorPolicy::AllowOther)
     throw std::invalid_argument(
         "the encoding model was trained on descriptors of " + trained.extractor + " but these come from " +
-        used.extractor + "; allow it explicitly (ExtractorPolicy::AllowOther) or use " + trained.extractor);
+        used.extractor + "; pass --allow-other-extractor (the two SIFTs' descriptors are interchangeable) or " +
+        (trained.extractor == "vulkan-sift"   ? std::string("--backend vulkan")
+         : trained.extractor == "opencv-sift" ? std::string("--backend cpu")
+                                              : "the extractor " + trained.extractor));
 }
 
 // ---------------------------------------------------------------------------------------
