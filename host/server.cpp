@@ -36,6 +36,13 @@ void error(http::Response& res, int status, const std::string& kind, const std::
   res.setHeader("X-Error-Kind", kind);  // for the metrics (countRequest)
 }
 
+// An update that could not be written (a full disk, permissions): the index is unchanged; the
+// reason, which names the server's files, goes to the log only.
+void updateFailed(http::Response& res, const std::string& what) {
+  std::fprintf(stderr, "jaguar-server: error: an index update failed: %s\n", what.c_str());
+  error(res, 500, "index_update_failed", "the index is unchanged; the server's log says why");
+}
+
 // A failure of the server's own (not of the request): the client gets a 500 without the
 // internal text, the log gets the text.
 void internalError(http::Response& res, const std::string& where, const std::string& what) {
@@ -336,7 +343,7 @@ void RecognitionServer::addImage(const http::Request& req, http::Response& res) 
     pipeline.reset();  // rewriting the file needs no pipeline
     publish(contents);
   } catch (const std::exception& e) {
-    return error(res, 500, "index_update_failed", std::string("the index is unchanged: ") + e.what());
+    return updateFailed(res, e.what());
   }
   const std::shared_ptr<const IndexFile> now = index();
   const int64_t row = now->find(id);
@@ -358,7 +365,7 @@ void RecognitionServer::removeImage(const http::Request& req, http::Response& re
     removeReferences(contents, {id});
     publish(contents);
   } catch (const std::exception& e) {
-    return error(res, 500, "index_update_failed", std::string("the index is unchanged: ") + e.what());
+    return updateFailed(res, e.what());
   }
   const size_t left = index()->size();
   reply(res, 200, {{"removed", id}, {"references", left}});
