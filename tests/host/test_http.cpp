@@ -1,10 +1,6 @@
 // The transport (host/http.hpp) on loopback with a trivial handler: framing refusals, limits
 // counted as bytes arrive, deadlines, the connection cap, pipelining and the shutdown grace.
 #include <gtest/gtest.h>
-#include <netinet/in.h>
-#include <poll.h>
-#include <sys/socket.h>
-#include <unistd.h>
 
 #include <atomic>
 #include <chrono>
@@ -14,76 +10,15 @@
 #include <vector>
 
 #include "host/http.hpp"
+#include "tests/support/raw_connection.hpp"
 
 namespace jaguar::http {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+using test::Raw;
 
 double secondsSince(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
-
-// A loopback TCP connection speaking raw bytes.
-class Raw {
- public:
-  explicit Raw(int port) : fd_(::socket(AF_INET, SOCK_STREAM, 0)) {
-    sockaddr_in a{};
-    a.sin_family = AF_INET;
-    a.sin_port = htons(uint16_t(port));
-    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    connected_ = ::connect(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
-  }
-  ~Raw() { ::close(fd_); }
-  Raw(const Raw&) = delete;
-  bool connected() const { return connected_; }
-  /// False once the server has closed (or reset) the connection.
-  bool send(const std::string& bytes) { return ::send(fd_, bytes.data(), bytes.size(), MSG_NOSIGNAL) == ssize_t(bytes.size()); }
-  /// Reads until the server closes or `seconds` pass; true when it closed.
-  bool readUntilClosed(double seconds) {
-    const auto end = Clock::now() + std::chrono::duration<double>(seconds);
-    char buffer[4096];
-    while (Clock::now() < end) {
-      pollfd p{fd_, POLLIN, 0};
-      if (::poll(&p, 1, 20) > 0) {
-        const ssize_t n = ::read(fd_, buffer, sizeof buffer);
-        if (n <= 0) return true;
-        received.append(buffer, size_t(n));
-      }
-    }
-    return false;
-  }
-  /// Reads until `count` responses' heads and bodies are in, or `seconds` pass.
-  bool readResponses(int count, double seconds) {
-    const auto end = Clock::now() + std::chrono::duration<double>(seconds);
-    char buffer[4096];
-    while (Clock::now() < end && responses() < count) {
-      pollfd p{fd_, POLLIN, 0};
-      if (::poll(&p, 1, 20) > 0) {
-        const ssize_t n = ::read(fd_, buffer, sizeof buffer);
-        if (n <= 0) break;
-        received.append(buffer, size_t(n));
-      }
-    }
-    return responses() >= count;
-  }
-  int responses() const {
-    int n = 0;
-    for (size_t at = 0; (at = received.find("HTTP/1.1 ", at)) != std::string::npos; at += 9) {
-      const size_t head_end = received.find("\r\n\r\n", at);
-      if (head_end == std::string::npos) break;
-      const size_t cl = received.find("Content-Length: ", at);
-      const size_t length = cl != std::string::npos && cl < head_end ? std::stoul(received.substr(cl + 16)) : 0;
-      if (received.size() < head_end + 4 + length) break;
-      ++n;
-    }
-    return n;
-  }
-  std::string status() const { return received.substr(0, received.find("\r\n")); }
-  std::string received;
-
- private:
-  int fd_;
-  bool connected_ = false;
-};
 
 // A server whose handler echoes the method, path, a parameter and the body's size; /slow
 // sleeps first.
@@ -160,8 +95,6 @@ TEST(HttpTest, BodiesAreCountedAsTheyArriveChunkedOrNot) {
     size_t sent = 0;
     while (sent < (300u << 20) && c.send(chunk)) {
       sent += 4096;
-      pollfd p{-1, 0, 0};
-      (void)p;
       if (sent % (256 * 1024) == 0 && c.readResponses(1, 0.01)) break;
     }
     c.readUntilClosed(5);

@@ -14,6 +14,7 @@
 
 #include "host/server.hpp"
 #include "tests/support/generated_index.hpp"
+#include "tests/support/raw_connection.hpp"
 #include "tests/support/vulkan_test.hpp"
 #include "tools/synth/synthetic_image.hpp"
 
@@ -643,46 +644,12 @@ TEST_F(ServerUpdateTest, ASecondWriterOfTheIndexIsRefused) {
   EXPECT_TRUE(IndexLock::acquire(copy.string(), "jaguar-index").held());
 }
 
-// A loopback TCP connection without HTTP: for clients that stall.
-class RawConnection {
- public:
-  explicit RawConnection(int port) : fd_(::socket(AF_INET, SOCK_STREAM, 0)) {
-    sockaddr_in a{};
-    a.sin_family = AF_INET;
-    a.sin_port = htons(uint16_t(port));
-    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    connected_ = ::connect(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
-  }
-  ~RawConnection() { ::close(fd_); }
-  bool connected() const { return connected_; }
-  void send(const std::string& bytes) { (void)!::write(fd_, bytes.data(), bytes.size()); }
-  /// True when the server closed the connection within `seconds` (whatever it sent first).
-  bool closedWithin(int seconds) {
-    const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(seconds);
-    char buffer[4096];
-    while (std::chrono::steady_clock::now() < end) {
-      pollfd p{fd_, POLLIN, 0};
-      if (::poll(&p, 1, 100) > 0) {
-        const ssize_t n = ::read(fd_, buffer, sizeof buffer);
-        if (n <= 0) return true;
-        received.append(buffer, size_t(n));
-      }
-    }
-    return false;
-  }
-  std::string received;
-
- private:
-  int fd_;
-  bool connected_ = false;
-};
-
 TEST_F(ServerTest, SlowAndStalledClientsTimeOutWhileOthersAreServed) {
   ServerOptions o;
   o.read_timeout_s = 1;
   o.idle_timeout_s = 1;
   start(o);
-  RawConnection silent(server->port()), half_header(server->port()), half_body(server->port());
+  test::Raw silent(server->port()), half_header(server->port()), half_body(server->port());
   ASSERT_TRUE(silent.connected() && half_header.connected() && half_body.connected());
   half_header.send("POST /v1/recognize HTTP/1.1\r\nHost: x\r\nContent-Ty");
   half_body.send(
@@ -694,9 +661,9 @@ TEST_F(ServerTest, SlowAndStalledClientsTimeOutWhileOthersAreServed) {
   ASSERT_TRUE(res);
   EXPECT_EQ(json::parse(res->body)["match"]["id"], "cover3");
   // The stalled ones are dropped after the read timeout.
-  EXPECT_TRUE(silent.closedWithin(10));
-  EXPECT_TRUE(half_header.closedWithin(10));
-  EXPECT_TRUE(half_body.closedWithin(10));
+  EXPECT_TRUE(silent.readUntilClosed(10));
+  EXPECT_TRUE(half_header.readUntilClosed(10));
+  EXPECT_TRUE(half_body.readUntilClosed(10));
   // And the server still answers.
   const auto health = c.Get("/healthz");
   ASSERT_TRUE(health);
