@@ -2,6 +2,7 @@
 // counted as bytes arrive, deadlines, the connection cap, pipelining and the shutdown grace.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <memory>
