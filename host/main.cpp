@@ -83,6 +83,12 @@ int main(int argc, char** argv) {
                  "on SIGTERM/SIGINT, seconds the requests in flight get before connections are closed")
       ->capture_default_str()
       ->check(CLI::Range(0, 3600));
+  app.add_option("--cors-origin", o.cors_origins,
+                 "an origin whose web pages may call the API (CORS, with preflight), e.g. "
+                 "https://app.example.com; repeat it for more, * for any");
+  app.add_option("--demo-image", o.demo_image_path,
+                 "a JPEG or PNG the demo page at / offers as a sample frame (GET /demo/sample.jpg)")
+      ->check(CLI::ExistingFile);
   app.add_flag("--allow-other-extractor", allow_other,
                "accept the other SIFT implementation than the index was built with");
   std::string mode = modeName(o.recognize.shortlist.mode);

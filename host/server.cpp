@@ -1,6 +1,7 @@
 #include "host/server.hpp"
 
 #include "host/answer_json.hpp"
+#include "host/demo_page.hpp"
 #include "host/image_check.hpp"
 #include "host/metrics.hpp"
 #include "index_builder/builder.hpp"
@@ -9,10 +10,13 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <fstream>
+#include <iterator>
 #include <stdexcept>
 
 namespace jaguar {
@@ -71,6 +75,14 @@ RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Con
     : context_(context), options_(options), current_(std::move(index)) {
   options_.check();
   if (!current_) throw std::invalid_argument("RecognitionServer: no index");
+  if (!options_.demo_image_path.empty()) {
+    std::ifstream in(options_.demo_image_path, std::ios::binary);
+    if (in) demo_image_.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    int64_t w = 0, h = 0;
+    if (demo_image_.empty() ||
+        !imageDimensions({reinterpret_cast<const uint8_t*>(demo_image_.data()), demo_image_.size()}, w, h))
+      throw std::invalid_argument("the demo image " + options_.demo_image_path + " is not a readable JPEG or PNG");
+  }
   if (!options_.admin_token.empty()) {
     writer_lock_ = IndexLock::acquire(current_->path(), "jaguar-server (pid " + std::to_string(::getpid()) + ")");
     // A writer that finished between the caller's open and the lock left a newer file: updates
@@ -101,11 +113,15 @@ RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Con
       [this](const http::Request& req, http::Response& res) {
         http::Request routed = req;
         try {
-          router_.dispatch(routed, res);
+          if (req.method == "OPTIONS")
+            preflight(req, res);
+          else
+            router_.dispatch(routed, res);
         } catch (const std::exception& e) {
           res = http::Response();
           internalError(res, req.method + " " + req.path, e.what());
         }
+        corsHeaders(req.header("Origin"), res);
       },
       [this](const http::Request& req, const http::Response& res) {
         metrics_.countRequest(req.path, res.status, res.header("X-Error-Kind"));
@@ -113,6 +129,31 @@ RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Con
 }
 
 RecognitionServer::~RecognitionServer() { stop(); }
+
+void RecognitionServer::corsHeaders(const std::string& origin, http::Response& res) const {
+  if (origin.empty()) return;
+  const auto& allowed = options_.cors_origins;
+  const bool any = std::find(allowed.begin(), allowed.end(), "*") != allowed.end();
+  if (!any && std::find(allowed.begin(), allowed.end(), origin) == allowed.end()) return;
+  res.setHeader("Access-Control-Allow-Origin", any ? "*" : origin);
+  if (!any) res.setHeader("Vary", "Origin");
+  res.setHeader("Access-Control-Expose-Headers", "X-Request-Id, X-Error-Kind, Retry-After, Location");
+}
+
+void RecognitionServer::preflight(const http::Request& req, http::Response& res) const {
+  const std::string origin = req.header("Origin");
+  http::Response probe;
+  corsHeaders(origin, probe);
+  if (origin.empty() || probe.header("Access-Control-Allow-Origin").empty())
+    return error(res, 403, "cors_not_allowed",
+                 origin.empty() ? "OPTIONS is answered to CORS preflights (with an Origin header)"
+                                : "the origin " + origin + " may not call this server (jaguar-server --cors-origin)");
+  res.status = 204;
+  res.content_type.clear();
+  res.setHeader("Access-Control-Allow-Methods", "GET, POST, DELETE, OPTIONS");
+  res.setHeader("Access-Control-Allow-Headers", "Authorization, Content-Type");
+  res.setHeader("Access-Control-Max-Age", "600");
+}
 
 std::shared_ptr<const IndexFile> RecognitionServer::index() const {
   std::lock_guard lock(mutex_);
@@ -220,7 +261,23 @@ void RecognitionServer::recognize(const http::Request& req, http::Response& res)
   } catch (const std::exception& e) {
     return error(res, 400, "bad_option", std::string("mode / k / min_inliers: ") + e.what());
   }
-  const std::span<const uint8_t> body = bytesOf(req.body);
+  // The image is the body itself, or a browser's FormData upload: the field "image" (else the
+  // first file) of a multipart/form-data body.
+  std::span<const uint8_t> body = bytesOf(req.body);
+  const std::string type = req.header("Content-Type");
+  std::optional<std::vector<http::FormPart>> form;  // `body` may point into it
+  if (type.size() >= 19 && std::equal(type.begin(), type.begin() + 19, "multipart/form-data",
+                                      [](char a, char b) { return std::tolower(uint8_t(a)) == b; })) {
+    form = http::parseMultipart(type, req.body);
+    const http::FormPart* image = nullptr;
+    if (form)
+      for (const http::FormPart& part : *form)
+        if (part.name == "image" || (!image && !part.filename.empty())) image = &part;
+    if (!image)
+      return error(res, 400, "bad_form",
+                   "a multipart/form-data recognition needs the image in a field named image (or a file field)");
+    body = bytesOf(image->content);
+  }
   if (const ImageProblem p = checkImageBody(body, options_.max_pixels))
     return error(res, p.status, p.kind, p.message);
   if (!servingYet(res)) return;
@@ -376,6 +433,16 @@ void RecognitionServer::routes() {
   http::Router& r = router_;
   using Req = const http::Request&;
   using Res = http::Response&;
+  r.add("GET", "/", [](Req, Res res) {
+    res.body = std::string(kDemoPage);
+    res.content_type = "text/html; charset=utf-8";
+  });
+  r.add("GET", "/demo/sample.jpg", [this](Req, Res res) {
+    if (demo_image_.empty())
+      return error(res, 404, "not_found", "this server has no sample frame (jaguar-server --demo-image FILE)");
+    res.body = demo_image_;
+    res.content_type = demo_image_[0] == char(0x89) ? "image/png" : "image/jpeg";
+  });
   r.add("POST", "/v1/recognize", [this](Req req, Res res) { recognize(req, res); });
   r.add("GET", "/v1/images", [this](Req, Res res) {
     const auto index = this->index();

@@ -46,6 +46,12 @@ struct ServerOptions {
   int max_connections = 512;
   /// On stop(), seconds the requests in flight get before their connections are closed.
   int shutdown_grace_s = 10;
+  /// Origins whose pages may call the API from a browser (CORS, with preflight): exact
+  /// origins such as "https://app.example.com", or "*" for any. Empty: none (same origin only,
+  /// as the demo page at / is).
+  std::vector<std::string> cors_origins;
+  /// A JPEG the demo page offers as a sample frame (GET /demo/sample.jpg); empty: none.
+  std::string demo_image_path;
   /// Log one line per request on stderr.
   bool log_requests = true;
   /// Bearer token that POST /v1/images and DELETE /v1/images/{id} require (401 without it);
@@ -147,6 +153,11 @@ class RecognitionServer {
 
   std::string metricsText();  // GET /metrics
   ServerMetrics metrics_;
+  std::string demo_image_;  // the bytes of options_.demo_image_path
+  /// The CORS headers for a request from `origin` (none when it is not allowed).
+  void corsHeaders(const std::string& origin, http::Response& res) const;
+  /// OPTIONS: a CORS preflight's answer.
+  void preflight(const http::Request& req, http::Response& res) const;
   int pipelines_ = 0;  // in all; those not in idle_ are lent out
 
   // Readiness: the warm-up's thread, its progress (steps done of total), its failure.

@@ -24,6 +24,8 @@ PACKAGES=(
   # tests (VLFeat: the reference our GMM and Fisher vectors are compared with; clang's
   # libFuzzer and sanitizers for the request path's fuzz target, scripts/fuzz.sh)
   libgtest-dev googletest libvlfeat-dev clang libclang-rt-dev
+  # the demo page's test in a real headless browser
+  chromium
 )
 
 SUDO=""

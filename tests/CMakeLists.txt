@@ -124,6 +124,10 @@ add_test(NAME tools.client_simulate COMMAND jaguar-client simulate --sessions 3 
 add_test(NAME tools.server_graceful_shutdown COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/host/graceful_shutdown.sh
   $<TARGET_FILE:jaguar-server> ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi ${CMAKE_BINARY_DIR}/demo-data-test/query.jpg)
 set_tests_properties(tools.server_graceful_shutdown PROPERTIES FIXTURES_REQUIRED demo_index)
+add_test(NAME tools.server_demo_page COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/host/demo_page.sh
+  $<TARGET_FILE:jaguar-server> ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi ${CMAKE_BINARY_DIR}/demo-data-test/query.jpg
+  cover-01)
+set_tests_properties(tools.server_demo_page PROPERTIES FIXTURES_REQUIRED demo_index)
 add_test(NAME tools.server_missing_index COMMAND ${JAGUAR_EXPECT_FAILURE}
   "--index: File does not exist: /nonexistent/index.jgi" $<TARGET_FILE:jaguar-server> --index /nonexistent/index.jgi)
 add_test(NAME tools.index_missing_folder COMMAND ${JAGUAR_EXPECT_FAILURE}

@@ -278,6 +278,53 @@ TEST_F(ServerTest, BadInputsGetTheirStatusAndTheServerGoesOn) {
   EXPECT_EQ(json::parse(res->body)["match"]["id"], "cover0");
 }
 
+// What a browser does: the demo page at /, a FormData upload, and CORS for other origins.
+TEST_F(ServerTest, BrowsersGetThePageFormUploadsAndCors) {
+  ServerOptions o;
+  o.cors_origins = {"https://app.example"};
+  start(o);
+  httplib::Client c = client();
+  auto res = c.Get("/");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
+  EXPECT_EQ(res->get_header_value("Content-Type"), "text/html; charset=utf-8");
+  EXPECT_NE(res->body.find("<title>Jaguar"), std::string::npos);
+  res = c.Get("/demo/sample.jpg");  // started without --demo-image
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 404);
+
+  const std::string jpeg = photo(kFirstSeed + 2, 4).first;
+  res = c.Post("/v1/recognize", httplib::MultipartFormDataItems{{"image", jpeg, "frame.jpg", "image/jpeg"}});
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200) << res->body;
+  EXPECT_EQ(json::parse(res->body)["match"]["id"], "cover2");
+  res = c.Post("/v1/recognize", httplib::MultipartFormDataItems{{"note", "no image here", "", ""}});
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+  EXPECT_EQ(json::parse(res->body)["error"]["kind"], "bad_form");
+
+  const httplib::Headers preflight = {{"Origin", "https://app.example"},
+                                      {"Access-Control-Request-Method", "POST"},
+                                      {"Access-Control-Request-Headers", "content-type"}};
+  res = c.Options("/v1/recognize", preflight);
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 204);
+  EXPECT_EQ(res->get_header_value("Access-Control-Allow-Origin"), "https://app.example");
+  EXPECT_NE(res->get_header_value("Access-Control-Allow-Methods").find("POST"), std::string::npos);
+  EXPECT_NE(res->get_header_value("Access-Control-Allow-Headers").find("Authorization"), std::string::npos);
+  res = c.Options("/v1/recognize", {{"Origin", "https://elsewhere.example"}, {"Access-Control-Request-Method", "POST"}});
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 403);
+  EXPECT_EQ(json::parse(res->body)["error"]["kind"], "cors_not_allowed");
+  res = c.Get("/healthz", {{"Origin", "https://app.example"}});
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->get_header_value("Access-Control-Allow-Origin"), "https://app.example");
+  EXPECT_EQ(res->get_header_value("Vary"), "Origin");
+  res = c.Get("/healthz", {{"Origin", "https://elsewhere.example"}});
+  ASSERT_TRUE(res);
+  EXPECT_FALSE(res->has_header("Access-Control-Allow-Origin"));
+}
+
 TEST_F(ServerTest, ReadinessIsReportedOnceWarm) {
   start();  // waits until ready
   httplib::Client c = client();
