@@ -13,6 +13,8 @@ option(JAGUAR_WERROR "Treat compiler warnings as errors (on in CI)" OFF)
 option(JAGUAR_BUILD_TESTS "Build the GoogleTest suites" ON)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+# Every program's --version.
+add_compile_definitions(JAGUAR_VERSION="${PROJECT_VERSION}")
 # Vulkan structs are written `VkFooInfo info{VK_STRUCTURE_TYPE_FOO_INFO};`, which
 # value-initialises the other members; -Wextra would flag every one of them.
 add_compile_options(-Wno-missing-field-initializers)

@@ -45,6 +45,7 @@ int main(int argc, char** argv) {
       "and size; GET /v1/images, /v1/images/{id}, /healthz, /metrics; with a token, POST /v1/images "
       "(multipart: image, id, name, metadata) and DELETE /v1/images/{id} update the index file.\n"
       "Device: JAGUAR_VK_DEVICE (index or name); validation: JAGUAR_VK_VALIDATION=1."};
+  app.set_version_flag("--version", "jaguar-server " JAGUAR_VERSION);
   std::string index_path, backend = "auto";
   ServerOptions o;
   bool allow_other = false;

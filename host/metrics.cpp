@@ -6,14 +6,30 @@
 namespace jaguar {
 namespace {
 
-// Upper bounds (ms) of the latency histogram buckets.
-const double kLatencyBucketsMs[] = {1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000};
+// Upper bounds (seconds) of the latency histogram buckets.
+const double kLatencyBuckets[] = {0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1, 2, 5, 10};
+
+// A label value in the exposition format: backslash, quote and newline escaped.
+std::string labelValue(const std::string& v) {
+  std::string out;
+  for (char c : v) {
+    if (c == '\\')
+      out += "\\\\";
+    else if (c == '"')
+      out += "\\\"";
+    else if (c == '\n')
+      out += "\\n";
+    else
+      out += c;
+  }
+  return out;
+}
 
 }  // namespace
 
 std::string pathLabel(const std::string& path) {
   if (path == "/v1/recognize" || path == "/v1/images" || path == "/healthz" || path == "/readyz" ||
-      path == "/metrics")
+      path == "/metrics" || path == "/" || path == "/demo/sample.jpg")
     return path;
   if (path.rfind("/v1/images/", 0) == 0) return "/v1/images/{id}";
   return "other";
@@ -29,10 +45,11 @@ void ServerMetrics::observeStages(const std::vector<StageTime>& times) {
   std::lock_guard lock(mutex_);
   for (const StageTime& t : times) {
     Histogram& h = stages_[t.label];
-    h.buckets.resize(std::size(kLatencyBucketsMs), 0);
-    for (size_t b = 0; b < std::size(kLatencyBucketsMs); ++b)
-      if (t.ms <= kLatencyBucketsMs[b]) ++h.buckets[b];
-    h.sum += t.ms;
+    const double seconds = t.ms / 1000;
+    h.buckets.resize(std::size(kLatencyBuckets), 0);
+    for (size_t b = 0; b < std::size(kLatencyBuckets); ++b)
+      if (seconds <= kLatencyBuckets[b]) ++h.buckets[b];
+    h.sum += seconds;
     ++h.count;
   }
 }
@@ -50,20 +67,20 @@ std::string ServerMetrics::text(const Gauges& g) const {
   line("# TYPE jaguar_errors_total counter");
   for (const auto& [kind, n] : errors_)
     line("jaguar_errors_total{kind=\"" + kind + "\"} " + std::to_string(n));
-  line("# HELP jaguar_stage_latency_ms Time of each recognition stage, and the total, in ms.");
-  line("# TYPE jaguar_stage_latency_ms histogram");
+  line("# HELP jaguar_stage_duration_seconds Time of each recognition stage, and the total.");
+  line("# TYPE jaguar_stage_duration_seconds histogram");
   for (const auto& [stage, h] : stages_) {
     for (size_t b = 0; b < h.buckets.size(); ++b) {
       char le[32];
-      std::snprintf(le, sizeof le, "%g", kLatencyBucketsMs[b]);
-      line("jaguar_stage_latency_ms_bucket{stage=\"" + stage + "\",le=\"" + le + "\"} " +
+      std::snprintf(le, sizeof le, "%g", kLatencyBuckets[b]);
+      line("jaguar_stage_duration_seconds_bucket{stage=\"" + stage + "\",le=\"" + le + "\"} " +
            std::to_string(h.buckets[b]));
     }
-    line("jaguar_stage_latency_ms_bucket{stage=\"" + stage + "\",le=\"+Inf\"} " + std::to_string(h.count));
+    line("jaguar_stage_duration_seconds_bucket{stage=\"" + stage + "\",le=\"+Inf\"} " + std::to_string(h.count));
     char sum[64];
-    std::snprintf(sum, sizeof sum, "%.3f", h.sum);
-    line("jaguar_stage_latency_ms_sum{stage=\"" + stage + "\"} " + sum);
-    line("jaguar_stage_latency_ms_count{stage=\"" + stage + "\"} " + std::to_string(h.count));
+    std::snprintf(sum, sizeof sum, "%.6f", h.sum);
+    line("jaguar_stage_duration_seconds_sum{stage=\"" + stage + "\"} " + sum);
+    line("jaguar_stage_duration_seconds_count{stage=\"" + stage + "\"} " + std::to_string(h.count));
   }
   line("# HELP jaguar_queue_depth Recognition requests waiting for a pipeline.");
   line("# TYPE jaguar_queue_depth gauge");
@@ -78,6 +95,13 @@ std::string ServerMetrics::text(const Gauges& g) const {
       "# HELP jaguar_device_pipelines_created_total Device kernels compiled since start (none after ready).");
   line("# TYPE jaguar_device_pipelines_created_total counter");
   line("jaguar_device_pipelines_created_total " + std::to_string(g.device_pipelines_created));
+  line("# HELP jaguar_http_connections HTTP connections open.");
+  line("# TYPE jaguar_http_connections gauge");
+  line("jaguar_http_connections " + std::to_string(g.connections));
+  line("# HELP jaguar_build_info The server's version, backend and device (always 1).");
+  line("# TYPE jaguar_build_info gauge");
+  line("jaguar_build_info{version=\"" JAGUAR_VERSION "\",backend=\"" + labelValue(g.backend) + "\",device=\"" +
+       labelValue(g.device) + "\"} 1");
   return out;
 }
 

@@ -29,6 +29,8 @@ class ServerMetrics {
     int queue_depth = 0, pipelines_busy = 0;
     bool ready = false;
     uint64_t device_pipelines_created = 0;
+    int connections = 0;          ///< HTTP connections open
+    std::string backend, device;  ///< for jaguar_build_info
   };
   /// The text exposition format.
   std::string text(const Gauges& gauges) const;

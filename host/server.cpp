@@ -503,6 +503,9 @@ std::string RecognitionServer::metricsText() {
   }
   g.ready = ready();
   g.device_pipelines_created = context_ ? context_->pipelinesCreated() : 0;
+  g.connections = http_->connections();
+  g.backend = context_ ? "vulkan" : "cpu";
+  g.device = context_ ? context_->device().name : "cpu";
   return metrics_.text(g);
 }
 

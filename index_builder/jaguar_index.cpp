@@ -84,6 +84,7 @@ int main(int argc, char** argv) {
   CLI::App app{
       "jaguar-index: builds and maintains reference index files, which recognition memory-maps.\n"
       "Device: JAGUAR_VK_DEVICE (index or name); validation: JAGUAR_VK_VALIDATION=1."};
+  app.set_version_flag("--version", "jaguar-index " JAGUAR_VERSION);
   app.require_subcommand(1);
 
   IndexBuildOptions build;

@@ -30,7 +30,7 @@ for ((i = 0; i < ${#args[@]}; i++)); do
   esac
 done
 
-./build/host/jaguar-server --index "$demo/demo.jgi" --token-file "$token" "$@" &
+./build/host/jaguar-server --index "$demo/demo.jgi" --token-file "$token" --demo-image "$demo/query.jpg" "$@" &
 server=$!
 trap 'kill -TERM "$server" 2>/dev/null; wait "$server"; exit' INT TERM
 # Ready: GET /readyz answers 200 once every kernel is made (the first start compiles them, a
@@ -49,7 +49,8 @@ until ready; do
   sleep 0.5
 done
 echo
-echo "Ready. In another terminal, recognise the sample query ($demo/query.jpg shows cover-07):"
+echo "Ready. Open http://127.0.0.1:$port/ in a browser: the demo page recognises a photo you choose"
+echo "or the sample frame. In another terminal, recognise the sample query ($demo/query.jpg shows cover-07):"
 echo "  curl -H 'Content-Type: image/jpeg' --data-binary @$demo/query.jpg http://127.0.0.1:$port/v1/recognize"
 echo "Add a reference (token in $token), then remove it:"
 echo "  curl -H \"Authorization: Bearer \$(cat $token)\" -F image=@$demo/new-cover.png -F id=my-cover \\"

@@ -49,6 +49,12 @@ add_test(NAME tools.no_vulkan_loader COMMAND ${JAGUAR_EXPECT_FAILURE} "no Vulkan
   $<TARGET_FILE:jaguar-demo> --repeats 1)
 add_test(NAME tools.bad_option COMMAND ${JAGUAR_EXPECT_FAILURE} "--width: Value 3 not in range 16 to 4096"
   $<TARGET_FILE:jaguar-demo> --width 3)
+# Every program says its version.
+foreach(program jaguar-server jaguar-index jaguar-recognize jaguar-eval jaguar-bench jaguar-client jaguar-info
+                jaguar-demo jaguar-demo-data jaguar-synth jaguar-eval-features jaguar-runtime-bench)
+  add_test(NAME tools.version_${program} COMMAND ${JAGUAR_EXPECT_SUCCESS} "^${program} ${PROJECT_VERSION}$"
+    $<TARGET_FILE:${program}> --version)
+endforeach()
 set_tests_properties(tools.demo tools.demo_cpu_only tools.runtime_bench PROPERTIES
   ENVIRONMENT "${JAGUAR_TEST_ENV}")
 # Judged by exit code: a PASS_REGULAR_EXPRESSION would make CTest ignore it.

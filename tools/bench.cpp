@@ -401,6 +401,7 @@ int main(int argc, char** argv) {
       "jaguar-bench: benchmarks of pipeline stages on the chosen Vulkan device against the OpenCV "
       "baseline; one subcommand per stage, each prints a table (and writes JSON with --json).\n"
       "Device: JAGUAR_VK_DEVICE (index or name); validation: JAGUAR_VK_VALIDATION=1."};
+  app.set_version_flag("--version", "jaguar-bench " JAGUAR_VERSION);
   app.require_subcommand(1);
   MatchArgs match_args;
   CLI::App* match = addMatchCommand(app, match_args);

@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
       "Gaussian kernel of the first SIFT octave on the Vulkan device and on the CPU (OpenCV), and prints "
       "both "
       "times and their difference.\nDevice: JAGUAR_VK_DEVICE; validation: JAGUAR_VK_VALIDATION=1."};
+  app.set_version_flag("--version", "jaguar-demo " JAGUAR_VERSION);
   int width = 640, height = 480, repeats = 10;
   uint64_t seed = 1;
   double sigma = 1.6;

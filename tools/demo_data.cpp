@@ -42,6 +42,7 @@ int main(int argc, char** argv) {
       "perspective photo of one of them, ~400x533 JPEG as the AR client sends), OUT/new-cover.png (a cover "
       "that is not among them, to add to a running server), and OUT/queries/*.jpg with OUT/queries.csv "
       "(columns query,reference; reference none for photos of the new cover)."};
+  app.set_version_flag("--version", "jaguar-demo-data " JAGUAR_VERSION);
   std::string out;
   int covers = 20, which = 7, queries = 20;
   uint64_t seed = 1;

@@ -130,6 +130,7 @@ int main(int argc, char** argv) {
       "matching score (correct ratio-test matches within 3 px, per visible keypoint) of VulkanSift and "
       "OpenCV's "
       "SIFT, side by side, on image pairs with known homographies."};
+  app.set_version_flag("--version", "jaguar-eval-features " JAGUAR_VERSION);
   std::string data = "../shared/data/homography", json, backend = "both";
   app.add_option("--data", data, "folder with v_graffiti/ (HPatches) and graf/ (Mikolajczyk)")
       ->capture_default_str();

@@ -83,6 +83,7 @@ int main(int argc, char** argv) {
       "jaguar-info: lists the Vulkan devices of this machine with the limits Jaguar relies on, and "
       "marks the one it would use.\nEnvironment: JAGUAR_VK_DEVICE (index or name substring) overrides "
       "the choice; JAGUAR_VK_VALIDATION=1 turns on the validation layer."};
+  app.set_version_flag("--version", "jaguar-info " JAGUAR_VERSION);
   bool list_only = false;
   app.add_flag("--list-devices", list_only, "one line per device, no limits");
   CLI11_PARSE(app, argc, argv);

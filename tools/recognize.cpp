@@ -63,6 +63,7 @@ int main(int argc, char** argv) {
       "of each "
       "stage (the server's pipeline, from the command line).\n"
       "Device: JAGUAR_VK_DEVICE (index or name); validation: JAGUAR_VK_VALIDATION=1."};
+  app.set_version_flag("--version", "jaguar-recognize " JAGUAR_VERSION);
   std::string index_path, backend = "auto";
   std::vector<std::string> images;
   RecognizeOptions options;

@@ -35,6 +35,7 @@ int main(int argc, char** argv) {
       "jaguar-runtime-bench: measures dispatch + submit overhead and copy bandwidth (1, 4 and 16 floats per "
       "invocation) on the chosen Vulkan device and prints a table.\nDevice: JAGUAR_VK_DEVICE (index or "
       "name)."};
+  app.set_version_flag("--version", "jaguar-runtime-bench " JAGUAR_VERSION);
   uint32_t size_mib = 64, repeats = 20, batch = 100;
   std::vector<uint32_t> workgroups = {64, 256};
   std::string csv;

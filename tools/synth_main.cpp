@@ -43,6 +43,7 @@ int main(int argc, char** argv) {
       "jaguar-index build --images OUT/covers.csv), and query photos of randomly chosen covers in "
       "OUT/queries with OUT/queries.csv (query,reference,x0,y0,x1,y1,x2,y2,x3,y3: the cover's corners "
       "in the photo; reference none for photos of covers not in the set). Deterministic from --seed."};
+  app.set_version_flag("--version", "jaguar-synth " JAGUAR_VERSION);
   std::string out, sources;
   std::vector<std::string> clutter;
   size_t covers = 1000, queries = 200;

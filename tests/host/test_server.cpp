@@ -370,9 +370,10 @@ TEST_F(ServerTest, MetricsCountRequestsErrorsAndStageTimes) {
        {"jaguar_requests_total{path=\"/v1/recognize\",status=\"200\"} 1\n",
         "jaguar_requests_total{path=\"/v1/recognize\",status=\"400\"} 1\n",
         "jaguar_requests_total{path=\"/v1/images/{id}\",status=\"200\"} 1\n",
-        "jaguar_errors_total{kind=\"not_an_image\"} 1\n", "jaguar_stage_latency_ms_count{stage=\"sift\"} 1\n",
-        "jaguar_stage_latency_ms_bucket{stage=\"total\",le=\"+Inf\"} 1\n",
-        "# TYPE jaguar_stage_latency_ms histogram\n", "jaguar_queue_depth 0\n", "jaguar_pipelines_busy 0\n"})
+        "jaguar_errors_total{kind=\"not_an_image\"} 1\n", "jaguar_stage_duration_seconds_count{stage=\"sift\"} 1\n",
+        "jaguar_stage_duration_seconds_bucket{stage=\"total\",le=\"+Inf\"} 1\n",
+        "jaguar_build_info{version=\"" JAGUAR_VERSION "\",backend=\"cpu\",device=\"cpu\"} 1\n",
+        "# TYPE jaguar_stage_duration_seconds histogram\n", "jaguar_queue_depth 0\n", "jaguar_pipelines_busy 0\n"})
     EXPECT_NE(m.find(want), std::string::npos) << want << " missing from\n" << m;
 }
 

@@ -24,6 +24,7 @@ int main(int argc, char** argv) {
   CLI::App app{
       "jaguar-client: the reference AR client: recognition requests as a phone sends them, and a "
       "simulated AR session measuring the geometry adapter"};
+  app.set_version_flag("--version", "jaguar-client " JAGUAR_VERSION);
   app.require_subcommand(1);
   CLI::App* rec = app.add_subcommand(
       "recognize",

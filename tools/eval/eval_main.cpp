@@ -57,6 +57,7 @@ int main(int argc, char** argv) {
       "length K: accuracy (queries of indexed objects answered with their reference), precision (accepted "
       "answers that are right), no-match rate (queries of objects not in the index answered with nothing), "
       "shortlist recall (the reference among the first K), corner error (px, where the CSV gives corners)."};
+  app.set_version_flag("--version", "jaguar-eval " JAGUAR_VERSION);
   std::string index_path, queries_path, backend = "cpu", json_path, csv_path, plot_path;
   std::string ks = "1-10", resolutions = "200x267,300x400,400x533";
   int min_inliers = RecognizeOptions{}.verify.min_inliers, threads = 1, limit = 0, jpeg_quality = 0;
