@@ -68,7 +68,7 @@ uint32_t chooseDevice(const std::vector<DeviceInfo>& devices, const std::string&
   if (devices.empty())
     throw VulkanError(
         "no Vulkan device found: install mesa-vulkan-drivers for the CPU driver (lavapipe) "
-        "or your GPU's Vulkan driver, or set JAGUAR_BACKEND=cpu");
+        "or your GPU's Vulkan driver, or run with --backend cpu");
   if (!spec.empty()) {
     const DeviceInfo* match = nullptr;
     uint32_t index = 0;
@@ -101,7 +101,7 @@ uint32_t chooseDevice(const std::vector<DeviceInfo>& devices, const std::string&
   }
   if (!best)
     throw VulkanError("no Vulkan device can run Jaguar:" + listing(devices) +
-                      "\nupdate the driver, or set JAGUAR_BACKEND=cpu");
+                      "\nupdate the driver, or run with --backend cpu");
   return best->index;
 }
 

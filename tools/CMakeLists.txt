@@ -41,7 +41,7 @@ target_link_libraries(jaguar-eval-features PRIVATE jaguar_tool_common jaguar_pip
 install(TARGETS jaguar-eval-features RUNTIME DESTINATION bin)
 
 add_executable(jaguar-recognize recognize.cpp)
-target_link_libraries(jaguar-recognize PRIVATE jaguar_tool_common jaguar_recognition jaguar_index_builder)
+target_link_libraries(jaguar-recognize PRIVATE jaguar_tool_common jaguar_recognition jaguar_index_builder jaguar_host)
 install(TARGETS jaguar-recognize RUNTIME DESTINATION bin)
 
 # Evaluation: metrics (tested) and the PNG line plots of the evaluation and benchmarks.

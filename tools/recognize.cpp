@@ -4,8 +4,8 @@
 #include <fstream>
 #include <iterator>
 #include <memory>
-#include <sstream>
 
+#include "host/answer_json.hpp"
 #include "host/recognize_options.hpp"
 #include "index_builder/index_file.hpp"
 #include "pipeline/allocator.hpp"
@@ -17,41 +17,11 @@ using namespace jaguar;
 
 namespace {
 
+// The server's answer (host/answer_json.hpp) with the image's path first.
 std::string resultJson(const std::string& image, const Recognition& r) {
-  std::ostringstream j;
-  j << "{\"image\": " << tools::jsonString(image) << ", \"match\": ";
-  if (r.match) {
-    const auto& m = *r.match;
-    j << "{\"id\": " << tools::jsonString(m.id) << ", \"name\": " << tools::jsonString(m.name)
-      << ", \"corners\": [";
-    for (size_t c = 0; c < 4; ++c)
-      j << (c ? ", " : "") << "[" << tools::fixed(m.corners[c].x, 2) << ", "
-        << tools::fixed(m.corners[c].y, 2) << "]";
-    j << "], \"size\": [" << m.width << ", " << m.height << "], \"inliers\": " << m.inliers << "}";
-  } else {
-    j << "null";
-  }
-  j << ", \"candidates\": [";
-  for (size_t c = 0; c < r.candidates.size(); ++c)
-    j << (c ? ", " : "") << "{\"id\": " << tools::jsonString(r.candidates[c].id)
-      << ", \"distance\": " << tools::fixed(r.candidates[c].distance, 4)
-      << ", \"score\": " << tools::fixed(r.candidates[c].score, 4)
-      << ", \"matches\": " << r.candidates[c].matches << ", \"inliers\": " << r.candidates[c].inliers << "}";
-  j << "], \"mode\": \"" << modeName(r.mode) << "\", \"features\": " << r.features
-    << ", \"scale\": " << r.scale << ", \"equalised\": " << (r.equalised ? "true" : "false")
-    << ", \"timings_ms\": {";
-  for (size_t t = 0; t < r.times.size(); ++t)
-    j << (t ? ", " : "") << tools::jsonString(r.times[t].label) << ": " << tools::fixed(r.times[t].ms, 2);
-  j << "}";
-  if (!r.device_times.empty()) {
-    j << ", \"device_ms\": {";
-    for (size_t t = 0; t < r.device_times.size(); ++t)
-      j << (t ? ", " : "") << tools::jsonString(r.device_times[t].label) << ": "
-        << tools::fixed(r.device_times[t].ms, 2);
-    j << "}";
-  }
-  j << "}";
-  return j.str();
+  nlohmann::json j = {{"image", image}};
+  j.update(recognitionJson(r));
+  return j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
 }
 
 }  // namespace
@@ -99,7 +69,7 @@ int main(int argc, char** argv) {
   return tools::runMain("jaguar-recognize", [&] {
     options.shortlist.mode = parseMode(mode);
     cli::finishRecognizeOptions(options);
-    const IndexFile index = IndexFile::open(index_path, /*verify_checksums=*/false);
+    const IndexFile index = IndexFile::open(index_path);  // checksums too, as the server does
     if (backend == "auto") backend = index.model().features.extractor == "vulkan-sift" ? "vulkan" : "cpu";
     std::unique_ptr<Context> context;
     if (backend == "vulkan") context = std::make_unique<Context>();

@@ -88,7 +88,7 @@ TEST(DeviceSelection, NoDeviceSaysWhatToInstall) {
   } catch (const VulkanError& e) {
     const std::string msg = e.what();
     EXPECT_NE(msg.find("mesa-vulkan-drivers"), std::string::npos) << msg;
-    EXPECT_NE(msg.find("JAGUAR_BACKEND=cpu"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("--backend cpu"), std::string::npos) << msg;
   }
 }
 
