@@ -12,7 +12,7 @@ target_link_libraries(jaguar_http PUBLIC Boost::headers Threads::Threads)
 file(READ "${CMAKE_CURRENT_SOURCE_DIR}/web/index.html" JAGUAR_DEMO_PAGE)
 configure_file(web/demo_page.cpp.in "${CMAKE_CURRENT_BINARY_DIR}/demo_page.cpp" @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS web/index.html)
-add_library(jaguar_host STATIC server.cpp answer_json.cpp image_check.cpp metrics.cpp
+add_library(jaguar_host STATIC server.cpp answer_json.cpp image_check.cpp log.cpp metrics.cpp
                                "${CMAKE_CURRENT_BINARY_DIR}/demo_page.cpp")
 target_link_libraries(jaguar_host PUBLIC jaguar_http jaguar_recognition jaguar_index_builder nlohmann_json::nlohmann_json)
 

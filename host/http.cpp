@@ -112,6 +112,7 @@ Request toRequest(Parser& p) {
   if (q != std::string::npos) r.params = parseQuery(std::string_view(r.target).substr(q + 1));
   for (const auto& f : m) r.headers.emplace_back(std::string(f.name_string()), std::string(f.value()));
   r.body = std::move(m.body());
+  r.received = std::chrono::steady_clock::now();
   return r;
 }
 
@@ -124,6 +125,7 @@ Request partialRequest(const Parser& p) {
     r.target = std::string(p.get().target());
     r.path = decodeUrl(std::string_view(r.target).substr(0, r.target.find('?')), false);
   }
+  r.received = std::chrono::steady_clock::now();
   return r;
 }
 
@@ -393,6 +395,12 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
 
   Session(std::shared_ptr<State> s, tcp::socket socket) : state(std::move(s)), stream(std::move(socket)) {}
 
+  std::string remote() const {
+    beast::error_code ec;
+    const tcp::endpoint e = stream.socket().remote_endpoint(ec);
+    return ec ? std::string() : e.address().to_string();
+  }
+
   void close() {
     if (closing) return;
     closing = true;
@@ -459,6 +467,7 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
     busy = true;
     const bool keep_alive = parser->keep_alive();
     auto request = std::make_shared<Request>(toRequest(*parser));
+    request->remote = remote();
     asio::post(state->workers, [self = shared_from_this(), request, keep_alive] {
       auto response = std::make_shared<Response>();
       try {
@@ -491,7 +500,9 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
     r.body = std::string("the request's ") + part + " did not arrive in time";
     if (state->after) {
       try {
-        state->after(partialRequest(*parser), r);
+        Request partial = partialRequest(*parser);
+        partial.remote = remote();
+        state->after(partial, r);
       } catch (...) {  // the log and the metrics do not decide the answer
       }
     }
@@ -505,7 +516,9 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
     r.body = errorJson(problem.kind, problem.message);
     if (state->after) {
       try {
-        state->after(partialRequest(*parser), r);
+        Request partial = partialRequest(*parser);
+        partial.remote = remote();
+        state->after(partial, r);
       } catch (...) {  // the log and the metrics do not decide the answer
       }
     }

@@ -26,6 +26,9 @@ struct Request {
   std::string body;
   /// The tail of `path` after a route's prefix (Router::prefix), decoded.
   std::string path_rest;
+  /// The client's address, and when the request was read whole (or refused).
+  std::string remote;
+  std::chrono::steady_clock::time_point received;
 
   /// The first header of that name (case-insensitive), or "".
   std::string header(std::string_view name) const;

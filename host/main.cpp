@@ -7,6 +7,7 @@
 #include <fstream>
 #include <memory>
 
+#include "host/log.hpp"
 #include "host/recognize_options.hpp"
 #include "host/server.hpp"
 #include "pipeline/allocator.hpp"
@@ -118,6 +119,12 @@ int main(int argc, char** argv) {
   app.add_flag("--no-warm-up", no_warm_up,
                "report ready at once and make kernels on first use (the first frame of each kind then "
                "waits for them; for tests and debugging)");
+  std::string log_format = "text";
+  app.add_option("--log-format", log_format,
+                 "text (a UTC timestamp and a sentence per line) or json (one object per line: time, level, "
+                 "event, message and the event's fields)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"text", "json"}));
   std::string token_file;
   app.add_option("--token-file", token_file,
                  "file whose first line is the bearer token for POST/DELETE /v1/images (or set "
@@ -125,6 +132,8 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   CLI11_PARSE(app, argc, argv);
   o.log_requests = log_level == "info";
+  log::configure(log_format == "json" ? log::Format::Json : log::Format::Text,
+                 log_level == "error" ? log::Level::Error : log_level == "warn" ? log::Level::Warn : log::Level::Info);
   o.recognize.shortlist.mode = parseMode(mode);
   o.warm_up = !no_warm_up;
 
@@ -140,38 +149,42 @@ int main(int argc, char** argv) {
         context = std::make_unique<Context>(context_options);
       } catch (const std::exception& e) {
         if (backend == "vulkan") throw;
-        if (log_level != "error")
-          std::fprintf(stderr, "jaguar-server: no Vulkan device (%s); using the CPU backend\n", e.what());
+        log::write(log::Level::Warn, "no_device", std::string("no Vulkan device (") + e.what() + "); using the CPU backend",
+                   {{"reason", e.what()}});
       }
     }
     // auto: the extractor the index was built with decides only whether mixing is needed.
     const ExtractorPolicy policy =
         allow_other || backend == "auto" ? ExtractorPolicy::AllowOther : ExtractorPolicy::RequireSame;
     const size_t references = index->size();
-    if (o.recognize.shortlist.mode == RecognitionMode::Voting && !index->vocabulary() && log_level != "error")
-      std::fprintf(stderr,
-                   "jaguar-server: warning: %s has no vocabulary, so requests get the paper's Fisher-vector "
-                   "shortlist (weaker in clutter); add one with: jaguar-index vocab %s\n",
-                   index_path.c_str(), index_path.c_str());
+    if (o.recognize.shortlist.mode == RecognitionMode::Voting && !index->vocabulary())
+      log::write(log::Level::Warn, "no_vocabulary",
+                 index_path + " has no vocabulary, so requests get the paper's Fisher-vector shortlist (weaker in "
+                              "clutter); add one with: jaguar-index vocab " + index_path,
+                 {{"index", index_path}});
     RecognitionServer server(std::move(index), context.get(), policy, o);
     server.start();
-    if (log_level == "info")
-      std::fprintf(
-          stderr,
-          "jaguar-server: %zu references from %s, backend %s, shortlist %s, k %d, updates %s; listening on "
-          "http://%s:%d%s\n",
-          references, index_path.c_str(), context ? context->device().name.c_str() : "cpu",
-          modeName(o.recognize.shortlist.mode), o.recognize.shortlist.k,
-          o.admin_token.empty() ? "off" : "on (bearer token)", o.host.c_str(), server.port(),
-          o.warm_up ? "; warming up (GET /readyz answers 200 once ready)" : "");
+    const std::string device = context ? context->device().name : "cpu";
+    log::write(log::Level::Info, "listening",
+               std::to_string(references) + " references from " + index_path + ", backend " + device + ", shortlist " +
+                   modeName(o.recognize.shortlist.mode) + ", k " + std::to_string(o.recognize.shortlist.k) +
+                   ", updates " + (o.admin_token.empty() ? "off" : "on (bearer token)") + "; listening on http://" +
+                   o.host + ":" + std::to_string(server.port()) +
+                   (o.warm_up ? "; warming up (GET /readyz answers 200 once ready)" : ""),
+               {{"references", references},
+                {"index", index_path},
+                {"backend", device},
+                {"host", o.host},
+                {"port", server.port()},
+                {"version", JAGUAR_VERSION}});
     std::signal(SIGINT, onSignal);
     std::signal(SIGTERM, onSignal);
     while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    if (log_level == "info") std::fprintf(stderr, "jaguar-server: stopping (finishing requests in flight)\n");
+    log::write(log::Level::Info, "stopping", "stopping (finishing requests in flight)");
     server.stop();
     return 0;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "jaguar-server: error: %s\n", e.what());
+    log::write(log::Level::Error, "fatal", e.what());
     return 1;
   }
 }

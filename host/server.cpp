@@ -3,6 +3,7 @@
 #include "host/answer_json.hpp"
 #include "host/demo_page.hpp"
 #include "host/image_check.hpp"
+#include "host/log.hpp"
 #include "host/metrics.hpp"
 #include "index_builder/builder.hpp"
 #include "index_builder/reference_id.hpp"
@@ -43,14 +44,14 @@ void error(http::Response& res, int status, const std::string& kind, const std::
 // An update that could not be written (a full disk, permissions): the index is unchanged; the
 // reason, which names the server's files, goes to the log only.
 void updateFailed(http::Response& res, const std::string& what) {
-  std::fprintf(stderr, "jaguar-server: error: an index update failed: %s\n", what.c_str());
+  log::write(log::Level::Error, "update_failed", "an index update failed: " + what, {{"reason", what}});
   error(res, 500, "index_update_failed", "the index is unchanged; the server's log says why");
 }
 
 // A failure of the server's own (not of the request): the client gets a 500 without the
 // internal text, the log gets the text.
 void internalError(http::Response& res, const std::string& where, const std::string& what) {
-  std::fprintf(stderr, "jaguar-server: error: %s: %s\n", where.c_str(), what.c_str());
+  log::write(log::Level::Error, "internal_error", where + ": " + what, {{"where", where}, {"reason", what}});
   error(res, 500, "internal", "the server failed on this request (" + where + "); its log says why");
 }
 
@@ -111,6 +112,7 @@ RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Con
   http_ = std::make_unique<http::Server>(
       limits, size_t(n + options_.queue + 4),
       [this](const http::Request& req, http::Response& res) {
+        res.setHeader("X-Request-Id", std::to_string(next_request_++));
         http::Request routed = req;
         try {
           if (req.method == "OPTIONS")
@@ -118,13 +120,31 @@ RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Con
           else
             router_.dispatch(routed, res);
         } catch (const std::exception& e) {
+          const std::string id = res.header("X-Request-Id");
           res = http::Response();
+          res.setHeader("X-Request-Id", id);
           internalError(res, req.method + " " + req.path, e.what());
         }
         corsHeaders(req.header("Origin"), res);
       },
       [this](const http::Request& req, const http::Response& res) {
-        metrics_.countRequest(req.path, res.status, res.header("X-Error-Kind"));
+        const std::string kind = res.header("X-Error-Kind");
+        metrics_.countRequest(req.path, res.status, kind);
+        if (!options_.log_requests) return;
+        const double ms = msSince(req.received);
+        char took[32];
+        std::snprintf(took, sizeof took, "%.1f", ms);
+        const std::string id = res.header("X-Request-Id");
+        log::write(log::Level::Info, "request",
+                   "request " + id + ": " + req.method + " " + req.path + " " + std::to_string(res.status) + " " +
+                       took + " ms" + (kind.empty() ? "" : " (" + kind + ")"),
+                   {{"id", id},
+                    {"method", req.method},
+                    {"path", req.path},
+                    {"status", res.status},
+                    {"ms", ms},
+                    {"kind", kind},
+                    {"remote", req.remote}});
       });
 }
 
@@ -249,9 +269,6 @@ bool RecognitionServer::servingYet(http::Response& res) {
 }
 
 void RecognitionServer::recognize(const http::Request& req, http::Response& res) {
-  const auto t0 = Clock::now();
-  const uint64_t id = next_request_++;
-  res.setHeader("X-Request-Id", std::to_string(id));
   RecognizeOptions o = options_.recognize;
   try {
     if (req.hasParam("mode")) o.shortlist.mode = parseMode(req.param("mode"));
@@ -297,9 +314,6 @@ void RecognitionServer::recognize(const http::Request& req, http::Response& res)
   } catch (const std::exception& e) {
     internalError(res, "recognition", e.what());
   }
-  if (options_.log_requests)
-    std::fprintf(stderr, "request %llu: POST /v1/recognize %d %.1f ms\n", (unsigned long long)id, res.status,
-                 msSince(t0));
 }
 
 bool RecognitionServer::authorised(const http::Request& req, http::Response& res) const {
@@ -407,8 +421,10 @@ void RecognitionServer::addImage(const http::Request& req, http::Response& res) 
   res.setHeader("Location", "/v1/images/" + id);
   reply(res, 201, {{"image", referenceJson(now->reference(size_t(row)))}, {"references", now->size()}});
   if (options_.log_requests)
-    std::fprintf(stderr, "added reference %s (%zu features); %zu references\n", id.c_str(),
-                 now->keypoints(size_t(row)).size(), now->size());
+    log::write(log::Level::Info, "reference_added",
+               "added reference " + id + " (" + std::to_string(now->keypoints(size_t(row)).size()) + " features); " +
+                   std::to_string(now->size()) + " references",
+               {{"id", id}, {"features", now->keypoints(size_t(row)).size()}, {"references", now->size()}});
 }
 
 void RecognitionServer::removeImage(const http::Request& req, http::Response& res) {
@@ -426,7 +442,10 @@ void RecognitionServer::removeImage(const http::Request& req, http::Response& re
   }
   const size_t left = index()->size();
   reply(res, 200, {{"removed", id}, {"references", left}});
-  if (options_.log_requests) std::fprintf(stderr, "removed reference %s; %zu references\n", id.c_str(), left);
+  if (options_.log_requests)
+    log::write(log::Level::Info, "reference_removed",
+               "removed reference " + id + "; " + std::to_string(left) + " references",
+               {{"id", id}, {"references", left}});
 }
 
 void RecognitionServer::routes() {
@@ -564,11 +583,15 @@ void RecognitionServer::warmUp() {
   }
   ready_changed_.notify_all();
   const unsigned long long kernels = context_ ? context_->pipelinesCreated() : 0;
+  char took[32];
+  std::snprintf(took, sizeof took, "%.1f", seconds);
   if (!failure.empty())
-    std::fprintf(stderr, "jaguar-server: error: the warm-up failed after %.1f s: %s\n", seconds,
-                 failure.c_str());
+    log::write(log::Level::Error, "warm_up_failed", "the warm-up failed after " + std::string(took) + " s: " + failure,
+               {{"seconds", seconds}, {"reason", failure}});
   else if (options_.log_requests)
-    std::fprintf(stderr, "jaguar-server: ready in %.1f s (%llu device kernels made)\n", seconds, kernels);
+    log::write(log::Level::Info, "ready",
+               "ready in " + std::string(took) + " s (" + std::to_string(kernels) + " device kernels made)",
+               {{"seconds", seconds}, {"device_kernels", kernels}});
 }
 
 bool RecognitionServer::waitUntilReady() {
