@@ -8,12 +8,13 @@ find_package(Boost 1.74 REQUIRED)
 add_library(jaguar_http STATIC http.cpp)
 target_include_directories(jaguar_http PUBLIC "${PROJECT_SOURCE_DIR}")
 target_link_libraries(jaguar_http PUBLIC Boost::headers Threads::Threads)
-# The demo page, embedded: a change to it reconfigures and rebuilds.
+# The demo page and the OpenAPI document, embedded: a change to either reconfigures and rebuilds.
 file(READ "${CMAKE_CURRENT_SOURCE_DIR}/web/index.html" JAGUAR_DEMO_PAGE)
-configure_file(web/demo_page.cpp.in "${CMAKE_CURRENT_BINARY_DIR}/demo_page.cpp" @ONLY)
-set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS web/index.html)
+file(READ "${CMAKE_CURRENT_SOURCE_DIR}/web/openapi.json" JAGUAR_OPENAPI)
+configure_file(web/web_assets.cpp.in "${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp" @ONLY)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS web/index.html web/openapi.json)
 add_library(jaguar_host STATIC server.cpp answer_json.cpp image_check.cpp log.cpp metrics.cpp
-                               "${CMAKE_CURRENT_BINARY_DIR}/demo_page.cpp")
+                               "${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp")
 target_link_libraries(jaguar_host PUBLIC jaguar_http jaguar_recognition jaguar_index_builder nlohmann_json::nlohmann_json)
 
 add_executable(jaguar-server main.cpp)

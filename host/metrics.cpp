@@ -29,7 +29,7 @@ std::string labelValue(const std::string& v) {
 
 std::string pathLabel(const std::string& path) {
   if (path == "/v1/recognize" || path == "/v1/images" || path == "/healthz" || path == "/readyz" ||
-      path == "/metrics" || path == "/" || path == "/demo/sample.jpg")
+      path == "/metrics" || path == "/" || path == "/demo/sample.jpg" || path == "/openapi.json")
     return path;
   if (path.rfind("/v1/images/", 0) == 0) return "/v1/images/{id}";
   return "other";

@@ -1,7 +1,7 @@
 #include "host/server.hpp"
 
 #include "host/answer_json.hpp"
-#include "host/demo_page.hpp"
+#include "host/web_assets.hpp"
 #include "host/image_check.hpp"
 #include "host/log.hpp"
 #include "host/metrics.hpp"
@@ -455,6 +455,10 @@ void RecognitionServer::routes() {
   r.add("GET", "/", [](Req, Res res) {
     res.body = std::string(kDemoPage);
     res.content_type = "text/html; charset=utf-8";
+  });
+  r.add("GET", "/openapi.json", [](Req, Res res) {
+    res.body = std::string(kOpenApi);
+    res.content_type = "application/json";
   });
   r.add("GET", "/demo/sample.jpg", [this](Req, Res res) {
     if (demo_image_.empty())

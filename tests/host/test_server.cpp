@@ -14,6 +14,7 @@
 
 #include "host/server.hpp"
 #include "tests/support/generated_index.hpp"
+#include "tests/support/openapi_check.hpp"
 #include "tests/support/raw_connection.hpp"
 #include "tests/support/vulkan_test.hpp"
 #include "tools/synth/synthetic_image.hpp"
@@ -690,6 +691,41 @@ TEST_F(ServerUpdateTest, ASecondWriterOfTheIndexIsRefused) {
   server->stop();
   server.reset();
   EXPECT_TRUE(IndexLock::acquire(copy.string(), "jaguar-index").held());
+}
+
+// The server's answers, as they come, against its OpenAPI document (GET /openapi.json, kept in
+// host/web/openapi.json): every field the document requires, of its type, and nothing else.
+TEST_F(ServerUpdateTest, AnswersConformToTheOpenApiDocument) {
+  startWithToken();
+  httplib::Client c = client();
+  auto res = c.Get("/openapi.json");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200);
+  const json doc = json::parse(res->body);
+  EXPECT_EQ(doc["openapi"], "3.0.3");
+  EXPECT_EQ(doc["info"]["version"], JAGUAR_VERSION);
+  const auto expectConforms = [&](const std::string& path, const std::string& method, const httplib::Result& r) {
+    ASSERT_TRUE(r) << method << " " << path;
+    EXPECT_EQ(test::answerProblem(doc, path, method, r->status, r->body), "") << r->body;
+  };
+  expectConforms("/v1/recognize", "post", post(c, photo(kFirstSeed, 3).first));           // a match
+  expectConforms("/v1/recognize", "post", post(c, photo(999, 7).first));                  // none
+  expectConforms("/v1/recognize", "post", c.Post("/v1/recognize", "not an image", "image/jpeg"));  // 400
+  expectConforms("/v1/recognize", "post", c.Post("/v1/recognize?k=0", photo(kFirstSeed, 3).first, "image/jpeg"));
+  expectConforms("/v1/images", "get", c.Get("/v1/images"));
+  expectConforms("/v1/images/{id}", "get", c.Get("/v1/images/cover1"));
+  expectConforms("/v1/images/{id}", "get", c.Get("/v1/images/nope"));  // 404
+  expectConforms("/v1/images", "post", add(c, "added-1", coverPng(999), R"({"price": 3})"));  // 201
+  expectConforms("/v1/images", "post", add(c, "added-1", coverPng(999)));                     // 409
+  expectConforms("/v1/images", "post", add(c, "x", coverPng(999), "", {}));                   // 401
+  expectConforms("/v1/images/{id}", "delete", c.Delete("/v1/images/added-1", bearer()));
+  expectConforms("/healthz", "get", c.Get("/healthz"));
+  expectConforms("/readyz", "get", c.Get("/readyz"));
+  // The check itself fails on a wrong answer.
+  EXPECT_NE(test::answerProblem(doc, "/healthz", "get", 200, R"({"status": "ok"})"), "");
+  EXPECT_NE(test::answerProblem(doc, "/healthz", "get", 200,
+                                R"({"status": "ok", "ready": 1, "references": 3, "backend": "cpu", "updates": false})"),
+            "");
 }
 
 TEST_F(ServerTest, SlowAndStalledClientsTimeOutWhileOthersAreServed) {
