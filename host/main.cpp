@@ -15,8 +15,9 @@
 using namespace jaguar;
 
 namespace {
-volatile std::sig_atomic_t g_stop = 0;
+volatile std::sig_atomic_t g_stop = 0, g_reload = 0;
 void onSignal(int) { g_stop = 1; }
+void onHangup(int) { g_reload = 1; }
 
 // The bearer token for updates: the first line of `file`, else JAGUAR_ADMIN_TOKEN, else none.
 std::string adminToken(const std::string& file) {
@@ -179,7 +180,19 @@ int main(int argc, char** argv) {
                 {"version", JAGUAR_VERSION}});
     std::signal(SIGINT, onSignal);
     std::signal(SIGTERM, onSignal);
-    while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    std::signal(SIGHUP, onHangup);  // another process rewrote the index: map it again
+    while (!g_stop) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      if (g_reload) {
+        g_reload = 0;
+        try {
+          server.reload();
+        } catch (const std::exception& e) {
+          log::write(log::Level::Error, "reload_failed", std::string("reload failed; serving the index as before: ") + e.what(),
+                     {{"reason", e.what()}});
+        }
+      }
+    }
     log::write(log::Level::Info, "stopping", "stopping (finishing requests in flight)");
     server.stop();
     return 0;

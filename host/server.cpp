@@ -342,6 +342,18 @@ void RecognitionServer::publish(const IndexContents& contents) {
   current_ = std::move(fresh);
 }
 
+void RecognitionServer::reload() {
+  std::lock_guard update(update_mutex_);  // not beside an update of this server's own
+  auto fresh = std::make_shared<const IndexFile>(IndexFile::open(index()->path()));
+  const size_t n = fresh->size();
+  {
+    std::lock_guard lock(mutex_);
+    current_ = std::move(fresh);
+  }
+  log::write(log::Level::Info, "reloaded", "reloaded " + index()->path() + ": " + std::to_string(n) + " references",
+             {{"references", n}});
+}
+
 void RecognitionServer::addImage(const http::Request& req, http::Response& res) {
   if (!authorised(req, res)) return;
   const std::optional<std::vector<http::FormPart>> form = http::parseMultipart(req.header("Content-Type"), req.body);

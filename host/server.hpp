@@ -88,6 +88,11 @@ class RecognitionServer {
   /// Seconds from start() to ready (0 before).
   double warmUpSeconds() const;
 
+  /// Maps the index file again (checksums verified) and serves it from the next request on:
+  /// for a server without updates whose file another process rewrote (jaguar-index add, a
+  /// writer replica). Requests in flight finish on the old mapping. Throws (the old index
+  /// stays) when the file cannot be opened.
+  void reload();
   /// Stops accepting, lets requests in flight finish, joins.
   void stop();
   int port() const { return port_; }
