@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <charconv>
 #include <chrono>
 #include <cstdio>
 #include <nlohmann/json.hpp>
@@ -479,11 +480,26 @@ void RecognitionServer::routes() {
     res.content_type = demo_image_[0] == char(0x89) ? "image/png" : "image/jpeg";
   });
   r.add("POST", "/v1/recognize", [this](Req req, Res res) { recognize(req, res); });
-  r.add("GET", "/v1/images", [this](Req, Res res) {
+  // Every reference, or a page of them: ?offset=M&limit=N (next_offset: the next page's, or
+  // null after the last).
+  r.add("GET", "/v1/images", [this](Req req, Res res) {
     const auto index = this->index();
+    const size_t total = index->size();
+    size_t offset = 0, limit = total;
+    for (const auto& [name, value] : req.params) {
+      if (name != "offset" && name != "limit") continue;
+      size_t v = 0;
+      const auto [end, ec] = std::from_chars(value.data(), value.data() + value.size(), v);
+      if (ec != std::errc() || end != value.data() + value.size() || (name == "limit" && v == 0))
+        return error(res, 400, "bad_option", name + " must be a " + (name == "limit" ? "positive" : "non-negative") +
+                                                 " integer, not \"" + value + "\"");
+      (name == "offset" ? offset : limit) = v;
+    }
     json list = json::array();
-    for (size_t i = 0; i < index->size(); ++i) list.push_back(referenceJson(index->reference(i)));
-    reply(res, 200, {{"images", list}});
+    const size_t end = offset + std::min(limit, total - std::min(offset, total));
+    for (size_t i = std::min(offset, total); i < end; ++i) list.push_back(referenceJson(index->reference(i)));
+    reply(res, 200,
+          {{"images", list}, {"total", total}, {"offset", offset}, {"next_offset", end < total ? json(end) : json()}});
   });
   r.add("POST", "/v1/images", [this](Req req, Res res) { addImage(req, res); });
   r.addPrefix("GET", "/v1/images/", [this](Req req, Res res) {

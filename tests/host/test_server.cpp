@@ -347,7 +347,30 @@ TEST_F(ServerTest, ListsImages) {
   httplib::Client c = client();
   auto res = c.Get("/v1/images");
   ASSERT_TRUE(res);
-  EXPECT_EQ(json::parse(res->body)["images"].size(), size_t(kCovers));
+  json j = json::parse(res->body);
+  EXPECT_EQ(j["images"].size(), size_t(kCovers));
+  EXPECT_EQ(j["total"], kCovers);
+  EXPECT_TRUE(j["next_offset"].is_null());
+  // In pages of 3: every reference once, in order.
+  std::vector<std::string> paged;
+  for (json next = 0; !next.is_null();) {
+    res = c.Get("/v1/images?limit=3&offset=" + std::to_string(next.get<int>()));
+    ASSERT_TRUE(res);
+    j = json::parse(res->body);
+    ASSERT_LE(j["images"].size(), 3u);
+    for (const auto& image : j["images"]) paged.push_back(image["id"]);
+    next = j["next_offset"];
+  }
+  ASSERT_EQ(paged.size(), size_t(kCovers));
+  for (int i = 0; i < kCovers; ++i) EXPECT_EQ(paged[size_t(i)], "cover" + std::to_string(i));
+  res = c.Get("/v1/images?offset=1000");
+  ASSERT_TRUE(res);
+  EXPECT_TRUE(json::parse(res->body)["images"].empty());
+  for (const char* bad : {"/v1/images?limit=0", "/v1/images?limit=x", "/v1/images?offset=-1"}) {
+    res = c.Get(bad);
+    ASSERT_TRUE(res);
+    EXPECT_EQ(res->status, 400) << bad;
+  }
   res = c.Get("/v1/images/cover2");
   ASSERT_TRUE(res);
   EXPECT_EQ(json::parse(res->body)["name"], "Cover 2");
