@@ -131,6 +131,19 @@ int main(int argc, char** argv) {
                  "file whose first line is the bearer token for POST/DELETE /v1/images (or set "
                  "JAGUAR_ADMIN_TOKEN); without either, updates are refused")
       ->check(CLI::ExistingFile);
+  // Every flag from a config file too (TOML or INI, `port = 9000`; the command line wins), and
+  // from the environment: --max-connections is JAGUAR_MAX_CONNECTIONS (but --pipeline-cache,
+  // whose JAGUAR_PIPELINE_CACHE names a folder, see --help).
+  app.set_config("--config", "", "read options from this file (TOML or INI: one `name = value` per line)");
+  for (CLI::Option* option : app.get_options()) {
+    const std::vector<std::string>& names = option->get_lnames();
+    if (names.empty() || names[0] == "help" || names[0] == "version" || names[0] == "config" ||
+        names[0] == "pipeline-cache")
+      continue;
+    std::string env = "JAGUAR_";
+    for (char c : names[0]) env.push_back(c == '-' ? '_' : char(std::toupper(uint8_t(c))));
+    option->envname(env);
+  }
   CLI11_PARSE(app, argc, argv);
   o.log_requests = log_level == "info";
   log::configure(log_format == "json" ? log::Format::Json : log::Format::Text,

@@ -143,6 +143,9 @@ add_test(NAME tools.server_reload COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/host/
   $<TARGET_FILE:jaguar-server> $<TARGET_FILE:jaguar-index> ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi
   ${CMAKE_BINARY_DIR}/demo-data-test/new-cover.png)
 set_tests_properties(tools.server_reload PROPERTIES FIXTURES_REQUIRED demo_index)
+add_test(NAME tools.server_config_env COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/host/config_env.sh
+  $<TARGET_FILE:jaguar-server> ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi ${CMAKE_BINARY_DIR}/demo-data-test/query.jpg)
+set_tests_properties(tools.server_config_env PROPERTIES FIXTURES_REQUIRED demo_index)
 add_test(NAME tools.server_missing_index COMMAND ${JAGUAR_EXPECT_FAILURE}
   "--index: File does not exist: /nonexistent/index.jgi" $<TARGET_FILE:jaguar-server> --index /nonexistent/index.jgi)
 add_test(NAME tools.index_missing_folder COMMAND ${JAGUAR_EXPECT_FAILURE}
