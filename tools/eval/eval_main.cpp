@@ -167,7 +167,7 @@ int main(int argc, char** argv) {
     const std::vector<tools::Resolution> res = tools::parseResolutions(resolutions);
     const std::vector<int> k_list = parseKs(ks);
     const int k_max = k_list.back();
-    const IndexFile index = IndexFile::open(index_path, /*verify_checksums=*/false);
+    const IndexFile index = IndexFile::open(index_path);  // checksums too, as everywhere an index answers
     bool labelled = false;
     std::vector<tools::LabelledQuery> queries = tools::readQueries({queries_path}, labelled);
     if (!labelled) throw std::invalid_argument("--queries must be a labelled CSV");
