@@ -8,12 +8,13 @@
 
 namespace jaguar {
 
-/// Width and height from a JPEG (SOF marker) or PNG (IHDR) header, without decoding; false
-/// when the bytes are neither or the header is cut short.
+/// Width and height from a JPEG (SOF marker), PNG (IHDR) or WebP (VP8, VP8L or VP8X chunk)
+/// header, without decoding; false when the bytes are none of them or the header is cut short.
 bool imageDimensions(std::span<const uint8_t> bytes, int64_t& width, int64_t& height);
 
-/// Whether a JPEG ends with its end-of-image marker and a PNG with its IEND chunk (within a
-/// little trailing padding): decoders fill a truncated image with grey rather than fail.
+/// Whether a JPEG ends with its end-of-image marker, a PNG with its IEND chunk (within a little
+/// trailing padding) and a WebP holds the length its RIFF header says: decoders fill a
+/// truncated image with grey rather than fail.
 bool looksComplete(std::span<const uint8_t> bytes);
 
 /// Why an image body is refused before decoding: an HTTP status, an error kind and a message
@@ -23,7 +24,7 @@ struct ImageProblem {
   std::string kind, message;
   explicit operator bool() const { return status != 0; }
 };
-/// Empty, not a JPEG or PNG, truncated, or announcing more than `max_pixels` pixels.
+/// Empty, not a JPEG, PNG or WebP, truncated, or announcing more than `max_pixels` pixels.
 ImageProblem checkImageBody(std::span<const uint8_t> body, int64_t max_pixels);
 
 }  // namespace jaguar

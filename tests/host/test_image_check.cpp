@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <opencv2/imgcodecs.hpp>
 #include <string>
 #include <vector>
 
@@ -34,6 +35,23 @@ TEST(ImageCheckTest, SizesAreReadFromTheHeaderAndBounded) {
   EXPECT_EQ(huge.kind, "too_many_pixels");
   EXPECT_EQ(checkImageBody(bytes(""), 100).kind, "empty_body");
   EXPECT_EQ(checkImageBody(bytes("GIF89a...."), 100).kind, "not_an_image");
+}
+
+TEST(ImageCheckTest, WebpSizesAreReadLossyAndLossless) {
+  cv::Mat image(120, 200, CV_8UC3);
+  cv::randu(image, 0, 255);
+  for (const int quality : {80, 101}) {  // VP8 (lossy), VP8L (lossless)
+    std::vector<uint8_t> webp;
+    ASSERT_TRUE(cv::imencode(".webp", image, webp, {cv::IMWRITE_WEBP_QUALITY, quality}));
+    int64_t w = 0, h = 0;
+    ASSERT_TRUE(imageDimensions(webp, w, h)) << quality;
+    EXPECT_EQ(w, 200) << quality;
+    EXPECT_EQ(h, 120) << quality;
+    EXPECT_FALSE(checkImageBody(webp, 200 * 120)) << quality;
+    EXPECT_EQ(checkImageBody(webp, 200 * 119).kind, "too_many_pixels");
+    webp.resize(webp.size() - 10);
+    EXPECT_EQ(checkImageBody(webp, 200 * 120).kind, "truncated_image") << quality;
+  }
 }
 
 }  // namespace

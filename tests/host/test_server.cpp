@@ -299,6 +299,16 @@ TEST_F(ServerTest, BrowsersGetThePageFormUploadsAndCors) {
   ASSERT_TRUE(res);
   ASSERT_EQ(res->status, 200) << res->body;
   EXPECT_EQ(json::parse(res->body)["match"]["id"], "cover2");
+  {  // and a WebP, as Android's camera apps may send
+    const cv::Mat decoded = cv::imdecode(cv::Mat(1, int(jpeg.size()), CV_8U, const_cast<char*>(jpeg.data())),
+                                         cv::IMREAD_COLOR);
+    std::vector<uint8_t> webp;
+    ASSERT_TRUE(cv::imencode(".webp", decoded, webp, {cv::IMWRITE_WEBP_QUALITY, 90}));
+    res = c.Post("/v1/recognize", std::string(webp.begin(), webp.end()), "image/webp");
+    ASSERT_TRUE(res);
+    ASSERT_EQ(res->status, 200) << res->body;
+    EXPECT_EQ(json::parse(res->body)["match"]["id"], "cover2");
+  }
   res = c.Post("/v1/recognize", httplib::MultipartFormDataItems{{"note", "no image here", "", ""}});
   ASSERT_TRUE(res);
   EXPECT_EQ(res->status, 400);
