@@ -20,3 +20,15 @@ target_link_libraries(jaguar_host PUBLIC jaguar_http jaguar_recognition jaguar_i
 add_executable(jaguar-server main.cpp)
 target_link_libraries(jaguar-server PRIVATE jaguar_host CLI11::CLI11)
 install(TARGETS jaguar-server RUNTIME DESTINATION bin)
+
+# The systemd unit and an example config (deploy/): the unit's ExecStart names the installed
+# server; a copy naming this build's is what the tests verify (systemd-analyze verify).
+include(GNUInstallDirs)
+set(JAGUAR_BINDIR "${CMAKE_INSTALL_FULL_BINDIR}")
+configure_file("${PROJECT_SOURCE_DIR}/deploy/jaguar-server.service.in" "${CMAKE_BINARY_DIR}/deploy/jaguar-server.service" @ONLY)
+set(JAGUAR_BINDIR "${CMAKE_CURRENT_BINARY_DIR}")
+configure_file("${PROJECT_SOURCE_DIR}/deploy/jaguar-server.service.in"
+               "${CMAKE_BINARY_DIR}/deploy/test/jaguar-server.service" @ONLY)
+install(FILES "${CMAKE_BINARY_DIR}/deploy/jaguar-server.service" DESTINATION lib/systemd/system)
+install(FILES "${PROJECT_SOURCE_DIR}/deploy/server.toml" DESTINATION "${CMAKE_INSTALL_DATADIR}/jaguar")
+

@@ -146,6 +146,16 @@ set_tests_properties(tools.server_reload PROPERTIES FIXTURES_REQUIRED demo_index
 add_test(NAME tools.server_config_env COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/host/config_env.sh
   $<TARGET_FILE:jaguar-server> ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi ${CMAKE_BINARY_DIR}/demo-data-test/query.jpg)
 set_tests_properties(tools.server_config_env PROPERTIES FIXTURES_REQUIRED demo_index)
+# The systemd unit (naming this build's server) as systemd reads it, and the example config as
+# the server reads it (the test's own index, port and host on the command line win).
+find_program(SYSTEMD_ANALYZE systemd-analyze)
+if(SYSTEMD_ANALYZE)
+  add_test(NAME deploy.systemd_unit COMMAND ${SYSTEMD_ANALYZE} verify ${CMAKE_BINARY_DIR}/deploy/test/jaguar-server.service)
+endif()
+add_test(NAME deploy.example_config COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/host/example_config.sh
+  $<TARGET_FILE:jaguar-server> ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi ${PROJECT_SOURCE_DIR}/deploy/server.toml)
+set_tests_properties(deploy.example_config PROPERTIES FIXTURES_REQUIRED demo_index)
+add_test(NAME deploy.install COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/host/install.sh ${CMAKE_BINARY_DIR})
 add_test(NAME tools.server_missing_index COMMAND ${JAGUAR_EXPECT_FAILURE}
   "--index: File does not exist: /nonexistent/index.jgi" $<TARGET_FILE:jaguar-server> --index /nonexistent/index.jgi)
 add_test(NAME tools.index_missing_folder COMMAND ${JAGUAR_EXPECT_FAILURE}
