@@ -171,7 +171,7 @@ void RecognitionServer::preflight(const http::Request& req, http::Response& res)
                                 : "the origin " + origin + " may not call this server (jaguar-server --cors-origin)");
   res.status = 204;
   res.content_type.clear();
-  res.setHeader("Access-Control-Allow-Methods", "GET, POST, DELETE, OPTIONS");
+  res.setHeader("Access-Control-Allow-Methods", "GET, POST, PATCH, DELETE, OPTIONS");
   res.setHeader("Access-Control-Allow-Headers", "Authorization, Content-Type");
   res.setHeader("Access-Control-Max-Age", "600");
 }
@@ -440,6 +440,49 @@ void RecognitionServer::addImage(const http::Request& req, http::Response& res) 
                {{"id", id}, {"features", now->keypoints(size_t(row)).size()}, {"references", now->size()}});
 }
 
+// PATCH /v1/images/{id}: a JSON object with "name" (a string) and/or "metadata" (any JSON;
+// null removes it); the features stay, the file is rewritten as for an add.
+void RecognitionServer::updateImage(const http::Request& req, http::Response& res) {
+  if (!authorised(req, res)) return;
+  const std::string id = req.path_rest;
+  const json change = json::parse(req.body, nullptr, /*allow_exceptions=*/false);
+  if (change.is_discarded() || !change.is_object() || change.empty())
+    return error(res, 400, "bad_update", "send a JSON object with name and/or metadata, e.g. {\"name\": \"A title\"}");
+  for (const auto& [key, value] : change.items())
+    if (key != "name" && key != "metadata")
+      return error(res, 400, "bad_update", "only name and metadata can change (not " + key + ")");
+  if (change.contains("name")) {
+    if (!change["name"].is_string()) return error(res, 400, "bad_name", "the name must be a string");
+    if (const std::string problem = referenceNameProblem(change["name"].get<std::string>()); !problem.empty())
+      return error(res, 400, "bad_name", problem);
+  }
+  std::string metadata;
+  if (change.contains("metadata") && !change["metadata"].is_null()) {
+    metadata = change["metadata"].dump();
+    if (metadata.size() > kMaxMetadataBytes)
+      return error(res, 413, "metadata_too_large",
+                   "metadata of " + std::to_string(metadata.size()) + " bytes; at most " +
+                       std::to_string(kMaxMetadataBytes) + " are accepted");
+  }
+  if (!servingYet(res)) return;
+  std::lock_guard update(update_mutex_);
+  const std::shared_ptr<const IndexFile> base = index();
+  const int64_t row = base->find(id);
+  if (row < 0) return error(res, 404, "not_found", "no reference with id \"" + id + "\"");
+  try {
+    IndexContents contents = base->load(IndexFile::Descriptors::Borrowed);
+    ReferenceInfo& info = contents.references[size_t(row)].info;
+    if (change.contains("name")) info.name = change["name"].get<std::string>();
+    if (change.contains("metadata")) info.metadata = metadata;
+    publish(contents);
+  } catch (const std::exception& e) {
+    return updateFailed(res, e.what());
+  }
+  reply(res, 200, referenceJson(index()->reference(size_t(row))));
+  if (options_.log_requests)
+    log::write(log::Level::Info, "reference_updated", "updated reference " + id, {{"id", id}});
+}
+
 void RecognitionServer::removeImage(const http::Request& req, http::Response& res) {
   if (!authorised(req, res)) return;
   const std::string id = req.path_rest;
@@ -509,6 +552,7 @@ void RecognitionServer::routes() {
     reply(res, 200, referenceJson(index->reference(size_t(row))));
   });
   r.addPrefix("DELETE", "/v1/images/", [this](Req req, Res res) { removeImage(req, res); });
+  r.addPrefix("PATCH", "/v1/images/", [this](Req req, Res res) { updateImage(req, res); });
   r.add("GET", "/metrics", [this](Req, Res res) {
     res.body = metricsText();
     res.content_type = "text/plain; version=0.0.4";

@@ -138,6 +138,7 @@ class RecognitionServer {
   bool authorised(const http::Request& req, http::Response& res) const;
   void addImage(const http::Request& req, http::Response& res);
   void removeImage(const http::Request& req, http::Response& res);
+  void updateImage(const http::Request& req, http::Response& res);
   /// Writes `contents` over the index file and makes the new file current.
   void publish(const IndexContents& contents);
 

@@ -702,6 +702,49 @@ TEST_F(ServerUpdateTest, BadUpdatesGetTheirStatusAndChangeNothing) {
   EXPECT_EQ(server->index()->size(), size_t(kCovers));
 }
 
+TEST_F(ServerUpdateTest, NamesAndMetadataChangeWithoutReextracting) {
+  startWithToken();
+  httplib::Client c = client();
+  const json metadata = {{"shelf", "B2"}, {"price", 4.5}};
+  auto res = c.Patch("/v1/images/cover1", bearer(), json({{"name", "Cover one"}, {"metadata", metadata}}).dump(),
+                     "application/json");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200) << res->body;
+  EXPECT_EQ(json::parse(res->body)["name"], "Cover one");
+  res = post(c, photo(kFirstSeed + 1, 5).first);  // recognised with the new name and metadata
+  ASSERT_TRUE(res);
+  json j = json::parse(res->body);
+  EXPECT_EQ(j["match"]["id"], "cover1");
+  EXPECT_EQ(j["match"]["name"], "Cover one");
+  EXPECT_EQ(j["match"]["metadata"], metadata);
+  res = c.Patch("/v1/images/cover1", bearer(), R"({"metadata": null})", "application/json");
+  ASSERT_TRUE(res);
+  EXPECT_TRUE(json::parse(res->body)["metadata"].is_null());
+  const struct {
+    const char* what;
+    std::string path, body;
+    httplib::Headers headers;
+    int status;
+  } bad[] = {{"no token", "/v1/images/cover1", R"({"name": "x"})", {}, 401},
+             {"unknown id", "/v1/images/nope", R"({"name": "x"})", bearer(), 404},
+             {"not JSON", "/v1/images/cover1", "name=x", bearer(), 400},
+             {"an empty object", "/v1/images/cover1", "{}", bearer(), 400},
+             {"another field", "/v1/images/cover1", R"({"id": "other"})", bearer(), 400},
+             {"a name that is not a string", "/v1/images/cover1", R"({"name": 3})", bearer(), 400},
+             {"a name that is not UTF-8", "/v1/images/cover1", "{\"name\": \"\xff\"}", bearer(), 400}};
+  for (const auto& k : bad) {
+    res = c.Patch(k.path, k.headers, k.body, "application/json");
+    ASSERT_TRUE(res) << k.what;
+    EXPECT_EQ(res->status, k.status) << k.what << ": " << res->body;
+  }
+  // Durable, and nothing else changed.
+  const IndexFile reread = IndexFile::open(copy.string());
+  EXPECT_EQ(reread.size(), size_t(kCovers));
+  EXPECT_EQ(reread.reference(size_t(reread.find("cover1"))).name, "Cover one");
+  EXPECT_EQ(reread.reference(size_t(reread.find("cover1"))).metadata, "");
+  EXPECT_EQ(reread.keypoints(size_t(reread.find("cover1"))).size(), served->keypoints(size_t(served->find("cover1"))).size());
+}
+
 TEST_F(ServerUpdateTest, ASecondWriterOfTheIndexIsRefused) {
   startWithToken();
   ServerOptions o;
@@ -751,6 +794,9 @@ TEST_F(ServerUpdateTest, AnswersConformToTheOpenApiDocument) {
   expectConforms("/v1/images", "post", add(c, "added-1", coverPng(999), R"({"price": 3})"));  // 201
   expectConforms("/v1/images", "post", add(c, "added-1", coverPng(999)));                     // 409
   expectConforms("/v1/images", "post", add(c, "x", coverPng(999), "", {}));                   // 401
+  expectConforms("/v1/images/{id}", "patch",
+                 c.Patch("/v1/images/added-1", bearer(), R"({"name": "Renamed"})", "application/json"));
+  expectConforms("/v1/images/{id}", "patch", c.Patch("/v1/images/added-1", bearer(), "[1]", "application/json"));
   expectConforms("/v1/images/{id}", "delete", c.Delete("/v1/images/added-1", bearer()));
   expectConforms("/healthz", "get", c.Get("/healthz"));
   expectConforms("/readyz", "get", c.Get("/readyz"));
