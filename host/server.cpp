@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <cctype>
 #include <charconv>
 #include <chrono>
@@ -355,45 +356,126 @@ void RecognitionServer::reload() {
              {{"references", n}});
 }
 
+namespace {
+
+// One reference of an add: its form fields, then what became of it.
+struct Addition {
+  const std::string* image = nullptr;
+  std::string id, name, metadata;
+  bool has_name = false;
+  cv::Mat decoded;
+  ReferenceEntry entry;
+  int status = 0;  // 0: not refused (yet)
+  std::string kind, message;
+  void refuse(int s, std::string k, std::string m) {
+    status = s;
+    kind = std::move(k);
+    message = std::move(m);
+  }
+};
+
+// The references of an add form: each image part begins one, and the id, name and metadata
+// parts after it (before the first image: the first one's) are its. With one image, the
+// fields' order does not matter.
+std::vector<Addition> additionsOf(const std::vector<http::FormPart>& form) {
+  std::vector<Addition> out;
+  const size_t images = size_t(std::count_if(form.begin(), form.end(), [](const auto& p) { return p.name == "image"; }));
+  if (images == 0) return out;
+  out.resize(images);
+  size_t current = 0;
+  bool seen_image = false;
+  std::vector<std::array<bool, 3>> set(images, {false, false, false});
+  for (const http::FormPart& p : form) {
+    if (p.name == "image") {
+      if (seen_image) ++current;
+      seen_image = true;
+      out[current].image = &p.content;
+      continue;
+    }
+    const size_t k = images == 1 ? 0 : current;
+    const int field = p.name == "id" ? 0 : p.name == "name" ? 1 : p.name == "metadata" ? 2 : -1;
+    if (field < 0 || set[k][size_t(field)]) continue;  // unknown, or the first of each counts
+    set[k][size_t(field)] = true;
+    if (field == 0) out[k].id = p.content;
+    if (field == 1) out[k].name = p.content, out[k].has_name = true;
+    if (field == 2) out[k].metadata = p.content;
+  }
+  return out;
+}
+
+}  // namespace
+
 void RecognitionServer::addImage(const http::Request& req, http::Response& res) {
   if (!authorised(req, res)) return;
   const std::optional<std::vector<http::FormPart>> form = http::parseMultipart(req.header("Content-Type"), req.body);
-  const auto field = [&](const char* name) -> const http::FormPart* {
-    if (form)
-      for (const http::FormPart& p : *form)
-        if (p.name == name) return &p;
-    return nullptr;
-  };
-  if (!form || !field("image") || !field("id"))
+  std::vector<Addition> adds = form ? additionsOf(*form) : std::vector<Addition>();
+  if (adds.empty())
     return error(res, 400, "bad_form",
-                 "send multipart/form-data with the fields image (JPEG or PNG), id, and optionally name and "
+                 "send multipart/form-data with the fields image (JPEG, PNG or WebP), id, and optionally name and "
                  "metadata (JSON), e.g. curl -F image=@cover.jpg -F id=cover-1 -F name='A title' "
-                 "-F 'metadata={\"price\": 3}'");
-  const std::string& image = field("image")->content;
-  const std::string id = field("id")->content;
-  const std::string name = field("name") ? field("name")->content : id;
-  if (const std::string problem = referenceIdProblem(id); !problem.empty())
-    return error(res, 400, "bad_id", problem);
-  if (const std::string problem = referenceNameProblem(name); !problem.empty())
-    return error(res, 400, "bad_name", problem);
-  std::string metadata;
-  if (const http::FormPart* meta = field("metadata")) {
-    const std::string& text = meta->content;
-    if (text.size() > kMaxMetadataBytes)
-      return error(res, 413, "metadata_too_large",
-                   "metadata of " + std::to_string(text.size()) + " bytes; at most " +
-                       std::to_string(kMaxMetadataBytes) + " are accepted");
-    const json j = json::parse(text, nullptr, /*allow_exceptions=*/false);
-    if (j.is_discarded()) return error(res, 400, "bad_metadata", "the metadata is not valid JSON");
-    metadata = j.dump();
+                 "-F 'metadata={\"price\": 3}'; several references: repeat the fields, each group after its image");
+  // Each reference checked as a query is, before any work.
+  std::vector<std::string> ids;
+  for (Addition& a : adds) {
+    if (!a.has_name) a.name = a.id;
+    if (const std::string problem = referenceIdProblem(a.id); !problem.empty()) {
+      a.refuse(400, "bad_id", problem);
+      continue;
+    }
+    if (const std::string problem = referenceNameProblem(a.name); !problem.empty()) {
+      a.refuse(400, "bad_name", problem);
+      continue;
+    }
+    if (!a.metadata.empty()) {
+      if (a.metadata.size() > kMaxMetadataBytes) {
+        a.refuse(413, "metadata_too_large",
+                 "metadata of " + std::to_string(a.metadata.size()) + " bytes; at most " +
+                     std::to_string(kMaxMetadataBytes) + " are accepted");
+        continue;
+      }
+      const json j = json::parse(a.metadata, nullptr, /*allow_exceptions=*/false);
+      if (j.is_discarded()) {
+        a.refuse(400, "bad_metadata", "the metadata is not valid JSON");
+        continue;
+      }
+      a.metadata = j.dump();
+    }
+    if (index()->find(a.id) >= 0 || std::find(ids.begin(), ids.end(), a.id) != ids.end()) {
+      a.refuse(409, "exists", "a reference with id \"" + a.id + "\" exists" +
+                                  (std::find(ids.begin(), ids.end(), a.id) != ids.end() ? " in this request" : "; DELETE it first"));
+      continue;
+    }
+    if (const ImageProblem p = checkImageBody(bytesOf(*a.image), options_.max_pixels)) {
+      a.refuse(p.status, p.kind, p.message);
+      continue;
+    }
+    a.decoded = cv::imdecode(cv::Mat(1, int(a.image->size()), CV_8U, const_cast<char*>(a.image->data())),
+                             cv::IMREAD_UNCHANGED);
+    if (a.decoded.empty()) {
+      a.refuse(400, "bad_image", "the image does not decode");
+      continue;
+    }
+    ids.push_back(a.id);
   }
-  if (index()->find(id) >= 0)
-    return error(res, 409, "exists", "a reference with id \"" + id + "\" exists; DELETE it first");
-  if (const ImageProblem p = checkImageBody(bytesOf(image), options_.max_pixels))
-    return error(res, p.status, p.kind, p.message);
-  const cv::Mat decoded = cv::imdecode(cv::Mat(1, int(image.size()), CV_8U, const_cast<char*>(image.data())),
-                                       cv::IMREAD_UNCHANGED);
-  if (decoded.empty()) return error(res, 400, "bad_image", "the image does not decode");
+  const bool batch = adds.size() > 1;
+  const auto answer = [&] {
+    if (!batch) {
+      const Addition& a = adds[0];
+      return error(res, a.status, a.kind, a.message);
+    }
+    json results = json::array();
+    const std::shared_ptr<const IndexFile> now = index();
+    for (const Addition& a : adds) {
+      json r = {{"id", a.id}, {"status", a.status}};
+      if (a.status == 201)
+        r["image"] = referenceJson(now->reference(size_t(now->find(a.id))));
+      else
+        r["error"] = {{"kind", a.kind}, {"message", a.message}};
+      results.push_back(r);
+    }
+    reply(res, 200, {{"results", results}, {"references", now->size()}});
+  };
+  if (ids.empty()) return answer();  // every one refused
   if (!servingYet(res)) return;
 
   bool overloaded = false;
@@ -407,37 +489,57 @@ void RecognitionServer::addImage(const http::Request& req, http::Response& res) 
     res.setHeader("Retry-After", "1");
     return error(res, 503, "overloaded", "every pipeline is busy and the queue is full; retry shortly");
   }
-  ReferenceEntry entry;
-  try {
-    entry = makeReferenceEntry(id, name, decoded, pipeline->recognizer->extractor(), index()->tiltViews());
-  } catch (const std::invalid_argument& e) {
-    return error(res, 422, "bad_image", e.what());
+  for (Addition& a : adds) {
+    if (a.status) continue;
+    try {
+      a.entry = makeReferenceEntry(a.id, a.name, a.decoded, pipeline->recognizer->extractor(), index()->tiltViews());
+    } catch (const std::invalid_argument& e) {
+      a.refuse(422, "bad_image", e.what());
+      continue;
+    }
+    if (!a.entry.info.searchable) {
+      a.refuse(422, "no_features", "the image has no SIFT features (a flat image?): it could never match");
+      continue;
+    }
+    a.entry.info.metadata = a.metadata;
   }
-  if (!entry.info.searchable)
-    return error(res, 422, "no_features",
-                 "the image has no SIFT features (a flat image?): it could never match");
-  entry.info.metadata = metadata;
   std::lock_guard update(update_mutex_);
   const std::shared_ptr<const IndexFile> base = index();
-  if (base->find(id) >= 0)  // added meanwhile
-    return error(res, 409, "exists", "a reference with id \"" + id + "\" exists; DELETE it first");
-  try {
-    IndexContents contents = base->load(IndexFile::Descriptors::Borrowed);
-    addReferences(contents, {std::move(entry)}, pipeline->recognizer->encoder());
-    pipeline.reset();  // rewriting the file needs no pipeline
-    publish(contents);
-  } catch (const std::exception& e) {
-    return updateFailed(res, e.what());
+  std::vector<ReferenceEntry> entries;
+  for (Addition& a : adds) {
+    if (a.status) continue;
+    if (base->find(a.id) >= 0) {  // added meanwhile
+      a.refuse(409, "exists", "a reference with id \"" + a.id + "\" exists; DELETE it first");
+      continue;
+    }
+    entries.push_back(std::move(a.entry));
+  }
+  if (!entries.empty()) {
+    try {
+      IndexContents contents = base->load(IndexFile::Descriptors::Borrowed);
+      addReferences(contents, std::move(entries), pipeline->recognizer->encoder());
+      pipeline.reset();  // rewriting the file needs no pipeline
+      publish(contents);
+    } catch (const std::exception& e) {
+      return updateFailed(res, e.what());
+    }
+    for (Addition& a : adds)
+      if (!a.status) a.status = 201;
   }
   const std::shared_ptr<const IndexFile> now = index();
-  const int64_t row = now->find(id);
-  res.setHeader("Location", "/v1/images/" + id);
+  for (const Addition& a : adds) {
+    if (a.status != 201) continue;
+    const size_t row = size_t(now->find(a.id));
+    if (options_.log_requests)
+      log::write(log::Level::Info, "reference_added",
+                 "added reference " + a.id + " (" + std::to_string(now->keypoints(row).size()) + " features); " +
+                     std::to_string(now->size()) + " references",
+                 {{"id", a.id}, {"features", now->keypoints(row).size()}, {"references", now->size()}});
+  }
+  if (batch || adds[0].status != 201) return answer();
+  const int64_t row = now->find(adds[0].id);
+  res.setHeader("Location", "/v1/images/" + adds[0].id);
   reply(res, 201, {{"image", referenceJson(now->reference(size_t(row)))}, {"references", now->size()}});
-  if (options_.log_requests)
-    log::write(log::Level::Info, "reference_added",
-               "added reference " + id + " (" + std::to_string(now->keypoints(size_t(row)).size()) + " features); " +
-                   std::to_string(now->size()) + " references",
-               {{"id", id}, {"features", now->keypoints(size_t(row)).size()}, {"references", now->size()}});
 }
 
 // PATCH /v1/images/{id}: a JSON object with "name" (a string) and/or "metadata" (any JSON;

@@ -687,7 +687,7 @@ TEST_F(ServerUpdateTest, BadUpdatesGetTheirStatusAndChangeNothing) {
   res = c.Put("/v1/images/cover1", "x", "text/plain");
   ASSERT_TRUE(res);
   EXPECT_EQ(res->status, 405);
-  EXPECT_EQ(res->get_header_value("Allow"), "GET, DELETE");
+  EXPECT_EQ(res->get_header_value("Allow"), "GET, DELETE, PATCH");
   // Bytes of a path that are not UTF-8: a JSON 404, nothing internal.
   res = c.Get("/v1/images/%ff%fe");
   ASSERT_TRUE(res);
@@ -700,6 +700,41 @@ TEST_F(ServerUpdateTest, BadUpdatesGetTheirStatusAndChangeNothing) {
   EXPECT_EQ(json::parse(res->body)["images"].size(), size_t(kCovers));
   EXPECT_EQ(IndexFile::open(copy.string()).size(), size_t(kCovers));
   EXPECT_EQ(server->index()->size(), size_t(kCovers));
+}
+
+// Several references in one request: each group of fields after its image, answered each.
+TEST_F(ServerUpdateTest, ABatchAddAnswersPerImage) {
+  startWithToken();
+  httplib::Client c = client();
+  const httplib::MultipartFormDataItems form = {
+      {"image", coverPng(999), "a.png", "image/png"}, {"id", "batch-a", "", ""}, {"name", "Batch A", "", ""},
+      {"image", coverPng(998), "b.png", "image/png"}, {"id", "batch-b", "", ""},
+      {"metadata", R"({"shelf": 2})", "", ""},
+      {"image", coverPng(997), "c.png", "image/png"}, {"id", "cover3", "", ""},  // exists
+      {"image", "not an image", "d.png", "image/png"}, {"id", "batch-d", "", ""}};
+  const auto res = c.Post("/v1/images", bearer(), form);
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200) << res->body;
+  const json j = json::parse(res->body);
+  ASSERT_EQ(j["results"].size(), 4u);
+  EXPECT_EQ(j["results"][0]["status"], 201);
+  EXPECT_EQ(j["results"][0]["image"]["name"], "Batch A");
+  EXPECT_EQ(j["results"][1]["status"], 201);
+  EXPECT_EQ(j["results"][1]["image"]["metadata"]["shelf"], 2);
+  EXPECT_EQ(j["results"][2]["status"], 409);
+  EXPECT_EQ(j["results"][2]["error"]["kind"], "exists");
+  EXPECT_EQ(j["results"][3]["status"], 400);
+  EXPECT_EQ(j["results"][3]["error"]["kind"], "not_an_image");
+  EXPECT_EQ(j["references"], kCovers + 2);
+  for (const auto& [seed, id] : {std::pair{999, "batch-a"}, std::pair{998, "batch-b"}}) {
+    const auto r = post(c, photo(uint64_t(seed), 7).first);
+    ASSERT_TRUE(r);
+    EXPECT_EQ(json::parse(r->body)["match"]["id"], id) << r->body;
+  }
+  const IndexFile reread = IndexFile::open(copy.string());  // one rewrite, both in it
+  EXPECT_GE(reread.find("batch-a"), 0);
+  EXPECT_GE(reread.find("batch-b"), 0);
+  EXPECT_LT(reread.find("batch-d"), 0);
 }
 
 TEST_F(ServerUpdateTest, NamesAndMetadataChangeWithoutReextracting) {
@@ -793,6 +828,12 @@ TEST_F(ServerUpdateTest, AnswersConformToTheOpenApiDocument) {
   expectConforms("/v1/images/{id}", "get", c.Get("/v1/images/nope"));  // 404
   expectConforms("/v1/images", "post", add(c, "added-1", coverPng(999), R"({"price": 3})"));  // 201
   expectConforms("/v1/images", "post", add(c, "added-1", coverPng(999)));                     // 409
+  expectConforms("/v1/images", "post",
+                 c.Post("/v1/images", bearer(),
+                        httplib::MultipartFormDataItems{{"image", coverPng(996), "a.png", "image/png"},
+                                                        {"id", "added-2", "", ""},
+                                                        {"image", coverPng(995), "b.png", "image/png"},
+                                                        {"id", "added-1", "", ""}}));  // 200: 201 and 409
   expectConforms("/v1/images", "post", add(c, "x", coverPng(999), "", {}));                   // 401
   expectConforms("/v1/images/{id}", "patch",
                  c.Patch("/v1/images/added-1", bearer(), R"({"name": "Renamed"})", "application/json"));
