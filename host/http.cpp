@@ -491,6 +491,18 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
     });
   }
 
+  // A request refused before any handler, to the log and the metrics (`after`), with what was
+  // read of it.
+  void reportRefusal(const Response& r) {
+    if (!state->after) return;
+    try {
+      Request partial = partialRequest(*parser);
+      partial.remote = remote();
+      state->after(partial, r);
+    } catch (...) {  // the log and the metrics do not decide the answer
+    }
+  }
+
   // The deadline closed the socket (Beast's tcp_stream does): no answer can go out, but the
   // log and the metrics learn of a 408.
   void timedOut(const char* part) {
@@ -498,14 +510,7 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
     r.status = 408;
     r.setHeader("X-Error-Kind", "request_timeout");
     r.body = std::string("the request's ") + part + " did not arrive in time";
-    if (state->after) {
-      try {
-        Request partial = partialRequest(*parser);
-        partial.remote = remote();
-        state->after(partial, r);
-      } catch (...) {  // the log and the metrics do not decide the answer
-      }
-    }
+    reportRefusal(r);
     close();
   }
 
@@ -514,14 +519,7 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
     r.status = problem.status;
     r.setHeader("X-Error-Kind", problem.kind);
     r.body = errorJson(problem.kind, problem.message);
-    if (state->after) {
-      try {
-        Request partial = partialRequest(*parser);
-        partial.remote = remote();
-        state->after(partial, r);
-      } catch (...) {  // the log and the metrics do not decide the answer
-      }
-    }
+    reportRefusal(r);
     linger_after_write = true;
     write(r, false);
   }
