@@ -13,7 +13,7 @@ file(READ "${CMAKE_CURRENT_SOURCE_DIR}/web/index.html" JAGUAR_DEMO_PAGE)
 file(READ "${CMAKE_CURRENT_SOURCE_DIR}/web/openapi.json" JAGUAR_OPENAPI)
 configure_file(web/web_assets.cpp.in "${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp" @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS web/index.html web/openapi.json)
-add_library(jaguar_host STATIC server.cpp answer_json.cpp image_check.cpp log.cpp metrics.cpp
+add_library(jaguar_host STATIC server.cpp server_updates.cpp answer_json.cpp image_check.cpp log.cpp metrics.cpp
                                "${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp")
 target_link_libraries(jaguar_host PUBLIC jaguar_http jaguar_recognition jaguar_index_builder nlohmann_json::nlohmann_json)
 
