@@ -1,5 +1,5 @@
 // jaguar-bench load: starts jaguar-server's RecognitionServer in this process on a loopback port
-// (or targets --url), sends the same query photos from 1..N concurrent clients, each on its own
+// (or targets --server), sends the same query photos from 1..N concurrent clients, each on its own
 // keep-alive connection, and reports throughput, latency percentiles and correctness per backend.
 #include "tools/bench_load.hpp"
 
@@ -32,10 +32,10 @@ using nlohmann::json;
 CLI::App* addLoadCommand(CLI::App& app, LoadArgs& a) {
   CLI::App* cmd = app.add_subcommand(
       "load",
-      "the recognition server under load: starts it here on a loopback port per backend (or uses --url), "
+      "the recognition server under load: starts it here on a loopback port per backend (or uses --server), "
       "sends the queries from 1..N concurrent keep-alive clients, prints throughput, p50/p99 latency "
       "(client side, so queueing included), the server's own time and correctness");
-  cmd->add_option("--index", a.index, "index file (jaguar-index build); not with --url");
+  cmd->add_option("--index", a.index, "index file (jaguar-index build); not with --server");
   cmd->add_option("queries", a.queries,
                   "query photos: a CSV query,reference (e.g. jaguar-demo-data's queries.csv; answers are "
                   "checked) or image files and folders")
@@ -52,7 +52,7 @@ CLI::App* addLoadCommand(CLI::App& app, LoadArgs& a) {
   cmd->add_option("--warmup", a.warmup, "requests before each backend's first row, not counted")
       ->capture_default_str();
   cmd->add_option("--k", a.k, "candidates verified per request")->capture_default_str();
-  cmd->add_option("--url", a.url, "a running server (http://host:port) instead of one started here");
+  cmd->add_option("--server", a.url, "a running server's URL (http://host:port) instead of one started here");
   cmd->add_option("--json", a.json, "also write the rows to this JSON file");
   cmd->add_flag("--require-correct", a.require_correct, "exit 1 when a labelled query gets a wrong answer");
   cmd->footer("Exit status 1 when a request failed (or, with --require-correct, an answer was wrong).");
@@ -60,7 +60,7 @@ CLI::App* addLoadCommand(CLI::App& app, LoadArgs& a) {
 }
 
 int runLoad(const LoadArgs& a) {
-  if (a.url.empty() == a.index.empty()) throw std::invalid_argument("give --index FILE or --url URL (one)");
+  if (a.url.empty() == a.index.empty()) throw std::invalid_argument("give --index FILE or --server URL (one)");
   bool labelled = false;
   const std::vector<Query> queries = loadQueries(a.queries, "", labelled);
   const std::vector<int> clients = intList(a.clients, "--clients");
