@@ -7,7 +7,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 runs=${1:-20}
-regex=${2:-'ServerTest|ServerUpdateTest|VulkanServerTest|tools\.server_|tools\.client_|ThreadsAtOnce|ThreadCount'}
+regex=${2:-'ServerTest|ServerUpdateTest|VulkanServerTest|HttpTest|tools\.server_|tools\.client_|ThreadsAtOnce|ThreadCount'}
 [ -d build/tests ] || { echo "test-under-load.sh: no build/tests: run bash scripts/build.sh first" >&2; exit 1; }
 busy=()
 for _ in $(seq 1 "$(nproc)"); do

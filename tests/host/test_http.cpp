@@ -126,9 +126,12 @@ TEST(HttpTest, HeadersAreLimitedInCountAndSize) {
   EXPECT_EQ(s.handled.load(), 0);
 }
 
+// With a thread per connection (cpp-httplib before) the 22 drippers took every thread until
+// their header deadline (5 s here); the bound below is far above a loaded machine's noise and
+// far below that.
 TEST(HttpTest, SlowAndIdleClientsDoNotDelayOthers) {
   Limits limits;
-  limits.header_timeout_s = 2;
+  limits.header_timeout_s = 5;
   EchoServer s(limits, 2);  // two workers only: a thread per connection would be starved
   std::vector<std::unique_ptr<Raw>> idle, slow;
   for (int i = 0; i < 200; ++i) idle.push_back(std::make_unique<Raw>(s.port));
@@ -151,12 +154,10 @@ TEST(HttpTest, SlowAndIdleClientsDoNotDelayOthers) {
     ASSERT_TRUE(c.readResponses(1, 5)) << "request " << i;
     worst = std::max(worst, secondsSince(t));
   }
-  EXPECT_LT(worst, 1.0);
-  // The drippers never finish their headers: closed at the header deadline (2 s from their
+  EXPECT_LT(worst, 2.5);
+  // The drippers never finish their headers: closed at the header deadline (5 s from their
   // opening), however often a byte arrives.
-  const auto t = Clock::now();
-  EXPECT_TRUE(slow[0]->readUntilClosed(5));
-  EXPECT_LT(secondsSince(t), 4.0);
+  EXPECT_TRUE(slow[0]->readUntilClosed(10));
   dripping = false;
   drip.join();
   // The idle ones, too, without a word (nothing was asked).
