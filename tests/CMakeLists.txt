@@ -96,7 +96,7 @@ add_test(NAME tools.index_add COMMAND jaguar-index add ${JAGUAR_INDEX_TEST_DIR}/
   ${JAGUAR_INDEX_TEST_DIR}/images/frame.png)
 add_test(NAME tools.index_verify_after_updates COMMAND jaguar-index verify ${JAGUAR_INDEX_TEST_DIR}/test.jgi)
 add_test(NAME tools.recognize COMMAND jaguar-recognize --index ${JAGUAR_INDEX_TEST_DIR}/test.jgi
-  ${JAGUAR_INDEX_TEST_DIR}/images/frame.png ${JAGUAR_INDEX_TEST_DIR}/images/reference.png --json)
+  ${JAGUAR_INDEX_TEST_DIR}/images/frame.png ${JAGUAR_INDEX_TEST_DIR}/images/reference.png --json-lines)
 add_test(NAME tools.recognize_not_an_image COMMAND ${JAGUAR_EXPECT_FAILURE}
   "CMakeLists.txt: the image does not decode" $<TARGET_FILE:jaguar-recognize>
   --index ${JAGUAR_INDEX_TEST_DIR}/test.jgi ${CMAKE_CURRENT_SOURCE_DIR}/CMakeLists.txt)

@@ -46,8 +46,8 @@ int main(int argc, char** argv) {
   rec->add_option("--k", k, "candidates the server verifies")->capture_default_str();
   rec->add_option("--timeout", timeout_s, "seconds to wait for an answer")->capture_default_str();
   rec->add_option("--retries", retries, "retries after a failed connection or a 503")->capture_default_str();
-  rec->add_flag("--json", as_json,
-                "one JSON object per image (the server's answer plus the client's timings)");
+  rec->add_flag("--json-lines", as_json,
+                "one JSON object per image on stdout, a line each (the server's answer plus the client's timings)");
   CLI::App* sim = app.add_subcommand(
       "simulate",
       "a simulated AR session with known truth: physical-size error and per-phase pose errors "
