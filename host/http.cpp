@@ -44,6 +44,12 @@ int hexValue(char c) {
   return -1;
 }
 
+// The client closed or reset the connection (or the server did, stopping): nothing to answer.
+bool goneAway(const beast::error_code& ec) {
+  return ec == bhttp::error::end_of_stream || ec == asio::error::eof || ec == asio::error::connection_reset ||
+         ec == asio::error::operation_aborted;
+}
+
 // An error answered before any handler, with the connection closed after it.
 Parsed refusal(int status, std::string kind, std::string message) {
   Parsed p;
@@ -152,10 +158,6 @@ std::string Request::header(std::string_view name) const {
   return {};
 }
 
-size_t Request::headerCount(std::string_view name) const {
-  return size_t(std::count_if(headers.begin(), headers.end(), [&](const auto& h) { return sameName(h.first, name); }));
-}
-
 bool Request::hasParam(std::string_view name) const {
   return std::any_of(params.begin(), params.end(), [&](const auto& p) { return p.first == name; });
 }
@@ -243,9 +245,14 @@ std::optional<std::string> headerParam(std::string_view value, std::string_view 
 
 }  // namespace
 
+bool isMultipartForm(std::string_view content_type) {
+  std::string_view type = content_type.substr(0, content_type.find(';'));
+  while (!type.empty() && (type.back() == ' ' || type.back() == '\t')) type.remove_suffix(1);
+  return sameName(type, "multipart/form-data");
+}
+
 std::optional<std::vector<FormPart>> parseMultipart(std::string_view content_type, std::string_view body) {
-  const std::string_view type = content_type.substr(0, content_type.find(';'));
-  if (!sameName(type, "multipart/form-data")) return std::nullopt;
+  if (!isMultipartForm(content_type)) return std::nullopt;
   const std::optional<std::string> boundary = headerParam(content_type, "boundary");
   if (!boundary || boundary->empty() || boundary->size() > 200) return std::nullopt;
   const std::string delimiter = "--" + *boundary;
@@ -427,9 +434,7 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
     if (closing) return;
     if (ec) {
       // A client that went away, or sent nothing before the deadline: nothing to answer.
-      if (ec == bhttp::error::end_of_stream || ec == asio::error::eof || ec == asio::error::connection_reset ||
-          ec == asio::error::operation_aborted || (ec == beast::error::timeout && buffer.size() == 0 &&
-                                                   !parser->got_some()))
+      if (goneAway(ec) || (ec == beast::error::timeout && buffer.size() == 0 && !parser->got_some()))
         return close();
       if (ec == beast::error::timeout) return timedOut("headers");
       return refuse(refusalFor(ec, state->limits));
@@ -454,9 +459,7 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
     bhttp::async_read(stream, buffer, *parser, [self = shared_from_this()](beast::error_code ec, size_t) {
       if (self->closing) return;
       if (ec == beast::error::timeout) return self->timedOut("body");
-      if (ec == bhttp::error::end_of_stream || ec == asio::error::eof || ec == asio::error::connection_reset ||
-          ec == asio::error::operation_aborted)
-        return self->close();
+      if (goneAway(ec)) return self->close();
       if (ec) return self->refuse(refusalFor(ec, self->state->limits));
       self->dispatch();
     });
@@ -650,8 +653,6 @@ void Server::stop(std::chrono::milliseconds grace) {
   s.io.stop();
   if (s.io_thread.joinable()) s.io_thread.join();
 }
-
-bool Server::running() const { return state_->running; }
 
 int Server::connections() const { return state_->open.load(); }
 

@@ -32,7 +32,6 @@ struct Request {
 
   /// The first header of that name (case-insensitive), or "".
   std::string header(std::string_view name) const;
-  size_t headerCount(std::string_view name) const;
   bool hasParam(std::string_view name) const;
   std::string param(std::string_view name) const;  ///< the first, or ""
 };
@@ -87,6 +86,9 @@ class Router {
   std::vector<Route> routes_;
 };
 
+/// Whether a Content-Type header says multipart/form-data (whatever its parameters).
+bool isMultipartForm(std::string_view content_type);
+
 /// Percent-decoding of a URL component (`plus_is_space`: in a query, '+' is a space); invalid
 /// escapes stay as they are.
 std::string decodeUrl(std::string_view s, bool plus_is_space);
@@ -114,12 +116,13 @@ struct Parsed {
 /// status 0 with consumed 0: the bytes end before the request does.
 Parsed parseRequest(std::string_view bytes, const Limits& limits);
 
-/// The transport. Calls `handle` on a worker thread for each whole request, and `after` (the
-/// log, the metrics) once its response is known, also for requests refused before any
-/// handler (413, 431, ...), with a Request holding what was read of it.
+/// The transport. Calls `handle` on a worker thread for each whole request (its own, which the
+/// handler may change: Router::dispatch sets path_rest), and `after` (the log, the metrics)
+/// once its response is known, also for requests refused before any handler (413, 431, ...),
+/// with a Request holding what was read of it.
 class Server {
  public:
-  using Handle = std::function<void(const Request&, Response&)>;
+  using Handle = std::function<void(Request&, Response&)>;
   using After = std::function<void(const Request&, const Response&)>;
   Server(const Limits& limits, size_t worker_threads, Handle handle, After after = {});
   ~Server();
@@ -134,7 +137,6 @@ class Server {
   /// Stops accepting and closes idle connections at once; requests in flight get `grace` to
   /// finish, then every connection is closed.
   void stop(std::chrono::milliseconds grace = std::chrono::seconds(10));
-  bool running() const;
   /// Connections open now (for tests and the metrics).
   int connections() const;
 

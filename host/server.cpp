@@ -10,7 +10,6 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <cctype>
 #include <charconv>
 #include <chrono>
 #include <cstdio>
@@ -85,14 +84,13 @@ RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Con
   // would wait in the pool's queue, where the pipelines' queue answers 503 first).
   http_ = std::make_unique<http::Server>(
       limits, size_t(n + options_.queue + 4),
-      [this](const http::Request& req, http::Response& res) {
+      [this](http::Request& req, http::Response& res) {
         res.setHeader("X-Request-Id", std::to_string(next_request_++));
-        http::Request routed = req;
         try {
           if (req.method == "OPTIONS")
             preflight(req, res);
           else
-            router_.dispatch(routed, res);
+            router_.dispatch(req, res);
         } catch (const std::exception& e) {
           const std::string id = res.header("X-Request-Id");
           res = http::Response();
@@ -124,11 +122,16 @@ RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Con
 
 RecognitionServer::~RecognitionServer() { stop(); }
 
+bool RecognitionServer::corsAllows(const std::string& origin) const {
+  const auto& allowed = options_.cors_origins;
+  return !origin.empty() && (std::find(allowed.begin(), allowed.end(), "*") != allowed.end() ||
+                             std::find(allowed.begin(), allowed.end(), origin) != allowed.end());
+}
+
 void RecognitionServer::corsHeaders(const std::string& origin, http::Response& res) const {
-  if (origin.empty()) return;
+  if (!corsAllows(origin)) return;
   const auto& allowed = options_.cors_origins;
   const bool any = std::find(allowed.begin(), allowed.end(), "*") != allowed.end();
-  if (!any && std::find(allowed.begin(), allowed.end(), origin) == allowed.end()) return;
   res.setHeader("Access-Control-Allow-Origin", any ? "*" : origin);
   if (!any) res.setHeader("Vary", "Origin");
   res.setHeader("Access-Control-Expose-Headers", "X-Request-Id, X-Error-Kind, Retry-After, Location");
@@ -136,9 +139,7 @@ void RecognitionServer::corsHeaders(const std::string& origin, http::Response& r
 
 void RecognitionServer::preflight(const http::Request& req, http::Response& res) const {
   const std::string origin = req.header("Origin");
-  http::Response probe;
-  corsHeaders(origin, probe);
-  if (origin.empty() || probe.header("Access-Control-Allow-Origin").empty())
+  if (!corsAllows(origin))
     return error(res, 403, "cors_not_allowed",
                  origin.empty() ? "OPTIONS is answered to CORS preflights (with an Origin header)"
                                 : "the origin " + origin + " may not call this server (jaguar-server --cors-origin)");
@@ -253,8 +254,7 @@ void RecognitionServer::recognize(const http::Request& req, http::Response& res)
   std::span<const uint8_t> body = bytesOf(req.body);
   const std::string type = req.header("Content-Type");
   std::optional<std::vector<http::FormPart>> form;  // `body` may point into it
-  if (type.size() >= 19 && std::equal(type.begin(), type.begin() + 19, "multipart/form-data",
-                                      [](char a, char b) { return std::tolower(uint8_t(a)) == b; })) {
+  if (http::isMultipartForm(type)) {
     form = http::parseMultipart(type, req.body);
     const http::FormPart* image = nullptr;
     if (form)

@@ -160,6 +160,8 @@ class RecognitionServer {
   std::string metricsText();  // GET /metrics
   ServerMetrics metrics_;
   std::string demo_image_;  // the bytes of options_.demo_image_path
+  /// Whether a page of `origin` may call the API (ServerOptions::cors_origins).
+  bool corsAllows(const std::string& origin) const;
   /// The CORS headers for a request from `origin` (none when it is not allowed).
   void corsHeaders(const std::string& origin, http::Response& res) const;
   /// OPTIONS: a CORS preflight's answer.

@@ -25,7 +25,7 @@ double secondsSince(Clock::time_point t) { return std::chrono::duration<double>(
 // sleeps first.
 struct EchoServer {
   explicit EchoServer(Limits limits = {}, size_t workers = 4) {
-    server = std::make_unique<Server>(limits, workers, [this](const Request& req, Response& res) {
+    server = std::make_unique<Server>(limits, workers, [this](Request& req, Response& res) {
       if (req.path == "/slow") std::this_thread::sleep_for(std::chrono::milliseconds(400));
       ++handled;
       res.body = req.method + " " + req.path + " q=" + req.param("q") + " body=" + std::to_string(req.body.size());
