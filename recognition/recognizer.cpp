@@ -172,7 +172,7 @@ void Recognizer::warmUp(const RecognizeOptions& options, int part, int parts,
   recognize(frame, o);
   // Voting's device stages too (the words, the checked votes, the spatial re-ranking), each
   // dispatched once: a CPU driver (lavapipe) makes a kernel's code at its first dispatch, which
-  // would otherwise be the first request's (a second).
+  // would otherwise be the first request's.
   o.shortlist.mode = RecognitionMode::Voting;
   recognize(frame, o);
   PointPairSets pairs;
@@ -259,7 +259,7 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
       for (const StageTime& f : from)
         if (f.label == s.label) s.ms += f.ms;
   };
-  const std::vector<Recognition::Candidate> first_try = r.candidates;
+  const std::vector<Recognition::Candidate>& first_try = r.candidates;  // the retries keep them
   for (const RetryStep& step : options.retry.steps()) {
     Recognition next =
         step.fisher ? fisherRetry(features, image, options, first_try) : scaledRetry(image, options, step);

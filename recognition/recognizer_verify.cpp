@@ -27,8 +27,8 @@ int ransacIterations(int useful, size_t n, double confidence, int most) {
 // (empty if none), its inlier mask and count. Fewer than `useful` inliers change nothing, so
 // RANSAC stops where a model with that many would have been found (ransacIterations).
 // OpenCV's USAC (LO-RANSAC with SPRT): its sequential test drops a bad hypothesis after a few
-// matches, where classic RANSAC scored every match of every one of up to 2000 hypotheses, the
-// bulk of a frame without a match.
+// matches, where classic RANSAC scored every match of every hypothesis (docs/accuracy.md:
+// the answers it changed).
 cv::Mat fitHomography(std::span<const Keypoint> reference, std::span<const Keypoint> frame,
                       const std::vector<cv::DMatch>& matches, double ransac_px, int useful,
                       std::vector<uchar>& mask, int& inliers) {

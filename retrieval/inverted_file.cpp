@@ -214,7 +214,7 @@ std::pair<uint64_t, uint64_t> InvertedFile::checkedRange(uint32_t word,
 }
 
 float InvertedFile::voteValue(uint32_t word, int d2, const CheckedVoteOptions& options) const {
-  const int max_d2 = int(options.max_distance * options.max_distance);
+  const int max_d2 = options.maxSquaredDistance();
   return idf_[word] * (1.0f - float(d2) / float(max_d2));
 }
 
@@ -241,7 +241,7 @@ std::vector<CheckedVote> InvertedFile::checkedVotes(const cv::Mat& descriptors,
   const size_t per = descriptors.rows > 0 ? words.size() / size_t(descriptors.rows) : 0;
   if (descriptors.rows > 0 && (per < 1 || per * size_t(descriptors.rows) != words.size()))
     throw std::invalid_argument("InvertedFile::searchChecked: a whole number of words per descriptor needed");
-  const int max_d2 = int(options.max_distance * options.max_distance);
+  const int max_d2 = options.maxSquaredDistance();
   // The frame's features in one range per core, each with its own votes, joined in range order.
   std::map<int64_t, std::vector<CheckedVote>> parts;
   std::mutex mutex;

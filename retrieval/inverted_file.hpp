@@ -54,6 +54,8 @@ struct CheckedVoteOptions {
   /// Hypotheses of the spatial re-ranking per candidate (all are scored).
   int spatial_iterations = 200;
   /// Throws std::invalid_argument naming the first bad field.
+  /// max_distance squared, as the integer the squared distances are compared with.
+  int maxSquaredDistance() const { return int(max_distance * max_distance); }
   void check() const;
 };
 

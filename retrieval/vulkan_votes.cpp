@@ -155,7 +155,7 @@ std::vector<CheckedVote> VulkanCheckedVotes::collect(const cv::Mat& descriptors,
   ensureCapacity(context_, votes_, vote_bytes, "votes");
   upload(context_, frame_, bytes.data, frame_bytes);
   upload<uint32_t>(context_, ranges_, ranges);
-  const int max_d2 = int(options.max_distance * options.max_distance);
+  const int max_d2 = options.maxSquaredDistance();
   sequence_.begin();
   sequence_.fill(BufferRange(votes_, 0, kVotesHead), 0);
   sequence_.timestamp("start");
