@@ -5,9 +5,9 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <map>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <random>
@@ -32,30 +32,6 @@ using namespace jaguar;
 using Clock = std::chrono::steady_clock;
 
 namespace {
-
-/// One row of a benchmark's --json output.
-struct JsonRow {
-  std::string impl;
-  int queries = 0, train = 0;
-  double ms_median = 0;
-  size_t matches = 0;
-  double ratio_vs_opencv = 0;
-};
-
-void writeJson(const std::string& path, const std::vector<JsonRow>& rows) {
-  std::ofstream out(path);
-  if (!out) throw std::runtime_error("cannot write " + path);
-  out << "[\n";
-  for (size_t i = 0; i < rows.size(); ++i) {
-    const JsonRow& r = rows[i];
-    out << "  {\"impl\": " << tools::jsonString(r.impl) << ", \"queries\": " << r.queries
-        << ", \"train\": " << r.train << ", \"ms_median\": " << tools::fixed(r.ms_median, 4)
-        << ", \"matches\": " << r.matches << ", \"ratio_vs_opencv\": " << tools::fixed(r.ratio_vs_opencv, 4)
-        << "}" << (i + 1 < rows.size() ? "," : "") << "\n";
-  }
-  out << "]\n";
-  if (!out) throw std::runtime_error("failed writing " + path);
-}
 
 // --- match ----------------------------------------------------------------------------------
 
@@ -185,13 +161,18 @@ int runMatch(const MatchArgs& a) {
 
   std::vector<std::vector<std::string>> table = {
       {"impl", "ms median", "device ms", "matches", "ratio vs OpenCV"}};
-  std::vector<JsonRow> json;
+  nlohmann::json rows = nlohmann::json::array();
   const double base = results.front().ms;
   for (const Result& r : results) {
     const double ratio = base > 0 ? r.ms / base : 0;
     table.push_back({r.impl, tools::fixed(r.ms, 3), r.device_ms >= 0 ? tools::fixed(r.device_ms, 3) : "-",
                      std::to_string(r.matches.size()), tools::fixed(ratio, 2)});
-    json.push_back({r.impl, a.queries, a.train, r.ms, r.matches.size(), ratio});
+    rows.push_back({{"impl", r.impl},
+                    {"queries", a.queries},
+                    {"train", a.train},
+                    {"ms_median", r.ms},
+                    {"matches", r.matches.size()},
+                    {"ratio_vs_opencv", ratio}});
   }
   std::printf("\n");
   tools::printTable(table);
@@ -211,7 +192,7 @@ int runMatch(const MatchArgs& a) {
 
   tools::requireCleanValidation(context);
   if (!a.json.empty()) {
-    writeJson(a.json, json);
+    tools::writeJson(a.json, rows);
     std::printf("rows written to %s\n", a.json.c_str());
   }
   return 0;
@@ -298,7 +279,7 @@ int runSift(const SiftArgs& a) {
   std::vector<std::vector<std::string>> stages = {{"resolution", "stage", "device ms median"}};
   std::vector<std::vector<std::string>> kernels = {
       {"resolution", "kernel (constants)", "dispatches", "device ms median"}};
-  std::ostringstream json;
+  nlohmann::json rows = nlohmann::json::array();
   std::vector<std::string> resolutions;
   std::istringstream list(a.resolutions);
   for (std::string r; std::getline(list, r, ',');)
@@ -360,11 +341,11 @@ int runSift(const SiftArgs& a) {
       const double ratio = base_ms > 0 ? mean_ms[k] / base_ms : 0;
       table.push_back({res, impls[k]->name(), tools::fixed(mean_ms[k], 1),
                        tools::fixed(tools::median(features[k]), 0), tools::fixed(ratio, 2)});
-      json << (json.tellp() > 0 ? ",\n" : "") << "  {\"resolution\": " << tools::jsonString(res)
-           << ", \"impl\": " << tools::jsonString(impls[k]->name())
-           << ", \"ms_median\": " << tools::fixed(mean_ms[k], 3)
-           << ", \"features\": " << tools::median(features[k])
-           << ", \"ratio_vs_opencv\": " << tools::fixed(ratio, 4) << "}";
+      rows.push_back({{"resolution", res},
+                      {"impl", impls[k]->name()},
+                      {"ms_median", mean_ms[k]},
+                      {"features", tools::median(features[k])},
+                      {"ratio_vs_opencv", ratio}});
     }
     for (const auto& label : {"pyramid", "detect", "refine", "orientation", "select", "descriptors"})
       if (stage_ms.count(label)) stages.push_back({res, label, tools::fixed(stage_ms[label], 2)});
@@ -385,9 +366,7 @@ int runSift(const SiftArgs& a) {
   }
   tools::requireCleanValidation(context);
   if (!a.json.empty()) {
-    std::ofstream out(a.json);
-    if (!out) throw std::runtime_error("cannot write " + a.json);
-    out << "[\n" << json.str() << "\n]\n";
+    tools::writeJson(a.json, rows);
     std::printf("rows written to %s\n", a.json.c_str());
   }
   return 0;

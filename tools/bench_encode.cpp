@@ -5,8 +5,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -201,7 +201,7 @@ int runEncode(const EncodeArgs& a) {
   std::vector<std::vector<std::string>> table = {{"impl", "mode", "ms per image",
                                                   std::string("ratio vs ") + (n == 3 ? "VLFeat" : "Eigen"),
                                                   "error vs it"}};
-  std::ostringstream json;
+  nlohmann::json rows = nlohmann::json::array();
   for (const char* mode : {"one image", "batch"}) {
     const auto& ms = std::string(mode) == "batch" ? batch_ms : one_ms;
     const double base = tools::median(ms[0]);
@@ -209,9 +209,7 @@ int runEncode(const EncodeArgs& a) {
       const double m = tools::median(ms[k]), ratio = base > 0 ? m / base : 0;
       table.push_back({impls[k].name, mode, tools::fixed(m, 3), tools::fixed(ratio, 2),
                        k == 0 ? "-" : tools::fixed(worst_error[k] * 1e6, 2) + "e-6"});
-      json << (json.tellp() > 0 ? ",\n" : "") << "  {\"impl\": " << tools::jsonString(impls[k].name)
-           << ", \"mode\": " << tools::jsonString(mode) << ", \"ms_median\": " << tools::fixed(m, 4)
-           << ", \"ratio_vs_vlfeat\": " << tools::fixed(ratio, 4) << "}";
+      rows.push_back({{"impl", impls[k].name}, {"mode", mode}, {"ms_median", m}, {"ratio_vs_vlfeat", ratio}});
     }
   }
   std::printf("\n");
@@ -222,9 +220,7 @@ int runEncode(const EncodeArgs& a) {
   tools::printTable(stages);
   tools::requireCleanValidation(context);
   if (!a.json.empty()) {
-    std::ofstream out(a.json);
-    if (!out) throw std::runtime_error("cannot write " + a.json);
-    out << "[\n" << json.str() << "\n]\n";
+    tools::writeJson(a.json, rows);
     std::printf("rows written to %s\n", a.json.c_str());
   }
   for (size_t k = 1; k < n; ++k)

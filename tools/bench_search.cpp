@@ -10,9 +10,9 @@
 #include <cmath>
 #include <cstdio>
 #include <flann/flann.hpp>
-#include <fstream>
 #include <functional>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
 #include <stdexcept>
@@ -474,21 +474,16 @@ int runSearch(const SearchArgs& a) {
   tools::printTable(table);
   std::printf("%s", notes.c_str());
   if (!a.json.empty()) {
-    std::ofstream out(a.json);
-    if (!out) throw std::runtime_error("cannot write " + a.json);
-    out << "[\n";
-    bool first = true;
-    for (const Row& r : rows) {
-      if (!r.note.empty()) continue;
-      out << (first ? "" : ",\n") << "  {\"n\": " << r.n << ", \"method\": " << tools::jsonString(r.method)
-          << ", \"recall_at_1\": " << tools::fixed(r.recall1, 4)
-          << ", \"recall_at_10\": " << tools::fixed(r.recall10, 4)
-          << ", \"query_ms\": " << tools::fixed(r.query_ms, 4)
-          << ", \"build_ms\": " << tools::fixed(r.build_ms, 1) << "}";
-      first = false;
-    }
-    out << "\n]\n";
-    if (!out) throw std::runtime_error("failed writing " + a.json);
+    nlohmann::json out = nlohmann::json::array();
+    for (const Row& r : rows)
+      if (r.note.empty())
+        out.push_back({{"n", r.n},
+                       {"method", r.method},
+                       {"recall_at_1", r.recall1},
+                       {"recall_at_10", r.recall10},
+                       {"query_ms", r.query_ms},
+                       {"build_ms", r.build_ms}});
+    tools::writeJson(a.json, out);
     std::printf("rows written to %s\n", a.json.c_str());
   }
   return 0;

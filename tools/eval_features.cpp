@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/persistence.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -154,7 +155,7 @@ int main(int argc, char** argv) {
     }
     std::vector<std::vector<std::string>> table = {{"pair", "impl", "keypoints", "repeatability", "matches",
                                                     "matching score", "corner err px", "ms/image"}};
-    std::ostringstream rows;
+    nlohmann::json rows = nlohmann::json::array();
     for (const Pair& p : pairs) {
       const cv::Mat a = cv::imread(p.first, cv::IMREAD_GRAYSCALE),
                     b = cv::imread(p.second, cv::IMREAD_GRAYSCALE);
@@ -168,23 +169,21 @@ int main(int argc, char** argv) {
                          tools::fixed(rep, 3), std::to_string(s.matches), tools::fixed(score, 3),
                          std::isfinite(s.corner_error) ? tools::fixed(s.corner_error, 2) : "none",
                          tools::fixed(s.ms, 1)});
-        rows << (rows.tellp() > 0 ? ",\n" : "") << "    {\"pair\": " << tools::jsonString(p.name)
-             << ", \"impl\": " << tools::jsonString(impl->name()) << ", \"keypoints\": [" << s.keypoints1
-             << ", " << s.keypoints2 << "], \"repeatability\": " << rep << ", \"matches\": " << s.matches
-             << ", \"matching_score\": " << score
-             << ", \"corner_error_px\": " << (std::isfinite(s.corner_error) ? s.corner_error : -1)
-             << ", \"ms_per_image\": " << s.ms << "}";
+        rows.push_back({{"pair", p.name},
+                        {"impl", impl->name()},
+                        {"keypoints", {s.keypoints1, s.keypoints2}},
+                        {"repeatability", rep},
+                        {"matches", s.matches},
+                        {"matching_score", score},
+                        {"corner_error_px", std::isfinite(s.corner_error) ? s.corner_error : -1.0},
+                        {"ms_per_image", s.ms}});
       }
     }
     std::printf("\n");
     tools::printTable(table);
     if (context) tools::requireCleanValidation(*context);
     if (!json.empty()) {
-      std::ofstream out(json);
-      if (!out) throw std::runtime_error("cannot write " + json);
-      out << "{\n  \"device\": " << tools::jsonString(context ? context->device().name : std::string("cpu"))
-          << ",\n  \"rows\": [\n"
-          << rows.str() << "\n  ]\n}\n";
+      tools::writeJson(json, {{"device", context ? context->device().name : std::string("cpu")}, {"rows", rows}});
     }
     return 0;
   });

@@ -1,7 +1,8 @@
-// What every command-line program shares: error reporting and table printing.
+// What every command-line program shares: error reporting, table printing and --json files.
 #pragma once
 
 #include <functional>
+#include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <vector>
 
@@ -23,8 +24,8 @@ void printTable(const std::vector<std::vector<std::string>>& rows);
 /// Median of a sample (the mean of the two middle values for an even count; 0 if empty).
 double median(std::vector<double> values);
 
-/// A JSON string literal: quoted, with quotes, backslashes and control characters escaped.
-std::string jsonString(const std::string& s);
+/// Writes `j` to the file `path`, indented by 2 (throws std::runtime_error when it cannot).
+void writeJson(const std::string& path, const nlohmann::json& j);
 
 /// "12.3" with the given number of decimals.
 std::string fixed(double value, int decimals);

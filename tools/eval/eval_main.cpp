@@ -9,6 +9,7 @@
 #include <fstream>
 #include <map>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -381,25 +382,29 @@ int main(int argc, char** argv) {
       if (!f) throw std::runtime_error("cannot write " + csv_path);
     }
     if (!json_path.empty()) {
-      std::ofstream f(json_path);
-      f << "{\"device\": " << tools::jsonString(device) << ", \"index\": " << tools::jsonString(index_path)
-        << ", \"references\": " << index.size() << ", \"queries_file\": " << tools::jsonString(queries_path)
-        << ", \"min_inliers\": " << min_inliers << ", \"results\": [";
-      for (size_t i = 0; i < rows.size(); ++i) {
-        const eval::Summary& s = rows[i].summary;
+      nlohmann::json results = nlohmann::json::array();
+      for (const Row& row : rows) {
+        const eval::Summary& s = row.summary;
         const double ce = s.medianCornerError();
-        f << (i ? ", " : "") << "{\"mode\": \"" << modeName(rows[i].mode)
-          << "\", \"group\": " << tools::jsonString(rows[i].group) << ", \"resolution\": \""
-          << rows[i].resolution.name() << "\", \"k\": " << rows[i].k << ", \"accuracy\": " << s.accuracy()
-          << ", \"precision\": " << s.precision()
-          << ", \"no_match_rate\": " << (s.none ? std::to_string(s.noMatchRate()) : "null")
-          << ", \"shortlist_recall\": " << s.shortlistRecall()
-          << ", \"corner_error_px\": " << (std::isnan(ce) ? "null" : std::to_string(ce))
-          << ", \"queries\": " << s.queries << ", \"in_index\": " << s.in_index << ", \"none\": " << s.none
-          << "}";
+        results.push_back({{"mode", modeName(row.mode)},
+                           {"group", row.group},
+                           {"resolution", row.resolution.name()},
+                           {"k", row.k},
+                           {"accuracy", s.accuracy()},
+                           {"precision", s.precision()},
+                           {"no_match_rate", s.none ? nlohmann::json(s.noMatchRate()) : nlohmann::json()},
+                           {"shortlist_recall", s.shortlistRecall()},
+                           {"corner_error_px", std::isnan(ce) ? nlohmann::json() : nlohmann::json(ce)},
+                           {"queries", s.queries},
+                           {"in_index", s.in_index},
+                           {"none", s.none}});
       }
-      f << "]}\n";
-      if (!f) throw std::runtime_error("cannot write " + json_path);
+      tools::writeJson(json_path, {{"device", device},
+                                   {"index", index_path},
+                                   {"references", index.size()},
+                                   {"queries_file", queries_path},
+                                   {"min_inliers", min_inliers},
+                                   {"results", results}});
     }
     if (!gallery_path.empty()) {
       std::map<std::string, std::string> image_of;  // id -> path
