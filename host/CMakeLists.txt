@@ -1,13 +1,15 @@
 # The edge server. Its HTTP/1.1 transport is Boost.Beast on Boost.Asio (header-only, Debian
 # libboost-dev): event-driven, with parser limits and per-operation deadlines (README). JSON:
-# nlohmann/json. cpp-httplib stays for the HTTP clients (jaguar-client, jaguar-bench, tests).
+# nlohmann/json. HTTPS (--tls-cert): Boost.Asio's TLS stream on OpenSSL (Debian libssl-dev, which
+# cpp-httplib's clients use too). cpp-httplib stays for the HTTP clients (jaguar-client, jaguar-bench, tests).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)  # GLOBAL: the clients link it
 find_package(nlohmann_json 3 CONFIG REQUIRED)
 find_package(Boost 1.74 REQUIRED)
+find_package(OpenSSL 3 REQUIRED)
 add_library(jaguar_http STATIC http.cpp)
 target_include_directories(jaguar_http PUBLIC "${PROJECT_SOURCE_DIR}")
-target_link_libraries(jaguar_http PUBLIC Boost::headers Threads::Threads)
+target_link_libraries(jaguar_http PUBLIC Boost::headers OpenSSL::SSL Threads::Threads PRIVATE nlohmann_json::nlohmann_json)
 # The demo page and the OpenAPI document, embedded: a change to either reconfigures and rebuilds.
 file(READ "${CMAKE_CURRENT_SOURCE_DIR}/web/index.html" JAGUAR_DEMO_PAGE)
 file(READ "${CMAKE_CURRENT_SOURCE_DIR}/web/openapi.json" JAGUAR_OPENAPI)

@@ -2,16 +2,19 @@
 
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/post.hpp>
+#include <boost/asio/ssl.hpp>
 #include <boost/asio/executor_work_guard.hpp>
 #include <boost/asio/thread_pool.hpp>
 #include <boost/asio/write.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
+#include <boost/beast/ssl.hpp>
 
 #include <algorithm>
 #include <array>
 #include <atomic>
 #include <mutex>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <stdexcept>
 #include <thread>
@@ -22,6 +25,7 @@ namespace asio = boost::asio;
 namespace beast = boost::beast;
 namespace bhttp = boost::beast::http;
 using tcp = asio::ip::tcp;
+namespace ssl = asio::ssl;
 
 namespace {
 
@@ -136,8 +140,7 @@ Request partialRequest(const Parser& p) {
 }
 
 std::string errorJson(const std::string& kind, const std::string& message) {
-  // Kinds and messages here are the transport's own ASCII text: no escaping is needed.
-  return "{\"error\":{\"kind\":\"" + kind + "\",\"message\":\"" + message + "\"}}";
+  return nlohmann::json{{"error", {{"kind", kind}, {"message", message}}}}.dump();
 }
 
 }  // namespace
@@ -378,6 +381,14 @@ struct Server::State : std::enable_shared_from_this<Server::State> {
   std::thread io_thread;
   std::atomic<bool> running{false}, stopping{false};
   std::atomic<int> open{0};
+  // TLS (useTls): the certificate new connections get; replaced whole, so that a connection
+  // keeps the one it started with.
+  std::mutex tls_mutex;
+  std::shared_ptr<ssl::context> tls;
+  std::shared_ptr<ssl::context> tlsContext() {
+    std::lock_guard lock(tls_mutex);
+    return tls;
+  }
   struct Session;
   std::set<std::shared_ptr<Session>> sessions;  // touched on the I/O thread only
 
@@ -389,7 +400,11 @@ struct Server::State : std::enable_shared_from_this<Server::State> {
 
 struct Server::State::Session : std::enable_shared_from_this<Session> {
   std::shared_ptr<State> state;
-  beast::tcp_stream stream;
+  // Plain HTTP reads and writes `plain`; HTTPS reads and writes `secure`, whose lowest layer
+  // holds the socket and the deadline. withStream() hands either to Beast's algorithms.
+  std::optional<beast::tcp_stream> plain;
+  std::shared_ptr<ssl::context> tls;  // outlives `secure`, which refers to it
+  std::optional<beast::ssl_stream<beast::tcp_stream>> secure;
   beast::flat_buffer buffer;
   std::optional<Parser> parser;
   int served = 0;
@@ -400,11 +415,26 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
   // Waiting for a request of which nothing has arrived: closed at once on stop().
   bool idle() const { return waiting && !busy && buffer.size() == 0 && !(parser && parser->got_some()); }
 
-  Session(std::shared_ptr<State> s, tcp::socket socket) : state(std::move(s)), stream(std::move(socket)) {}
+  Session(std::shared_ptr<State> s, tcp::socket socket, std::shared_ptr<ssl::context> context)
+      : state(std::move(s)), tls(std::move(context)) {
+    if (tls)
+      secure.emplace(std::move(socket), *tls);
+    else
+      plain.emplace(std::move(socket));
+  }
 
-  std::string remote() const {
+  beast::tcp_stream& lowest() { return secure ? beast::get_lowest_layer(*secure) : *plain; }
+  template <class F>
+  void withStream(F&& f) {
+    if (secure)
+      f(*secure);
+    else
+      f(*plain);
+  }
+
+  std::string remote() {
     beast::error_code ec;
-    const tcp::endpoint e = stream.socket().remote_endpoint(ec);
+    const tcp::endpoint e = lowest().socket().remote_endpoint(ec);
     return ec ? std::string() : e.address().to_string();
   }
 
@@ -412,10 +442,24 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
     if (closing) return;
     closing = true;
     beast::error_code ignored;
-    stream.socket().shutdown(tcp::socket::shutdown_both, ignored);
-    stream.close();
+    lowest().socket().shutdown(tcp::socket::shutdown_both, ignored);
+    lowest().close();
     state->open--;
     state->sessions.erase(shared_from_this());
+  }
+
+  // HTTPS: the TLS handshake first, within the headers' deadline. A client that fails it (plain
+  // HTTP to this port, an unknown certificate authority) gets nothing HTTP can say.
+  void start() {
+    if (!secure) return readHead();
+    waiting = true;
+    lowest().expires_after(std::chrono::seconds(state->limits.header_timeout_s));
+    secure->async_handshake(ssl::stream_base::server, [self = shared_from_this()](beast::error_code ec) {
+      self->waiting = false;
+      if (self->closing) return;
+      if (ec) return self->close();
+      self->readHead();
+    });
   }
 
   void readHead() {
@@ -423,10 +467,12 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
     parser.emplace();
     configure(*parser, state->limits);
     waiting = true;
-    stream.expires_after(std::chrono::seconds(served == 0 ? state->limits.header_timeout_s
-                                                          : state->limits.idle_timeout_s));
-    bhttp::async_read_header(stream, buffer, *parser,
-                             [self = shared_from_this()](beast::error_code ec, size_t) { self->onHead(ec); });
+    lowest().expires_after(std::chrono::seconds(served == 0 ? state->limits.header_timeout_s
+                                                            : state->limits.idle_timeout_s));
+    withStream([&](auto& stream) {
+      bhttp::async_read_header(stream, buffer, *parser,
+                               [self = shared_from_this()](beast::error_code ec, size_t) { self->onHead(ec); });
+    });
   }
 
   void onHead(beast::error_code ec) {
@@ -443,10 +489,12 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
     const auto expect = parser->get().find(bhttp::field::expect);
     if (expect != parser->get().end() && sameName(view(expect->value()), "100-continue") && !parser->is_done()) {
       static const std::string go_on = "HTTP/1.1 100 Continue\r\n\r\n";
-      stream.expires_after(std::chrono::seconds(state->limits.write_timeout_s));
-      asio::async_write(stream, asio::buffer(go_on), [self = shared_from_this()](beast::error_code e, size_t) {
-        if (e) return self->close();
-        self->readBody();
+      lowest().expires_after(std::chrono::seconds(state->limits.write_timeout_s));
+      withStream([&](auto& stream) {
+        asio::async_write(stream, asio::buffer(go_on), [self = shared_from_this()](beast::error_code e, size_t) {
+          if (e) return self->close();
+          self->readBody();
+        });
       });
       return;
     }
@@ -455,18 +503,20 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
 
   void readBody() {
     if (parser->is_done()) return dispatch();
-    stream.expires_after(std::chrono::seconds(state->limits.body_timeout_s));
-    bhttp::async_read(stream, buffer, *parser, [self = shared_from_this()](beast::error_code ec, size_t) {
-      if (self->closing) return;
-      if (ec == beast::error::timeout) return self->timedOut("body");
-      if (goneAway(ec)) return self->close();
-      if (ec) return self->refuse(refusalFor(ec, self->state->limits));
-      self->dispatch();
+    lowest().expires_after(std::chrono::seconds(state->limits.body_timeout_s));
+    withStream([&](auto& stream) {
+      bhttp::async_read(stream, buffer, *parser, [self = shared_from_this()](beast::error_code ec, size_t) {
+        if (self->closing) return;
+        if (ec == beast::error::timeout) return self->timedOut("body");
+        if (goneAway(ec)) return self->close();
+        if (ec) return self->refuse(refusalFor(ec, self->state->limits));
+        self->dispatch();
+      });
     });
   }
 
   void dispatch() {
-    stream.expires_never();  // the handler's time is the handler's (queue and work deadlines)
+    lowest().expires_never();  // the handler's time is the handler's (queue and work deadlines)
     busy = true;
     const bool keep_alive = parser->keep_alive();
     auto request = std::make_shared<Request>(toRequest(*parser));
@@ -487,7 +537,7 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
         } catch (...) {  // the log and the metrics do not decide the answer
         }
       }
-      asio::post(self->stream.get_executor(), [self, response, keep_alive] {
+      asio::post(self->lowest().get_executor(), [self, response, keep_alive] {
         self->busy = false;
         self->write(*response, keep_alive);
       });
@@ -532,13 +582,14 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
   // closes, and what arrives is read and dropped for a moment, a bounded amount.
   void linger() {
     beast::error_code ignored;
-    stream.socket().shutdown(tcp::socket::shutdown_send, ignored);
-    stream.expires_after(std::chrono::seconds(2));
+    lowest().socket().shutdown(tcp::socket::shutdown_send, ignored);
+    lowest().expires_after(std::chrono::seconds(2));
     drain();
   }
   void drain() {
     auto scratch = std::make_shared<std::array<char, 16384>>();
-    stream.async_read_some(asio::buffer(*scratch), [self = shared_from_this(), scratch](beast::error_code ec, size_t n) {
+    // Beneath TLS too: the bytes are dropped unread, so there is nothing to decrypt.
+    lowest().async_read_some(asio::buffer(*scratch), [self = shared_from_this(), scratch](beast::error_code ec, size_t n) {
       self->drained += n;
       if (ec || self->drained > (4u << 20)) return self->close();
       self->drain();
@@ -559,11 +610,13 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
     out->body() = r.body;
     out->keep_alive(keep_alive);
     out->prepare_payload();
-    stream.expires_after(std::chrono::seconds(state->limits.write_timeout_s));
-    bhttp::async_write(stream, *out, [self = shared_from_this(), out, keep_alive](beast::error_code ec, size_t) {
-      if (!ec && self->linger_after_write) return self->linger();
-      if (ec || !keep_alive) return self->close();
-      self->readHead();
+    lowest().expires_after(std::chrono::seconds(state->limits.write_timeout_s));
+    withStream([&](auto& stream) {
+      bhttp::async_write(stream, *out, [self = shared_from_this(), out, keep_alive](beast::error_code ec, size_t) {
+        if (!ec && self->linger_after_write) return self->linger();
+        if (ec || !keep_alive) return self->close();
+        self->readHead();
+      });
     });
   }
 };
@@ -591,9 +644,9 @@ void Server::State::accept() {
       });
     } else {
       self->open++;
-      auto session = std::make_shared<Session>(self, std::move(s));
+      auto session = std::make_shared<Session>(self, std::move(s), self->tlsContext());
       self->sessions.insert(session);
-      session->readHead();
+      session->start();
     }
     if (!self->stopping) self->accept();
   });
@@ -605,6 +658,29 @@ Server::Server(const Limits& limits, size_t worker_threads, Handle handle, After
 }
 
 Server::~Server() { stop(std::chrono::milliseconds(0)); }
+
+void Server::useTls(const std::string& cert_file, const std::string& key_file) {
+  auto context = std::make_shared<ssl::context>(ssl::context::tls_server);
+  // TLS 1.2 and 1.3 only: what phones and browsers speak; the older versions are broken.
+  context->set_options(ssl::context::default_workarounds | ssl::context::no_sslv2 | ssl::context::no_sslv3 |
+                       ssl::context::no_tlsv1 | ssl::context::no_tlsv1_1 | ssl::context::single_dh_use);
+  const auto load = [](const std::string& what, const std::string& file, const auto& use) {
+    try {
+      use();
+    } catch (const boost::system::system_error& e) {
+      throw std::runtime_error("cannot use " + file + " as the TLS " + what + " (" + e.code().message() + ")");
+    }
+  };
+  load("certificate (a PEM chain: the server's certificate first)", cert_file,
+       [&] { context->use_certificate_chain_file(cert_file); });
+  load("private key (PEM, unencrypted)", key_file, [&] { context->use_private_key_file(key_file, ssl::context::pem); });
+  if (SSL_CTX_check_private_key(context->native_handle()) != 1)
+    throw std::runtime_error("the TLS private key " + key_file + " is not the key of the certificate " + cert_file);
+  std::lock_guard lock(state_->tls_mutex);
+  state_->tls = std::move(context);
+}
+
+bool Server::tls() const { return state_->tlsContext() != nullptr; }
 
 int Server::listen(const std::string& host, int port, int backlog) {
   beast::error_code ec;

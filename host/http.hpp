@@ -129,6 +129,12 @@ class Server {
   Server(const Server&) = delete;
   Server& operator=(const Server&) = delete;
 
+  /// Serves HTTPS (TLS 1.2 or 1.3) instead of HTTP, with this PEM certificate chain and its
+  /// private key, loaded now: throws std::runtime_error naming the file and OpenSSL's reason.
+  /// Call it again to replace them (a renewed certificate): connections opened after use the
+  /// new pair, open ones keep theirs.
+  void useTls(const std::string& cert_file, const std::string& key_file);
+  bool tls() const;
   /// Listens (SO_REUSEADDR, not SO_REUSEPORT: a second server on the port is refused);
   /// port 0 picks a free one. Returns the port; throws std::runtime_error when it cannot.
   int listen(const std::string& host, int port, int backlog = 1024);

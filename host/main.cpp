@@ -92,6 +92,12 @@ int main(int argc, char** argv) {
   app.add_option("--demo-image", o.demo_image_path,
                  "a JPEG or PNG the demo page at / offers as a sample frame (GET /demo/sample.jpg)")
       ->check(CLI::ExistingFile);
+  app.add_option("--tls-cert", o.tls_cert_file,
+                 "serve HTTPS with this PEM certificate chain (the server's certificate first; e.g. Let's "
+                 "Encrypt's fullchain.pem); needs --tls-key. SIGHUP reads both again (renewals)")
+      ->check(CLI::ExistingFile);
+  app.add_option("--tls-key", o.tls_key_file, "the unencrypted PEM private key of --tls-cert")
+      ->check(CLI::ExistingFile);
   app.add_flag("--allow-other-extractor", allow_other,
                "accept the other SIFT implementation than the index was built with");
   std::string mode = modeName(o.recognize.shortlist.mode);
@@ -153,6 +159,7 @@ int main(int argc, char** argv) {
 
   try {
     cli::finishRecognizeOptions(o.recognize);
+    o.check();  // before the index and the device: a wrong flag is reported at once
     o.admin_token = adminToken(token_file);
     auto index = std::make_shared<const IndexFile>(IndexFile::open(index_path));
     std::unique_ptr<Context> context;
@@ -182,7 +189,7 @@ int main(int argc, char** argv) {
     log::write(log::Level::Info, "listening",
                std::to_string(references) + " references from " + index_path + ", backend " + device + ", shortlist " +
                    modeName(o.recognize.shortlist.mode) + ", k " + std::to_string(o.recognize.shortlist.k) +
-                   ", updates " + (o.admin_token.empty() ? "off" : "on (bearer token)") + "; listening on http://" +
+                   ", updates " + (o.admin_token.empty() ? "off" : "on (bearer token)") + "; listening on " + server.scheme() + "://" +
                    o.host + ":" + std::to_string(server.port()) +
                    (o.warm_up ? "; warming up (GET /readyz answers 200 once ready)" : ""),
                {{"references", references},
@@ -190,10 +197,11 @@ int main(int argc, char** argv) {
                 {"backend", device},
                 {"host", o.host},
                 {"port", server.port()},
+                {"tls", !o.tls_cert_file.empty()},
                 {"version", JAGUAR_VERSION}});
     std::signal(SIGINT, onSignal);
     std::signal(SIGTERM, onSignal);
-    std::signal(SIGHUP, onHangup);  // another process rewrote the index: map it again
+    std::signal(SIGHUP, onHangup);  // another process rewrote the index, or a certificate was renewed
     while (!g_stop) {
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
       if (g_reload) {
@@ -202,6 +210,17 @@ int main(int argc, char** argv) {
           server.reload();
         } catch (const std::exception& e) {
           log::write(log::Level::Error, "reload_failed", std::string("reload failed; serving the index as before: ") + e.what(),
+                     {{"reason", e.what()}});
+        }
+        try {
+          if (!o.tls_cert_file.empty()) {
+            server.reloadTls();
+            log::write(log::Level::Info, "tls_reloaded", "read the TLS certificate " + o.tls_cert_file + " again",
+                       {{"cert", o.tls_cert_file}});
+          }
+        } catch (const std::exception& e) {
+          log::write(log::Level::Error, "tls_reload_failed",
+                     std::string("TLS reload failed; new connections get the certificate as before: ") + e.what(),
                      {{"reason", e.what()}});
         }
       }

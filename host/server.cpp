@@ -42,6 +42,8 @@ void ServerOptions::check() const {
   if (max_connections < 1) throw std::invalid_argument("max_connections must be at least 1");
   if (shutdown_grace_s < 0) throw std::invalid_argument("shutdown_grace_s must be >= 0");
   if (queue_timeout_s < 1) throw std::invalid_argument("queue_timeout_s must be at least 1");
+  if (tls_cert_file.empty() != tls_key_file.empty())
+    throw std::invalid_argument("--tls-cert and --tls-key go together: give both (HTTPS) or neither (HTTP)");
 }
 
 RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Context* context,
@@ -67,12 +69,6 @@ RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Con
   const int n =
       options_.pipelines > 0 ? options_.pipelines : int(std::max(1u, std::thread::hardware_concurrency()));
   pipelines_ = n;
-  // A warm start: the kernels the last run made, made again on every core before the
-  // recognizers ask for theirs one by one.
-  if (context_ && options_.warm_up && context_->listedKernels() > 0) preloadListedKernels(*context_);
-  for (int i = 0; i < n; ++i)
-    idle_.push_back(std::make_unique<Pipeline>(
-        Pipeline{current_, std::make_unique<Recognizer>(*current_, context, policy)}));
   routes();
   http::Limits limits;
   limits.max_body_bytes = options_.max_body_bytes;
@@ -118,9 +114,21 @@ RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Con
                     {"kind", kind},
                     {"remote", req.remote}});
       });
+  reloadTls();  // before the kernels: a wrong file is reported at once
+  // A warm start: the kernels the last run made, made again on every core before the
+  // recognizers ask for theirs one by one.
+  if (context_ && options_.warm_up && context_->listedKernels() > 0) preloadListedKernels(*context_);
+  for (int i = 0; i < n; ++i)
+    idle_.push_back(std::make_unique<Pipeline>(
+        Pipeline{current_, std::make_unique<Recognizer>(*current_, context, policy)}));
 }
 
 RecognitionServer::~RecognitionServer() { stop(); }
+
+void RecognitionServer::reloadTls() {
+  if (options_.tls_cert_file.empty()) return;
+  http_->useTls(options_.tls_cert_file, options_.tls_key_file);
+}
 
 bool RecognitionServer::corsAllows(const std::string& origin) const {
   const auto& allowed = options_.cors_origins;

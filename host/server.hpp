@@ -50,6 +50,9 @@ struct ServerOptions {
   /// origins such as "https://app.example.com", or "*" for any. Empty: none (same origin only,
   /// as the demo page at / is).
   std::vector<std::string> cors_origins;
+  /// HTTPS instead of HTTP: a PEM certificate chain (the server's certificate first) and its
+  /// unencrypted PEM private key; both or neither. reloadTls() reads them again (renewals).
+  std::string tls_cert_file, tls_key_file;
   /// A JPEG the demo page offers as a sample frame (GET /demo/sample.jpg); empty: none.
   std::string demo_image_path;
   /// Log one line per request on stderr.
@@ -93,6 +96,11 @@ class RecognitionServer {
   /// writer replica). Requests in flight finish on the old mapping. Throws (the old index
   /// stays) when the file cannot be opened.
   void reload();
+  /// Reads the TLS certificate and key again (a renewed pair) for the connections opened from
+  /// now on; throws (the old pair stays) when they cannot be used. No-op without TLS.
+  void reloadTls();
+  /// "https" with a certificate, else "http".
+  const char* scheme() const { return options_.tls_cert_file.empty() ? "http" : "https"; }
   /// Stops accepting, lets requests in flight finish, joins.
   void stop();
   int port() const { return port_; }

@@ -139,6 +139,14 @@ set_tests_properties(tools.server_demo_page PROPERTIES FIXTURES_REQUIRED demo_in
 add_test(NAME tools.server_json_log COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/host/json_log.sh
   $<TARGET_FILE:jaguar-server> ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi ${CMAKE_BINARY_DIR}/demo-data-test/query.jpg)
 set_tests_properties(tools.server_json_log PROPERTIES FIXTURES_REQUIRED demo_index)
+add_test(NAME tools.server_tls COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/host/tls.sh
+  $<TARGET_FILE:jaguar-server> $<TARGET_FILE:jaguar-client> ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi
+  ${CMAKE_BINARY_DIR}/demo-data-test/query.jpg cover-01)
+set_tests_properties(tools.server_tls PROPERTIES FIXTURES_REQUIRED demo_index)
+add_test(NAME tools.server_tls_needs_key COMMAND ${JAGUAR_EXPECT_FAILURE} "--tls-cert and --tls-key go together"
+  $<TARGET_FILE:jaguar-server> --index ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi --backend cpu --port 0
+  --tls-cert ${CMAKE_CURRENT_SOURCE_DIR}/host/tls.sh)
+set_tests_properties(tools.server_tls_needs_key PROPERTIES FIXTURES_REQUIRED demo_index)
 add_test(NAME tools.server_reload COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/host/reload.sh
   $<TARGET_FILE:jaguar-server> $<TARGET_FILE:jaguar-index> ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi
   ${CMAKE_BINARY_DIR}/demo-data-test/new-cover.png)

@@ -1,13 +1,15 @@
 # Sourced by the shell tests: start_server SERVER INDEX [ARGS...] starts jaguar-server (CPU
 # backend, ARGS added) on a free port, its stderr in $log, and waits until GET /readyz answers
-# 200; sets $pid and $port, or fails showing the log.
+# 200 (over TLS, with openssl s_client, when ARGS have --tls-cert); sets $pid, $port and $scheme,
+# or fails showing the log.
 start_server() {
   log=$(mktemp)
   "$1" --index "$2" --port 0 --backend cpu "${@:3}" 2>"$log" &
   pid=$!
   port=
   for _ in $(seq 1 600); do
-    port=$(sed -n 's/.*listening on http:\/\/127.0.0.1:\([0-9]*\).*/\1/p' "$log")
+    scheme=$(sed -n 's/.*listening on \(https\?\):\/\/127.0.0.1:[0-9]*.*/\1/p' "$log")
+    port=$(sed -n 's/.*listening on https\?:\/\/127.0.0.1:\([0-9]*\).*/\1/p' "$log")
     [ -n "$port" ] && break
     sleep 0.05
   done
@@ -16,9 +18,15 @@ start_server() {
     cat "$log"
     return 1
   fi
+  local ready='GET /readyz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n'
   for _ in $(seq 1 1200); do
-    if { exec 9<>"/dev/tcp/127.0.0.1/$port"; } 2>/dev/null; then
-      printf 'GET /readyz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n' >&9
+    if [ "$scheme" = https ]; then
+      # shellcheck disable=SC2059
+      status=$(printf "$ready" | openssl s_client -quiet -connect "127.0.0.1:$port" 2>/dev/null | head -n 1) || true
+      [[ "$status" == "HTTP/1.1 200"* ]] && return 0
+    elif { exec 9<>"/dev/tcp/127.0.0.1/$port"; } 2>/dev/null; then
+      # shellcheck disable=SC2059
+      printf "$ready" >&9
       status=$(head -n 1 <&9)
       exec 9>&-
       [[ "$status" == "HTTP/1.1 200"* ]] && return 0

@@ -35,7 +35,12 @@ int main(int argc, char** argv) {
   client::PreprocessOptions pre;
   int k = 1, timeout_s = 10, retries = 2;
   bool as_json = false;
-  rec->add_option("--server", server, "the server's URL")->capture_default_str();
+  std::string ca_cert;
+  rec->add_option("--server", server, "the server's URL (https:// for a server with --tls-cert)")->capture_default_str();
+  rec->add_option("--ca-cert", ca_cert,
+                  "with an https:// --server: trust the certificates this PEM file holds (e.g. a self-signed "
+                  "server certificate) instead of the system's certificate authorities")
+      ->check(CLI::ExistingFile);
   rec->add_option("images", images, "camera frames (any format OpenCV reads)")
       ->required()
       ->check(CLI::ExistingFile);
@@ -107,6 +112,11 @@ int main(int argc, char** argv) {
     pre.height = r.height;
     httplib::Client c(server);
     if (!c.is_valid()) throw std::invalid_argument("not a server URL: " + server);
+    if (!ca_cert.empty()) {
+      if (server.rfind("https://", 0) != 0)
+        throw std::invalid_argument("--ca-cert is for an https:// --server, not " + server);
+      c.set_ca_cert_path(ca_cert.c_str());
+    }
     c.set_keep_alive(true);
     c.set_tcp_nodelay(true);
     c.set_connection_timeout(timeout_s, 0);
@@ -128,8 +138,12 @@ int main(int argc, char** argv) {
         if (attempt < retries) std::this_thread::sleep_for(std::chrono::seconds(std::min(wait, 5)));
       }
       if (!res) {
-        std::fprintf(stderr, "jaguar-client: %s: no answer from %s (%s)\n", path.c_str(), server.c_str(),
-                     httplib::to_string(res.error()).c_str());
+        const std::string why =
+            res.error() == httplib::Error::SSLServerVerification
+                ? "its TLS certificate is not trusted; for a self-signed one give --ca-cert FILE"
+            : res.error() == httplib::Error::SSLConnection ? "no TLS handshake: is it an https:// server?"
+                                                           : httplib::to_string(res.error());
+        std::fprintf(stderr, "jaguar-client: %s: no answer from %s (%s)\n", path.c_str(), server.c_str(), why.c_str());
         ++failures;
         continue;
       }
