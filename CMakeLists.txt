@@ -25,8 +25,11 @@ endif()
 # Vulkan headers only: the loader is opened at run time (runtime/loader.cpp), so that a
 # machine without libvulkan gets an actionable message instead of a dynamic-linker error.
 find_path(VULKAN_INCLUDE_DIR vulkan/vulkan.h REQUIRED)
-# freetype (opencv_contrib): titles in TrueType fonts on jaguar-synth's covers.
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d freetype)
+# OpenCV, the modules the CPU pipeline uses, from Debian's per-module packages.
+include(cmake/OpenCVModules.cmake)
+jaguar_find_opencv(core imgproc imgcodecs features2d calib3d)
+# FreeType: titles in TrueType fonts on jaguar-synth's covers.
+find_package(Freetype REQUIRED)
 find_package(Eigen3 3.3 CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(Threads REQUIRED)

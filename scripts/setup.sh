@@ -13,14 +13,18 @@ PACKAGES=(
   glslang-tools spirv-tools
   # SPIR-V reflection: each kernel's description checked against its shader
   libspirv-cross-c-shared-dev
-  # CPU pipeline (oracle and "cloud CPU" baseline)
-  libopencv-dev libeigen3-dev libflann-dev
-  # jaguar-synth: TrueType titles on generated covers (OpenCV's freetype module) and the fonts
-  libopencv-contrib-dev fonts-dejavu-core fonts-dejavu-extra
+  # CPU pipeline (oracle and "cloud CPU" baseline): only the OpenCV modules used, not
+  # libopencv-dev (which pulls every module, some 340 MB more)
+  libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev libopencv-features2d-dev
+  libopencv-calib3d-dev libeigen3-dev libflann-dev
+  # jaguar-synth: TrueType titles on generated covers (FreeType) and the fonts
+  libfreetype-dev fonts-dejavu-core fonts-dejavu-extra
   # command-line parsing for every program (--help, typed options, clear errors)
   libcli11-dev
   # the server's HTTP/1.1 (Boost.Beast on Asio), the clients' (cpp-httplib), and JSON
   libboost-dev libcpp-httplib-dev nlohmann-json3-dev
+  # HTTPS (--tls-cert) for the server and the clients; openssl makes the tests' certificates
+  libssl-dev openssl
   # tests (VLFeat: the reference our GMM and Fisher vectors are compared with; clang's
   # libFuzzer and sanitizers for the request path's fuzz target, scripts/fuzz.sh)
   libgtest-dev googletest libvlfeat-dev clang libclang-rt-dev

@@ -37,6 +37,30 @@ TEST(Covers, AreDeterministicAndDistinct) {
   }
 }
 
+// TrueType text (FreeType): ink above the baseline from the origin on, as wide as textWidth
+// says, in the colour asked for; wider for longer text and larger sizes.
+TEST(Covers, TrueTypeTextLandsWhereItsMetricsSay) {
+  if (materials().fontCount() == 0) GTEST_SKIP() << "no fonts-dejavu installed";
+  cv::Mat image(100, 400, CV_8UC3, cv::Scalar(255, 255, 255));
+  const std::string text = "Jaguar Mobile";
+  const int width = materials().textWidth(text, 40, 0);
+  materials().drawText(image, text, cv::Point(20, 70), 40, cv::Scalar(0, 0, 200), 0);
+  cv::Mat ink;
+  cv::inRange(image, cv::Scalar(0, 0, 0), cv::Scalar(250, 250, 255), ink);
+  const cv::Rect box = cv::boundingRect(ink);
+  ASSERT_GT(cv::countNonZero(ink), 300);
+  EXPECT_GE(box.x, 14) << "a J may reach a little left of the origin";
+  EXPECT_LE(box.x, 26);
+  EXPECT_NEAR(box.width, width, 0.15 * width);
+  EXPECT_GT(70 - box.y, 22) << "capitals rise about the cap height above the baseline";
+  EXPECT_LE(box.y + box.height, 70 + 12) << "only descenders go below it";
+  cv::Mat solid;  // fully covered pixels are the colour asked for
+  cv::inRange(image, cv::Scalar(0, 0, 190), cv::Scalar(10, 10, 210), solid);
+  EXPECT_GT(cv::countNonZero(solid), 100);
+  EXPECT_GT(materials().textWidth(text + text, 40, 0), width * 3 / 2);
+  EXPECT_GT(materials().textWidth(text, 80, 0), width * 3 / 2);
+}
+
 TEST(Queries, AreDeterministic) {
   const cv::Mat cover = makeCover(materials(), 1, 3);
   const SyntheticQuery a = makeQuery(cover, materials(), 9), b = makeQuery(cover, materials(), 9);

@@ -1,5 +1,8 @@
 #include "tools/synth/dataset.hpp"
 
+#include <ft2build.h>
+#include FT_FREETYPE_H
+
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -7,7 +10,6 @@
 #include <mutex>
 #include <numbers>
 #include <opencv2/calib3d.hpp>
-#include <opencv2/freetype.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <set>
@@ -86,14 +88,64 @@ cv::Mat material(const CoverMaterials& m, cv::Size size, Rng& rng, double zoom_l
 
 }  // namespace
 
-// One FreeType2 object per font, loaded on first use; drawing is serialised (FreeType2 keeps
-// state per object).
+// The FreeType library and one face per font, loaded on first use; drawing is serialised (a
+// face keeps its size and glyph slot as state).
 struct CoverMaterials::Fonts {
   std::mutex mutex;
-  std::map<size_t, cv::Ptr<cv::freetype::FreeType2>> loaded;
+  FT_Library library = nullptr;
+  std::map<size_t, FT_Face> loaded;
   std::mutex photo_mutex;
   std::map<size_t, cv::Mat> photos;
+  ~Fonts() {
+    for (auto& [index, face] : loaded) FT_Done_Face(face);
+    if (library) FT_Done_FreeType(library);
+  }
 };
+
+namespace {
+
+// The code points of UTF-8 text (a malformed byte stands for itself).
+std::vector<uint32_t> codePoints(const std::string& text) {
+  std::vector<uint32_t> out;
+  for (size_t i = 0; i < text.size();) {
+    const auto byte = uint8_t(text[i]);
+    const int extra = byte >= 0xF0 ? 3 : byte >= 0xE0 ? 2 : byte >= 0xC0 ? 1 : 0;
+    uint32_t c = extra ? byte & (0x3Fu >> extra) : byte;
+    bool ok = i + extra < text.size();
+    for (int k = 1; ok && k <= extra; ++k) {
+      const auto next = uint8_t(text[i + k]);
+      ok = (next & 0xC0) == 0x80;
+      c = (c << 6) | (next & 0x3F);
+    }
+    out.push_back(ok ? c : byte);
+    i += ok ? size_t(extra) + 1 : 1;
+  }
+  return out;
+}
+
+// Lays `text` out in `face` at `height` px (em), calling draw(glyph slot, pen x) for each glyph
+// rendered anti-aliased; returns the advance width in px. Kerning from the font's kern table.
+template <class Draw>
+int layOut(FT_Face face, const std::string& text, int height, const Draw& draw) {
+  if (FT_Set_Pixel_Sizes(face, 0, FT_UInt(std::max(1, height))) != 0)
+    throw std::runtime_error("FreeType cannot set a font size of " + std::to_string(height) + " px");
+  FT_Pos pen = 0;  // 26.6 fixed point
+  FT_UInt previous = 0;
+  for (uint32_t c : codePoints(text)) {
+    const FT_UInt glyph = FT_Get_Char_Index(face, c);
+    if (previous && glyph && FT_HAS_KERNING(face)) {
+      FT_Vector kern{};
+      if (FT_Get_Kerning(face, previous, glyph, FT_KERNING_DEFAULT, &kern) == 0) pen += kern.x;
+    }
+    if (FT_Load_Glyph(face, glyph, FT_LOAD_RENDER) != 0) continue;
+    draw(face->glyph, int(pen >> 6));
+    pen += face->glyph->advance.x;
+    previous = glyph;
+  }
+  return int((pen + 63) >> 6);
+}
+
+}  // namespace
 
 CoverMaterials::CoverMaterials(std::vector<std::string> photos, std::vector<std::string> fonts)
     : photos_(std::move(photos)), fonts_(std::move(fonts)), ft_(std::make_unique<Fonts>()) {}
@@ -124,17 +176,37 @@ void CoverMaterials::drawText(cv::Mat& image, const std::string& text, cv::Point
     return;
   }
   std::lock_guard lock(ft_->mutex);
-  face(font).putText(image, text, org, height, colour, -1, cv::LINE_AA, true);
+  const int channels = image.channels();
+  CV_Assert(image.depth() == CV_8U && channels <= 4);
+  layOut(face(font), text, height, [&](FT_GlyphSlot g, int pen_x) {
+    const FT_Bitmap& b = g->bitmap;
+    const int x0 = org.x + pen_x + g->bitmap_left, y0 = org.y - g->bitmap_top;
+    for (int r = 0; r < int(b.rows); ++r) {
+      const int y = y0 + r;
+      if (y < 0 || y >= image.rows) continue;
+      uint8_t* row = image.ptr<uint8_t>(y);
+      for (int col = 0; col < int(b.width); ++col) {
+        const int x = x0 + col;
+        if (x < 0 || x >= image.cols) continue;
+        const double a = b.buffer[r * b.pitch + col] / 255.0;  // coverage: anti-aliased edges
+        for (int ch = 0; ch < channels; ++ch) {
+          uint8_t& v = row[x * channels + ch];
+          v = cv::saturate_cast<uint8_t>(v * (1 - a) + colour[ch] * a);
+        }
+      }
+    }
+  });
 }
 
-cv::freetype::FreeType2& CoverMaterials::face(size_t font) const {
+FT_Face CoverMaterials::face(size_t font) const {
   const size_t f = font % fonts_.size();
-  auto& ft = ft_->loaded[f];
-  if (!ft) {
-    ft = cv::freetype::createFreeType2();
-    ft->loadFontData(fonts_[f], 0);
+  if (!ft_->library && FT_Init_FreeType(&ft_->library) != 0) throw std::runtime_error("FreeType cannot start");
+  FT_Face& face = ft_->loaded[f];
+  if (!face && FT_New_Face(ft_->library, fonts_[f].c_str(), 0, &face) != 0) {
+    ft_->loaded.erase(f);
+    throw std::runtime_error("cannot load the font " + fonts_[f]);
   }
-  return *ft;
+  return face;
 }
 
 int CoverMaterials::textWidth(const std::string& text, int height, size_t font) const {
@@ -142,7 +214,7 @@ int CoverMaterials::textWidth(const std::string& text, int height, size_t font) 
   if (fonts_.empty())
     return cv::getTextSize(text, int(font % 4), height / 22.0, std::max(1, height / 12), &baseline).width;
   std::lock_guard lock(ft_->mutex);
-  return face(font).getTextSize(text, height, -1, &baseline).width;
+  return layOut(face(font), text, height, [](FT_GlyphSlot, int) {});
 }
 
 std::vector<std::string> CoverMaterials::listPhotos(const std::string& folder) {

@@ -11,9 +11,7 @@
 #include <string>
 #include <vector>
 
-namespace cv::freetype {
-class FreeType2;
-}
+struct FT_FaceRec_;  // FreeType's face (ft2build.h), kept out of this header
 
 namespace jaguar::synth {
 
@@ -44,7 +42,7 @@ class CoverMaterials {
  private:
   struct Fonts;
   /// Font `font` (modulo the list), loaded on first use; call under ft_->mutex.
-  cv::freetype::FreeType2& face(size_t font) const;
+  FT_FaceRec_* face(size_t font) const;
   std::vector<std::string> photos_, fonts_;
   std::unique_ptr<Fonts> ft_;
 };
