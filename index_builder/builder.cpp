@@ -320,18 +320,22 @@ class PhaseLog {
   std::chrono::steady_clock::time_point t0_ = std::chrono::steady_clock::now();
 };
 
+ProgressFn phaseProgress(const PhaseProgress& progress, const char* phase, const char* unit) {
+  return progress ? progress(phase, unit) : ProgressFn();
+}
+
 }  // namespace
 
 IndexContents buildIndex(const std::vector<ImageSource>& sources, const IndexBuildOptions& options,
-                         IndexBackend& backend, const ProgressFn& progress,
+                         IndexBackend& backend, const PhaseProgress& progress,
                          const std::function<void(const std::string&)>& log) {
   options.check();
   requireUniqueIds(sources);
   std::vector<std::string> problems;
   IndexContents index;
   PhaseLog phase(log);
-  index.references = extractReferences(sources, backend.extractor(), options.decode_threads, progress,
-                                       problems, options.tilt_views);
+  index.references = extractReferences(sources, backend.extractor(), options.decode_threads,
+                                       phaseProgress(progress, "extracting", "images"), problems, options.tilt_views);
   index.tilt_views = options.tilt_views;
   for (const std::string& p : problems) log(p);
   size_t features = 0;
@@ -342,9 +346,20 @@ IndexContents buildIndex(const std::vector<ImageSource>& sources, const IndexBui
   }
   phase("extracted " + std::to_string(features) + " features of " + std::to_string(index.references.size()) +
         " references");
-  index.model = trainEncodingModel(descriptors, FeatureSettings::of(backend.extractor()), options.training);
+  EncodingTrainingOptions training = options.training;
+  // EM may converge before its last iteration: the bar ends at the iterations it ran.
+  const ProgressFn em = phaseProgress(progress, "training the GMM", "EM iterations");
+  int iterations = 0;
+  if (em)
+    training.gmm.progress = [&](int it, double) {
+      iterations = it;
+      em(size_t(it), size_t(training.gmm.max_iterations));
+    };
+  index.model = trainEncodingModel(descriptors, FeatureSettings::of(backend.extractor()), training);
+  if (em && iterations < training.gmm.max_iterations) em(size_t(iterations), size_t(iterations));
   phase("trained PCA and GMM");
-  index.fisher = encodeReferences(*backend.encoder(index.model), index.references);
+  index.fisher = encodeReferences(*backend.encoder(index.model), index.references,
+                                  phaseProgress(progress, "encoding Fisher vectors", "references"));
   phase("encoded Fisher vectors");
   index.lsh = buildLshTables(index.fisher, options.lsh);
   phase("built LSH tables");
@@ -385,7 +400,7 @@ std::vector<uint8_t> invertedFileOf(const IndexContents& index, uint32_t words) 
 
 }  // namespace
 
-void buildVocabulary(IndexContents& index, const VocabularyOptions& options, const ProgressFn& progress,
+void buildVocabulary(IndexContents& index, const VocabularyOptions& options, const PhaseProgress& progress,
                      const std::function<void(const std::string&)>& log) {
   options.check();
   PhaseLog phase(log);
@@ -393,11 +408,16 @@ void buildVocabulary(IndexContents& index, const VocabularyOptions& options, con
   for (const ReferenceEntry& e : index.references) per_image.push_back(e.descriptors);
   RowMatrixF samples = sampleDescriptors(per_image, uint64_t(options.max_samples), options.seed);
   const cv::Mat sample_mat(int(samples.rows()), int(samples.cols()), CV_32F, samples.data());
-  const Vocabulary vocabulary = Vocabulary::train(sample_mat, options);
+  // Training counts a descriptor once per level it passes: reported per descriptor.
+  const ProgressFn train = phaseProgress(progress, "training the vocabulary", "descriptors");
+  const size_t levels = size_t(options.depth);
+  const Vocabulary vocabulary = Vocabulary::train(sample_mat, options, train ? VocabularyProgress([&](size_t done, size_t total) {
+    train(done / levels, total / levels);
+  }) : VocabularyProgress());
   samples.resize(0, 0);
   phase("trained a vocabulary of " + std::to_string(vocabulary.words()) + " words on " +
         std::to_string(sample_mat.rows) + " descriptors");
-  quantizeEntries(vocabulary, index.references, progress);
+  quantizeEntries(vocabulary, index.references, phaseProgress(progress, "quantising", "references"));
   index.vocabulary = vocabulary.serialize();
   index.inverted = invertedFileOf(index, vocabulary.words());
   phase("quantised every keypoint and built the inverted file");

@@ -46,6 +46,13 @@ ReferenceEntry makeReferenceEntry(const std::string& id, const std::string& name
 /// Called as images finish: (done, total).
 using ProgressFn = std::function<void(size_t, size_t)>;
 
+/// The progress of a build's phases: progress(phase, unit) gives the callback that phase then
+/// calls with (done, total), counted in `unit`s: ("extracting", "images"), ("training the GMM",
+/// "EM iterations"), ("encoding Fisher vectors", "references"), ("training the vocabulary",
+/// "descriptors"), ("quantising", "references"). Each phase ends with done == total. Empty:
+/// none.
+using PhaseProgress = std::function<ProgressFn(const std::string& phase, const std::string& unit)>;
+
 /// Decodes `sources` on `decode_threads` threads (0 = all cores) while `extractor` runs on the
 /// calling thread, in input order. An image that cannot be read or decoded, or that the
 /// extractor refuses (too small, too large), is skipped with a line in `problems` naming it.
@@ -101,14 +108,14 @@ std::vector<uint8_t> buildLshTables(const RowMatrixF& fisher, const LshParams& o
 /// Trains a vocabulary on the references' descriptors (sampled evenly with the seed), quantises
 /// every reference's keypoints into its `words` and builds the inverted file: what descriptor-
 /// level voting needs. Replaces a vocabulary the index had. `log` receives one line per phase.
-void buildVocabulary(IndexContents& index, const VocabularyOptions& options, const ProgressFn& progress,
+void buildVocabulary(IndexContents& index, const VocabularyOptions& options, const PhaseProgress& progress,
                      const std::function<void(const std::string&)>& log);
 
 /// The whole build: extract, train (on all references' descriptors), encode, hash, and the
 /// vocabulary when options.voting.
 /// `log` receives one line per phase and per problem.
 IndexContents buildIndex(const std::vector<ImageSource>& sources, const IndexBuildOptions& options,
-                         IndexBackend& backend, const ProgressFn& progress,
+                         IndexBackend& backend, const PhaseProgress& progress,
                          const std::function<void(const std::string&)>& log);
 
 /// Adds `entries` (already extracted with settings compatible with the index's model) to

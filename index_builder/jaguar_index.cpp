@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <memory>
 #include <sstream>
 #include <unistd.h>
 
@@ -21,6 +22,12 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 void logLine(const std::string& line) { std::fprintf(stderr, "jaguar-index: %s\n", line.c_str()); }
+
+// A progress bar of its own (label, rate, ETA) for each phase of a build.
+ProgressFn progressBars(const std::string& phase, const std::string& unit) {
+  auto bar = std::make_shared<ProgressBar>(phase, unit);
+  return [bar](size_t done, size_t total) { (*bar)(done, total); };
+}
 
 // The writer's lock on `path` for this command (a running server that takes updates holds it).
 IndexLock takeLock(const std::string& path) {
@@ -195,8 +202,7 @@ int main(int argc, char** argv) {
       const IndexLock lock = takeLock(vocab_path);
       const IndexFile f = IndexFile::open(vocab_path, /*verify_checksums=*/true, /*voting=*/false);
       IndexContents index = f.load(IndexFile::Descriptors::Borrowed);  // f lives until written
-      ProgressBar bar("quantising");
-      buildVocabulary(index, vocab, std::ref(bar), logLine);
+      buildVocabulary(index, vocab, progressBars, logLine);
       writeIndex(vocab_path, index);
       logLine("wrote " + vocab_path);
       return 0;
@@ -215,8 +221,7 @@ int main(int argc, char** argv) {
       logLine(std::to_string(sources.size()) + " images from " + from + ", backend " + build.backend);
       const IndexLock lock = takeLock(out);
       IndexBackend backend(build.backend, build.sift);
-      ProgressBar bar("extracting");
-      const IndexContents index = buildIndex(sources, build, backend, std::ref(bar), logLine);
+      const IndexContents index = buildIndex(sources, build, backend, progressBars, logLine);
       writeIndex(out, index);
       const double s = std::chrono::duration<double>(Clock::now() - t0).count();
       char rate[64];

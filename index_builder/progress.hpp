@@ -16,8 +16,9 @@
 
 namespace jaguar {
 
-/// With rate and ETA on a terminal; plain lines (every 10%) otherwise. Call with (done, total);
-/// not thread-safe (call from one thread, or under a lock).
+/// With rate and ETA on a terminal; plain lines otherwise, one each time a tenth more is done
+/// and one at the end. Call with (done, total); not thread-safe (call from one thread, or under
+/// a lock).
 class ProgressBar {
  public:
   explicit ProgressBar(std::string what, std::string unit = "images")
@@ -33,10 +34,13 @@ class ProgressBar {
                    done, total, rate, unit_.c_str(), eta);
       if (done == total) std::fprintf(stderr, "\n");
     } else {
-      const size_t step = std::max<size_t>(1, total / 10);
-      if (done % step == 0 || done == total)
+      const size_t tenths = total ? std::min<size_t>(10, done * 10 / total) : 10;
+      if (tenths > printed_tenths_ || (done == total && !printed_end_)) {
+        printed_tenths_ = tenths;
+        printed_end_ = done == total;
         std::fprintf(stderr, "%s: %zu/%zu (%.1f %s/s, ETA %.0f s)\n", what_.c_str(), done, total, rate,
                      unit_.c_str(), eta);
+      }
     }
     std::fflush(stderr);
   }
@@ -44,6 +48,8 @@ class ProgressBar {
  private:
   std::string what_, unit_;
   bool tty_;
+  size_t printed_tenths_ = 0;  // plain lines: the tenths of the work reported so far
+  bool printed_end_ = false;
   std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
 };
 

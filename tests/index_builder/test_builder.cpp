@@ -94,6 +94,51 @@ TEST_F(BuilderTest, SkipsUnreadableImagesAndKeepsFeaturelessOnesUnsearchable) {
   }
 }
 
+// Every phase of a build reports its progress under its own name, in order, each to the end.
+TEST_F(BuilderTest, EveryPhaseReportsProgressUnderItsName) {
+  std::vector<ImageSource> sources;
+  for (int i = 0; i < 4; ++i)
+    sources.push_back({"cover" + std::to_string(i), "c.jpg", writeCover("p" + std::to_string(i) + ".jpg", 300 + i)});
+  IndexBuildOptions options = test::smallIndexOptions();
+  options.voting = true;
+  IndexBackend backend("cpu", options.sift);
+  struct Phase {
+    std::string name, unit;
+    size_t calls = 0, last_done = 0, last_total = 0;
+  };
+  auto phases = std::make_shared<std::vector<Phase>>();
+  const PhaseProgress progress = [phases](const std::string& name, const std::string& unit) -> ProgressFn {
+    phases->push_back({name, unit});
+    const size_t at = phases->size() - 1;
+    return [phases, at](size_t done, size_t total) {
+      Phase& p = (*phases)[at];
+      EXPECT_LE(done, total) << p.name;
+      EXPECT_GE(done, p.last_done) << p.name;
+      ++p.calls;
+      p.last_done = done;
+      p.last_total = total;
+    };
+  };
+  buildIndex(sources, options, backend, progress, [](const std::string&) {});
+  const std::vector<std::pair<std::string, std::string>> expected = {{"extracting", "images"},
+                                                                     {"training the GMM", "EM iterations"},
+                                                                     {"encoding Fisher vectors", "references"},
+                                                                     {"training the vocabulary", "descriptors"},
+                                                                     {"quantising", "references"}};
+  ASSERT_EQ(phases->size(), expected.size());
+  for (size_t i = 0; i < expected.size(); ++i) {
+    const Phase& p = (*phases)[i];
+    EXPECT_EQ(p.name, expected[i].first);
+    EXPECT_EQ(p.unit, expected[i].second);
+    EXPECT_GT(p.calls, 0u) << p.name;
+    EXPECT_EQ(p.last_done, p.last_total) << p.name << " ends at its total";
+    EXPECT_GT(p.last_total, 0u) << p.name;
+  }
+  EXPECT_EQ((*phases)[0].last_total, sources.size());
+  EXPECT_EQ((*phases)[2].last_total, sources.size());
+  EXPECT_EQ((*phases)[4].last_total, sources.size());
+}
+
 // Build -> save -> load -> search: every reference, photographed (warped), finds itself.
 TEST_F(BuilderTest, BuildSaveLoadSearchRoundTrip) {
   std::vector<ImageSource> sources;
