@@ -18,17 +18,25 @@ json referenceJson(const ReferenceInfo& r) {
           {"metadata", metadataJson(r.metadata)}};
 }
 
-json recognitionJson(const Recognition& r) {
+namespace {
+
+json matchJson(const Recognition::Match& m) {
+  json corners = json::array();
+  for (const auto& c : m.corners) corners.push_back({c.x, c.y});
+  return {{"id", m.id},           {"name", m.name},
+          {"corners", corners},   {"size", {m.width, m.height}},
+          {"inliers", m.inliers}, {"metadata", metadataJson(m.metadata)}};
+}
+
+}  // namespace
+
+json recognitionJson(const Recognition& r, bool every_object) {
   json out;
-  if (r.match) {
-    const auto& m = *r.match;
-    json corners = json::array();
-    for (const auto& c : m.corners) corners.push_back({c.x, c.y});
-    out["match"] = {{"id", m.id},           {"name", m.name},
-                    {"corners", corners},   {"size", {m.width, m.height}},
-                    {"inliers", m.inliers}, {"metadata", metadataJson(m.metadata)}};
-  } else {
-    out["match"] = nullptr;
+  out["match"] = r.match ? matchJson(*r.match) : json(nullptr);
+  if (every_object) {
+    out["objects"] = json::array();
+    if (r.match) out["objects"].push_back(out["match"]);
+    for (const Recognition::Match& m : r.others) out["objects"].push_back(matchJson(m));
   }
   out["candidates"] = json::array();
   for (const auto& c : r.candidates)

@@ -19,7 +19,8 @@ nlohmann::json referenceJson(const ReferenceInfo& reference);
 
 /// The answer of POST /v1/recognize: {match: {id, name, corners, size, inliers, metadata} or
 /// null, candidates: [{id, distance, score, matches, inliers}], mode, features, scale,
-/// equalised, timings_ms: {stage: ms}, device_ms (Vulkan backend)}.
-nlohmann::json recognitionJson(const Recognition& recognition);
+/// equalised, timings_ms: {stage: ms}, device_ms (Vulkan backend)}. `every_object` (a request
+/// for more than one object): objects, every object found ([] for none), the match first.
+nlohmann::json recognitionJson(const Recognition& recognition, bool every_object = false);
 
 }  // namespace jaguar

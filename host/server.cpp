@@ -253,9 +253,10 @@ void RecognitionServer::recognize(const http::Request& req, http::Response& res)
     if (req.hasParam("mode")) o.shortlist.mode = parseMode(req.param("mode"));
     if (req.hasParam("k")) o.shortlist.k = std::stoi(req.param("k"));
     if (req.hasParam("min_inliers")) o.verify.min_inliers = std::stoi(req.param("min_inliers"));
+    if (req.hasParam("objects")) o.objects = parseObjects(req.param("objects"));
     o.check();
   } catch (const std::exception& e) {
-    return error(res, 400, "bad_option", std::string("mode / k / min_inliers: ") + e.what());
+    return error(res, 400, "bad_option", std::string("mode / k / min_inliers / objects: ") + e.what());
   }
   // The image is the body itself, or a browser's FormData upload: the field "image" (else the
   // first file) of a multipart/form-data body.
@@ -286,7 +287,7 @@ void RecognitionServer::recognize(const http::Request& req, http::Response& res)
     const Recognition r = pipeline->recognizer->recognize(body, o);
     pipeline.reset();  // back in the pool before the answer is built
     metrics_.observeStages(r.times);
-    reply(res, 200, recognitionJson(r));
+    reply(res, 200, recognitionJson(r, o.objects != 1));
   } catch (const std::invalid_argument& e) {
     error(res, 400, "bad_image", e.what());
   } catch (const std::exception& e) {

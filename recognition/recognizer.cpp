@@ -35,6 +35,20 @@ RecognitionMode parseMode(const std::string& name) {
   throw std::invalid_argument("mode must be paper or voting, got \"" + name + "\"");
 }
 
+int parseObjects(const std::string& text) {
+  if (text == "all") return 0;
+  size_t used = 0;
+  int n = -1;
+  try {
+    n = std::stoi(text, &used);
+  } catch (const std::exception&) {
+  }
+  if (used != text.size() || n < 1 || n > RecognizeOptions::kMaxObjects)
+    throw std::invalid_argument("objects must be all or a count from 1 to " +
+                                std::to_string(RecognizeOptions::kMaxObjects) + ", got \"" + text + "\"");
+  return n;
+}
+
 void ShortlistOptions::check() const {
   if (k < 1 || k > 100) throw std::invalid_argument("ShortlistOptions::k must lie in [1, 100]");
   if (word_alternatives < 1) throw std::invalid_argument("ShortlistOptions::word_alternatives must be >= 1");
@@ -77,6 +91,8 @@ void RecognizeOptions::check() const {
   retry.check();
   if (max_frame_pixels < 4096)
     throw std::invalid_argument("RecognizeOptions::max_frame_pixels must be at least 4096");
+  if (objects < 0 || objects > kMaxObjects)
+    throw std::invalid_argument("RecognizeOptions::objects must lie in 0 (all) .. " + std::to_string(kMaxObjects));
 }
 
 RecognizeOptions RecognizeOptions::withoutRetries() const {
@@ -205,6 +221,41 @@ Recognition Recognizer::recognize(const cv::Mat& image, const RecognizeOptions& 
 
 namespace {
 
+// Every try's stage times add up in an answer (the same stages in the same order).
+void addTimes(std::vector<StageTime>& to, const std::vector<StageTime>& from) {
+  for (StageTime& s : to)
+    for (const StageTime& f : from)
+      if (f.label == s.label) s.ms += f.ms;
+}
+
+// The features whose keypoints lie outside every outline (a reference's corners in the frame),
+// each outline grown by a twentieth of its size so that its border's features go with it.
+Features featuresOutside(const Features& f, const std::vector<std::array<cv::Point2f, 4>>& outlines) {
+  std::vector<std::vector<cv::Point2f>> grown;
+  for (const auto& o : outlines) {
+    cv::Point2f centre(0, 0);
+    for (const cv::Point2f& p : o) centre += p * 0.25f;
+    std::vector<cv::Point2f> g;
+    for (const cv::Point2f& p : o) g.push_back(centre + (p - centre) * 1.05f);
+    grown.push_back(std::move(g));
+  }
+  Features out;
+  out.image_width = f.image_width;
+  out.image_height = f.image_height;
+  std::vector<int> kept;
+  for (size_t i = 0; i < f.keypoints.size(); ++i) {
+    const cv::Point2f p(f.keypoints[i].x, f.keypoints[i].y);
+    bool inside = false;
+    for (const auto& g : grown) inside = inside || cv::pointPolygonTest(g, p, false) >= 0;
+    if (inside) continue;
+    out.keypoints.push_back(f.keypoints[i]);
+    kept.push_back(int(i));
+  }
+  out.descriptors.create(int(kept.size()), f.descriptors.cols, f.descriptors.type());
+  for (size_t i = 0; i < kept.size(); ++i) f.descriptors.row(kept[i]).copyTo(out.descriptors.row(int(i)));
+  return out;
+}
+
 // An answer found on a resized copy of the frame (sx, sy: its width and height over the
 // frame's) in the frame's pixels: corners and homography mapped back (pixel centres at
 // integers: x = (x' + 0.5) / s - 0.5), the scale relative to the frame.
@@ -217,6 +268,10 @@ void toFramePixels(Recognition& r, double sx, double sy, const cv::Mat& frame) {
   if (r.match) {
     map(r.match->corners);
     r.match->homography = back * r.match->homography;
+  }
+  for (Recognition::Match& m : r.others) {
+    map(m.corners);
+    m.homography = back * m.homography;
   }
   for (Recognition::Candidate& c : r.candidates) map(c.corners);
   r.frame_width = frame.cols;
@@ -252,26 +307,53 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
   const Features features = extractor_->extract(image);
   Recognition r = attempt(features, image.size(), options, decode_ms, msSince(t), true);
   // Voting only: the paper's pipeline (--mode paper) stays the paper's.
-  if (r.match || r.mode != RecognitionMode::Voting) return r;
-  // Every try's stage times add up in the answer (the same stages in the same order).
-  const auto add = [](std::vector<StageTime>& to, const std::vector<StageTime>& from) {
-    for (StageTime& s : to)
-      for (const StageTime& f : from)
-        if (f.label == s.label) s.ms += f.ms;
-  };
+  if (r.match || r.mode != RecognitionMode::Voting) {
+    findOthers(features, image.size(), options, r);
+    return r;
+  }
   const std::vector<Recognition::Candidate>& first_try = r.candidates;  // the retries keep them
   for (const RetryStep& step : options.retry.steps()) {
     Recognition next =
         step.fisher ? fisherRetry(features, image, options, first_try) : scaledRetry(image, options, step);
     if (next.scale == 0) continue;  // the smaller frame too small
-    add(next.times, r.times);
-    add(next.device_times, r.device_times);
-    if (next.match) return next;
+    addTimes(next.times, r.times);
+    addTimes(next.device_times, r.device_times);
+    if (next.match) {
+      findOthers(features, image.size(), options, next);
+      return next;
+    }
     // Still nothing: the first try's shortlist is the answer, with this try's times too.
     r.times = std::move(next.times);
     r.device_times = std::move(next.device_times);
   }
   return r;
+}
+
+void Recognizer::findOthers(const Features& features, cv::Size frame, const RecognizeOptions& options,
+                            Recognition& r) {
+  if (options.objects == 1 || !r.match) return;
+  // Fewer features than this cannot hold min_inliers of a further object worth a try.
+  const size_t least = size_t(std::max(2 * options.verify.min_inliers, 16));
+  const size_t most = size_t(options.objects == 0 ? RecognizeOptions::kMaxObjects : options.objects);
+  std::vector<std::array<cv::Point2f, 4>> outlines = {r.match->corners};
+  const RecognizeOptions once = options.withoutRetries();
+  while (1 + r.others.size() < most) {
+    const Features rest = featuresOutside(features, outlines);
+    if (rest.size() < least) break;
+    const Recognition next = attempt(rest, frame, once, 0, 0, false);
+    addTimes(r.times, next.times);
+    addTimes(r.device_times, next.device_times);
+    if (!next.match) break;
+    // An object whose centre lies in one found before is that one's leftovers, not another.
+    cv::Point2f centre(0, 0);
+    for (const cv::Point2f& p : next.match->corners) centre += p * 0.25f;
+    bool again = false;
+    for (const auto& o : outlines)
+      again = again || cv::pointPolygonTest(std::vector<cv::Point2f>(o.begin(), o.end()), centre, false) >= 0;
+    if (again) break;
+    outlines.push_back(next.match->corners);
+    r.others.push_back(*next.match);
+  }
 }
 
 Recognition Recognizer::retry(const cv::Mat& image, const RecognizeOptions& options, const RetryStep& step) {

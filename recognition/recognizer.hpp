@@ -37,6 +37,9 @@ enum class RecognitionMode {
 const char* modeName(RecognitionMode mode);
 /// Throws std::invalid_argument for anything but "paper" or "voting".
 RecognitionMode parseMode(const std::string& name);
+/// RecognizeOptions::objects from text: "all" is 0, else a count 1 .. kMaxObjects (throws
+/// std::invalid_argument otherwise).
+int parseObjects(const std::string& text);
 
 /// One retry of a frame without a match (RetryOptions::steps).
 struct RetryStep {
@@ -126,6 +129,12 @@ struct RecognizeOptions {
   /// the device's work, memory and set of kernels are bounded by it. 640 x 480: as accurate
   /// as the shared photos' own 800 x 600, in less time (docs/accuracy.md).
   int64_t max_frame_pixels = 640 * 480;
+  /// Objects to find in the frame: 1 (the best match alone), up to N, or 0 for all (at most
+  /// kMaxObjects). After a match, the frame's features inside the found objects' outlines are
+  /// set aside and the rest recognised again (the first try's features, without retries),
+  /// until nothing more is recognised.
+  int objects = 1;
+  static constexpr int kMaxObjects = 16;
   /// These options with every retry off: the first try alone.
   RecognizeOptions withoutRetries() const;
   /// Throws std::invalid_argument naming the first bad field.
@@ -157,6 +166,9 @@ struct Recognition {
     std::array<cv::Point2f, 4> corners{};
   };
   std::optional<Match> match;                     ///< empty: nothing recognised (not an error)
+  /// RecognizeOptions::objects other than 1: the further objects, in the order found (each on
+  /// features no earlier one claimed); `match` is the first.
+  std::vector<Match> others;
   std::vector<Candidate> candidates;              ///< shortlist order
   RecognitionMode mode = RecognitionMode::Paper;  ///< the shortlist that ran
   int features = 0;                               ///< SIFT features of the frame
@@ -250,6 +262,10 @@ class Recognizer {
   Recognition attempt(const Features& features, cv::Size frame, const RecognizeOptions& options,
                       double decode_ms, double sift_ms, bool extracted,
                       const std::vector<Recognition::Candidate>* verified = nullptr);
+  /// RecognizeOptions::objects: after r's match, the further objects among `features` (the
+  /// first try's, of a frame of size `frame`) outside the outlines found so far, into r.others;
+  /// their stage times add to r's.
+  void findOthers(const Features& features, cv::Size frame, const RecognizeOptions& options, Recognition& r);
   /// The shortlist of the frame's features (recognizer_shortlist.cpp): the candidates' rows,
   /// with r.candidates, r.mode and the encode and search times set.
   std::vector<size_t> shortlist(const Features& features, FrameBytes& bytes, const ShortlistOptions& options,

@@ -103,9 +103,13 @@ add_test(NAME tools.recognize_not_an_image COMMAND ${JAGUAR_EXPECT_FAILURE}
 add_test(NAME tools.recognize_bad_retry_scale COMMAND ${JAGUAR_EXPECT_FAILURE}
   "--equalised-retry-scales: 2 is outside \\(0, 1\\]" $<TARGET_FILE:jaguar-recognize>
   --index ${JAGUAR_INDEX_TEST_DIR}/test.jgi ${JAGUAR_INDEX_TEST_DIR}/images/frame.png --equalised-retry-scales 1,2)
+add_test(NAME tools.recognize_bad_objects COMMAND ${JAGUAR_EXPECT_FAILURE}
+  "--objects: objects must be all or a count from 1 to 16, got \"many\"" $<TARGET_FILE:jaguar-recognize>
+  --index ${JAGUAR_INDEX_TEST_DIR}/test.jgi ${JAGUAR_INDEX_TEST_DIR}/images/frame.png --objects many)
 add_test(NAME tools.recognize_corrupt_index COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/recognize_corrupt_index.sh
   $<TARGET_FILE:jaguar-recognize> ${JAGUAR_INDEX_TEST_DIR}/test.jgi ${JAGUAR_INDEX_TEST_DIR}/images/frame.png)
-set_tests_properties(tools.recognize tools.recognize_not_an_image tools.recognize_bad_retry_scale tools.recognize_corrupt_index PROPERTIES
+set_tests_properties(tools.recognize tools.recognize_not_an_image tools.recognize_bad_retry_scale tools.recognize_bad_objects
+  tools.recognize_corrupt_index PROPERTIES
   FIXTURES_REQUIRED index_file DEPENDS tools.index_verify_after_updates ENVIRONMENT "${JAGUAR_TEST_ENV}")
 add_test(NAME tools.demo_data COMMAND jaguar-demo-data --out ${CMAKE_BINARY_DIR}/demo-data-test --covers 3 --query-of 1 --queries 4)
 # The load test on the demo data: both backends, answers checked against queries.csv (a wrong

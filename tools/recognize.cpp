@@ -18,9 +18,9 @@ using namespace jaguar;
 namespace {
 
 // The server's answer (host/answer_json.hpp) with the image's path first.
-std::string resultJson(const std::string& image, const Recognition& r) {
+std::string resultJson(const std::string& image, const Recognition& r, bool every_object) {
   nlohmann::json j = {{"image", image}};
-  j.update(recognitionJson(r));
+  j.update(recognitionJson(r, every_object));
   return j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
 }
 
@@ -59,6 +59,11 @@ int main(int argc, char** argv) {
   app.add_option("--min-inliers", options.verify.min_inliers, "RANSAC inliers to accept a match")
       ->capture_default_str()
       ->check(CLI::Range(4, 100000));
+  std::string objects = "1";
+  app.add_option("--objects", objects,
+                 "objects to find in each image: 1 (the best match), a count up to 16, or all (as the "
+                 "server's ?objects=)")
+      ->capture_default_str();
   app.add_flag(
       "--allow-other-extractor", allow_other,
       "accept the other SIFT implementation than the index was built with (descriptors are interchangeable)");
@@ -68,6 +73,11 @@ int main(int argc, char** argv) {
 
   return tools::runMain("jaguar-recognize", [&] {
     options.shortlist.mode = parseMode(mode);
+    try {
+      options.objects = parseObjects(objects);
+    } catch (const std::invalid_argument& e) {
+      throw std::invalid_argument(std::string("--objects: ") + e.what());
+    }
     cli::finishRecognizeOptions(options);
     const IndexFile index = IndexFile::open(index_path);  // checksums too, as the server does
     if (backend == "auto") backend = index.model().features.extractor == "vulkan-sift" ? "vulkan" : "cpu";
@@ -85,7 +95,7 @@ int main(int argc, char** argv) {
       try {
         const Recognition r = recognizer.recognize(std::span<const uint8_t>(bytes), options);
         if (json) {
-          std::printf("%s\n", resultJson(path, r).c_str());
+          std::printf("%s\n", resultJson(path, r, options.objects != 1).c_str());
           continue;
         }
         std::printf("%s: ", path.c_str());
@@ -99,6 +109,11 @@ int main(int argc, char** argv) {
           else if (r.fisher)
             std::printf(" (found by the Fisher-vector retry)");
           std::printf("\n");
+          for (const auto& o : r.others) {
+            std::printf("  and %s (%s), %d inliers, corners", o.id.c_str(), o.name.c_str(), o.inliers);
+            for (const auto& c : o.corners) std::printf(" (%.1f, %.1f)", c.x, c.y);
+            std::printf("\n");
+          }
         } else {
           std::printf("no match (%d features, %zu candidates)\n", r.features, r.candidates.size());
         }

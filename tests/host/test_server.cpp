@@ -10,6 +10,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <optional>
+#include <set>
 #include <thread>
 
 #include "host/server.hpp"
@@ -220,6 +221,51 @@ TEST_F(ServerTest, RecognisesPhotosWithCornersWithinThreePixels) {
   ASSERT_TRUE(res);
   EXPECT_EQ(res->status, 200);
   EXPECT_TRUE(json::parse(res->body)["match"].is_null()) << res->body;
+}
+
+// A JPEG of covers `seeds` side by side in one frame, and their homographies.
+std::pair<std::string, std::vector<cv::Matx33d>> shelf(const std::vector<uint64_t>& seeds) {
+  std::vector<cv::Mat> covers;
+  for (uint64_t s : seeds) covers.push_back(synth::makeTexturedImage(cover(s)));
+  const synth::ComposedFrame frame = synth::composeFrame(covers, {}, {}, 3);
+  std::vector<uint8_t> jpeg;
+  cv::imencode(".jpg", frame.image, jpeg, {cv::IMWRITE_JPEG_QUALITY, 90});
+  return {std::string(jpeg.begin(), jpeg.end()), frame.H};
+}
+
+// ?objects=all: every cover of a shelf in `objects`, the match first, each where it lies;
+// without it the answer has no objects; a bad value is 400.
+TEST_F(ServerTest, ObjectsAllAnswersEveryCoverInTheFrame) {
+  start();
+  httplib::Client c = client();
+  const std::vector<uint64_t> seeds = {kFirstSeed + 2, kFirstSeed + 5};
+  const auto [jpeg, H] = shelf(seeds);
+  const auto res = c.Post("/v1/recognize?objects=all", jpeg, "image/jpeg");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200) << res->body;
+  const json j = json::parse(res->body);
+  ASSERT_EQ(j["objects"].size(), seeds.size()) << res->body;
+  EXPECT_EQ(j["objects"][0], j["match"]);
+  std::set<std::string> ids;
+  for (const json& o : j["objects"]) {
+    const std::string id = o["id"];
+    ids.insert(id);
+    const size_t i = id == "cover2" ? 0 : id == "cover5" ? 1 : 2;
+    ASSERT_LT(i, seeds.size()) << id << " is not in the frame";
+    const cv::Point2d want = synth::applyHomography(H[i], {-0.5, -0.5});
+    EXPECT_LT(std::hypot(o["corners"][0][0].get<double>() - want.x, o["corners"][0][1].get<double>() - want.y), 4.0)
+        << id;
+  }
+  EXPECT_EQ(ids.size(), seeds.size());
+  const auto one = post(c, jpeg);
+  ASSERT_TRUE(one);
+  EXPECT_FALSE(json::parse(one->body).contains("objects"));
+  for (const char* bad : {"none", "0", "17", "2x"}) {
+    const auto r = c.Post(std::string("/v1/recognize?objects=") + bad, jpeg, "image/jpeg");
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 400) << bad;
+    EXPECT_NE(r->body.find("objects must be all or a count"), std::string::npos) << r->body;
+  }
 }
 
 TEST_F(ServerTest, BadInputsGetTheirStatusAndTheServerGoesOn) {
@@ -821,6 +867,9 @@ TEST_F(ServerUpdateTest, AnswersConformToTheOpenApiDocument) {
   };
   expectConforms("/v1/recognize", "post", post(c, photo(kFirstSeed, 3).first));           // a match
   expectConforms("/v1/recognize", "post", post(c, photo(999, 7).first));                  // none
+  expectConforms("/v1/recognize", "post",
+                 c.Post("/v1/recognize?objects=all", shelf({kFirstSeed, kFirstSeed + 1}).first, "image/jpeg"));
+  expectConforms("/v1/recognize", "post", c.Post("/v1/recognize?objects=3", photo(999, 7).first, "image/jpeg"));
   expectConforms("/v1/recognize", "post", c.Post("/v1/recognize", "not an image", "image/jpeg"));  // 400
   expectConforms("/v1/recognize", "post", c.Post("/v1/recognize?k=0", photo(kFirstSeed, 3).first, "image/jpeg"));
   expectConforms("/v1/images", "get", c.Get("/v1/images"));

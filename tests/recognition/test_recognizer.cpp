@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <set>
 
 #include "index_builder/builder.hpp"
 #include "recognition/recognizer.hpp"
@@ -203,6 +204,50 @@ TEST_F(RecognizerTest, AfterTheWarmUpNoFrameSizeMakesAKernel) {
     }
   }
   EXPECT_EQ(context().pipelinesCreated(), warm);
+}
+
+// Several covers in one frame: objects = 0 finds every one, each with its own corners, none
+// twice; objects = 1 is the one-object answer; objects = 2 stops at two. Both backends.
+TEST_F(RecognizerTest, EveryObjectInTheFrameIsFound) {
+  const std::vector<uint64_t> seeds = {kFirstSeed + 1, kFirstSeed + 4, kFirstSeed + 6};
+  std::vector<cv::Mat> covers;
+  for (uint64_t s : seeds) covers.push_back(synth::makeTexturedImage(cover(s)));
+  synth::ComposeOptions compose;
+  compose.degradation.noise_sigma = 2.0;
+  const synth::ComposedFrame frame = synth::composeFrame(covers, {}, compose, 7);
+  Recognizer cpu(*index, nullptr), vulkan(*index, &context(), ExtractorPolicy::AllowOther);
+  for (Recognizer* recognizer : {&cpu, &vulkan}) {
+    SCOPED_TRACE(recognizer->backend());
+    RecognizeOptions all;
+    all.objects = 0;
+    const Recognition r = recognizer->recognize(frame.image, all);
+    ASSERT_TRUE(r.match);
+    std::vector<Recognition::Match> found = {*r.match};
+    found.insert(found.end(), r.others.begin(), r.others.end());
+    ASSERT_EQ(found.size(), seeds.size());
+    std::set<std::string> ids;
+    for (const Recognition::Match& m : found) {
+      ids.insert(m.id);
+      const size_t i = size_t(std::find(seeds.begin(), seeds.end(), kFirstSeed + std::stoul(m.id.substr(5))) -
+                              seeds.begin());
+      ASSERT_LT(i, seeds.size()) << m.id << " is not in the frame";
+      expectCornersNear(m, frame.H[i], m.id);
+      EXPECT_GE(m.inliers, all.verify.min_inliers);
+    }
+    EXPECT_EQ(ids.size(), seeds.size()) << "an object reported twice";
+    EXPECT_EQ(r.times.back().label, "total");
+
+    const Recognition one = recognizer->recognize(frame.image);
+    ASSERT_TRUE(one.match);
+    EXPECT_TRUE(one.others.empty());
+    EXPECT_EQ(one.match->id, r.match->id) << "the first object is the one-object answer";
+    RecognizeOptions two;
+    two.objects = 2;
+    EXPECT_EQ(recognizer->recognize(frame.image, two).others.size(), 1u);
+  }
+  RecognizeOptions bad;
+  bad.objects = RecognizeOptions::kMaxObjects + 1;
+  EXPECT_THROW(cpu.recognize(frame.image, bad), std::invalid_argument);
 }
 
 TEST_F(RecognizerTest, AnObjectNotInTheIndexIsNoMatch) {

@@ -49,6 +49,9 @@ int main(int argc, char** argv) {
   rec->add_option("--max-bytes", pre.max_bytes, "JPEG byte budget")->capture_default_str();
   rec->add_flag("--grayscale", pre.grayscale, "send a greyscale JPEG");
   rec->add_option("--k", k, "candidates the server verifies")->capture_default_str();
+  std::string objects = "1";
+  rec->add_option("--objects", objects, "objects to find in each frame: 1, a count up to 16, or all")
+      ->capture_default_str();
   rec->add_option("--timeout", timeout_s, "seconds to wait for an answer")->capture_default_str();
   rec->add_option("--retries", retries, "retries after a failed connection or a 503")->capture_default_str();
   rec->add_flag("--json-lines", as_json,
@@ -131,7 +134,8 @@ int main(int argc, char** argv) {
       double round_trip = 0;
       for (int attempt = 0; attempt <= retries; ++attempt) {
         const auto t0 = std::chrono::steady_clock::now();
-        res = c.Post("/v1/recognize?k=" + std::to_string(k), body, "image/jpeg");
+        res = c.Post("/v1/recognize?k=" + std::to_string(k) + (objects == "1" ? "" : "&objects=" + objects), body,
+                     "image/jpeg");
         round_trip = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
         if (res && res->status != 503) break;
         const int wait = res ? std::max(1, std::atoi(res->get_header_value("Retry-After").c_str())) : 1;
@@ -174,6 +178,10 @@ int main(int argc, char** argv) {
         for (const json& corner : m["corners"])
           std::printf(" (%.1f, %.1f)", corner[0].get<double>(), corner[1].get<double>());
         std::printf(", size %dx%d\n", m["size"][0].get<int>(), m["size"][1].get<int>());
+        if (j.contains("objects"))
+          for (size_t o = 1; o < j["objects"].size(); ++o)
+            std::printf("  and %s (%s), %d inliers\n", j["objects"][o]["id"].get<std::string>().c_str(),
+                        j["objects"][o]["name"].get<std::string>().c_str(), j["objects"][o]["inliers"].get<int>());
       }
       std::printf("  client: %dx%d JPEG %zu bytes (quality %d), preprocess %.1f ms, round trip %.1f ms\n",
                   p.size.width, p.size.height, p.jpeg.size(), p.quality, p.ms, round_trip);

@@ -418,3 +418,62 @@ cv::Mat toGray(const cv::Mat& bgr) {
 }
 
 }  // namespace jaguar::synth
+
+namespace jaguar::synth {
+
+ComposedFrame composeFrame(const std::vector<cv::Mat>& objects, const cv::Mat& background,
+                           const ComposeOptions& options, uint64_t seed) {
+  if (objects.empty()) throw std::invalid_argument("composeFrame: no objects");
+  if (options.size.width < 16 || options.size.height < 16 || options.overlap < 0 || options.max_tilt < 0)
+    throw std::invalid_argument("composeFrame: bad options");
+  Rng rng(seed);
+  const int n = int(objects.size());
+  // Columns and rows of the grid: cells as near the objects' (portrait, 3:4) shape as can be.
+  int cols = 1;
+  double best = 1e9;
+  for (int c = 1; c <= n; ++c) {
+    const int rows = (n + c - 1) / c;
+    const double cell = (double(options.size.width) / c) / (double(options.size.height) / rows);
+    const double miss = std::abs(std::log(cell / 0.75)) + 0.05 * (c * rows - n);
+    if (miss < best) {
+      best = miss;
+      cols = c;
+    }
+  }
+  const double cw = double(options.size.width) / cols, ch = double(options.size.height) / ((n + cols - 1) / cols);
+  ComposedFrame out;
+  out.image = background.empty() ? cv::Mat(options.size, CV_8UC3, cv::Scalar::all(128)) : cv::Mat();
+  if (!background.empty()) cv::resize(background, out.image, options.size, 0, 0, cv::INTER_AREA);
+  for (int i = 0; i < n; ++i) {
+    const cv::Mat& o = objects[size_t(i)];
+    if (o.empty() || o.type() != CV_8UC3) throw std::invalid_argument("composeFrame: objects must be CV_8UC3");
+    const double cx = (i % cols + 0.5) * cw, cy = (i / cols + 0.5) * ch;
+    // The object's size: 70-95% of the cell, grown by the overlap, aspect kept.
+    const double fill = rng.uniform(0.7, 0.95) * (1 + options.overlap);
+    const double s = fill * std::min(cw / o.cols, ch / o.rows);
+    const double angle = rng.uniform(-1, 1) * options.max_rotation_deg * std::numbers::pi / 180;
+    const double w = o.cols * s, h = o.rows * s;
+    // The centre moved within what the cell leaves free.
+    const double ox = cx + rng.uniform(-0.5, 0.5) * std::max(0.0, cw - w) * 0.5,
+                 oy = cy + rng.uniform(-0.5, 0.5) * std::max(0.0, ch - h) * 0.5;
+    const cv::Point2f src[4] = {{-0.5f, -0.5f},
+                                {float(o.cols) - 0.5f, -0.5f},
+                                {float(o.cols) - 0.5f, float(o.rows) - 0.5f},
+                                {-0.5f, float(o.rows) - 0.5f}};
+    const double corner[4][2] = {{-0.5, -0.5}, {0.5, -0.5}, {0.5, 0.5}, {-0.5, 0.5}};
+    cv::Point2f dst[4];
+    for (int k = 0; k < 4; ++k) {
+      const double x = corner[k][0] * w + rng.uniform(-1, 1) * options.max_tilt * w,
+                   y = corner[k][1] * h + rng.uniform(-1, 1) * options.max_tilt * h;
+      dst[k] = {float(ox + x * std::cos(angle) - y * std::sin(angle)),
+                float(oy + x * std::sin(angle) + y * std::cos(angle))};
+    }
+    const cv::Matx33d H(cv::getPerspectiveTransform(src, dst));
+    out.image = warpImage(o, H, options.size, out.image);
+    out.H.push_back(H);
+  }
+  out.image = degrade(out.image, options.degradation);
+  return out;
+}
+
+}  // namespace jaguar::synth

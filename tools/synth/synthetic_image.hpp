@@ -140,6 +140,34 @@ struct WarpedPair {
 WarpedPair makeWarpedPair(const TextureOptions& texture, const WarpOptions& warp,
                           const Degradation& degradation);
 
+struct ComposeOptions {
+  cv::Size size{640, 480};
+  /// How far each object reaches past its cell of the frame's grid, as a fraction of the cell:
+  /// 0 keeps objects apart; 0.3 makes neighbours overlap (a later one covers an earlier one's
+  /// edge).
+  double overlap = 0;
+  /// Perspective: each corner moved by up to this fraction of the object's size on the frame.
+  double max_tilt = 0.08;
+  /// In-plane rotation of each object, uniform in +-max_rotation_deg.
+  double max_rotation_deg = 15;
+  /// Of the whole frame, after the objects are in.
+  Degradation degradation;
+};
+
+/// A frame showing several objects and where each lies.
+struct ComposedFrame {
+  cv::Mat image;
+  /// Per object: its pixels -> the frame's.
+  std::vector<cv::Matx33d> H;
+};
+
+/// Places `objects` (CV_8UC3, in order) on `background` (resized to the frame; grey when
+/// empty), each in its own cell of a grid over the frame (as square as the count allows) at a
+/// random size within the cell, tilt and rotation: a shelf or a wall of several references.
+/// Deterministic for a seed.
+ComposedFrame composeFrame(const std::vector<cv::Mat>& objects, const cv::Mat& background,
+                           const ComposeOptions& options, uint64_t seed);
+
 /// H * p in inhomogeneous coordinates.
 cv::Point2d applyHomography(const cv::Matx33d& H, cv::Point2d p);
 
