@@ -51,7 +51,7 @@ add_test(NAME tools.bad_option COMMAND ${JAGUAR_EXPECT_FAILURE} "--width: Value 
   $<TARGET_FILE:jaguar-demo> --width 3)
 # Every program says its version.
 foreach(program jaguar-server jaguar-index jaguar-recognize jaguar-eval jaguar-bench jaguar-client jaguar-info
-                jaguar-demo jaguar-demo-data jaguar-synth jaguar-eval-features jaguar-runtime-bench)
+                jaguar-demo jaguar-demo-data jaguar-synth jaguar-eval-features jaguar-eval-objects jaguar-runtime-bench)
   add_test(NAME tools.version_${program} COMMAND ${JAGUAR_EXPECT_SUCCESS} "^${program} ${PROJECT_VERSION}$"
     $<TARGET_FILE:${program}> --version)
 endforeach()
@@ -198,6 +198,17 @@ add_test(NAME tools.eval COMMAND jaguar-eval --index ${JAGUAR_SYNTH_TEST_DIR}/sy
   --json ${JAGUAR_SYNTH_TEST_DIR}/eval.json --csv ${JAGUAR_SYNTH_TEST_DIR}/eval.csv
   --plot ${JAGUAR_SYNTH_TEST_DIR}/eval.png --gallery ${JAGUAR_SYNTH_TEST_DIR}/failures.png
   --references ${JAGUAR_SYNTH_TEST_DIR}/covers.csv --per-query ${JAGUAR_SYNTH_TEST_DIR}/per-query.csv)
+# Every object of frames composed from the generated covers (the generated set's index), and
+# a requirement the run cannot meet failing with its figures.
+add_test(NAME tools.eval_objects COMMAND jaguar-eval-objects --index ${JAGUAR_SYNTH_TEST_DIR}/synth.jgi
+  --references ${JAGUAR_SYNTH_TEST_DIR}/covers.csv --frames 6 --max-objects 4 --min-recall 0.8 --min-precision 0.95
+  --json ${JAGUAR_SYNTH_TEST_DIR}/objects.json --preview ${JAGUAR_SYNTH_TEST_DIR}/objects.png)
+add_test(NAME tools.eval_objects_requirement COMMAND ${JAGUAR_EXPECT_FAILURE} "required 1.000 and 1.000"
+  $<TARGET_FILE:jaguar-eval-objects> --index ${JAGUAR_SYNTH_TEST_DIR}/synth.jgi
+  --references ${JAGUAR_SYNTH_TEST_DIR}/covers.csv --frames 1 --min-objects 12 --max-objects 12 --resolution 120x160
+  --min-recall 1 --min-precision 1)
+set_tests_properties(tools.eval_objects tools.eval_objects_requirement PROPERTIES FIXTURES_REQUIRED synth_index
+  ENVIRONMENT "${JAGUAR_TEST_ENV}")
 # An index without a vocabulary: voting is refused with the fix named, until jaguar-index vocab.
 add_test(NAME tools.synth_index_plain COMMAND jaguar-index build --images ${JAGUAR_SYNTH_TEST_DIR}/covers.csv
   --out ${JAGUAR_SYNTH_TEST_DIR}/plain.jgi --backend cpu --pca-dims 16 --components 4 --lsh-tables 4 --no-vocabulary)

@@ -54,6 +54,11 @@ target_link_libraries(jaguar-eval PRIVATE jaguar_tool_common jaguar_tool_queries
                                           jaguar_index_builder)
 install(TARGETS jaguar-eval RUNTIME DESTINATION bin)
 
+add_executable(jaguar-eval-objects eval/objects_main.cpp)
+target_link_libraries(jaguar-eval-objects PRIVATE jaguar_tool_common jaguar_tool_queries jaguar_recognition
+                                                  jaguar_index_builder jaguar_synth)
+install(TARGETS jaguar-eval-objects RUNTIME DESTINATION bin)
+
 # The reference AR client's geometry adapter (issue 8).
 add_library(jaguar_client STATIC client/geometry.cpp client/preprocess.cpp client/simulator.cpp)
 target_include_directories(jaguar_client PUBLIC "${PROJECT_SOURCE_DIR}" ${OpenCV_INCLUDE_DIRS})
