@@ -228,15 +228,18 @@ void addTimes(std::vector<StageTime>& to, const std::vector<StageTime>& from) {
       if (f.label == s.label) s.ms += f.ms;
 }
 
+// An object's outline grown by a twentieth of its size: its border's features go with it.
+constexpr float kOutlineGrowth = 1.05f;
+
 // The features whose keypoints lie outside every outline (a reference's corners in the frame),
-// each outline grown by a twentieth of its size so that its border's features go with it.
+// each outline grown by kOutlineGrowth.
 Features featuresOutside(const Features& f, const std::vector<std::array<cv::Point2f, 4>>& outlines) {
   std::vector<std::vector<cv::Point2f>> grown;
   for (const auto& o : outlines) {
     cv::Point2f centre(0, 0);
     for (const cv::Point2f& p : o) centre += p * 0.25f;
     std::vector<cv::Point2f> g;
-    for (const cv::Point2f& p : o) g.push_back(centre + (p - centre) * 1.05f);
+    for (const cv::Point2f& p : o) g.push_back(centre + (p - centre) * kOutlineGrowth);
     grown.push_back(std::move(g));
   }
   Features out;
@@ -308,7 +311,7 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
   Recognition r = attempt(features, image.size(), options, decode_ms, msSince(t), true);
   // Voting only: the paper's pipeline (--mode paper) stays the paper's.
   if (r.match || r.mode != RecognitionMode::Voting) {
-    findOthers(features, image.size(), options, r);
+    findOthers(image, features, options, r);
     return r;
   }
   const std::vector<Recognition::Candidate>& first_try = r.candidates;  // the retries keep them
@@ -319,7 +322,7 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
     addTimes(next.times, r.times);
     addTimes(next.device_times, r.device_times);
     if (next.match) {
-      findOthers(features, image.size(), options, next);
+      findOthers(image, features, options, next);
       return next;
     }
     // Still nothing: the first try's shortlist is the answer, with this try's times too.
@@ -329,7 +332,7 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
   return r;
 }
 
-void Recognizer::findOthers(const Features& features, cv::Size frame, const RecognizeOptions& options,
+void Recognizer::findOthers(const cv::Mat& image, const Features& features, const RecognizeOptions& options,
                             Recognition& r) {
   if (options.objects == 1 || !r.match) return;
   // Fewer features than this cannot hold min_inliers of a further object worth a try.
@@ -340,9 +343,38 @@ void Recognizer::findOthers(const Features& features, cv::Size frame, const Reco
   while (1 + r.others.size() < most) {
     const Features rest = featuresOutside(features, outlines);
     if (rest.size() < least) break;
-    const Recognition next = attempt(rest, frame, once, 0, 0, false);
+    Recognition next = attempt(rest, image.size(), once, 0, 0, false);
     addTimes(r.times, next.times);
     addTimes(r.device_times, next.device_times);
+    if (!next.match && r.mode == RecognitionMode::Voting) {
+      // The frame again with the objects found so far greyed out, so that no feature of theirs
+      // is claimed again and SIFT's feature budget goes to the rest: at full size, then as the
+      // retries (downscaled, equalised).
+      cv::Mat masked = image.clone();
+      for (const auto& o : outlines) {
+        std::vector<cv::Point> grown;
+        cv::Point2f centre(0, 0);
+        for (const cv::Point2f& p : o) centre += p * 0.25f;
+        for (const cv::Point2f& p : o) {
+          const cv::Point2f g = centre + (p - centre) * kOutlineGrowth;
+          grown.emplace_back(int(std::lround(g.x)), int(std::lround(g.y)));
+        }
+        cv::fillConvexPoly(masked, grown, cv::Scalar::all(128), cv::LINE_AA);
+      }
+      std::vector<RetryStep> steps = {{1.0, false}};
+      for (const RetryStep& step : options.retry.steps())
+        if (!step.fisher) steps.push_back(step);  // the Fisher shortlist needs the whole frame's features
+      for (const RetryStep& step : steps) {
+        Recognition retried = scaledRetry(masked, options, step);
+        if (retried.scale == 0) continue;
+        addTimes(r.times, retried.times);
+        addTimes(r.device_times, retried.device_times);
+        if (retried.match) {
+          next = std::move(retried);
+          break;
+        }
+      }
+    }
     if (!next.match) break;
     // An object whose centre lies in one found before is that one's leftovers, not another.
     cv::Point2f centre(0, 0);

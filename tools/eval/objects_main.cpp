@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -99,6 +100,10 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 1.0));
   app.add_option("--min-precision", min_precision, "exit 1 when the precision over all frames is below this (0..1)")
       ->check(CLI::Range(0.0, 1.0));
+  std::string per_frame_path;
+  app.add_option("--per-frame", per_frame_path,
+                 "write a CSV line per frame: frame, objects, overlapping, the references in it, those found, "
+                 "the wrong answers (ids separated by spaces)");
   std::string preview_path;
   app.add_option("--preview", preview_path,
                  "write the first four frames side by side as a PNG, each reported object outlined (green: "
@@ -136,6 +141,12 @@ int main(int argc, char** argv) {
       return m;
     };
     std::vector<cv::Mat> previews;
+    std::ofstream per_frame;
+    if (!per_frame_path.empty()) {
+      per_frame.open(per_frame_path);
+      if (!per_frame) throw std::runtime_error("cannot write " + per_frame_path);
+      per_frame << "frame,objects,overlapping,references,found,wrong\n";
+    }
     ProgressBar bar("frames", "frames");
     for (int f = 0; f < frames; ++f) {
       synth::Rng rng(seed * 1000003 + uint64_t(f));
@@ -186,6 +197,15 @@ int main(int argc, char** argv) {
       if (r.match) reported.push_back(*r.match);
       reported.insert(reported.end(), r.others.begin(), r.others.end());
       const int correct = countCorrect(truth, reported);
+      if (per_frame.is_open()) {
+        std::string in, found, wrong;
+        for (const Placed& p : truth) in += (in.empty() ? "" : " ") + p.id;
+        for (const Recognition::Match& m : reported)
+          (countCorrect(truth, {m}) ? found : wrong) += (countCorrect(truth, {m}) ? found : wrong).empty()
+                                                           ? m.id
+                                                           : " " + m.id;
+        per_frame << f << "," << n << "," << (compose.overlap > 0) << "," << in << "," << found << "," << wrong << "\n";
+      }
       if (!preview_path.empty() && previews.size() < 4) {
         cv::Mat shown = frame.clone();
         for (const Recognition::Match& m : reported) {
