@@ -92,6 +92,10 @@ int main(int argc, char** argv) {
   app.add_option("--demo-image", o.demo_image_path,
                  "a JPEG or PNG the demo page at / offers as a sample frame (GET /demo/sample.jpg)")
       ->check(CLI::ExistingFile);
+  app.add_option("--min-rating", o.min_rating,
+                 "refuse adds whose image rates below this, 0-100 (jaguar-index rate; 0: accept every image)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 100));
   app.add_option("--tls-cert", o.tls_cert_file,
                  "serve HTTPS with this PEM certificate chain (the server's certificate first; e.g. Let's "
                  "Encrypt's fullchain.pem); needs --tls-key. SIGHUP reads both again (renewals)")

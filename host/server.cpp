@@ -42,6 +42,7 @@ void ServerOptions::check() const {
   if (max_connections < 1) throw std::invalid_argument("max_connections must be at least 1");
   if (shutdown_grace_s < 0) throw std::invalid_argument("shutdown_grace_s must be >= 0");
   if (queue_timeout_s < 1) throw std::invalid_argument("queue_timeout_s must be at least 1");
+  if (min_rating < 0 || min_rating > 100) throw std::invalid_argument("--min-rating must lie in 0..100");
   if (tls_cert_file.empty() != tls_key_file.empty())
     throw std::invalid_argument("--tls-cert and --tls-key go together: give both (HTTPS) or neither (HTTP)");
 }

@@ -62,6 +62,9 @@ struct ServerOptions {
   /// (IndexLock) while it lives: a second server with updates, or jaguar-index add, on the
   /// same file is refused rather than losing one side's updates.
   std::string admin_token;
+  /// Adds whose image rates below this (recognition/rating.hpp, 0-100) are refused with 422
+  /// low_rating; 0 accepts every image. Every add's answer carries its rating.
+  int min_rating = 0;
   /// Every request's recognition settings (shortlist mode, k, min_inliers); a request's query
   /// parameters mode, k and min_inliers override them.
   RecognizeOptions recognize;

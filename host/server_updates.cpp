@@ -10,6 +10,7 @@
 #include "host/server_replies.hpp"
 #include "index_builder/builder.hpp"
 #include "index_builder/reference_id.hpp"
+#include "recognition/rating.hpp"
 
 namespace jaguar {
 
@@ -45,6 +46,8 @@ struct Addition {
   bool has_name = false;
   cv::Mat decoded;
   ReferenceEntry entry;
+  Rating rating;
+  std::vector<SimilarReference> similar;
   int status = 0;  // 0: not refused (yet)
   std::string kind, message;
   void refuse(int s, std::string k, std::string m) {
@@ -81,6 +84,13 @@ std::vector<Addition> additionsOf(const std::vector<http::FormPart>& form) {
     if (field == 2) out[k].metadata = p.content;
   }
   return out;
+}
+
+// {score, similar: [{id, inliers}]}
+json ratingJson(const Addition& a) {
+  json similar = json::array();
+  for (const SimilarReference& d : a.similar) similar.push_back({{"id", d.id}, {"inliers", d.inliers}});
+  return {{"score", a.rating.score}, {"similar", similar}};
 }
 
 }  // namespace
@@ -147,9 +157,10 @@ void RecognitionServer::addImage(const http::Request& req, http::Response& res) 
     const std::shared_ptr<const IndexFile> now = index();
     for (const Addition& a : adds) {
       json r = {{"id", a.id}, {"status", a.status}};
-      if (a.status == 201)
+      if (a.status == 201) {
         r["image"] = referenceJson(now->reference(size_t(now->find(a.id))));
-      else
+        r["rating"] = ratingJson(a);
+      } else
         r["error"] = {{"kind", a.kind}, {"message", a.message}};
       results.push_back(r);
     }
@@ -179,6 +190,16 @@ void RecognitionServer::addImage(const http::Request& req, http::Response& res) 
     }
     if (!a.entry.info.searchable) {
       a.refuse(422, "no_features", "the image has no SIFT features (a flat image?): it could never match");
+      continue;
+    }
+    const cv::Mat gray = toGray8(a.decoded);
+    a.rating = rateReference(gray, pipeline->recognizer->extractor());
+    a.similar = similarReferences(*pipeline->recognizer, gray);
+    if (a.rating.score < options_.min_rating) {
+      a.refuse(422, "low_rating",
+               "the image rates " + std::to_string(a.rating.score) + "/100 (" + std::to_string(a.rating.features) +
+                   " features), under this server's --min-rating " + std::to_string(options_.min_rating) +
+                   ": phones would often miss it; use a sharper, more textured or larger image");
       continue;
     }
     a.entry.info.metadata = a.metadata;
@@ -219,7 +240,9 @@ void RecognitionServer::addImage(const http::Request& req, http::Response& res) 
   if (batch || adds[0].status != 201) return answer();
   const int64_t row = now->find(adds[0].id);
   res.setHeader("Location", "/v1/images/" + adds[0].id);
-  reply(res, 201, {{"image", referenceJson(now->reference(size_t(row)))}, {"references", now->size()}});
+  reply(res, 201, {{"image", referenceJson(now->reference(size_t(row)))},
+                   {"references", now->size()},
+                   {"rating", ratingJson(adds[0])}});
 }
 
 // PATCH /v1/images/{id}: a JSON object with "name" (a string) and/or "metadata" (any JSON;

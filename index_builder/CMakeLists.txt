@@ -5,5 +5,6 @@ add_library(jaguar_index_builder STATIC ${JAGUAR_INDEX_BUILDER_SOURCES})
 target_link_libraries(jaguar_index_builder PUBLIC jaguar_retrieval Threads::Threads)
 
 add_executable(jaguar-index jaguar_index.cpp)
-target_link_libraries(jaguar-index PRIVATE jaguar_index_builder CLI11::CLI11)
+find_package(nlohmann_json 3 CONFIG REQUIRED)
+target_link_libraries(jaguar-index PRIVATE jaguar_index_builder jaguar_recognition CLI11::CLI11 nlohmann_json::nlohmann_json)
 install(TARGETS jaguar-index RUNTIME DESTINATION bin)

@@ -90,6 +90,8 @@ class IndexBackend {
   IndexBackend(const std::string& backend, const SiftOptions& sift);
   ~IndexBackend();
   FeatureExtractor& extractor() { return *extractor_; }
+  /// The device of the vulkan backend; null for cpu.
+  Context* context() { return context_.get(); }
   std::unique_ptr<FisherEncoder> encoder(const EncodingModel& model);
 
  private:

@@ -5,6 +5,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <memory>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <sstream>
 #include <unistd.h>
 
@@ -13,6 +15,8 @@
 #include "index_builder/index_lock.hpp"
 #include "index_builder/progress.hpp"
 #include "pipeline/allocator.hpp"
+#include "recognition/rating.hpp"
+#include "recognition/recognizer.hpp"
 
 using namespace jaguar;
 namespace fs = std::filesystem;
@@ -22,6 +26,51 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 void logLine(const std::string& line) { std::fprintf(stderr, "jaguar-index: %s\n", line.c_str()); }
+
+// jaguar-index rate: each image's score and, with an index, the references it is too close to.
+int runRate(const std::vector<std::string>& inputs, const std::string& index_path, const std::string& backend_name,
+            bool json_lines) {
+  std::vector<ImageSource> sources;
+  for (const std::string& a : inputs) {
+    if (fs::is_directory(a) || fs::path(a).extension() == ".csv") {
+      for (ImageSource& s : listImages(a)) sources.push_back(std::move(s));
+    } else {
+      sources.push_back({fs::path(a).stem().string(), fs::path(a).filename().string(), a});
+    }
+  }
+  std::unique_ptr<IndexFile> index;
+  if (!index_path.empty()) index = std::make_unique<IndexFile>(IndexFile::open(index_path));
+  IndexBackend backend(backend_name, index ? index->model().features.sift : SiftOptions{});
+  std::unique_ptr<Recognizer> recognizer;
+  if (index) recognizer = std::make_unique<Recognizer>(*index, backend.context(), ExtractorPolicy::AllowOther);
+  int failures = 0;
+  for (const ImageSource& s : sources) {
+    const cv::Mat image = cv::imread(s.path, cv::IMREAD_COLOR);
+    if (image.empty()) {
+      logLine("cannot read " + s.path);
+      ++failures;
+      continue;
+    }
+    const Rating r = rateReference(image, backend.extractor());
+    std::vector<SimilarReference> similar;
+    if (recognizer) similar = similarReferences(*recognizer, image, index->find(s.id) >= 0 ? s.id : "");
+    if (json_lines) {
+      nlohmann::json j = {{"image", s.path}, {"id", s.id}, {"score", r.score}, {"features", r.features},
+                          {"views", r.correct}, {"similar", nlohmann::json::array()}};
+      for (const SimilarReference& d : similar) j["similar"].push_back({{"id", d.id}, {"inliers", d.inliers}});
+      std::printf("%s\n", j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace).c_str());
+      continue;
+    }
+    std::string views;
+    for (int c : r.correct) views += (views.empty() ? "" : " ") + std::to_string(c);
+    std::printf("%s: score %d/100 (%d features; correct matches per view, large to small: %s)", s.path.c_str(),
+                r.score, r.features, views.c_str());
+    for (size_t i = 0; i < similar.size(); ++i)
+      std::printf("%s%s (%d inliers)", i ? ", " : "; too close to ", similar[i].id.c_str(), similar[i].inliers);
+    std::printf("\n");
+  }
+  return failures ? 1 : 0;
+}
 
 // A progress bar of its own (label, rate, ETA) for each phase of a build.
 ProgressFn progressBars(const std::string& phase, const std::string& unit) {
@@ -194,8 +243,26 @@ int main(int argc, char** argv) {
   cmd_remove->add_option("file", remove_path, "index file")->required();
   cmd_remove->add_option("ids", remove_ids, "reference ids")->required();
 
+  std::vector<std::string> rate_images;
+  std::string rate_index, rate_backend = "cpu";
+  bool rate_json = false;
+  CLI::App* cmd_rate = app.add_subcommand(
+      "rate",
+      "how recognisable each image would be as a reference, before it is added: a score 0-100 (the share "
+      "of simulated phone views of it, large to small in the frame, that keep enough correct matches; "
+      "under 50 is often missed when small in the frame) and, with --index, the references it is too "
+      "close to (duplicates, which would answer for one another)");
+  cmd_rate->add_option("images", rate_images, "image files, folders or CSVs")->required();
+  cmd_rate->add_option("--index", rate_index, "index file: its SIFT settings, and the references to compare with")
+      ->check(CLI::ExistingFile);
+  cmd_rate->add_option("--backend", rate_backend, "vulkan or cpu")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"vulkan", "cpu"}));
+  cmd_rate->add_flag("--json-lines", rate_json, "one JSON object per image on stdout, a line each");
+
   CLI11_PARSE(app, argc, argv);
   try {
+    if (*cmd_rate) return runRate(rate_images, rate_index, rate_backend, rate_json);
     if (*cmd_info) return runInfo(info_path);
     if (*cmd_verify) return runVerify(verify_path);
     if (*cmd_vocab) {

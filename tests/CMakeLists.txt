@@ -94,6 +94,9 @@ add_test(NAME tools.index_add_while_locked COMMAND flock ${JAGUAR_INDEX_TEST_DIR
   $<TARGET_FILE:jaguar-index> add ${JAGUAR_INDEX_TEST_DIR}/test.jgi ${JAGUAR_INDEX_TEST_DIR}/images/frame.png)
 add_test(NAME tools.index_add COMMAND jaguar-index add ${JAGUAR_INDEX_TEST_DIR}/test.jgi
   ${JAGUAR_INDEX_TEST_DIR}/images/frame.png)
+add_test(NAME tools.index_rate COMMAND ${JAGUAR_EXPECT_SUCCESS} "reference.png: score [0-9]+/100 \\([0-9]+ features"
+  $<TARGET_FILE:jaguar-index> rate ${JAGUAR_INDEX_TEST_DIR}/images/reference.png --index ${JAGUAR_INDEX_TEST_DIR}/test.jgi)
+set_tests_properties(tools.index_rate PROPERTIES FIXTURES_REQUIRED index_file)
 add_test(NAME tools.index_verify_after_updates COMMAND jaguar-index verify ${JAGUAR_INDEX_TEST_DIR}/test.jgi)
 add_test(NAME tools.recognize COMMAND jaguar-recognize --index ${JAGUAR_INDEX_TEST_DIR}/test.jgi
   ${JAGUAR_INDEX_TEST_DIR}/images/frame.png ${JAGUAR_INDEX_TEST_DIR}/images/reference.png --json-lines)

@@ -580,9 +580,10 @@ class ServerUpdateTest : public ServerTest {
     std::filesystem::copy_file(index->path(), copy, std::filesystem::copy_options::overwrite_existing);
     served = std::make_shared<const IndexFile>(IndexFile::open(copy.string()));
   }
-  void startWithToken() {
+  void startWithToken(int min_rating = 0) {
     ServerOptions o;
     o.admin_token = kToken;
+    o.min_rating = min_rating;
     start(o);
   }
   static httplib::Headers bearer(const std::string& token = kToken) {
@@ -824,6 +825,34 @@ TEST_F(ServerUpdateTest, NamesAndMetadataChangeWithoutReextracting) {
   EXPECT_EQ(reread.reference(size_t(reread.find("cover1"))).name, "Cover one");
   EXPECT_EQ(reread.reference(size_t(reread.find("cover1"))).metadata, "");
   EXPECT_EQ(reread.keypoints(size_t(reread.find("cover1"))).size(), served->keypoints(size_t(served->find("cover1"))).size());
+}
+
+// Every add's answer rates the image and names the references it is too close to; with
+// --min-rating an image that rates below is refused and nothing is stored.
+TEST_F(ServerUpdateTest, AddsAreRatedAndLowRatingsRefusedWhereAsked) {
+  startWithToken(40);
+  httplib::Client c = client();
+  const auto good = add(c, "fresh", coverPng(990));
+  ASSERT_TRUE(good);
+  ASSERT_EQ(good->status, 201) << good->body;
+  const json g = json::parse(good->body);
+  EXPECT_GE(g["rating"]["score"].get<int>(), 40);
+  EXPECT_TRUE(g["rating"]["similar"].empty()) << good->body;
+  const auto twin = add(c, "twin", coverPng(kFirstSeed + 2));  // cover2 under another id
+  ASSERT_TRUE(twin);
+  ASSERT_EQ(twin->status, 201) << twin->body;
+  EXPECT_EQ(json::parse(twin->body)["rating"]["similar"][0]["id"], "cover2") << twin->body;
+  synth::TextureOptions plain = cover(5);  // two shapes and no text: a few features only
+  plain.shapes = 2;
+  plain.text_lines = 0;
+  plain.noise_sigma = 0;
+  std::vector<uint8_t> png;
+  cv::imencode(".png", synth::makeTexturedImage(plain), png);
+  const auto low = add(c, "flat", std::string(png.begin(), png.end()));
+  ASSERT_TRUE(low);
+  EXPECT_EQ(low->status, 422) << low->body;
+  EXPECT_NE(low->body.find("low_rating"), std::string::npos) << low->body;
+  EXPECT_EQ(c.Get("/v1/images/flat")->status, 404);
 }
 
 TEST_F(ServerUpdateTest, ASecondWriterOfTheIndexIsRefused) {
