@@ -89,7 +89,8 @@ std::vector<Addition> additionsOf(const std::vector<http::FormPart>& form) {
 // {score, similar: [{id, inliers}]}
 json ratingJson(const Addition& a) {
   json similar = json::array();
-  for (const SimilarReference& d : a.similar) similar.push_back({{"id", d.id}, {"inliers", d.inliers}});
+  for (const SimilarReference& d : a.similar)
+    similar.push_back({{"id", d.id}, {"inliers", d.inliers}, {"share", d.share}});
   return {{"score", a.rating.score}, {"similar", similar}};
 }
 

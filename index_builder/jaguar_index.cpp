@@ -57,7 +57,8 @@ int runRate(const std::vector<std::string>& inputs, const std::string& index_pat
     if (json_lines) {
       nlohmann::json j = {{"image", s.path}, {"id", s.id}, {"score", r.score}, {"features", r.features},
                           {"views", r.correct}, {"similar", nlohmann::json::array()}};
-      for (const SimilarReference& d : similar) j["similar"].push_back({{"id", d.id}, {"inliers", d.inliers}});
+      for (const SimilarReference& d : similar)
+        j["similar"].push_back({{"id", d.id}, {"inliers", d.inliers}, {"share", d.share}});
       std::printf("%s\n", j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace).c_str());
       continue;
     }
@@ -66,7 +67,8 @@ int runRate(const std::vector<std::string>& inputs, const std::string& index_pat
     std::printf("%s: score %d/100 (%d features; correct matches per view, large to small: %s)", s.path.c_str(),
                 r.score, r.features, views.c_str());
     for (size_t i = 0; i < similar.size(); ++i)
-      std::printf("%s%s (%d inliers)", i ? ", " : "; too close to ", similar[i].id.c_str(), similar[i].inliers);
+      std::printf("%s%s (%d inliers, %.0f%% of its features)", i ? ", " : "; too close to ", similar[i].id.c_str(),
+                  similar[i].inliers, 100 * similar[i].share);
     std::printf("\n");
   }
   return failures ? 1 : 0;

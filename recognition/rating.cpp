@@ -96,7 +96,8 @@ std::vector<SimilarReference> similarReferences(Recognizer& recognizer, const cv
   const Recognition r = recognizer.recognize(image, o);
   std::vector<SimilarReference> out;
   for (const Recognition::Candidate& c : r.candidates)
-    if (c.id != self_id && c.inliers >= o.verify.min_inliers) out.push_back({c.id, c.inliers});
+    if (c.id != self_id && c.inliers >= o.verify.min_inliers)
+      out.push_back({c.id, c.inliers, double(c.inliers) / std::max(1, r.features)});
   std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.inliers > b.inliers; });
   return out;
 }

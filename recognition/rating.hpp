@@ -44,6 +44,9 @@ Rating rateReference(const cv::Mat& image, FeatureExtractor& extractor, const Ra
 struct SimilarReference {
   std::string id;
   int inliers = 0;
+  /// inliers / the image's features: near 1 for the same picture; a few hundredths for a shared
+  /// banner or logo, which still answers for the other on a frame that shows little else.
+  double share = 0;
 };
 
 /// The references of `recognizer`'s database other than `self_id` that verification confirms on

@@ -52,6 +52,7 @@ TEST(Rating, AnImageTooCloseToAReferenceNamesIt) {
     const std::vector<SimilarReference> similar = similarReferences(recognizer, again);
     ASSERT_FALSE(similar.empty());
     EXPECT_EQ(similar[0].id, "cover1");
+    EXPECT_GT(similar[0].share, 0.3) << "the same picture: most of its features confirmed";
     EXPECT_TRUE(similarReferences(recognizer, again, "cover1").empty()) << "itself is not a duplicate";
     EXPECT_TRUE(similarReferences(recognizer, synth::makeTexturedImage(cover(799))).empty());
   }
