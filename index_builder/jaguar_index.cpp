@@ -27,9 +27,8 @@ using Clock = std::chrono::steady_clock;
 
 void logLine(const std::string& line) { std::fprintf(stderr, "jaguar-index: %s\n", line.c_str()); }
 
-// jaguar-index rate: each image's score and, with an index, the references it is too close to.
-int runRate(const std::vector<std::string>& inputs, const std::string& index_path, const std::string& backend_name,
-            bool json_lines) {
+// Image files (id: the file name without its extension), folders and CSVs, as add and rate take them.
+std::vector<ImageSource> imageSources(const std::vector<std::string>& inputs) {
   std::vector<ImageSource> sources;
   for (const std::string& a : inputs) {
     if (fs::is_directory(a) || fs::path(a).extension() == ".csv") {
@@ -38,6 +37,13 @@ int runRate(const std::vector<std::string>& inputs, const std::string& index_pat
       sources.push_back({fs::path(a).stem().string(), fs::path(a).filename().string(), a});
     }
   }
+  return sources;
+}
+
+// jaguar-index rate: each image's score and, with an index, the references it is too close to.
+int runRate(const std::vector<std::string>& inputs, const std::string& index_path, const std::string& backend_name,
+            bool json_lines) {
+  const std::vector<ImageSource> sources = imageSources(inputs);
   std::unique_ptr<IndexFile> index;
   if (!index_path.empty()) index = std::make_unique<IndexFile>(IndexFile::open(index_path));
   IndexBackend backend(backend_name, index ? index->model().features.sift : SiftOptions{});
@@ -303,14 +309,7 @@ int main(int argc, char** argv) {
       const IndexLock lock = takeLock(add_path);
       const IndexFile f = IndexFile::open(add_path);
       IndexContents index = f.load(IndexFile::Descriptors::Borrowed);  // f lives until written
-      std::vector<ImageSource> sources;
-      for (const std::string& a : add_images) {
-        if (fs::is_directory(a) || fs::path(a).extension() == ".csv") {
-          for (ImageSource& s : listImages(a)) sources.push_back(std::move(s));
-        } else {
-          sources.push_back({fs::path(a).stem().string(), fs::path(a).filename().string(), a});
-        }
-      }
+      std::vector<ImageSource> sources = imageSources(add_images);
       std::vector<std::string> existing;
       for (const ReferenceEntry& e : index.references) existing.push_back(e.info.id);
       requireUniqueIds(sources, existing);  // before any work
