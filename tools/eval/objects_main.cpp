@@ -4,7 +4,10 @@
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cmath>
+#include <algorithm>
+#include <cctype>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <memory>
@@ -122,8 +125,16 @@ int main(int argc, char** argv) {
       throw std::invalid_argument(std::to_string(pool.size()) + " of the --references images are in " + index_path +
                                   " (ids must match); --max-objects needs at least " + std::to_string(max_objects));
     std::vector<std::string> background_files;
-    for (const std::string& b : backgrounds)
-      for (const ImageSource& s : listImages(b)) background_files.push_back(s.path);
+    for (const std::string& b : backgrounds) {  // any image files: their names need not be unique ids
+      if (!std::filesystem::is_directory(b)) throw std::invalid_argument("--backgrounds: no folder " + b);
+      for (const auto& e : std::filesystem::recursive_directory_iterator(b)) {
+        std::string ext = e.path().extension().string();
+        std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+        if (e.is_regular_file() && (ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".ppm" || ext == ".webp"))
+          background_files.push_back(e.path().string());
+      }
+    }
+    std::sort(background_files.begin(), background_files.end());  // the same frames whatever the listing order
     std::unique_ptr<Context> context;
     if (backend == "vulkan") context = std::make_unique<Context>();
     Recognizer recognizer(index, context.get(), allow_other ? ExtractorPolicy::AllowOther : ExtractorPolicy::RequireSame);
