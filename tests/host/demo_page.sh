@@ -16,8 +16,17 @@ dom=$(timeout 120 "$browser" --headless --no-sandbox --disable-gpu --user-data-d
   --virtual-time-budget=60000 --dump-dom "http://127.0.0.1:$port/?sample" 2>/dev/null)
 answer=$(grep -o '<p id="answer"[^>]*>[^<]*' <<<"$dom" || true)
 echo "$answer"
-[[ "$answer" == *"data-match=\"$expected\""* ]] || { echo "the page did not show $expected"; exit 1; }
+[[ "$answer" == *"data-match=\"$expected\""* && "$answer" == *'data-objects=""'* ]] ||
+  { echo "the page did not show $expected (as the one-object answer)"; exit 1; }
 outline=$(sed -n 's/.*data-outline="\([^"]*\)".*/\1/p' <<<"$answer")
 points=$(wc -w <<<"$outline")
 [ "$points" -eq 4 ] || { echo "the outline has $points corners, not 4: '$outline'"; exit 1; }
 echo "demo page: recognised $expected and drew its outline ($outline)"
+# ?all ticks "every object": the same frame answers its one cover as the objects list.
+dom=$(timeout 120 "$browser" --headless --no-sandbox --disable-gpu --user-data-dir="$profile" \
+  --virtual-time-budget=60000 --dump-dom "http://127.0.0.1:$port/?sample&all" 2>/dev/null)
+answer=$(grep -o '<p id="answer"[^>]*>[^<]*' <<<"$dom" || true)
+echo "$answer"
+[[ "$answer" == *"data-match=\"$expected\""* && "$answer" == *'data-objects="1"'* ]] ||
+  { echo "with every object ticked, the page did not show $expected as the one object"; exit 1; }
+echo "demo page: every object: $expected"
