@@ -9,6 +9,7 @@
 #include <random>
 #include <stdexcept>
 
+#include "pipeline/image_geometry.hpp"
 #include "recognition/recognizer.hpp"
 
 namespace jaguar {
@@ -21,18 +22,11 @@ cv::Mat renderView(const cv::Mat& reference, const RatingOptions& o, double area
   std::uniform_real_distribution<double> u(-1, 1);
   const double s = std::sqrt(area * o.frame.area() / double(reference.cols * reference.rows));
   const double w = reference.cols * s, h = reference.rows * s, angle = u(rng) * 15 * std::numbers::pi / 180;
-  const cv::Point2f src[4] = {{-0.5f, -0.5f},
-                              {float(reference.cols) - 0.5f, -0.5f},
-                              {float(reference.cols) - 0.5f, float(reference.rows) - 0.5f},
-                              {-0.5f, float(reference.rows) - 0.5f}};
-  const double corner[4][2] = {{-0.5, -0.5}, {0.5, -0.5}, {0.5, 0.5}, {-0.5, 0.5}};
-  cv::Point2f dst[4];
-  for (int k = 0; k < 4; ++k) {
-    const double x = corner[k][0] * w + u(rng) * 0.08 * w, y = corner[k][1] * h + u(rng) * 0.08 * h;
-    dst[k] = {float(o.frame.width / 2.0 + x * std::cos(angle) - y * std::sin(angle)),
-              float(o.frame.height / 2.0 + x * std::sin(angle) + y * std::cos(angle))};
-  }
-  H = cv::Matx33d(cv::getPerspectiveTransform(src, dst));
+  std::array<cv::Point2d, 4> jitter;  // a tilt: each corner up to 8% of the size
+  for (cv::Point2d& j : jitter) j = {u(rng) * 0.08 * w, u(rng) * 0.08 * h};
+  const auto src = pixelCorners(reference.size());
+  const auto dst = placedCorners({o.frame.width / 2.0, o.frame.height / 2.0}, {w, h}, angle, jitter);
+  H = cv::Matx33d(cv::getPerspectiveTransform(src.data(), dst.data()));
   cv::Mat view(o.frame, reference.type(), cv::Scalar::all(128));
   cv::warpPerspective(reference, view, cv::Mat(H), o.frame, cv::INTER_AREA, cv::BORDER_TRANSPARENT);
   // The camera: exposure, defocus, sensor noise, JPEG.

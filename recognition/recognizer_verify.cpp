@@ -5,6 +5,7 @@
 #include <cmath>
 #include <opencv2/calib3d.hpp>
 
+#include "pipeline/image_geometry.hpp"
 #include "recognition/recognizer.hpp"
 
 namespace jaguar {
@@ -130,13 +131,9 @@ void Recognizer::verifyCandidates(const Features& f, FrameBytes& bytes, const st
       cand.inliers = 0;  // packed in a few cells (a shared word, shape or photo): not verified
       continue;
     }
-    // Corners of the reference's pixel area (pixel centres at integers: -0.5 .. w - 0.5).
-    const std::vector<cv::Point2f> corners = {{-0.5f, -0.5f},
-                                              {float(info.width) - 0.5f, -0.5f},
-                                              {float(info.width) - 0.5f, float(info.height) - 0.5f},
-                                              {-0.5f, float(info.height) - 0.5f}};
+    const auto corners = pixelCorners(cv::Size(info.width, info.height));
     std::vector<cv::Point2f> projected;
-    cv::perspectiveTransform(corners, projected, H);
+    cv::perspectiveTransform(std::vector<cv::Point2f>(corners.begin(), corners.end()), projected, H);
     for (int i = 0; i < 4; ++i) cand.corners[size_t(i)] = projected[size_t(i)];
     if (cand.inliers < options.min_inliers || (r.match && cand.inliers <= r.match->inliers)) continue;
     Recognition::Match m;

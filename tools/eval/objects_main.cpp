@@ -20,6 +20,7 @@
 #include "index_builder/index_file.hpp"
 #include "index_builder/progress.hpp"
 #include "pipeline/allocator.hpp"
+#include "pipeline/image_geometry.hpp"
 #include "recognition/recognizer.hpp"
 #include "runtime/context.hpp"
 #include "tools/common/labelled_queries.hpp"
@@ -194,8 +195,7 @@ int main(int argc, char** argv) {
       for (int i = 0; i < n; ++i) {
         const cv::Mat& o = objects[size_t(i)];
         Placed p{pool[chosen[size_t(i)]].id, {}};
-        for (const cv::Point2d c : {cv::Point2d(-0.5, -0.5), cv::Point2d(o.cols - 0.5, -0.5),
-                                    cv::Point2d(o.cols - 0.5, o.rows - 0.5), cv::Point2d(-0.5, o.rows - 0.5)}) {
+        for (const cv::Point2f c : pixelCorners(o.size())) {
           const cv::Point2d q = synth::applyHomography(down * composed.H[size_t(i)], c);
           p.outline.emplace_back(float(q.x), float(q.y));
         }

@@ -12,6 +12,8 @@
 #include <string_view>
 #include <vector>
 
+#include "pipeline/image_geometry.hpp"
+
 namespace jaguar::synth {
 
 int64_t Rng::uniformInt(int64_t lo, int64_t hi) {
@@ -456,19 +458,12 @@ ComposedFrame composeFrame(const std::vector<cv::Mat>& objects, const cv::Mat& b
     // The centre moved within what the cell leaves free.
     const double ox = cx + rng.uniform(-0.5, 0.5) * std::max(0.0, cw - w) * 0.5,
                  oy = cy + rng.uniform(-0.5, 0.5) * std::max(0.0, ch - h) * 0.5;
-    const cv::Point2f src[4] = {{-0.5f, -0.5f},
-                                {float(o.cols) - 0.5f, -0.5f},
-                                {float(o.cols) - 0.5f, float(o.rows) - 0.5f},
-                                {-0.5f, float(o.rows) - 0.5f}};
-    const double corner[4][2] = {{-0.5, -0.5}, {0.5, -0.5}, {0.5, 0.5}, {-0.5, 0.5}};
-    cv::Point2f dst[4];
-    for (int k = 0; k < 4; ++k) {
-      const double x = corner[k][0] * w + rng.uniform(-1, 1) * options.max_tilt * w,
-                   y = corner[k][1] * h + rng.uniform(-1, 1) * options.max_tilt * h;
-      dst[k] = {float(ox + x * std::cos(angle) - y * std::sin(angle)),
-                float(oy + x * std::sin(angle) + y * std::cos(angle))};
-    }
-    const cv::Matx33d H(cv::getPerspectiveTransform(src, dst));
+    std::array<cv::Point2d, 4> jitter;  // the tilt
+    for (cv::Point2d& j : jitter)
+      j = {rng.uniform(-1, 1) * options.max_tilt * w, rng.uniform(-1, 1) * options.max_tilt * h};
+    const auto src = pixelCorners(o.size());
+    const auto dst = placedCorners({ox, oy}, {w, h}, angle, jitter);
+    const cv::Matx33d H(cv::getPerspectiveTransform(src.data(), dst.data()));
     out.image = warpImage(o, H, options.size, out.image);
     out.H.push_back(H);
   }
