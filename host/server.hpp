@@ -65,8 +65,8 @@ struct ServerOptions {
   /// Adds whose image rates below this (recognition/rating.hpp, 0-100) are refused with 422
   /// low_rating; 0 accepts every image. Every add's answer carries its rating.
   int min_rating = 0;
-  /// Every request's recognition settings (shortlist mode, k, min_inliers); a request's query
-  /// parameters mode, k and min_inliers override them.
+  /// Every request's recognition settings (shortlist mode, k, min_inliers, objects); a
+  /// request's query parameters of those names override them.
   RecognizeOptions recognize;
   /// Before it reports ready (GET /readyz), the server makes and runs every kernel its
   /// recognitions can use (Recognizer::warmUp), so that no frame size stalls a request; until

@@ -228,29 +228,31 @@ void addTimes(std::vector<StageTime>& to, const std::vector<StageTime>& from) {
       if (f.label == s.label) s.ms += f.ms;
 }
 
-// An object's outline grown by a twentieth of its size: its border's features go with it.
-constexpr float kOutlineGrowth = 1.05f;
+// The centre of an outline (a reference's corners in the frame).
+cv::Point2f centreOf(const std::array<cv::Point2f, 4>& outline) {
+  return (outline[0] + outline[1] + outline[2] + outline[3]) * 0.25f;
+}
 
-// The features whose keypoints lie outside every outline (a reference's corners in the frame),
-// each outline grown by kOutlineGrowth.
-Features featuresOutside(const Features& f, const std::vector<std::array<cv::Point2f, 4>>& outlines) {
-  std::vector<std::vector<cv::Point2f>> grown;
-  for (const auto& o : outlines) {
-    cv::Point2f centre(0, 0);
-    for (const cv::Point2f& p : o) centre += p * 0.25f;
-    std::vector<cv::Point2f> g;
-    for (const cv::Point2f& p : o) g.push_back(centre + (p - centre) * kOutlineGrowth);
-    grown.push_back(std::move(g));
-  }
+// An object's outline grown by a twentieth of its size about its centre: the features on its
+// border go with it.
+std::vector<cv::Point2f> grownOutline(const std::array<cv::Point2f, 4>& outline) {
+  const cv::Point2f centre = centreOf(outline);
+  std::vector<cv::Point2f> grown;
+  for (const cv::Point2f& p : outline) grown.push_back(centre + (p - centre) * 1.05f);
+  return grown;
+}
+
+// The features whose keypoints lie outside every one of `regions`.
+Features featuresOutside(const Features& f, const std::vector<std::vector<cv::Point2f>>& regions) {
   Features out;
   out.image_width = f.image_width;
   out.image_height = f.image_height;
   std::vector<int> kept;
   for (size_t i = 0; i < f.keypoints.size(); ++i) {
     const cv::Point2f p(f.keypoints[i].x, f.keypoints[i].y);
-    bool inside = false;
-    for (const auto& g : grown) inside = inside || cv::pointPolygonTest(g, p, false) >= 0;
-    if (inside) continue;
+    if (std::any_of(regions.begin(), regions.end(),
+                    [&](const auto& region) { return cv::pointPolygonTest(region, p, false) >= 0; }))
+      continue;
     out.keypoints.push_back(f.keypoints[i]);
     kept.push_back(int(i));
   }
@@ -338,28 +340,25 @@ void Recognizer::findOthers(const cv::Mat& image, const Features& features, cons
   // Fewer features than this cannot hold min_inliers of a further object worth a try.
   const size_t least = size_t(std::max(2 * options.verify.min_inliers, 16));
   const size_t most = size_t(options.objects == 0 ? RecognizeOptions::kMaxObjects : options.objects);
-  std::vector<std::array<cv::Point2f, 4>> outlines = {r.match->corners};
+  // The found objects' outlines, grown (grownOutline): their features are claimed.
+  std::vector<std::vector<cv::Point2f>> claimed = {grownOutline(r.match->corners)};
+  std::vector<std::array<cv::Point2f, 4>> found = {r.match->corners};
   const RecognizeOptions once = options.withoutRetries();
   while (1 + r.others.size() < most) {
-    const Features rest = featuresOutside(features, outlines);
+    const Features rest = featuresOutside(features, claimed);
     if (rest.size() < least) break;
     Recognition next = attempt(rest, image.size(), once, 0, 0, false);
     addTimes(r.times, next.times);
     addTimes(r.device_times, next.device_times);
     if (!next.match && r.mode == RecognitionMode::Voting) {
-      // The frame again with the objects found so far greyed out, so that no feature of theirs
-      // is claimed again and SIFT's feature budget goes to the rest: at full size, then as the
+      // The frame again with the claimed outlines greyed out, so that no feature of theirs is
+      // claimed twice and SIFT's feature budget goes to the rest: at full size, then as the
       // retries (downscaled, equalised).
       cv::Mat masked = image.clone();
-      for (const auto& o : outlines) {
-        std::vector<cv::Point> grown;
-        cv::Point2f centre(0, 0);
-        for (const cv::Point2f& p : o) centre += p * 0.25f;
-        for (const cv::Point2f& p : o) {
-          const cv::Point2f g = centre + (p - centre) * kOutlineGrowth;
-          grown.emplace_back(int(std::lround(g.x)), int(std::lround(g.y)));
-        }
-        cv::fillConvexPoly(masked, grown, cv::Scalar::all(128), cv::LINE_AA);
+      for (const auto& region : claimed) {
+        std::vector<cv::Point> polygon;
+        for (const cv::Point2f& p : region) polygon.emplace_back(int(std::lround(p.x)), int(std::lround(p.y)));
+        cv::fillConvexPoly(masked, polygon, cv::Scalar::all(128), cv::LINE_AA);
       }
       std::vector<RetryStep> steps = {{1.0, false}};
       for (const RetryStep& step : options.retry.steps())
@@ -377,13 +376,13 @@ void Recognizer::findOthers(const cv::Mat& image, const Features& features, cons
     }
     if (!next.match) break;
     // An object whose centre lies in one found before is that one's leftovers, not another.
-    cv::Point2f centre(0, 0);
-    for (const cv::Point2f& p : next.match->corners) centre += p * 0.25f;
-    bool again = false;
-    for (const auto& o : outlines)
-      again = again || cv::pointPolygonTest(std::vector<cv::Point2f>(o.begin(), o.end()), centre, false) >= 0;
-    if (again) break;
-    outlines.push_back(next.match->corners);
+    const cv::Point2f centre = centreOf(next.match->corners);
+    if (std::any_of(found.begin(), found.end(), [&](const auto& o) {
+          return cv::pointPolygonTest(std::vector<cv::Point2f>(o.begin(), o.end()), centre, false) >= 0;
+        }))
+      break;
+    claimed.push_back(grownOutline(next.match->corners));
+    found.push_back(next.match->corners);
     r.others.push_back(*next.match);
   }
 }

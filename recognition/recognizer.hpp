@@ -131,8 +131,8 @@ struct RecognizeOptions {
   int64_t max_frame_pixels = 640 * 480;
   /// Objects to find in the frame: 1 (the best match alone), up to N, or 0 for all (at most
   /// kMaxObjects). After a match, the frame's features inside the found objects' outlines are
-  /// set aside and the rest recognised again (the first try's features, without retries),
-  /// until nothing more is recognised.
+  /// set aside and the rest recognised again; where that finds nothing, the frame with those
+  /// outlines greyed out is tried (full size, then the retries); until nothing more is found.
   int objects = 1;
   static constexpr int kMaxObjects = 16;
   /// These options with every retry off: the first try alone.
