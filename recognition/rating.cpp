@@ -18,7 +18,7 @@ namespace {
 
 // One view: the reference at `area` of the frame, tilted and rotated, then photographed.
 cv::Mat renderView(const cv::Mat& reference, const RatingOptions& o, double area, std::mt19937_64& rng,
-                   cv::Matx33d& H) {
+                   cv::RNG& noise_rng, cv::Matx33d& H) {
   std::uniform_real_distribution<double> u(-1, 1);
   const double s = std::sqrt(area * o.frame.area() / double(reference.cols * reference.rows));
   const double w = reference.cols * s, h = reference.rows * s, angle = u(rng) * 15 * std::numbers::pi / 180;
@@ -33,11 +33,8 @@ cv::Mat renderView(const cv::Mat& reference, const RatingOptions& o, double area
   view.convertTo(view, -1, 0.95 + 0.2 * u(rng), 10 * u(rng));
   cv::GaussianBlur(view, view, cv::Size(0, 0), 0.6 + 0.3 * u(rng));
   cv::Mat noise(view.size(), CV_16SC(view.channels()));
-  cv::randn(noise, 0, 2);
-  cv::Mat noisy;
-  view.convertTo(noisy, CV_16S);
-  noisy += noise;
-  noisy.convertTo(view, reference.type());
+  noise_rng.fill(noise, cv::RNG::NORMAL, 0, 2);
+  cv::add(view, noise, view, cv::noArray(), view.depth());  // saturated to 0..255
   std::vector<uint8_t> jpeg;
   cv::imencode(".jpg", view, jpeg, {cv::IMWRITE_JPEG_QUALITY, 85});
   return cv::imdecode(jpeg, cv::IMREAD_UNCHANGED);
@@ -53,14 +50,14 @@ Rating rateReference(const cv::Mat& image, FeatureExtractor& extractor, const Ra
   cv::Mat ref_desc;
   ref.descriptors.convertTo(ref_desc, CV_32F);
   std::mt19937_64 rng(o.seed);
-  cv::theRNG().state = o.seed;  // cv::randn's noise
+  cv::RNG noise_rng(o.seed);  // the sensor noise's, not the thread's shared cv::theRNG()
   const cv::BFMatcher matcher(cv::NORM_L2);
   double sum = 0;
   int views = 0;
   for (double area : o.areas)
     for (int v = 0; v < o.views_per_area; ++v, ++views) {
       cv::Matx33d H;
-      const cv::Mat view = renderView(image, o, area, rng, H);
+      const cv::Mat view = renderView(image, o, area, rng, noise_rng, H);
       int correct = 0;
       if (r.features >= 2) {
         const Features f = extractor.extract(view);
