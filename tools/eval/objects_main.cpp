@@ -45,23 +45,19 @@ struct Placed {
   std::vector<cv::Point2f> outline;
 };
 
-// The answers that count: an object is found when a reported one has its id and a centre
-// inside its outline, once; every other report is a wrong one.
-int countCorrect(const std::vector<Placed>& truth, const std::vector<Recognition::Match>& reported) {
-  std::set<size_t> found;
-  int correct = 0;
+// Which reports are right: a report is when it has the id of an object of the frame not found
+// by an earlier report and a centre inside that object's outline; every other report is wrong.
+std::vector<bool> judge(const std::vector<Placed>& truth, const std::vector<Recognition::Match>& reported) {
+  std::vector<bool> found(truth.size(), false), right;
   for (const Recognition::Match& m : reported) {
-    cv::Point2f centre(0, 0);
-    for (const cv::Point2f& p : m.corners) centre += p * 0.25f;
-    for (size_t t = 0; t < truth.size(); ++t) {
-      if (found.count(t) || truth[t].id != m.id || cv::pointPolygonTest(truth[t].outline, centre, false) < 0)
-        continue;
-      found.insert(t);
-      ++correct;
-      break;
-    }
+    const cv::Point2f centre = (m.corners[0] + m.corners[1] + m.corners[2] + m.corners[3]) * 0.25f;
+    bool ok = false;
+    for (size_t t = 0; t < truth.size() && !ok; ++t)
+      if (!found[t] && truth[t].id == m.id && cv::pointPolygonTest(truth[t].outline, centre, false) >= 0)
+        found[t] = ok = true;
+    right.push_back(ok);
   }
-  return correct;
+  return right;
 }
 
 }  // namespace
@@ -207,23 +203,23 @@ int main(int argc, char** argv) {
       std::vector<Recognition::Match> reported;
       if (r.match) reported.push_back(*r.match);
       reported.insert(reported.end(), r.others.begin(), r.others.end());
-      const int correct = countCorrect(truth, reported);
+      const std::vector<bool> right = judge(truth, reported);
+      const int correct = int(std::count(right.begin(), right.end(), true));
       if (per_frame.is_open()) {
+        const auto ids = [](std::string& list, const std::string& id) { list += (list.empty() ? "" : " ") + id; };
         std::string in, found, wrong;
-        for (const Placed& p : truth) in += (in.empty() ? "" : " ") + p.id;
-        for (const Recognition::Match& m : reported)
-          (countCorrect(truth, {m}) ? found : wrong) += (countCorrect(truth, {m}) ? found : wrong).empty()
-                                                           ? m.id
-                                                           : " " + m.id;
-        per_frame << f << "," << n << "," << (compose.overlap > 0) << "," << in << "," << found << "," << wrong << "\n";
+        for (const Placed& p : truth) ids(in, p.id);
+        for (size_t i = 0; i < reported.size(); ++i) ids(right[i] ? found : wrong, reported[i].id);
+        per_frame << f << "," << n << "," << (compose.overlap > 0) << "," << in << "," << found << "," << wrong
+                  << "\n";
       }
       if (!preview_path.empty() && previews.size() < 4) {
         cv::Mat shown = frame.clone();
-        for (const Recognition::Match& m : reported) {
+        for (size_t i = 0; i < reported.size(); ++i) {
           std::vector<cv::Point> quad;
-          for (const cv::Point2f& p : m.corners) quad.emplace_back(int(std::lround(p.x)), int(std::lround(p.y)));
-          const bool right = countCorrect(truth, {m}) == 1;
-          cv::polylines(shown, quad, true, right ? cv::Scalar(0, 220, 0) : cv::Scalar(0, 0, 255), 2, cv::LINE_AA);
+          for (const cv::Point2f& p : reported[i].corners)
+            quad.emplace_back(int(std::lround(p.x)), int(std::lround(p.y)));
+          cv::polylines(shown, quad, true, right[i] ? cv::Scalar(0, 220, 0) : cv::Scalar(0, 0, 255), 2, cv::LINE_AA);
         }
         previews.push_back(shown);
       }
