@@ -1,9 +1,9 @@
 #include "host/http.hpp"
 
 #include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/executor_work_guard.hpp>
 #include <boost/asio/post.hpp>
 #include <boost/asio/ssl.hpp>
-#include <boost/asio/executor_work_guard.hpp>
 #include <boost/asio/thread_pool.hpp>
 #include <boost/asio/write.hpp>
 #include <boost/beast/core.hpp>
@@ -139,11 +139,13 @@ Request partialRequest(const Parser& p) {
   return r;
 }
 
-std::string errorJson(const std::string& kind, const std::string& message) {
-  return nlohmann::json{{"error", {{"kind", kind}, {"message", message}}}}.dump();
-}
-
 }  // namespace
+
+std::string errorJson(const std::string& kind, const std::string& message) {
+  // A path or a name from the request that is not UTF-8 is replaced (U+FFFD), not thrown.
+  return nlohmann::json{{"error", {{"kind", kind}, {"message", message}}}}.dump(
+      -1, ' ', false, nlohmann::json::error_handler_t::replace);
+}
 
 void Limits::check() const {
   if (max_body_bytes < 1024) throw std::invalid_argument("max_body_bytes must be at least 1024");

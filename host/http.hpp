@@ -86,6 +86,10 @@ class Router {
   std::vector<Route> routes_;
 };
 
+/// The body of every JSON error answer, the transport's and the handlers':
+/// {"error": {"kind", "message"}}.
+std::string errorJson(const std::string& kind, const std::string& message);
+
 /// Whether a Content-Type header says multipart/form-data (whatever its parameters).
 bool isMultipartForm(std::string_view content_type);
 

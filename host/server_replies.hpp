@@ -22,7 +22,9 @@ inline void reply(http::Response& res, int status, const json& body) {
 }
 
 inline void error(http::Response& res, int status, const std::string& kind, const std::string& message) {
-  reply(res, status, {{"error", {{"kind", kind}, {"message", message}}}});
+  res.status = status;
+  res.body = http::errorJson(kind, message);
+  res.content_type = "application/json";
   res.setHeader("X-Error-Kind", kind);  // for the metrics (countRequest)
 }
 
@@ -43,6 +45,5 @@ inline void internalError(http::Response& res, const std::string& where, const s
 inline std::span<const uint8_t> bytesOf(const std::string& s) {
   return {reinterpret_cast<const uint8_t*>(s.data()), s.size()};
 }
-
 
 }  // namespace jaguar::replies
