@@ -11,10 +11,14 @@ source "$(dirname "$0")/../support/start_server.sh"
 start_server "$server" "$index" --demo-image "$query"
 profile=$(mktemp -d)
 trap 'kill -TERM "$pid" 2>/dev/null; wait "$pid" 2>/dev/null; rm -rf "$log" "$profile"' EXIT
+# The page's answer paragraph after it loaded with QUERY, its data attributes included.
 # --no-sandbox: CI runs as root, where chromium's sandbox refuses to start.
-dom=$(timeout 120 "$browser" --headless --no-sandbox --disable-gpu --user-data-dir="$profile" \
-  --virtual-time-budget=60000 --dump-dom "http://127.0.0.1:$port/?sample" 2>/dev/null)
-answer=$(grep -o '<p id="answer"[^>]*>[^<]*' <<<"$dom" || true)
+answer_of() {
+  timeout 120 "$browser" --headless --no-sandbox --disable-gpu --user-data-dir="$profile" \
+    --virtual-time-budget=60000 --dump-dom "http://127.0.0.1:$port/?$1" 2>/dev/null |
+    grep -o '<p id="answer"[^>]*>[^<]*' || true
+}
+answer=$(answer_of sample)
 echo "$answer"
 [[ "$answer" == *"data-match=\"$expected\""* && "$answer" == *'data-objects=""'* ]] ||
   { echo "the page did not show $expected (as the one-object answer)"; exit 1; }
@@ -23,9 +27,7 @@ points=$(wc -w <<<"$outline")
 [ "$points" -eq 4 ] || { echo "the outline has $points corners, not 4: '$outline'"; exit 1; }
 echo "demo page: recognised $expected and drew its outline ($outline)"
 # ?all ticks "every object": the same frame answers its one cover as the objects list.
-dom=$(timeout 120 "$browser" --headless --no-sandbox --disable-gpu --user-data-dir="$profile" \
-  --virtual-time-budget=60000 --dump-dom "http://127.0.0.1:$port/?sample&all" 2>/dev/null)
-answer=$(grep -o '<p id="answer"[^>]*>[^<]*' <<<"$dom" || true)
+answer=$(answer_of "sample&all")
 echo "$answer"
 [[ "$answer" == *"data-match=\"$expected\""* && "$answer" == *'data-objects="1"'* ]] ||
   { echo "with every object ticked, the page did not show $expected as the one object"; exit 1; }
