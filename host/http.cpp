@@ -1,7 +1,7 @@
 #include "host/http.hpp"
 
-#include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/executor_work_guard.hpp>
+#include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/post.hpp>
 #include <boost/asio/ssl.hpp>
 #include <boost/asio/thread_pool.hpp>
@@ -469,11 +469,12 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
     parser.emplace();
     configure(*parser, state->limits);
     waiting = true;
-    lowest().expires_after(std::chrono::seconds(served == 0 ? state->limits.header_timeout_s
-                                                            : state->limits.idle_timeout_s));
+    lowest().expires_after(
+        std::chrono::seconds(served == 0 ? state->limits.header_timeout_s : state->limits.idle_timeout_s));
     withStream([&](auto& stream) {
-      bhttp::async_read_header(stream, buffer, *parser,
-                               [self = shared_from_this()](beast::error_code ec, size_t) { self->onHead(ec); });
+      bhttp::async_read_header(
+          stream, buffer, *parser,
+          [self = shared_from_this()](beast::error_code ec, size_t) { self->onHead(ec); });
     });
   }
 
@@ -493,10 +494,11 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
       static const std::string go_on = "HTTP/1.1 100 Continue\r\n\r\n";
       lowest().expires_after(std::chrono::seconds(state->limits.write_timeout_s));
       withStream([&](auto& stream) {
-        asio::async_write(stream, asio::buffer(go_on), [self = shared_from_this()](beast::error_code e, size_t) {
-          if (e) return self->close();
-          self->readBody();
-        });
+        asio::async_write(stream, asio::buffer(go_on),
+                          [self = shared_from_this()](beast::error_code e, size_t) {
+                            if (e) return self->close();
+                            self->readBody();
+                          });
       });
       return;
     }
@@ -591,11 +593,12 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
   void drain() {
     auto scratch = std::make_shared<std::array<char, 16384>>();
     // Beneath TLS too: the bytes are dropped unread, so there is nothing to decrypt.
-    lowest().async_read_some(asio::buffer(*scratch), [self = shared_from_this(), scratch](beast::error_code ec, size_t n) {
-      self->drained += n;
-      if (ec || self->drained > (4u << 20)) return self->close();
-      self->drain();
-    });
+    lowest().async_read_some(asio::buffer(*scratch),
+                             [self = shared_from_this(), scratch](beast::error_code ec, size_t n) {
+                               self->drained += n;
+                               if (ec || self->drained > (4u << 20)) return self->close();
+                               self->drain();
+                             });
   }
   bool linger_after_write = false;
   size_t drained = 0;
@@ -614,11 +617,12 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
     out->prepare_payload();
     lowest().expires_after(std::chrono::seconds(state->limits.write_timeout_s));
     withStream([&](auto& stream) {
-      bhttp::async_write(stream, *out, [self = shared_from_this(), out, keep_alive](beast::error_code ec, size_t) {
-        if (!ec && self->linger_after_write) return self->linger();
-        if (ec || !keep_alive) return self->close();
-        self->readHead();
-      });
+      bhttp::async_write(stream, *out,
+                         [self = shared_from_this(), out, keep_alive](beast::error_code ec, size_t) {
+                           if (!ec && self->linger_after_write) return self->linger();
+                           if (ec || !keep_alive) return self->close();
+                           self->readHead();
+                         });
     });
   }
 };
@@ -670,14 +674,17 @@ void Server::useTls(const std::string& cert_file, const std::string& key_file) {
     try {
       use();
     } catch (const boost::system::system_error& e) {
-      throw std::runtime_error("cannot use " + file + " as the TLS " + what + " (" + e.code().message() + ")");
+      throw std::runtime_error("cannot use " + file + " as the TLS " + what + " (" + e.code().message() +
+                               ")");
     }
   };
   load("certificate (a PEM chain: the server's certificate first)", cert_file,
        [&] { context->use_certificate_chain_file(cert_file); });
-  load("private key (PEM, unencrypted)", key_file, [&] { context->use_private_key_file(key_file, ssl::context::pem); });
+  load("private key (PEM, unencrypted)", key_file,
+       [&] { context->use_private_key_file(key_file, ssl::context::pem); });
   if (SSL_CTX_check_private_key(context->native_handle()) != 1)
-    throw std::runtime_error("the TLS private key " + key_file + " is not the key of the certificate " + cert_file);
+    throw std::runtime_error("the TLS private key " + key_file + " is not the key of the certificate " +
+                             cert_file);
   std::lock_guard lock(state_->tls_mutex);
   state_->tls = std::move(context);
 }

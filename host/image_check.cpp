@@ -18,7 +18,8 @@ uint32_t littleEndian(const uint8_t* p, int bytes) {
 }
 
 bool isWebp(std::span<const uint8_t> b) {
-  return b.size() >= 16 && std::equal(b.begin(), b.begin() + 4, "RIFF") && std::equal(b.begin() + 8, b.begin() + 12, "WEBP");
+  return b.size() >= 16 && std::equal(b.begin(), b.begin() + 4, "RIFF") &&
+         std::equal(b.begin() + 8, b.begin() + 12, "WEBP");
 }
 
 // A WebP's size from its first chunk: lossy (VP8), lossless (VP8L) or extended (VP8X).
@@ -45,7 +46,6 @@ bool webpDimensions(std::span<const uint8_t> b, int64_t& width, int64_t& height)
   }
   return false;
 }
-
 
 }  // namespace
 

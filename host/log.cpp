@@ -17,7 +17,8 @@ std::mutex g_mutex;
 std::string now() {
   const auto t = std::chrono::system_clock::now();
   const std::time_t seconds = std::chrono::system_clock::to_time_t(t);
-  const int ms = int(std::chrono::duration_cast<std::chrono::milliseconds>(t.time_since_epoch()).count() % 1000);
+  const int ms =
+      int(std::chrono::duration_cast<std::chrono::milliseconds>(t.time_since_epoch()).count() % 1000);
   std::tm utc{};
   gmtime_r(&seconds, &utc);
   char out[64];
@@ -45,7 +46,10 @@ void write(Level level, std::string_view event, const std::string& message, cons
     if (fields.is_object()) j.update(fields);
     line = j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
   } else {
-    line = now() + " jaguar-server: " + (level == Level::Error ? "error: " : level == Level::Warn ? "warning: " : "") +
+    line = now() + " jaguar-server: " +
+           (level == Level::Error  ? "error: "
+            : level == Level::Warn ? "warning: "
+                                   : "") +
            message;
   }
   line += '\n';

@@ -18,6 +18,7 @@ bool enabled(Level level);
 /// One event: text `2026-12-24T22:03:01.123Z jaguar-server: <message>` (errors and warnings
 /// say so), or JSON {"time", "level", "event", "message", ...fields}. Thread-safe; text that is
 /// not UTF-8 is replaced in JSON.
-void write(Level level, std::string_view event, const std::string& message, const nlohmann::json& fields = {});
+void write(Level level, std::string_view event, const std::string& message,
+           const nlohmann::json& fields = {});
 
 }  // namespace jaguar::log

@@ -157,7 +157,9 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   o.log_requests = log_level == "info";
   log::configure(log_format == "json" ? log::Format::Json : log::Format::Text,
-                 log_level == "error" ? log::Level::Error : log_level == "warn" ? log::Level::Warn : log::Level::Info);
+                 log_level == "error"  ? log::Level::Error
+                 : log_level == "warn" ? log::Level::Warn
+                                       : log::Level::Info);
   o.recognize.shortlist.mode = parseMode(mode);
   o.warm_up = !no_warm_up;
 
@@ -174,7 +176,8 @@ int main(int argc, char** argv) {
         context = std::make_unique<Context>(context_options);
       } catch (const std::exception& e) {
         if (backend == "vulkan") throw;
-        log::write(log::Level::Warn, "no_device", std::string("no Vulkan device (") + e.what() + "); using the CPU backend",
+        log::write(log::Level::Warn, "no_device",
+                   std::string("no Vulkan device (") + e.what() + "); using the CPU backend",
                    {{"reason", e.what()}});
       }
     }
@@ -184,17 +187,20 @@ int main(int argc, char** argv) {
     const size_t references = index->size();
     if (o.recognize.shortlist.mode == RecognitionMode::Voting && !index->vocabulary())
       log::write(log::Level::Warn, "no_vocabulary",
-                 index_path + " has no vocabulary, so requests get the paper's Fisher-vector shortlist (weaker in "
-                              "clutter); add one with: jaguar-index vocab " + index_path,
+                 index_path +
+                     " has no vocabulary, so requests get the paper's Fisher-vector shortlist (weaker in "
+                     "clutter); add one with: jaguar-index vocab " +
+                     index_path,
                  {{"index", index_path}});
     RecognitionServer server(std::move(index), context.get(), policy, o);
     server.start();
     const std::string device = context ? context->device().name : "cpu";
     log::write(log::Level::Info, "listening",
-               std::to_string(references) + " references from " + index_path + ", backend " + device + ", shortlist " +
-                   modeName(o.recognize.shortlist.mode) + ", k " + std::to_string(o.recognize.shortlist.k) +
-                   ", updates " + (o.admin_token.empty() ? "off" : "on (bearer token)") + "; listening on " + server.scheme() + "://" +
-                   o.host + ":" + std::to_string(server.port()) +
+               std::to_string(references) + " references from " + index_path + ", backend " + device +
+                   ", shortlist " + modeName(o.recognize.shortlist.mode) + ", k " +
+                   std::to_string(o.recognize.shortlist.k) + ", updates " +
+                   (o.admin_token.empty() ? "off" : "on (bearer token)") + "; listening on " +
+                   server.scheme() + "://" + o.host + ":" + std::to_string(server.port()) +
                    (o.warm_up ? "; warming up (GET /readyz answers 200 once ready)" : ""),
                {{"references", references},
                 {"index", index_path},
@@ -213,19 +219,21 @@ int main(int argc, char** argv) {
         try {
           server.reload();
         } catch (const std::exception& e) {
-          log::write(log::Level::Error, "reload_failed", std::string("reload failed; serving the index as before: ") + e.what(),
+          log::write(log::Level::Error, "reload_failed",
+                     std::string("reload failed; serving the index as before: ") + e.what(),
                      {{"reason", e.what()}});
         }
         try {
           if (!o.tls_cert_file.empty()) {
             server.reloadTls();
-            log::write(log::Level::Info, "tls_reloaded", "read the TLS certificate " + o.tls_cert_file + " again",
-                       {{"cert", o.tls_cert_file}});
+            log::write(log::Level::Info, "tls_reloaded",
+                       "read the TLS certificate " + o.tls_cert_file + " again", {{"cert", o.tls_cert_file}});
           }
         } catch (const std::exception& e) {
-          log::write(log::Level::Error, "tls_reload_failed",
-                     std::string("TLS reload failed; new connections get the certificate as before: ") + e.what(),
-                     {{"reason", e.what()}});
+          log::write(
+              log::Level::Error, "tls_reload_failed",
+              std::string("TLS reload failed; new connections get the certificate as before: ") + e.what(),
+              {{"reason", e.what()}});
         }
       }
     }

@@ -1,11 +1,11 @@
 #include "host/server.hpp"
 
 #include "host/answer_json.hpp"
-#include "host/server_replies.hpp"
-#include "host/web_assets.hpp"
 #include "host/image_check.hpp"
 #include "host/log.hpp"
 #include "host/metrics.hpp"
+#include "host/server_replies.hpp"
+#include "host/web_assets.hpp"
 
 #include <unistd.h>
 
@@ -13,9 +13,9 @@
 #include <charconv>
 #include <chrono>
 #include <cstdio>
-#include <nlohmann/json.hpp>
 #include <fstream>
 #include <iterator>
+#include <nlohmann/json.hpp>
 #include <stdexcept>
 
 namespace jaguar {
@@ -105,8 +105,8 @@ RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Con
         std::snprintf(took, sizeof took, "%.1f", ms);
         const std::string id = res.header("X-Request-Id");
         log::write(log::Level::Info, "request",
-                   "request " + id + ": " + req.method + " " + req.path + " " + std::to_string(res.status) + " " +
-                       took + " ms" + (kind.empty() ? "" : " (" + kind + ")"),
+                   "request " + id + ": " + req.method + " " + req.path + " " + std::to_string(res.status) +
+                       " " + took + " ms" + (kind.empty() ? "" : " (" + kind + ")"),
                    {{"id", id},
                     {"method", req.method},
                     {"path", req.path},
@@ -343,15 +343,19 @@ void RecognitionServer::routes() {
       size_t v = 0;
       const auto [end, ec] = std::from_chars(value.data(), value.data() + value.size(), v);
       if (ec != std::errc() || end != value.data() + value.size() || (name == "limit" && v == 0))
-        return error(res, 400, "bad_option", name + " must be a " + (name == "limit" ? "positive" : "non-negative") +
-                                                 " integer, not \"" + value + "\"");
+        return error(res, 400, "bad_option",
+                     name + " must be a " + (name == "limit" ? "positive" : "non-negative") +
+                         " integer, not \"" + value + "\"");
       (name == "offset" ? offset : limit) = v;
     }
     json list = json::array();
     const size_t end = offset + std::min(limit, total - std::min(offset, total));
     for (size_t i = std::min(offset, total); i < end; ++i) list.push_back(referenceJson(index->reference(i)));
     reply(res, 200,
-          {{"images", list}, {"total", total}, {"offset", offset}, {"next_offset", end < total ? json(end) : json()}});
+          {{"images", list},
+           {"total", total},
+           {"offset", offset},
+           {"next_offset", end < total ? json(end) : json()}});
   });
   r.add("POST", "/v1/images", [this](Req req, Res res) { addImage(req, res); });
   r.addPrefix("GET", "/v1/images/", [this](Req req, Res res) {
@@ -471,7 +475,8 @@ void RecognitionServer::warmUp() {
   char took[32];
   std::snprintf(took, sizeof took, "%.1f", seconds);
   if (!failure.empty())
-    log::write(log::Level::Error, "warm_up_failed", "the warm-up failed after " + std::string(took) + " s: " + failure,
+    log::write(log::Level::Error, "warm_up_failed",
+               "the warm-up failed after " + std::string(took) + " s: " + failure,
                {{"seconds", seconds}, {"reason", failure}});
   else if (options_.log_requests)
     log::write(log::Level::Info, "ready",

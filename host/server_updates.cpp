@@ -33,8 +33,8 @@ void RecognitionServer::reload() {
     std::lock_guard lock(mutex_);
     current_ = std::move(fresh);
   }
-  log::write(log::Level::Info, "reloaded", "reloaded " + index()->path() + ": " + std::to_string(n) + " references",
-             {{"references", n}});
+  log::write(log::Level::Info, "reloaded",
+             "reloaded " + index()->path() + ": " + std::to_string(n) + " references", {{"references", n}});
 }
 
 namespace {
@@ -62,7 +62,8 @@ struct Addition {
 // fields' order does not matter.
 std::vector<Addition> additionsOf(const std::vector<http::FormPart>& form) {
   std::vector<Addition> out;
-  const size_t images = size_t(std::count_if(form.begin(), form.end(), [](const auto& p) { return p.name == "image"; }));
+  const size_t images =
+      size_t(std::count_if(form.begin(), form.end(), [](const auto& p) { return p.name == "image"; }));
   if (images == 0) return out;
   out.resize(images);
   size_t current = 0;
@@ -98,13 +99,15 @@ json ratingJson(const Addition& a) {
 
 void RecognitionServer::addImage(const http::Request& req, http::Response& res) {
   if (!authorised(req, res)) return;
-  const std::optional<std::vector<http::FormPart>> form = http::parseMultipart(req.header("Content-Type"), req.body);
+  const std::optional<std::vector<http::FormPart>> form =
+      http::parseMultipart(req.header("Content-Type"), req.body);
   std::vector<Addition> adds = form ? additionsOf(*form) : std::vector<Addition>();
   if (adds.empty())
-    return error(res, 400, "bad_form",
-                 "send multipart/form-data with the fields image (JPEG, PNG or WebP), id, and optionally name and "
-                 "metadata (JSON), e.g. curl -F image=@cover.jpg -F id=cover-1 -F name='A title' "
-                 "-F 'metadata={\"price\": 3}'; several references: repeat the fields, each group after its image");
+    return error(
+        res, 400, "bad_form",
+        "send multipart/form-data with the fields image (JPEG, PNG or WebP), id, and optionally name and "
+        "metadata (JSON), e.g. curl -F image=@cover.jpg -F id=cover-1 -F name='A title' "
+        "-F 'metadata={\"price\": 3}'; several references: repeat the fields, each group after its image");
   // Each reference checked as a query is, before any work.
   std::vector<std::string> ids;
   for (Addition& a : adds) {
@@ -132,8 +135,10 @@ void RecognitionServer::addImage(const http::Request& req, http::Response& res) 
       a.metadata = j.dump();
     }
     if (index()->find(a.id) >= 0 || std::find(ids.begin(), ids.end(), a.id) != ids.end()) {
-      a.refuse(409, "exists", "a reference with id \"" + a.id + "\" exists" +
-                                  (std::find(ids.begin(), ids.end(), a.id) != ids.end() ? " in this request" : "; DELETE it first"));
+      a.refuse(409, "exists",
+               "a reference with id \"" + a.id + "\" exists" +
+                   (std::find(ids.begin(), ids.end(), a.id) != ids.end() ? " in this request"
+                                                                         : "; DELETE it first"));
       continue;
     }
     if (const ImageProblem p = checkImageBody(bytesOf(*a.image), options_.max_pixels)) {
@@ -184,7 +189,8 @@ void RecognitionServer::addImage(const http::Request& req, http::Response& res) 
   for (Addition& a : adds) {
     if (a.status) continue;
     try {
-      a.entry = makeReferenceEntry(a.id, a.name, a.decoded, pipeline->recognizer->extractor(), index()->tiltViews());
+      a.entry = makeReferenceEntry(a.id, a.name, a.decoded, pipeline->recognizer->extractor(),
+                                   index()->tiltViews());
     } catch (const std::invalid_argument& e) {
       a.refuse(422, "bad_image", e.what());
       continue;
@@ -198,8 +204,9 @@ void RecognitionServer::addImage(const http::Request& req, http::Response& res) 
     a.similar = similarReferences(*pipeline->recognizer, gray);
     if (a.rating.score < options_.min_rating) {
       a.refuse(422, "low_rating",
-               "the image rates " + std::to_string(a.rating.score) + "/100 (" + std::to_string(a.rating.features) +
-                   " features), under this server's --min-rating " + std::to_string(options_.min_rating) +
+               "the image rates " + std::to_string(a.rating.score) + "/100 (" +
+                   std::to_string(a.rating.features) + " features), under this server's --min-rating " +
+                   std::to_string(options_.min_rating) +
                    ": phones would often miss it; use a sharper, more textured or larger image");
       continue;
     }
@@ -234,16 +241,17 @@ void RecognitionServer::addImage(const http::Request& req, http::Response& res) 
     const size_t row = size_t(now->find(a.id));
     if (options_.log_requests)
       log::write(log::Level::Info, "reference_added",
-                 "added reference " + a.id + " (" + std::to_string(now->keypoints(row).size()) + " features); " +
-                     std::to_string(now->size()) + " references",
+                 "added reference " + a.id + " (" + std::to_string(now->keypoints(row).size()) +
+                     " features); " + std::to_string(now->size()) + " references",
                  {{"id", a.id}, {"features", now->keypoints(row).size()}, {"references", now->size()}});
   }
   if (batch || adds[0].status != 201) return answer();
   const int64_t row = now->find(adds[0].id);
   res.setHeader("Location", "/v1/images/" + adds[0].id);
-  reply(res, 201, {{"image", referenceJson(now->reference(size_t(row)))},
-                   {"references", now->size()},
-                   {"rating", ratingJson(adds[0])}});
+  reply(res, 201,
+        {{"image", referenceJson(now->reference(size_t(row)))},
+         {"references", now->size()},
+         {"rating", ratingJson(adds[0])}});
 }
 
 // PATCH /v1/images/{id}: a JSON object with "name" (a string) and/or "metadata" (any JSON;
@@ -253,7 +261,8 @@ void RecognitionServer::updateImage(const http::Request& req, http::Response& re
   const std::string id = req.path_rest;
   const json change = json::parse(req.body, nullptr, /*allow_exceptions=*/false);
   if (change.is_discarded() || !change.is_object() || change.empty())
-    return error(res, 400, "bad_update", "send a JSON object with name and/or metadata, e.g. {\"name\": \"A title\"}");
+    return error(res, 400, "bad_update",
+                 "send a JSON object with name and/or metadata, e.g. {\"name\": \"A title\"}");
   for (const auto& [key, value] : change.items())
     if (key != "name" && key != "metadata")
       return error(res, 400, "bad_update", "only name and metadata can change (not " + key + ")");

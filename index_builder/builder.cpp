@@ -334,8 +334,9 @@ IndexContents buildIndex(const std::vector<ImageSource>& sources, const IndexBui
   std::vector<std::string> problems;
   IndexContents index;
   PhaseLog phase(log);
-  index.references = extractReferences(sources, backend.extractor(), options.decode_threads,
-                                       phaseProgress(progress, "extracting", "images"), problems, options.tilt_views);
+  index.references =
+      extractReferences(sources, backend.extractor(), options.decode_threads,
+                        phaseProgress(progress, "extracting", "images"), problems, options.tilt_views);
   index.tilt_views = options.tilt_views;
   for (const std::string& p : problems) log(p);
   size_t features = 0;
@@ -411,9 +412,10 @@ void buildVocabulary(IndexContents& index, const VocabularyOptions& options, con
   // Training counts a descriptor once per level it passes: reported per descriptor.
   const ProgressFn train = phaseProgress(progress, "training the vocabulary", "descriptors");
   const size_t levels = size_t(options.depth);
-  const Vocabulary vocabulary = Vocabulary::train(sample_mat, options, train ? VocabularyProgress([&](size_t done, size_t total) {
-    train(done / levels, total / levels);
-  }) : VocabularyProgress());
+  const Vocabulary vocabulary = Vocabulary::train(
+      sample_mat, options,
+      train ? VocabularyProgress([&](size_t done, size_t total) { train(done / levels, total / levels); })
+            : VocabularyProgress());
   samples.resize(0, 0);
   phase("trained a vocabulary of " + std::to_string(vocabulary.words()) + " words on " +
         std::to_string(sample_mat.rows) + " descriptors");

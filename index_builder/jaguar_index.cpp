@@ -1,5 +1,6 @@
 // jaguar-index: builds, inspects, verifies and updates reference index files.
 
+#include <unistd.h>
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdio>
@@ -8,7 +9,6 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
-#include <unistd.h>
 
 #include "index_builder/builder.hpp"
 #include "index_builder/index_file.hpp"
@@ -41,14 +41,15 @@ std::vector<ImageSource> imageSources(const std::vector<std::string>& inputs) {
 }
 
 // jaguar-index rate: each image's score and, with an index, the references it is too close to.
-int runRate(const std::vector<std::string>& inputs, const std::string& index_path, const std::string& backend_name,
-            bool json_lines) {
+int runRate(const std::vector<std::string>& inputs, const std::string& index_path,
+            const std::string& backend_name, bool json_lines) {
   const std::vector<ImageSource> sources = imageSources(inputs);
   std::unique_ptr<IndexFile> index;
   if (!index_path.empty()) index = std::make_unique<IndexFile>(IndexFile::open(index_path));
   IndexBackend backend(backend_name, index ? index->model().features.sift : SiftOptions{});
   std::unique_ptr<Recognizer> recognizer;
-  if (index) recognizer = std::make_unique<Recognizer>(*index, backend.context(), ExtractorPolicy::AllowOther);
+  if (index)
+    recognizer = std::make_unique<Recognizer>(*index, backend.context(), ExtractorPolicy::AllowOther);
   int failures = 0;
   for (const ImageSource& s : sources) {
     const cv::Mat image = cv::imread(s.path, cv::IMREAD_COLOR);
@@ -61,7 +62,8 @@ int runRate(const std::vector<std::string>& inputs, const std::string& index_pat
     std::vector<SimilarReference> similar;
     if (recognizer) similar = similarReferences(*recognizer, image, index->find(s.id) >= 0 ? s.id : "");
     if (json_lines) {
-      nlohmann::json j = {{"image", s.path}, {"id", s.id}, {"score", r.score}, {"features", r.features},
+      nlohmann::json j = {{"image", s.path},    {"id", s.id},
+                          {"score", r.score},   {"features", r.features},
                           {"views", r.correct}, {"similar", nlohmann::json::array()}};
       for (const SimilarReference& d : similar)
         j["similar"].push_back({{"id", d.id}, {"inliers", d.inliers}, {"share", d.share}});
@@ -70,11 +72,11 @@ int runRate(const std::vector<std::string>& inputs, const std::string& index_pat
     }
     std::string views;
     for (int c : r.correct) views += (views.empty() ? "" : " ") + std::to_string(c);
-    std::printf("%s: score %d/100 (%d features; correct matches per view, large to small: %s)", s.path.c_str(),
-                r.score, r.features, views.c_str());
+    std::printf("%s: score %d/100 (%d features; correct matches per view, large to small: %s)",
+                s.path.c_str(), r.score, r.features, views.c_str());
     for (size_t i = 0; i < similar.size(); ++i)
-      std::printf("%s%s (%d inliers, %.0f%% of its features)", i ? ", " : "; too close to ", similar[i].id.c_str(),
-                  similar[i].inliers, 100 * similar[i].share);
+      std::printf("%s%s (%d inliers, %.0f%% of its features)", i ? ", " : "; too close to ",
+                  similar[i].id.c_str(), similar[i].inliers, 100 * similar[i].share);
     std::printf("\n");
   }
   return failures ? 1 : 0;
@@ -261,7 +263,8 @@ int main(int argc, char** argv) {
       "under 50 is often missed when small in the frame) and, with --index, the references it is too "
       "close to (duplicates, which would answer for one another)");
   cmd_rate->add_option("images", rate_images, "image files, folders or CSVs")->required();
-  cmd_rate->add_option("--index", rate_index, "index file: its SIFT settings, and the references to compare with")
+  cmd_rate
+      ->add_option("--index", rate_index, "index file: its SIFT settings, and the references to compare with")
       ->check(CLI::ExistingFile);
   cmd_rate->add_option("--backend", rate_backend, "vulkan or cpu")
       ->capture_default_str()

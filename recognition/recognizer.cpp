@@ -92,7 +92,8 @@ void RecognizeOptions::check() const {
   if (max_frame_pixels < 4096)
     throw std::invalid_argument("RecognizeOptions::max_frame_pixels must be at least 4096");
   if (objects < 0 || objects > kMaxObjects)
-    throw std::invalid_argument("RecognizeOptions::objects must lie in 0 (all) .. " + std::to_string(kMaxObjects));
+    throw std::invalid_argument("RecognizeOptions::objects must lie in 0 (all) .. " +
+                                std::to_string(kMaxObjects));
 }
 
 RecognizeOptions RecognizeOptions::withoutRetries() const {
@@ -357,7 +358,8 @@ void Recognizer::findOthers(const cv::Mat& image, const Features& features, cons
       cv::Mat masked = image.clone();
       for (const auto& region : claimed) {
         std::vector<cv::Point> polygon;
-        for (const cv::Point2f& p : region) polygon.emplace_back(int(std::lround(p.x)), int(std::lround(p.y)));
+        for (const cv::Point2f& p : region)
+          polygon.emplace_back(int(std::lround(p.x)), int(std::lround(p.y)));
         cv::fillConvexPoly(masked, polygon, cv::Scalar::all(128), cv::LINE_AA);
       }
       std::vector<RetryStep> steps = {{1.0, false}};

@@ -265,7 +265,8 @@ class Recognizer {
   /// RecognizeOptions::objects: after r's match, the further objects of `image` outside the
   /// outlines found so far, into r.others: each among the first try's `features` outside them,
   /// else by the retries on the image with them greyed out; their stage times add to r's.
-  void findOthers(const cv::Mat& image, const Features& features, const RecognizeOptions& options, Recognition& r);
+  void findOthers(const cv::Mat& image, const Features& features, const RecognizeOptions& options,
+                  Recognition& r);
   /// The shortlist of the frame's features (recognizer_shortlist.cpp): the candidates' rows,
   /// with r.candidates, r.mode and the encode and search times set.
   std::vector<size_t> shortlist(const Features& features, FrameBytes& bytes, const ShortlistOptions& options,

@@ -60,7 +60,8 @@ CLI::App* addLoadCommand(CLI::App& app, LoadArgs& a) {
 }
 
 int runLoad(const LoadArgs& a) {
-  if (a.url.empty() == a.index.empty()) throw std::invalid_argument("give --index FILE or --server URL (one)");
+  if (a.url.empty() == a.index.empty())
+    throw std::invalid_argument("give --index FILE or --server URL (one)");
   bool labelled = false;
   const std::vector<Query> queries = loadQueries(a.queries, "", labelled);
   const std::vector<int> clients = intList(a.clients, "--clients");

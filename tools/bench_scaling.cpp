@@ -41,7 +41,8 @@ CLI::App* addScalingCommand(CLI::App& app, ScalingArgs& a) {
   cmd->add_option("--backend", a.backend, "vulkan or cpu")
       ->capture_default_str()
       ->check(CLI::IsMember({"vulkan", "cpu"}));
-  cmd->add_option("--server-program", a.server, "the jaguar-server program (default: the one built beside this)");
+  cmd->add_option("--server-program", a.server,
+                  "the jaguar-server program (default: the one built beside this)");
   cmd->add_flag("--no-processes", a.no_processes, "skip the several-processes experiment");
   cmd->add_option("--plot", a.plot,
                   "write mean latency and throughput against N as PNG (FILE and FILE with "

@@ -111,7 +111,8 @@ CLI::App* addStreamCommand(CLI::App& app, StreamArgs& a) {
       ->capture_default_str();
   cmd->add_option("--pipelines", a.pipelines, "the server's --pipelines (0: one per core)")
       ->capture_default_str();
-  cmd->add_option("--server-program", a.server, "the jaguar-server program (default: the one built beside this)");
+  cmd->add_option("--server-program", a.server,
+                  "the jaguar-server program (default: the one built beside this)");
   cmd->add_option("--server-arg", a.server_args,
                   "an argument for each jaguar-server (repeat it: --server-arg=--max-frame-pixels "
                   "--server-arg=307200)");

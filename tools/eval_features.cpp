@@ -183,7 +183,8 @@ int main(int argc, char** argv) {
     tools::printTable(table);
     if (context) tools::requireCleanValidation(*context);
     if (!json.empty()) {
-      tools::writeJson(json, {{"device", context ? context->device().name : std::string("cpu")}, {"rows", rows}});
+      tools::writeJson(json,
+                       {{"device", context ? context->device().name : std::string("cpu")}, {"rows", rows}});
     }
     return 0;
   });

@@ -67,7 +67,8 @@ int main(int argc, char** argv) {
   app.add_flag(
       "--allow-other-extractor", allow_other,
       "accept the other SIFT implementation than the index was built with (descriptors are interchangeable)");
-  app.add_flag("--json-lines", json, "one JSON object per image on stdout, a line each (the server's response shape)");
+  app.add_flag("--json-lines", json,
+               "one JSON object per image on stdout, a line each (the server's response shape)");
   cli::addRecognizeOptions(app, options);
   CLI11_PARSE(app, argc, argv);
 

@@ -253,7 +253,8 @@ TEST_F(ServerTest, ObjectsAllAnswersEveryCoverInTheFrame) {
     const size_t i = id == "cover2" ? 0 : id == "cover5" ? 1 : 2;
     ASSERT_LT(i, seeds.size()) << id << " is not in the frame";
     const cv::Point2d want = synth::applyHomography(H[i], {-0.5, -0.5});
-    EXPECT_LT(std::hypot(o["corners"][0][0].get<double>() - want.x, o["corners"][0][1].get<double>() - want.y), 4.0)
+    EXPECT_LT(
+        std::hypot(o["corners"][0][0].get<double>() - want.x, o["corners"][0][1].get<double>() - want.y), 4.0)
         << id;
   }
   EXPECT_EQ(ids.size(), seeds.size());
@@ -346,8 +347,8 @@ TEST_F(ServerTest, BrowsersGetThePageFormUploadsAndCors) {
   ASSERT_EQ(res->status, 200) << res->body;
   EXPECT_EQ(json::parse(res->body)["match"]["id"], "cover2");
   {  // and a WebP, as Android's camera apps may send
-    const cv::Mat decoded = cv::imdecode(cv::Mat(1, int(jpeg.size()), CV_8U, const_cast<char*>(jpeg.data())),
-                                         cv::IMREAD_COLOR);
+    const cv::Mat decoded =
+        cv::imdecode(cv::Mat(1, int(jpeg.size()), CV_8U, const_cast<char*>(jpeg.data())), cv::IMREAD_COLOR);
     std::vector<uint8_t> webp;
     ASSERT_TRUE(cv::imencode(".webp", decoded, webp, {cv::IMWRITE_WEBP_QUALITY, 90}));
     res = c.Post("/v1/recognize", std::string(webp.begin(), webp.end()), "image/webp");
@@ -753,12 +754,16 @@ TEST_F(ServerUpdateTest, BadUpdatesGetTheirStatusAndChangeNothing) {
 TEST_F(ServerUpdateTest, ABatchAddAnswersPerImage) {
   startWithToken();
   httplib::Client c = client();
-  const httplib::MultipartFormDataItems form = {
-      {"image", coverPng(999), "a.png", "image/png"}, {"id", "batch-a", "", ""}, {"name", "Batch A", "", ""},
-      {"image", coverPng(998), "b.png", "image/png"}, {"id", "batch-b", "", ""},
-      {"metadata", R"({"shelf": 2})", "", ""},
-      {"image", coverPng(997), "c.png", "image/png"}, {"id", "cover3", "", ""},  // exists
-      {"image", "not an image", "d.png", "image/png"}, {"id", "batch-d", "", ""}};
+  const httplib::MultipartFormDataItems form = {{"image", coverPng(999), "a.png", "image/png"},
+                                                {"id", "batch-a", "", ""},
+                                                {"name", "Batch A", "", ""},
+                                                {"image", coverPng(998), "b.png", "image/png"},
+                                                {"id", "batch-b", "", ""},
+                                                {"metadata", R"({"shelf": 2})", "", ""},
+                                                {"image", coverPng(997), "c.png", "image/png"},
+                                                {"id", "cover3", "", ""},  // exists
+                                                {"image", "not an image", "d.png", "image/png"},
+                                                {"id", "batch-d", "", ""}};
   const auto res = c.Post("/v1/images", bearer(), form);
   ASSERT_TRUE(res);
   ASSERT_EQ(res->status, 200) << res->body;
@@ -788,8 +793,8 @@ TEST_F(ServerUpdateTest, NamesAndMetadataChangeWithoutReextracting) {
   startWithToken();
   httplib::Client c = client();
   const json metadata = {{"shelf", "B2"}, {"price", 4.5}};
-  auto res = c.Patch("/v1/images/cover1", bearer(), json({{"name", "Cover one"}, {"metadata", metadata}}).dump(),
-                     "application/json");
+  auto res = c.Patch("/v1/images/cover1", bearer(),
+                     json({{"name", "Cover one"}, {"metadata", metadata}}).dump(), "application/json");
   ASSERT_TRUE(res);
   ASSERT_EQ(res->status, 200) << res->body;
   EXPECT_EQ(json::parse(res->body)["name"], "Cover one");
@@ -824,7 +829,8 @@ TEST_F(ServerUpdateTest, NamesAndMetadataChangeWithoutReextracting) {
   EXPECT_EQ(reread.size(), size_t(kCovers));
   EXPECT_EQ(reread.reference(size_t(reread.find("cover1"))).name, "Cover one");
   EXPECT_EQ(reread.reference(size_t(reread.find("cover1"))).metadata, "");
-  EXPECT_EQ(reread.keypoints(size_t(reread.find("cover1"))).size(), served->keypoints(size_t(served->find("cover1"))).size());
+  EXPECT_EQ(reread.keypoints(size_t(reread.find("cover1"))).size(),
+            served->keypoints(size_t(served->find("cover1"))).size());
 }
 
 // Every add's answer rates the image and names the references it is too close to; with
@@ -890,20 +896,24 @@ TEST_F(ServerUpdateTest, AnswersConformToTheOpenApiDocument) {
   const json doc = json::parse(res->body);
   EXPECT_EQ(doc["openapi"], "3.0.3");
   EXPECT_EQ(doc["info"]["version"], JAGUAR_VERSION);
-  const auto expectConforms = [&](const std::string& path, const std::string& method, const httplib::Result& r) {
+  const auto expectConforms = [&](const std::string& path, const std::string& method,
+                                  const httplib::Result& r) {
     ASSERT_TRUE(r) << method << " " << path;
     EXPECT_EQ(test::answerProblem(doc, path, method, r->status, r->body), "") << r->body;
   };
-  expectConforms("/v1/recognize", "post", post(c, photo(kFirstSeed, 3).first));           // a match
-  expectConforms("/v1/recognize", "post", post(c, photo(999, 7).first));                  // none
+  expectConforms("/v1/recognize", "post", post(c, photo(kFirstSeed, 3).first));  // a match
+  expectConforms("/v1/recognize", "post", post(c, photo(999, 7).first));         // none
+  expectConforms(
+      "/v1/recognize", "post",
+      c.Post("/v1/recognize?objects=all", shelf({kFirstSeed, kFirstSeed + 1}).first, "image/jpeg"));
   expectConforms("/v1/recognize", "post",
-                 c.Post("/v1/recognize?objects=all", shelf({kFirstSeed, kFirstSeed + 1}).first, "image/jpeg"));
-  expectConforms("/v1/recognize", "post", c.Post("/v1/recognize?objects=3", photo(999, 7).first, "image/jpeg"));
+                 c.Post("/v1/recognize?objects=3", photo(999, 7).first, "image/jpeg"));
   expectConforms("/v1/recognize", "post", c.Post("/v1/recognize", "not an image", "image/jpeg"));  // 400
-  expectConforms("/v1/recognize", "post", c.Post("/v1/recognize?k=0", photo(kFirstSeed, 3).first, "image/jpeg"));
+  expectConforms("/v1/recognize", "post",
+                 c.Post("/v1/recognize?k=0", photo(kFirstSeed, 3).first, "image/jpeg"));
   expectConforms("/v1/images", "get", c.Get("/v1/images"));
   expectConforms("/v1/images/{id}", "get", c.Get("/v1/images/cover1"));
-  expectConforms("/v1/images/{id}", "get", c.Get("/v1/images/nope"));  // 404
+  expectConforms("/v1/images/{id}", "get", c.Get("/v1/images/nope"));                         // 404
   expectConforms("/v1/images", "post", add(c, "added-1", coverPng(999), R"({"price": 3})"));  // 201
   expectConforms("/v1/images", "post", add(c, "added-1", coverPng(999)));                     // 409
   expectConforms("/v1/images", "post",
@@ -912,17 +922,19 @@ TEST_F(ServerUpdateTest, AnswersConformToTheOpenApiDocument) {
                                                         {"id", "added-2", "", ""},
                                                         {"image", coverPng(995), "b.png", "image/png"},
                                                         {"id", "added-1", "", ""}}));  // 200: 201 and 409
-  expectConforms("/v1/images", "post", add(c, "x", coverPng(999), "", {}));                   // 401
+  expectConforms("/v1/images", "post", add(c, "x", coverPng(999), "", {}));            // 401
   expectConforms("/v1/images/{id}", "patch",
                  c.Patch("/v1/images/added-1", bearer(), R"({"name": "Renamed"})", "application/json"));
-  expectConforms("/v1/images/{id}", "patch", c.Patch("/v1/images/added-1", bearer(), "[1]", "application/json"));
+  expectConforms("/v1/images/{id}", "patch",
+                 c.Patch("/v1/images/added-1", bearer(), "[1]", "application/json"));
   expectConforms("/v1/images/{id}", "delete", c.Delete("/v1/images/added-1", bearer()));
   expectConforms("/healthz", "get", c.Get("/healthz"));
   expectConforms("/readyz", "get", c.Get("/readyz"));
   // The check itself fails on a wrong answer.
   EXPECT_NE(test::answerProblem(doc, "/healthz", "get", 200, R"({"status": "ok"})"), "");
-  EXPECT_NE(test::answerProblem(doc, "/healthz", "get", 200,
-                                R"({"status": "ok", "ready": 1, "references": 3, "backend": "cpu", "updates": false})"),
+  EXPECT_NE(test::answerProblem(
+                doc, "/healthz", "get", 200,
+                R"({"status": "ok", "ready": 1, "references": 3, "backend": "cpu", "updates": false})"),
             "");
 }
 

@@ -76,15 +76,19 @@ TEST_F(TlsTest, BadFilesAreReportedByName) {
     }
     return std::string("no error");
   };
-  EXPECT_NE(message(path("missing.pem"), path("key.pem")).find("cannot use " + path("missing.pem") + " as the TLS certificate"),
+  EXPECT_NE(message(path("missing.pem"), path("key.pem"))
+                .find("cannot use " + path("missing.pem") + " as the TLS certificate"),
             std::string::npos);
-  EXPECT_NE(message(path("garbage.pem"), path("key.pem")).find("cannot use " + path("garbage.pem") + " as the TLS certificate"),
+  EXPECT_NE(message(path("garbage.pem"), path("key.pem"))
+                .find("cannot use " + path("garbage.pem") + " as the TLS certificate"),
             std::string::npos);
-  EXPECT_NE(message(path("cert.pem"), path("garbage.pem")).find("cannot use " + path("garbage.pem") + " as the TLS private key"),
+  EXPECT_NE(message(path("cert.pem"), path("garbage.pem"))
+                .find("cannot use " + path("garbage.pem") + " as the TLS private key"),
             std::string::npos);
   const std::string mismatch = message(path("cert.pem"), path("other-key.pem"));
   EXPECT_TRUE(mismatch.find("is not the key of the certificate") != std::string::npos ||
-              mismatch.find("cannot use " + path("other-key.pem") + " as the TLS private key") != std::string::npos)
+              mismatch.find("cannot use " + path("other-key.pem") + " as the TLS private key") !=
+                  std::string::npos)
       << mismatch;
   EXPECT_FALSE(server_->tls()) << "a failed useTls changes nothing";
 }

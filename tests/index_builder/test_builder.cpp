@@ -98,7 +98,8 @@ TEST_F(BuilderTest, SkipsUnreadableImagesAndKeepsFeaturelessOnesUnsearchable) {
 TEST_F(BuilderTest, EveryPhaseReportsProgressUnderItsName) {
   std::vector<ImageSource> sources;
   for (int i = 0; i < 4; ++i)
-    sources.push_back({"cover" + std::to_string(i), "c.jpg", writeCover("p" + std::to_string(i) + ".jpg", 300 + i)});
+    sources.push_back(
+        {"cover" + std::to_string(i), "c.jpg", writeCover("p" + std::to_string(i) + ".jpg", 300 + i)});
   IndexBuildOptions options = test::smallIndexOptions();
   options.voting = true;
   IndexBackend backend("cpu", options.sift);
@@ -120,11 +121,12 @@ TEST_F(BuilderTest, EveryPhaseReportsProgressUnderItsName) {
     };
   };
   buildIndex(sources, options, backend, progress, [](const std::string&) {});
-  const std::vector<std::pair<std::string, std::string>> expected = {{"extracting", "images"},
-                                                                     {"training the GMM", "EM iterations"},
-                                                                     {"encoding Fisher vectors", "references"},
-                                                                     {"training the vocabulary", "descriptors"},
-                                                                     {"quantising", "references"}};
+  const std::vector<std::pair<std::string, std::string>> expected = {
+      {"extracting", "images"},
+      {"training the GMM", "EM iterations"},
+      {"encoding Fisher vectors", "references"},
+      {"training the vocabulary", "descriptors"},
+      {"quantising", "references"}};
   ASSERT_EQ(phases->size(), expected.size());
   for (size_t i = 0; i < expected.size(); ++i) {
     const Phase& p = (*phases)[i];

@@ -9,13 +9,14 @@
 namespace jaguar::test {
 
 /// The first way `value` breaks `schema` (a path into the value and what), or "" when it conforms.
-inline std::string schemaProblem(const nlohmann::json& doc, const nlohmann::json& schema, const nlohmann::json& value,
-                                 const std::string& at = "$") {
+inline std::string schemaProblem(const nlohmann::json& doc, const nlohmann::json& schema,
+                                 const nlohmann::json& value, const std::string& at = "$") {
   if (schema.contains("$ref")) {
     const std::string ref = schema["$ref"];
     return schemaProblem(doc, doc.at(nlohmann::json::json_pointer(ref.substr(1))), value, at);
   }
-  if (value.is_null()) return schema.value("nullable", false) ? "" : at + ": null where the schema allows none";
+  if (value.is_null())
+    return schema.value("nullable", false) ? "" : at + ": null where the schema allows none";
   if (schema.contains("allOf"))
     for (const auto& part : schema["allOf"])
       if (std::string p = schemaProblem(doc, part, value, at); !p.empty()) return p;
@@ -39,7 +40,8 @@ inline std::string schemaProblem(const nlohmann::json& doc, const nlohmann::json
         if (!value.contains(key.get<std::string>())) return at + ": no " + key.get<std::string>();
     for (const auto& [key, v] : value.items()) {
       if (schema.contains("properties") && schema["properties"].contains(key)) {
-        if (std::string p = schemaProblem(doc, schema["properties"][key], v, at + "." + key); !p.empty()) return p;
+        if (std::string p = schemaProblem(doc, schema["properties"][key], v, at + "." + key); !p.empty())
+          return p;
       } else if (schema.contains("additionalProperties") && schema["additionalProperties"].is_object()) {
         if (std::string p = schemaProblem(doc, schema["additionalProperties"], v, at + "." + key); !p.empty())
           return p;
@@ -64,10 +66,11 @@ inline std::string schemaProblem(const nlohmann::json& doc, const nlohmann::json
 
 /// The problem of an answer `body` (JSON text) to `method` `path` (as the document names it,
 /// e.g. "/v1/images/{id}") with `status`, or "".
-inline std::string answerProblem(const nlohmann::json& doc, const std::string& path, const std::string& method,
-                                 int status, const std::string& body) {
+inline std::string answerProblem(const nlohmann::json& doc, const std::string& path,
+                                 const std::string& method, int status, const std::string& body) {
   const auto& paths = doc.at("paths");
-  if (!paths.contains(path) || !paths[path].contains(method)) return method + " " + path + " is not in the document";
+  if (!paths.contains(path) || !paths[path].contains(method))
+    return method + " " + path + " is not in the document";
   const auto& responses = paths[path][method]["responses"];
   const std::string code = std::to_string(status);
   if (!responses.contains(code)) return method + " " + path + ": status " + code + " is not in the document";

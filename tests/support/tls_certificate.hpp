@@ -33,9 +33,10 @@ inline void writeSelfSignedCertificate(const std::string& cert_file, const std::
   X509_gmtime_adj(X509_getm_notAfter(cert.get()), 24 * 3600);
   check(X509_set_pubkey(cert.get(), key.get()) == 1, "X509_set_pubkey");
   X509_NAME* name = X509_get_subject_name(cert.get());
-  check(X509_NAME_add_entry_by_txt(name, "CN", MBSTRING_ASC,
-                                   reinterpret_cast<const unsigned char*>(common_name.c_str()), -1, -1, 0) == 1,
-        "the common name");
+  check(
+      X509_NAME_add_entry_by_txt(name, "CN", MBSTRING_ASC,
+                                 reinterpret_cast<const unsigned char*>(common_name.c_str()), -1, -1, 0) == 1,
+      "the common name");
   check(X509_set_issuer_name(cert.get(), name) == 1, "X509_set_issuer_name");
   X509V3_CTX ctx;
   X509V3_set_ctx_nodb(&ctx);
@@ -53,7 +54,8 @@ inline void writeSelfSignedCertificate(const std::string& cert_file, const std::
     const bool ok = f(out) == 1;
     check(std::fclose(out) == 0 && ok, "writing PEM");
   };
-  write(key_file, [&](FILE* f) { return PEM_write_PrivateKey(f, key.get(), nullptr, nullptr, 0, nullptr, nullptr); });
+  write(key_file,
+        [&](FILE* f) { return PEM_write_PrivateKey(f, key.get(), nullptr, nullptr, 0, nullptr, nullptr); });
   write(cert_file, [&](FILE* f) { return PEM_write_X509(f, cert.get()); });
 }
 

@@ -36,7 +36,8 @@ int main(int argc, char** argv) {
   int k = 1, timeout_s = 10, retries = 2;
   bool as_json = false;
   std::string ca_cert;
-  rec->add_option("--server", server, "the server's URL (https:// for a server with --tls-cert)")->capture_default_str();
+  rec->add_option("--server", server, "the server's URL (https:// for a server with --tls-cert)")
+      ->capture_default_str();
   rec->add_option("--ca-cert", ca_cert,
                   "with an https:// --server: trust the certificates this PEM file holds (e.g. a self-signed "
                   "server certificate) instead of the system's certificate authorities")
@@ -54,8 +55,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   rec->add_option("--timeout", timeout_s, "seconds to wait for an answer")->capture_default_str();
   rec->add_option("--retries", retries, "retries after a failed connection or a 503")->capture_default_str();
-  rec->add_flag("--json-lines", as_json,
-                "one JSON object per image on stdout, a line each (the server's answer plus the client's timings)");
+  rec->add_flag(
+      "--json-lines", as_json,
+      "one JSON object per image on stdout, a line each (the server's answer plus the client's timings)");
   CLI::App* sim = app.add_subcommand(
       "simulate",
       "a simulated AR session with known truth: physical-size error and per-phase pose errors "
@@ -134,8 +136,8 @@ int main(int argc, char** argv) {
       double round_trip = 0;
       for (int attempt = 0; attempt <= retries; ++attempt) {
         const auto t0 = std::chrono::steady_clock::now();
-        res = c.Post("/v1/recognize?k=" + std::to_string(k) + (objects == "1" ? "" : "&objects=" + objects), body,
-                     "image/jpeg");
+        res = c.Post("/v1/recognize?k=" + std::to_string(k) + (objects == "1" ? "" : "&objects=" + objects),
+                     body, "image/jpeg");
         round_trip = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
         if (res && res->status != 503) break;
         const int wait = res ? std::max(1, std::atoi(res->get_header_value("Retry-After").c_str())) : 1;
@@ -147,7 +149,8 @@ int main(int argc, char** argv) {
                 ? "its TLS certificate is not trusted; for a self-signed one give --ca-cert FILE"
             : res.error() == httplib::Error::SSLConnection ? "no TLS handshake: is it an https:// server?"
                                                            : httplib::to_string(res.error());
-        std::fprintf(stderr, "jaguar-client: %s: no answer from %s (%s)\n", path.c_str(), server.c_str(), why.c_str());
+        std::fprintf(stderr, "jaguar-client: %s: no answer from %s (%s)\n", path.c_str(), server.c_str(),
+                     why.c_str());
         ++failures;
         continue;
       }
@@ -181,7 +184,8 @@ int main(int argc, char** argv) {
         if (j.contains("objects"))
           for (size_t o = 1; o < j["objects"].size(); ++o)
             std::printf("  and %s (%s), %d inliers\n", j["objects"][o]["id"].get<std::string>().c_str(),
-                        j["objects"][o]["name"].get<std::string>().c_str(), j["objects"][o]["inliers"].get<int>());
+                        j["objects"][o]["name"].get<std::string>().c_str(),
+                        j["objects"][o]["inliers"].get<int>());
       }
       std::printf("  client: %dx%d JPEG %zu bytes (quality %d), preprocess %.1f ms, round trip %.1f ms\n",
                   p.size.width, p.size.height, p.jpeg.size(), p.quality, p.ms, round_trip);

@@ -2,10 +2,10 @@
 // (RecognizeOptions::objects = all) on frames composed from reference images: two to six
 // references per frame, half of the frames with neighbours overlapping, on a background photo.
 #include <CLI/CLI.hpp>
-#include <chrono>
-#include <cmath>
 #include <algorithm>
 #include <cctype>
+#include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -67,7 +67,8 @@ int main(int argc, char** argv) {
   CLI::App app{
       "jaguar-eval-objects: recall and precision per object of recognising every object in a frame (the "
       "server's ?objects=all) on frames composed from an index's reference images: --min-objects to "
-      "--max-objects references per frame, each tilted and rotated in its own cell of the frame, every second "
+      "--max-objects references per frame, each tilted and rotated in its own cell of the frame, every "
+      "second "
       "frame with neighbours overlapping, on a background photo, in frames of --resolution, with a camera's "
       "exposure, defocus, noise and JPEG"};
   app.set_version_flag("--version", "jaguar-eval-objects " JAGUAR_VERSION);
@@ -76,13 +77,18 @@ int main(int argc, char** argv) {
   int frames = 100, min_objects = 2, max_objects = 6;
   uint64_t seed = 1;
   bool allow_other = false;
-  app.add_option("--index", index_path, "index file (jaguar-index build)")->required()->check(CLI::ExistingFile);
-  app.add_option("--references", references,
-                 "the index's reference images: folders or CSVs as jaguar-index build took them (ids must match)")
+  app.add_option("--index", index_path, "index file (jaguar-index build)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  app.add_option(
+         "--references", references,
+         "the index's reference images: folders or CSVs as jaguar-index build took them (ids must match)")
       ->required();
   app.add_option("--backgrounds", backgrounds,
                  "folders of photos for the frames' backgrounds (keep them out of the index); default: grey");
-  app.add_option("--frames", frames, "frames to compose")->capture_default_str()->check(CLI::Range(1, 100000));
+  app.add_option("--frames", frames, "frames to compose")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
   app.add_option("--min-objects", min_objects, "fewest references in a frame")
       ->capture_default_str()
       ->check(CLI::Range(1, RecognizeOptions::kMaxObjects));
@@ -91,19 +97,24 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, RecognizeOptions::kMaxObjects));
   app.add_option("--resolution", resolution, "the frames' pixel count, WIDTHxHEIGHT (portrait, as a phone's)")
       ->capture_default_str();
-  app.add_option("--backend", backend, "cpu or vulkan")->capture_default_str()->check(CLI::IsMember({"cpu", "vulkan"}));
-  app.add_flag("--allow-other-extractor", allow_other, "accept the other SIFT implementation than the index's");
+  app.add_option("--backend", backend, "cpu or vulkan")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"cpu", "vulkan"}));
+  app.add_flag("--allow-other-extractor", allow_other,
+               "accept the other SIFT implementation than the index's");
   app.add_option("--seed", seed, "seed of the frames")->capture_default_str();
   app.add_option("--json", json_path, "also write the table as JSON to this file");
   double min_recall = 0, min_precision = 0;
   app.add_option("--min-recall", min_recall, "exit 1 when the recall over all frames is below this (0..1)")
       ->check(CLI::Range(0.0, 1.0));
-  app.add_option("--min-precision", min_precision, "exit 1 when the precision over all frames is below this (0..1)")
+  app.add_option("--min-precision", min_precision,
+                 "exit 1 when the precision over all frames is below this (0..1)")
       ->check(CLI::Range(0.0, 1.0));
   std::string per_frame_path;
-  app.add_option("--per-frame", per_frame_path,
-                 "write a CSV line per frame: frame, objects, overlapping, the references in it, those found, "
-                 "the wrong answers (ids separated by spaces)");
+  app.add_option(
+      "--per-frame", per_frame_path,
+      "write a CSV line per frame: frame, objects, overlapping, the references in it, those found, "
+      "the wrong answers (ids separated by spaces)");
   std::string preview_path;
   app.add_option("--preview", preview_path,
                  "write the first four frames side by side as a PNG, each reported object outlined (green: "
@@ -119,22 +130,27 @@ int main(int argc, char** argv) {
       for (ImageSource& s : listImages(r))
         if (index.find(s.id) >= 0) pool.push_back(std::move(s));
     if (int(pool.size()) < max_objects)
-      throw std::invalid_argument(std::to_string(pool.size()) + " of the --references images are in " + index_path +
-                                  " (ids must match); --max-objects needs at least " + std::to_string(max_objects));
+      throw std::invalid_argument(std::to_string(pool.size()) + " of the --references images are in " +
+                                  index_path + " (ids must match); --max-objects needs at least " +
+                                  std::to_string(max_objects));
     std::vector<std::string> background_files;
     for (const std::string& b : backgrounds) {  // any image files: their names need not be unique ids
       if (!std::filesystem::is_directory(b)) throw std::invalid_argument("--backgrounds: no folder " + b);
       for (const auto& e : std::filesystem::recursive_directory_iterator(b)) {
         std::string ext = e.path().extension().string();
-        std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
-        if (e.is_regular_file() && (ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".ppm" || ext == ".webp"))
+        std::transform(ext.begin(), ext.end(), ext.begin(),
+                       [](unsigned char c) { return char(std::tolower(c)); });
+        if (e.is_regular_file() &&
+            (ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".ppm" || ext == ".webp"))
           background_files.push_back(e.path().string());
       }
     }
-    std::sort(background_files.begin(), background_files.end());  // the same frames whatever the listing order
+    std::sort(background_files.begin(),
+              background_files.end());  // the same frames whatever the listing order
     std::unique_ptr<Context> context;
     if (backend == "vulkan") context = std::make_unique<Context>();
-    Recognizer recognizer(index, context.get(), allow_other ? ExtractorPolicy::AllowOther : ExtractorPolicy::RequireSame);
+    Recognizer recognizer(index, context.get(),
+                          allow_other ? ExtractorPolicy::AllowOther : ExtractorPolicy::RequireSame);
     std::printf("jaguar-eval-objects: %d frames at %s, %d to %d of %zu references each, backend %s\n", frames,
                 res.name().c_str(), min_objects, max_objects, pool.size(),
                 context ? tools::describe(context->device()).c_str() : "cpu");
@@ -199,19 +215,22 @@ int main(int argc, char** argv) {
       }
       const auto t0 = std::chrono::steady_clock::now();
       const Recognition r = recognizer.recognize(frame, all);
-      const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      const double ms =
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       std::vector<Recognition::Match> reported;
       if (r.match) reported.push_back(*r.match);
       reported.insert(reported.end(), r.others.begin(), r.others.end());
       const std::vector<bool> right = judge(truth, reported);
       const int correct = int(std::count(right.begin(), right.end(), true));
       if (per_frame.is_open()) {
-        const auto ids = [](std::string& list, const std::string& id) { list += (list.empty() ? "" : " ") + id; };
+        const auto ids = [](std::string& list, const std::string& id) {
+          list += (list.empty() ? "" : " ") + id;
+        };
         std::string in, found, wrong;
         for (const Placed& p : truth) ids(in, p.id);
         for (size_t i = 0; i < reported.size(); ++i) ids(right[i] ? found : wrong, reported[i].id);
-        per_frame << f << "," << n << "," << (compose.overlap > 0) << "," << in << "," << found << "," << wrong
-                  << "\n";
+        per_frame << f << "," << n << "," << (compose.overlap > 0) << "," << in << "," << found << ","
+                  << wrong << "\n";
       }
       if (!preview_path.empty() && previews.size() < 4) {
         cv::Mat shown = frame.clone();
@@ -219,12 +238,14 @@ int main(int argc, char** argv) {
           std::vector<cv::Point> quad;
           for (const cv::Point2f& p : reported[i].corners)
             quad.emplace_back(int(std::lround(p.x)), int(std::lround(p.y)));
-          cv::polylines(shown, quad, true, right[i] ? cv::Scalar(0, 220, 0) : cv::Scalar(0, 0, 255), 2, cv::LINE_AA);
+          cv::polylines(shown, quad, true, right[i] ? cv::Scalar(0, 220, 0) : cv::Scalar(0, 0, 255), 2,
+                        cv::LINE_AA);
         }
         previews.push_back(shown);
       }
       for (const std::string& key :
-           {std::to_string(n) + " objects, " + (compose.overlap > 0 ? "overlapping" : "apart"), std::string("all")}) {
+           {std::to_string(n) + " objects, " + (compose.overlap > 0 ? "overlapping" : "apart"),
+            std::string("all")}) {
         Tally& t = tallies[key];
         ++t.frames;
         t.objects += n;
@@ -242,7 +263,8 @@ int main(int argc, char** argv) {
       table.push_back({key, std::to_string(t.frames), std::to_string(t.objects), std::to_string(t.correct),
                        std::to_string(t.reported - t.correct), tools::fixed(100 * t.recall(), 1) + "%",
                        tools::fixed(100 * t.precision(), 1) + "%",
-                       tools::fixed(100.0 * t.frames_complete / t.frames, 1) + "%", tools::fixed(t.ms / t.frames, 1)});
+                       tools::fixed(100.0 * t.frames_complete / t.frames, 1) + "%",
+                       tools::fixed(t.ms / t.frames, 1)});
       rows.push_back({{"group", key},
                       {"frames", t.frames},
                       {"objects", t.objects},

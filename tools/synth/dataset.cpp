@@ -200,7 +200,8 @@ void CoverMaterials::drawText(cv::Mat& image, const std::string& text, cv::Point
 
 FT_Face CoverMaterials::face(size_t font) const {
   const size_t f = font % fonts_.size();
-  if (!ft_->library && FT_Init_FreeType(&ft_->library) != 0) throw std::runtime_error("FreeType cannot start");
+  if (!ft_->library && FT_Init_FreeType(&ft_->library) != 0)
+    throw std::runtime_error("FreeType cannot start");
   FT_Face& face = ft_->loaded[f];
   if (!face && FT_New_Face(ft_->library, fonts_[f].c_str(), 0, &face) != 0) {
     ft_->loaded.erase(f);

@@ -442,13 +442,15 @@ ComposedFrame composeFrame(const std::vector<cv::Mat>& objects, const cv::Mat& b
       cols = c;
     }
   }
-  const double cw = double(options.size.width) / cols, ch = double(options.size.height) / ((n + cols - 1) / cols);
+  const double cw = double(options.size.width) / cols,
+               ch = double(options.size.height) / ((n + cols - 1) / cols);
   ComposedFrame out;
   out.image = background.empty() ? cv::Mat(options.size, CV_8UC3, cv::Scalar::all(128)) : cv::Mat();
   if (!background.empty()) cv::resize(background, out.image, options.size, 0, 0, cv::INTER_AREA);
   for (int i = 0; i < n; ++i) {
     const cv::Mat& o = objects[size_t(i)];
-    if (o.empty() || o.type() != CV_8UC3) throw std::invalid_argument("composeFrame: objects must be CV_8UC3");
+    if (o.empty() || o.type() != CV_8UC3)
+      throw std::invalid_argument("composeFrame: objects must be CV_8UC3");
     const double cx = (i % cols + 0.5) * cw, cy = (i / cols + 0.5) * ch;
     // The object's size: 70-95% of the cell, grown by the overlap, aspect kept.
     const double fill = rng.uniform(0.7, 0.95) * (1 + options.overlap);
