@@ -35,9 +35,8 @@ class ProgressBar {
       if (done == total) std::fprintf(stderr, "\n");
     } else {
       const size_t tenths = total ? std::min<size_t>(10, done * 10 / total) : 10;
-      if (tenths > printed_tenths_ || (done == total && !printed_end_)) {
+      if (tenths > printed_tenths_) {  // the end is the tenth tenth
         printed_tenths_ = tenths;
-        printed_end_ = done == total;
         std::fprintf(stderr, "%s: %zu/%zu (%.1f %s/s, ETA %.0f s)\n", what_.c_str(), done, total, rate,
                      unit_.c_str(), eta);
       }
@@ -49,7 +48,6 @@ class ProgressBar {
   std::string what_, unit_;
   bool tty_;
   size_t printed_tenths_ = 0;  // plain lines: the tenths of the work reported so far
-  bool printed_end_ = false;
   std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
 };
 
