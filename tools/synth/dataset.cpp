@@ -104,35 +104,17 @@ struct CoverMaterials::Fonts {
 
 namespace {
 
-// The code points of UTF-8 text (a malformed byte stands for itself).
-std::vector<uint32_t> codePoints(const std::string& text) {
-  std::vector<uint32_t> out;
-  for (size_t i = 0; i < text.size();) {
-    const auto byte = uint8_t(text[i]);
-    const int extra = byte >= 0xF0 ? 3 : byte >= 0xE0 ? 2 : byte >= 0xC0 ? 1 : 0;
-    uint32_t c = extra ? byte & (0x3Fu >> extra) : byte;
-    bool ok = i + extra < text.size();
-    for (int k = 1; ok && k <= extra; ++k) {
-      const auto next = uint8_t(text[i + k]);
-      ok = (next & 0xC0) == 0x80;
-      c = (c << 6) | (next & 0x3F);
-    }
-    out.push_back(ok ? c : byte);
-    i += ok ? size_t(extra) + 1 : 1;
-  }
-  return out;
-}
-
-// Lays `text` out in `face` at `height` px (em), calling draw(glyph slot, pen x) for each glyph
-// rendered anti-aliased; returns the advance width in px. Kerning from the font's kern table.
+// Lays `text` (ASCII: a character a byte, as the pseudo-words are) out in `face` at `height` px
+// (em), calling draw(glyph slot, pen x) for each glyph rendered anti-aliased; returns the
+// advance width in px. Kerning from the font's kern table.
 template <class Draw>
 int layOut(FT_Face face, const std::string& text, int height, const Draw& draw) {
   if (FT_Set_Pixel_Sizes(face, 0, FT_UInt(std::max(1, height))) != 0)
     throw std::runtime_error("FreeType cannot set a font size of " + std::to_string(height) + " px");
   FT_Pos pen = 0;  // 26.6 fixed point
   FT_UInt previous = 0;
-  for (uint32_t c : codePoints(text)) {
-    const FT_UInt glyph = FT_Get_Char_Index(face, c);
+  for (const char c : text) {
+    const FT_UInt glyph = FT_Get_Char_Index(face, uint8_t(c));
     if (previous && glyph && FT_HAS_KERNING(face)) {
       FT_Vector kern{};
       if (FT_Get_Kerning(face, previous, glyph, FT_KERNING_DEFAULT, &kern) == 0) pen += kern.x;

@@ -27,8 +27,8 @@ class CoverMaterials {
   size_t fontCount() const { return fonts_.size(); }
   /// Photo i, decoded as BGR (its long side at most 640 px).
   cv::Mat photo(size_t i) const;
-  /// Draws `text` with font `font` (index into the font list) at `org` (baseline left), cap
-  /// height about `height` px; Hershey when there are no fonts.
+  /// Draws `text` (ASCII) with font `font` (index into the font list) at `org` (baseline left),
+  /// cap height about `height` px; Hershey when there are no fonts.
   void drawText(cv::Mat& image, const std::string& text, cv::Point org, int height, cv::Scalar colour,
                 size_t font) const;
   /// Width in px of `text` drawn so.
