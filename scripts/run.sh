@@ -30,7 +30,10 @@ for ((i = 0; i < ${#args[@]}; i++)); do
   esac
 done
 
-./build/host/jaguar-server --index "$demo/demo.jgi" --token-file "$token" --demo-image "$demo/query.jpg" "$@" &
+# --allow-other-extractor: the demo index serves either backend (--backend cpu or vulkan), the
+# two SIFTs' descriptors being interchangeable.
+./build/host/jaguar-server --index "$demo/demo.jgi" --token-file "$token" --demo-image "$demo/query.jpg" \
+  --allow-other-extractor "$@" &
 server=$!
 trap 'kill -TERM "$server" 2>/dev/null; wait "$server"; exit' INT TERM
 # Ready: GET /readyz answers 200 once every kernel is made (the first start compiles them, a
