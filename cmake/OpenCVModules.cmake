@@ -1,6 +1,6 @@
 # OpenCV from Debian's per-module packages (libopencv-core-dev, -imgproc-dev, ...), which ship
 # headers and libraries but no CMake package (OpenCVConfig.cmake comes only with libopencv-dev,
-# whose dependencies add some 340 MB of modules Jaguar does not use). Also finds a full OpenCV.
+# which pulls every module, docs/performance.md "Install size"). Also finds a full OpenCV.
 # jaguar_find_opencv(MODULES...) sets OpenCV_INCLUDE_DIRS and OpenCV_LIBS (imported targets
 # Jaguar::opencv_<module>), or stops naming the Debian package that is missing.
 function(jaguar_find_opencv)

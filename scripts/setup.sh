@@ -14,7 +14,7 @@ PACKAGES=(
   # SPIR-V reflection: each kernel's description checked against its shader
   libspirv-cross-c-shared-dev
   # CPU pipeline (oracle and "cloud CPU" baseline): only the OpenCV modules used, not
-  # libopencv-dev (which pulls every module, some 340 MB more)
+  # libopencv-dev, which pulls every module (docs/performance.md, "Install size")
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev libopencv-features2d-dev
   libopencv-calib3d-dev libeigen3-dev libflann-dev
   # jaguar-synth: TrueType titles on generated covers (FreeType) and the fonts
