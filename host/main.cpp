@@ -96,6 +96,11 @@ int main(int argc, char** argv) {
                  "refuse adds whose image rates below this, 0-100 (jaguar-index rate; 0: accept every image)")
       ->capture_default_str()
       ->check(CLI::Range(0, 100));
+  app.add_option("--watch-index", o.watch_index_s,
+                 "seconds between checks whether another file replaced the index (jaguar-index add, the "
+                 "writer of replicas); a new file is mapped again, as on SIGHUP. 0: only on SIGHUP")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--tls-cert", o.tls_cert_file,
                  "serve HTTPS with this PEM certificate chain (the server's certificate first; e.g. Let's "
                  "Encrypt's fullchain.pem); needs --tls-key. SIGHUP reads both again (renewals)")

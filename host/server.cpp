@@ -43,6 +43,7 @@ void ServerOptions::check() const {
   if (shutdown_grace_s < 0) throw std::invalid_argument("shutdown_grace_s must be >= 0");
   if (queue_timeout_s < 1) throw std::invalid_argument("queue_timeout_s must be at least 1");
   if (min_rating < 0 || min_rating > 100) throw std::invalid_argument("--min-rating must lie in 0..100");
+  if (!(watch_index_s >= 0)) throw std::invalid_argument("--watch-index must be >= 0 (seconds; 0: off)");
   if (tls_cert_file.empty() != tls_key_file.empty())
     throw std::invalid_argument("--tls-cert and --tls-key go together: give both (HTTPS) or neither (HTTP)");
 }
@@ -421,6 +422,7 @@ void RecognitionServer::start() {
   port_ = http_->listen(options_.host, options_.port, kListenBacklog);
   http_->start();
   started_ = Clock::now();
+  if (options_.watch_index_s > 0) watch_thread_ = std::thread([this] { watchIndex(); });
   if (!options_.warm_up) {
     ready_ = true;
     return;
@@ -495,6 +497,22 @@ double RecognitionServer::warmUpSeconds() const {
   return warm_seconds_;
 }
 
+void RecognitionServer::watchIndex() {
+  const auto interval = std::chrono::duration<double>(options_.watch_index_s);
+  std::unique_lock lock(ready_mutex_);
+  while (!ready_changed_.wait_for(lock, interval, [this] { return stopping_.load(); })) {
+    lock.unlock();
+    try {
+      reloadIfChanged();
+    } catch (const std::exception& e) {
+      log::write(log::Level::Error, "reload_failed",
+                 std::string("the index file changed but cannot be served; serving it as before: ") + e.what(),
+                 {{"reason", e.what()}});
+    }
+    lock.lock();
+  }
+}
+
 void RecognitionServer::stop() {
   if (!http_) return;
   {
@@ -503,6 +521,7 @@ void RecognitionServer::stop() {
   }
   ready_changed_.notify_all();
   if (warm_thread_.joinable()) warm_thread_.join();  // the warm-up ends at its next step
+  if (watch_thread_.joinable()) watch_thread_.join();
   // Stops accepting; requests in flight get the grace period, then connections close.
   http_->stop(std::chrono::seconds(options_.shutdown_grace_s));
 }

@@ -8,6 +8,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -72,6 +73,10 @@ struct ServerOptions {
   /// recognitions can use (Recognizer::warmUp), so that no frame size stalls a request; until
   /// then recognitions and updates answer 503. Off: ready at once, kernels made on first use.
   bool warm_up = true;
+  /// Seconds between checks whether another file replaced the index (jaguar-index add, a
+  /// writer replica's update, a copy); a changed file is mapped again as reload() does, so
+  /// replicas follow one writer without a signal. 0: only on reload() (SIGHUP).
+  double watch_index_s = 2;
   void check() const;
 };
 
@@ -99,6 +104,9 @@ class RecognitionServer {
   /// writer replica). Requests in flight finish on the old mapping. Throws (the old index
   /// stays) when the file cannot be opened.
   void reload();
+  /// reload() when the file at the index's path is no longer the one mapped (FileStamp), and
+  /// not the one a failed reload already reported; true when it reloaded. Throws as reload().
+  bool reloadIfChanged();
   /// Reads the TLS certificate and key again (a renewed pair) for the connections opened from
   /// now on; throws (the old pair stays) when they cannot be used. No-op without TLS.
   void reloadTls();
@@ -181,6 +189,10 @@ class RecognitionServer {
 
   // Readiness: the warm-up's thread, its progress (steps done of total), its failure.
   std::thread warm_thread_;
+  std::thread watch_thread_;  // ServerOptions::watch_index_s
+  void watchIndex();
+  void reloadLocked();  // reload() with update_mutex_ held
+  std::optional<FileStamp> failed_stamp_;  // the file a reload last failed on (under update_mutex_)
   std::atomic<bool> ready_{false}, stopping_{false};
   std::atomic<int> warm_done_{0}, warm_total_{0};
   std::chrono::steady_clock::time_point started_;

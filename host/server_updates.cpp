@@ -27,14 +27,37 @@ void RecognitionServer::publish(const IndexContents& contents) {
 
 void RecognitionServer::reload() {
   std::lock_guard update(update_mutex_);  // not beside an update of this server's own
-  auto fresh = std::make_shared<const IndexFile>(IndexFile::open(index()->path()));
+  reloadLocked();
+}
+
+void RecognitionServer::reloadLocked() {
+  const std::string path = index()->path();
+  const std::optional<FileStamp> seen = fileStamp(path);
+  std::shared_ptr<const IndexFile> fresh;
+  try {
+    fresh = std::make_shared<const IndexFile>(IndexFile::open(path));
+  } catch (...) {
+    failed_stamp_ = seen;
+    throw;
+  }
+  failed_stamp_.reset();
   const size_t n = fresh->size();
   {
     std::lock_guard lock(mutex_);
     current_ = std::move(fresh);
   }
-  log::write(log::Level::Info, "reloaded",
-             "reloaded " + index()->path() + ": " + std::to_string(n) + " references", {{"references", n}});
+  log::write(log::Level::Info, "reloaded", "reloaded " + path + ": " + std::to_string(n) + " references",
+             {{"references", n}});
+}
+
+bool RecognitionServer::reloadIfChanged() {
+  std::lock_guard update(update_mutex_);
+  const std::shared_ptr<const IndexFile> now = index();
+  const std::optional<FileStamp> on_disk = fileStamp(now->path());
+  // Missing for a moment (being replaced), ours, or the broken file already reported.
+  if (!on_disk || *on_disk == now->stamp() || on_disk == failed_stamp_) return false;
+  reloadLocked();
+  return true;
 }
 
 namespace {

@@ -349,6 +349,19 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
 
 // --- reading -------------------------------------------------------------------------------
 
+namespace {
+FileStamp stampOf(const struct stat& st) {
+  return {uint64_t(st.st_dev), uint64_t(st.st_ino), uint64_t(st.st_size),
+          int64_t(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec};
+}
+}  // namespace
+
+std::optional<FileStamp> fileStamp(const std::string& path) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) return std::nullopt;
+  return stampOf(st);
+}
+
 struct IndexFile::Mapping {
   const uint8_t* data = nullptr;
   uint64_t size = 0;
@@ -367,6 +380,7 @@ IndexFile IndexFile::open(const std::string& path, bool verify_checksums, bool v
     ::close(fd);
     throw std::runtime_error(sysError("cannot stat " + path));
   }
+  f.stamp_ = stampOf(st);
   auto map = std::make_shared<Mapping>();
   map->size = uint64_t(st.st_size);
   if (map->size < kHeaderBytes) {

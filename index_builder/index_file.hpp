@@ -22,6 +22,7 @@
 #include <cstdint>
 #include <memory>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <span>
 #include <string>
 #include <unordered_map>
@@ -77,6 +78,17 @@ void writeIndex(const std::string& path, const IndexContents& contents,
 /// A 64-bit checksum of bytes (8 at a time; not cryptographic: it catches corruption).
 uint64_t checksum64(std::span<const uint8_t> bytes);
 
+/// Which file a path names, and which version of it: a rewrite (writeIndex renames a new file
+/// over the path) changes the inode, an in-place change the size or modification time.
+struct FileStamp {
+  uint64_t device = 0, inode = 0, size = 0;
+  int64_t modified_ns = 0;
+  bool operator==(const FileStamp&) const = default;
+};
+/// The stamp of the file at `path` now; nullopt when it cannot be stat'ed (being replaced,
+/// removed).
+std::optional<FileStamp> fileStamp(const std::string& path);
+
 /// A read-only, memory-mapped index. Views (vectors, keypoints, descriptors) borrow the mapping
 /// and stay valid while any copy of this IndexFile lives.
 class IndexFile : public ReferenceDatabase {
@@ -93,6 +105,9 @@ class IndexFile : public ReferenceDatabase {
   void verify() const;
 
   const std::string& path() const { return path_; }
+  /// The stamp of the file this mapping was opened from (fileStamp() of path() differs once
+  /// another file has replaced it).
+  const FileStamp& stamp() const { return stamp_; }
   uint32_t formatVersion() const;
   uint64_t fileSize() const;
   const std::vector<SectionInfo>& sections() const { return sections_; }
@@ -135,6 +150,7 @@ class IndexFile : public ReferenceDatabase {
 
   std::shared_ptr<const Mapping> map_;
   std::string path_;
+  FileStamp stamp_;
   std::vector<SectionInfo> sections_;
   EncodingModel model_;
   std::vector<ReferenceInfo> references_;

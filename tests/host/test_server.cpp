@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <fstream>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -14,6 +15,7 @@
 #include <thread>
 
 #include "host/server.hpp"
+#include "index_builder/builder.hpp"
 #include "tests/support/generated_index.hpp"
 #include "tests/support/openapi_check.hpp"
 #include "tests/support/raw_connection.hpp"
@@ -883,6 +885,35 @@ TEST_F(ServerUpdateTest, ASecondWriterOfTheIndexIsRefused) {
   server->stop();
   server.reset();
   EXPECT_TRUE(IndexLock::acquire(copy.string(), "jaguar-index").held());
+}
+
+// A replica follows the file another process writes: reloadIfChanged() maps a replaced file
+// once; a broken replacement is reported once while the old file is served; its repair is mapped.
+TEST_F(ServerUpdateTest, AReplicaMapsAReplacedFileOnceAndServesOnThroughABrokenOne) {
+  ServerOptions o;
+  o.watch_index_s = 0;  // checked by hand here
+  start(o);
+  EXPECT_FALSE(server->reloadIfChanged()) << "nothing changed";
+  IndexContents fewer = served->load();
+  const std::string gone = served->reference(0).id;
+  removeReferences(fewer, {gone});
+  writeIndex(copy.string(), fewer);  // as another process would: a new file renamed over it
+  EXPECT_TRUE(server->reloadIfChanged());
+  EXPECT_EQ(server->index()->size(), size_t(kCovers - 1));
+  EXPECT_LT(server->index()->find(gone), 0);
+  EXPECT_FALSE(server->reloadIfChanged()) << "mapped again without a change";
+
+  // Renamed over it, as the mapped file must not change in place.
+  const std::string good = copy.string() + ".good", broken = copy.string() + ".broken";
+  std::filesystem::copy_file(copy, good);
+  std::ofstream(broken, std::ios::binary) << "not an index";
+  std::filesystem::rename(broken, copy);
+  EXPECT_THROW(server->reloadIfChanged(), std::runtime_error);
+  EXPECT_FALSE(server->reloadIfChanged()) << "the same broken file reported twice";
+  EXPECT_EQ(server->index()->size(), size_t(kCovers - 1)) << "the old file is no longer served";
+  std::filesystem::rename(good, copy);
+  EXPECT_TRUE(server->reloadIfChanged());
+  EXPECT_EQ(server->index()->size(), size_t(kCovers - 1));
 }
 
 // The server's answers, as they come, against its OpenAPI document (GET /openapi.json, kept in
