@@ -101,6 +101,9 @@ RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Con
         const std::string kind = res.header("X-Error-Kind");
         metrics_.countRequest(req.path, res.status, kind);
         if (!options_.log_requests) return;
+        // A balancer's health checks (every second or so) would drown the log: the probes that
+        // answer 200 are counted in /metrics only.
+        if (res.status == 200 && req.method == "GET" && (req.path == "/healthz" || req.path == "/readyz")) return;
         const double ms = msSince(req.received);
         char took[32];
         std::snprintf(took, sizeof took, "%.1f", ms);

@@ -30,6 +30,8 @@ PACKAGES=(
   libgtest-dev googletest libvlfeat-dev clang libclang-rt-dev
   # the demo page's test in a real headless browser
   chromium
+  # replicas behind a load balancer (scripts/replicas.sh), and its test's HTTP requests
+  haproxy curl
 )
 
 SUDO=""

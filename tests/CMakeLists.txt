@@ -154,6 +154,12 @@ add_test(NAME tools.server_tls_needs_key COMMAND ${JAGUAR_EXPECT_FAILURE} "--tls
   $<TARGET_FILE:jaguar-server> --index ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi --backend cpu --port 0
   --tls-cert ${CMAKE_CURRENT_SOURCE_DIR}/host/tls.sh)
 set_tests_properties(tools.server_tls_needs_key PROPERTIES FIXTURES_REQUIRED demo_index)
+add_test(NAME tools.server_replicas COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/host/replicas.sh
+  ${PROJECT_SOURCE_DIR}/scripts/replicas.sh $<TARGET_FILE:jaguar-server> ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi
+  ${CMAKE_BINARY_DIR}/demo-data-test/query.jpg cover-01 ${CMAKE_BINARY_DIR}/demo-data-test/new-cover.png)
+set_tests_properties(tools.server_replicas PROPERTIES FIXTURES_REQUIRED demo_index)
+add_test(NAME tools.replicas_refuse_bad_options COMMAND ${JAGUAR_EXPECT_FAILURE} "--replicas must be 1..64, not 0"
+  bash ${PROJECT_SOURCE_DIR}/scripts/replicas.sh --index ${CMAKE_CURRENT_SOURCE_DIR}/CMakeLists.txt --replicas 0)
 add_test(NAME tools.server_reload COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/host/reload.sh
   $<TARGET_FILE:jaguar-server> $<TARGET_FILE:jaguar-index> ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi
   ${CMAKE_BINARY_DIR}/demo-data-test/new-cover.png)
