@@ -104,7 +104,7 @@ class RecognitionServer {
   /// writer replica). Requests in flight finish on the old mapping. Throws (the old index
   /// stays) when the file cannot be opened.
   void reload();
-  /// reload() when the file at the index's path is no longer the one mapped (FileStamp), and
+  /// reload() when the file at the index's path is no longer the one mapped (IndexStamp: the file or its journal changed), and
   /// not the one a failed reload already reported; true when it reloaded. Throws as reload().
   bool reloadIfChanged();
   /// Reads the TLS certificate and key again (a renewed pair) for the connections opened from
@@ -160,6 +160,8 @@ class RecognitionServer {
   void updateImage(const http::Request& req, http::Response& res);
   /// Writes `contents` over the index file and makes the new file current.
   void publish(const IndexContents& contents);
+  /// Makes the index file and its journal as they are now current (after an append).
+  void openAgain();
 
   Context* context_;
   ServerOptions options_;
@@ -192,7 +194,7 @@ class RecognitionServer {
   std::thread watch_thread_;  // ServerOptions::watch_index_s
   void watchIndex();
   void reloadLocked();  // reload() with update_mutex_ held
-  std::optional<FileStamp> failed_stamp_;  // the file a reload last failed on (under update_mutex_)
+  std::optional<IndexStamp> failed_stamp_;  // the file a reload last failed on (under update_mutex_)
   std::atomic<bool> ready_{false}, stopping_{false};
   std::atomic<int> warm_done_{0}, warm_total_{0};
   std::chrono::steady_clock::time_point started_;

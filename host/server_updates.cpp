@@ -25,6 +25,21 @@ void RecognitionServer::publish(const IndexContents& contents) {
   current_ = std::move(fresh);
 }
 
+void RecognitionServer::openAgain() {
+  const std::string path = index()->path();
+  auto fresh = std::make_shared<const IndexFile>(IndexFile::open(path, /*verify_checksums=*/false));
+  // A journal past a quarter of the file (and 64 MB) is folded in: reading it at every start
+  // and reload, and holding its references in memory, would cost more than the rewrite.
+  if (fresh->journalBytes() > std::max<uint64_t>(64u << 20, fresh->fileSize() / 4)) {
+    log::write(log::Level::Info, "compacting",
+               "folding " + std::to_string(fresh->journalReferences()) + " added references into " + path,
+               {{"references", fresh->journalReferences()}});
+    return publish(fresh->load(IndexFile::Descriptors::Borrowed));
+  }
+  std::lock_guard lock(mutex_);
+  current_ = std::move(fresh);
+}
+
 void RecognitionServer::reload() {
   std::lock_guard update(update_mutex_);  // not beside an update of this server's own
   reloadLocked();
@@ -32,7 +47,7 @@ void RecognitionServer::reload() {
 
 void RecognitionServer::reloadLocked() {
   const std::string path = index()->path();
-  const std::optional<FileStamp> seen = fileStamp(path);
+  const std::optional<IndexStamp> seen = indexStamp(path);
   std::shared_ptr<const IndexFile> fresh;
   try {
     fresh = std::make_shared<const IndexFile>(IndexFile::open(path));
@@ -53,7 +68,7 @@ void RecognitionServer::reloadLocked() {
 bool RecognitionServer::reloadIfChanged() {
   std::lock_guard update(update_mutex_);
   const std::shared_ptr<const IndexFile> now = index();
-  const std::optional<FileStamp> on_disk = fileStamp(now->path());
+  const std::optional<IndexStamp> on_disk = indexStamp(now->path());
   // Missing for a moment (being replaced), ours, or the broken file already reported.
   if (!on_disk || *on_disk == now->stamp() || on_disk == failed_stamp_) return false;
   reloadLocked();
@@ -248,10 +263,10 @@ void RecognitionServer::addImage(const http::Request& req, http::Response& res) 
   }
   if (!entries.empty()) {
     try {
-      IndexContents contents = base->load(IndexFile::Descriptors::Borrowed);
-      addReferences(contents, std::move(entries), pipeline->recognizer->encoder());
-      pipeline.reset();  // rewriting the file needs no pipeline
-      publish(contents);
+      // Appended to the index's journal and flushed: the add's own bytes, not the file's.
+      appendReferences(*base, std::move(entries), pipeline->recognizer->encoder());
+      pipeline.reset();
+      openAgain();
     } catch (const std::exception& e) {
       return updateFailed(res, e.what());
     }

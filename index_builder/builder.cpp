@@ -454,6 +454,20 @@ void addReferences(IndexContents& index, std::vector<ReferenceEntry> entries, Fi
   index.lsh = lsh.serialize();
 }
 
+void appendReferences(const IndexFile& index, std::vector<ReferenceEntry> entries, FisherEncoder& encoder) {
+  std::vector<std::string> existing;
+  for (size_t i = 0; i < index.size(); ++i) existing.push_back(index.reference(i).id);
+  std::vector<ImageSource> added;
+  for (const ReferenceEntry& e : entries) added.push_back({e.info.id, e.info.name, e.info.id});
+  requireUniqueIds(added, existing);
+  const RowMatrixF fisher = encodeReferences(encoder, entries);
+  if (index.vocabulary())
+    quantizeEntries(*index.vocabulary(), entries);
+  else
+    for (ReferenceEntry& e : entries) e.words.clear();
+  appendJournal(index, entries, fisher);
+}
+
 void checkMergeable(const IndexContents& index, const IndexContents& other, ExtractorPolicy policy,
                     const std::string& index_name, const std::string& other_name) {
   try {

@@ -126,6 +126,11 @@ IndexContents buildIndex(const std::vector<ImageSource>& sources, const IndexBui
 /// vocabulary itself is not retrained).
 void addReferences(IndexContents& index, std::vector<ReferenceEntry> entries, FisherEncoder& encoder);
 
+/// addReferences to the file instead of contents: `entries` encoded and quantised as there, then
+/// appended to the index's journal (appendJournal; the caller holds the IndexLock), in the time
+/// of their own bytes. IndexFile::open of the path serves them; the next rewrite folds them in.
+void appendReferences(const IndexFile& index, std::vector<ReferenceEntry> entries, FisherEncoder& encoder);
+
 /// jaguar-index merge: throws std::invalid_argument, naming both files, unless `other`'s
 /// references can join `index` by addReferences (their words are quantised again there): the
 /// same SIFT settings (and extractor, unless AllowOther) and the same tilted views.

@@ -10,10 +10,12 @@
 #include <cstring>
 #include <filesystem>
 #include <functional>
+#include <random>
 #include <stdexcept>
 #include <type_traits>
 
 #include "pipeline/byte_writer.hpp"
+#include "retrieval/lsh.hpp"
 
 namespace jaguar {
 namespace {
@@ -25,6 +27,10 @@ constexpr uint64_t kAlign = 64;
 constexpr uint64_t kTableEntryBytes = 32;  // name[8], offset, length, checksum
 const char* const kSectionNames[] = {"encoding", "refs", "fisher", "lsh", "keypts", "descs"};
 constexpr uint32_t kFlagSearchable = 1;
+constexpr char kJournalMagic[8] = {'J', 'A', 'G', 'U', 'A', 'R', 'A', 'D'};
+constexpr uint32_t kJournalVersion = 1;
+constexpr uint64_t kJournalHeaderBytes = 32;  // magic, version, 0, the file's table checksum, generation
+constexpr uint64_t kRecordHeaderBytes = 16;   // payload length, payload checksum
 
 static_assert(std::is_trivially_copyable_v<Keypoint> && sizeof(Keypoint) == 24,
               "keypoints are stored as their in-memory records");
@@ -32,6 +38,14 @@ static_assert(std::is_trivially_copyable_v<Keypoint> && sizeof(Keypoint) == 24,
 uint64_t alignUp(uint64_t v) { return (v + kAlign - 1) / kAlign * kAlign; }
 
 std::string sysError(const std::string& what) { return what + ": " + std::strerror(errno); }
+
+void syncDirectory(const std::filesystem::path& dir) {
+  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd >= 0) {
+    ::fsync(dfd);
+    ::close(dfd);
+  }
+}
 
 // --- byte building -------------------------------------------------------------------------
 
@@ -312,6 +326,10 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
     entries.put(p.checksum);
   }
   head.put(checksum64(entries.out));
+  // The generation: a journal names the file it extends by it (and the table checksum), so a
+  // rewrite of the same content still leaves the old journal behind.
+  std::random_device entropy;
+  head.put((uint64_t(entropy()) << 32) ^ uint64_t(entropy()) ^ uint64_t(::getpid()));
   head.out.resize(kHeaderBytes, 0);
 
   namespace fs = std::filesystem;
@@ -339,12 +357,11 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
     fs::remove(temp, ignored);
     throw;
   }
-  // Make the rename itself durable.
-  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dfd >= 0) {
-    ::fsync(dfd);
-    ::close(dfd);
-  }
+  syncDirectory(dir);  // the rename itself durable
+  // The new file holds what the journal held (every rewrite starts from IndexFile::load), and
+  // its generation is new: the journal is stale either way.
+  std::error_code ignored;
+  fs::remove(journalPath(path), ignored);
 }
 
 // --- reading -------------------------------------------------------------------------------
@@ -356,11 +373,24 @@ FileStamp stampOf(const struct stat& st) {
 }
 }  // namespace
 
-std::optional<FileStamp> fileStamp(const std::string& path) {
+std::optional<IndexStamp> indexStamp(const std::string& path) {
   struct stat st {};
   if (::stat(path.c_str(), &st) != 0) return std::nullopt;
-  return stampOf(st);
+  IndexStamp out{stampOf(st), std::nullopt};
+  if (::stat(journalPath(path).c_str(), &st) == 0) out.journal = stampOf(st);
+  return out;
 }
+
+std::string journalPath(const std::string& index_path) { return index_path + ".adds"; }
+
+struct IndexFile::Journal {
+  std::vector<std::vector<Keypoint>> keypoints;
+  std::vector<cv::Mat> descriptors;  // CV_8U
+  std::vector<std::vector<uint32_t>> words;
+  RowMatrixF fisher;              // every reference's: the file's rows, then the journal's
+  std::vector<uint8_t> lsh;       // the file's tables with the journal's rows appended
+  std::vector<uint8_t> inverted;  // over every reference's words
+};
 
 struct IndexFile::Mapping {
   const uint8_t* data = nullptr;
@@ -380,7 +410,7 @@ IndexFile IndexFile::open(const std::string& path, bool verify_checksums, bool v
     ::close(fd);
     throw std::runtime_error(sysError("cannot stat " + path));
   }
-  f.stamp_ = stampOf(st);
+  f.stamp_.file = stampOf(st);
   auto map = std::make_shared<Mapping>();
   map->size = uint64_t(st.st_size);
   if (map->size < kHeaderBytes) {
@@ -404,6 +434,8 @@ IndexFile IndexFile::open(const std::string& path, bool verify_checksums, bool v
               std::to_string(kFormatVersion) + " (rebuild the index with this jaguar-index)");
   const auto count = head.get<uint32_t>();
   const auto table_sum = head.get<uint64_t>();
+  f.table_checksum_ = table_sum;
+  f.generation_ = head.get<uint64_t>();  // 0 in files written before generations
   if (count < 1 || count > 64) head.fail(std::to_string(count) + " sections is not plausible");
   if (kHeaderBytes + count * kTableEntryBytes > map->size) head.fail("the section table is truncated");
   const auto table_bytes = all.subspan(kHeaderBytes, count * kTableEntryBytes);
@@ -489,7 +521,199 @@ IndexFile IndexFile::open(const std::string& path, bool verify_checksums, bool v
                                "-word vocabulary; the index has " + std::to_string(n) + " and " +
                                std::to_string(f.vocabulary_->words()));
   }
+  f.base_references_ = f.references_.size();
+  f.readJournal();
   return f;
+}
+
+void IndexFile::readJournal() {
+  const std::string path = journalPath(path_);
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) {
+    if (errno == ENOENT) return;
+    throw std::runtime_error(sysError("cannot open the journal " + path));
+  }
+  struct stat st {};
+  std::vector<uint8_t> bytes;
+  bool read_ok = ::fstat(fd, &st) == 0;
+  if (read_ok) {
+    stamp_.journal = stampOf(st);
+    bytes.resize(size_t(st.st_size));
+    for (size_t at = 0; read_ok && at < bytes.size();) {
+      const ssize_t got = ::pread(fd, bytes.data() + at, bytes.size() - at, off_t(at));
+      read_ok = got > 0;
+      at += got > 0 ? size_t(got) : 0;
+    }
+  }
+  ::close(fd);
+  if (!read_ok) throw std::runtime_error(sysError("cannot read the journal " + path));
+  // A header cut short is a first append that never finished: it added nothing.
+  if (bytes.size() < kJournalHeaderBytes) return;
+  Parser head(std::span<const uint8_t>(bytes).first(kJournalHeaderBytes), path + ", header");
+  for (char ch : kJournalMagic)
+    if (head.get<char>() != ch) head.fail("not a Jaguar index journal");
+  if (head.get<uint32_t>() != kJournalVersion) head.fail("a journal of another version");
+  head.get<uint32_t>();
+  const auto table = head.get<uint64_t>(), generation = head.get<uint64_t>();
+  if (table != table_checksum_ || generation != generation_) return;  // an older file's: stale
+
+  auto j = std::make_shared<Journal>();
+  const int dims = model_.fisherDims();
+  std::vector<float> fisher_rows;
+  uint64_t at = kJournalHeaderBytes;
+  for (int record = 1; bytes.size() - at >= kRecordHeaderBytes; ++record) {
+    Parser frame(std::span<const uint8_t>(bytes).subspan(at, kRecordHeaderBytes), path);
+    const auto length = frame.get<uint64_t>(), sum = frame.get<uint64_t>();
+    if (length > bytes.size() - at - kRecordHeaderBytes) break;  // an append cut short: never acknowledged
+    const auto payload = std::span<const uint8_t>(bytes).subspan(at + kRecordHeaderBytes, length);
+    const bool last = at + kRecordHeaderBytes + length == bytes.size();
+    if (checksum64(payload) != sum) {
+      if (last) break;  // the last append, torn
+      throw std::runtime_error(path + ", record " + std::to_string(record) + ": corrupted (checksum mismatch)");
+    }
+    Parser p(payload, path + ", record " + std::to_string(record));
+    ReferenceInfo r;
+    r.id = p.getString();
+    r.name = p.getString();
+    r.metadata = p.getString();
+    r.width = p.get<int32_t>();
+    r.height = p.get<int32_t>();
+    r.searchable = (p.get<uint32_t>() & kFlagSearchable) != 0;
+    const auto n = p.get<uint64_t>();
+    p.need(n * (sizeof(Keypoint) + 128));
+    std::vector<Keypoint> keypoints(n);
+    std::memcpy(keypoints.data(), payload.data() + p.at, n * sizeof(Keypoint));
+    p.at += n * sizeof(Keypoint);
+    cv::Mat descriptors = cv::Mat(int(n), 128, CV_8U, const_cast<uint8_t*>(payload.data() + p.at)).clone();
+    p.at += n * 128;
+    const auto word_count = p.get<uint64_t>();
+    if (word_count != 0 && word_count != n) p.fail("words for some keypoints only");
+    if (vocabulary_ && r.searchable && word_count == 0) p.fail("no words, and the index has a vocabulary");
+    p.need(word_count * sizeof(uint32_t));
+    std::vector<uint32_t> words(word_count);
+    std::memcpy(words.data(), payload.data() + p.at, word_count * sizeof(uint32_t));
+    p.at += word_count * sizeof(uint32_t);
+    if (p.get<uint32_t>() != uint32_t(dims)) p.fail("a Fisher vector of another size");
+    p.need(uint64_t(dims) * sizeof(float));
+    const float* v = reinterpret_cast<const float*>(payload.data() + p.at);
+    p.at += uint64_t(dims) * sizeof(float);
+    if (p.at != payload.size()) p.fail("unexpected trailing bytes");
+    if (!rows_.emplace(r.id, references_.size()).second)
+      p.fail("adds reference " + r.id + ", which the index holds already");
+    fisher_rows.insert(fisher_rows.end(), v, v + dims);
+    references_.push_back(std::move(r));
+    j->keypoints.push_back(std::move(keypoints));
+    j->descriptors.push_back(std::move(descriptors));
+    j->words.push_back(std::move(words));
+    at += kRecordHeaderBytes + length;
+  }
+  journal_bytes_ = at;
+  if (references_.size() == base_references_) return;
+
+  // The sections over every reference, rebuilt in memory with the journal's rows.
+  const int64_t base = int64_t(base_references_), total = int64_t(references_.size());
+  j->fisher.resize(total, dims);
+  if (base > 0)
+    j->fisher.topRows(base) = Eigen::Map<const RowMatrixF>(
+        reinterpret_cast<const float*>(section("fisher").data()), base, dims);
+  j->fisher.bottomRows(total - base) =
+      Eigen::Map<const RowMatrixF>(fisher_rows.data(), total - base, dims);
+  LshIndex lsh = LshIndex::borrow(section("lsh"), {j->fisher.data(), base, dims});
+  lsh.append({j->fisher.data(), total, dims});
+  j->lsh = lsh.serialize();
+  journal_ = j;
+  if (vocabulary_) {
+    std::vector<std::span<const uint32_t>> rows;
+    for (size_t i = 0; i < references_.size(); ++i)
+      rows.push_back(references_[i].searchable ? words(i) : std::span<const uint32_t>{});
+    try {
+      j->inverted = InvertedFile::build(vocabulary_->words(), rows);
+    } catch (const std::exception& e) {
+      throw std::runtime_error(path + ": " + e.what());
+    }
+    inverted_ = std::make_shared<const InvertedFile>(InvertedFile::borrow(j->inverted));
+  }
+}
+
+void appendJournal(const IndexFile& index, const std::vector<ReferenceEntry>& entries, const RowMatrixF& fisher) {
+  const std::string path = journalPath(index.path());
+  const std::optional<IndexStamp> now = indexStamp(index.path());
+  if (!now || !(*now == index.stamp()))
+    throw std::runtime_error(index.path() + " changed since it was opened; open it again before adding");
+  const int dims = index.model().fisherDims();
+  if (size_t(fisher.rows()) != entries.size() || (fisher.rows() > 0 && fisher.cols() != dims))
+    throw std::invalid_argument("appendJournal: " + std::to_string(fisher.rows()) + " Fisher vectors for " +
+                                std::to_string(entries.size()) + " references");
+  ByteWriter records;
+  std::vector<std::string> ids;
+  for (size_t i = 0; i < entries.size(); ++i) {
+    const ReferenceEntry& e = entries[i];
+    if (index.find(e.info.id) >= 0 || std::find(ids.begin(), ids.end(), e.info.id) != ids.end())
+      throw std::invalid_argument("appendJournal: duplicate reference id \"" + e.info.id + "\"");
+    ids.push_back(e.info.id);
+    if (e.info.metadata.size() > kMaxMetadataBytes)
+      throw std::invalid_argument("reference " + e.info.id + ": metadata over " +
+                                  std::to_string(kMaxMetadataBytes) + " bytes");
+    if (index.vocabulary() && e.info.searchable && e.words.size() != e.keypoints.size())
+      throw std::invalid_argument("reference " + e.info.id + ": " + std::to_string(e.words.size()) +
+                                  " words for " + std::to_string(e.keypoints.size()) + " keypoints");
+    const cv::Mat descs = descriptorBytes(e);
+    ByteWriter r;
+    r.putString(e.info.id);
+    r.putString(e.info.name);
+    r.putString(e.info.metadata);
+    r.put(int32_t(e.info.width));
+    r.put(int32_t(e.info.height));
+    r.put(uint32_t(e.info.searchable ? kFlagSearchable : 0));
+    r.put(uint64_t(e.keypoints.size()));
+    r.putArray(e.keypoints.data(), e.keypoints.size());
+    r.putArray(descs.data, descs.total());
+    const bool words = index.vocabulary() && e.words.size() == e.keypoints.size() && !e.keypoints.empty();
+    r.put(uint64_t(words ? e.words.size() : 0));
+    if (words) r.putArray(e.words.data(), e.words.size());
+    r.put(uint32_t(dims));
+    r.putArray(fisher.row(Eigen::Index(i)).data(), size_t(dims));
+    records.put(uint64_t(r.out.size()));
+    records.put(checksum64(r.out));
+    records.putArray(r.out.data(), r.out.size());
+  }
+
+  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0) throw std::runtime_error(sysError("cannot open the journal " + path));
+  auto fail = [&](const std::string& what) {
+    const std::string message = sysError(what + " " + path);
+    ::close(fd);
+    throw std::runtime_error(message);
+  };
+  auto writeAt = [&](const std::vector<uint8_t>& bytes, uint64_t at) {
+    for (size_t done = 0; done < bytes.size();) {
+      const ssize_t n = ::pwrite(fd, bytes.data() + done, bytes.size() - done, off_t(at + done));
+      if (n <= 0) fail("cannot write the journal");
+      done += size_t(n);
+    }
+  };
+  uint64_t at = index.journalBytes();
+  if (at == 0) {
+    // None of this file's yet (none, a stale one, a torn first header): a new header, on disk
+    // before any record.
+    ByteWriter head;
+    for (char ch : kJournalMagic) head.put(ch);
+    head.put(kJournalVersion);
+    head.put(uint32_t(0));
+    head.put(index.table_checksum_);
+    head.put(index.generation_);
+    if (::ftruncate(fd, 0) != 0) fail("cannot truncate the journal");
+    writeAt(head.out, 0);
+    if (::fsync(fd) != 0) fail("cannot flush the journal");
+    const std::filesystem::path p(path);
+    syncDirectory(p.has_parent_path() ? p.parent_path() : std::filesystem::path("."));
+    at = kJournalHeaderBytes;
+  }
+  writeAt(records.out, at);
+  // Past the new end: a torn append of before, which no reader counted.
+  if (::ftruncate(fd, off_t(at + records.out.size())) != 0) fail("cannot truncate the journal");
+  if (::fsync(fd) != 0) fail("cannot flush the journal");
+  ::close(fd);
 }
 
 void IndexFile::verify() const { checkSections(true); }
@@ -518,21 +742,25 @@ int64_t IndexFile::find(const std::string& id) const {
 }
 
 VectorSet IndexFile::fisherVectors() const {
+  if (journal_) return {journal_->fisher.data(), int64_t(size()), model_.fisherDims()};
   return {reinterpret_cast<const float*>(section("fisher").data()), int64_t(size()), model_.fisherDims()};
 }
 
-std::span<const uint8_t> IndexFile::lshBytes() const { return section("lsh"); }
+std::span<const uint8_t> IndexFile::lshBytes() const { return journal_ ? journal_->lsh : section("lsh"); }
 
 std::span<const Keypoint> IndexFile::keypoints(size_t i) const {
+  if (i >= base_references_) return journal_->keypoints.at(i - base_references_);
   return {keypts_ + first_feature_.at(i), keypts_ + first_feature_.at(i + 1)};
 }
 
 std::span<const uint32_t> IndexFile::words(size_t i) const {
   if (!vocabulary_) return {};
+  if (i >= base_references_) return journal_->words.at(i - base_references_);
   return {words_ + first_feature_.at(i), words_ + first_feature_.at(i + 1)};
 }
 
 cv::Mat IndexFile::descriptors(size_t i) const {
+  if (i >= base_references_) return journal_->descriptors.at(i - base_references_);
   const uint64_t a = first_feature_.at(i), b = first_feature_.at(i + 1);
   return cv::Mat(int(b - a), 128, CV_8U, const_cast<uint8_t*>(descs_ + a * 128));
 }
@@ -546,7 +774,8 @@ IndexContents IndexFile::load(Descriptors descriptors_as) const {
   const auto lsh = lshBytes();
   c.lsh.assign(lsh.begin(), lsh.end());
   if (vocabulary_) {
-    const auto v = section("vocab"), inv = section("invfile");
+    const auto v = section("vocab");
+    const auto inv = journal_ ? std::span<const uint8_t>(journal_->inverted) : section("invfile");
     c.vocabulary.assign(v.begin(), v.end());
     c.inverted.assign(inv.begin(), inv.end());
   }

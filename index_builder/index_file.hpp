@@ -79,15 +79,38 @@ void writeIndex(const std::string& path, const IndexContents& contents,
 uint64_t checksum64(std::span<const uint8_t> bytes);
 
 /// Which file a path names, and which version of it: a rewrite (writeIndex renames a new file
-/// over the path) changes the inode, an in-place change the size or modification time.
+/// over the path) changes the inode, an in-place change or an append the size or modification
+/// time.
 struct FileStamp {
   uint64_t device = 0, inode = 0, size = 0;
   int64_t modified_ns = 0;
   bool operator==(const FileStamp&) const = default;
 };
-/// The stamp of the file at `path` now; nullopt when it cannot be stat'ed (being replaced,
-/// removed).
-std::optional<FileStamp> fileStamp(const std::string& path);
+/// An index's version: its file's stamp and its journal's (none without one).
+struct IndexStamp {
+  FileStamp file;
+  std::optional<FileStamp> journal;
+  bool operator==(const IndexStamp&) const = default;
+};
+/// The stamp of the index at `path` now; nullopt when its file cannot be stat'ed (being
+/// replaced, removed).
+std::optional<IndexStamp> indexStamp(const std::string& path);
+
+/// The journal beside an index file: `<path>.adds`, the references added online (appendJournal)
+/// since the file was last written. IndexFile::open serves the file and its journal as one
+/// index; writeIndex folds it in (every rewrite starts from IndexFile::load, which includes
+/// them) and removes it. A journal records which file it extends (the file's table checksum
+/// and the random generation writeIndex gives every file), so one left beside a newer file,
+/// as a crash between the rename and the removal would leave it, is ignored.
+std::string journalPath(const std::string& index_path);
+
+class IndexFile;
+/// Appends references to the journal of `index` (which must be the file and journal as they
+/// are now: throws std::runtime_error otherwise) and flushes it to disk: an add in the time of
+/// its own bytes, whatever the index's size. `entries` carry their words (where the index has
+/// a vocabulary), `fisher` their Fisher vectors, a row each. The caller holds the IndexLock.
+/// IndexFile::open of the path then serves them.
+void appendJournal(const IndexFile& index, const std::vector<ReferenceEntry>& entries, const RowMatrixF& fisher);
 
 /// A read-only, memory-mapped index. Views (vectors, keypoints, descriptors) borrow the mapping
 /// and stay valid while any copy of this IndexFile lives.
@@ -105,9 +128,12 @@ class IndexFile : public ReferenceDatabase {
   void verify() const;
 
   const std::string& path() const { return path_; }
-  /// The stamp of the file this mapping was opened from (fileStamp() of path() differs once
-  /// another file has replaced it).
-  const FileStamp& stamp() const { return stamp_; }
+  /// The stamp of the file and journal this was opened from (indexStamp() of path() differs once
+  /// another file has replaced it or references were appended).
+  const IndexStamp& stamp() const { return stamp_; }
+  /// References of the journal (the last journalReferences() rows) and its valid bytes.
+  size_t journalReferences() const { return references_.size() - base_references_; }
+  uint64_t journalBytes() const { return journal_bytes_; }
   uint32_t formatVersion() const;
   uint64_t fileSize() const;
   const std::vector<SectionInfo>& sections() const { return sections_; }
@@ -150,7 +176,17 @@ class IndexFile : public ReferenceDatabase {
 
   std::shared_ptr<const Mapping> map_;
   std::string path_;
-  FileStamp stamp_;
+  IndexStamp stamp_;
+  uint64_t table_checksum_ = 0, generation_ = 0;  // what a journal of this file records
+  /// The journal's references (rows base_references_ on), held in memory; with them, the
+  /// sections that span every reference are rebuilt in memory (fisher, lsh, invfile).
+  struct Journal;
+  void readJournal();
+  std::shared_ptr<const Journal> journal_;
+  size_t base_references_ = 0;
+  uint64_t journal_bytes_ = 0;
+  friend void appendJournal(const IndexFile& index, const std::vector<ReferenceEntry>& entries,
+                            const RowMatrixF& fisher);
   std::vector<SectionInfo> sections_;
   EncodingModel model_;
   std::vector<ReferenceInfo> references_;

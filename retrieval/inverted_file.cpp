@@ -103,23 +103,30 @@ std::vector<uint8_t> InvertedFile::build(uint32_t vocabulary_words,
     idf[w] = holders[w] > 0 ? float(std::log(double(nonempty) / double(holders[w]))) : 0.0f;
     offsets[w + 1] = offsets[w] + per_word[w];
   }
-  // Postings in row order, then feature order, within each word; each row's tf-idf norm.
+  // Postings in row order, then feature order, within each word.
   std::vector<uint64_t> fill(offsets, offsets + vocabulary_words);
-  std::vector<uint32_t> sorted;
-  for (size_t r = 0; r < rows.size(); ++r) {
+  for (size_t r = 0; r < rows.size(); ++r)
     for (size_t f = 0; f < rows[r].size(); ++f) list[fill[rows[r][f]]++] = {uint32_t(r), uint32_t(f)};
-    sorted.assign(rows[r].begin(), rows[r].end());
-    std::sort(sorted.begin(), sorted.end());
-    double norm2 = 0;
-    for (size_t i = 0; i < sorted.size();) {
-      size_t j = i;
-      while (j < sorted.size() && sorted[j] == sorted[i]) ++j;
-      const double x = double(j - i) * double(idf[sorted[i]]);
-      norm2 += x * x;
-      i = j;
-    }
-    inverse_norm[r] = norm2 > 0 ? float(1.0 / std::sqrt(norm2)) : 0.0f;
-  }
+  // Each row's tf-idf norm, rows on all cores: its words counted in a table of the vocabulary's
+  // size (no sort), summed in the order they first occur, then the table cleared where touched.
+  parallelFor(
+      int64_t(rows.size()),
+      [&](int64_t r0, int64_t r1) {
+        std::vector<uint32_t> count(vocabulary_words, 0), order;
+        for (int64_t r = r0; r < r1; ++r) {
+          order.clear();
+          for (uint32_t w : rows[size_t(r)])
+            if (count[w]++ == 0) order.push_back(w);
+          double norm2 = 0;
+          for (uint32_t w : order) {
+            const double x = double(count[w]) * double(idf[w]);
+            norm2 += x * x;
+            count[w] = 0;
+          }
+          inverse_norm[r] = norm2 > 0 ? float(1.0 / std::sqrt(norm2)) : 0.0f;
+        }
+      },
+      64);
   return out;
 }
 

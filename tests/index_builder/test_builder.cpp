@@ -227,5 +227,83 @@ TEST_F(BuilderTest, AddAndRemoveEqualARebuild) {
   EXPECT_EQ(updated.references.size(), rebuilt.references.size());
 }
 
+// Online adds through the journal serve what a rewrite would: the same rows, words, Fisher
+// vectors, LSH tables and inverted file. A torn last append is ignored and the next append
+// continues after the last whole one; a rewrite folds the journal in, and a journal left
+// beside a newer file (a crash between the rename and the removal) is ignored.
+TEST_F(BuilderTest, JournalledAddsServeWhatARewriteWould) {
+  std::vector<cv::Mat> images;
+  for (uint64_t seed = 700; seed < 705; ++seed) images.push_back(synth::makeTexturedImage(cover(seed)));
+  const IndexFile base = test::writeIndexOf(fs::path(path("journal")), {images[0], images[1], images[2]});
+  ASSERT_TRUE(base.vocabulary());
+  OpenCvSift sift;
+  CpuFisherEncoder encoder(base.model());
+  std::vector<ReferenceEntry> added;
+  for (int i = 3; i < 5; ++i)
+    added.push_back(makeReferenceEntry("added" + std::to_string(i), "Added", images[size_t(i)], sift, base.tiltViews()));
+
+  IndexContents rewrite = base.load();
+  addReferences(rewrite, added, encoder);
+  appendReferences(base, added, encoder);
+  const IndexFile journalled = IndexFile::open(base.path());
+  EXPECT_EQ(journalled.journalReferences(), 2u);
+  const auto same = [&](const IndexFile& f, size_t expect_rows) {
+    const IndexContents c = f.load();
+    ASSERT_EQ(c.references.size(), expect_rows);
+    for (size_t i = 0; i < expect_rows; ++i) {
+      const ReferenceEntry &a = c.references[i], &b = rewrite.references[i];
+      EXPECT_EQ(a.info.id, b.info.id);
+      EXPECT_EQ(a.words, b.words) << a.info.id;
+      ASSERT_EQ(a.keypoints.size(), b.keypoints.size());
+      EXPECT_EQ(cv::norm(a.descriptors, b.descriptors, cv::NORM_L1), 0.0) << a.info.id;
+    }
+    EXPECT_EQ((c.fisher - rewrite.fisher.topRows(Eigen::Index(expect_rows))).norm(), 0.0f);
+    if (expect_rows == rewrite.references.size()) {
+      EXPECT_EQ(c.lsh, rewrite.lsh);
+      EXPECT_EQ(c.inverted, rewrite.inverted);
+    }
+  };
+  same(journalled, 5);
+  EXPECT_THROW(appendReferences(base, {added[0]}, encoder), std::runtime_error) << "an IndexFile of before";
+
+  // The last append torn: its reference is not served; the next append follows the whole ones.
+  const std::string journal = journalPath(base.path());
+  fs::resize_file(journal, fs::file_size(journal) - 10);
+  const IndexFile torn = IndexFile::open(base.path());
+  EXPECT_EQ(torn.journalReferences(), 1u);
+  same(torn, 4);
+  appendReferences(torn, {added[1]}, encoder);
+  same(IndexFile::open(base.path()), 5);
+
+  // A rewrite folds the journal in and removes it; an old journal put back is ignored.
+  const std::string kept = path("kept.adds");
+  fs::copy_file(journal, kept);
+  writeIndex(base.path(), IndexFile::open(base.path()).load());
+  EXPECT_FALSE(fs::exists(journal));
+  fs::copy_file(kept, journal);
+  const IndexFile folded = IndexFile::open(base.path());
+  EXPECT_EQ(folded.journalReferences(), 0u);
+  same(folded, 5);
+
+  // A damaged record that is not the last is an error that names it.
+  fs::remove(journal);
+  const IndexFile fresh = IndexFile::open(base.path());
+  std::vector<ReferenceEntry> two = {added[0], added[1]};
+  two[0].info.id = "again3";
+  two[1].info.id = "again4";
+  appendReferences(fresh, two, encoder);
+  {
+    std::fstream f(journal, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(32 + 16 + 4);  // inside the first record's id
+    f.put('#');
+  }
+  try {
+    IndexFile::open(base.path());
+    FAIL() << "a damaged journal record was served";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("record 1: corrupted"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace jaguar
