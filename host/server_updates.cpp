@@ -27,7 +27,7 @@ void RecognitionServer::publish(const IndexContents& contents) {
 
 void RecognitionServer::openAgain() {
   const std::string path = index()->path();
-  auto fresh = std::make_shared<const IndexFile>(IndexFile::open(path, /*verify_checksums=*/false));
+  auto fresh = std::make_shared<const IndexFile>(index()->refreshed());
   // A journal past a quarter of the file (and 64 MB) is folded in: reading it at every start
   // and reload, and holding its references in memory, would cost more than the rewrite.
   if (fresh->journalBytes() > std::max<uint64_t>(64u << 20, fresh->fileSize() / 4)) {

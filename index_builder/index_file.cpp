@@ -627,12 +627,26 @@ void IndexFile::readJournal() {
     for (size_t i = 0; i < references_.size(); ++i)
       rows.push_back(references_[i].searchable ? words(i) : std::span<const uint32_t>{});
     try {
-      j->inverted = InvertedFile::build(vocabulary_->words(), rows);
+      j->inverted = InvertedFile::extend(InvertedFile::borrow(section("invfile")), rows);
     } catch (const std::exception& e) {
       throw std::runtime_error(path + ": " + e.what());
     }
     inverted_ = std::make_shared<const InvertedFile>(InvertedFile::borrow(j->inverted));
   }
+}
+
+IndexFile IndexFile::refreshed() const {
+  const std::optional<IndexStamp> now = indexStamp(path_);
+  if (!now || !(now->file == stamp_.file)) return open(path_, /*verify_checksums=*/false);
+  IndexFile f = *this;  // the mapping, the vocabulary and the file's references shared
+  for (size_t i = base_references_; i < f.references_.size(); ++i) f.rows_.erase(f.references_[i].id);
+  f.references_.resize(base_references_);
+  f.journal_.reset();
+  f.journal_bytes_ = 0;
+  f.stamp_.journal.reset();
+  if (f.vocabulary_) f.inverted_ = std::make_shared<const InvertedFile>(InvertedFile::borrow(f.section("invfile")));
+  f.readJournal();
+  return f;
 }
 
 void appendJournal(const IndexFile& index, const std::vector<ReferenceEntry>& entries, const RowMatrixF& fisher) {

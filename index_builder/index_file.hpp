@@ -124,6 +124,11 @@ class IndexFile : public ReferenceDatabase {
   /// they are of an older format or damaged).
   static IndexFile open(const std::string& path, bool verify_checksums = true, bool voting = true);
 
+  /// This index with its journal read again (after appendJournal), the file's mapping, sections
+  /// and vocabulary shared rather than read anew: open() of the path in a fraction of its time.
+  /// A file replaced meanwhile is opened anew.
+  IndexFile refreshed() const;
+
   /// Recomputes every section's checksum; throws as open() does on a mismatch.
   void verify() const;
 

@@ -127,6 +127,9 @@ int runInfo(const std::string& path) {
   else
     std::printf(
         "vocabulary: none (recognition has the Fisher-vector shortlist only; add one: jaguar-index vocab)\n");
+  if (f.journalReferences() > 0)
+    std::printf("added online: %zu of the references, in %s (%s; jaguar-index compact folds them in)\n",
+                f.journalReferences(), journalPath(path).c_str(), megabytes(f.journalBytes()).c_str());
   std::printf("%-10s %14s %14s  %s\n", "section", "offset", "bytes", "checksum");
   for (const SectionInfo& s : f.sections())
     std::printf("%-10s %14llu %14llu  %016llx\n", s.name.c_str(), (unsigned long long)s.offset,
@@ -253,6 +256,11 @@ int main(int argc, char** argv) {
   cmd_remove->add_option("file", remove_path, "index file")->required();
   cmd_remove->add_option("ids", remove_ids, "reference ids")->required();
 
+  std::string compact_path;
+  CLI::App* cmd_compact = app.add_subcommand(
+      "compact", "fold the references added online (FILE.adds, the server's journal) into the file itself");
+  cmd_compact->add_option("file", compact_path, "index file")->required()->check(CLI::ExistingFile);
+
   std::vector<std::string> rate_images;
   std::string rate_index, rate_backend = "cpu";
   bool rate_json = false;
@@ -350,6 +358,16 @@ int main(int argc, char** argv) {
       writeIndex(merge_path, index);
       logLine("added " + std::to_string(added) + " references; " + merge_path + " now has " +
               std::to_string(index.references.size()));
+      return 0;
+    }
+    if (*cmd_compact) {
+      const IndexLock lock = takeLock(compact_path);
+      const IndexFile f = IndexFile::open(compact_path);
+      const size_t journalled = f.journalReferences();
+      if (journalled > 0) writeIndex(compact_path, f.load(IndexFile::Descriptors::Borrowed));
+      logLine(journalled == 0 ? compact_path + ": no references added online; nothing to fold in"
+                              : "folded " + std::to_string(journalled) + " references added online into " +
+                                    compact_path + " (" + std::to_string(f.size()) + " in all)");
       return 0;
     }
     if (*cmd_remove) {

@@ -62,7 +62,92 @@ struct InvertedLayout {
   }
 };
 
+// Each row's 1 / |tf-idf histogram|, rows on all cores: its words counted in a table of the
+// vocabulary's size (no sort), summed in the order they first occur, the table cleared where
+// touched.
+void rowNorms(uint32_t vocabulary_words, const std::vector<std::span<const uint32_t>>& rows, const float* idf,
+              float* inverse_norm) {
+  parallelFor(
+      int64_t(rows.size()),
+      [&](int64_t r0, int64_t r1) {
+        std::vector<uint32_t> count(vocabulary_words, 0), order;
+        for (int64_t r = r0; r < r1; ++r) {
+          order.clear();
+          for (uint32_t w : rows[size_t(r)])
+            if (count[w]++ == 0) order.push_back(w);
+          double norm2 = 0;
+          for (uint32_t w : order) {
+            const double x = double(count[w]) * double(idf[w]);
+            norm2 += x * x;
+            count[w] = 0;
+          }
+          inverse_norm[r] = norm2 > 0 ? float(1.0 / std::sqrt(norm2)) : 0.0f;
+        }
+      },
+      64);
+}
+
+// The header's fields.
+void writeInvertedHead(std::vector<uint8_t>& out, uint32_t vocabulary_words, uint64_t row_count,
+                       uint64_t postings) {
+  std::memcpy(out.data(), kInvertedMagic, 8);
+  const uint32_t version = kInvertedVersion;
+  std::memcpy(out.data() + 8, &version, 4);
+  std::memcpy(out.data() + 12, &vocabulary_words, 4);
+  std::memcpy(out.data() + 16, &row_count, 8);
+  std::memcpy(out.data() + 24, &postings, 8);
+}
+
 }  // namespace
+
+std::vector<uint8_t> InvertedFile::extend(const InvertedFile& base,
+                                          const std::vector<std::span<const uint32_t>>& rows) {
+  const uint32_t V = base.words_;
+  const uint64_t first = base.rows_;
+  if (rows.size() < first) throw std::invalid_argument("InvertedFile::extend: fewer rows than the base");
+  uint64_t postings = base.offsets_[V];
+  for (size_t r = first; r < rows.size(); ++r) postings += rows[r].size();
+  if (postings >= (uint64_t(1) << 32) || rows.size() >= (uint64_t(1) << 32))
+    throw std::invalid_argument("InvertedFile::extend: more than 2^32 features or references");
+  // Per word: the base's holders (its postings are in row order), then the new rows' features
+  // and holders.
+  std::vector<uint64_t> added(V, 0), holders(V, 0);
+  for (uint32_t w = 0; w < V; ++w) {
+    uint32_t last = UINT32_MAX;
+    for (uint64_t p = base.offsets_[w]; p < base.offsets_[w + 1]; ++p)
+      if (base.postings_[p].row != last) last = base.postings_[p].row, ++holders[w];
+  }
+  std::vector<uint32_t> last_row(V, UINT32_MAX);
+  uint64_t nonempty = 0;
+  for (size_t r = 0; r < rows.size(); ++r) nonempty += !rows[r].empty();
+  for (size_t r = first; r < rows.size(); ++r)
+    for (uint32_t w : rows[r]) {
+      if (w >= V)
+        throw std::invalid_argument("InvertedFile::extend: row " + std::to_string(r) + " has word " +
+                                    std::to_string(w) + " of a " + std::to_string(V) + "-word vocabulary");
+      ++added[w];
+      if (last_row[w] != uint32_t(r)) last_row[w] = uint32_t(r), ++holders[w];
+    }
+  const InvertedLayout at(V, rows.size(), postings);
+  std::vector<uint8_t> out(at.end, 0);
+  writeInvertedHead(out, V, rows.size(), postings);
+  auto* idf = reinterpret_cast<float*>(out.data() + at.idf);
+  auto* inverse_norm = reinterpret_cast<float*>(out.data() + at.inverse_norm);
+  auto* offsets = reinterpret_cast<uint64_t*>(out.data() + at.offsets);
+  auto* list = reinterpret_cast<Posting*>(out.data() + at.postings);
+  std::vector<uint64_t> fill(V);
+  for (uint32_t w = 0; w < V; ++w) {
+    idf[w] = holders[w] > 0 ? float(std::log(double(nonempty) / double(holders[w]))) : 0.0f;
+    const uint64_t kept = base.offsets_[w + 1] - base.offsets_[w];
+    offsets[w + 1] = offsets[w] + kept + added[w];
+    std::memcpy(list + offsets[w], base.postings_ + base.offsets_[w], kept * sizeof(Posting));
+    fill[w] = offsets[w] + kept;
+  }
+  for (size_t r = first; r < rows.size(); ++r)
+    for (size_t f = 0; f < rows[r].size(); ++f) list[fill[rows[r][f]]++] = {uint32_t(r), uint32_t(f)};
+  rowNorms(V, rows, idf, inverse_norm);
+  return out;
+}
 
 std::vector<uint8_t> InvertedFile::build(uint32_t vocabulary_words,
                                          const std::vector<std::span<const uint32_t>>& rows) {
@@ -88,13 +173,7 @@ std::vector<uint8_t> InvertedFile::build(uint32_t vocabulary_words,
   }
   const InvertedLayout at(vocabulary_words, rows.size(), postings);
   std::vector<uint8_t> out(at.end, 0);
-  std::memcpy(out.data(), kInvertedMagic, 8);
-  const uint32_t version = kInvertedVersion;
-  const uint64_t row_count = rows.size();
-  std::memcpy(out.data() + 8, &version, 4);
-  std::memcpy(out.data() + 12, &vocabulary_words, 4);
-  std::memcpy(out.data() + 16, &row_count, 8);
-  std::memcpy(out.data() + 24, &postings, 8);
+  writeInvertedHead(out, vocabulary_words, rows.size(), postings);
   auto* idf = reinterpret_cast<float*>(out.data() + at.idf);
   auto* inverse_norm = reinterpret_cast<float*>(out.data() + at.inverse_norm);
   auto* offsets = reinterpret_cast<uint64_t*>(out.data() + at.offsets);
@@ -107,26 +186,7 @@ std::vector<uint8_t> InvertedFile::build(uint32_t vocabulary_words,
   std::vector<uint64_t> fill(offsets, offsets + vocabulary_words);
   for (size_t r = 0; r < rows.size(); ++r)
     for (size_t f = 0; f < rows[r].size(); ++f) list[fill[rows[r][f]]++] = {uint32_t(r), uint32_t(f)};
-  // Each row's tf-idf norm, rows on all cores: its words counted in a table of the vocabulary's
-  // size (no sort), summed in the order they first occur, then the table cleared where touched.
-  parallelFor(
-      int64_t(rows.size()),
-      [&](int64_t r0, int64_t r1) {
-        std::vector<uint32_t> count(vocabulary_words, 0), order;
-        for (int64_t r = r0; r < r1; ++r) {
-          order.clear();
-          for (uint32_t w : rows[size_t(r)])
-            if (count[w]++ == 0) order.push_back(w);
-          double norm2 = 0;
-          for (uint32_t w : order) {
-            const double x = double(count[w]) * double(idf[w]);
-            norm2 += x * x;
-            count[w] = 0;
-          }
-          inverse_norm[r] = norm2 > 0 ? float(1.0 / std::sqrt(norm2)) : 0.0f;
-        }
-      },
-      64);
+  rowNorms(vocabulary_words, rows, idf, inverse_norm);
   return out;
 }
 

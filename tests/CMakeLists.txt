@@ -160,6 +160,10 @@ add_test(NAME tools.server_replicas COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/hos
 set_tests_properties(tools.server_replicas PROPERTIES FIXTURES_REQUIRED demo_index)
 add_test(NAME tools.replicas_refuse_bad_options COMMAND ${JAGUAR_EXPECT_FAILURE} "--replicas must be 1..64, not 0"
   bash ${PROJECT_SOURCE_DIR}/scripts/replicas.sh --index ${CMAKE_CURRENT_SOURCE_DIR}/CMakeLists.txt --replicas 0)
+add_test(NAME tools.index_compact COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/host/compact.sh
+  $<TARGET_FILE:jaguar-server> $<TARGET_FILE:jaguar-index> ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi
+  ${CMAKE_BINARY_DIR}/demo-data-test/new-cover.png)
+set_tests_properties(tools.index_compact PROPERTIES FIXTURES_REQUIRED demo_index)
 add_test(NAME tools.server_reload COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/host/reload.sh
   $<TARGET_FILE:jaguar-server> $<TARGET_FILE:jaguar-index> ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi
   ${CMAKE_BINARY_DIR}/demo-data-test/new-cover.png)

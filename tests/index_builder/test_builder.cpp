@@ -274,6 +274,7 @@ TEST_F(BuilderTest, JournalledAddsServeWhatARewriteWould) {
   same(torn, 4);
   appendReferences(torn, {added[1]}, encoder);
   same(IndexFile::open(base.path()), 5);
+  same(torn.refreshed(), 5);  // the journal read again, the file's mapping shared
 
   // A rewrite folds the journal in and removes it; an old journal put back is ignored.
   const std::string kept = path("kept.adds");
