@@ -103,7 +103,8 @@ RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Con
         if (!options_.log_requests) return;
         // A balancer's health checks (every second or so) would drown the log: the probes that
         // answer 200 are counted in /metrics only.
-        if (res.status == 200 && req.method == "GET" && (req.path == "/healthz" || req.path == "/readyz")) return;
+        if (res.status == 200 && req.method == "GET" && (req.path == "/healthz" || req.path == "/readyz"))
+          return;
         const double ms = msSince(req.received);
         char took[32];
         std::snprintf(took, sizeof took, "%.1f", ms);
@@ -508,9 +509,10 @@ void RecognitionServer::watchIndex() {
     try {
       reloadIfChanged();
     } catch (const std::exception& e) {
-      log::write(log::Level::Error, "reload_failed",
-                 std::string("the index file changed but cannot be served; serving it as before: ") + e.what(),
-                 {{"reason", e.what()}});
+      log::write(
+          log::Level::Error, "reload_failed",
+          std::string("the index file changed but cannot be served; serving it as before: ") + e.what(),
+          {{"reason", e.what()}});
     }
     lock.lock();
   }

@@ -104,8 +104,9 @@ class RecognitionServer {
   /// writer replica). Requests in flight finish on the old mapping. Throws (the old index
   /// stays) when the file cannot be opened.
   void reload();
-  /// reload() when the file at the index's path is no longer the one mapped (IndexStamp: the file or its journal changed), and
-  /// not the one a failed reload already reported; true when it reloaded. Throws as reload().
+  /// reload() when the index at its path is no longer the one mapped (IndexStamp: the file or
+  /// its journal changed), and not the one a failed reload already reported; true when it
+  /// reloaded. Throws as reload().
   bool reloadIfChanged();
   /// Reads the TLS certificate and key again (a renewed pair) for the connections opened from
   /// now on; throws (the old pair stays) when they cannot be used. No-op without TLS.
@@ -193,7 +194,7 @@ class RecognitionServer {
   std::thread warm_thread_;
   std::thread watch_thread_;  // ServerOptions::watch_index_s
   void watchIndex();
-  void reloadLocked();  // reload() with update_mutex_ held
+  void reloadLocked();                      // reload() with update_mutex_ held
   std::optional<IndexStamp> failed_stamp_;  // the file a reload last failed on (under update_mutex_)
   std::atomic<bool> ready_{false}, stopping_{false};
   std::atomic<int> warm_done_{0}, warm_total_{0};

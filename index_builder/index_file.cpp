@@ -569,7 +569,8 @@ void IndexFile::readJournal() {
     const bool last = at + kRecordHeaderBytes + length == bytes.size();
     if (checksum64(payload) != sum) {
       if (last) break;  // the last append, torn
-      throw std::runtime_error(path + ", record " + std::to_string(record) + ": corrupted (checksum mismatch)");
+      throw std::runtime_error(path + ", record " + std::to_string(record) +
+                               ": corrupted (checksum mismatch)");
     }
     Parser p(payload, path + ", record " + std::to_string(record));
     ReferenceInfo r;
@@ -614,10 +615,9 @@ void IndexFile::readJournal() {
   const int64_t base = int64_t(base_references_), total = int64_t(references_.size());
   j->fisher.resize(total, dims);
   if (base > 0)
-    j->fisher.topRows(base) = Eigen::Map<const RowMatrixF>(
-        reinterpret_cast<const float*>(section("fisher").data()), base, dims);
-  j->fisher.bottomRows(total - base) =
-      Eigen::Map<const RowMatrixF>(fisher_rows.data(), total - base, dims);
+    j->fisher.topRows(base) =
+        Eigen::Map<const RowMatrixF>(reinterpret_cast<const float*>(section("fisher").data()), base, dims);
+  j->fisher.bottomRows(total - base) = Eigen::Map<const RowMatrixF>(fisher_rows.data(), total - base, dims);
   LshIndex lsh = LshIndex::borrow(section("lsh"), {j->fisher.data(), base, dims});
   lsh.append({j->fisher.data(), total, dims});
   j->lsh = lsh.serialize();
@@ -644,12 +644,14 @@ IndexFile IndexFile::refreshed() const {
   f.journal_.reset();
   f.journal_bytes_ = 0;
   f.stamp_.journal.reset();
-  if (f.vocabulary_) f.inverted_ = std::make_shared<const InvertedFile>(InvertedFile::borrow(f.section("invfile")));
+  if (f.vocabulary_)
+    f.inverted_ = std::make_shared<const InvertedFile>(InvertedFile::borrow(f.section("invfile")));
   f.readJournal();
   return f;
 }
 
-void appendJournal(const IndexFile& index, const std::vector<ReferenceEntry>& entries, const RowMatrixF& fisher) {
+void appendJournal(const IndexFile& index, const std::vector<ReferenceEntry>& entries,
+                   const RowMatrixF& fisher) {
   const std::string path = journalPath(index.path());
   const std::optional<IndexStamp> now = indexStamp(index.path());
   if (!now || !(*now == index.stamp()))

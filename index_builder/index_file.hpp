@@ -110,7 +110,8 @@ class IndexFile;
 /// its own bytes, whatever the index's size. `entries` carry their words (where the index has
 /// a vocabulary), `fisher` their Fisher vectors, a row each. The caller holds the IndexLock.
 /// IndexFile::open of the path then serves them.
-void appendJournal(const IndexFile& index, const std::vector<ReferenceEntry>& entries, const RowMatrixF& fisher);
+void appendJournal(const IndexFile& index, const std::vector<ReferenceEntry>& entries,
+                   const RowMatrixF& fisher);
 
 /// A read-only, memory-mapped index. Views (vectors, keypoints, descriptors) borrow the mapping
 /// and stay valid while any copy of this IndexFile lives.

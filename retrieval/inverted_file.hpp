@@ -85,7 +85,8 @@ class InvertedFile {
   /// (unchanged, the others added after them): the base's postings copied word by word rather
   /// than gathered again, idf and norms recomputed. The same bytes as build(), in a fraction of
   /// its time (an online add).
-  static std::vector<uint8_t> extend(const InvertedFile& base, const std::vector<std::span<const uint32_t>>& rows);
+  static std::vector<uint8_t> extend(const InvertedFile& base,
+                                     const std::vector<std::span<const uint32_t>>& rows);
 
   /// A view of bytes from build() (which must outlive it, 8-byte aligned). Throws
   /// std::runtime_error for bytes build() did not write.

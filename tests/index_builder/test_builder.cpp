@@ -240,7 +240,8 @@ TEST_F(BuilderTest, JournalledAddsServeWhatARewriteWould) {
   CpuFisherEncoder encoder(base.model());
   std::vector<ReferenceEntry> added;
   for (int i = 3; i < 5; ++i)
-    added.push_back(makeReferenceEntry("added" + std::to_string(i), "Added", images[size_t(i)], sift, base.tiltViews()));
+    added.push_back(
+        makeReferenceEntry("added" + std::to_string(i), "Added", images[size_t(i)], sift, base.tiltViews()));
 
   IndexContents rewrite = base.load();
   addReferences(rewrite, added, encoder);
