@@ -143,6 +143,9 @@ int runVerify(const std::string& path) {
   std::printf("%s: ok (%zu sections, %zu references, %s, checked in %.2f s)\n", path.c_str(),
               f.sections().size(), f.size(), megabytes(f.fileSize()).c_str(),
               std::chrono::duration<double>(Clock::now() - t0).count());
+  if (f.journalReferences() > 0)  // its records' checksums were checked as it was read
+    std::printf("%s: ok (%zu references added online, %s)\n", journalPath(path).c_str(), f.journalReferences(),
+                megabytes(f.journalBytes()).c_str());
   return 0;
 }
 

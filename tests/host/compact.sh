@@ -18,6 +18,8 @@ status=$(curl -sS -o /dev/null -w '%{http_code}' -H "Authorization: Bearer $(cat
 [ -s "$work/served.jgi.adds" ] || { echo "no journal beside the index after the add"; exit 1; }
 "$tool" info "$work/served.jgi" | grep -q "^added online: 1 of the references" ||
   { echo "jaguar-index info does not count the journalled add:"; "$tool" info "$work/served.jgi"; exit 1; }
+"$tool" verify "$work/served.jgi" | grep -q "served.jgi.adds: ok (1 references added online" ||
+  { echo "jaguar-index verify does not check the journal:"; "$tool" verify "$work/served.jgi"; exit 1; }
 kill -TERM "$pid"
 wait "$pid" || true
 out=$("$tool" compact "$work/served.jgi" 2>&1)
