@@ -1,20 +1,22 @@
 #!/usr/bin/env bash
 # Several jaguar-server replicas of one index behind HAProxy, on this machine: recognitions go
 # to whichever replica has the fewest requests in flight; reference updates (POST, PATCH and
-# DELETE under /v1/images) go to the one writer, which rewrites the index file; the other
-# replicas map the new file by themselves (--watch-index), without a restart. Every replica maps
-# the same file, so the index is in memory once. A replica that is not ready (GET /readyz) gets
+# DELETE under /v1/images) go to the one writer, which appends to the index's journal or rewrites
+# the file; the others map the change by themselves (--watch-index), without a restart. Every
+# replica maps the same file, so the index is in memory once. A replica that is not ready (GET /readyz) gets
 # no requests. Ctrl-C (or SIGTERM) stops them all.
 #
 # Usage: scripts/replicas.sh --index FILE [--replicas N] [--port PORT] [--host ADDR]
 #          [--backend vulkan|cpu] [--token-file FILE] [-- MORE SERVER OPTIONS]
-# The server is build/host/jaguar-server, or $JAGUAR_SERVER.
+# The server is build/host/jaguar-server, or $JAGUAR_SERVER. The script gives each replica
+# --index, --host, --port, --backend, --watch-index and (the writer) --token-file; the writer's
+# token may also come from JAGUAR_ADMIN_TOKEN, which the other replicas do not see.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 server=${JAGUAR_SERVER:-$root/build/host/jaguar-server}
 
 usage() {
-  sed -n '2,11s/^# \{0,1\}//p' "$0"
+  sed -n '2,14s/^# \{0,1\}//p' "$0"
   echo "Options:"
   echo "  --index FILE        the index every replica serves (jaguar-index build); required"
   echo "  --replicas N        server processes, the first of them the writer (default 2)"
@@ -46,6 +48,22 @@ done
   { echo "replicas.sh: --replicas must be 1..64, not $replicas" >&2; exit 2; }
 [[ "$port" =~ ^[0-9]+$ ]] && [ "$port" -ge 1 ] && [ "$port" -le 65535 ] ||
   { echo "replicas.sh: --port must be 1..65535, not $port" >&2; exit 2; }
+for option in "${extra[@]}"; do
+  case "$option" in
+    --index | --index=* | --host | --host=* | --port | --port=* | --backend | --backend=* | --watch-index | \
+      --watch-index=* | --token-file | --token-file=*)
+      echo "replicas.sh: $option is the script's to set (see --help), not a server option after --" >&2
+      exit 2
+      ;;
+  esac
+done
+# HAProxy would share a taken port (SO_REUSEPORT) with whatever listens there.
+probe_host=$([ "$host" = 0.0.0.0 ] && echo 127.0.0.1 || echo "$host")
+if { exec 3<>"/dev/tcp/$probe_host/$port"; } 2>/dev/null; then
+  exec 3>&-
+  echo "replicas.sh: port $port is in use on $probe_host; choose another with --port" >&2
+  exit 1
+fi
 command -v haproxy >/dev/null ||
   { echo "replicas.sh: haproxy is not installed (bash scripts/setup.sh, or apt-get install haproxy)" >&2; exit 1; }
 [ -x "$server" ] || { echo "replicas.sh: no $server (bash scripts/build.sh, or set JAGUAR_SERVER)" >&2; exit 1; }
@@ -67,7 +85,11 @@ ports=()
 for ((i = 1; i <= replicas; i++)); do
   args=(--index "$index" --host 127.0.0.1 --port 0 --backend "$backend" --watch-index 1)
   [ "$i" -eq 1 ] && [ -n "$token_file" ] && args+=(--token-file "$token_file")
-  "$server" "${args[@]}" "${extra[@]}" 2>"$work/replica-$i.log" &
+  if [ "$i" -eq 1 ]; then
+    "$server" "${args[@]}" "${extra[@]}" 2>"$work/replica-$i.log" &
+  else  # readers: no token, so no writer's lock to contend for
+    env -u JAGUAR_ADMIN_TOKEN "$server" "${args[@]}" "${extra[@]}" 2>"$work/replica-$i.log" &
+  fi
   pids+=($!)
 done
 pattern='listening on https?://127\.0\.0\.1:([0-9]+)'
@@ -95,7 +117,7 @@ ready() {  # ready PORT [ADDR]
   exec 3>&-
   [[ "$status" == "HTTP/1.1 200"* ]]
 }
-echo "replicas.sh: waiting for $replicas replicas to be ready (a first Vulkan start compiles kernels: up to a minute)"
+echo "replicas.sh: waiting for $replicas replicas to be ready$([ "$backend" = vulkan ] && echo " (a first Vulkan start compiles kernels: up to a minute)")"
 for ((i = 1; i <= replicas; i++)); do
   until ready "${ports[$((i - 1))]}"; do
     kill -0 "${pids[$((i - 1))]}" 2>/dev/null ||
@@ -108,6 +130,7 @@ done
   cat <<EOF
 global
   maxconn 4096
+  noreuseport
 defaults
   mode http
   timeout connect 5s
@@ -151,5 +174,14 @@ done
 echo "Ready: http://$balancer_host:$port/ balances $replicas replicas; updates go to replica 1."
 # Until a signal, or until a process stops: then the others are stopped too.
 wait -n "${pids[@]}" || true
-echo "replicas.sh: a process stopped; stopping the others" >&2
+for ((i = 0; i < ${#pids[@]}; i++)); do
+  kill -0 "${pids[$i]}" 2>/dev/null && continue
+  if [ "${pids[$i]}" = "$balancer" ]; then
+    echo "replicas.sh: HAProxy stopped; stopping the replicas. Its log:" >&2
+    cat "$work/haproxy.log" >&2
+  else
+    echo "replicas.sh: replica $((i + 1)) stopped; stopping the others. Its log's end:" >&2
+    tail -n 20 "$work/replica-$((i + 1)).log" >&2
+  fi
+done
 exit 1

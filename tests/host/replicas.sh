@@ -27,7 +27,8 @@ for attempt in 1 2 3 4 5; do
   grep -q "^Ready" "$work/out.log" && break
   wait "$runner" || true
   runner=
-  grep -q "is port $port taken" "$work/out.log" || { echo "replicas.sh did not get ready:"; cat "$work/out.log"; exit 1; }
+  grep -Eq "port $port is in use|is port $port taken" "$work/out.log" ||
+    { echo "replicas.sh did not get ready:"; cat "$work/out.log"; exit 1; }
 done
 [ -n "$runner" ] || { echo "no free port in five tries"; exit 1; }
 cat "$work/out.log"
@@ -35,6 +36,12 @@ mapfile -t replica_ports < <(sed -n 's/^replica [0-9]*.*: http:\/\/127.0.0.1:\([
 [ "${#replica_ports[@]}" -eq 2 ] || { echo "expected two replicas' ports"; exit 1; }
 mapfile -t logs < <(sed -n 's/^replica [0-9]*.*, log \(.*\)$/\1/p' "$work/out.log")
 url="http://127.0.0.1:$port"
+# A second set on the same port is refused (HAProxy alone would share the port with the first).
+if second=$(JAGUAR_SERVER=$server bash "$script" --index "$work/served.jgi" --backend cpu --port "$port" 2>&1); then
+  echo "a second replicas.sh on port $port started: $second"
+  exit 1
+fi
+[[ "$second" == *"port $port is in use"* ]] || { echo "no clear refusal of a taken port: $second"; exit 1; }
 
 get() {  # get PORT PATH: the body
   exec 3<>"/dev/tcp/127.0.0.1/$1"
