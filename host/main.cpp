@@ -45,7 +45,7 @@ int main(int argc, char** argv) {
       "jaguar-server: answers POST /v1/recognize (a JPEG or PNG body) with the reference it shows, its "
       "corners "
       "and size; GET /v1/images, /v1/images/{id}, /healthz, /metrics; with a token, POST /v1/images "
-      "(multipart: image, id, name, metadata) and DELETE /v1/images/{id} update the index file.\n"
+      "(multipart: image, id, name, metadata), PATCH and DELETE /v1/images/{id} update the index.\n"
       "Device: JAGUAR_VK_DEVICE (index or name); validation: JAGUAR_VK_VALIDATION=1."};
   app.set_version_flag("--version", "jaguar-server " JAGUAR_VERSION);
   std::string index_path, backend = "auto";
@@ -142,9 +142,10 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::IsMember({"text", "json"}));
   std::string token_file;
-  app.add_option("--token-file", token_file,
-                 "file whose first line is the bearer token for POST/DELETE /v1/images (or set "
-                 "JAGUAR_ADMIN_TOKEN); without either, updates are refused")
+  app.add_option(
+         "--token-file", token_file,
+         "file whose first line is the bearer token for POST, PATCH and DELETE under /v1/images (or set "
+         "JAGUAR_ADMIN_TOKEN); without either, updates are refused")
       ->check(CLI::ExistingFile);
   // Every flag from a config file too (TOML or INI, `port = 9000`; the command line wins), and
   // from the environment: --max-connections is JAGUAR_MAX_CONNECTIONS (but --pipeline-cache,
@@ -173,6 +174,8 @@ int main(int argc, char** argv) {
     o.check();  // before the index and the device: a wrong flag is reported at once
     o.admin_token = adminToken(token_file);
     auto index = std::make_shared<const IndexFile>(IndexFile::open(index_path));
+    if (!index->journalProblem().empty())
+      log::write(log::Level::Warn, "journal", index->journalProblem(), {{"index", index_path}});
     std::unique_ptr<Context> context;
     if (backend != "cpu") {
       try {
@@ -189,7 +192,7 @@ int main(int argc, char** argv) {
     // auto: the extractor the index was built with decides only whether mixing is needed.
     const ExtractorPolicy policy =
         allow_other || backend == "auto" ? ExtractorPolicy::AllowOther : ExtractorPolicy::RequireSame;
-    const size_t references = index->size();
+    const size_t references = index->size(), journalled = index->journalReferences();
     if (o.recognize.shortlist.mode == RecognitionMode::Voting && !index->vocabulary())
       log::write(log::Level::Warn, "no_vocabulary",
                  index_path +
@@ -201,10 +204,11 @@ int main(int argc, char** argv) {
     server.start();
     const std::string device = context ? context->device().name : "cpu";
     log::write(log::Level::Info, "listening",
-               std::to_string(references) + " references from " + index_path + ", backend " + device +
-                   ", shortlist " + modeName(o.recognize.shortlist.mode) + ", k " +
-                   std::to_string(o.recognize.shortlist.k) + ", updates " +
-                   (o.admin_token.empty() ? "off" : "on (bearer token)") + "; listening on " +
+               std::to_string(references) + " references" +
+                   (journalled ? " (" + std::to_string(journalled) + " added online)" : std::string()) +
+                   " from " + index_path + ", backend " + device + ", shortlist " +
+                   modeName(o.recognize.shortlist.mode) + ", k " + std::to_string(o.recognize.shortlist.k) +
+                   ", updates " + (o.admin_token.empty() ? "off" : "on (bearer token)") + "; listening on " +
                    server.scheme() + "://" + o.host + ":" + std::to_string(server.port()) +
                    (o.warm_up ? "; warming up (GET /readyz answers 200 once ready)" : ""),
                {{"references", references},

@@ -56,6 +56,8 @@ void RecognitionServer::reloadLocked() {
     throw;
   }
   failed_stamp_.reset();
+  if (!fresh->journalProblem().empty())
+    log::write(log::Level::Warn, "journal", fresh->journalProblem(), {{"index", path}});
   const size_t n = fresh->size();
   {
     std::lock_guard lock(mutex_);

@@ -555,7 +555,13 @@ void IndexFile::readJournal() {
   if (head.get<uint32_t>() != kJournalVersion) head.fail("a journal of another version");
   head.get<uint32_t>();
   const auto table = head.get<uint64_t>(), generation = head.get<uint64_t>();
-  if (table != table_checksum_ || generation != generation_) return;  // an older file's: stale
+  if (table != table_checksum_ || generation != generation_) {
+    journal_stale_ = true;
+    journal_problem_ = path + " extends another version of " + path_ +
+                       " (a restored copy, or a crash after a rewrite): its " + std::to_string(bytes.size()) +
+                       " bytes are not served; the next add moves it to " + path + ".stale";
+    return;
+  }
 
   auto j = std::make_shared<Journal>();
   const int dims = model_.fisherDims();
@@ -570,7 +576,8 @@ void IndexFile::readJournal() {
     if (checksum64(payload) != sum) {
       if (last) break;  // the last append, torn
       throw std::runtime_error(path + ", record " + std::to_string(record) +
-                               ": corrupted (checksum mismatch)");
+                               ": corrupted (checksum mismatch); to serve the index without the "
+                               "references added online, move the journal aside");
     }
     Parser p(payload, path + ", record " + std::to_string(record));
     ReferenceInfo r;
@@ -609,6 +616,10 @@ void IndexFile::readJournal() {
     at += kRecordHeaderBytes + length;
   }
   journal_bytes_ = at;
+  if (at < bytes.size())
+    journal_problem_ = "the last " + std::to_string(bytes.size() - at) + " bytes of " + path +
+                       " are an add cut short (a crash before it was answered): not served; the next add "
+                       "drops them";
   if (references_.size() == base_references_) return;
 
   // The sections over every reference, rebuilt in memory with the journal's rows.
@@ -643,6 +654,8 @@ IndexFile IndexFile::refreshed() const {
   f.references_.resize(base_references_);
   f.journal_.reset();
   f.journal_bytes_ = 0;
+  f.journal_problem_.clear();
+  f.journal_stale_ = false;
   f.stamp_.journal.reset();
   if (f.vocabulary_)
     f.inverted_ = std::make_shared<const InvertedFile>(InvertedFile::borrow(f.section("invfile")));
@@ -694,6 +707,10 @@ void appendJournal(const IndexFile& index, const std::vector<ReferenceEntry>& en
     records.putArray(r.out.data(), r.out.size());
   }
 
+  // A journal of another version of the file is kept aside, not overwritten: its references
+  // may be in no other copy.
+  if (index.journal_stale_ && ::rename(path.c_str(), (path + ".stale").c_str()) != 0)
+    throw std::runtime_error(sysError("cannot move the stale journal " + path + " aside"));
   const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (fd < 0) throw std::runtime_error(sysError("cannot open the journal " + path));
   auto fail = [&](const std::string& what) {

@@ -140,6 +140,10 @@ class IndexFile : public ReferenceDatabase {
   /// References of the journal (the last journalReferences() rows) and its valid bytes.
   size_t journalReferences() const { return references_.size() - base_references_; }
   uint64_t journalBytes() const { return journal_bytes_; }
+  /// What of the journal is not served, for a warning (empty: nothing): one of another version
+  /// of the file (a restored backup, a crash between a rewrite's rename and the journal's
+  /// removal), or a last append cut short (a crash before it was answered).
+  const std::string& journalProblem() const { return journal_problem_; }
   uint32_t formatVersion() const;
   uint64_t fileSize() const;
   const std::vector<SectionInfo>& sections() const { return sections_; }
@@ -191,6 +195,8 @@ class IndexFile : public ReferenceDatabase {
   std::shared_ptr<const Journal> journal_;
   size_t base_references_ = 0;
   uint64_t journal_bytes_ = 0;
+  std::string journal_problem_;
+  bool journal_stale_ = false;
   friend void appendJournal(const IndexFile& index, const std::vector<ReferenceEntry>& entries,
                             const RowMatrixF& fisher);
   std::vector<SectionInfo> sections_;

@@ -33,8 +33,9 @@ IndexLock IndexLock::acquire(const std::string& index_path, const std::string& h
     if (why != EWOULDBLOCK)
       throw std::runtime_error("cannot lock " + path + ": " + std::strerror(why));
     const std::string who = n > 0 ? std::string(text, size_t(n)) : std::string("another process");
-    throw std::runtime_error(index_path + " is being updated by " + who +
-                             ": stop it first, or send the update to that server (POST/DELETE /v1/images)");
+    throw std::runtime_error(
+        index_path + " is being updated by " + who +
+        ": stop it first, or send the update to that server (POST, PATCH or DELETE under /v1/images)");
   }
   IndexLock lock;
   lock.fd_ = fd;

@@ -106,6 +106,8 @@ std::string megabytes(uint64_t bytes) {
 
 int runInfo(const std::string& path) {
   const IndexFile f = IndexFile::open(path, /*verify_checksums=*/false);
+  if (!f.journalProblem().empty())
+    std::fprintf(stderr, "jaguar-index: warning: %s\n", f.journalProblem().c_str());
   size_t searchable = 0, features = 0;
   for (size_t i = 0; i < f.size(); ++i) {
     searchable += f.reference(i).searchable;
@@ -140,6 +142,8 @@ int runInfo(const std::string& path) {
 int runVerify(const std::string& path) {
   const auto t0 = Clock::now();
   const IndexFile f = IndexFile::open(path, /*verify_checksums=*/true);
+  if (!f.journalProblem().empty())
+    std::fprintf(stderr, "jaguar-index: warning: %s\n", f.journalProblem().c_str());
   std::printf("%s: ok (%zu sections, %zu references, %s, checked in %.2f s)\n", path.c_str(),
               f.sections().size(), f.size(), megabytes(f.fileSize()).c_str(),
               std::chrono::duration<double>(Clock::now() - t0).count());
@@ -311,6 +315,13 @@ int main(int argc, char** argv) {
       const IndexLock lock = takeLock(out);
       IndexBackend backend(build.backend, build.sift);
       const IndexContents index = buildIndex(sources, build, backend, progressBars, logLine);
+      // A journal beside the file replaced holds adds of the old index, perhaps in no other copy.
+      if (const std::string journal = journalPath(out); std::filesystem::exists(journal)) {
+        std::filesystem::rename(journal, journal + ".replaced");
+        logLine("warning: " + journal +
+                " held references added online to the index this build replaces; kept as " + journal +
+                ".replaced");
+      }
       writeIndex(out, index);
       const double s = std::chrono::duration<double>(Clock::now() - t0).count();
       char rate[64];

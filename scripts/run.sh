@@ -13,7 +13,7 @@ if ! ./build/index_builder/jaguar-index info "$demo/demo.jgi" >/dev/null 2>&1; t
   ./build/tools/jaguar-demo-data --out "$demo"
   ./build/index_builder/jaguar-index build --images "$demo/covers" --out "$demo/demo.jgi"
 fi
-# The bearer token for adding and removing references (POST/DELETE /v1/images).
+# The bearer token for adding, changing and removing references (POST, PATCH, DELETE /v1/images).
 token="$demo/admin-token"
 if [ ! -s "$token" ]; then
   (umask 077 && head -c 16 /dev/urandom | od -An -tx1 | tr -d ' \n' >"$token")

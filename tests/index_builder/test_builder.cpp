@@ -272,6 +272,7 @@ TEST_F(BuilderTest, JournalledAddsServeWhatARewriteWould) {
   fs::resize_file(journal, fs::file_size(journal) - 10);
   const IndexFile torn = IndexFile::open(base.path());
   EXPECT_EQ(torn.journalReferences(), 1u);
+  EXPECT_NE(torn.journalProblem().find("are an add cut short"), std::string::npos) << torn.journalProblem();
   same(torn, 4);
   appendReferences(torn, {added[1]}, encoder);
   same(IndexFile::open(base.path()), 5);
@@ -285,15 +286,18 @@ TEST_F(BuilderTest, JournalledAddsServeWhatARewriteWould) {
   fs::copy_file(kept, journal);
   const IndexFile folded = IndexFile::open(base.path());
   EXPECT_EQ(folded.journalReferences(), 0u);
+  EXPECT_NE(folded.journalProblem().find("extends another version"), std::string::npos)
+      << folded.journalProblem();
   same(folded, 5);
 
-  // A damaged record that is not the last is an error that names it.
-  fs::remove(journal);
-  const IndexFile fresh = IndexFile::open(base.path());
+  // The next add keeps the stale journal aside and starts a new one. A damaged record that is
+  // not the last is an error that names it.
   std::vector<ReferenceEntry> two = {added[0], added[1]};
   two[0].info.id = "again3";
   two[1].info.id = "again4";
-  appendReferences(fresh, two, encoder);
+  appendReferences(folded, two, encoder);
+  EXPECT_EQ(fs::file_size(journal + ".stale"), fs::file_size(kept));
+  EXPECT_EQ(IndexFile::open(base.path()).journalReferences(), 2u);
   {
     std::fstream f(journal, std::ios::in | std::ios::out | std::ios::binary);
     f.seekp(32 + 16 + 4);  // inside the first record's id

@@ -25,7 +25,7 @@ TEST_F(IndexLockTest, ASecondWriterIsRefusedNamingTheFirst) {
   } catch (const std::runtime_error& e) {
     const std::string what = e.what();
     EXPECT_NE(what.find("refs.jgi is being updated by jaguar-server (pid 1)"), std::string::npos) << what;
-    EXPECT_NE(what.find("POST/DELETE /v1/images"), std::string::npos) << what;
+    EXPECT_NE(what.find("POST, PATCH or DELETE under /v1/images"), std::string::npos) << what;
   }
   // Another index in the same folder has a lock of its own.
   EXPECT_TRUE(IndexLock::acquire((dir_ / "other.jgi").string(), "x").held());
