@@ -100,30 +100,43 @@ void writeInvertedHead(std::vector<uint8_t>& out, uint32_t vocabulary_words, uin
 
 }  // namespace
 
+std::vector<uint8_t> InvertedFile::build(uint32_t vocabulary_words,
+                                         const std::vector<std::span<const uint32_t>>& rows) {
+  if (vocabulary_words < 1) throw std::invalid_argument("InvertedFile::build: an empty vocabulary");
+  return assemble(vocabulary_words, rows, nullptr, "InvertedFile::build");
+}
+
 std::vector<uint8_t> InvertedFile::extend(const InvertedFile& base,
                                           const std::vector<std::span<const uint32_t>>& rows) {
-  const uint32_t V = base.words_;
-  const uint64_t first = base.rows_;
-  if (rows.size() < first) throw std::invalid_argument("InvertedFile::extend: fewer rows than the base");
-  uint64_t postings = base.offsets_[V];
+  if (rows.size() < base.rows_) throw std::invalid_argument("InvertedFile::extend: fewer rows than the base");
+  return assemble(base.words_, rows, &base, "InvertedFile::extend");
+}
+
+std::vector<uint8_t> InvertedFile::assemble(uint32_t V, const std::vector<std::span<const uint32_t>>& rows,
+                                            const InvertedFile* base, const char* who) {
+  const uint64_t first = base ? base->rows_ : 0;
+  // The base's postings of word w, kept as they are (null base: none).
+  const auto kept = [&](uint32_t w) { return base ? base->offsets_[w + 1] - base->offsets_[w] : 0; };
+  uint64_t postings = base ? base->offsets_[V] : 0;
   for (size_t r = first; r < rows.size(); ++r) postings += rows[r].size();
   if (postings >= (uint64_t(1) << 32) || rows.size() >= (uint64_t(1) << 32))
-    throw std::invalid_argument("InvertedFile::extend: more than 2^32 features or references");
-  // Per word: the base's holders (its postings are in row order), then the new rows' features
-  // and holders.
+    throw std::invalid_argument(std::string(who) + ": more than 2^32 features or references");
+  // Per word: the references holding it (distinct rows; the base's postings are in row order),
+  // and the features of the rows after the base.
   std::vector<uint64_t> added(V, 0), holders(V, 0);
-  for (uint32_t w = 0; w < V; ++w) {
-    uint32_t last = UINT32_MAX;
-    for (uint64_t p = base.offsets_[w]; p < base.offsets_[w + 1]; ++p)
-      if (base.postings_[p].row != last) last = base.postings_[p].row, ++holders[w];
-  }
+  if (base)
+    for (uint32_t w = 0; w < V; ++w) {
+      uint32_t last = UINT32_MAX;
+      for (uint64_t p = base->offsets_[w]; p < base->offsets_[w + 1]; ++p)
+        if (base->postings_[p].row != last) last = base->postings_[p].row, ++holders[w];
+    }
   std::vector<uint32_t> last_row(V, UINT32_MAX);
   uint64_t nonempty = 0;
   for (size_t r = 0; r < rows.size(); ++r) nonempty += !rows[r].empty();
   for (size_t r = first; r < rows.size(); ++r)
     for (uint32_t w : rows[r]) {
       if (w >= V)
-        throw std::invalid_argument("InvertedFile::extend: row " + std::to_string(r) + " has word " +
+        throw std::invalid_argument(std::string(who) + ": row " + std::to_string(r) + " has word " +
                                     std::to_string(w) + " of a " + std::to_string(V) + "-word vocabulary");
       ++added[w];
       if (last_row[w] != uint32_t(r)) last_row[w] = uint32_t(r), ++holders[w];
@@ -135,58 +148,18 @@ std::vector<uint8_t> InvertedFile::extend(const InvertedFile& base,
   auto* inverse_norm = reinterpret_cast<float*>(out.data() + at.inverse_norm);
   auto* offsets = reinterpret_cast<uint64_t*>(out.data() + at.offsets);
   auto* list = reinterpret_cast<Posting*>(out.data() + at.postings);
+  // Postings in row order, then feature order, within each word: the base's copied, then the
+  // later rows' filled in.
   std::vector<uint64_t> fill(V);
   for (uint32_t w = 0; w < V; ++w) {
     idf[w] = holders[w] > 0 ? float(std::log(double(nonempty) / double(holders[w]))) : 0.0f;
-    const uint64_t kept = base.offsets_[w + 1] - base.offsets_[w];
-    offsets[w + 1] = offsets[w] + kept + added[w];
-    std::memcpy(list + offsets[w], base.postings_ + base.offsets_[w], kept * sizeof(Posting));
-    fill[w] = offsets[w] + kept;
+    offsets[w + 1] = offsets[w] + kept(w) + added[w];
+    if (base) std::memcpy(list + offsets[w], base->postings_ + base->offsets_[w], kept(w) * sizeof(Posting));
+    fill[w] = offsets[w] + kept(w);
   }
   for (size_t r = first; r < rows.size(); ++r)
     for (size_t f = 0; f < rows[r].size(); ++f) list[fill[rows[r][f]]++] = {uint32_t(r), uint32_t(f)};
   rowNorms(V, rows, idf, inverse_norm);
-  return out;
-}
-
-std::vector<uint8_t> InvertedFile::build(uint32_t vocabulary_words,
-                                         const std::vector<std::span<const uint32_t>>& rows) {
-  if (vocabulary_words < 1) throw std::invalid_argument("InvertedFile::build: an empty vocabulary");
-  uint64_t postings = 0;
-  for (const auto& r : rows) postings += r.size();
-  if (postings >= (uint64_t(1) << 32) || rows.size() >= (uint64_t(1) << 32))
-    throw std::invalid_argument("InvertedFile::build: more than 2^32 features or references");
-  // Per word: the features holding it, and the references holding it (distinct rows).
-  std::vector<uint64_t> per_word(vocabulary_words, 0), holders(vocabulary_words, 0);
-  std::vector<uint32_t> last_row(vocabulary_words, UINT32_MAX);
-  uint64_t nonempty = 0;
-  for (size_t r = 0; r < rows.size(); ++r) {
-    nonempty += !rows[r].empty();
-    for (uint32_t w : rows[r]) {
-      if (w >= vocabulary_words)
-        throw std::invalid_argument("InvertedFile::build: row " + std::to_string(r) + " has word " +
-                                    std::to_string(w) + " of a " + std::to_string(vocabulary_words) +
-                                    "-word vocabulary");
-      ++per_word[w];
-      if (last_row[w] != uint32_t(r)) last_row[w] = uint32_t(r), ++holders[w];
-    }
-  }
-  const InvertedLayout at(vocabulary_words, rows.size(), postings);
-  std::vector<uint8_t> out(at.end, 0);
-  writeInvertedHead(out, vocabulary_words, rows.size(), postings);
-  auto* idf = reinterpret_cast<float*>(out.data() + at.idf);
-  auto* inverse_norm = reinterpret_cast<float*>(out.data() + at.inverse_norm);
-  auto* offsets = reinterpret_cast<uint64_t*>(out.data() + at.offsets);
-  auto* list = reinterpret_cast<Posting*>(out.data() + at.postings);
-  for (uint32_t w = 0; w < vocabulary_words; ++w) {
-    idf[w] = holders[w] > 0 ? float(std::log(double(nonempty) / double(holders[w]))) : 0.0f;
-    offsets[w + 1] = offsets[w] + per_word[w];
-  }
-  // Postings in row order, then feature order, within each word.
-  std::vector<uint64_t> fill(offsets, offsets + vocabulary_words);
-  for (size_t r = 0; r < rows.size(); ++r)
-    for (size_t f = 0; f < rows[r].size(); ++f) list[fill[rows[r][f]]++] = {uint32_t(r), uint32_t(f)};
-  rowNorms(vocabulary_words, rows, idf, inverse_norm);
   return out;
 }
 

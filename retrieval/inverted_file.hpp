@@ -137,6 +137,10 @@ class InvertedFile {
   uint32_t words() const { return words_; }
 
  private:
+  /// build() with `base` null; extend() with the base whose rows come first.
+  static std::vector<uint8_t> assemble(uint32_t vocabulary_words,
+                                       const std::vector<std::span<const uint32_t>>& rows,
+                                       const InvertedFile* base, const char* who);
   void checkWord(uint32_t word) const;
   uint32_t words_ = 0;
   uint64_t rows_ = 0;
