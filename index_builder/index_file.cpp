@@ -67,6 +67,15 @@ class Parser {
     at += n;
     return s;
   }
+  /// n values of T (copied: the bytes need not be aligned for T).
+  template <class T>
+  std::vector<T> getArray(uint64_t n) {
+    if (n > (bytes.size() - at) / sizeof(T)) fail("ends early");
+    std::vector<T> v(n);
+    std::memcpy(v.data(), bytes.data() + at, n * sizeof(T));
+    at += n * sizeof(T);
+    return v;
+  }
   void need(uint64_t n) const {
     if (bytes.size() - at < n) fail("ends early");
   }
@@ -588,27 +597,19 @@ void IndexFile::readJournal() {
     r.height = p.get<int32_t>();
     r.searchable = (p.get<uint32_t>() & kFlagSearchable) != 0;
     const auto n = p.get<uint64_t>();
-    p.need(n * (sizeof(Keypoint) + 128));
-    std::vector<Keypoint> keypoints(n);
-    std::memcpy(keypoints.data(), payload.data() + p.at, n * sizeof(Keypoint));
-    p.at += n * sizeof(Keypoint);
-    cv::Mat descriptors = cv::Mat(int(n), 128, CV_8U, const_cast<uint8_t*>(payload.data() + p.at)).clone();
-    p.at += n * 128;
+    std::vector<Keypoint> keypoints = p.getArray<Keypoint>(n);
+    std::vector<uint8_t> descriptor_bytes = p.getArray<uint8_t>(n * 128);
     const auto word_count = p.get<uint64_t>();
     if (word_count != 0 && word_count != n) p.fail("words for some keypoints only");
     if (vocabulary_ && r.searchable && word_count == 0) p.fail("no words, and the index has a vocabulary");
-    p.need(word_count * sizeof(uint32_t));
-    std::vector<uint32_t> words(word_count);
-    std::memcpy(words.data(), payload.data() + p.at, word_count * sizeof(uint32_t));
-    p.at += word_count * sizeof(uint32_t);
+    std::vector<uint32_t> words = p.getArray<uint32_t>(word_count);
     if (p.get<uint32_t>() != uint32_t(dims)) p.fail("a Fisher vector of another size");
-    p.need(uint64_t(dims) * sizeof(float));
-    const float* v = reinterpret_cast<const float*>(payload.data() + p.at);
-    p.at += uint64_t(dims) * sizeof(float);
+    const std::vector<float> fisher = p.getArray<float>(uint64_t(dims));
     if (p.at != payload.size()) p.fail("unexpected trailing bytes");
     if (!rows_.emplace(r.id, references_.size()).second)
       p.fail("adds reference " + r.id + ", which the index holds already");
-    fisher_rows.insert(fisher_rows.end(), v, v + dims);
+    fisher_rows.insert(fisher_rows.end(), fisher.begin(), fisher.end());
+    cv::Mat descriptors = cv::Mat(int(n), 128, CV_8U, descriptor_bytes.data()).clone();
     references_.push_back(std::move(r));
     j->keypoints.push_back(std::move(keypoints));
     j->descriptors.push_back(std::move(descriptors));
