@@ -163,6 +163,8 @@ class RecognitionServer {
   void publish(const IndexContents& contents);
   /// Makes the index file and its journal as they are now current (after an append).
   void openAgain();
+  /// Requests from now on start on `index`.
+  void serve(std::shared_ptr<const IndexFile> index);
 
   Context* context_;
   ServerOptions options_;

@@ -20,9 +20,12 @@ void RecognitionServer::publish(const IndexContents& contents) {
   const std::string path = index()->path();
   writeIndex(path, contents);  // atomic: a crash leaves the old file whole
   // Checksums were computed just now, from these bytes.
-  auto fresh = std::make_shared<const IndexFile>(IndexFile::open(path, /*verify_checksums=*/false));
+  serve(std::make_shared<const IndexFile>(IndexFile::open(path, /*verify_checksums=*/false)));
+}
+
+void RecognitionServer::serve(std::shared_ptr<const IndexFile> index) {
   std::lock_guard lock(mutex_);
-  current_ = std::move(fresh);
+  current_ = std::move(index);
 }
 
 void RecognitionServer::openAgain() {
@@ -36,8 +39,7 @@ void RecognitionServer::openAgain() {
                {{"references", fresh->journalReferences()}});
     return publish(fresh->load(IndexFile::Descriptors::Borrowed));
   }
-  std::lock_guard lock(mutex_);
-  current_ = std::move(fresh);
+  serve(std::move(fresh));
 }
 
 void RecognitionServer::reload() {
@@ -59,10 +61,7 @@ void RecognitionServer::reloadLocked() {
   if (!fresh->journalProblem().empty())
     log::write(log::Level::Warn, "journal", fresh->journalProblem(), {{"index", path}});
   const size_t n = fresh->size();
-  {
-    std::lock_guard lock(mutex_);
-    current_ = std::move(fresh);
-  }
+  serve(std::move(fresh));
   log::write(log::Level::Info, "reloaded", "reloaded " + path + ": " + std::to_string(n) + " references",
              {{"references", n}});
 }
