@@ -109,14 +109,7 @@ for ((i = 1; i <= replicas; i++)); do
 done
 
 # Every replica ready before HAProxy starts: its first health checks find them up.
-ready() {  # ready PORT [ADDR]
-  { exec 3<>"/dev/tcp/${2:-127.0.0.1}/$1"; } 2>/dev/null || return 1
-  printf 'GET /readyz HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n' >&3
-  local status=""
-  IFS= read -r -t 10 status <&3 || true
-  exec 3>&-
-  [[ "$status" == "HTTP/1.1 200"* ]]
-}
+source "$root/scripts/ready.sh"
 echo "replicas.sh: waiting for $replicas replicas to be ready$([ "$backend" = vulkan ] && echo " (a first Vulkan start compiles kernels: up to a minute)")"
 for ((i = 1; i <= replicas; i++)); do
   until ready "${ports[$((i - 1))]}"; do

@@ -38,16 +38,9 @@ server=$!
 trap 'kill -TERM "$server" 2>/dev/null; wait "$server"; exit' INT TERM
 # Ready: GET /readyz answers 200 once every kernel is made (the first start compiles them, a
 # later one reads them from the pipeline cache).
-ready() {
-  { exec 3<>"/dev/tcp/127.0.0.1/$port"; } 2>/dev/null || return 1
-  printf 'GET /readyz HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n' >&3
-  local status
-  status=$(head -n 1 <&3)
-  exec 3>&-
-  [[ "$status" == "HTTP/1.1 200"* ]]
-}
+source scripts/ready.sh
 echo "run.sh: waiting for the server to be ready (the first start compiles its kernels: up to a minute on a CPU)"
-until ready; do
+until ready "$port"; do
   kill -0 "$server" 2>/dev/null || { wait "$server"; exit $?; }
   sleep 0.5
 done
