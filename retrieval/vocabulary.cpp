@@ -24,10 +24,10 @@ static_assert(std::endian::native == std::endian::little);
 constexpr int kDims = 128;
 constexpr int32_t kNoChild = Vocabulary::kNoChild;
 constexpr char kVocabularyMagic[8] = {'J', 'A', 'G', 'U', 'A', 'R', 'V', 'B'};
-constexpr uint32_t kFormatVersion = 1;
+// 2: centres in bytes of a step (1: floats).
+constexpr uint32_t kFormatVersion = 2;
 
 using Matrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-using Vector128 = Eigen::Matrix<float, kDims, 1>;
 
 void requireDescriptors(const cv::Mat& d, const char* what) {
   if (!d.empty() && (d.cols != kDims || (d.type() != CV_8U && d.type() != CV_32F)))
@@ -123,6 +123,26 @@ Split kmeans(const Matrix& x, const std::vector<int32_t>& samples, int k, int it
   throw std::runtime_error(std::string(what) + ": " + why);
 }
 
+// q . centre for a centre in bytes (the caller scales by the step): the bytes widened to
+// floats, summed in eight lanes as the compiler vectorises it.
+float dotBytes(const float* q, const uint8_t* c) {
+  float acc[8] = {};
+  for (int i = 0; i < kDims; i += 8)
+    for (int l = 0; l < 8; ++l) acc[l] += q[i + l] * float(c[i + l]);
+  return ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+}
+
+// The squared norm of each centre of `centres` (bytes of `step`).
+std::vector<float> centreNorms(std::span<const uint8_t> centres, float step) {
+  std::vector<float> norms(centres.size() / kDims);
+  for (size_t s = 0; s < norms.size(); ++s) {
+    uint32_t sum = 0;
+    for (int i = 0; i < kDims; ++i) sum += uint32_t(centres[s * kDims + size_t(i)]) * centres[s * kDims + size_t(i)];
+    norms[s] = float(sum) * step * step;
+  }
+  return norms;
+}
+
 }  // namespace
 
 void VocabularyOptions::check() const {
@@ -162,6 +182,7 @@ Vocabulary Vocabulary::train(const cv::Mat& descriptors, const VocabularyOptions
   level[0].samples.resize(size_t(descriptors.rows));
   for (int32_t i = 0; i < descriptors.rows; ++i) level[0].samples[size_t(i)] = i;
   int32_t nodes = 1;
+  std::vector<float> floats;  // the centres as k-means found them
   size_t done = 0;
   const size_t total = size_t(descriptors.rows) * size_t(options.depth);
   for (int depth = 0; depth < options.depth && !level.empty(); ++depth) {
@@ -175,7 +196,7 @@ Vocabulary Vocabulary::train(const cv::Mat& descriptors, const VocabularyOptions
                        options.seed * 0x9E3779B97F4A7C15ull + uint64_t(level[size_t(t)].node));
         },
         1);
-    v.owned_.resize(size_t(nodes) * size_t(b) * kDims, 0.0f);
+    floats.resize(size_t(nodes) * size_t(b) * kDims, 0.0f);
     v.child_.resize(size_t(nodes) * size_t(b), kNoChild);
     // Numbering in task order keeps the tree the same whatever the thread count.
     std::vector<Task> next;
@@ -187,7 +208,7 @@ Vocabulary Vocabulary::train(const cv::Mat& descriptors, const VocabularyOptions
       for (int c = 0; c < b; ++c) {
         const size_t slot = size_t(task.node) * size_t(b) + size_t(c);
         if (members[size_t(c)].empty()) continue;  // kNoChild
-        std::memcpy(&v.owned_[slot * kDims], splits[t].centres.row(c).data(), kDims * sizeof(float));
+        std::memcpy(&floats[slot * kDims], splits[t].centres.row(c).data(), kDims * sizeof(float));
         if (depth + 1 < options.depth && members[size_t(c)].size() >= size_t(2 * b)) {
           v.child_[slot] = nodes++;
           next.push_back({v.child_[slot], std::move(members[size_t(c)])});
@@ -201,12 +222,17 @@ Vocabulary Vocabulary::train(const cv::Mat& descriptors, const VocabularyOptions
     if (progress) progress(done, total);
     level = std::move(next);
   }
-  v.owned_.resize(size_t(nodes) * size_t(b) * kDims, 0.0f);
-  v.centres_ = v.owned_;
+  floats.resize(size_t(nodes) * size_t(b) * kDims, 0.0f);
   v.child_.resize(size_t(nodes) * size_t(b), kNoChild);
-  v.norms_.resize(v.child_.size());
-  for (size_t s = 0; s < v.child_.size(); ++s)
-    v.norms_[s] = Eigen::Map<const Vector128>(&v.centres_[s * kDims]).squaredNorm();
+  // In bytes of one step for the whole tree: the largest component is 255 (RootSIFT
+  // components are non-negative, so their means are too).
+  const float largest = floats.empty() ? 0.0f : *std::max_element(floats.begin(), floats.end());
+  v.step_ = largest > 0 ? largest / 255.0f : 1.0f;
+  v.owned_.resize(floats.size());
+  for (size_t i = 0; i < floats.size(); ++i)
+    v.owned_[i] = uint8_t(std::clamp(std::lround(floats[i] / v.step_), 0L, 255L));
+  v.centres_ = v.owned_;
+  v.norms_ = centreNorms(v.centres_, v.step_);
   return v;
 }
 
@@ -223,7 +249,6 @@ void Vocabulary::quantize(const cv::Mat& descriptors, uint32_t* words, int alter
         std::vector<std::pair<float, uint32_t>> leaves;
         for (int64_t r = r0; r < r1; ++r) {
           rootSift(descriptors, int(r), v);
-          const Eigen::Map<const Vector128> q(v);
           int32_t node = 0;
           for (;;) {
             const size_t first = size_t(node) * size_t(branching_);
@@ -232,7 +257,7 @@ void Vocabulary::quantize(const cv::Mat& descriptors, uint32_t* words, int alter
             leaves.clear();
             for (size_t s = first; s < first + size_t(branching_); ++s) {
               if (child_[s] == kNoChild) continue;
-              const float d = norms_[s] - 2 * q.dot(Eigen::Map<const Vector128>(&centres_[s * kDims]));
+              const float d = norms_[s] - 2 * step_ * dotBytes(v, &centres_[s * kDims]);
               if (d < best_d) best_d = d, best = s;
               if (child_[s] < 0) leaves.push_back({d, uint32_t(-(child_[s] + 1))});
             }
@@ -266,7 +291,7 @@ std::vector<uint8_t> Vocabulary::serialize() const {
   b.put(uint32_t(depth_));
   b.put(uint32_t(child_.size() / size_t(std::max(branching_, 1))));
   b.put(words_);
-  b.put(uint32_t(0));
+  b.put(step_);
   b.putArray(centres_.data(), centres_.size());
   b.putArray(child_.data(), child_.size());
   return std::move(b.out);
@@ -279,6 +304,10 @@ Vocabulary Vocabulary::deserialize(std::span<const uint8_t> bytes, bool borrow) 
   if (std::memcmp(bytes.data(), kVocabularyMagic, 8) != 0) malformed(what, "bad magic (not a vocabulary)");
   uint32_t head[6];
   std::memcpy(head, bytes.data() + 8, sizeof head);
+  if (head[0] == 1)
+    malformed(what,
+              "format version 1 (centres in floats), this build reads 2: retrain it with "
+              "`jaguar-index vocab INDEX` (or rebuild the index with this jaguar-index)");
   if (head[0] != kFormatVersion)
     malformed(what, "format version " + std::to_string(head[0]) + ", this build reads " +
                         std::to_string(kFormatVersion));
@@ -295,21 +324,22 @@ Vocabulary Vocabulary::deserialize(std::span<const uint8_t> bytes, bool borrow) 
   v.depth_ = o.depth;
   const uint64_t nodes = head[3];
   v.words_ = head[4];
+  std::memcpy(&v.step_, &head[5], sizeof v.step_);
+  if (!(std::isfinite(v.step_) && v.step_ > 0)) malformed(what, "the centres' step is not a positive number");
   const uint64_t slots = nodes * uint64_t(v.branching_);
   if (nodes < 1 || v.words_ < 1 || slots > (uint64_t(1) << 31))
     malformed(what, std::to_string(nodes) + " nodes and " + std::to_string(v.words_) + " words");
-  if (bytes.size() != kHead + slots * (kDims * 4 + 4))
+  if (bytes.size() != kHead + slots * (kDims + 4))
     malformed(what, std::to_string(bytes.size()) + " bytes for " + std::to_string(nodes) + " nodes");
   const uint8_t* centres = bytes.data() + kHead;
-  if (borrow && reinterpret_cast<uintptr_t>(centres) % alignof(float) == 0) {
-    v.centres_ = {reinterpret_cast<const float*>(centres), slots * kDims};
+  if (borrow) {
+    v.centres_ = {centres, slots * kDims};
   } else {
-    v.owned_.resize(slots * kDims);
-    std::memcpy(v.owned_.data(), centres, v.owned_.size() * 4);
+    v.owned_.assign(centres, centres + slots * kDims);
     v.centres_ = v.owned_;
   }
   v.child_.resize(slots);
-  std::memcpy(v.child_.data(), centres + slots * kDims * 4, v.child_.size() * 4);
+  std::memcpy(v.child_.data(), centres + slots * kDims, v.child_.size() * 4);
   // Children come after their parent (breadth-first numbering): the descent always ends.
   for (uint64_t s = 0; s < slots; ++s) {
     const int32_t c = v.child_[s];
@@ -321,11 +351,7 @@ Vocabulary Vocabulary::deserialize(std::span<const uint8_t> bytes, bool borrow) 
     if (std::all_of(&v.child_[n * uint64_t(v.branching_)], &v.child_[(n + 1) * uint64_t(v.branching_)],
                     [](int32_t c) { return c == kNoChild; }))
       malformed(what, "node " + std::to_string(n) + " has no children");
-  v.norms_.resize(slots);
-  for (size_t s = 0; s < slots; ++s) {
-    v.norms_[s] = Eigen::Map<const Vector128>(&v.centres_[s * kDims]).squaredNorm();
-    if (!std::isfinite(v.norms_[s])) malformed(what, "a centre is not finite");
-  }
+  v.norms_ = centreNorms(v.centres_, v.step_);
   return v;
 }
 

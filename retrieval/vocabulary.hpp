@@ -26,7 +26,7 @@ struct VocabularyOptions {
   /// Children per tree node.
   int branching = 10;
   /// Tree levels: at most branching^depth words. 6: ~490k words at 10k references (7M
-  /// features; ~250 MB of centres); 7 words barely better for twice the memory
+  /// features; ~65 MB of centres); 7 words barely better for twice the memory
   /// (docs/accuracy.md, "Ablations").
   int depth = 6;
   /// k-means iterations per node.
@@ -69,28 +69,35 @@ class Vocabulary {
   int depth() const { return depth_; }
 
   /// The tree as quantize() reads it, for a device copy (retrieval/vulkan_vocabulary.hpp):
-  /// node n's child slot c is s = n * branching + c, its centre centres()[s * 128 ..], its
-  /// squared norm norms()[s], and children()[s] >= 0 an inner node, -(w + 1) word w, or
-  /// kNoChild (an unused slot).
+  /// node n's child slot c is s = n * branching + c, its centre centres()[s * 128 ..] in bytes
+  /// (component = byte x step()), the squared norm of that centre norms()[s], and
+  /// children()[s] >= 0 an inner node, -(w + 1) word w, or kNoChild (an unused slot).
+  ///
+  /// Why bytes: a centre's components (RootSIFT, at most 1) keep 8 bits of a step of
+  /// max / 255, a quarter of the floats' memory; the descent is a gather of 6 x branching
+  /// centres per descriptor, so its cost on a device follows those bytes.
   static constexpr int32_t kNoChild = std::numeric_limits<int32_t>::min();
-  std::span<const float> centres() const { return centres_; }
+  std::span<const uint8_t> centres() const { return centres_; }
+  float step() const { return step_; }
   std::span<const float> norms() const { return norms_; }
   std::span<const int32_t> children() const { return child_; }
 
   std::vector<uint8_t> serialize() const;
   /// Throws std::runtime_error naming what is wrong for bytes serialize() did not write.
-  /// `borrow`: the centres (most of the bytes: ~280 MB for 500k words) stay in `bytes`, which
+  /// `borrow`: the centres (most of the bytes: ~70 MB for 500k words) stay in `bytes`, which
   /// must then outlive the vocabulary (a memory-mapped index is shared by every process).
   static Vocabulary deserialize(std::span<const uint8_t> bytes, bool borrow = false);
 
  private:
   int branching_ = 0, depth_ = 0;
   uint32_t words_ = 0;
-  // Node n's children c = 0..branching-1: centre at centres_[(n * branching + c) * 128], squared
-  // norm at norms_[n * branching + c], and child_[n * branching + c]: >= 0 an inner node,
-  // -(w + 1) word w, kNoChild for an unused slot.
-  std::span<const float> centres_;  // owned_ or borrowed
-  std::vector<float> owned_, norms_;
+  // Node n's children c = 0..branching-1: centre at centres_[(n * branching + c) * 128] (bytes
+  // of step_), squared norm at norms_[n * branching + c], and child_[n * branching + c]: >= 0
+  // an inner node, -(w + 1) word w, kNoChild for an unused slot.
+  std::span<const uint8_t> centres_;  // owned_ or borrowed
+  std::vector<uint8_t> owned_;
+  float step_ = 0;
+  std::vector<float> norms_;
   std::vector<int32_t> child_;
 };
 

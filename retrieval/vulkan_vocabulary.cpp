@@ -13,7 +13,8 @@ namespace jaguar {
 namespace {
 
 constexpr uint32_t kWorkgroup = 64;
-constexpr uint64_t kRowBytes = 128 * sizeof(float);
+constexpr uint64_t kRowBytes = 128 * sizeof(float);  // a descriptor row
+constexpr uint64_t kCentreBytes = 128;                // a centre: a byte per component
 
 // The push constants of search/vocabulary_descend.comp.
 struct DescendPush {
@@ -21,15 +22,16 @@ struct DescendPush {
   uint32_t branching;
   uint32_t alternatives;
   uint32_t piece_slots;  // child slots per piece of the centres
+  float scale;           // a centre's component: unpackUnorm4x8's byte / 255 times this
 };
 
 // Child slots per piece of the centres: as many as one binding holds, whole.
-uint64_t pieceSlots(uint64_t limit) { return limit / kRowBytes; }
+uint64_t pieceSlots(uint64_t limit) { return limit / kCentreBytes; }
 
 }  // namespace
 
 bool VulkanVocabulary::fits(const DeviceInfo& device, const Vocabulary& vocabulary) {
-  const uint64_t slots = vocabulary.centres().size() / 128;
+  const uint64_t slots = vocabulary.centres().size() / kCentreBytes;
   return vocabulary.words() > 0 && vocabulary.branching() <= kMaxBranching && slots < (uint64_t(1) << 32) &&
          slots <= kMaxPieces * pieceSlots(device.max_storage_buffer_range);
 }
@@ -38,6 +40,7 @@ VulkanVocabulary::VulkanVocabulary(Context& context, const Vocabulary& vocabular
     : context_(context),
       branching_(vocabulary.branching()),
       source_(vocabulary.centres().data()),
+      scale_(vocabulary.step() * 255.0f),
       sequence_(context) {
   if (!fits(context.device(), vocabulary))
     throw DeviceLimitError(
@@ -46,7 +49,7 @@ VulkanVocabulary::VulkanVocabulary(Context& context, const Vocabulary& vocabular
         std::to_string(kMaxPieces) + " storage-buffer bindings on " + context.device().name);
   const uint64_t device_limit = context.device().max_storage_buffer_range;
   const uint64_t limit = max_binding_bytes ? std::min(max_binding_bytes, device_limit) : device_limit;
-  if (vocabulary.centres().size() / 128 > kMaxPieces * pieceSlots(limit))
+  if (vocabulary.centres().size() / kCentreBytes > kMaxPieces * pieceSlots(limit))
     throw DeviceLimitError("VulkanVocabulary: the centres do not fit " + std::to_string(kMaxPieces) +
                            " bindings of " + std::to_string(limit) + " bytes");
   std::vector<Access> bindings(5 + kMaxPieces - 1, Access::Read);
@@ -71,16 +74,16 @@ size_t VulkanVocabulary::pieces() const { return tree_->centres.size(); }
 std::shared_ptr<const VulkanVocabulary::Tree> VulkanVocabulary::copyOf(Context& context,
                                                                        const Vocabulary& vocabulary,
                                                                        uint64_t limit) {
-  static SharedCopies<std::tuple<const Context*, const float*, uint64_t>, Tree> copies;
+  static SharedCopies<std::tuple<const Context*, const uint8_t*, uint64_t>, Tree> copies;
   return copies.get(std::make_tuple(&context, vocabulary.centres().data(), limit), [&] {
     auto tree = std::make_shared<Tree>();
-    const std::span<const float> centres = vocabulary.centres();
-    const uint64_t slots = centres.size() / 128;
+    const std::span<const uint8_t> centres = vocabulary.centres();
+    const uint64_t slots = centres.size() / kCentreBytes;
     tree->piece_slots = std::min<uint64_t>(pieceSlots(limit), std::max<uint64_t>(slots, 1));
     for (uint64_t first = 0; first < slots; first += tree->piece_slots) {
       const uint64_t n = std::min(tree->piece_slots, slots - first);
-      tree->centres.emplace_back(context, n * kRowBytes, MemoryUsage::Device, "vocabulary centres");
-      upload(context, tree->centres.back(), centres.data() + first * 128, n * kRowBytes);
+      tree->centres.emplace_back(context, n * kCentreBytes, MemoryUsage::Device, "vocabulary centres");
+      upload(context, tree->centres.back(), centres.data() + first * kCentreBytes, n * kCentreBytes);
     }
     tree->norms = Buffer(context, vocabulary.norms().size_bytes(), MemoryUsage::Device, "vocabulary norms");
     tree->children =
@@ -117,7 +120,7 @@ std::vector<uint32_t> VulkanVocabulary::quantize(const cv::Mat& descriptors, int
       {BufferRange(descriptors_, 0, in_bytes), piece(0), tree_->norms, tree_->children,
        BufferRange(words_, 0, out_bytes), piece(1), piece(2), piece(3)},
       kernel_->gridFor(rows),
-      DescendPush{rows, uint32_t(branching_), uint32_t(alternatives), uint32_t(tree_->piece_slots)});
+      DescendPush{rows, uint32_t(branching_), uint32_t(alternatives), uint32_t(tree_->piece_slots), scale_});
   sequence_.timestamp("words");
   sequence_.eval();
   times_ = sequence_.stageTimes();

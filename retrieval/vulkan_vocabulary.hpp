@@ -39,14 +39,15 @@ class VulkanVocabulary {
   /// CV_8U or CV_32F). Not thread-safe.
   std::vector<uint32_t> quantize(const cv::Mat& descriptors, int alternatives = 1);
   /// The vocabulary it copied (its centres' address tells whether a database still uses it).
-  const float* source() const { return source_; }
+  const uint8_t* source() const { return source_; }
   /// Device times of the last quantize.
   const std::vector<StageTime>& lastTimes() const { return times_; }
 
  private:
   Context& context_;
   int branching_ = 0;
-  const float* source_ = nullptr;
+  const uint8_t* source_ = nullptr;
+  float scale_ = 0;  // Vocabulary::step() x 255
   std::shared_ptr<const Kernel> kernel_;
   Sequence sequence_;
   struct Tree;  // the device copy: centres, norms, children

@@ -3,6 +3,8 @@
 // descriptor row i to RootSIFT (the square root of the L1-normalised row), descends the tree
 // greedily (at each node the child slot of least |c|^2 - 2 q.c) and writes the nearest leaf of
 // the last node, then its next nearest leaves (the nearest repeated where there are fewer).
+// A centre is 128 bytes (Vocabulary::centres), read as 8 uvec4 and widened by unpackUnorm4x8
+// (byte / 255), times `scale`: a quarter of the loads of floats.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
@@ -12,11 +14,11 @@ const int kNoChild = int(0x80000000u);
 const uint kMaxLevels = 64u;  // a guard: trees are at most 30 levels deep
 
 layout(std430, binding = 0) readonly buffer Descriptors { vec4 desc[]; };  // rows x 32
-// The centres (slots x 32 vec4) in up to four pieces of piece_slots slots each.
-layout(std430, binding = 1) readonly buffer Centres0 { vec4 centres0[]; };
-layout(std430, binding = 5) readonly buffer Centres1 { vec4 centres1[]; };
-layout(std430, binding = 6) readonly buffer Centres2 { vec4 centres2[]; };
-layout(std430, binding = 7) readonly buffer Centres3 { vec4 centres3[]; };
+// The centres (slots x 8 uvec4 of 16 bytes) in up to four pieces of piece_slots slots each.
+layout(std430, binding = 1) readonly buffer Centres0 { uvec4 centres0[]; };
+layout(std430, binding = 5) readonly buffer Centres1 { uvec4 centres1[]; };
+layout(std430, binding = 6) readonly buffer Centres2 { uvec4 centres2[]; };
+layout(std430, binding = 7) readonly buffer Centres3 { uvec4 centres3[]; };
 layout(std430, binding = 2) readonly buffer Norms { float norms[]; };      // per slot
 layout(std430, binding = 3) readonly buffer Children { int children[]; };  // per slot
 layout(std430, binding = 4) writeonly buffer Words { uint words[]; };      // rows x alternatives
@@ -25,11 +27,18 @@ layout(push_constant) uniform Params {
   uint branching;
   uint alternatives;
   uint piece_slots;
+  float scale;  // Vocabulary::step() x 255
 };
 
-// q . centre of child slot `slot`, four partial sums added pairwise.
-#define DOT_IN(buffer)                                                                  \
-  [[unroll]] for (uint k = 0; k < 32u; ++k) acc = fma(q[k], buffer[local * 32u + k], acc);
+// q . centre of child slot `slot` / scale, four partial sums added pairwise.
+#define DOT_IN(buffer)                                         \
+  [[unroll]] for (uint k = 0; k < 8u; ++k) {                   \
+    const uvec4 c = buffer[local * 8u + k];                    \
+    acc = fma(q[4u * k], unpackUnorm4x8(c.x), acc);            \
+    acc = fma(q[4u * k + 1u], unpackUnorm4x8(c.y), acc);       \
+    acc = fma(q[4u * k + 2u], unpackUnorm4x8(c.z), acc);       \
+    acc = fma(q[4u * k + 3u], unpackUnorm4x8(c.w), acc);       \
+  }
 
 void main() {
   const uint r = flatInvocationIndex();
@@ -65,7 +74,7 @@ void main() {
       } else {
         DOT_IN(centres3)
       }
-      const float d = norms[slot] - 2.0 * ((acc.x + acc.y) + (acc.z + acc.w));
+      const float d = norms[slot] - 2.0 * scale * ((acc.x + acc.y) + (acc.z + acc.w));
       if (d < best_d) {
         best_d = d;
         best = slot;

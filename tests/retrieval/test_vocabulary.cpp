@@ -88,6 +88,65 @@ TEST(Vocabulary, RejectsBadInputAndBytes) {
   const int32_t loop = 0;
   std::memcpy(bad.data() + bad.size() - 4, &loop, 4);
   EXPECT_THROW(Vocabulary::deserialize(bad), std::runtime_error);
+  bad = good;
+  const float no_step = 0;  // the centres' step, in the header after the counts
+  std::memcpy(bad.data() + 28, &no_step, 4);
+  EXPECT_THROW(Vocabulary::deserialize(bad), std::runtime_error);
+  // A vocabulary of an earlier build (version 1: float centres) names the way to a new one.
+  bad = good;
+  const uint32_t version1 = 1;
+  std::memcpy(bad.data() + 8, &version1, 4);
+  try {
+    Vocabulary::deserialize(bad);
+    ADD_FAILURE() << "a version 1 vocabulary was read";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("jaguar-index vocab"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Vocabulary, CentresAreBytesOfOneStepAndDescendAsTheirFloatsWould) {
+  const cv::Mat d = clusteredDescriptors(40, 30, 5, 25);
+  const Vocabulary v = Vocabulary::train(d, smallTree(4, 3));
+  const uint64_t slots = v.children().size();
+  EXPECT_EQ(v.centres().size(), slots * 128);  // a byte per component
+  EXPECT_EQ(v.serialize().size(), 32 + slots * (128 + 4));
+  // The step: the largest component is 255 (RootSIFT components lie in [0, 1]).
+  EXPECT_GT(v.step(), 0.0f);
+  EXPECT_LE(v.step(), 1.0f / 255.0f);
+  EXPECT_EQ(*std::max_element(v.centres().begin(), v.centres().end()), 255);
+  // The same descent by hand over the dequantised centres, in doubles: the words agree but
+  // for near ties (a few in a thousand at most).
+  const std::vector<uint32_t> words = v.quantize(d);
+  int same = 0;
+  for (int r = 0; r < d.rows; ++r) {
+    double sum = 0;
+    for (int c = 0; c < 128; ++c) sum += d.at<uint8_t>(r, c);
+    std::vector<double> q(128);
+    for (int c = 0; c < 128; ++c) q[size_t(c)] = std::sqrt(d.at<uint8_t>(r, c) / sum);
+    int32_t node = 0;
+    for (;;) {
+      int64_t best = -1;
+      double best_d = 1e30;
+      for (int c = 0; c < v.branching(); ++c) {
+        const size_t s = size_t(node) * size_t(v.branching()) + size_t(c);
+        if (v.children()[s] == Vocabulary::kNoChild) continue;
+        double dist = 0;
+        for (int k = 0; k < 128; ++k) {
+          const double diff = q[size_t(k)] - v.centres()[s * 128 + size_t(k)] * double(v.step());
+          dist += diff * diff;
+        }
+        if (dist < best_d) best_d = dist, best = int64_t(s);
+      }
+      const int32_t child = v.children()[size_t(best)];
+      if (child >= 0) {
+        node = child;
+        continue;
+      }
+      same += uint32_t(-(child + 1)) == words[size_t(r)];
+      break;
+    }
+  }
+  EXPECT_GE(same, d.rows * 997 / 1000) << same << " of " << d.rows;
 }
 
 TEST(InvertedFile, TfIdfCosineByHand) {
