@@ -161,7 +161,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 200));
   app.add_option("--per-query", per_query_path,
                  "write one CSV line per query and resolution: the answer at the largest K, its inliers, the "
-                 "truth's rank in the shortlist and its inliers");
+                 "truth's rank in the shortlist and its inliers, the first try's most inliers and the retries taken");
   CLI11_PARSE(app, argc, argv);
 
   return tools::runMain("jaguar-eval", [&] {
@@ -236,7 +236,7 @@ int main(int argc, char** argv) {
     std::ofstream per_query;
     if (!per_query_path.empty()) {
       per_query.open(per_query_path);
-      per_query << "mode,resolution,query,truth,answer,answer_inliers,truth_rank,truth_inliers\n";
+      per_query << "mode,resolution,query,truth,answer,answer_inliers,truth_rank,truth_inliers,first_best_inliers,tries\n";
     }
     const auto rowName = [&](RecognitionMode m, const tools::Resolution& r) {
       return modes.size() > 1 ? std::string(modeName(m)) + " " + r.name() : r.name();
@@ -317,7 +317,8 @@ int main(int argc, char** argv) {
           for (size_t i = 0; i < queries.size(); ++i) {
             const eval::QueryResult& q = results[m][i];
             const eval::CandidateResult* a = eval::answered(q, k_max, min_inliers);
-            int rank = -1, truth_inliers = 0;
+            int rank = -1, truth_inliers = 0, first_best = 0;
+            for (const eval::CandidateResult& c : q.candidates) first_best = std::max(first_best, c.inliers);
             for (size_t j = 0; j < q.candidates.size(); ++j)
               if (q.candidates[j].id == q.truth) {
                 rank = int(j);
@@ -326,7 +327,8 @@ int main(int argc, char** argv) {
               }
             per_query << modeName(mode) << "," << r.name() << "," << queries[i].path << ","
                       << (q.truth.empty() ? "none" : q.truth) << "," << (a ? a->id : "") << ","
-                      << (a ? a->inliers : 0) << "," << rank << "," << truth_inliers << "\n";
+                      << (a ? a->inliers : 0) << "," << rank << "," << truth_inliers << "," << first_best << ","
+                      << q.retries.size() << "\n";
           }
           if (!per_query) throw std::runtime_error("cannot write " + per_query_path);
         }
