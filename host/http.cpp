@@ -205,6 +205,23 @@ std::string decodeUrl(std::string_view s, bool plus_is_space) {
   return out;
 }
 
+std::string encodeUrlPath(std::string_view s) {
+  static constexpr char kHex[] = "0123456789ABCDEF";
+  std::string out;
+  out.reserve(s.size());
+  for (const char ch : s) {
+    const auto c = uint8_t(ch);
+    if ((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '-' || c == '.' || c == '_' || c == '~' || c == '/') {
+      out.push_back(ch);
+    } else {
+      out.push_back('%');
+      out.push_back(kHex[c >> 4]);
+      out.push_back(kHex[c & 15]);
+    }
+  }
+  return out;
+}
+
 std::vector<std::pair<std::string, std::string>> parseQuery(std::string_view query) {
   std::vector<std::pair<std::string, std::string>> out;
   while (!query.empty()) {
@@ -383,6 +400,13 @@ struct Server::State : std::enable_shared_from_this<Server::State> {
   std::thread io_thread;
   std::atomic<bool> running{false}, stopping{false};
   std::atomic<int> open{0};
+  // Every answer's X-Request-Id, refusals' too: 1, 2, ... in the order requests are read.
+  std::atomic<uint64_t> next_request{1};
+  Response numbered() {
+    Response r;
+    r.setHeader("X-Request-Id", std::to_string(next_request++));
+    return r;
+  }
   // TLS (useTls): the certificate new connections get; replaced whole, so that a connection
   // keeps the one it started with.
   std::mutex tls_mutex;
@@ -526,11 +550,13 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
     auto request = std::make_shared<Request>(toRequest(*parser));
     request->remote = remote();
     asio::post(state->workers, [self = shared_from_this(), request, keep_alive] {
-      auto response = std::make_shared<Response>();
+      auto response = std::make_shared<Response>(self->state->numbered());
+      const std::string id = response->header("X-Request-Id");
       try {
         self->state->handle(*request, *response);
       } catch (...) {  // the handler answers its own errors; this is the last resort
         *response = Response();
+        response->setHeader("X-Request-Id", id);
         response->status = 500;
         response->setHeader("X-Error-Kind", "internal");
         response->body = errorJson("internal", "the server failed on this request; its log says why");
@@ -563,7 +589,7 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
   // The deadline closed the socket (Beast's tcp_stream does): no answer can go out, but the
   // log and the metrics learn of a 408.
   void timedOut(const char* part) {
-    Response r;
+    Response r = state->numbered();
     r.status = 408;
     r.setHeader("X-Error-Kind", "request_timeout");
     r.body = std::string("the request's ") + part + " did not arrive in time";
@@ -572,7 +598,7 @@ struct Server::State::Session : std::enable_shared_from_this<Session> {
   }
 
   void refuse(Parsed problem) {
-    Response r;
+    Response r = state->numbered();
     r.status = problem.status;
     r.setHeader("X-Error-Kind", problem.kind);
     r.body = errorJson(problem.kind, problem.message);

@@ -96,6 +96,9 @@ bool isMultipartForm(std::string_view content_type);
 /// Percent-decoding of a URL component (`plus_is_space`: in a query, '+' is a space); invalid
 /// escapes stay as they are.
 std::string decodeUrl(std::string_view s, bool plus_is_space);
+/// Percent-encoding of a URL path: every byte but the unreserved ones (RFC 3986: letters,
+/// digits, "-._~") and '/' as %XX; decodeUrl's inverse.
+std::string encodeUrlPath(std::string_view s);
 /// The query's key=value pairs, decoded.
 std::vector<std::pair<std::string, std::string>> parseQuery(std::string_view query);
 
@@ -123,7 +126,8 @@ Parsed parseRequest(std::string_view bytes, const Limits& limits);
 /// The transport. Calls `handle` on a worker thread for each whole request (its own, which the
 /// handler may change: Router::dispatch sets path_rest), and `after` (the log, the metrics)
 /// once its response is known, also for requests refused before any handler (413, 431, ...),
-/// with a Request holding what was read of it.
+/// with a Request holding what was read of it. Every response, refusals' too, carries
+/// X-Request-Id: the request's number, 1, 2, ... as requests are read (the handler sees it set).
 class Server {
  public:
   using Handle = std::function<void(Request&, Response&)>;

@@ -83,7 +83,6 @@ RecognitionServer::RecognitionServer(std::shared_ptr<const IndexFile> index, Con
   http_ = std::make_unique<http::Server>(
       limits, size_t(n + options_.queue + 4),
       [this](http::Request& req, http::Response& res) {
-        res.setHeader("X-Request-Id", std::to_string(next_request_++));
         try {
           if (req.method == "OPTIONS")
             preflight(req, res);
@@ -354,8 +353,9 @@ void RecognitionServer::routes() {
       (name == "offset" ? offset : limit) = v;
     }
     json list = json::array();
-    const size_t end = offset + std::min(limit, total - std::min(offset, total));
-    for (size_t i = std::min(offset, total); i < end; ++i) list.push_back(referenceJson(index->reference(i)));
+    const size_t first = std::min(offset, total);  // past the end: an empty page
+    const size_t end = first + std::min(limit, total - first);
+    for (size_t i = first; i < end; ++i) list.push_back(referenceJson(index->reference(i)));
     reply(res, 200,
           {{"images", list},
            {"total", total},

@@ -178,7 +178,6 @@ class RecognitionServer {
   std::shared_ptr<const IndexFile> current_;
   std::vector<std::unique_ptr<Pipeline>> idle_;
   int waiting_ = 0;
-  std::atomic<uint64_t> next_request_{1};
   std::mutex update_mutex_;  // one index update at a time
 
   std::string metricsText();  // GET /metrics

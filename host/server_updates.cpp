@@ -286,7 +286,7 @@ void RecognitionServer::addImage(const http::Request& req, http::Response& res) 
   }
   if (batch || adds[0].status != 201) return answer();
   const int64_t row = now->find(adds[0].id);
-  res.setHeader("Location", "/v1/images/" + adds[0].id);
+  res.setHeader("Location", "/v1/images/" + http::encodeUrlPath(adds[0].id));
   reply(res, 201,
         {{"image", referenceJson(now->reference(size_t(row)))},
          {"references", now->size()},

@@ -203,6 +203,19 @@ TEST(HttpTest, PipelinedRequestsAreAnsweredInOrder) {
   EXPECT_LT(b, last);
 }
 
+TEST(HttpTest, EveryAnswerIsNumberedRefusalsToo) {
+  EchoServer s;
+  Raw ok(s.port);
+  ok.send("GET /a HTTP/1.1\r\nHost: t\r\nConnection: close\r\n\r\n");
+  EXPECT_TRUE(ok.readUntilClosed(5));
+  EXPECT_NE(ok.received.find("X-Request-Id: 1\r\n"), std::string::npos) << ok.received;
+  Raw garbage(s.port);  // not HTTP: refused before any handler, numbered all the same
+  garbage.send("garbage\r\n\r\n");
+  EXPECT_TRUE(garbage.readUntilClosed(5));
+  EXPECT_EQ(garbage.received.rfind("HTTP/1.1 400", 0), 0u) << garbage.received;
+  EXPECT_NE(garbage.received.find("X-Request-Id: 2\r\n"), std::string::npos) << garbage.received;
+}
+
 TEST(HttpTest, ExpectContinueGetsAGoAhead) {
   EchoServer s;
   Raw c(s.port);
@@ -236,6 +249,9 @@ TEST(HttpTest, UrlsQueriesAndFormsAreDecoded) {
   EXPECT_EQ(decodeUrl("/v1/images/a%2Fb%20c+d", false), "/v1/images/a/b c+d");
   EXPECT_EQ(decodeUrl("a+b%zz%4", true), "a b%zz%4");  // invalid escapes stay
   EXPECT_EQ(decodeUrl("%ff%fe", false), "\xff\xfe");
+  EXPECT_EQ(encodeUrlPath("new/one_2.x~-"), "new/one_2.x~-");
+  EXPECT_EQ(encodeUrlPath("sp ace?#%\xc3\xa9"), "sp%20ace%3F%23%25%C3%A9");
+  EXPECT_EQ(decodeUrl(encodeUrlPath("a b/\xff+%"), false), "a b/\xff+%");
   const auto q = parseQuery("mode=paper&k=3&&flag&x=a%26b");
   ASSERT_EQ(q.size(), 4u);
   EXPECT_EQ(q[0], (std::pair<std::string, std::string>{"mode", "paper"}));

@@ -422,9 +422,14 @@ TEST_F(ServerTest, ListsImages) {
   }
   ASSERT_EQ(paged.size(), size_t(kCovers));
   for (int i = 0; i < kCovers; ++i) EXPECT_EQ(paged[size_t(i)], "cover" + std::to_string(i));
-  res = c.Get("/v1/images?offset=1000");
-  ASSERT_TRUE(res);
-  EXPECT_TRUE(json::parse(res->body)["images"].empty());
+  for (const std::string& past : std::vector<std::string>{"offset=1000", "offset=" + std::to_string(kCovers + 1) + "&limit=2"}) {
+    res = c.Get("/v1/images?" + past);  // past the end: an empty last page
+    ASSERT_TRUE(res);
+    EXPECT_EQ(res->status, 200) << past;
+    j = json::parse(res->body);
+    EXPECT_TRUE(j["images"].is_array() && j["images"].empty()) << past;
+    EXPECT_TRUE(j["next_offset"].is_null()) << past;
+  }
   for (const char* bad : {"/v1/images?limit=0", "/v1/images?limit=x", "/v1/images?offset=-1"}) {
     res = c.Get(bad);
     ASSERT_TRUE(res);
