@@ -1,5 +1,6 @@
 // jaguar-server: recognises camera frames against a reference index, over HTTP.
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cctype>
 #include <csignal>
 #include <cstdio>
@@ -42,7 +43,7 @@ std::string adminToken(const std::string& file) {
 int main(int argc, char** argv) {
   jaguar::keepFreedMemory();  // pipeline/allocator.hpp: SIFT's buffers are reused, not faulted in again
   CLI::App app{
-      "jaguar-server: answers POST /v1/recognize (a JPEG or PNG body) with the reference it shows, its "
+      "jaguar-server: answers POST /v1/recognize (a JPEG, PNG or WebP body, or a form with one) with the reference it shows, its "
       "corners "
       "and size; GET /v1/images, /v1/images/{id}, /healthz, /metrics; with a token, POST /v1/images "
       "(multipart: image, id, name, metadata), PATCH and DELETE /v1/images/{id} update the index.\n"
@@ -88,7 +89,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0, 3600));
   app.add_option("--cors-origin", o.cors_origins,
                  "an origin whose web pages may call the API (CORS, with preflight), e.g. "
-                 "https://app.example.com; repeat it for more, * for any");
+                 "https://app.example.com; repeat it (or separate them by commas) for more, * for any")
+      ->delimiter(',');
   app.add_option("--demo-image", o.demo_image_path,
                  "a JPEG or PNG the demo page at / offers as a sample frame (GET /demo/sample.jpg)")
       ->check(CLI::ExistingFile);
@@ -147,20 +149,33 @@ int main(int argc, char** argv) {
          "file whose first line is the bearer token for POST, PATCH and DELETE under /v1/images (or set "
          "JAGUAR_ADMIN_TOKEN); without either, updates are refused")
       ->check(CLI::ExistingFile);
-  // Every flag from a config file too (TOML or INI, `port = 9000`; the command line wins), and
-  // from the environment: --max-connections is JAGUAR_MAX_CONNECTIONS (but --pipeline-cache,
-  // whose JAGUAR_PIPELINE_CACHE names a folder, see --help).
+  // Every flag from a config file too (TOML or INI, `port = 9000`; a key no flag has is an
+  // error, not a silent no-op), and from the environment: --max-connections is
+  // JAGUAR_MAX_CONNECTIONS (--pipeline-cache is JAGUAR_PIPELINE_CACHE_FILE: JAGUAR_PIPELINE_CACHE
+  // names the folder of the default). The command line wins, then the environment, then the file: a unit's
+  // Environment= line overrides the shared config, as deployments expect.
   app.set_config("--config", "", "read options from this file (TOML or INI: one `name = value` per line)");
+  app.allow_config_extras(CLI::config_extras_mode::error);
+  std::vector<std::string> args(argv, argv + argc);
   for (CLI::Option* option : app.get_options()) {
     const std::vector<std::string>& names = option->get_lnames();
-    if (names.empty() || names[0] == "help" || names[0] == "version" || names[0] == "config" ||
-        names[0] == "pipeline-cache")
-      continue;
+    if (names.empty() || names[0] == "help" || names[0] == "version" || names[0] == "config") continue;
     std::string env = "JAGUAR_";
     for (char c : names[0]) env.push_back(c == '-' ? '_' : char(std::toupper(uint8_t(c))));
-    option->envname(env);
+    if (names[0] == "pipeline-cache") env += "_FILE";
+    option->envname(env);  // named in --help
+    // CLI11 reads the environment only for what the file left unset: a variable goes in as
+    // the flag itself instead, unless the command line gives it.
+    const char* value = std::getenv(env.c_str());
+    const std::string flag = "--" + names[0];
+    const bool given = std::any_of(args.begin() + 1, args.end(), [&](const std::string& a) {
+      return a == flag || a.rfind(flag + "=", 0) == 0;
+    });
+    if (value && !given) args.insert(args.begin() + 1, flag + "=" + value);
   }
-  CLI11_PARSE(app, argc, argv);
+  std::vector<char*> arg_pointers;
+  for (std::string& a : args) arg_pointers.push_back(a.data());
+  CLI11_PARSE(app, int(arg_pointers.size()), arg_pointers.data());
   o.log_requests = log_level == "info";
   log::configure(log_format == "json" ? log::Format::Json : log::Format::Text,
                  log_level == "error"  ? log::Level::Error
