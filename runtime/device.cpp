@@ -68,7 +68,7 @@ uint32_t chooseDevice(const std::vector<DeviceInfo>& devices, const std::string&
   if (devices.empty())
     throw VulkanError(
         "no Vulkan device found: install mesa-vulkan-drivers for the CPU driver (lavapipe) "
-        "or your GPU's Vulkan driver, or run with --backend cpu");
+        "or your GPU's Vulkan driver, or use the CPU backend (--backend cpu, in the programs that have it)");
   if (!spec.empty()) {
     const DeviceInfo* match = nullptr;
     uint32_t index = 0;
@@ -101,7 +101,7 @@ uint32_t chooseDevice(const std::vector<DeviceInfo>& devices, const std::string&
   }
   if (!best)
     throw VulkanError("no Vulkan device can run Jaguar:" + listing(devices) +
-                      "\nupdate the driver, or run with --backend cpu");
+                      "\nupdate the driver, or use the CPU backend (--backend cpu, in the programs that have it)");
   return best->index;
 }
 

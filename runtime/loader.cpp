@@ -33,7 +33,7 @@ void open() {
   if (!g_library) {
     g_error = "no Vulkan loader found (" + names.front() +
               "): install libvulkan1 and mesa-vulkan-drivers (the CPU driver) or your GPU's Vulkan "
-              "driver, or run with --backend cpu";
+              "driver, or use the CPU backend (--backend cpu, in the programs that have it)";
     return;
   }
   std::string missing;
