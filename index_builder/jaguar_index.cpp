@@ -222,16 +222,16 @@ int main(int argc, char** argv) {
 
   std::string info_path, verify_path, add_path, remove_path;
   CLI::App* cmd_info = app.add_subcommand("info", "counts, settings, section sizes and checksums");
-  cmd_info->add_option("file", info_path, "index file")->required();
+  cmd_info->add_option("file,--index", info_path, "index file (or --index FILE)")->required();
   CLI::App* cmd_verify = app.add_subcommand("verify", "recompute every section's checksum");
-  cmd_verify->add_option("file", verify_path, "index file")->required();
+  cmd_verify->add_option("file,--index", verify_path, "index file (or --index FILE)")->required();
 
   std::vector<std::string> add_images;
   std::string add_backend = "vulkan";
   bool allow_other = false;
   CLI::App* cmd_add = app.add_subcommand(
       "add", "encode more images with the index's PCA and GMM (no retraining) and update its tables");
-  cmd_add->add_option("file", add_path, "index file")->required();
+  cmd_add->add_option("file,--index", add_path, "index file (or --index FILE)")->required();
   cmd_add->add_option("images", add_images, "image files (id = file name without extension), folders or CSVs")
       ->required();
   cmd_add->add_option("--backend", add_backend, "vulkan or cpu")
@@ -245,7 +245,7 @@ int main(int argc, char** argv) {
       "vocab",
       "train a visual vocabulary for descriptor-level voting from the index's own descriptors and "
       "add it (replacing one it has): no image is read again");
-  cmd_vocab->add_option("file", vocab_path, "index file")->required();
+  cmd_vocab->add_option("file,--index", vocab_path, "index file (or --index FILE)")->required();
   vocabularyOptions(cmd_vocab, vocab);
   vocab.seed = build.vocabulary.seed;
   std::string merge_path;
@@ -254,19 +254,19 @@ int main(int argc, char** argv) {
       "merge",
       "add the references of other index files to an index, from their stored features (no image is "
       "read again), encoded with the index's PCA and GMM and quantised in its vocabulary");
-  cmd_merge->add_option("file", merge_path, "index file to add to")->required();
+  cmd_merge->add_option("file,--index", merge_path, "index file to add to (or --index FILE)")->required();
   cmd_merge->add_option("from", merge_from, "index files whose references are added")->required();
   cmd_merge->add_flag("--allow-other-extractor", allow_other,
                       "accept descriptors of the other SIFT implementation than the index was trained on");
   std::vector<std::string> remove_ids;
   CLI::App* cmd_remove = app.add_subcommand("remove", "remove references by id and update the tables");
-  cmd_remove->add_option("file", remove_path, "index file")->required();
+  cmd_remove->add_option("file,--index", remove_path, "index file (or --index FILE)")->required();
   cmd_remove->add_option("ids", remove_ids, "reference ids")->required();
 
   std::string compact_path;
   CLI::App* cmd_compact = app.add_subcommand(
       "compact", "fold the references added online (FILE.adds, the server's journal) into the file itself");
-  cmd_compact->add_option("file", compact_path, "index file")->required()->check(CLI::ExistingFile);
+  cmd_compact->add_option("file,--index", compact_path, "index file (or --index FILE)")->required()->check(CLI::ExistingFile);
 
   std::vector<std::string> rate_images;
   std::string rate_index, rate_backend = "cpu";

@@ -28,7 +28,7 @@ case "${1:-}" in
     # otherwise a frame's clutter shows indexed content and the ground truth is ambiguous.
     # 1,800 queries: the first 600 (queries.csv) are the published set, the next two 600 are
     # held out (queries_validation.csv, queries_test.csv; see `heldout`).
-    "$bin/tools/jaguar-synth" --out "$WORK/synth10k" --covers 10000 --queries 1800 \
+    "$bin/tools/jaguar-synth" --out "$WORK/synth10k" --covers 10000 --query-count 1800 \
       --sources "$DATA/refs/imagenet" --clutter "$DATA/refs/dvd" --clutter "$DATA/refs/paintings" \
       --clutter "$DATA/refs/books" --preview "$DOCS/synth_preview.png"
     csv="$WORK/synth10k/queries.csv"
@@ -56,12 +56,12 @@ case "${1:-}" in
     need "$index" "run: bash scripts/paper.sh index"
     # Both shortlists side by side (--mode voting,paper is the default), failures as galleries.
     "$bin/tools/jaguar-eval" --index "$synth_index" --queries "$WORK/synth10k/queries.csv" --k 1-10 --threads 2 \
-      --backend "$BACKEND" --plot "$DOCS/accuracy_synthetic.png" --json "$DOCS/accuracy_synthetic.json" \
+      --backend "$BACKEND" --allow-other-extractor --plot "$DOCS/accuracy_synthetic.png" --json "$DOCS/accuracy_synthetic.json" \
       --gallery "$DOCS/failures_synthetic.png" --references "$WORK/synth10k/covers.csv"
     for set in smvs dvd books paintings; do
       echo "== queries/$set"
       "$bin/tools/jaguar-eval" --index "$index" --queries "$DATA/queries/$set/labels.csv" --k 1-10 --threads 2 \
-        --backend "$BACKEND" --plot "$DOCS/accuracy_$set.png" --json "$DOCS/accuracy_$set.json" \
+        --backend "$BACKEND" --allow-other-extractor --plot "$DOCS/accuracy_$set.png" --json "$DOCS/accuracy_$set.json" \
         --group-by-prefix --gallery "$DOCS/failures_$set.png" --references "$DATA/refs"
     done
     ;;
@@ -73,7 +73,7 @@ case "${1:-}" in
     for set in validation test; do
       echo "== synthetic $set"
       "$bin/tools/jaguar-eval" --index "$synth_index" --queries "$WORK/synth10k/queries_$set.csv" --k 1-10 \
-        --mode voting --threads 2 --backend "$BACKEND" --json "$DOCS/accuracy_synthetic_$set.json"
+        --mode voting --threads 2 --backend "$BACKEND" --allow-other-extractor --json "$DOCS/accuracy_synthetic_$set.json"
     done
     ;;
   latency)

@@ -63,14 +63,14 @@ set_tests_properties(tools.info_bad_device PROPERTIES
   ENVIRONMENT "${JAGUAR_TEST_ENV};JAGUAR_VK_DEVICE=no-such-device")
 set_tests_properties(tools.no_vulkan_loader PROPERTIES
   ENVIRONMENT "JAGUAR_VK_LOADER=/nonexistent/libvulkan.so.1")
-add_test(NAME tools.bench_match COMMAND jaguar-bench match --queries 200 --train 200 --repeats 2)
+add_test(NAME tools.bench_match COMMAND jaguar-bench match --query-count 200 --train 200 --repeats 2)
 set_tests_properties(tools.bench_match PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}")
 add_test(NAME tools.bench_sift COMMAND jaguar-bench sift --resolutions 160x213 --repeats 1)
 set_tests_properties(tools.bench_sift PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}")
-add_test(NAME tools.bench_encode COMMAND jaguar-bench encode --generated 5 --queries 1 --repeats 1 --dims 16 --components 4)
+add_test(NAME tools.bench_encode COMMAND jaguar-bench encode --generated 5 --query-count 1 --repeats 1 --dims 16 --components 4)
 add_test(NAME tools.bench_gmm COMMAND jaguar-bench gmm --rows 3000 --dims 8 --components 4 --iterations 3)
 set_tests_properties(tools.bench_encode PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}")
-add_test(NAME tools.bench_search COMMAND jaguar-bench search --sizes 300,1000 --queries 20 --dims 64
+add_test(NAME tools.bench_search COMMAND jaguar-bench search --sizes 300,1000 --query-count 20 --dims 64
   --exact-queries 2 --flann-checks 32)
 set_tests_properties(tools.bench_search PROPERTIES ENVIRONMENT "${JAGUAR_TEST_ENV}")
 # jaguar-index as a user runs it, on images jaguar-demo writes: build (device), info, verify,
@@ -114,7 +114,7 @@ add_test(NAME tools.recognize_corrupt_index COMMAND bash ${CMAKE_CURRENT_SOURCE_
 set_tests_properties(tools.recognize tools.recognize_not_an_image tools.recognize_bad_retry_scale tools.recognize_bad_objects
   tools.recognize_corrupt_index PROPERTIES
   FIXTURES_REQUIRED index_file DEPENDS tools.index_verify_after_updates ENVIRONMENT "${JAGUAR_TEST_ENV}")
-add_test(NAME tools.demo_data COMMAND jaguar-demo-data --out ${CMAKE_BINARY_DIR}/demo-data-test --covers 3 --query-of 1 --queries 4)
+add_test(NAME tools.demo_data COMMAND jaguar-demo-data --out ${CMAKE_BINARY_DIR}/demo-data-test --covers 3 --query-of 1 --query-count 4)
 # The load test on the demo data: both backends, answers checked against queries.csv (a wrong
 # answer or a failed request exits 1).
 add_test(NAME tools.demo_index COMMAND jaguar-index build --images ${CMAKE_BINARY_DIR}/demo-data-test/covers
@@ -202,7 +202,7 @@ set_tests_properties(tools.index_verify_after_updates PROPERTIES FIXTURES_REQUIR
   DEPENDS tools.index_add)
 # jaguar-synth -> jaguar-index -> jaguar-eval on a small generated set (no source photos).
 set(JAGUAR_SYNTH_TEST_DIR "${CMAKE_BINARY_DIR}/synth-test")
-add_test(NAME tools.synth COMMAND jaguar-synth --out ${JAGUAR_SYNTH_TEST_DIR} --covers 12 --queries 8
+add_test(NAME tools.synth COMMAND jaguar-synth --out ${JAGUAR_SYNTH_TEST_DIR} --covers 12 --query-count 8
   --preview ${JAGUAR_SYNTH_TEST_DIR}/preview.png)
 add_test(NAME tools.synth_index COMMAND jaguar-index build --images ${JAGUAR_SYNTH_TEST_DIR}/covers.csv
   --out ${JAGUAR_SYNTH_TEST_DIR}/synth.jgi --backend cpu --pca-dims 16 --components 4 --lsh-tables 4)

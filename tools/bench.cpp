@@ -58,7 +58,7 @@ CLI::App* addMatchCommand(CLI::App& app, MatchArgs& a) {
       "call; 'device ms' is the sum of the Vulkan device timestamps. Where the device's default kernel "
       "is the byte kernel, a second Vulkan row runs the float kernel (for descriptors that are not "
       "integers 0..255). Fails when a Vulkan result differs from OpenCV's.");
-  cmd->add_option("--queries", a.queries, "query descriptors")
+  cmd->add_option("--query-count", a.queries, "query descriptors")
       ->capture_default_str()
       ->check(CLI::Range(0, 1000000));
   cmd->add_option("--train", a.train, "train descriptors")

@@ -81,7 +81,7 @@ CLI::App* addEncodeCommand(CLI::App& app, EncodeArgs& a) {
       "encode", "PCA + improved Fisher vector of one image's descriptors: Vulkan vs CPU (Eigen) vs VLFeat");
   cmd->footer(
       "Descriptors are OpenCV SIFT of the IMAGES (or of generated 400x533 covers). The model (PCA to --dims, "
-      "GMM of --components) is trained on the descriptors of all images but the last --queries, whose "
+      "GMM of --components) is trained on the descriptors of all images but the last --query-count, whose "
       "descriptors are encoded. 'one image': host wall clock per encode() call (upload, kernels, readback), "
       "median over queries x repeats, implementations taking turns; 'batch': encodeBatch of all query images "
       "at once, per image. VLFeat: Eigen PCA then vl_fisher_encode (VL_FISHER_FLAG_IMPROVED) on "
@@ -92,7 +92,7 @@ CLI::App* addEncodeCommand(CLI::App& app, EncodeArgs& a) {
   cmd->add_option("--generated", a.generated, "generated covers when no IMAGES are given")
       ->capture_default_str()
       ->check(CLI::Range(4, 1000));
-  cmd->add_option("--queries", a.queries, "images encoded (the rest train the model)")
+  cmd->add_option("--query-count", a.queries, "images encoded (the rest train the model)")
       ->capture_default_str()
       ->check(CLI::Range(1, 1000));
   cmd->add_option("--repeats", a.repeats, "timed calls per query image and implementation")
@@ -118,7 +118,7 @@ CLI::App* addEncodeCommand(CLI::App& app, EncodeArgs& a) {
 
 int runEncode(const EncodeArgs& a) {
   const int wanted = a.images.empty() ? a.generated : int(a.images.size());
-  if (wanted <= a.queries) throw std::runtime_error("need more images than --queries (some train the model)");
+  if (wanted <= a.queries) throw std::runtime_error("need more images than --query-count (some train the model)");
   std::printf("encode: descriptors of %d %s; training the model...\n", wanted,
               a.images.empty() ? "generated covers" : "images");
   std::fflush(stdout);

@@ -271,15 +271,15 @@ CLI::App* addSearchCommand(CLI::App& app, SearchArgs& a) {
       "exact squared distances at some ranks). Recall is against the exact top-k (CpuExactSearch, "
       "computed in one batch): recall_at_1 the fraction of queries whose nearest is found, recall_at_10 the "
       "fraction of the exact top 10 in the top 10. query_ms: host wall clock of one search() call of one "
-      "query, median over --queries (exact methods: over --exact-queries), one thread except lavapipe. "
+      "query, median over --query-count (exact methods: over --exact-queries), one thread except lavapipe. "
       "FLANN: randomised kd-trees (4 trees, FLANN's default for high dims) with the given checks (leaves "
       "visited), zero rows removed from the index.");
   cmd->add_option("--sizes", a.sizes, "reference counts, comma-separated")->capture_default_str();
-  cmd->add_option("--queries", a.queries, "queries")->capture_default_str()->check(CLI::Range(1, 100000));
+  cmd->add_option("--query-count", a.queries, "queries")->capture_default_str()->check(CLI::Range(1, 100000));
   cmd->add_option("--dims", a.dims, "dims of a vector (Fisher vectors: 2 x 32 x 82 = 5248)")
       ->capture_default_str()
       ->check(CLI::Range(4, 100000));
-  cmd->add_option("--k", a.k, "neighbours per query (recall@k)")
+  cmd->add_option("--k", a.k, "shortlist length: neighbours returned per query (recall@k)")
       ->capture_default_str()
       ->check(CLI::Range(1, 256));
   cmd->add_option("--seed", a.seed, "seed of the data")->capture_default_str();

@@ -51,7 +51,7 @@ int main(int argc, char** argv) {
   app.add_option("--query-of", which, "cover the query shows")
       ->capture_default_str()
       ->check(CLI::Range(0, 9999));
-  app.add_option("--queries", queries, "photos in OUT/queries (one in ten of the new cover)")
+  app.add_option("--query-count", queries, "photos in OUT/queries (one in ten of the new cover)")
       ->capture_default_str()
       ->check(CLI::Range(0, 100000));
   app.add_option("--seed", seed, "seed of the first cover")->capture_default_str();

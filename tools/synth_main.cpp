@@ -56,7 +56,7 @@ int main(int argc, char** argv) {
   app.add_option("--covers", covers, "covers (references)")
       ->capture_default_str()
       ->check(CLI::Range(1, 1000000));
-  app.add_option("--queries", queries, "query photos")->capture_default_str();
+  app.add_option("--query-count", queries, "query photos")->capture_default_str();
   app.add_option("--none-fraction", none_fraction, "fraction of queries showing a cover not in the set")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));

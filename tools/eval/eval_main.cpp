@@ -69,6 +69,10 @@ int main(int argc, char** argv) {
          "reference's file name, or none)")
       ->required()
       ->check(CLI::ExistingFile);
+  bool allow_other = false;
+  app.add_flag("--allow-other-extractor", allow_other,
+               "accept the other SIFT implementation than the index was built with (descriptors are "
+               "interchangeable)");
   app.add_option("--k", ks, "shortlist lengths: a list and/or ranges (1,5,10 or 1-10)")
       ->capture_default_str();
   app.add_option("--resolutions", resolutions, "query sizes (pixel counts; aspect kept)")
@@ -194,7 +198,8 @@ int main(int argc, char** argv) {
     }
     std::vector<std::unique_ptr<Recognizer>> recognizers;
     for (int t = 0; t < std::max(1, threads); ++t)
-      recognizers.push_back(std::make_unique<Recognizer>(index, context.get(), ExtractorPolicy::AllowOther));
+      recognizers.push_back(std::make_unique<Recognizer>(
+          index, context.get(), allow_other ? ExtractorPolicy::AllowOther : ExtractorPolicy::RequireSame));
     RecognizeOptions options = tuning;
     options.shortlist.checked_votes = checked == "on";
     options.shortlist.votes.normalise = normalise == "on";
