@@ -8,8 +8,8 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 bash scripts/build.sh
 demo=build/demo
-# Missing, or written by an older jaguar-index (another format version): make it again.
-if ! ./build/index_builder/jaguar-index info "$demo/demo.jgi" >/dev/null 2>&1; then
+# Missing, damaged, or written by an older jaguar-index (another format version): make it again.
+if ! ./build/index_builder/jaguar-index verify "$demo/demo.jgi" >/dev/null 2>&1; then
   ./build/tools/jaguar-demo-data --out "$demo"
   ./build/index_builder/jaguar-index build --images "$demo/covers" --out "$demo/demo.jgi"
 fi
@@ -21,36 +21,49 @@ fi
 for arg in "$@"; do
   case "$arg" in -h | --help | --version) exec ./build/host/jaguar-server "$@" ;; esac
 done
-port=8080
-args=("$@")
-for ((i = 0; i < ${#args[@]}; i++)); do
-  case "${args[$i]}" in
-    --port) [ $((i + 1)) -lt ${#args[@]} ] && port="${args[$((i + 1))]}" ;;
-    --port=*) port="${args[$i]#--port=}" ;;
-  esac
-done
-
 # --allow-other-extractor: the demo index serves either backend (--backend cpu or vulkan), the
-# two SIFTs' descriptors being interchangeable.
+# two SIFTs' descriptors being interchangeable. The server's log goes to the terminal and to a
+# file, whose "listening on" line says where it listens, whichever of the command line, the
+# environment or a --config file set it.
+log=$(mktemp)
 ./build/host/jaguar-server --index "$demo/demo.jgi" --token-file "$token" --demo-image "$demo/query.jpg" \
-  --allow-other-extractor "$@" &
+  --allow-other-extractor "$@" 2> >(tee "$log" >&2) &
 server=$!
+trap 'rm -f "$log"' EXIT
 trap 'kill -TERM "$server" 2>/dev/null; wait "$server"; exit' INT TERM
+pattern='listening on (https?)://([^ ;",]+):([0-9]+)'
+until [[ "$(grep -m 1 -o 'listening on [^ ;",]*' "$log")" =~ $pattern ]]; do
+  kill -0 "$server" 2>/dev/null || { wait "$server"; exit $?; }
+  sleep 0.2
+done
+scheme=${BASH_REMATCH[1]} host=${BASH_REMATCH[2]} port=${BASH_REMATCH[3]}
+# A server on every interface answers on loopback too; the phone uses the LAN address.
+probe=$host url_host=$host
+if [ "$host" = 0.0.0.0 ]; then
+  probe=127.0.0.1
+  url_host=$(hostname -I 2>/dev/null | awk '{print $1}')
+  url_host=${url_host:-127.0.0.1}
+fi
+url="$scheme://$url_host:$port"
+curl_tls=
+[ "$scheme" = https ] && curl_tls="-k "  # a self-signed certificate: see the README
 # Ready: GET /readyz answers 200 once every kernel is made (the first start compiles them, a
 # later one reads them from the pipeline cache).
 source scripts/ready.sh
 echo "run.sh: waiting for the server to be ready (the first start compiles its kernels: up to a minute on a CPU)"
-until ready "$port"; do
+until ready "$port" "$probe" "$scheme"; do
   kill -0 "$server" 2>/dev/null || { wait "$server"; exit $?; }
   sleep 0.5
 done
 echo
-echo "Ready. Open http://127.0.0.1:$port/ in a browser: the demo page recognises a photo you choose"
+echo "Ready. Open $url/ in a browser: the demo page recognises a photo you choose"
 echo "or the sample frame. In another terminal, recognise the sample query ($demo/query.jpg shows cover-07):"
-echo "  curl -H 'Content-Type: image/jpeg' --data-binary @$demo/query.jpg http://127.0.0.1:$port/v1/recognize"
+echo "  curl ${curl_tls}-H 'Content-Type: image/jpeg' --data-binary @$demo/query.jpg $url/v1/recognize"
 echo "Add a reference (token in $token), then remove it:"
-echo "  curl -H \"Authorization: Bearer \$(cat $token)\" -F image=@$demo/new-cover.png -F id=my-cover \\"
-echo "       -F name='My cover' -F 'metadata={\"price\": 3}' http://127.0.0.1:$port/v1/images"
-echo "  curl -X DELETE -H \"Authorization: Bearer \$(cat $token)\" http://127.0.0.1:$port/v1/images/my-cover"
+echo "  curl ${curl_tls}-H \"Authorization: Bearer \$(cat $token)\" -F image=@$demo/new-cover.png -F id=my-cover \\"
+echo "       -F name='My cover' -F 'metadata={\"price\": 3}' $url/v1/images"
+echo "  curl ${curl_tls}-X DELETE -H \"Authorization: Bearer \$(cat $token)\" $url/v1/images/my-cover"
+echo "From a phone's camera: open the page there and photograph $demo/covers/cover-07.png shown on a"
+echo "screen (any of the 20 covers in $demo/covers), or add a cover of your own as above."
 echo
 wait "$server"
