@@ -325,6 +325,7 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
     addTimes(next.times, r.times);
     addTimes(next.device_times, r.device_times);
     if (next.match) {
+      next.retried = true;
       findOthers(image, features, options, next);
       return next;
     }

@@ -178,6 +178,9 @@ struct Recognition {
   /// equalised the frame.
   double scale = 1;
   bool equalised = false;
+  /// Whether a retry answered (RetryOptions::steps; scale alone also reflects a frame
+  /// downscaled to RecognizeOptions::max_frame_pixels).
+  bool retried = false;
   /// Whether the Fisher retry answered (RetryOptions::fisher; mode is then paper).
   bool fisher = false;
   /// Per stage (ms, host clock): decode, sift, encode (PCA + FV; voting: the words), search,

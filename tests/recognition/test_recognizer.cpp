@@ -290,6 +290,7 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
   ASSERT_TRUE(full.match);
   EXPECT_EQ(full.scale, 1.0);  // found at once: no retry
   EXPECT_FALSE(full.equalised);
+  EXPECT_FALSE(full.retried);
   for (const RetryStep& step : steps) {
     const Recognition again = recognizer.retry(pair.query, o, step);
     ASSERT_TRUE(again.match) << step.scale;
