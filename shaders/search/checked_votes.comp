@@ -4,8 +4,9 @@
 // order): per reference row, the nearest of that row's features by squared L2 distance of the
 // descriptor bytes, which votes when it lies below max_d2. Votes go to the list after the count
 // (an atomic counter); the host orders them and weighs them by the word's idf. The reference
-// descriptors come in pieces of whole references (one dispatch per piece, the postings of other
-// pieces skipped), so that any number fits the device's bindings.
+// descriptors come in pieces of whole references (one dispatch per piece), so that any number
+// fits the device's bindings. A word's postings are in row order, so a piece's are one
+// stretch of them: found by bisection, walked alone (a piece costs its own postings, not all).
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
@@ -39,10 +40,18 @@ void main() {
   uint q[32];
   [[unroll]] for (uint k = 0; k < 32u; ++k) q[k] = frame[i * 32u + k];
   const uvec2 range = ranges[i];
+  uint first = range.x, last = range.y;  // the first posting of a row >= row_first
+  while (first < last) {
+    const uint mid = (first + last) / 2u;
+    if (postings[mid].x < row_first)
+      first = mid + 1u;
+    else
+      last = mid;
+  }
   uint row = 0xFFFFFFFFu, best = max_d2, nearest = 0u;
-  for (uint p = range.x; p < range.y; ++p) {
+  for (uint p = first; p < range.y; ++p) {
     const uvec2 post = postings[p];
-    if (post.x < row_first || post.x >= row_end) continue;  // another piece's
+    if (post.x >= row_end) break;  // the next piece's
     if (post.x != row) {
       if (best < max_d2) emit(row, nearest, i, best);
       row = post.x;
