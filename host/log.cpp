@@ -27,7 +27,9 @@ std::string now() {
   return out;
 }
 
-const char* levelName(Level l) { return l == Level::Error ? "error" : l == Level::Warn ? "warn" : "info"; }
+const char* levelName(Level l) {
+  return l == Level::Error ? "error" : l == Level::Warn ? "warn" : l == Level::Notice ? "notice" : "info";
+}
 
 }  // namespace
 

@@ -9,7 +9,9 @@
 namespace jaguar::log {
 
 enum class Format { Text, Json };
-enum class Level { Error = 0, Warn = 1, Info = 2 };
+/// Notice: written at every level (the start line, which says where the server listens and
+/// which scripts read); the others from --log-level down.
+enum class Level { Notice = -1, Error = 0, Warn = 1, Info = 2 };
 
 /// Process-wide; set once by main before the server starts (default: text, info).
 void configure(Format format, Level level);

@@ -177,6 +177,11 @@ int main(int argc, char** argv) {
   for (std::string& a : args) arg_pointers.push_back(a.data());
   CLI11_PARSE(app, int(arg_pointers.size()), arg_pointers.data());
   o.log_requests = log_level == "info";
+  for (std::string& origin : o.cors_origins) {  // "a, b": the space is not the origin's
+    origin.erase(0, origin.find_first_not_of(" \t"));
+    origin.erase(origin.find_last_not_of(" \t") + 1);
+  }
+  std::erase(o.cors_origins, std::string());
   log::configure(log_format == "json" ? log::Format::Json : log::Format::Text,
                  log_level == "error"  ? log::Level::Error
                  : log_level == "warn" ? log::Level::Warn
@@ -218,13 +223,15 @@ int main(int argc, char** argv) {
     RecognitionServer server(std::move(index), context.get(), policy, o);
     server.start();
     const std::string device = context ? context->device().name : "cpu";
-    log::write(log::Level::Info, "listening",
+    // An IPv6 address is bracketed in a URL.
+    const std::string url_host = o.host.find(':') != std::string::npos ? "[" + o.host + "]" : o.host;
+    log::write(log::Level::Notice, "listening",
                std::to_string(references) + " references" +
                    (journalled ? " (" + std::to_string(journalled) + " added online)" : std::string()) +
                    " from " + index_path + ", backend " + device + ", shortlist " +
                    modeName(o.recognize.shortlist.mode) + ", k " + std::to_string(o.recognize.shortlist.k) +
                    ", updates " + (o.admin_token.empty() ? "off" : "on (bearer token)") + "; listening on " +
-                   server.scheme() + "://" + o.host + ":" + std::to_string(server.port()) +
+                   server.scheme() + "://" + url_host + ":" + std::to_string(server.port()) +
                    (o.warm_up ? "; warming up (GET /readyz answers 200 once ready)" : ""),
                {{"references", references},
                 {"index", index_path},

@@ -142,11 +142,13 @@ bool RecognitionServer::corsAllows(const std::string& origin) const {
 }
 
 void RecognitionServer::corsHeaders(const std::string& origin, http::Response& res) const {
-  if (!corsAllows(origin)) return;
   const auto& allowed = options_.cors_origins;
   const bool any = std::find(allowed.begin(), allowed.end(), "*") != allowed.end();
+  // The answer depends on the Origin whenever some origins are allowed and others not: caches
+  // must keep them apart, refused ones included.
+  if (!allowed.empty() && !any) res.setHeader("Vary", "Origin");
+  if (!corsAllows(origin)) return;
   res.setHeader("Access-Control-Allow-Origin", any ? "*" : origin);
-  if (!any) res.setHeader("Vary", "Origin");
   res.setHeader("Access-Control-Expose-Headers", "X-Request-Id, X-Error-Kind, Retry-After, Location");
 }
 

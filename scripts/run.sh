@@ -37,10 +37,13 @@ until [[ "$(grep -m 1 -o 'listening on [^ ;",]*' "$log")" =~ $pattern ]]; do
   sleep 0.2
 done
 scheme=${BASH_REMATCH[1]} host=${BASH_REMATCH[2]} port=${BASH_REMATCH[3]}
-# A server on every interface answers on loopback too; the phone uses the LAN address.
-probe=$host url_host=$host
-if [ "$host" = 0.0.0.0 ]; then
+# A server on every interface answers on loopback too; the phone uses the LAN address. An IPv6
+# address is bracketed in the URL, not for the probe.
+probe=${host#[} url_host=$host
+probe=${probe%]}
+if [ "$host" = 0.0.0.0 ] || [ "$host" = "[::]" ]; then
   probe=127.0.0.1
+  [ "$host" = "[::]" ] && probe=::1
   url_host=$(hostname -I 2>/dev/null | awk '{print $1}')
   url_host=${url_host:-127.0.0.1}
 fi

@@ -3,14 +3,14 @@
 # deployments expect: the command line wins, then the environment, then the file. The file
 # gives --demo-image; the file says log-format text, JAGUAR_LOG_FORMAT json (json wins); the
 # file says log-level error, the command line info (info wins); JAGUAR_CORS_ORIGIN lists two
-# origins. A key no flag has is refused by name.
+# origins (comma and space). A key no flag has is refused by name.
 # Usage: config_env.sh JAGUAR_SERVER INDEX QUERY_JPEG
 set -euo pipefail
 server=$1 index=$2 query=$3
 config=$(mktemp --suffix=.toml)
 printf '# a jaguar-server config\ndemo-image = "%s"\nmax-connections = 64\nlog-level = "error"\nlog-format = "text"\n' \
   "$query" >"$config"
-export JAGUAR_LOG_FORMAT=json JAGUAR_CORS_ORIGIN=https://a.example,https://b.example
+export JAGUAR_LOG_FORMAT=json JAGUAR_CORS_ORIGIN="https://a.example, https://b.example"
 source "$(dirname "$0")/../support/start_server.sh"
 start_server "$server" "$index" --config "$config" --log-level info
 trap 'kill -TERM "$pid" 2>/dev/null || true; wait "$pid" 2>/dev/null || true; rm -f "$log" "$config"' EXIT
