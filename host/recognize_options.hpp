@@ -65,6 +65,12 @@ inline void addRecognizeOptions(CLI::App& app, RecognizeOptions& options) {
                  "answer's corners stay in the frame's pixels)")
       ->capture_default_str()
       ->check(CLI::Range(int64_t(4096), int64_t(4096) * 4096));
+  app.add_option("--object-tiles", options.object_tiles,
+                 "every object (objects=all): where the frame with the found objects greyed out gives no "
+                 "more, try it in N x N overlapping tiles, each enlarged 1.5x, for small or flat objects "
+                 "(0: off)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({0, 2, 3, 4}));
 }
 
 /// "--equalised-retry-scales 0" means none; then checks every field (std::invalid_argument,

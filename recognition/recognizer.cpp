@@ -94,6 +94,10 @@ void RecognizeOptions::check() const {
   if (objects < 0 || objects > kMaxObjects)
     throw std::invalid_argument("RecognizeOptions::objects must lie in 0 (all) .. " +
                                 std::to_string(kMaxObjects));
+  if (object_tiles < 0 || object_tiles == 1 || object_tiles > 4)
+    throw std::invalid_argument("RecognizeOptions::object_tiles must be 0 (off) or 2 .. 4");
+  if (!(object_tile_zoom >= 1 && object_tile_zoom <= 3))
+    throw std::invalid_argument("RecognizeOptions::object_tile_zoom must lie in [1, 3]");
 }
 
 RecognizeOptions RecognizeOptions::withoutRetries() const {
@@ -285,6 +289,22 @@ void toFramePixels(Recognition& r, double sx, double sy, const cv::Mat& frame) {
   r.scale *= sx;
 }
 
+// An answer found on a crop of the frame whose top-left corner is `offset`, in the frame's
+// pixels.
+void fromCrop(Recognition& r, cv::Point offset, const cv::Mat& frame) {
+  const cv::Matx33d back(1, 0, offset.x, 0, 1, offset.y, 0, 0, 1);
+  const auto map = [&](std::array<cv::Point2f, 4>& corners) {
+    for (cv::Point2f& p : corners) p += cv::Point2f(float(offset.x), float(offset.y));
+  };
+  if (r.match) {
+    map(r.match->corners);
+    r.match->homography = back * r.match->homography;
+  }
+  for (Recognition::Candidate& c : r.candidates) map(c.corners);
+  r.frame_width = frame.cols;
+  r.frame_height = frame.rows;
+}
+
 }  // namespace
 
 Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& options, double decode_ms) {
@@ -376,6 +396,7 @@ void Recognizer::findOthers(const cv::Mat& image, const Features& features, cons
           break;
         }
       }
+      if (!next.match && options.object_tiles > 0) next = tiled(masked, options, r);
     }
     if (!next.match) break;
     // An object whose centre lies in one found before is that one's leftovers, not another.
@@ -388,6 +409,31 @@ void Recognizer::findOthers(const cv::Mat& image, const Features& features, cons
     found.push_back(next.match->corners);
     r.others.push_back(*next.match);
   }
+}
+
+Recognition Recognizer::tiled(const cv::Mat& masked, const RecognizeOptions& options, Recognition& r) {
+  const int n = options.object_tiles;
+  const double zoom = options.object_tile_zoom;
+  const int tw = int(masked.cols * 1.2 / n), th = int(masked.rows * 1.2 / n);
+  const RecognizeOptions once = options.withoutRetries();
+  for (int ty = 0; ty < n; ++ty)
+    for (int tx = 0; tx < n; ++tx) {
+      const cv::Rect tile(tx * (masked.cols - tw) / (n - 1), ty * (masked.rows - th) / (n - 1), tw, th);
+      const auto t = Clock::now();
+      cv::Mat crop;
+      cv::resize(masked(tile), crop, cv::Size(), zoom, zoom, zoom == 1 ? cv::INTER_NEAREST : cv::INTER_CUBIC);
+      if (std::min(crop.cols, crop.rows) < kMinFrameSide) continue;
+      const double prepare_ms = msSince(t);
+      const auto t_sift = Clock::now();
+      const Features features = extractor_->extract(crop);
+      Recognition tried = attempt(features, crop.size(), once, prepare_ms, msSince(t_sift), true);
+      toFramePixels(tried, zoom, zoom, masked(tile));
+      fromCrop(tried, tile.tl(), masked);
+      addTimes(r.times, tried.times);
+      addTimes(r.device_times, tried.device_times);
+      if (tried.match) return tried;
+    }
+  return {};
 }
 
 Recognition Recognizer::retry(const cv::Mat& image, const RecognizeOptions& options, const RetryStep& step) {

@@ -135,6 +135,12 @@ struct RecognizeOptions {
   /// outlines greyed out is tried (full size, then the retries); until nothing more is found.
   int objects = 1;
   static constexpr int kMaxObjects = 16;
+  /// objects other than 1: where the greyed-out frame's tries find nothing more, the frame is
+  /// tried again in object_tiles x object_tiles overlapping tiles (each 1.2 / object_tiles of
+  /// its sides), each enlarged object_tile_zoom times: SIFT's feature budget and finer scales
+  /// then go to an object a sixth of the frame holds (a small or flat painting). 0: off.
+  int object_tiles = 2;
+  double object_tile_zoom = 1.5;
   /// These options with every retry off: the first try alone.
   RecognizeOptions withoutRetries() const;
   /// Throws std::invalid_argument naming the first bad field.
@@ -217,6 +223,10 @@ class Recognizer {
   /// `scale` set. Empty (no candidates, scale 0) when the smaller image would have fewer than
   /// options.retry.min_pixels, or step.scale is 0.
   Recognition retry(const cv::Mat& image, const RecognizeOptions& options, const RetryStep& step);
+  /// The last resort of the search for further objects: `masked` (the frame with the objects
+  /// found greyed out) in options.object_tiles^2 tiles enlarged object_tile_zoom times, the
+  /// first answer found, in `masked`'s pixels (empty: none), each try's times added to `r`'s.
+  Recognition tiled(const cv::Mat& masked, const RecognizeOptions& options, Recognition& r);
 
   /// Recognise against other references with the same encoding model (an updated index),
   /// keeping the device buffers and pipelines. Throws std::invalid_argument for another model.

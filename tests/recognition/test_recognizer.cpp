@@ -250,6 +250,34 @@ TEST_F(RecognizerTest, EveryObjectInTheFrameIsFound) {
   EXPECT_THROW(cpu.recognize(frame.image, bad), std::invalid_argument);
 }
 
+// The tiles of the search for further objects: a cover in one corner of a frame three times
+// its size (grey elsewhere) is found in the last tile, enlarged, its corners in the frame's
+// pixels.
+TEST_F(RecognizerTest, ATileFindsACornersCoverInTheFramesPixels) {
+  const synth::WarpedPair pair = photo(kFirstSeed + 3, 21);
+  cv::Mat frame(pair.query.rows * 3, pair.query.cols * 3, pair.query.type(), cv::Scalar::all(128));
+  const cv::Point at(frame.cols - pair.query.cols, frame.rows - pair.query.rows);  // bottom right
+  pair.query.copyTo(frame(cv::Rect(at, pair.query.size())));
+  const cv::Matx33d shift(1, 0, at.x, 0, 1, at.y, 0, 0, 1);
+  Recognizer recognizer(*index, nullptr);
+  RecognizeOptions o;
+  o.objects = 0;
+  for (const int tiles : {2, 3}) {
+    o.object_tiles = tiles;
+    Recognition times;
+    const Recognition r = recognizer.tiled(frame, o, times);
+    ASSERT_TRUE(r.match) << tiles << " tiles";
+    EXPECT_EQ(r.match->id, "cover3");
+    EXPECT_EQ(r.frame_width, frame.cols);
+    expectCornersNear(*r.match, shift * pair.H, std::to_string(tiles) + " tiles");
+  }
+  o.object_tiles = 1;
+  EXPECT_THROW(o.check(), std::invalid_argument);
+  o.object_tiles = 2;
+  o.object_tile_zoom = 0.5;
+  EXPECT_THROW(o.check(), std::invalid_argument);
+}
+
 TEST_F(RecognizerTest, AnObjectNotInTheIndexIsNoMatch) {
   Recognizer recognizer(*index, nullptr);
   RecognizeOptions all;

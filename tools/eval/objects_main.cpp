@@ -21,6 +21,7 @@
 #include "index_builder/progress.hpp"
 #include "pipeline/allocator.hpp"
 #include "pipeline/image_geometry.hpp"
+#include "host/recognize_options.hpp"
 #include "recognition/recognizer.hpp"
 #include "runtime/context.hpp"
 #include "tools/common/labelled_queries.hpp"
@@ -119,9 +120,12 @@ int main(int argc, char** argv) {
   app.add_option("--preview", preview_path,
                  "write the first four frames side by side as a PNG, each reported object outlined (green: "
                  "right, red: wrong)");
+  RecognizeOptions all;  // the server's defaults, and its flags (--object-tiles, the retries, ...)
+  cli::addRecognizeOptions(app, all);
   CLI11_PARSE(app, argc, argv);
 
   return tools::runMain("jaguar-eval-objects", [&] {
+    cli::finishRecognizeOptions(all);
     if (min_objects > max_objects) throw std::invalid_argument("--min-objects is above --max-objects");
     const tools::Resolution res = tools::parseResolutions(resolution).at(0);
     const IndexFile index = IndexFile::open(index_path);
@@ -154,7 +158,6 @@ int main(int argc, char** argv) {
     std::printf("jaguar-eval-objects: %d frames at %s, %d to %d of %zu references each, backend %s\n", frames,
                 res.name().c_str(), min_objects, max_objects, pool.size(),
                 context ? tools::describe(context->device()).c_str() : "cpu");
-    RecognizeOptions all;
     all.objects = 0;
     std::map<std::string, Tally> tallies;  // "n objects, apart|overlapping", and "all"
     std::map<std::string, cv::Mat> decoded;
