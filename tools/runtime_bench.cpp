@@ -159,8 +159,8 @@ int main(int argc, char** argv) {
       if (!out) throw std::runtime_error("cannot write " + csv);
       out << "device,measurement,value,unit,how\n";
       for (const auto& r : rows)
-        out << '"' << dev.name << "\",\"" << r.what << "\"," << r.value << ',' << r.unit << ",\"" << r.note
-            << "\"\n";
+        out << tools::csvField(dev.name) << ',' << tools::csvField(r.what) << ',' << r.value << ','
+            << tools::csvField(r.unit) << ',' << tools::csvField(r.note) << '\n';
     }
     return 0;
   });

@@ -26,12 +26,6 @@ void parallelFor(size_t n, int threads, const std::string& what, const std::func
   forEachWithProgress(n, threads, bar, [&](size_t i, int) { body(i); });
 }
 
-std::string csvField(const std::string& s) {
-  if (s.find_first_of(",\"\n") == std::string::npos) return s;
-  std::string q = "\"";
-  for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
-  return q + "\"";
-}
 
 }  // namespace
 
@@ -118,7 +112,7 @@ int main(int argc, char** argv) {
       std::ofstream csv(fs::path(out) / "covers.csv");
       csv << "id,name,path\n";
       for (size_t i = 0; i < covers; ++i)
-        csv << coverName(i) << "," << csvField(synth::coverTitle(seed, i)) << ",covers/" << coverName(i)
+        csv << coverName(i) << "," << tools::csvField(synth::coverTitle(seed, i)) << ",covers/" << coverName(i)
             << ".jpg\n";
       if (!csv.flush()) throw std::runtime_error("cannot write " + out + "/covers.csv");
     }

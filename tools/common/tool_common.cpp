@@ -74,6 +74,13 @@ std::string fixed(double value, int decimals) {
   return buf;
 }
 
+std::string csvField(const std::string& s) {
+  if (s.find_first_of(",\"\r\n") == std::string::npos) return s;
+  std::string q = "\"";
+  for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return q + "\"";
+}
+
 std::string describe(const DeviceInfo& d) {
   return d.name + ", " + deviceTypeName(d.type) + ", Vulkan " + versionString(d.api_version);
 }

@@ -30,6 +30,10 @@ void writeJson(const std::string& path, const nlohmann::json& j);
 /// "12.3" with the given number of decimals.
 std::string fixed(double value, int decimals);
 
+/// One CSV field (RFC 4180): as it is, or in double quotes (its quotes doubled) where it holds a
+/// comma, a quote or a line break.
+std::string csvField(const std::string& s);
+
 /// "llvmpipe (LLVM 15.0.6, 256 bits), CPU, Vulkan 1.3.230"
 std::string describe(const DeviceInfo& device);
 

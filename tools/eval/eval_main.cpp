@@ -330,7 +330,7 @@ int main(int argc, char** argv) {
                 truth_inliers = q.candidates[j].inliers;
                 break;
               }
-            per_query << modeName(mode) << "," << r.name() << "," << queries[i].path << ","
+            per_query << modeName(mode) << "," << r.name() << "," << tools::csvField(queries[i].path) << ","
                       << (q.truth.empty() ? "none" : q.truth) << "," << (a ? a->id : "") << ","
                       << (a ? a->inliers : 0) << "," << rank << "," << truth_inliers << "," << first_best << ","
                       << q.retries.size() << "\n";
