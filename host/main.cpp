@@ -175,7 +175,25 @@ int main(int argc, char** argv) {
   }
   std::vector<char*> arg_pointers;
   for (std::string& a : args) arg_pointers.push_back(a.data());
-  CLI11_PARSE(app, int(arg_pointers.size()), arg_pointers.data());
+  try {
+    app.parse(int(arg_pointers.size()), arg_pointers.data());
+  } catch (const CLI::ConfigError& e) {
+    // CLI11 says "INI was not able to parse NAME" for a key no flag has, TOML files too.
+    const std::string what = e.what(), lead = "INI was not able to parse ";
+    if (what.rfind(lead, 0) != 0) return app.exit(e);
+    std::string key = what.substr(lead.size());
+    const std::string section = ".++";  // CLI11's mark of a [section] header
+    if (key.size() > section.size() && key.compare(key.size() - section.size(), section.size(), section) == 0)
+      key = "[" + key.substr(0, key.size() - section.size()) + "]";
+    std::fprintf(stderr,
+                 "jaguar-server: the config file has a key no option has: %s (keys are the options' long "
+                 "names without the dashes, e.g. max-connections = 256, outside any [section]; "
+                 "jaguar-server --help lists them)\n",
+                 key.c_str());
+    return e.get_exit_code();
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
   o.log_requests = log_level == "info";
   for (std::string& origin : o.cors_origins) {  // "a, b": the space is not the origin's
     origin.erase(0, origin.find_first_not_of(" \t"));

@@ -43,4 +43,4 @@ if out=$("$server" --index "$index" --backend cpu --port 0 --config "$config" 2>
   exit 1
 fi
 echo "$out"
-grep -q "bogus-option" <<<"$out" || { echo "the refusal does not name the key"; exit 1; }
+grep -q "a key no option has: bogus-option" <<<"$out" || { echo "the refusal does not name the key"; exit 1; }
