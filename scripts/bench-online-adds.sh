@@ -11,6 +11,7 @@ shift 2
 adds=${ADDS:-5} rounds=${ROUNDS:-2} port=${PORT:-18557}
 mapfile -t images < <(find "$folder" -maxdepth 1 -name '*.jpg' | sort | head -n "$adds")
 [ ${#images[@]} -gt 0 ] || { echo "no .jpg images in $folder" >&2; exit 2; }
+source "$(dirname "$0")/ready.sh"
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 token=0123456789abcdef-bench
@@ -22,7 +23,7 @@ for ((round = 1; round <= rounds; round++)); do
     rm -f "$work/index.jgi.adds"
     JAGUAR_ADMIN_TOKEN=$token "$server" --index "$work/index.jgi" --backend cpu --port "$port" 2>"$work/log" &
     pid=$!
-    until curl -sf "localhost:$port/readyz" >/dev/null; do
+    until ready "$port"; do
       kill -0 "$pid" 2>/dev/null || { cat "$work/log" >&2; exit 1; }
       sleep 0.5
     done

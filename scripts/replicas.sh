@@ -57,8 +57,9 @@ for option in "${extra[@]}"; do
       ;;
   esac
 done
-# HAProxy would share a taken port (SO_REUSEPORT) with whatever listens there.
+# Where this machine reaches the balancer (a balancer on every interface answers on loopback).
 probe_host=$([ "$host" = 0.0.0.0 ] && echo 127.0.0.1 || echo "$host")
+# HAProxy would share a taken port (SO_REUSEPORT) with whatever listens there.
 if { exec 3<>"/dev/tcp/$probe_host/$port"; } 2>/dev/null; then
   exec 3>&-
   echo "replicas.sh: port $port is in use on $probe_host; choose another with --port" >&2
@@ -92,24 +93,18 @@ for ((i = 1; i <= replicas; i++)); do
   fi
   pids+=($!)
 done
-pattern='listening on https?://127\.0\.0\.1:([0-9]+)'
+source "$root/scripts/ready.sh"
 for ((i = 1; i <= replicas; i++)); do
-  for _ in $(seq 1 1200); do
-    [[ "$(grep -m 1 'listening on' "$work/replica-$i.log")" =~ $pattern ]] && break
-    kill -0 "${pids[$((i - 1))]}" 2>/dev/null || break
-    sleep 0.05
-  done
-  if ! [[ "$(grep -m 1 'listening on' "$work/replica-$i.log")" =~ $pattern ]]; then
+  if ! listening "$work/replica-$i.log" "${pids[$((i - 1))]}" 1200; then
     echo "replicas.sh: replica $i did not start:" >&2
     cat "$work/replica-$i.log" >&2
     exit 1
   fi
-  ports+=("${BASH_REMATCH[1]}")
+  ports+=("$listen_port")
   echo "replica $i$([ "$i" -eq 1 ] && echo " (writer)"): http://127.0.0.1:${ports[$((i - 1))]}, log $work/replica-$i.log"
 done
 
 # Every replica ready before HAProxy starts: its first health checks find them up.
-source "$root/scripts/ready.sh"
 echo "replicas.sh: waiting for $replicas replicas to be ready$([ "$backend" = vulkan ] && echo " (a first Vulkan start compiles kernels: up to a minute)")"
 for ((i = 1; i <= replicas; i++)); do
   until ready "${ports[$((i - 1))]}"; do
@@ -158,13 +153,12 @@ haproxy -db -f "$work/haproxy.cfg" 2>"$work/haproxy.log" &
 balancer=$!
 pids+=("$balancer")
 
-balancer_host=$([ "$host" = 0.0.0.0 ] && echo 127.0.0.1 || echo "$host")
-until ready "$port" "$balancer_host"; do
+until ready "$port" "$probe_host"; do
   kill -0 "$balancer" 2>/dev/null ||
     { echo "replicas.sh: HAProxy stopped (is port $port taken?):" >&2; cat "$work/haproxy.log" >&2; exit 1; }
   sleep 0.2
 done
-echo "Ready: http://$balancer_host:$port/ balances $replicas replicas; updates go to replica 1."
+echo "Ready: http://$probe_host:$port/ balances $replicas replicas; updates go to replica 1."
 # Until a signal, or until a process stops: then the others are stopped too.
 wait -n "${pids[@]}" || true
 for ((i = 0; i < ${#pids[@]}; i++)); do

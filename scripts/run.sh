@@ -31,12 +31,9 @@ log=$(mktemp)
 server=$!
 trap 'rm -f "$log"' EXIT
 trap 'kill -TERM "$server" 2>/dev/null; wait "$server"; exit' INT TERM
-pattern='listening on (https?)://([^ ;",]+):([0-9]+)'
-until [[ "$(grep -m 1 -o 'listening on [^ ;",]*' "$log")" =~ $pattern ]]; do
-  kill -0 "$server" 2>/dev/null || { wait "$server"; exit $?; }
-  sleep 0.2
-done
-scheme=${BASH_REMATCH[1]} host=${BASH_REMATCH[2]} port=${BASH_REMATCH[3]}
+source scripts/ready.sh
+listening "$log" "$server" || { wait "$server"; exit $?; }
+scheme=$listen_scheme host=$listen_host port=$listen_port
 # A server on every interface answers on loopback too; the phone uses the LAN address. An IPv6
 # address is bracketed in the URL, not for the probe.
 probe=${host#[} url_host=$host
@@ -52,7 +49,6 @@ curl_tls=
 [ "$scheme" = https ] && curl_tls="-k "  # a self-signed certificate: see the README
 # Ready: GET /readyz answers 200 once every kernel is made (the first start compiles them, a
 # later one reads them from the pipeline cache).
-source scripts/ready.sh
 echo "run.sh: waiting for the server to be ready (the first start compiles its kernels: up to a minute on a CPU)"
 until ready "$port" "$probe" "$scheme"; do
   kill -0 "$server" 2>/dev/null || { wait "$server"; exit $?; }
