@@ -266,14 +266,19 @@ Features featuresOutside(const Features& f, const std::vector<std::vector<cv::Po
   return out;
 }
 
-// An answer found on a resized copy of the frame (sx, sy: its width and height over the
-// frame's) in the frame's pixels: corners and homography mapped back (pixel centres at
-// integers: x = (x' + 0.5) / s - 0.5), the scale relative to the frame.
-void toFramePixels(Recognition& r, double sx, double sy, const cv::Mat& frame) {
-  const cv::Matx33d back(1 / sx, 0, 0.5 / sx - 0.5, 0, 1 / sy, 0.5 / sy - 0.5, 0, 0, 1);
+// From a copy of the frame resized by sx, sy (its width and height over the frame's) back to
+// the frame's pixels (pixel centres at integers: x = (x' + 0.5) / s - 0.5).
+cv::Matx33d fromResized(double sx, double sy) {
+  return {1 / sx, 0, 0.5 / sx - 0.5, 0, 1 / sy, 0.5 / sy - 0.5, 0, 0, 1};
+}
+
+// An answer found on a copy of the frame (resized, cropped) in the frame's pixels: `back`, an
+// affine map from the copy's pixels to the frame's, applied to corners and homographies.
+void mapToFrame(Recognition& r, const cv::Matx33d& back, const cv::Mat& frame) {
   const auto map = [&](std::array<cv::Point2f, 4>& corners) {
     for (cv::Point2f& p : corners)
-      p = {float(back(0, 0) * p.x + back(0, 2)), float(back(1, 1) * p.y + back(1, 2))};
+      p = {float(back(0, 0) * p.x + back(0, 1) * p.y + back(0, 2)),
+           float(back(1, 0) * p.x + back(1, 1) * p.y + back(1, 2))};
   };
   if (r.match) {
     map(r.match->corners);
@@ -286,23 +291,13 @@ void toFramePixels(Recognition& r, double sx, double sy, const cv::Mat& frame) {
   for (Recognition::Candidate& c : r.candidates) map(c.corners);
   r.frame_width = frame.cols;
   r.frame_height = frame.rows;
-  r.scale *= sx;
 }
 
-// An answer found on a crop of the frame whose top-left corner is `offset`, in the frame's
-// pixels.
-void fromCrop(Recognition& r, cv::Point offset, const cv::Mat& frame) {
-  const cv::Matx33d back(1, 0, offset.x, 0, 1, offset.y, 0, 0, 1);
-  const auto map = [&](std::array<cv::Point2f, 4>& corners) {
-    for (cv::Point2f& p : corners) p += cv::Point2f(float(offset.x), float(offset.y));
-  };
-  if (r.match) {
-    map(r.match->corners);
-    r.match->homography = back * r.match->homography;
-  }
-  for (Recognition::Candidate& c : r.candidates) map(c.corners);
-  r.frame_width = frame.cols;
-  r.frame_height = frame.rows;
+// An answer found on a resized copy of the frame in the frame's pixels, the scale relative to
+// the frame.
+void toFramePixels(Recognition& r, double sx, double sy, const cv::Mat& frame) {
+  mapToFrame(r, fromResized(sx, sy), frame);
+  r.scale *= sx;
 }
 
 }  // namespace
@@ -427,8 +422,8 @@ Recognition Recognizer::tiled(const cv::Mat& masked, const RecognizeOptions& opt
       const auto t_sift = Clock::now();
       const Features features = extractor_->extract(crop);
       Recognition tried = attempt(features, crop.size(), once, prepare_ms, msSince(t_sift), true);
-      toFramePixels(tried, zoom, zoom, masked(tile));
-      fromCrop(tried, tile.tl(), masked);
+      const cv::Matx33d from_tile(1, 0, tile.x, 0, 1, tile.y, 0, 0, 1);
+      mapToFrame(tried, from_tile * fromResized(zoom, zoom), masked);
       addTimes(r.times, tried.times);
       addTimes(r.device_times, tried.device_times);
       if (tried.match) return tried;
