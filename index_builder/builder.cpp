@@ -455,11 +455,14 @@ void addReferences(IndexContents& index, std::vector<ReferenceEntry> entries, Fi
 }
 
 void appendReferences(const IndexFile& index, std::vector<ReferenceEntry> entries, FisherEncoder& encoder) {
-  std::vector<std::string> existing;
-  for (size_t i = 0; i < index.size(); ++i) existing.push_back(index.reference(i).id);
+  // The new ids checked among themselves, then looked up in the index (not every id of the
+  // index copied into a set at each add).
   std::vector<ImageSource> added;
   for (const ReferenceEntry& e : entries) added.push_back({e.info.id, e.info.name, e.info.id});
-  requireUniqueIds(added, existing);
+  requireUniqueIds(added, {});
+  for (const ImageSource& a : added)
+    if (index.find(a.id) >= 0)
+      throw std::invalid_argument("duplicate id \"" + a.id + "\" (" + a.path + "); ids must be unique");
   const RowMatrixF fisher = encodeReferences(encoder, entries);
   if (index.vocabulary())
     quantizeEntries(*index.vocabulary(), entries);

@@ -39,6 +39,14 @@ uint64_t alignUp(uint64_t v) { return (v + kAlign - 1) / kAlign * kAlign; }
 
 std::string sysError(const std::string& what) { return what + ": " + std::strerror(errno); }
 
+// Throws std::invalid_argument for metadata over kMaxMetadataBytes, before any byte is written.
+void requireMetadataSize(const ReferenceInfo& info) {
+  if (info.metadata.size() > kMaxMetadataBytes)
+    throw std::invalid_argument("reference " + info.id + ": metadata of " +
+                                std::to_string(info.metadata.size()) + " bytes; at most " +
+                                std::to_string(kMaxMetadataBytes) + " are allowed");
+}
+
 void syncDirectory(const std::filesystem::path& dir) {
   const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (dfd >= 0) {
@@ -243,10 +251,7 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
   for (size_t i = 0; i < n; ++i) {
     const ReferenceEntry& e = c.references[i];
     descs[i] = descriptorBytes(e);
-    if (e.info.metadata.size() > kMaxMetadataBytes)
-      throw std::invalid_argument("reference " + e.info.id + ": metadata of " +
-                                  std::to_string(e.info.metadata.size()) + " bytes; at most " +
-                                  std::to_string(kMaxMetadataBytes) + " are allowed");
+    requireMetadataSize(e.info);
     refs.putString(e.info.id);
     refs.putString(e.info.name);
     refs.put(int32_t(e.info.width));
@@ -681,9 +686,7 @@ void appendJournal(const IndexFile& index, const std::vector<ReferenceEntry>& en
     if (index.find(e.info.id) >= 0 || std::find(ids.begin(), ids.end(), e.info.id) != ids.end())
       throw std::invalid_argument("appendJournal: duplicate reference id \"" + e.info.id + "\"");
     ids.push_back(e.info.id);
-    if (e.info.metadata.size() > kMaxMetadataBytes)
-      throw std::invalid_argument("reference " + e.info.id + ": metadata over " +
-                                  std::to_string(kMaxMetadataBytes) + " bytes");
+    requireMetadataSize(e.info);
     if (index.vocabulary() && e.info.searchable && e.words.size() != e.keypoints.size())
       throw std::invalid_argument("reference " + e.info.id + ": " + std::to_string(e.words.size()) +
                                   " words for " + std::to_string(e.keypoints.size()) + " keypoints");
