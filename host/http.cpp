@@ -211,7 +211,8 @@ std::string encodeUrlPath(std::string_view s) {
   out.reserve(s.size());
   for (const char ch : s) {
     const auto c = uint8_t(ch);
-    if ((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '-' || c == '.' || c == '_' || c == '~' || c == '/') {
+    if ((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '-' || c == '.' ||
+        c == '_' || c == '~' || c == '/') {
       out.push_back(ch);
     } else {
       out.push_back('%');

@@ -43,10 +43,10 @@ std::string adminToken(const std::string& file) {
 int main(int argc, char** argv) {
   jaguar::keepFreedMemory();  // pipeline/allocator.hpp: SIFT's buffers are reused, not faulted in again
   CLI::App app{
-      "jaguar-server: answers POST /v1/recognize (a JPEG, PNG or WebP body, or a form with one) with the reference it shows, its "
-      "corners "
-      "and size; GET /v1/images, /v1/images/{id}, /healthz, /metrics; with a token, POST /v1/images "
-      "(multipart: image, id, name, metadata), PATCH and DELETE /v1/images/{id} update the index.\n"
+      "jaguar-server: answers POST /v1/recognize (a JPEG, PNG or WebP body, or a form with one) with the "
+      "reference it shows, its corners and size; GET /v1/images, /v1/images/{id}, /healthz, /metrics; with "
+      "a token, POST /v1/images (multipart: image, id, name, metadata), PATCH and DELETE /v1/images/{id} "
+      "update the index.\n"
       "Device: JAGUAR_VK_DEVICE (index or name); validation: JAGUAR_VK_VALIDATION=1."};
   app.set_version_flag("--version", "jaguar-server " JAGUAR_VERSION);
   std::string index_path, backend = "auto";
@@ -152,8 +152,8 @@ int main(int argc, char** argv) {
   // Every flag from a config file too (TOML or INI, `port = 9000`; a key no flag has is an
   // error, not a silent no-op), and from the environment: --max-connections is
   // JAGUAR_MAX_CONNECTIONS (--pipeline-cache is JAGUAR_PIPELINE_CACHE_FILE: JAGUAR_PIPELINE_CACHE
-  // names the folder of the default). The command line wins, then the environment, then the file: a unit's
-  // Environment= line overrides the shared config, as deployments expect.
+  // names the folder of the default). The command line wins, then the environment, then the
+  // file: a unit's Environment= line overrides the shared config, as deployments expect.
   app.set_config("--config", "", "read options from this file (TOML or INI: one `name = value` per line)");
   app.allow_config_extras(CLI::config_extras_mode::error);
   std::vector<std::string> args(argv, argv + argc);

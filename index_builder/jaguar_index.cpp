@@ -148,8 +148,8 @@ int runVerify(const std::string& path) {
               f.sections().size(), f.size(), megabytes(f.fileSize()).c_str(),
               std::chrono::duration<double>(Clock::now() - t0).count());
   if (f.journalReferences() > 0)  // its records' checksums were checked as it was read
-    std::printf("%s: ok (%zu references added online, %s)\n", journalPath(path).c_str(), f.journalReferences(),
-                megabytes(f.journalBytes()).c_str());
+    std::printf("%s: ok (%zu references added online, %s)\n", journalPath(path).c_str(),
+                f.journalReferences(), megabytes(f.journalBytes()).c_str());
   return 0;
 }
 
@@ -266,7 +266,9 @@ int main(int argc, char** argv) {
   std::string compact_path;
   CLI::App* cmd_compact = app.add_subcommand(
       "compact", "fold the references added online (FILE.adds, the server's journal) into the file itself");
-  cmd_compact->add_option("file,--index", compact_path, "index file (or --index FILE)")->required()->check(CLI::ExistingFile);
+  cmd_compact->add_option("file,--index", compact_path, "index file (or --index FILE)")
+      ->required()
+      ->check(CLI::ExistingFile);
 
   std::vector<std::string> rate_images;
   std::string rate_index, rate_backend = "cpu";

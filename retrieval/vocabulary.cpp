@@ -137,7 +137,8 @@ std::vector<float> centreNorms(std::span<const uint8_t> centres, float step) {
   std::vector<float> norms(centres.size() / kDims);
   for (size_t s = 0; s < norms.size(); ++s) {
     uint32_t sum = 0;
-    for (int i = 0; i < kDims; ++i) sum += uint32_t(centres[s * kDims + size_t(i)]) * centres[s * kDims + size_t(i)];
+    for (int i = 0; i < kDims; ++i)
+      sum += uint32_t(centres[s * kDims + size_t(i)]) * centres[s * kDims + size_t(i)];
     norms[s] = float(sum) * step * step;
   }
   return norms;

@@ -14,7 +14,7 @@ namespace {
 
 constexpr uint32_t kWorkgroup = 64;
 constexpr uint64_t kRowBytes = 128 * sizeof(float);  // a descriptor row
-constexpr uint64_t kCentreBytes = 128;                // a centre: a byte per component
+constexpr uint64_t kCentreBytes = 128;               // a centre: a byte per component
 
 // The push constants of search/vocabulary_descend.comp.
 struct DescendPush {

@@ -100,8 +100,9 @@ uint32_t chooseDevice(const std::vector<DeviceInfo>& devices, const std::string&
       best = &d;
   }
   if (!best)
-    throw VulkanError("no Vulkan device can run Jaguar:" + listing(devices) +
-                      "\nupdate the driver, or use the CPU backend (--backend cpu, in the programs that have it)");
+    throw VulkanError(
+        "no Vulkan device can run Jaguar:" + listing(devices) +
+        "\nupdate the driver, or use the CPU backend (--backend cpu, in the programs that have it)");
   return best->index;
 }
 

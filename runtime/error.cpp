@@ -46,10 +46,12 @@ std::string describeResult(VkResult result) {
              "restart the process";
     case VK_ERROR_INITIALIZATION_FAILED:
       return "the driver failed to initialise; check that the GPU driver is installed "
-             "(mesa-vulkan-drivers for the CPU driver) or use the CPU backend (--backend cpu, in the programs that have it)";
+             "(mesa-vulkan-drivers for the CPU driver) or use the CPU backend (--backend cpu, in the "
+             "programs that have it)";
     case VK_ERROR_INCOMPATIBLE_DRIVER:
       return "no compatible Vulkan driver; install mesa-vulkan-drivers (CPU driver) or "
-             "your GPU vendor's Vulkan driver, or use the CPU backend (--backend cpu, in the programs that have it)";
+             "your GPU vendor's Vulkan driver, or use the CPU backend (--backend cpu, in the programs that "
+             "have it)";
     case VK_ERROR_LAYER_NOT_PRESENT:
       return "a requested layer is not installed (the validation layer is in the Debian "
              "package vulkan-validationlayers)";

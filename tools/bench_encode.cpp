@@ -118,7 +118,8 @@ CLI::App* addEncodeCommand(CLI::App& app, EncodeArgs& a) {
 
 int runEncode(const EncodeArgs& a) {
   const int wanted = a.images.empty() ? a.generated : int(a.images.size());
-  if (wanted <= a.queries) throw std::runtime_error("need more images than --query-count (some train the model)");
+  if (wanted <= a.queries)
+    throw std::runtime_error("need more images than --query-count (some train the model)");
   std::printf("encode: descriptors of %d %s; training the model...\n", wanted,
               a.images.empty() ? "generated covers" : "images");
   std::fflush(stdout);

@@ -106,7 +106,8 @@ int main(int argc, char** argv) {
           for (const auto& c : m.corners) std::printf(" (%.1f, %.1f)", c.x, c.y);
           std::printf(", size %dx%d", m.width, m.height);
           if (r.retried)
-            std::printf(" (found by a retry at %gx of the frame%s)", r.scale, r.equalised ? ", equalised" : "");
+            std::printf(" (found by a retry at %gx of the frame%s)", r.scale,
+                        r.equalised ? ", equalised" : "");
           else if (r.fisher)
             std::printf(" (found by the Fisher-vector retry)");
           std::printf("\n");

@@ -26,7 +26,6 @@ void parallelFor(size_t n, int threads, const std::string& what, const std::func
   forEachWithProgress(n, threads, bar, [&](size_t i, int) { body(i); });
 }
 
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -112,8 +111,8 @@ int main(int argc, char** argv) {
       std::ofstream csv(fs::path(out) / "covers.csv");
       csv << "id,name,path\n";
       for (size_t i = 0; i < covers; ++i)
-        csv << coverName(i) << "," << tools::csvField(synth::coverTitle(seed, i)) << ",covers/" << coverName(i)
-            << ".jpg\n";
+        csv << coverName(i) << "," << tools::csvField(synth::coverTitle(seed, i)) << ",covers/"
+            << coverName(i) << ".jpg\n";
       if (!csv.flush()) throw std::runtime_error("cannot write " + out + "/covers.csv");
     }
     // Which cover each query shows: a seeded draw; "none" queries show covers past the set.

@@ -422,7 +422,8 @@ TEST_F(ServerTest, ListsImages) {
   }
   ASSERT_EQ(paged.size(), size_t(kCovers));
   for (int i = 0; i < kCovers; ++i) EXPECT_EQ(paged[size_t(i)], "cover" + std::to_string(i));
-  for (const std::string& past : std::vector<std::string>{"offset=1000", "offset=" + std::to_string(kCovers + 1) + "&limit=2"}) {
+  for (const std::string& past :
+       std::vector<std::string>{"offset=1000", "offset=" + std::to_string(kCovers + 1) + "&limit=2"}) {
     res = c.Get("/v1/images?" + past);  // past the end: an empty last page
     ASSERT_TRUE(res);
     EXPECT_EQ(res->status, 200) << past;

@@ -163,9 +163,10 @@ int main(int argc, char** argv) {
   app.add_option("--gallery-rows", gallery_rows, "failures shown in the gallery")
       ->capture_default_str()
       ->check(CLI::Range(1, 200));
-  app.add_option("--per-query", per_query_path,
-                 "write one CSV line per query and resolution: the answer at the largest K, its inliers, the "
-                 "truth's rank in the shortlist and its inliers, the first try's most inliers and the retries taken");
+  app.add_option(
+      "--per-query", per_query_path,
+      "write one CSV line per query and resolution: the answer at the largest K, its inliers, the "
+      "truth's rank in the shortlist and its inliers, the first try's most inliers and the retries taken");
   CLI11_PARSE(app, argc, argv);
 
   return tools::runMain("jaguar-eval", [&] {
@@ -241,7 +242,8 @@ int main(int argc, char** argv) {
     std::ofstream per_query;
     if (!per_query_path.empty()) {
       per_query.open(per_query_path);
-      per_query << "mode,resolution,query,truth,answer,answer_inliers,truth_rank,truth_inliers,first_best_inliers,tries\n";
+      per_query << "mode,resolution,query,truth,answer,answer_inliers,truth_rank,truth_inliers,first_best_"
+                   "inliers,tries\n";
     }
     const auto rowName = [&](RecognitionMode m, const tools::Resolution& r) {
       return modes.size() > 1 ? std::string(modeName(m)) + " " + r.name() : r.name();
@@ -332,8 +334,8 @@ int main(int argc, char** argv) {
               }
             per_query << modeName(mode) << "," << r.name() << "," << tools::csvField(queries[i].path) << ","
                       << (q.truth.empty() ? "none" : q.truth) << "," << (a ? a->id : "") << ","
-                      << (a ? a->inliers : 0) << "," << rank << "," << truth_inliers << "," << first_best << ","
-                      << q.retries.size() << "\n";
+                      << (a ? a->inliers : 0) << "," << rank << "," << truth_inliers << "," << first_best
+                      << "," << q.retries.size() << "\n";
           }
           if (!per_query) throw std::runtime_error("cannot write " + per_query_path);
         }

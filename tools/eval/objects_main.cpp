@@ -16,12 +16,12 @@
 #include <opencv2/imgproc.hpp>
 #include <set>
 
+#include "host/recognize_options.hpp"
 #include "index_builder/builder.hpp"
 #include "index_builder/index_file.hpp"
 #include "index_builder/progress.hpp"
 #include "pipeline/allocator.hpp"
 #include "pipeline/image_geometry.hpp"
-#include "host/recognize_options.hpp"
 #include "recognition/recognizer.hpp"
 #include "runtime/context.hpp"
 #include "tools/common/labelled_queries.hpp"
