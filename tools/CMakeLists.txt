@@ -18,7 +18,7 @@ add_library(jaguar_tool_queries STATIC common/labelled_queries.cpp)
 target_link_libraries(jaguar_tool_queries PUBLIC jaguar_index_builder)
 
 add_executable(jaguar-bench bench.cpp bench_encode.cpp bench_search.cpp bench_load.cpp bench_latency.cpp host_cpu.cpp
-                            bench_scaling.cpp bench_server.cpp bench_stream.cpp)
+                            bench_scaling.cpp bench_server.cpp bench_stream.cpp bench_scale.cpp)
 target_link_libraries(jaguar-bench PRIVATE jaguar_tool_common jaguar_tool_queries jaguar_eval jaguar_pipeline
                                            jaguar_index_builder jaguar_host jaguar_synth PkgConfig::HTTPLIB)
 # FLANN (Debian libflann-dev) is a column of `jaguar-bench search`: its C++ API is header-only but

@@ -24,6 +24,7 @@
 #include "tools/bench_encode.hpp"
 #include "tools/bench_load.hpp"
 #include "tools/bench_search.hpp"
+#include "tools/bench_scale.hpp"
 #include "tools/bench_stream.hpp"
 #include "tools/common/tool_common.hpp"
 #include "tools/synth/synthetic_image.hpp"
@@ -400,6 +401,8 @@ int main(int argc, char** argv) {
   CLI::App* scaling = bench::addScalingCommand(app, scaling_args);
   bench::StreamArgs stream_args;
   CLI::App* stream = bench::addStreamCommand(app, stream_args);
+  bench::ScaleArgs scale_args;
+  CLI::App* scale = bench::addScaleCommand(app, scale_args);
   CLI11_PARSE(app, argc, argv);
 
   return tools::runMain("jaguar-bench", [&] {
@@ -412,6 +415,7 @@ int main(int argc, char** argv) {
     if (*latency) return bench::runLatency(latency_args);
     if (*scaling) return bench::runScaling(scaling_args);
     if (*stream) return bench::runStream(stream_args);
+    if (*scale) return bench::runScale(scale_args);
     return 1;
   });
 }

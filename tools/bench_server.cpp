@@ -142,8 +142,12 @@ Row drive(const std::string& host, const std::vector<int>& ports, const std::vec
       latency.push_back(ms);
       const json j = json::parse(res->body);
       server.push_back(j["timings_ms"]["total"].get<double>());
-      const std::string got = j["match"].is_null() ? "" : j["match"]["id"].get<std::string>();
-      if (labelled) (got == q.reference ? correct : wrong)++;
+      // A label names a reference by id or by name (its file name, for indexed folders).
+      const bool none = j["match"].is_null();
+      const bool right = none ? q.reference.empty()
+                              : q.reference == j["match"]["id"].get<std::string>() ||
+                                    q.reference == j["match"]["name"].get<std::string>();
+      if (labelled) (right ? correct : wrong)++;
     }
     std::lock_guard lock(mutex);
     row.latency_ms.insert(row.latency_ms.end(), latency.begin(), latency.end());
@@ -285,14 +289,15 @@ double ServerProcess::waitReady(double timeout_s) {
   }
 }
 
-std::string siblingServer() {
+std::string siblingProgram(const std::string& folder, const std::string& name) {
   char self[4096];
   const ssize_t n = ::readlink("/proc/self/exe", self, sizeof self - 1);
-  if (n <= 0) return "jaguar-server";
+  if (n <= 0) return name;
   self[n] = 0;
-  const std::filesystem::path p =
-      std::filesystem::path(self).parent_path().parent_path() / "host" / "jaguar-server";
-  return std::filesystem::exists(p) ? p.string() : "jaguar-server";
+  const std::filesystem::path here = std::filesystem::path(self).parent_path();
+  for (const std::filesystem::path& p : {here.parent_path() / folder / name, here / name})
+    if (std::filesystem::exists(p)) return p.string();
+  return name;
 }
 
 }  // namespace jaguar::bench

@@ -54,6 +54,7 @@ class ServerProcess {
   ServerProcess& operator=(const ServerProcess&) = delete;
 
   int port() const { return port_; }
+  pid_t pid() const { return pid_; }
   /// Polls GET /readyz until it answers 200; returns the seconds from the process's start to
   /// then. Throws std::runtime_error after `timeout_s`, or when the server logged an error.
   double waitReady(double timeout_s = 300);
@@ -112,8 +113,10 @@ std::vector<Query> loadQueries(const std::vector<std::string>& sources, const st
 void addIndexAndQueries(CLI::App& cmd, std::string& index, std::vector<std::string>& queries,
                         std::string& resolution);
 
-/// The jaguar-server built beside the running program (build/host/jaguar-server next to
-/// build/tools/), else "jaguar-server" from the PATH.
-std::string siblingServer();
+/// The program `name` beside the running one: in the build tree (build/`folder`/`name` next to
+/// build/tools/), installed (the same folder), else `name` from the PATH.
+std::string siblingProgram(const std::string& folder, const std::string& name);
+/// siblingProgram("host", "jaguar-server").
+inline std::string siblingServer() { return siblingProgram("host", "jaguar-server"); }
 
 }  // namespace jaguar::bench
