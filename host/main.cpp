@@ -214,6 +214,12 @@ int main(int argc, char** argv) {
     auto index = std::make_shared<const IndexFile>(IndexFile::open(index_path));
     if (!index->journalProblem().empty())
       log::write(log::Level::Warn, "journal", index->journalProblem(), {{"index", index_path}});
+    if (index->lacksSignatures())
+      log::write(log::Level::Warn, "index",
+                 "the index has no signatures for its votes (an older version wrote it): they check the "
+                 "descriptors, slower and less accurate on small frames; jaguar-index compact " +
+                     index_path + " adds them",
+                 {{"index", index_path}});
     std::unique_ptr<Context> context;
     if (backend != "cpu") {
       try {

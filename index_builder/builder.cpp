@@ -384,6 +384,7 @@ void quantizeEntries(const Vocabulary& vocabulary, std::span<ReferenceEntry> ent
           for (int64_t i = i0; i < i1; ++i) {
             ReferenceEntry& entry = entries[b + size_t(i)];
             entry.words = vocabulary.quantize(entry.descriptors);
+            entry.signatures = vocabulary.signatures(entry.descriptors, entry.words);
           }
         },
         1);
@@ -446,6 +447,7 @@ void addReferences(IndexContents& index, std::vector<ReferenceEntry> entries, Fi
   } else {
     for (ReferenceEntry& e : entries) {
       e.words.clear();  // words of another index's vocabulary mean nothing here
+      e.signatures.clear();
       index.references.push_back(std::move(e));
     }
   }
@@ -467,7 +469,10 @@ void appendReferences(const IndexFile& index, std::vector<ReferenceEntry> entrie
   if (index.vocabulary())
     quantizeEntries(*index.vocabulary(), entries);
   else
-    for (ReferenceEntry& e : entries) e.words.clear();
+    for (ReferenceEntry& e : entries) {
+      e.words.clear();
+      e.signatures.clear();
+    }
   appendJournal(index, entries, fisher);
 }
 

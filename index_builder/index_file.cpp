@@ -15,6 +15,7 @@
 #include <type_traits>
 
 #include "pipeline/byte_writer.hpp"
+#include "pipeline/parallel.hpp"
 #include "retrieval/lsh.hpp"
 
 namespace jaguar {
@@ -272,6 +273,26 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
         throw std::invalid_argument("reference " + e.info.id + ": " + std::to_string(e.words.size()) +
                                     " words for " + std::to_string(e.keypoints.size()) + " keypoints");
 
+  // Every keypoint's signature in its word: the entries' own, or computed here.
+  std::vector<std::vector<uint64_t>> computed(voting ? n : 0);
+  if (voting) {
+    const Vocabulary vocabulary = Vocabulary::deserialize(c.vocabulary, /*borrow=*/true);
+    parallelFor(
+        int64_t(n),
+        [&](int64_t begin, int64_t end) {
+          for (int64_t i = begin; i < end; ++i) {
+            const ReferenceEntry& e = c.references[size_t(i)];
+            if (e.signatures.size() != e.keypoints.size() && !e.keypoints.empty())
+              computed[size_t(i)] = vocabulary.signatures(descs[size_t(i)], e.words);
+          }
+        },
+        1);
+  }
+  auto signatureBytes = [&](size_t i) {
+    const std::vector<uint64_t>& s =
+        computed[i].empty() ? c.references[i].signatures : computed[i];
+    return std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(s.data()), s.size() * sizeof(uint64_t));
+  };
   const std::span<const uint8_t> fisher_bytes(reinterpret_cast<const uint8_t*>(c.fisher.data()),
                                               size_t(c.fisher.size()) * sizeof(float));
   // The feature sections stream from the entries (a 10k index holds ~1.3 GB of descriptors:
@@ -307,6 +328,7 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
     table.push_back({"vocab", c.vocabulary, {}});
     table.push_back({"words", {}, wordBytes});
     table.push_back({"invfile", c.inverted, {}});
+    table.push_back({"sigs", {}, signatureBytes});
   }
   uint64_t offset = alignUp(kHeaderBytes + table.size() * kTableEntryBytes);
   for (Pending& p : table) {
@@ -401,6 +423,7 @@ struct IndexFile::Journal {
   std::vector<std::vector<Keypoint>> keypoints;
   std::vector<cv::Mat> descriptors;  // CV_8U
   std::vector<std::vector<uint32_t>> words;
+  std::vector<std::vector<uint64_t>> signatures;  // empty where the file has none
   RowMatrixF fisher;              // every reference's: the file's rows, then the journal's
   std::vector<uint8_t> lsh;       // the file's tables with the journal's rows appended
   std::vector<uint8_t> inverted;  // over every reference's words
@@ -522,6 +545,10 @@ IndexFile IndexFile::open(const std::string& path, bool verify_checksums, bool v
   if (voting == 3 && voting_sections) {
     expect("words", features * sizeof(uint32_t));
     f.words_ = reinterpret_cast<const uint32_t*>(f.section("words").data());
+    if (has("sigs")) {
+      expect("sigs", features * sizeof(uint64_t));
+      f.signatures_ = reinterpret_cast<const uint64_t*>(f.section("sigs").data());
+    }
     try {
       f.vocabulary_ =
           std::make_shared<const Vocabulary>(Vocabulary::deserialize(f.section("vocab"), /*borrow=*/true));
@@ -610,6 +637,12 @@ void IndexFile::readJournal() {
     std::vector<uint32_t> words = p.getArray<uint32_t>(word_count);
     if (p.get<uint32_t>() != uint32_t(dims)) p.fail("a Fisher vector of another size");
     const std::vector<float> fisher = p.getArray<float>(uint64_t(dims));
+    std::vector<uint64_t> signatures;
+    if (p.at != payload.size()) {
+      const auto signature_count = p.get<uint64_t>();
+      if (signature_count != word_count) p.fail("signatures for some keypoints only");
+      signatures = p.getArray<uint64_t>(signature_count);
+    }
     if (p.at != payload.size()) p.fail("unexpected trailing bytes");
     if (!rows_.emplace(r.id, references_.size()).second)
       p.fail("adds reference " + r.id + ", which the index holds already");
@@ -619,6 +652,7 @@ void IndexFile::readJournal() {
     j->keypoints.push_back(std::move(keypoints));
     j->descriptors.push_back(std::move(descriptors));
     j->words.push_back(std::move(words));
+    j->signatures.push_back(std::move(signatures));
     at += kRecordHeaderBytes + length;
   }
   journal_bytes_ = at;
@@ -643,6 +677,10 @@ void IndexFile::readJournal() {
     std::vector<std::span<const uint32_t>> rows;
     for (size_t i = 0; i < references_.size(); ++i)
       rows.push_back(references_[i].searchable ? words(i) : std::span<const uint32_t>{});
+    // Records of a version before the signatures: theirs computed, as writeIndex would store them.
+    for (size_t i = 0; i < j->descriptors.size(); ++i)
+      if (signatures_ && j->signatures[i].size() != j->words[i].size())
+        j->signatures[i] = vocabulary_->signatures(j->descriptors[i], j->words[i]);
     try {
       j->inverted = InvertedFile::extend(InvertedFile::borrow(section("invfile")), rows);
     } catch (const std::exception& e) {
@@ -706,6 +744,12 @@ void appendJournal(const IndexFile& index, const std::vector<ReferenceEntry>& en
     if (words) r.putArray(e.words.data(), e.words.size());
     r.put(uint32_t(dims));
     r.putArray(fisher.row(Eigen::Index(i)).data(), size_t(dims));
+    // Last, where the words have them: the signatures (a record without is read as of a
+    // version before them, and its signatures computed).
+    if (words && e.signatures.size() == e.words.size()) {
+      r.put(uint64_t(e.signatures.size()));
+      r.putArray(e.signatures.data(), e.signatures.size());
+    }
     records.put(uint64_t(r.out.size()));
     records.put(checksum64(r.out));
     records.putArray(r.out.data(), r.out.size());
@@ -796,6 +840,12 @@ std::span<const uint32_t> IndexFile::words(size_t i) const {
   return {words_ + first_feature_.at(i), words_ + first_feature_.at(i + 1)};
 }
 
+std::span<const uint64_t> IndexFile::signatures(size_t i) const {
+  if (!vocabulary_ || !signatures_) return {};
+  if (i >= base_references_) return journal_->signatures.at(i - base_references_);
+  return {signatures_ + first_feature_.at(i), signatures_ + first_feature_.at(i + 1)};
+}
+
 cv::Mat IndexFile::descriptors(size_t i) const {
   if (i >= base_references_) return journal_->descriptors.at(i - base_references_);
   const uint64_t a = first_feature_.at(i), b = first_feature_.at(i + 1);
@@ -819,9 +869,10 @@ IndexContents IndexFile::load(Descriptors descriptors_as) const {
   for (size_t i = 0; i < size(); ++i) {
     const auto k = keypoints(i);
     const auto w = words(i);
+    const auto g = signatures(i);
     c.references.push_back({references_[i], std::vector<Keypoint>(k.begin(), k.end()),
                             descriptors_as == Descriptors::Copied ? descriptors(i).clone() : descriptors(i),
-                            std::vector<uint32_t>(w.begin(), w.end())});
+                            std::vector<uint32_t>(w.begin(), w.end()), std::vector<uint64_t>(g.begin(), g.end())});
   }
   return c;
 }

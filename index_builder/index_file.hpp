@@ -15,6 +15,8 @@
 //   vocab     Vocabulary::serialize()
 //   words     every keypoint's word, uint32, in the keypts order
 //   invfile   InvertedFile::build() over those words
+//   sigs      every keypoint's Hamming signature in its word (Vocabulary::signatures), uint64,
+//             in the keypts order; absent in older files, whose votes check the descriptors
 // and, when the references hold features of tilted views, `views` (uint32 version, uint32 views).
 // Readers look sections up by name, so the optional ones need no new format version.
 #pragma once
@@ -42,6 +44,8 @@ struct ReferenceEntry {
   cv::Mat descriptors;  ///< CV_8U (or CV_32F with integer values 0..255), keypoints x 128
   /// The vocabulary word of each keypoint, when the index has a vocabulary; else empty.
   std::vector<uint32_t> words;
+  /// Their Hamming signatures (Vocabulary::signatures); writeIndex computes those missing.
+  std::vector<uint64_t> signatures;
 };
 
 /// The whole content of an index, in memory: what the builder writes.
@@ -176,6 +180,11 @@ class IndexFile : public ReferenceDatabase {
   const InvertedFile* invertedFile() const override { return inverted_.get(); }
   /// The words of reference i's keypoints (empty without a vocabulary).
   std::span<const uint32_t> words(size_t i) const;
+  /// Their Hamming signatures (empty without a vocabulary, or in a file older than them).
+  std::span<const uint64_t> signatures(size_t i) const override;
+  /// Whether the file has a vocabulary without the signatures (written by an older version):
+  /// jaguar-index compact adds them.
+  bool lacksSignatures() const { return vocabulary_ && !signatures_; }
 
  private:
   struct Mapping;
@@ -209,6 +218,7 @@ class IndexFile : public ReferenceDatabase {
   const Keypoint* keypts_ = nullptr;
   const uint8_t* descs_ = nullptr;
   const uint32_t* words_ = nullptr;
+  const uint64_t* signatures_ = nullptr;  // null: no section sigs
   std::shared_ptr<const Vocabulary> vocabulary_;  // null: no vocabulary sections
   std::shared_ptr<const InvertedFile> inverted_;  // borrows the mapping
   int tilt_views_ = 0;

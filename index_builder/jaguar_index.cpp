@@ -265,7 +265,9 @@ int main(int argc, char** argv) {
 
   std::string compact_path;
   CLI::App* cmd_compact = app.add_subcommand(
-      "compact", "fold the references added online (FILE.adds, the server's journal) into the file itself");
+      "compact",
+      "fold the references added online (FILE.adds, the server's journal) into the file itself, and add what "
+      "an index of an older version lacks (the signatures that check the votes)");
   cmd_compact->add_option("file,--index", compact_path, "index file (or --index FILE)")
       ->required()
       ->check(CLI::ExistingFile);
@@ -380,7 +382,9 @@ int main(int argc, char** argv) {
       const IndexLock lock = takeLock(compact_path);
       const IndexFile f = IndexFile::open(compact_path);
       const size_t journalled = f.journalReferences();
-      if (journalled > 0) writeIndex(compact_path, f.load(IndexFile::Descriptors::Borrowed));
+      const bool upgrade = f.lacksSignatures();
+      if (journalled > 0 || upgrade) writeIndex(compact_path, f.load(IndexFile::Descriptors::Borrowed));
+      if (upgrade) logLine(compact_path + ": added the votes' signatures (an index of an older version had none)");
       logLine(journalled == 0 ? compact_path + ": no references added online; nothing to fold in"
                               : "folded " + std::to_string(journalled) + " references added online into " +
                                     compact_path + " (" + std::to_string(f.size()) + " in all)");

@@ -149,6 +149,7 @@ void Recognizer::setDatabase(const ReferenceDatabase& database) {
   lsh_ = LshIndex::borrow(database.lshBytes(), database.fisherVectors());
   exact_.reset();
   descriptor_rows_.clear();
+  signature_rows_.clear();
   database_ = &database;
   copyToDevice();
 }

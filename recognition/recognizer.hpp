@@ -282,6 +282,8 @@ class Recognizer {
                   Recognition& r);
   /// The shortlist of the frame's features (recognizer_shortlist.cpp): the candidates' rows,
   /// with r.candidates, r.mode and the encode and search times set.
+  /// Whether the database holds the references' Hamming signatures (the votes then check them).
+  bool hasSignatures() const;
   std::vector<size_t> shortlist(const Features& features, FrameBytes& bytes, const ShortlistOptions& options,
                                 Recognition& r);
   /// Verifies r.candidates[first, last) (recognizer_verify.cpp): their matches, inliers and
@@ -317,6 +319,7 @@ class Recognizer {
   // Every reference's descriptor bytes, for the checked votes (looked up from several threads,
   // once per posting); made on first use of voting, dropped by setDatabase.
   std::vector<const uint8_t*> descriptor_rows_;
+  std::vector<const uint64_t*> signature_rows_;  // as descriptor_rows_, for the signatures
 };
 
 }  // namespace jaguar

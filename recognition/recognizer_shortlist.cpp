@@ -11,6 +11,13 @@ const cv::Mat& Recognizer::FrameBytes::get() {
   return bytes;
 }
 
+bool Recognizer::hasSignatures() const {
+  for (size_t row = 0; row < database_->size(); ++row)
+    if (!database_->keypoints(row).empty())
+      return database_->signatures(row).size() == database_->keypoints(row).size();
+  return false;
+}
+
 std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
                                           const ShortlistOptions& options, Recognition& r) {
   const Vocabulary* vocabulary = database_->vocabulary();
@@ -22,9 +29,15 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
   if (r.mode == RecognitionMode::Voting) {
     const int alternatives =
         options.checked_votes ? std::min(options.word_alternatives, vocabulary->branching()) : 1;
-    const std::vector<uint32_t> words = device_vocabulary_
-                                            ? device_vocabulary_->quantize(f.descriptors, alternatives)
-                                            : vocabulary->quantize(f.descriptors, alternatives);
+    // The references' signatures where the index has them, and the frame's in their words:
+    // 8 bytes a feature compared instead of 128.
+    const bool hamming =
+        options.checked_votes && options.votes.signatures && alternatives == 1 && hasSignatures();
+    std::vector<uint64_t> signatures;
+    const std::vector<uint32_t> words =
+        device_vocabulary_ ? device_vocabulary_->quantize(f.descriptors, alternatives, hamming ? &signatures : nullptr)
+                           : vocabulary->quantize(f.descriptors, alternatives);
+    if (hamming && !device_vocabulary_) signatures = vocabulary->signatures(bytes.get(), words);
     r.times.push_back({"encode", msSince(t)});
     t = Clock::now();
     std::vector<VoteHit> hits;
@@ -32,8 +45,8 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
     votes_device_ms_ = 0;
     if (options.checked_votes) {
       std::vector<CheckedVote> votes;
-      if (device_votes_ && alternatives == 1) {
-        votes = device_votes_->collect(bytes.get(), words, options.votes);
+      if (device_votes_ && alternatives == 1 && device_votes_->bySignatures() == hamming) {
+        votes = device_votes_->collect(bytes.get(), words, options.votes, signatures);
         votes_device_ms_ = deviceMs(device_votes_->lastTimes());
       } else {
         if (descriptor_rows_.size() != database_->size()) {
@@ -41,8 +54,14 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
           for (size_t row = 0; row < descriptor_rows_.size(); ++row)
             descriptor_rows_[row] = database_->descriptors(row).data;
         }
+        if (hamming && signature_rows_.size() != database_->size()) {
+          signature_rows_.resize(database_->size());
+          for (size_t row = 0; row < signature_rows_.size(); ++row)
+            signature_rows_[row] = database_->signatures(row).data();
+        }
         votes = inverted->checkedVotes(
-            bytes.get(), words, [&](uint32_t row) { return descriptor_rows_[row]; }, options.votes);
+            bytes.get(), words, [&](uint32_t row) { return descriptor_rows_[row]; }, options.votes, signatures,
+            hamming ? SignatureRows([&](uint32_t row) { return signature_rows_[row]; }) : SignatureRows());
       }
       hits = inverted->rankVotes(
           votes, options.k, options.votes, f.keypoints,

@@ -31,6 +31,8 @@ constexpr uint32_t kInvertedVersion = 2;  // 2: one posting per feature (row, fe
 void CheckedVoteOptions::check() const {
   if (!(max_distance > 0 && max_distance <= 1024))
     throw std::invalid_argument("CheckedVoteOptions::max_distance must lie in (0, 1024]");
+  if (max_hamming < 0 || max_hamming > 64)
+    throw std::invalid_argument("CheckedVoteOptions::max_hamming must lie in [0, 64]");
   if (max_postings < 1) throw std::invalid_argument("CheckedVoteOptions::max_postings must be >= 1");
   if (rerank < 1) throw std::invalid_argument("CheckedVoteOptions::rerank must be >= 1");
   if (spatial < 0) throw std::invalid_argument("CheckedVoteOptions::spatial must be >= 0");
@@ -253,8 +255,8 @@ std::pair<uint64_t, uint64_t> InvertedFile::checkedRange(uint32_t word,
   return {first, last};
 }
 
-float InvertedFile::voteValue(uint32_t word, int d2, const CheckedVoteOptions& options) const {
-  const int max_d2 = options.maxSquaredDistance();
+float InvertedFile::voteValue(uint32_t word, int d2, const CheckedVoteOptions& options, bool hamming) const {
+  const int max_d2 = options.maxSquaredDistance(hamming);
   return idf_[word] * (1.0f - float(d2) / float(max_d2));
 }
 
@@ -274,14 +276,19 @@ std::vector<VoteHit> InvertedFile::searchChecked(const cv::Mat& descriptors, std
 std::vector<CheckedVote> InvertedFile::checkedVotes(const cv::Mat& descriptors,
                                                     std::span<const uint32_t> words,
                                                     const DescriptorRows& reference,
-                                                    const CheckedVoteOptions& options) const {
+                                                    const CheckedVoteOptions& options,
+                                                    std::span<const uint64_t> signatures,
+                                                    const SignatureRows& reference_signatures) const {
   options.check();
   if (descriptors.rows > 0 && (descriptors.type() != CV_8U || descriptors.cols != kDims))
     throw std::invalid_argument("InvertedFile::searchChecked: descriptors must be N x 128 CV_8U");
   const size_t per = descriptors.rows > 0 ? words.size() / size_t(descriptors.rows) : 0;
   if (descriptors.rows > 0 && (per < 1 || per * size_t(descriptors.rows) != words.size()))
     throw std::invalid_argument("InvertedFile::searchChecked: a whole number of words per descriptor needed");
-  const int max_d2 = options.maxSquaredDistance();
+  const bool hamming = options.signatures && reference_signatures && per == 1 && descriptors.rows > 0;
+  if (hamming && signatures.size() != size_t(descriptors.rows))
+    throw std::invalid_argument("InvertedFile::checkedVotes: one signature per descriptor row needed");
+  const int max_d2 = options.maxSquaredDistance(hamming);
   // The frame's features in one range per core, each with its own votes, joined in range order.
   std::map<int64_t, std::vector<CheckedVote>> parts;
   std::mutex mutex;
@@ -300,9 +307,15 @@ std::vector<CheckedVote> InvertedFile::checkedVotes(const cv::Mat& descriptors,
             const auto [first, last] = checkedRange(word, options);
             for (uint64_t p = first; p < last; ++p) {
               const Posting& post = postings_[p];
-              const int d2 = squaredDistanceBytes(q, reference(post.row) + size_t(post.feature) * kDims);
+              int d2;
+              if (hamming) {
+                const int h = std::popcount(signatures[size_t(i)] ^ reference_signatures(post.row)[post.feature]);
+                d2 = h * h;
+              } else {
+                d2 = squaredDistanceBytes(q, reference(post.row) + size_t(post.feature) * kDims);
+              }
               if (d2 >= max_d2) continue;
-              const float v = voteValue(word, d2, options);
+              const float v = voteValue(word, d2, options, hamming);
               if (vote[post.row] == 0) touched.push_back(post.row);
               if (v > vote[post.row]) {
                 vote[post.row] = v;

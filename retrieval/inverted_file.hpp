@@ -53,9 +53,18 @@ struct CheckedVoteOptions {
   int spatial = 30;
   /// Hypotheses of the spatial re-ranking per candidate (all are scored).
   int spatial_iterations = 200;
+  /// Where the references' Hamming signatures are given (Vocabulary::signatures) and the frame
+  /// feature has one word, its votes are checked by signatures instead of descriptors: a
+  /// reference feature votes when at most `max_hamming` of the 64 bits differ.
+  bool signatures = true;
+  int max_hamming = 22;
+  /// The integer the squared distances are compared with (a vote's is below it):
+  /// max_distance squared, or (max_hamming + 1) squared for signatures, whose distance is the
+  /// number of differing bits.
+  int maxSquaredDistance(bool hamming = false) const {
+    return hamming ? (max_hamming + 1) * (max_hamming + 1) : int(max_distance * max_distance);
+  }
   /// Throws std::invalid_argument naming the first bad field.
-  /// max_distance squared, as the integer the squared distances are compared with.
-  int maxSquaredDistance() const { return int(max_distance * max_distance); }
   void check() const;
 };
 
@@ -69,6 +78,8 @@ struct CheckedVote {
 
 /// A reference's descriptors (row r: features x 128 bytes, in keypoint order).
 using DescriptorRows = std::function<const uint8_t*(uint32_t row)>;
+/// A reference's Hamming signatures (row r: one per descriptor; Vocabulary::signatures).
+using SignatureRows = std::function<const uint64_t*(uint32_t row)>;
 /// A reference's keypoints (row r: as many as its descriptors), for CheckedVoteOptions::geometry.
 using KeypointRows = std::function<const Keypoint*(uint32_t row)>;
 
@@ -111,10 +122,13 @@ class InvertedFile {
                                      const KeypointRows& reference_keypoints = {},
                                      HomographyRansac* spatial = nullptr) const;
 
-  /// searchChecked's first half: every checked vote of the frame, by query, then row.
+  /// searchChecked's first half: every checked vote of the frame, by query, then row. With the
+  /// frame's `signatures` (one per descriptor row, of its first word) and the references'
+  /// (options.signatures, one word per feature), votes are checked by signatures.
   std::vector<CheckedVote> checkedVotes(const cv::Mat& descriptors, std::span<const uint32_t> words,
-                                        const DescriptorRows& reference,
-                                        const CheckedVoteOptions& options) const;
+                                        const DescriptorRows& reference, const CheckedVoteOptions& options,
+                                        std::span<const uint64_t> signatures = {},
+                                        const SignatureRows& reference_signatures = {}) const;
   /// searchChecked's second half: the references' scores from `votes` (by query, then row; as
   /// checkedVotes gives them), then the re-rankings.
   std::vector<VoteHit> rankVotes(const std::vector<CheckedVote>& votes, int k,
@@ -127,11 +141,13 @@ class InvertedFile {
     uint32_t row, feature;
   };
   std::span<const Posting> postings() const { return {postings_, size_t(offsets_ ? offsets_[words_] : 0)}; }
+  /// Where word w's postings start in postings() (w = words(): their end).
+  uint64_t offset(uint32_t word) const { return offsets_ && word <= words_ ? offsets_[word] : 0; }
   /// The postings a frame feature of `word` checks: [first, second) of postings(), empty for a
   /// word of idf 0 or more than options.max_postings postings.
   std::pair<uint64_t, uint64_t> checkedRange(uint32_t word, const CheckedVoteOptions& options) const;
-  /// The worth of a vote through `word` at squared descriptor distance `d2` (< max_distance^2).
-  float voteValue(uint32_t word, int d2, const CheckedVoteOptions& options) const;
+  /// The worth of a vote through `word` at squared distance `d2` (< maxSquaredDistance(hamming)).
+  float voteValue(uint32_t word, int d2, const CheckedVoteOptions& options, bool hamming = false) const;
 
   uint64_t rows() const { return rows_; }
   uint32_t words() const { return words_; }

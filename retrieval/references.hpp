@@ -47,6 +47,9 @@ class ReferenceDatabase {
   /// Descriptor-level voting (pipeline/vocabulary.hpp): the visual vocabulary and the inverted
   /// file over the references' words, or null when the references have none.
   virtual const Vocabulary* vocabulary() const { return nullptr; }
+  /// Reference i's Hamming signatures, one per keypoint (Vocabulary::signatures); empty where
+  /// the database has none (the checked votes then compare descriptors).
+  virtual std::span<const uint64_t> signatures(size_t) const { return {}; }
   virtual const InvertedFile* invertedFile() const { return nullptr; }
 };
 

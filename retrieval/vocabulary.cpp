@@ -234,6 +234,7 @@ Vocabulary Vocabulary::train(const cv::Mat& descriptors, const VocabularyOptions
     v.owned_[i] = uint8_t(std::clamp(std::lround(floats[i] / v.step_), 0L, 255L));
   v.centres_ = v.owned_;
   v.norms_ = centreNorms(v.centres_, v.step_);
+  v.indexWords();
   return v;
 }
 
@@ -276,6 +277,79 @@ void Vocabulary::quantize(const cv::Mat& descriptors, uint32_t* words, int alter
         }
       },
       2048);
+}
+
+void Vocabulary::indexWords() {
+  word_slot_.assign(words_, 0);
+  for (size_t s = 0; s < child_.size(); ++s)
+    if (child_[s] < 0 && child_[s] != kNoChild) word_slot_[size_t(-(int64_t(child_[s]) + 1))] = uint32_t(s);
+}
+
+std::span<const float> Vocabulary::signatureProjection() {
+  // Rows of near-Gaussian numbers (the sum of 12 uniforms, less 6) from splitmix64, made
+  // orthonormal by Gram-Schmidt: integer arithmetic and correctly rounded operations only, so
+  // every machine makes the same floats.
+  static const std::vector<float> rows = [] {
+    uint64_t state = 0x4A41475541524845ull;  // "JAGUARHE"
+    const auto next = [&] {
+      uint64_t z = (state += 0x9E3779B97F4A7C15ull);
+      z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+      z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+      return double((z ^ (z >> 31)) >> 11) / double(uint64_t(1) << 53);
+    };
+    std::vector<double> m(size_t(kSignatureBits) * kDims);
+    for (int b = 0; b < kSignatureBits; ++b) {
+      double* row = &m[size_t(b) * kDims];
+      for (int i = 0; i < kDims; ++i) {
+        double g = -6;
+        for (int k = 0; k < 12; ++k) g += next();
+        row[i] = g;
+      }
+      for (int twice = 0; twice < 2; ++twice)
+        for (int a = 0; a < b; ++a) {
+          const double* other = &m[size_t(a) * kDims];
+          double dot = 0;
+          for (int i = 0; i < kDims; ++i) dot += row[i] * other[i];
+          for (int i = 0; i < kDims; ++i) row[i] -= dot * other[i];
+        }
+      double norm = 0;
+      for (int i = 0; i < kDims; ++i) norm += row[i] * row[i];
+      norm = std::sqrt(norm);
+      for (int i = 0; i < kDims; ++i) row[i] /= norm;
+    }
+    return std::vector<float>(m.begin(), m.end());
+  }();
+  return rows;
+}
+
+std::vector<uint64_t> Vocabulary::signatures(const cv::Mat& descriptors, std::span<const uint32_t> words) const {
+  requireDescriptors(descriptors, "Vocabulary::signatures");
+  if (words.size() != size_t(std::max(descriptors.rows, 0)))
+    throw std::invalid_argument("Vocabulary::signatures: one word per descriptor row needed");
+  for (uint32_t w : words)
+    if (w >= words_) throw std::invalid_argument("Vocabulary::signatures: word " + std::to_string(w) + " out of range");
+  std::vector<uint64_t> out(words.size(), 0);
+  const float* projection = signatureProjection().data();
+  parallelFor(
+      descriptors.rows,
+      [&](int64_t r0, int64_t r1) {
+        alignas(16) float v[kDims];
+        for (int64_t r = r0; r < r1; ++r) {
+          rootSift(descriptors, int(r), v);
+          const uint8_t* centre = &centres_[size_t(word_slot_[words[size_t(r)]]) * kDims];
+          for (int i = 0; i < kDims; ++i) v[i] -= step_ * float(centre[i]);
+          uint64_t bits = 0;
+          for (int b = 0; b < kSignatureBits; ++b) {
+            const float* p = projection + size_t(b) * kDims;
+            float dot = 0;
+            for (int i = 0; i < kDims; ++i) dot += p[i] * v[i];
+            if (dot > 0) bits |= uint64_t(1) << b;
+          }
+          out[size_t(r)] = bits;
+        }
+      },
+      2048);
+  return out;
 }
 
 std::vector<uint32_t> Vocabulary::quantize(const cv::Mat& descriptors, int alternatives) const {
@@ -353,6 +427,7 @@ Vocabulary Vocabulary::deserialize(std::span<const uint8_t> bytes, bool borrow) 
                     [](int32_t c) { return c == kNoChild; }))
       malformed(what, "node " + std::to_string(n) + " has no children");
   v.norms_ = centreNorms(v.centres_, v.step_);
+  v.indexWords();
   return v;
 }
 

@@ -38,6 +38,9 @@ struct VocabularyOptions {
   void check() const;
 };
 
+/// Bits of a descriptor's Hamming signature (Vocabulary::signatures).
+inline constexpr int kSignatureBits = 64;
+
 /// Called as training or quantisation progresses: (done, total).
 using VocabularyProgress = std::function<void(size_t, size_t)>;
 
@@ -63,6 +66,18 @@ class Vocabulary {
   /// branching.
   void quantize(const cv::Mat& descriptors, uint32_t* words, int alternatives = 1) const;
   std::vector<uint32_t> quantize(const cv::Mat& descriptors, int alternatives = 1) const;
+
+  /// Hamming embedding (Jegou, Douze & Schmid 2008): where in its word a descriptor lies, in
+  /// kSignatureBits bits. Bit b is set when row b of signatureProjection() has a positive dot
+  /// product with the descriptor's RootSIFT minus its word's centre. Descriptors of one word
+  /// whose signatures differ in few bits lie near each other, so the checked votes compare
+  /// these 8 bytes instead of the 128-byte descriptors. `words`: one per descriptor row (as
+  /// quantize gives them); throws std::invalid_argument otherwise or for a word out of range.
+  std::vector<uint64_t> signatures(const cv::Mat& descriptors, std::span<const uint32_t> words) const;
+  /// The projection: kSignatureBits orthonormal rows of 128 floats, the same on every machine
+  /// (a fixed integer generator, Gram-Schmidt in doubles), so that signatures a build stored
+  /// and a frame's agree.
+  static std::span<const float> signatureProjection();
 
   uint32_t words() const { return words_; }
   int branching() const { return branching_; }
@@ -99,6 +114,8 @@ class Vocabulary {
   float step_ = 0;
   std::vector<float> norms_;
   std::vector<int32_t> child_;
+  std::vector<uint32_t> word_slot_;  // word w's slot (its centre), from child_
+  void indexWords();
 };
 
 }  // namespace jaguar

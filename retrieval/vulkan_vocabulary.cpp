@@ -23,6 +23,7 @@ struct DescendPush {
   uint32_t alternatives;
   uint32_t piece_slots;  // child slots per piece of the centres
   float scale;           // a centre's component: unpackUnorm4x8's byte / 255 times this
+  uint32_t with_signatures;
 };
 
 // Child slots per piece of the centres: as many as one binding holds, whole.
@@ -52,8 +53,9 @@ VulkanVocabulary::VulkanVocabulary(Context& context, const Vocabulary& vocabular
   if (vocabulary.centres().size() / kCentreBytes > kMaxPieces * pieceSlots(limit))
     throw DeviceLimitError("VulkanVocabulary: the centres do not fit " + std::to_string(kMaxPieces) +
                            " bindings of " + std::to_string(limit) + " bytes");
-  std::vector<Access> bindings(5 + kMaxPieces - 1, Access::Read);
+  std::vector<Access> bindings(5 + kMaxPieces - 1 + 2, Access::Read);
   bindings[4] = Access::ReadWrite;
+  bindings[9] = Access::ReadWrite;  // the signatures
   kernel_ = context.kernel({"vocabulary_descend",
                             shaders::search_vocabulary_descend,
                             bindings,
@@ -67,6 +69,7 @@ struct VulkanVocabulary::Tree {
   std::vector<Buffer> centres;  // pieces of piece_slots child slots
   uint64_t piece_slots = 0;
   Buffer norms, children;
+  Buffer projection;  // Vocabulary::signatureProjection()
 };
 
 size_t VulkanVocabulary::pieces() const { return tree_->centres.size(); }
@@ -90,16 +93,21 @@ std::shared_ptr<const VulkanVocabulary::Tree> VulkanVocabulary::copyOf(Context& 
         Buffer(context, vocabulary.children().size_bytes(), MemoryUsage::Device, "vocabulary children");
     upload<float>(context, tree->norms, vocabulary.norms());
     upload<int32_t>(context, tree->children, vocabulary.children());
+    const std::span<const float> projection = Vocabulary::signatureProjection();
+    tree->projection = Buffer(context, projection.size_bytes(), MemoryUsage::Device, "signature projection");
+    upload<float>(context, tree->projection, projection);
     return tree;
   });
 }
 
-std::vector<uint32_t> VulkanVocabulary::quantize(const cv::Mat& descriptors, int alternatives) {
+std::vector<uint32_t> VulkanVocabulary::quantize(const cv::Mat& descriptors, int alternatives,
+                                                 std::vector<uint64_t>* signatures) {
   const cv::Mat floats = descriptorsAsFloat(descriptors, "VulkanVocabulary::quantize");
   if (alternatives < 1 || alternatives > branching_)
     throw std::invalid_argument("VulkanVocabulary::quantize: alternatives must lie in [1, branching]");
   times_.clear();
   const uint32_t rows = uint32_t(floats.rows);
+  if (signatures) signatures->clear();
   if (rows == 0) return {};
   if (uint64_t(rows) * kRowBytes > context_.device().max_storage_buffer_range)
     throw DeviceLimitError("VulkanVocabulary::quantize: " + std::to_string(rows) +
@@ -108,6 +116,8 @@ std::vector<uint32_t> VulkanVocabulary::quantize(const cv::Mat& descriptors, int
                  out_bytes = uint64_t(rows) * uint64_t(alternatives) * 4;
   ensureCapacity(context_, descriptors_, in_bytes, "vocabulary queries");
   ensureCapacity(context_, words_, out_bytes, "vocabulary words");
+  const uint64_t signature_bytes = signatures ? uint64_t(rows) * sizeof(uint64_t) : 16;
+  ensureCapacity(context_, signatures_, signature_bytes, "vocabulary signatures");
   upload(context_, descriptors_, floats.ptr<float>(), in_bytes);
   sequence_.begin();
   sequence_.timestamp("start");
@@ -118,12 +128,15 @@ std::vector<uint32_t> VulkanVocabulary::quantize(const cv::Mat& descriptors, int
   sequence_.dispatch(
       *kernel_,
       {BufferRange(descriptors_, 0, in_bytes), piece(0), tree_->norms, tree_->children,
-       BufferRange(words_, 0, out_bytes), piece(1), piece(2), piece(3)},
+       BufferRange(words_, 0, out_bytes), piece(1), piece(2), piece(3), tree_->projection,
+       BufferRange(signatures_, 0, signature_bytes)},
       kernel_->gridFor(rows),
-      DescendPush{rows, uint32_t(branching_), uint32_t(alternatives), uint32_t(tree_->piece_slots), scale_});
+      DescendPush{rows, uint32_t(branching_), uint32_t(alternatives), uint32_t(tree_->piece_slots), scale_,
+                  signatures ? 1u : 0u});
   sequence_.timestamp("words");
   sequence_.eval();
   times_ = sequence_.stageTimes();
+  if (signatures) *signatures = download<uint64_t>(context_, signatures_, rows);
   return download<uint32_t>(context_, words_, size_t(rows) * size_t(alternatives));
 }
 

@@ -36,8 +36,11 @@ class VulkanVocabulary {
   size_t pieces() const;
 
   /// As Vocabulary::quantize: descriptors.rows x alternatives words (OpenCV-layout SIFT rows,
-  /// CV_8U or CV_32F). Not thread-safe.
-  std::vector<uint32_t> quantize(const cv::Mat& descriptors, int alternatives = 1);
+  /// CV_8U or CV_32F), and into `signatures` (where given) each row's Hamming signature in its
+  /// nearest word, as Vocabulary::signatures (summed in another order: a dot product within
+  /// rounding of zero may take the other bit). Not thread-safe.
+  std::vector<uint32_t> quantize(const cv::Mat& descriptors, int alternatives = 1,
+                                 std::vector<uint64_t>* signatures = nullptr);
   /// The vocabulary it copied (its centres' address tells whether a database still uses it).
   const uint8_t* source() const { return source_; }
   /// Device times of the last quantize.
@@ -53,7 +56,7 @@ class VulkanVocabulary {
   struct Tree;  // the device copy: centres, norms, children
   static std::shared_ptr<const Tree> copyOf(Context& context, const Vocabulary& vocabulary, uint64_t limit);
   std::shared_ptr<const Tree> tree_;
-  Buffer descriptors_, words_;
+  Buffer descriptors_, words_, signatures_;
   std::vector<StageTime> times_;
 };
 

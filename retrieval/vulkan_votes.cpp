@@ -22,102 +22,147 @@ struct VotesPush {
   uint32_t features;
   uint32_t max_d2;
   uint32_t capacity;
-  uint32_t row_first, row_end;  // the references of the bound piece of descriptors
-  uint32_t feature_base;        // the piece's first feature (row_start of row_first)
+  uint32_t row_first, row_end;        // the references of the bound piece of features
+  uint32_t feature_base;              // the piece's first feature (row_start of row_first)
+  uint32_t posting_first, posting_end;  // the bound piece of postings
 };
 
-uint64_t descriptorBytes(const ReferenceDatabase& database) {
-  uint64_t n = 0;
-  for (size_t r = 0; r < database.size(); ++r) n += uint64_t(database.keypoints(r).size());
-  return n * kRowBytes;
+// Whether every searchable reference of the database has its signatures.
+bool hasSignatures(const ReferenceDatabase& database) {
+  for (size_t r = 0; r < database.size(); ++r)
+    if (!database.keypoints(r).empty()) return database.signatures(r).size() == database.keypoints(r).size();
+  return false;
 }
+
+// Bytes of one reference feature on the device.
+uint64_t featureBytes(bool signatures) { return signatures ? sizeof(uint64_t) : kRowBytes; }
 
 }  // namespace
 
 struct VulkanCheckedVotes::Copy {
   struct Piece {
-    Buffer descriptors;
+    Buffer features;  // the signatures or descriptors of rows [row_first, row_end)
     uint32_t row_first = 0, row_end = 0, feature_base = 0;
   };
-  Buffer postings, row_start;
+  struct PostingPiece {
+    Buffer postings;  // postings [first, end): whole words
+    uint32_t first = 0, end = 0;
+  };
+  bool signatures = false;
+  Buffer row_start;
   std::vector<Piece> pieces;
+  std::vector<PostingPiece> posting_pieces;
 };
 
-bool VulkanCheckedVotes::fits(const DeviceInfo& device, const ReferenceDatabase& database) {
+bool VulkanCheckedVotes::fits(const DeviceInfo& device, const ReferenceDatabase& database, bool signatures) {
   const InvertedFile* inverted = database.invertedFile();
   if (!inverted || database.size() == 0 || database.size() >= (uint64_t(1) << 32)) return false;
   const uint64_t limit = device.max_storage_buffer_range;
-  const uint64_t descriptors = descriptorBytes(database);
-  if (descriptors == 0 || descriptors / kRowBytes >= (uint64_t(1) << 32)) return false;
-  for (size_t r = 0; r < database.size(); ++r)
-    if (uint64_t(database.keypoints(r).size()) * kRowBytes > limit) return false;
-  return inverted->postings().size_bytes() <= limit;
+  const uint64_t per = featureBytes(signatures && hasSignatures(database));
+  uint64_t features = 0;
+  for (size_t r = 0; r < database.size(); ++r) {
+    const uint64_t n = database.keypoints(r).size();
+    if (n * per > limit) return false;
+    features += n;
+  }
+  const auto postings = inverted->postings();
+  if (features == 0 || features >= (uint64_t(1) << 32) || postings.size() >= (uint64_t(1) << 32)) return false;
+  for (uint32_t w = 0; w < inverted->words(); ++w)  // a word's postings within one binding
+    if ((inverted->offset(w + 1) - inverted->offset(w)) * sizeof(InvertedFile::Posting) > limit) return false;
+  // Half the device's memory at most: the frames' buffers and the other stages need the rest.
+  const uint64_t total = postings.size_bytes() + features * per + (database.size() + 1) * 4;
+  return device.device_local_bytes == 0 || total <= device.device_local_bytes / 2;
 }
 
 size_t VulkanCheckedVotes::pieces() const { return copy_->pieces.size(); }
+size_t VulkanCheckedVotes::postingPieces() const { return copy_->posting_pieces.size(); }
+bool VulkanCheckedVotes::bySignatures() const { return copy_->signatures; }
 
 VulkanCheckedVotes::VulkanCheckedVotes(Context& context, const ReferenceDatabase& database,
-                                       uint64_t max_binding_bytes)
+                                       uint64_t max_binding_bytes, bool signatures)
     : context_(context), source_(&database), inverted_(database.invertedFile()), sequence_(context) {
   if (!inverted_) throw std::invalid_argument("VulkanCheckedVotes: the database has no inverted file");
-  if (!fits(context.device(), database))
+  if (!fits(context.device(), database, signatures))
     throw DeviceLimitError(
-        "VulkanCheckedVotes: the references' postings, or one reference's descriptors, exceed one "
-        "storage-buffer binding on " +
-        context.device().name);
+        "VulkanCheckedVotes: the references' postings and features exceed half the memory of " +
+        context.device().name + ", or one reference's (or word's) one storage-buffer binding");
   const uint64_t device_limit = context.device().max_storage_buffer_range;
   const uint64_t limit = max_binding_bytes ? std::min(max_binding_bytes, device_limit) : device_limit;
+  copy_ = copyOf(context, database, limit, signatures && hasSignatures(database));
   kernel_ = context.kernel(
       {"checked_votes",
        shaders::search_checked_votes,
        {Access::Read, Access::Read, Access::Read, Access::Read, Access::Read, Access::ReadWrite},
        sizeof(VotesPush),
        {kWorkgroup, 1, 1},
-       {}});
-  copy_ = copyOf(context, database, limit);
+       {copy_->signatures ? 1u : 0u}});
 }
 
 std::shared_ptr<const VulkanCheckedVotes::Copy> VulkanCheckedVotes::copyOf(Context& context,
                                                                            const ReferenceDatabase& database,
-                                                                           uint64_t limit) {
-  static SharedCopies<std::tuple<const Context*, const ReferenceDatabase*, const void*, uint64_t>, Copy>
+                                                                           uint64_t limit, bool signatures) {
+  static SharedCopies<std::tuple<const Context*, const ReferenceDatabase*, const void*, uint64_t, bool>, Copy>
       copies;
   return copies.get(
       std::make_tuple(&context, &database,
-                      static_cast<const void*>(database.invertedFile()->postings().data()), limit),
+                      static_cast<const void*>(database.invertedFile()->postings().data()), limit, signatures),
       [&] {
         auto copy = std::make_shared<Copy>();
-        const auto postings = database.invertedFile()->postings();
+        copy->signatures = signatures;
+        const InvertedFile& inverted = *database.invertedFile();
+        const auto postings = inverted.postings();
         std::vector<uint32_t> row_start(database.size() + 1, 0);
         for (size_t r = 0; r < database.size(); ++r)
           row_start[r + 1] = row_start[r] + uint32_t(database.keypoints(r).size());
-        copy->postings = Buffer(context, std::max<uint64_t>(postings.size_bytes(), 8), MemoryUsage::Device,
-                                "vote postings");
         copy->row_start = Buffer(context, row_start.size() * 4, MemoryUsage::Device, "vote row starts");
-        if (!postings.empty()) upload(context, copy->postings, postings.data(), postings.size_bytes());
         upload<uint32_t>(context, copy->row_start, row_start);
-        // Pieces of whole references, each within one binding.
+        // Postings in pieces of whole words (a frame feature's range lies in one).
+        constexpr uint64_t kPosting = sizeof(InvertedFile::Posting);
+        for (uint32_t w = 0; w < inverted.words();) {
+          const uint64_t first = inverted.offset(w);
+          uint32_t e = w;
+          while (e < inverted.words() && (inverted.offset(e + 1) - first) * kPosting <= limit) ++e;
+          if (e == w) ++e;  // a word above a test's limit (fits() holds it to the device's)
+          const uint64_t end = inverted.offset(e);
+          w = e;
+          if (end == first) continue;
+          Copy::PostingPiece piece;
+          piece.first = uint32_t(first);
+          piece.end = uint32_t(end);
+          piece.postings = Buffer(context, (end - first) * kPosting, MemoryUsage::Device, "vote postings");
+          upload(context, piece.postings, postings.data() + first, (end - first) * kPosting);
+          copy->posting_pieces.push_back(std::move(piece));
+        }
+        if (copy->posting_pieces.empty()) {  // no postings: one empty piece, so that dispatches bind one
+          Copy::PostingPiece piece;
+          piece.postings = Buffer(context, 8, MemoryUsage::Device, "vote postings");
+          copy->posting_pieces.push_back(std::move(piece));
+        }
+        // Features in pieces of whole references, each within one binding.
+        const uint64_t per = featureBytes(signatures);
         for (uint32_t first = 0; first < database.size();) {
           uint32_t end = first;
-          while (end < database.size() &&
-                 uint64_t(row_start[end + 1] - row_start[first]) * kRowBytes <= limit)
-            ++end;
+          while (end < database.size() && uint64_t(row_start[end + 1] - row_start[first]) * per <= limit) ++end;
           if (end == first) ++end;  // a reference above a test's limit (fits() holds it to the device's)
           Copy::Piece piece;
-          piece.row_first = first;
-          piece.row_end = end;
+          piece.row_first = uint32_t(first);
+          piece.row_end = uint32_t(end);
           piece.feature_base = row_start[first];
-          const uint64_t bytes =
-              std::max<uint64_t>(uint64_t(row_start[end] - row_start[first]) * kRowBytes, 16);
-          piece.descriptors = Buffer(context, bytes, MemoryUsage::Device, "vote descriptors");
+          const uint64_t bytes = std::max<uint64_t>(uint64_t(row_start[end] - row_start[first]) * per, 16);
+          piece.features = Buffer(context, bytes, MemoryUsage::Device, signatures ? "vote signatures" : "vote descriptors");
           for (uint32_t r = first; r < end; ++r) {
+            const uint64_t at = uint64_t(row_start[r] - row_start[first]) * per;
+            if (signatures) {
+              const auto g = database.signatures(r);
+              if (!g.empty()) upload(context, piece.features, g.data(), g.size_bytes(), at);
+              continue;
+            }
             const cv::Mat d = database.descriptors(r);
             if (d.rows == 0) continue;
             if (d.type() != CV_8U || d.cols != int(kRowBytes) || !d.isContinuous())
               throw std::invalid_argument(
                   "VulkanCheckedVotes: reference descriptors must be continuous N x 128 CV_8U");
-            upload(context, piece.descriptors, d.data, uint64_t(d.rows) * kRowBytes,
-                   uint64_t(row_start[r] - row_start[first]) * kRowBytes);
+            upload(context, piece.features, d.data, uint64_t(d.rows) * kRowBytes, at);
           }
           copy->pieces.push_back(std::move(piece));
           first = end;
@@ -128,13 +173,17 @@ std::shared_ptr<const VulkanCheckedVotes::Copy> VulkanCheckedVotes::copyOf(Conte
 
 std::vector<CheckedVote> VulkanCheckedVotes::collect(const cv::Mat& descriptors,
                                                      std::span<const uint32_t> words,
-                                                     const CheckedVoteOptions& options) {
+                                                     const CheckedVoteOptions& options,
+                                                     std::span<const uint64_t> signatures) {
   options.check();
   times_.clear();
   const cv::Mat bytes = descriptorsAsBytes(descriptors, "VulkanCheckedVotes::collect");
   const uint32_t n = uint32_t(bytes.rows);
   if (words.size() != n)
     throw std::invalid_argument("VulkanCheckedVotes::collect: one word per descriptor needed");
+  const bool hamming = copy_->signatures;
+  if (hamming && signatures.size() != n)
+    throw std::invalid_argument("VulkanCheckedVotes::collect: one signature per descriptor needed");
   if (n == 0) return {};
   // Each feature's postings, and room for a vote per posting at most.
   std::vector<uint32_t> ranges(size_t(n) * 2);
@@ -149,24 +198,26 @@ std::vector<CheckedVote> VulkanCheckedVotes::collect(const cv::Mat& descriptors,
   if (vote_bytes > context_.device().max_storage_buffer_range || capacity >= (uint64_t(1) << 32))
     throw DeviceLimitError("VulkanCheckedVotes::collect: room for " + std::to_string(capacity) +
                            " votes exceeds one storage-buffer binding on " + context_.device().name);
-  const uint64_t frame_bytes = uint64_t(n) * kRowBytes, range_bytes = uint64_t(n) * 8;
-  ensureCapacity(context_, frame_, frame_bytes, "vote frame descriptors");
+  // The frame's signatures, or its descriptors.
+  const uint64_t frame_bytes = uint64_t(n) * featureBytes(hamming), range_bytes = uint64_t(n) * 8;
+  ensureCapacity(context_, frame_, frame_bytes, "vote frame features");
   ensureCapacity(context_, ranges_, range_bytes, "vote ranges");
   ensureCapacity(context_, votes_, vote_bytes, "votes");
-  upload(context_, frame_, bytes.data, frame_bytes);
+  upload(context_, frame_, hamming ? static_cast<const void*>(signatures.data()) : bytes.data, frame_bytes);
   upload<uint32_t>(context_, ranges_, ranges);
-  const int max_d2 = options.maxSquaredDistance();
+  const int max_d2 = options.maxSquaredDistance(hamming);
   sequence_.begin();
   sequence_.fill(BufferRange(votes_, 0, kVotesHead), 0);
   sequence_.timestamp("start");
-  for (const Copy::Piece& piece : copy_->pieces)
-    sequence_.dispatch(
-        *kernel_,
-        {BufferRange(frame_, 0, frame_bytes), BufferRange(ranges_, 0, range_bytes), copy_->postings,
-         copy_->row_start, piece.descriptors, BufferRange(votes_, 0, vote_bytes)},
-        kernel_->gridFor(n),
-        VotesPush{n, uint32_t(max_d2), uint32_t(capacity), piece.row_first, piece.row_end,
-                  piece.feature_base});
+  for (const Copy::PostingPiece& postings : copy_->posting_pieces)
+    for (const Copy::Piece& piece : copy_->pieces)
+      sequence_.dispatch(
+          *kernel_,
+          {BufferRange(frame_, 0, frame_bytes), BufferRange(ranges_, 0, range_bytes), postings.postings,
+           copy_->row_start, piece.features, BufferRange(votes_, 0, vote_bytes)},
+          kernel_->gridFor(n),
+          VotesPush{n, uint32_t(max_d2), uint32_t(capacity), piece.row_first, piece.row_end, piece.feature_base,
+                    postings.first, postings.end});
   sequence_.timestamp("checked votes");
   sequence_.eval();
   times_ = sequence_.stageTimes();
@@ -178,7 +229,7 @@ std::vector<CheckedVote> VulkanCheckedVotes::collect(const cv::Mat& descriptors,
   std::vector<CheckedVote> votes(count);
   for (uint32_t v = 0; v < count; ++v) {
     const uint32_t* e = &raw[size_t(v) * 4];
-    votes[v] = {e[0], e[1], e[2], inverted_->voteValue(words[e[2]], int(e[3]), options)};
+    votes[v] = {e[0], e[1], e[2], inverted_->voteValue(words[e[2]], int(e[3]), options, hamming)};
   }
   std::sort(votes.begin(), votes.end(), [](const CheckedVote& a, const CheckedVote& b) {
     return a.query != b.query ? a.query < b.query : a.row < b.row;

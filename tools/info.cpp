@@ -64,9 +64,13 @@ void printStages(const DeviceInfo& d) {
       mib(VulkanVocabulary::kMaxPieces * d.max_storage_buffer_range).c_str(),
       VulkanVocabulary::kMaxBranching);
   std::printf(
-      "    checked votes             device where the postings fit one binding (%s here), one "
-      "word a feature; else host\n",
-      mib(d.max_storage_buffer_range).c_str());
+      "    signatures                device, with the words (each feature's 64 bits in its word), where "
+      "the index has them\n");
+  std::printf(
+      "    checked votes             device where the postings and the references' signatures (8 bytes a "
+      "feature; indexes without: descriptors, 128) fit half its memory (%s here), one word a feature; "
+      "else host\n",
+      mib(d.device_local_bytes / 2).c_str());
   std::printf("    vote geometry, ranking    host\n");
   std::printf("    spatial re-ranking        device (RANSAC hypotheses in parallel)\n");
   std::printf("    Fisher vector (paper)     device (%u descriptors x %u components per invocation)\n",

@@ -4,7 +4,10 @@
 // greedily (at each node the child slot of least |c|^2 - 2 q.c) and writes the nearest leaf of
 // the last node, then its next nearest leaves (the nearest repeated where there are fewer).
 // A centre is 128 bytes (Vocabulary::centres), read as 8 uvec4 and widened by unpackUnorm4x8
-// (byte / 255), times `scale`: a quarter of the loads of floats.
+// (byte / 255), times `scale`: a quarter of the loads of floats. With `signatures`, it also
+// writes row i's Hamming signature in its nearest word (Vocabulary::signatures): bit b set
+// where row b of the projection has a positive dot product with the RootSIFT less the word's
+// centre.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
@@ -22,12 +25,15 @@ layout(std430, binding = 7) readonly buffer Centres3 { uvec4 centres3[]; };
 layout(std430, binding = 2) readonly buffer Norms { float norms[]; };      // per slot
 layout(std430, binding = 3) readonly buffer Children { int children[]; };  // per slot
 layout(std430, binding = 4) writeonly buffer Words { uint words[]; };      // rows x alternatives
+layout(std430, binding = 8) readonly buffer Projection { vec4 projection[]; };  // 64 rows x 32
+layout(std430, binding = 9) writeonly buffer Signatures { uvec2 signatures[]; };  // rows
 layout(push_constant) uniform Params {
   uint rows;
   uint branching;
   uint alternatives;
   uint piece_slots;
   float scale;  // Vocabulary::step() x 255
+  uint with_signatures;
 };
 
 // q . centre of child slot `slot` / scale, four partial sums added pairwise.
@@ -38,6 +44,16 @@ layout(push_constant) uniform Params {
     acc = fma(q[4u * k + 1u], unpackUnorm4x8(c.y), acc);       \
     acc = fma(q[4u * k + 2u], unpackUnorm4x8(c.z), acc);       \
     acc = fma(q[4u * k + 3u], unpackUnorm4x8(c.w), acc);       \
+  }
+
+// q less the centre of slot `slot`, in place.
+#define RESIDUAL_IN(buffer)                                 \
+  [[unroll]] for (uint k = 0; k < 8u; ++k) {                \
+    const uvec4 c = buffer[local * 8u + k];                 \
+    q[4u * k] -= scale * unpackUnorm4x8(c.x);               \
+    q[4u * k + 1u] -= scale * unpackUnorm4x8(c.y);          \
+    q[4u * k + 2u] -= scale * unpackUnorm4x8(c.z);          \
+    q[4u * k + 3u] -= scale * unpackUnorm4x8(c.w);          \
   }
 
 void main() {
@@ -98,6 +114,30 @@ void main() {
       continue;
     }
     for (uint a = 0u; a < alternatives; ++a) words[r * alternatives + a] = leaf_w[min(a, leaves - 1u)];
+    if (with_signatures != 0u) {
+      const uint piece = best / piece_slots, local = best - piece * piece_slots;
+      if (piece == 0u) {
+        RESIDUAL_IN(centres0)
+      } else if (piece == 1u) {
+        RESIDUAL_IN(centres1)
+      } else if (piece == 2u) {
+        RESIDUAL_IN(centres2)
+      } else {
+        RESIDUAL_IN(centres3)
+      }
+      uvec2 bits = uvec2(0u);
+      for (uint b = 0u; b < 64u; ++b) {
+        vec4 acc = vec4(0.0);
+        [[unroll]] for (uint k = 0; k < 32u; ++k) acc = fma(projection[b * 32u + k], q[k], acc);
+        if ((acc.x + acc.y) + (acc.z + acc.w) > 0.0) {
+          if (b < 32u)
+            bits.x |= 1u << b;
+          else
+            bits.y |= 1u << (b - 32u);
+        }
+      }
+      signatures[r] = bits;
+    }
     return;
   }
 }

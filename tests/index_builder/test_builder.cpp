@@ -256,6 +256,8 @@ TEST_F(BuilderTest, JournalledAddsServeWhatARewriteWould) {
       EXPECT_EQ(a.info.id, b.info.id);
       EXPECT_EQ(a.words, b.words) << a.info.id;
       ASSERT_EQ(a.keypoints.size(), b.keypoints.size());
+      EXPECT_EQ(a.signatures.size(), a.keypoints.size()) << a.info.id;
+      EXPECT_EQ(a.signatures, b.signatures) << a.info.id;
       EXPECT_EQ(cv::norm(a.descriptors, b.descriptors, cv::NORM_L1), 0.0) << a.info.id;
     }
     EXPECT_EQ((c.fisher - rewrite.fisher.topRows(Eigen::Index(expect_rows))).norm(), 0.0f);

@@ -98,37 +98,63 @@ TEST_F(RecognizerTest, DeviceVotesAreTheCpuVotes) {
   const InvertedFile* inverted = index->invertedFile();
   const Vocabulary* vocabulary = index->vocabulary();
   ASSERT_TRUE(inverted && vocabulary);
+  ASSERT_FALSE(index->signatures(0).empty()) << "a new index holds the votes' signatures";
   ASSERT_TRUE(VulkanCheckedVotes::fits(context().device(), *index));
-  VulkanCheckedVotes device(context(), *index);
-  EXPECT_EQ(device.pieces(), 1u);
-  // The descriptors in pieces of about two references: one dispatch each.
-  VulkanCheckedVotes pieces(context(), *index, index->keypoints(0).size() * 128 * 2);
-  EXPECT_GE(pieces.pieces(), 3u);
-  OpenCvSift sift(index->model().features.sift);
-  CheckedVoteOptions options;
-  size_t votes = 0;
-  for (int i = 0; i < 4; ++i) {
-    const Features f = sift.extract(photo(kFirstSeed + uint64_t(i), 11 + uint64_t(i)).query);
+  for (const bool by_signatures : {true, false}) {
+    SCOPED_TRACE(by_signatures ? "checked by signatures" : "checked by descriptors");
+    VulkanCheckedVotes device(context(), *index, 0, by_signatures);
+    EXPECT_EQ(device.bySignatures(), by_signatures);
+    EXPECT_EQ(device.pieces(), 1u);
+    EXPECT_EQ(device.postingPieces(), 1u);
+    // The features in pieces of about two references, the postings in pieces of whole words:
+    // one dispatch per pair.
+    const uint64_t per = by_signatures ? 8 : 128;
+    VulkanCheckedVotes pieces(context(), *index, index->keypoints(0).size() * per * 2, by_signatures);
+    EXPECT_GE(pieces.pieces(), 3u);
+    if (by_signatures) {
+      EXPECT_GE(pieces.postingPieces(), 2u);  // 8 bytes a posting, as a signature
+    }
+    OpenCvSift sift(index->model().features.sift);
+    CheckedVoteOptions options;
+    const auto cpuVotes = [&](const cv::Mat& bytes, std::span<const uint32_t> words,
+                              std::span<const uint64_t> signatures) {
+      return inverted->checkedVotes(
+          bytes, words, [&](uint32_t row) { return index->descriptors(row).data; }, options,
+          by_signatures ? signatures : std::span<const uint64_t>{},
+          by_signatures ? SignatureRows([&](uint32_t row) { return index->signatures(row).data(); })
+                        : SignatureRows());
+    };
+    size_t votes = 0;
+    for (int i = 0; i < 4; ++i) {
+      const Features f = sift.extract(photo(kFirstSeed + uint64_t(i), 11 + uint64_t(i)).query);
+      cv::Mat bytes;
+      f.descriptors.convertTo(bytes, CV_8U);
+      const std::vector<uint32_t> words = vocabulary->quantize(bytes);
+      const std::vector<uint64_t> signatures = vocabulary->signatures(bytes, words);
+      const std::vector<CheckedVote> cpu = cpuVotes(bytes, words, signatures);
+      EXPECT_EQ(device.collect(bytes, words, options, signatures), cpu) << "photo " << i;
+      EXPECT_EQ(pieces.collect(bytes, words, options, signatures), cpu) << "photo " << i << ", in pieces";
+      votes += cpu.size();
+    }
+    EXPECT_GT(votes, 200u);  // the comparison is of real votes
+    // Fewer, nearer votes.
+    options.max_distance = 120;
+    options.max_hamming = 12;
+    const Features f = sift.extract(photo(kFirstSeed, 3).query);
     cv::Mat bytes;
     f.descriptors.convertTo(bytes, CV_8U);
     const std::vector<uint32_t> words = vocabulary->quantize(bytes);
-    const std::vector<CheckedVote> cpu = inverted->checkedVotes(
-        bytes, words, [&](uint32_t row) { return index->descriptors(row).data; }, options);
-    EXPECT_EQ(device.collect(bytes, words, options), cpu) << "photo " << i;
-    EXPECT_EQ(pieces.collect(bytes, words, options), cpu) << "photo " << i << ", in pieces";
-    votes += cpu.size();
+    const std::vector<uint64_t> signatures = vocabulary->signatures(bytes, words);
+    const std::vector<CheckedVote> nearer = cpuVotes(bytes, words, signatures);
+    EXPECT_EQ(device.collect(bytes, words, options, signatures), nearer);
+    EXPECT_LT(nearer.size(), votes / 4);
+    EXPECT_THROW(device.collect(bytes, std::span<const uint32_t>(words).first(1), options, signatures),
+                 std::invalid_argument);
+    if (by_signatures) {
+      EXPECT_THROW(device.collect(bytes, words, options, std::span<const uint64_t>(signatures).first(1)),
+                   std::invalid_argument);
+    }
   }
-  EXPECT_GT(votes, 200u);      // the comparison is of real votes
-  options.max_distance = 120;  // fewer, nearer votes
-  const Features f = sift.extract(photo(kFirstSeed, 3).query);
-  cv::Mat bytes;
-  f.descriptors.convertTo(bytes, CV_8U);
-  const std::vector<uint32_t> words = vocabulary->quantize(bytes);
-  EXPECT_EQ(device.collect(bytes, words, options),
-            inverted->checkedVotes(
-                bytes, words, [&](uint32_t row) { return index->descriptors(row).data; }, options));
-  EXPECT_THROW(device.collect(bytes, std::span<const uint32_t>(words).first(1), options),
-               std::invalid_argument);
 }
 
 TEST_F(RecognizerTest, VulkanRecognisesThemToo) {
@@ -371,6 +397,7 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
 TEST_F(RecognizerTest, TheFisherRetryAnswersWhereVotingShortlistsNothing) {
   Recognizer recognizer(*index, nullptr);
   RecognizeOptions o;
+  o.shortlist.votes.signatures = false;
   o.shortlist.votes.max_distance = 1;
   o.retry.scale = 0;
   o.retry.equalised_scales.clear();

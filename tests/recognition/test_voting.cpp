@@ -130,19 +130,25 @@ TEST_F(VotingTest, SpatialRerankingFindsSmallCoversInClutter) {
   q.min_area = 0.05;
   q.max_area = 0.1;
   q.max_tilt_deg = 60;
-  RecognizeOptions without, with;
-  without.shortlist.k = with.shortlist.k = 1;
+  // Votes checked by descriptors (an index without signatures), without and with the spatial
+  // re-ranking; then the default: checked by signatures, which find these covers' votes
+  // without it.
+  RecognizeOptions without, with, signed_votes;
+  without.shortlist.k = with.shortlist.k = signed_votes.shortlist.k = 1;
+  without.shortlist.votes.signatures = with.shortlist.votes.signatures = false;
   without.shortlist.votes.spatial = 0;
-  const std::vector<Tally> t =
-      tally(recognizer, materials, {7, kSmallCovers, kSmallQueries, 11, 3000, q, {}}, {without, with});
+  const std::vector<Tally> t = tally(recognizer, materials, {7, kSmallCovers, kSmallQueries, 11, 3000, q, {}},
+                                     {without, with, signed_votes});
   std::printf(
-      "small covers in clutter, top-1 at K = 1 of %d among %d: %d without the spatial re-ranking, %d with "
-      "(wrong: %d, %d; by the Fisher retry: %d, %d)\n",
+      "small covers in clutter, top-1 at K = 1 of %d among %d, votes checked by descriptors: %d without the "
+      "spatial re-ranking, %d with (wrong: %d, %d; by the Fisher retry: %d, %d); by signatures: %d (wrong %d)\n",
       kSmallQueries, kSmallCovers, t[0].correct, t[1].correct, t[0].wrong, t[1].wrong, t[0].fisher,
-      t[1].fisher);
+      t[1].fisher, t[2].correct, t[2].wrong);
   EXPECT_EQ(t[1].wrong, 0);
+  EXPECT_EQ(t[2].wrong, 0);
   // A gain beyond one query's chance (the counts are printed above).
   EXPECT_GE(t[1].correct, t[0].correct + 2);
+  EXPECT_GE(t[2].correct, t[1].correct);
 }
 
 // The equalised retries (RecognizeOptions::equalised_retry_scales) where they pay: dark,

@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <bit>
 #include <cmath>
 #include <random>
 
@@ -215,6 +216,81 @@ TEST(InvertedFile, CheckedVotesNeedNearDescriptors) {
   EXPECT_NEAR(hits[0].score, 2 * idf0, 1e-5f);
   EXPECT_THROW(f.searchChecked(two, std::vector<uint32_t>{0, 0, 0}, 5, lookup, o), std::invalid_argument);
   EXPECT_THROW(f.searchChecked(a, std::vector<uint32_t>{7}, 5, lookup, o), std::invalid_argument);
+}
+
+TEST(Vocabulary, SignaturesTellNearFromFarWithinAWord) {
+  // The projection: orthonormal rows, the same every time.
+  const std::span<const float> p = Vocabulary::signatureProjection();
+  ASSERT_EQ(p.size(), size_t(kSignatureBits) * 128);
+  for (int a = 0; a < kSignatureBits; a += 7)
+    for (int b = a; b < kSignatureBits; b += 5) {
+      double dot = 0;
+      for (int i = 0; i < 128; ++i) dot += double(p[size_t(a) * 128 + i]) * p[size_t(b) * 128 + i];
+      EXPECT_NEAR(dot, a == b ? 1.0 : 0.0, 1e-5) << a << " . " << b;
+    }
+  const cv::Mat d = clusteredDescriptors(8, 200, 3, 30);
+  const Vocabulary v = Vocabulary::train(d, smallTree(8, 1));
+  const std::vector<uint32_t> words = v.quantize(d);
+  const std::vector<uint64_t> sig = v.signatures(d, words);
+  ASSERT_EQ(sig.size(), size_t(d.rows));
+  EXPECT_EQ(v.signatures(d, words), sig);
+  // A descriptor nudged a little keeps most bits; another of its word (another draw of the
+  // noise around the prototype) differs in about half.
+  cv::Mat nudged = d.clone();
+  std::mt19937_64 rng(9);
+  for (int i = 0; i < nudged.rows; ++i)
+    for (int c = 0; c < 128; ++c)
+      nudged.at<uint8_t>(i, c) = uint8_t(std::clamp(int(d.at<uint8_t>(i, c)) + int(rng() % 5) - 2, 0, 255));
+  const std::vector<uint64_t> near = v.signatures(nudged, words);
+  double near_bits = 0, other_bits = 0;
+  for (int i = 0; i + 8 < d.rows; ++i) {
+    near_bits += std::popcount(sig[size_t(i)] ^ near[size_t(i)]);
+    other_bits += std::popcount(sig[size_t(i)] ^ sig[size_t(i) + 8]);  // row i + 8: the same prototype
+  }
+  near_bits /= d.rows - 8;
+  other_bits /= d.rows - 8;
+  EXPECT_LT(near_bits, 8);
+  EXPECT_GT(other_bits, 20);
+  EXPECT_THROW(v.signatures(d, std::span<const uint32_t>(words).first(3)), std::invalid_argument);
+  std::vector<uint32_t> bad = words;
+  bad[0] = v.words();
+  EXPECT_THROW(v.signatures(d, bad), std::invalid_argument);
+}
+
+TEST(InvertedFile, SignaturesCheckTheVotesWhereGiven) {
+  // Row 0 holds feature A, row 1 feature C; both in word 0. The frame's feature has A's
+  // signature: row 0 votes at distance 0; row 1's signature differs in 5 bits (votes up to
+  // max_hamming 5, not 4). The descriptors are far apart, so without signatures neither votes.
+  const cv::Mat a(1, 128, CV_8U, cv::Scalar(10)), c(1, 128, CV_8U, cv::Scalar(250));
+  const cv::Mat row2(1, 128, CV_8U, cv::Scalar(50));
+  const std::vector<const cv::Mat*> refs = {&a, &c, &row2};
+  const std::vector<uint32_t> w0 = {0}, w1 = {0}, w2 = {2};
+  const std::vector<uint8_t> bytes = InvertedFile::build(3, {w0, w1, w2});
+  const InvertedFile f = InvertedFile::borrow(bytes);
+  const DescriptorRows lookup = [&](uint32_t row) { return refs[row]->ptr<uint8_t>(0); };
+  const std::vector<uint64_t> s0 = {0xF0F0F0F0F0F0F0F0ull}, s1 = {s0[0] ^ 0x1Full}, s2 = {0};
+  const std::vector<const std::vector<uint64_t>*> sigs = {&s0, &s1, &s2};
+  const SignatureRows signatures = [&](uint32_t row) { return sigs[row]->data(); };
+  CheckedVoteOptions o;
+  o.max_distance = 100;
+  o.max_hamming = 5;
+  const std::vector<uint32_t> words = {0};
+  const cv::Mat frame(1, 128, CV_8U, cv::Scalar(100));  // far from A and C
+  std::vector<CheckedVote> votes = f.checkedVotes(frame, words, lookup, o, s0, signatures);
+  ASSERT_EQ(votes.size(), 2u);
+  EXPECT_EQ(votes[0].row, 0u);
+  EXPECT_EQ(votes[1].row, 1u);
+  const float idf0 = std::log(1.5f);
+  EXPECT_NEAR(votes[0].value, idf0, 1e-5f);
+  EXPECT_NEAR(votes[1].value, idf0 * (1 - 25.0f / 36.0f), 1e-5f);
+  o.max_hamming = 4;
+  EXPECT_EQ(f.checkedVotes(frame, words, lookup, o, s0, signatures).size(), 1u);
+  o.signatures = false;  // the descriptors: too far
+  EXPECT_TRUE(f.checkedVotes(frame, words, lookup, o, s0, signatures).empty());
+  o.signatures = true;
+  EXPECT_THROW(f.checkedVotes(frame, words, lookup, o, {}, signatures), std::invalid_argument);
+  o.max_hamming = 65;
+  EXPECT_THROW(f.checkedVotes(frame, words, lookup, o, s0, signatures), std::invalid_argument);
 }
 
 TEST(InvertedFile, GeometryRanksConsistentVotesFirst) {

@@ -57,12 +57,25 @@ TEST_F(VulkanVocabularyTest, GivesTheCpuWordsOfAlmostEveryDescriptor) {
     EXPECT_GE(agreement(cpu, gpu), 0.995) << alternatives << " alternatives";
     for (uint32_t w : gpu) ASSERT_LT(w, v.words());
   }
+  // The signatures in the nearest words, as the CPU's (where the word is the same): a bit
+  // whose dot product lies within rounding of zero may differ.
+  std::vector<uint64_t> gpu_signatures;
+  const std::vector<uint32_t> gpu_words = device.quantize(queries, 1, &gpu_signatures);
+  ASSERT_EQ(gpu_signatures.size(), size_t(queries.rows));
+  const std::vector<uint64_t> cpu_signatures = v.signatures(queries, gpu_words);
+  size_t same = 0;
+  for (size_t i = 0; i < cpu_signatures.size(); ++i) same += cpu_signatures[i] == gpu_signatures[i];
+  EXPECT_GE(double(same) / double(cpu_signatures.size()), 0.99);
+  EXPECT_EQ(gpu_words, device.quantize(queries, 1));
   EXPECT_EQ(device.pieces(), 1u);
   // The centres in four pieces: the words do not change.
   const uint64_t quarter = (v.centres().size_bytes() / 4 / 512 + 1) * 512;
   VulkanVocabulary pieces(context(), v, quarter);
   EXPECT_EQ(pieces.pieces(), 4u);
   EXPECT_EQ(pieces.quantize(queries, 3), device.quantize(queries, 3));
+  std::vector<uint64_t> piece_signatures;
+  pieces.quantize(queries, 1, &piece_signatures);
+  EXPECT_EQ(piece_signatures, gpu_signatures);
   EXPECT_THROW(VulkanVocabulary(context(), v, quarter / 2), DeviceLimitError);  // eight would be needed
   cv::Mat floats;
   queries.convertTo(floats, CV_32F);

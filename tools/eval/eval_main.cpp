@@ -104,8 +104,18 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::IsMember({"on", "off"}));
   app.add_option("--vote-distance", tuning.shortlist.votes.max_distance,
-                 "voting: largest descriptor distance of a checked vote")
+                 "voting: largest descriptor distance of a checked vote (where the index has no signatures, or "
+                 "--vote-signatures off)")
       ->capture_default_str();
+  std::string signatures = "on";
+  app.add_option("--vote-signatures", signatures,
+                 "voting: check votes by the index's Hamming signatures (on), or by the descriptors (off)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"on", "off"}));
+  app.add_option("--vote-hamming", tuning.shortlist.votes.max_hamming,
+                 "voting: most differing bits (of 64) of a vote checked by signatures")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 64));
   app.add_option("--vote-alternatives", tuning.shortlist.word_alternatives,
                  "voting: words looked up per frame feature")
       ->capture_default_str();
@@ -203,6 +213,7 @@ int main(int argc, char** argv) {
           index, context.get(), allow_other ? ExtractorPolicy::AllowOther : ExtractorPolicy::RequireSame));
     RecognizeOptions options = tuning;
     options.shortlist.checked_votes = checked == "on";
+    options.shortlist.votes.signatures = signatures == "on";
     options.shortlist.votes.normalise = normalise == "on";
     options.shortlist.votes.geometry = geometry == "on";
     options.shortlist.k = k_max;
