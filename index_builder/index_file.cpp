@@ -288,9 +288,11 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
         },
         1);
   }
+  ByteWriter signature_version;  // which definition of the signatures the file holds
+  signature_version.put(Vocabulary::kSignatureVersion);
+  signature_version.put(uint32_t(kSignatureBits));
   auto signatureBytes = [&](size_t i) {
-    const std::vector<uint64_t>& s =
-        computed[i].empty() ? c.references[i].signatures : computed[i];
+    const std::vector<uint64_t>& s = computed[i].empty() ? c.references[i].signatures : computed[i];
     return std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(s.data()), s.size() * sizeof(uint64_t));
   };
   const std::span<const uint8_t> fisher_bytes(reinterpret_cast<const uint8_t*>(c.fisher.data()),
@@ -329,6 +331,7 @@ void writeIndex(const std::string& path, const IndexContents& c, const IndexWrit
     table.push_back({"words", {}, wordBytes});
     table.push_back({"invfile", c.inverted, {}});
     table.push_back({"sigs", {}, signatureBytes});
+    table.push_back({"sigver", signature_version.out, {}});
   }
   uint64_t offset = alignUp(kHeaderBytes + table.size() * kTableEntryBytes);
   for (Pending& p : table) {
@@ -545,9 +548,15 @@ IndexFile IndexFile::open(const std::string& path, bool verify_checksums, bool v
   if (voting == 3 && voting_sections) {
     expect("words", features * sizeof(uint32_t));
     f.words_ = reinterpret_cast<const uint32_t*>(f.section("words").data());
-    if (has("sigs")) {
-      expect("sigs", features * sizeof(uint64_t));
-      f.signatures_ = reinterpret_cast<const uint64_t*>(f.section("sigs").data());
+    if (has("sigs") && has("sigver")) {
+      Parser version(f.section("sigver"), path + ", section sigver");
+      const auto which = version.get<uint32_t>(), bits = version.get<uint32_t>();
+      // Signatures of another definition are not read (jaguar-index compact makes them again).
+      if (which == Vocabulary::kSignatureVersion && bits == uint32_t(kSignatureBits) &&
+          version.at == version.bytes.size()) {
+        expect("sigs", features * sizeof(uint64_t));
+        f.signatures_ = reinterpret_cast<const uint64_t*>(f.section("sigs").data());
+      }
     }
     try {
       f.vocabulary_ =
@@ -872,7 +881,8 @@ IndexContents IndexFile::load(Descriptors descriptors_as) const {
     const auto g = signatures(i);
     c.references.push_back({references_[i], std::vector<Keypoint>(k.begin(), k.end()),
                             descriptors_as == Descriptors::Copied ? descriptors(i).clone() : descriptors(i),
-                            std::vector<uint32_t>(w.begin(), w.end()), std::vector<uint64_t>(g.begin(), g.end())});
+                            std::vector<uint32_t>(w.begin(), w.end()),
+                            std::vector<uint64_t>(g.begin(), g.end())});
   }
   return c;
 }

@@ -16,7 +16,9 @@
 //   words     every keypoint's word, uint32, in the keypts order
 //   invfile   InvertedFile::build() over those words
 //   sigs      every keypoint's Hamming signature in its word (Vocabulary::signatures), uint64,
-//             in the keypts order; absent in older files, whose votes check the descriptors
+//             in the keypts order, and `sigver` (uint32 Vocabulary::kSignatureVersion, uint32
+//             bits); absent in older files, whose votes check the descriptors (and signatures
+//             of another version are not read)
 // and, when the references hold features of tilted views, `views` (uint32 version, uint32 views).
 // Readers look sections up by name, so the optional ones need no new format version.
 #pragma once
@@ -182,8 +184,8 @@ class IndexFile : public ReferenceDatabase {
   std::span<const uint32_t> words(size_t i) const;
   /// Their Hamming signatures (empty without a vocabulary, or in a file older than them).
   std::span<const uint64_t> signatures(size_t i) const override;
-  /// Whether the file has a vocabulary without the signatures (written by an older version):
-  /// jaguar-index compact adds them.
+  /// Whether the file has a vocabulary without the signatures, or with those of another
+  /// definition (written by another version): jaguar-index compact makes them.
   bool lacksSignatures() const { return vocabulary_ && !signatures_; }
 
  private:
@@ -218,7 +220,7 @@ class IndexFile : public ReferenceDatabase {
   const Keypoint* keypts_ = nullptr;
   const uint8_t* descs_ = nullptr;
   const uint32_t* words_ = nullptr;
-  const uint64_t* signatures_ = nullptr;  // null: no section sigs
+  const uint64_t* signatures_ = nullptr;          // null: no section sigs
   std::shared_ptr<const Vocabulary> vocabulary_;  // null: no vocabulary sections
   std::shared_ptr<const InvertedFile> inverted_;  // borrows the mapping
   int tilt_views_ = 0;

@@ -384,7 +384,9 @@ int main(int argc, char** argv) {
       const size_t journalled = f.journalReferences();
       const bool upgrade = f.lacksSignatures();
       if (journalled > 0 || upgrade) writeIndex(compact_path, f.load(IndexFile::Descriptors::Borrowed));
-      if (upgrade) logLine(compact_path + ": added the votes' signatures (an index of an older version had none)");
+      if (upgrade)
+        logLine(compact_path +
+                ": made the votes' signatures (written by another version, it had none of this one's)");
       logLine(journalled == 0 ? compact_path + ": no references added online; nothing to fold in"
                               : "folded " + std::to_string(journalled) + " references added online into " +
                                     compact_path + " (" + std::to_string(f.size()) + " in all)");

@@ -35,8 +35,9 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
         options.checked_votes && options.votes.signatures && alternatives == 1 && hasSignatures();
     std::vector<uint64_t> signatures;
     const std::vector<uint32_t> words =
-        device_vocabulary_ ? device_vocabulary_->quantize(f.descriptors, alternatives, hamming ? &signatures : nullptr)
-                           : vocabulary->quantize(f.descriptors, alternatives);
+        device_vocabulary_
+            ? device_vocabulary_->quantize(f.descriptors, alternatives, hamming ? &signatures : nullptr)
+            : vocabulary->quantize(f.descriptors, alternatives);
     if (hamming && !device_vocabulary_) signatures = vocabulary->signatures(bytes.get(), words);
     r.times.push_back({"encode", msSince(t)});
     t = Clock::now();
@@ -60,7 +61,8 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
             signature_rows_[row] = database_->signatures(row).data();
         }
         votes = inverted->checkedVotes(
-            bytes.get(), words, [&](uint32_t row) { return descriptor_rows_[row]; }, options.votes, signatures,
+            bytes.get(), words, [&](uint32_t row) { return descriptor_rows_[row]; }, options.votes,
+            signatures,
             hamming ? SignatureRows([&](uint32_t row) { return signature_rows_[row]; }) : SignatureRows());
       }
       hits = inverted->rankVotes(

@@ -309,7 +309,8 @@ std::vector<CheckedVote> InvertedFile::checkedVotes(const cv::Mat& descriptors,
               const Posting& post = postings_[p];
               int d2;
               if (hamming) {
-                const int h = std::popcount(signatures[size_t(i)] ^ reference_signatures(post.row)[post.feature]);
+                const int h =
+                    std::popcount(signatures[size_t(i)] ^ reference_signatures(post.row)[post.feature]);
                 d2 = h * h;
               } else {
                 d2 = squaredDistanceBytes(q, reference(post.row) + size_t(post.feature) * kDims);

@@ -285,51 +285,69 @@ void Vocabulary::indexWords() {
     if (child_[s] < 0 && child_[s] != kNoChild) word_slot_[size_t(-(int64_t(child_[s]) + 1))] = uint32_t(s);
 }
 
-std::span<const float> Vocabulary::signatureProjection() {
-  // Rows of near-Gaussian numbers (the sum of 12 uniforms, less 6) from splitmix64, made
-  // orthonormal by Gram-Schmidt: integer arithmetic and correctly rounded operations only, so
-  // every machine makes the same floats.
-  static const std::vector<float> rows = [] {
+std::span<const float> Vocabulary::signatureSigns() {
+  // Random signs from splitmix64 (integer arithmetic: every machine makes the same).
+  static const std::vector<float> signs = [] {
     uint64_t state = 0x4A41475541524845ull;  // "JAGUARHE"
-    const auto next = [&] {
+    std::vector<float> out(kDims);
+    for (float& s : out) {
       uint64_t z = (state += 0x9E3779B97F4A7C15ull);
       z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
       z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-      return double((z ^ (z >> 31)) >> 11) / double(uint64_t(1) << 53);
-    };
-    std::vector<double> m(size_t(kSignatureBits) * kDims);
-    for (int b = 0; b < kSignatureBits; ++b) {
-      double* row = &m[size_t(b) * kDims];
-      for (int i = 0; i < kDims; ++i) {
-        double g = -6;
-        for (int k = 0; k < 12; ++k) g += next();
-        row[i] = g;
-      }
-      for (int twice = 0; twice < 2; ++twice)
-        for (int a = 0; a < b; ++a) {
-          const double* other = &m[size_t(a) * kDims];
-          double dot = 0;
-          for (int i = 0; i < kDims; ++i) dot += row[i] * other[i];
-          for (int i = 0; i < kDims; ++i) row[i] -= dot * other[i];
-        }
-      double norm = 0;
-      for (int i = 0; i < kDims; ++i) norm += row[i] * row[i];
-      norm = std::sqrt(norm);
-      for (int i = 0; i < kDims; ++i) row[i] /= norm;
+      s = ((z ^ (z >> 31)) >> 63) ? -1.0f : 1.0f;
     }
-    return std::vector<float>(m.begin(), m.end());
+    return out;
+  }();
+  return signs;
+}
+
+std::span<const float> Vocabulary::signatureProjection() {
+  // Row b: the Walsh-Hadamard row b of 64 (Sylvester order) over both halves, times the signs,
+  // divided by sqrt(128).
+  static const std::vector<float> rows = [] {
+    const std::span<const float> s = signatureSigns();
+    std::vector<float> m(size_t(kSignatureBits) * kDims);
+    const float norm = 1.0f / std::sqrt(float(kDims));
+    for (int b = 0; b < kSignatureBits; ++b)
+      for (int k = 0; k < kSignatureBits; ++k) {
+        const float h = (std::popcount(uint32_t(b & k)) & 1) ? -1.0f : 1.0f;
+        m[size_t(b) * kDims + size_t(k)] = h * s[size_t(k)] * norm;
+        m[size_t(b) * kDims + size_t(k + kSignatureBits)] = h * s[size_t(k + kSignatureBits)] * norm;
+      }
+    return m;
   }();
   return rows;
 }
 
-std::vector<uint64_t> Vocabulary::signatures(const cv::Mat& descriptors, std::span<const uint32_t> words) const {
+uint64_t Vocabulary::signatureOf(const float* residual) {
+  // The signs' halves folded (64 sums), then the Walsh-Hadamard transform in place: 64 + 6 x 64
+  // additions instead of 64 x 128 products. The kernel does the same additions in the same order.
+  const std::span<const float> s = signatureSigns();
+  float u[kSignatureBits];
+  for (int k = 0; k < kSignatureBits; ++k)
+    u[k] = s[size_t(k)] * residual[k] + s[size_t(k + kSignatureBits)] * residual[k + kSignatureBits];
+  for (int h = 1; h < kSignatureBits; h *= 2)
+    for (int i = 0; i < kSignatureBits; i += 2 * h)
+      for (int j = i; j < i + h; ++j) {
+        const float x = u[j], y = u[j + h];
+        u[j] = x + y;
+        u[j + h] = x - y;
+      }
+  uint64_t bits = 0;
+  for (int b = 0; b < kSignatureBits; ++b)
+    if (u[b] > 0) bits |= uint64_t(1) << b;
+  return bits;
+}
+
+std::vector<uint64_t> Vocabulary::signatures(const cv::Mat& descriptors,
+                                             std::span<const uint32_t> words) const {
   requireDescriptors(descriptors, "Vocabulary::signatures");
   if (words.size() != size_t(std::max(descriptors.rows, 0)))
     throw std::invalid_argument("Vocabulary::signatures: one word per descriptor row needed");
   for (uint32_t w : words)
-    if (w >= words_) throw std::invalid_argument("Vocabulary::signatures: word " + std::to_string(w) + " out of range");
+    if (w >= words_)
+      throw std::invalid_argument("Vocabulary::signatures: word " + std::to_string(w) + " out of range");
   std::vector<uint64_t> out(words.size(), 0);
-  const float* projection = signatureProjection().data();
   parallelFor(
       descriptors.rows,
       [&](int64_t r0, int64_t r1) {
@@ -338,14 +356,7 @@ std::vector<uint64_t> Vocabulary::signatures(const cv::Mat& descriptors, std::sp
           rootSift(descriptors, int(r), v);
           const uint8_t* centre = &centres_[size_t(word_slot_[words[size_t(r)]]) * kDims];
           for (int i = 0; i < kDims; ++i) v[i] -= step_ * float(centre[i]);
-          uint64_t bits = 0;
-          for (int b = 0; b < kSignatureBits; ++b) {
-            const float* p = projection + size_t(b) * kDims;
-            float dot = 0;
-            for (int i = 0; i < kDims; ++i) dot += p[i] * v[i];
-            if (dot > 0) bits |= uint64_t(1) << b;
-          }
-          out[size_t(r)] = bits;
+          out[size_t(r)] = signatureOf(v);
         }
       },
       2048);

@@ -68,16 +68,23 @@ class Vocabulary {
   std::vector<uint32_t> quantize(const cv::Mat& descriptors, int alternatives = 1) const;
 
   /// Hamming embedding (Jegou, Douze & Schmid 2008): where in its word a descriptor lies, in
-  /// kSignatureBits bits. Bit b is set when row b of signatureProjection() has a positive dot
-  /// product with the descriptor's RootSIFT minus its word's centre. Descriptors of one word
-  /// whose signatures differ in few bits lie near each other, so the checked votes compare
+  /// kSignatureBits bits: signatureOf its RootSIFT minus its word's centre. Descriptors of one
+  /// word whose signatures differ in few bits lie near each other, so the checked votes compare
   /// these 8 bytes instead of the 128-byte descriptors. `words`: one per descriptor row (as
   /// quantize gives them); throws std::invalid_argument otherwise or for a word out of range.
   std::vector<uint64_t> signatures(const cv::Mat& descriptors, std::span<const uint32_t> words) const;
-  /// The projection: kSignatureBits orthonormal rows of 128 floats, the same on every machine
-  /// (a fixed integer generator, Gram-Schmidt in doubles), so that signatures a build stored
-  /// and a frame's agree.
+  /// The signature of a residual (128 floats): bit b set where row b of signatureProjection()
+  /// has a positive dot product with it, computed as a randomised Walsh-Hadamard transform.
+  static uint64_t signatureOf(const float* residual);
+  /// The projection: kSignatureBits orthonormal rows of 128: the Walsh-Hadamard rows of 64
+  /// (Sylvester order) over both halves of the residual, times signatureSigns(), over sqrt(128).
   static std::span<const float> signatureProjection();
+  /// 128 fixed random signs (+1 or -1), the same on every machine (splitmix64), so that the
+  /// signatures a build stored and a frame's agree.
+  static std::span<const float> signatureSigns();
+  /// The version of this definition, which the index records beside the signatures: another
+  /// version's are made again (jaguar-index compact).
+  static constexpr uint32_t kSignatureVersion = 1;
 
   uint32_t words() const { return words_; }
   int branching() const { return branching_; }

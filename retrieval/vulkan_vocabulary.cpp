@@ -69,7 +69,7 @@ struct VulkanVocabulary::Tree {
   std::vector<Buffer> centres;  // pieces of piece_slots child slots
   uint64_t piece_slots = 0;
   Buffer norms, children;
-  Buffer projection;  // Vocabulary::signatureProjection()
+  Buffer signs;  // Vocabulary::signatureSigns()
 };
 
 size_t VulkanVocabulary::pieces() const { return tree_->centres.size(); }
@@ -93,9 +93,9 @@ std::shared_ptr<const VulkanVocabulary::Tree> VulkanVocabulary::copyOf(Context& 
         Buffer(context, vocabulary.children().size_bytes(), MemoryUsage::Device, "vocabulary children");
     upload<float>(context, tree->norms, vocabulary.norms());
     upload<int32_t>(context, tree->children, vocabulary.children());
-    const std::span<const float> projection = Vocabulary::signatureProjection();
-    tree->projection = Buffer(context, projection.size_bytes(), MemoryUsage::Device, "signature projection");
-    upload<float>(context, tree->projection, projection);
+    const std::span<const float> signs = Vocabulary::signatureSigns();
+    tree->signs = Buffer(context, signs.size_bytes(), MemoryUsage::Device, "signature signs");
+    upload<float>(context, tree->signs, signs);
     return tree;
   });
 }
@@ -125,14 +125,13 @@ std::vector<uint32_t> VulkanVocabulary::quantize(const cv::Mat& descriptors, int
   const auto piece = [&](size_t i) -> const Buffer& {
     return tree_->centres[i < tree_->centres.size() ? i : 0];
   };
-  sequence_.dispatch(
-      *kernel_,
-      {BufferRange(descriptors_, 0, in_bytes), piece(0), tree_->norms, tree_->children,
-       BufferRange(words_, 0, out_bytes), piece(1), piece(2), piece(3), tree_->projection,
-       BufferRange(signatures_, 0, signature_bytes)},
-      kernel_->gridFor(rows),
-      DescendPush{rows, uint32_t(branching_), uint32_t(alternatives), uint32_t(tree_->piece_slots), scale_,
-                  signatures ? 1u : 0u});
+  sequence_.dispatch(*kernel_,
+                     {BufferRange(descriptors_, 0, in_bytes), piece(0), tree_->norms, tree_->children,
+                      BufferRange(words_, 0, out_bytes), piece(1), piece(2), piece(3), tree_->signs,
+                      BufferRange(signatures_, 0, signature_bytes)},
+                     kernel_->gridFor(rows),
+                     DescendPush{rows, uint32_t(branching_), uint32_t(alternatives),
+                                 uint32_t(tree_->piece_slots), scale_, signatures ? 1u : 0u});
   sequence_.timestamp("words");
   sequence_.eval();
   times_ = sequence_.stageTimes();

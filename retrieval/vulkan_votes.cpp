@@ -22,8 +22,8 @@ struct VotesPush {
   uint32_t features;
   uint32_t max_d2;
   uint32_t capacity;
-  uint32_t row_first, row_end;        // the references of the bound piece of features
-  uint32_t feature_base;              // the piece's first feature (row_start of row_first)
+  uint32_t row_first, row_end;          // the references of the bound piece of features
+  uint32_t feature_base;                // the piece's first feature (row_start of row_first)
   uint32_t posting_first, posting_end;  // the bound piece of postings
 };
 
@@ -66,7 +66,8 @@ bool VulkanCheckedVotes::fits(const DeviceInfo& device, const ReferenceDatabase&
     features += n;
   }
   const auto postings = inverted->postings();
-  if (features == 0 || features >= (uint64_t(1) << 32) || postings.size() >= (uint64_t(1) << 32)) return false;
+  if (features == 0 || features >= (uint64_t(1) << 32) || postings.size() >= (uint64_t(1) << 32))
+    return false;
   for (uint32_t w = 0; w < inverted->words(); ++w)  // a word's postings within one binding
     if ((inverted->offset(w + 1) - inverted->offset(w)) * sizeof(InvertedFile::Posting) > limit) return false;
   // Half the device's memory at most: the frames' buffers and the other stages need the rest.
@@ -105,7 +106,8 @@ std::shared_ptr<const VulkanCheckedVotes::Copy> VulkanCheckedVotes::copyOf(Conte
       copies;
   return copies.get(
       std::make_tuple(&context, &database,
-                      static_cast<const void*>(database.invertedFile()->postings().data()), limit, signatures),
+                      static_cast<const void*>(database.invertedFile()->postings().data()), limit,
+                      signatures),
       [&] {
         auto copy = std::make_shared<Copy>();
         copy->signatures = signatures;
@@ -142,14 +144,16 @@ std::shared_ptr<const VulkanCheckedVotes::Copy> VulkanCheckedVotes::copyOf(Conte
         const uint64_t per = featureBytes(signatures);
         for (uint32_t first = 0; first < database.size();) {
           uint32_t end = first;
-          while (end < database.size() && uint64_t(row_start[end + 1] - row_start[first]) * per <= limit) ++end;
+          while (end < database.size() && uint64_t(row_start[end + 1] - row_start[first]) * per <= limit)
+            ++end;
           if (end == first) ++end;  // a reference above a test's limit (fits() holds it to the device's)
           Copy::Piece piece;
           piece.row_first = uint32_t(first);
           piece.row_end = uint32_t(end);
           piece.feature_base = row_start[first];
           const uint64_t bytes = std::max<uint64_t>(uint64_t(row_start[end] - row_start[first]) * per, 16);
-          piece.features = Buffer(context, bytes, MemoryUsage::Device, signatures ? "vote signatures" : "vote descriptors");
+          piece.features = Buffer(context, bytes, MemoryUsage::Device,
+                                  signatures ? "vote signatures" : "vote descriptors");
           for (uint32_t r = first; r < end; ++r) {
             const uint64_t at = uint64_t(row_start[r] - row_start[first]) * per;
             if (signatures) {
@@ -216,8 +220,8 @@ std::vector<CheckedVote> VulkanCheckedVotes::collect(const cv::Mat& descriptors,
           {BufferRange(frame_, 0, frame_bytes), BufferRange(ranges_, 0, range_bytes), postings.postings,
            copy_->row_start, piece.features, BufferRange(votes_, 0, vote_bytes)},
           kernel_->gridFor(n),
-          VotesPush{n, uint32_t(max_d2), uint32_t(capacity), piece.row_first, piece.row_end, piece.feature_base,
-                    postings.first, postings.end});
+          VotesPush{n, uint32_t(max_d2), uint32_t(capacity), piece.row_first, piece.row_end,
+                    piece.feature_base, postings.first, postings.end});
   sequence_.timestamp("checked votes");
   sequence_.eval();
   times_ = sequence_.stageTimes();

@@ -46,7 +46,8 @@ class VulkanCheckedVotes {
   /// as descriptorsAsBytes takes them; `words`: N; `signatures`: N where bySignatures(), as
   /// Vocabulary::signatures gives them). Not thread-safe.
   std::vector<CheckedVote> collect(const cv::Mat& descriptors, std::span<const uint32_t> words,
-                                   const CheckedVoteOptions& options, std::span<const uint64_t> signatures = {});
+                                   const CheckedVoteOptions& options,
+                                   std::span<const uint64_t> signatures = {});
   /// The database it copied.
   const ReferenceDatabase* source() const { return source_; }
   const std::vector<StageTime>& lastTimes() const { return times_; }

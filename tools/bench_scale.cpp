@@ -88,18 +88,21 @@ CLI::App* addScaleCommand(CLI::App& app, ScaleArgs& a) {
       "the index and the server as the references grow: for each size, the given references plus generated "
       "covers (jaguar-synth) built by jaguar-index, then served by jaguar-server: build time, file bytes per "
       "reference, the server's memory, p50/p99 latency and top-1 on labelled photos and generated queries");
-  cmd->add_option("--references", a.references,
-                  "the real references: folders or CSVs, as jaguar-index build --images takes them (repeatable); "
-                  "every index holds them all")
+  cmd->add_option(
+         "--references", a.references,
+         "the real references: folders or CSVs, as jaguar-index build --images takes them (repeatable); "
+         "every index holds them all")
       ->required();
-  cmd->add_option("--sizes", a.sizes, "index sizes in references, comma-separated (each at least the real ones)")
+  cmd->add_option("--sizes", a.sizes,
+                  "index sizes in references, comma-separated (each at least the real ones)")
       ->capture_default_str();
   cmd->add_option("--work", a.work,
                   "folder for the generated covers and the indexes (SIZE/synth, SIZE/index.jgi); large")
       ->capture_default_str();
-  cmd->add_option("--queries", a.queries,
-                  "labelled query CSVs (query,reference) whose references are among --references, each reported "
-                  "on its own, e.g. ../shared/data/queries/smvs/labels.csv (repeatable)");
+  cmd->add_option(
+      "--queries", a.queries,
+      "labelled query CSVs (query,reference) whose references are among --references, each reported "
+      "on its own, e.g. ../shared/data/queries/smvs/labels.csv (repeatable)");
   cmd->add_option("--synth-queries", a.synth_queries,
                   "generated query photos of each size's generated covers (a tenth of them of covers not in "
                   "the index)")
@@ -125,7 +128,8 @@ CLI::App* addScaleCommand(CLI::App& app, ScaleArgs& a) {
   cmd->add_option("--json", a.json, "also write the rows to this JSON file");
   cmd->add_option("--plot", a.plot, "also write the curves against the size as a PNG");
   cmd->footer(
-      "Each size's index is built by jaguar-index build (defaults, --backend as given) from the references and "
+      "Each size's index is built by jaguar-index build (defaults, --backend as given) from the references "
+      "and "
       "SIZE/synth/covers.csv, and served by a jaguar-server of its own; one client sends every query once, "
       "k = 5. Latency is the client's over the --queries photos (the generated queries when none are given). "
       "RSS and peak RSS are the server's (/proc) after the queries: the index is mapped, so its pages count "
@@ -140,7 +144,8 @@ int runScale(const ScaleArgs& a) {
   for (const std::string& r : a.references) real += listImages(r).size();
   for (int n : sizes)
     if (n < 1 || size_t(n) < real)
-      throw std::invalid_argument("--sizes: " + std::to_string(n) + " is fewer than the " + std::to_string(real) +
+      throw std::invalid_argument("--sizes: " + std::to_string(n) + " is fewer than the " +
+                                  std::to_string(real) +
                                   " references of --references (every index holds them all)");
   const std::string synth = siblingProgram("tools", "jaguar-synth"),
                     indexer = siblingProgram("index_builder", "jaguar-index"), server = siblingServer();
@@ -154,16 +159,15 @@ int runScale(const ScaleArgs& a) {
     const fs::path covers = dir / "synth" / "covers.csv", index = dir / "index.jgi";
     if (row.generated > 0 && !(a.reuse && fs::exists(covers))) {
       std::fprintf(stderr, "scale %d: generating %zu covers ...\n", n, row.generated);
-      std::vector<std::string> args = {"--out",         (dir / "synth").string(),
-                                       "--covers",      std::to_string(row.generated),
-                                       "--query-count", std::to_string(a.synth_queries),
-                                       "--seed",        std::to_string(a.seed)};
+      std::vector<std::string> args = {
+          "--out",         (dir / "synth").string(),        "--covers", std::to_string(row.generated),
+          "--query-count", std::to_string(a.synth_queries), "--seed",   std::to_string(a.seed)};
       if (!a.synth_sources.empty()) args.insert(args.end(), {"--sources", a.synth_sources});
       runProgram(synth, args);
     }
     if (!(a.reuse && fs::exists(index))) {
-      std::fprintf(stderr, "scale %d: building the index (%zu references, %zu generated) ...\n", n, row.references,
-                   row.generated);
+      std::fprintf(stderr, "scale %d: building the index (%zu references, %zu generated) ...\n", n,
+                   row.references, row.generated);
       std::vector<std::string> args = {"build", "--backend", a.build_backend, "--out", index.string()};
       for (const std::string& r : a.references) args.insert(args.end(), {"--images", r});
       if (row.generated > 0) args.insert(args.end(), {"--images", covers.string()});
@@ -171,14 +175,16 @@ int runScale(const ScaleArgs& a) {
     }
     row.bytes = fs::file_size(index);
     std::fprintf(stderr, "scale %d: serving it ...\n", n);
-    std::vector<std::string> args = {"--index",   index.string(), "--port",      "0", "--backend", a.backend,
-                                     "--log-level", "warn",       "--allow-other-extractor"};
+    std::vector<std::string> args = {"--index",     index.string(), "--port",
+                                     "0",           "--backend",    a.backend,
+                                     "--log-level", "warn",         "--allow-other-extractor"};
     args.insert(args.end(), a.server_args.begin(), a.server_args.end());
     ServerProcess process(server, args, 600);
     row.ready_s = process.waitReady(600);
     std::vector<std::pair<std::string, std::string>> sets;  // name, CSV
     for (const std::string& q : a.queries) sets.emplace_back(setName(q), q);
-    if (row.generated > 0 && a.synth_queries > 0) sets.emplace_back("synthetic", (dir / "synth" / "queries.csv").string());
+    if (row.generated > 0 && a.synth_queries > 0)
+      sets.emplace_back("synthetic", (dir / "synth" / "queries.csv").string());
     for (const auto& [name, csv] : sets) {
       bool labelled = false;
       const std::vector<Query> queries = loadQueries({csv}, a.resolution, labelled);
@@ -195,11 +201,12 @@ int runScale(const ScaleArgs& a) {
     rows.push_back(std::move(row));
   }
 
-  std::printf("jaguar-bench scale: %zu real references plus generated covers; server --backend %s, queries at %s, "
-              "k = 5, one client\n",
-              real, a.backend.c_str(), a.resolution.c_str());
-  std::vector<std::string> header = {"references", "generated", "build s", "refs/s",  "file MB", "KB/ref",
-                                     "ready s",    "RSS MB",    "peak MB", "p50 ms",  "p99 ms"};
+  std::printf(
+      "jaguar-bench scale: %zu real references plus generated covers; server --backend %s, queries at %s, "
+      "k = 5, one client\n",
+      real, a.backend.c_str(), a.resolution.c_str());
+  std::vector<std::string> header = {"references", "generated", "build s", "refs/s", "file MB", "KB/ref",
+                                     "ready s",    "RSS MB",    "peak MB", "p50 ms", "p99 ms"};
   std::vector<std::string> names;
   for (const ScaleRow& r : rows)
     for (const SetResult& s : r.sets)
@@ -231,7 +238,8 @@ int runScale(const ScaleArgs& a) {
     json sets = json::object();
     const double x = std::log10(double(r.references));
     for (size_t k = 0; k < names.size(); ++k) {
-      const auto s = std::find_if(r.sets.begin(), r.sets.end(), [&](const SetResult& v) { return v.name == names[k]; });
+      const auto s =
+          std::find_if(r.sets.begin(), r.sets.end(), [&](const SetResult& v) { return v.name == names[k]; });
       if (s == r.sets.end() || s->queries == 0) {
         line.push_back("-");
         continue;

@@ -5,9 +5,10 @@
 // the last node, then its next nearest leaves (the nearest repeated where there are fewer).
 // A centre is 128 bytes (Vocabulary::centres), read as 8 uvec4 and widened by unpackUnorm4x8
 // (byte / 255), times `scale`: a quarter of the loads of floats. With `signatures`, it also
-// writes row i's Hamming signature in its nearest word (Vocabulary::signatures): bit b set
-// where row b of the projection has a positive dot product with the RootSIFT less the word's
-// centre.
+// writes row i's Hamming signature in its nearest word (Vocabulary::signatures): the RootSIFT
+// less the word's centre, times the fixed signs, its halves added, then the Walsh-Hadamard
+// transform of those 64 (Vocabulary::signatureOf: the same additions in the same order); bit b
+// is coefficient b's sign.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
@@ -25,7 +26,7 @@ layout(std430, binding = 7) readonly buffer Centres3 { uvec4 centres3[]; };
 layout(std430, binding = 2) readonly buffer Norms { float norms[]; };      // per slot
 layout(std430, binding = 3) readonly buffer Children { int children[]; };  // per slot
 layout(std430, binding = 4) writeonly buffer Words { uint words[]; };      // rows x alternatives
-layout(std430, binding = 8) readonly buffer Projection { vec4 projection[]; };  // 64 rows x 32
+layout(std430, binding = 8) readonly buffer Signs { vec4 signs[]; };  // 128 of +-1: 32
 layout(std430, binding = 9) writeonly buffer Signatures { uvec2 signatures[]; };  // rows
 layout(push_constant) uniform Params {
   uint rows;
@@ -125,16 +126,31 @@ void main() {
       } else {
         RESIDUAL_IN(centres3)
       }
-      uvec2 bits = uvec2(0u);
-      for (uint b = 0u; b < 64u; ++b) {
-        vec4 acc = vec4(0.0);
-        [[unroll]] for (uint k = 0; k < 32u; ++k) acc = fma(projection[b * 32u + k], q[k], acc);
-        if ((acc.x + acc.y) + (acc.z + acc.w) > 0.0) {
-          if (b < 32u)
-            bits.x |= 1u << b;
-          else
-            bits.y |= 1u << (b - 32u);
+      vec4 u[16];
+      [[unroll]] for (uint k = 0; k < 16u; ++k) u[k] = signs[k] * q[k] + signs[k + 16u] * q[k + 16u];
+      // Strides 1 and 2 inside each vec4, then 4 to 32 across them.
+      [[unroll]] for (uint k = 0; k < 16u; ++k) {
+        const vec4 a = u[k];
+        const vec4 b = vec4(a.x + a.y, a.x - a.y, a.z + a.w, a.z - a.w);
+        u[k] = vec4(b.x + b.z, b.y + b.w, b.x - b.z, b.y - b.w);
+      }
+      [[unroll]] for (uint h = 1u; h < 16u; h *= 2u) {
+        [[unroll]] for (uint i = 0u; i < 16u; i += 2u * h) {
+          [[unroll]] for (uint j = i; j < i + h; ++j) {
+            const vec4 a = u[j], b = u[j + h];
+            u[j] = a + b;
+            u[j + h] = a - b;
+          }
         }
+      }
+      uvec2 bits = uvec2(0u);
+      [[unroll]] for (uint k = 0; k < 16u; ++k) {
+        const uvec4 set = uvec4(greaterThan(u[k], vec4(0.0)));
+        const uint nibble = set.x | (set.y << 1u) | (set.z << 2u) | (set.w << 3u);
+        if (k < 8u)
+          bits.x |= nibble << (4u * k);
+        else
+          bits.y |= nibble << (4u * (k - 8u));
       }
       signatures[r] = bits;
     }

@@ -141,7 +141,8 @@ TEST_F(VotingTest, SpatialRerankingFindsSmallCoversInClutter) {
                                      {without, with, signed_votes});
   std::printf(
       "small covers in clutter, top-1 at K = 1 of %d among %d, votes checked by descriptors: %d without the "
-      "spatial re-ranking, %d with (wrong: %d, %d; by the Fisher retry: %d, %d); by signatures: %d (wrong %d)\n",
+      "spatial re-ranking, %d with (wrong: %d, %d; by the Fisher retry: %d, %d); by signatures: %d (wrong "
+      "%d)\n",
       kSmallQueries, kSmallCovers, t[0].correct, t[1].correct, t[0].wrong, t[1].wrong, t[0].fisher,
       t[1].fisher, t[2].correct, t[2].wrong);
   EXPECT_EQ(t[1].wrong, 0);

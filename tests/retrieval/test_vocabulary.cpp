@@ -228,6 +228,21 @@ TEST(Vocabulary, SignaturesTellNearFromFarWithinAWord) {
       for (int i = 0; i < 128; ++i) dot += double(p[size_t(a) * 128 + i]) * p[size_t(b) * 128 + i];
       EXPECT_NEAR(dot, a == b ? 1.0 : 0.0, 1e-5) << a << " . " << b;
     }
+  // The fast transform gives the projection's signs (where a dot product is not within
+  // rounding of zero).
+  std::mt19937_64 draw(5);
+  for (int t = 0; t < 50; ++t) {
+    float r[128];
+    for (float& x : r) x = float(int(draw() % 2001) - 1000) / 5000.0f;
+    const uint64_t bits = Vocabulary::signatureOf(r);
+    for (int b = 0; b < kSignatureBits; ++b) {
+      double dot = 0;
+      for (int i = 0; i < 128; ++i) dot += double(p[size_t(b) * 128 + i]) * r[i];
+      if (std::abs(dot) > 1e-5) {
+        EXPECT_EQ((bits >> b) & 1, dot > 0 ? 1u : 0u) << "residual " << t << ", bit " << b;
+      }
+    }
+  }
   const cv::Mat d = clusteredDescriptors(8, 200, 3, 30);
   const Vocabulary v = Vocabulary::train(d, smallTree(8, 1));
   const std::vector<uint32_t> words = v.quantize(d);

@@ -103,9 +103,10 @@ int main(int argc, char** argv) {
                  "voting: check votes against the reference descriptors (on), or plain tf-idf (off)")
       ->capture_default_str()
       ->check(CLI::IsMember({"on", "off"}));
-  app.add_option("--vote-distance", tuning.shortlist.votes.max_distance,
-                 "voting: largest descriptor distance of a checked vote (where the index has no signatures, or "
-                 "--vote-signatures off)")
+  app.add_option(
+         "--vote-distance", tuning.shortlist.votes.max_distance,
+         "voting: largest descriptor distance of a checked vote (where the index has no signatures, or "
+         "--vote-signatures off)")
       ->capture_default_str();
   std::string signatures = "on";
   app.add_option("--vote-signatures", signatures,
