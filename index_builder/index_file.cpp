@@ -814,6 +814,13 @@ void IndexFile::checkSections(bool large_too) const {
     const bool small = s.name == "encoding" || s.name == "refs";
     if ((small || large_too) && checksum64(all.subspan(s.offset, s.length)) != s.checksum)
       throw std::runtime_error(path_ + ", section " + s.name + ": corrupted (checksum mismatch)");
+    if (!small && large_too) {
+      // The pages read for the checksum leave this process's memory (they stay in the page
+      // cache): its resident set is then what recognition reads, not the whole file.
+      const uint64_t page = uint64_t(::sysconf(_SC_PAGESIZE));
+      const uint64_t first = (s.offset + page - 1) / page * page, end = (s.offset + s.length) / page * page;
+      if (end > first) ::madvise(const_cast<uint8_t*>(map_->data) + first, end - first, MADV_DONTNEED);
+    }
   }
 }
 

@@ -284,7 +284,7 @@ int runScale(const ScaleArgs& a) {
     tools::PlotOptions o;
     o.title = "jaguar-bench scale (" + a.backend + ", " + a.resolution + ")";
     o.x_label = "log10 references";
-    o.y_label = "ms / KB per reference / top-1 %";
+    o.y_label = "ms, KB per ref, top-1 %";
     tools::writeLinePlot(a.plot, series, o);
     std::printf("plot written to %s\n", a.plot.c_str());
   }
