@@ -131,6 +131,14 @@ add_test(NAME tools.bench_scaling COMMAND jaguar-bench scaling --index ${CMAKE_B
   --plot ${CMAKE_BINARY_DIR}/demo-data-test/scaling.png)
 set_tests_properties(tools.bench_latency tools.bench_scaling PROPERTIES FIXTURES_REQUIRED demo_index
   ENVIRONMENT "${JAGUAR_TEST_ENV}")
+# jaguar-bench scale on the demo covers: an index of them alone, then with 5 generated covers
+# (jaguar-synth), each built by jaguar-index and served by jaguar-server; the demo queries must
+# be answered right at both sizes (the table's rows are matched).
+add_test(NAME tools.bench_scale COMMAND jaguar-bench scale --references ${CMAKE_BINARY_DIR}/demo-data-test/covers
+  --sizes 3,8 --synth-queries 4 --queries ${CMAKE_BINARY_DIR}/demo-data-test/queries.csv
+  --work ${CMAKE_BINARY_DIR}/scale-test --json ${CMAKE_BINARY_DIR}/scale-test/scale.json)
+set_tests_properties(tools.bench_scale PROPERTIES FIXTURES_REQUIRED demo_data ENVIRONMENT "${JAGUAR_TEST_ENV}"
+  PASS_REGULAR_EXPRESSION "\n +3 +0 +[0-9]+ [^\n]* 100\\.0%[^\n]*\n +8 +5 +[0-9]+ [^\n]* 100\\.0% ")
 add_test(NAME tools.client_recognize COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/client_recognize.sh
   $<TARGET_FILE:jaguar-server> $<TARGET_FILE:jaguar-client> ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi
   ${CMAKE_BINARY_DIR}/demo-data-test/query.jpg cover-01)
