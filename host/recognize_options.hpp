@@ -35,7 +35,7 @@ inline void addRetryOptions(CLI::App& app, RecognizeOptions& options) {
                                          : "off");  // CLI11 reads on/off (and true/false, 1/0) as a bool
 }
 
-/// --guided-min, --plausible-views and --min-cells.
+/// --guided-min, --plausible-views, --min-cells and --min-vote-score.
 inline void addVerificationOptions(CLI::App& app, RecognizeOptions& options) {
   app.add_option("--guided-min", options.verify.guided_min_inliers,
                  "verification: a candidate with at least this many RANSAC inliers, but short of confirming "
@@ -50,6 +50,10 @@ inline void addVerificationOptions(CLI::App& app, RecognizeOptions& options) {
          "--min-cells", options.verify.min_cells,
          "verification: a candidate short of confirming itself needs its inliers in at least this many "
          "cells of a 4x4 grid over the reference (0: off)")
+      ->capture_default_str();
+  app.add_option("--min-vote-score", options.verify.min_vote_score,
+                 "verification: a candidate whose votes (checked by the index's signatures) score below this "
+                 "is not matched, sparing frames without a match most of their matching (0: every candidate)")
       ->capture_default_str();
 }
 
@@ -91,6 +95,8 @@ inline void finishRecognizeOptions(RecognizeOptions& options) {
     throw std::invalid_argument("--guided-min: " + std::to_string(guided) + " must be 0 (off) or at least 4");
   if (options.verify.min_cells < 0 || options.verify.min_cells > 16)
     outside("--min-cells", options.verify.min_cells, "0 .. 16");
+  if (!(options.verify.min_vote_score >= 0))
+    outside("--min-vote-score", options.verify.min_vote_score, "[0, inf)");
   options.check();
 }
 

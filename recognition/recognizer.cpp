@@ -68,6 +68,7 @@ void VerifyOptions::check() const {
   if (min_cells < 0 || min_cells > 16)
     throw std::invalid_argument("VerifyOptions::min_cells must lie in [0, 16]");
   if (enough_inliers < 0) throw std::invalid_argument("VerifyOptions::enough_inliers must be >= 0");
+  if (!(min_vote_score >= 0)) throw std::invalid_argument("VerifyOptions::min_vote_score must be >= 0");
 }
 
 void RetryOptions::check() const {
@@ -502,8 +503,9 @@ Recognition Recognizer::attempt(const Features& f, cv::Size frame, const Recogni
   // inliers) the frame's descriptors against every other candidate's in one batch.
   VerifyTimes spent;
   if (!rows.empty()) {
-    verifyCandidates(f, bytes, rows, 0, 1, options.verify, r, spent, verified);
-    const VerifyOptions& v = options.verify;
+    VerifyOptions v = options.verify;
+    if (!votes_signed_) v.min_vote_score = 0;  // the floor is for scores of signatures' votes
+    verifyCandidates(f, bytes, rows, 0, 1, v, r, spent, verified);
     const bool enough = v.enough_inliers > 0 && r.match && r.match->inliers >= v.enough_inliers;
     if (!enough && rows.size() > 1) verifyCandidates(f, bytes, rows, 1, rows.size(), v, r, spent, verified);
   }

@@ -96,6 +96,12 @@ struct VerifyOptions {
   int min_cells = 5;
   /// RANSAC reprojection threshold in frame pixels.
   double ransac_px = 5.0;
+  /// Votes checked by signatures: a candidate whose vote score (Candidate::score) is below this
+  /// is not matched, too few of the frame's features having voted for it to be what the frame
+  /// shows. It spares frames without a match most of their matching; chosen well below every
+  /// accepted candidate's score on the tuning half of the real photos (docs/accuracy.md,
+  /// "Signatures"). 0: every candidate is matched.
+  float min_vote_score = 0.15f;
   void check() const;
 };
 
@@ -320,6 +326,7 @@ class Recognizer {
   // once per posting); made on first use of voting, dropped by setDatabase.
   std::vector<const uint8_t*> descriptor_rows_;
   std::vector<const uint64_t*> signature_rows_;  // as descriptor_rows_, for the signatures
+  bool votes_signed_ = false;  // whether the last shortlist's votes were checked by signatures
 };
 
 }  // namespace jaguar

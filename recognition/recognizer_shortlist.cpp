@@ -39,6 +39,7 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
             ? device_vocabulary_->quantize(f.descriptors, alternatives, hamming ? &signatures : nullptr)
             : vocabulary->quantize(f.descriptors, alternatives);
     if (hamming && !device_vocabulary_) signatures = vocabulary->signatures(bytes.get(), words);
+    votes_signed_ = hamming;
     r.times.push_back({"encode", msSince(t)});
     t = Clock::now();
     std::vector<VoteHit> hits;
@@ -80,6 +81,7 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
       r.candidates.push_back(c);
     }
   } else {
+    votes_signed_ = false;
     const std::vector<float> fv = encoder_->encode(f.descriptors);
     r.times.push_back({"encode", msSince(t)});
     t = Clock::now();

@@ -392,6 +392,30 @@ TEST_F(RecognizerTest, TheRetriesAnswerInTheFramesPixels) {
   EXPECT_THROW(recognizer.recognize(pair.query, o), std::invalid_argument);
 }
 
+// VerifyOptions::min_vote_score: candidates whose signature-checked votes score below it are
+// not matched (frames without a match skip most of their matching); descriptor-checked votes
+// are not held to it.
+TEST_F(RecognizerTest, CandidatesBelowTheVoteFloorAreNotMatched) {
+  Recognizer recognizer(*index, nullptr);
+  const synth::WarpedPair pair = photo(kFirstSeed, 91);
+  RecognizeOptions o = RecognizeOptions{}.withoutRetries();
+  const Recognition found = recognizer.recognize(pair.query, o);
+  ASSERT_TRUE(found.match);
+  EXPECT_EQ(found.match->id, "cover0");
+  EXPECT_GE(found.candidates.at(0).score, o.verify.min_vote_score);
+  o.verify.min_vote_score = 1e9f;
+  const Recognition none = recognizer.recognize(pair.query, o);
+  EXPECT_FALSE(none.match);
+  ASSERT_FALSE(none.candidates.empty());
+  for (const Recognition::Candidate& c : none.candidates) EXPECT_EQ(c.matches, 0) << c.id;
+  o.shortlist.votes.signatures = false;  // descriptor-checked scores: not held to the floor
+  const Recognition by_descriptors = recognizer.recognize(pair.query, o);
+  ASSERT_TRUE(by_descriptors.match);
+  EXPECT_EQ(by_descriptors.match->id, "cover0");
+  o.verify.min_vote_score = -1;
+  EXPECT_THROW(recognizer.recognize(pair.query, o), std::invalid_argument);
+}
+
 // RecognizeOptions::fisher_retry: where voting shortlists nothing (here: no vote passes a
 // descriptor check of L2 distance 1), the paper's shortlist of the same features answers.
 TEST_F(RecognizerTest, TheFisherRetryAnswersWhereVotingShortlistsNothing) {

@@ -69,6 +69,8 @@ TEST(VerificationOptions, DefaultsOffAndBadValues) {
   EXPECT_EQ(parse({"--guided-min", "12", "--min-cells", "16"}).verify.guided_min_inliers, 12);
   EXPECT_THROW(parse({"--guided-min", "3"}), std::invalid_argument);  // fewer than a homography needs
   EXPECT_THROW(parse({"--min-cells", "17"}), std::invalid_argument);  // the grid has 16
+  EXPECT_FLOAT_EQ(parse({"--min-vote-score", "0"}).verify.min_vote_score, 0.0f);
+  EXPECT_THROW(parse({"--min-vote-score", "-0.5"}), std::invalid_argument);
   EXPECT_THROW(parse({"--plausible-views", "maybe"}), CLI::ParseError);
 }
 
