@@ -12,6 +12,7 @@
 #include <thread>
 
 #include "pipeline/parallel.hpp"
+#include "retrieval/random_rotation.hpp"
 
 namespace jaguar {
 
@@ -42,34 +43,6 @@ struct Header {
 static_assert(sizeof(Header) == 56);
 
 uint64_t align8(uint64_t bytes) { return (bytes + 7) / 8 * 8; }
-
-// Steele, Lea and Flood's splitmix64: tiny, portable, and every seed gives a good sequence.
-class SplitMix64 {
- public:
-  explicit SplitMix64(uint64_t seed) : state_(seed) {}
-  uint64_t next() {
-    uint64_t z = (state_ += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-  }
-  // Uniform in [0, n), up to a bias below n / 2^64.
-  uint64_t below(uint64_t n) { return next() % n; }
-
- private:
-  uint64_t state_;
-};
-
-// In-place unnormalised Walsh-Hadamard transform of n (a power of two) floats.
-void walshHadamard(float* x, int n) {
-  for (int h = 1; h < n; h *= 2)
-    for (int i = 0; i < n; i += 2 * h)
-      for (int j = i; j < i + h; ++j) {
-        const float a = x[j], b = x[j + h];
-        x[j] = a + b;
-        x[j + h] = a - b;
-      }
-}
 
 // Squared norm in double; throws when the row is not finite.
 double checkedSquaredNorm(const float* x, int dims, int64_t row) {

@@ -15,6 +15,7 @@
 
 #include "pipeline/byte_writer.hpp"
 #include "pipeline/parallel.hpp"
+#include "retrieval/random_rotation.hpp"
 
 namespace jaguar {
 namespace {
@@ -288,14 +289,9 @@ void Vocabulary::indexWords() {
 std::span<const float> Vocabulary::signatureSigns() {
   // Random signs from splitmix64 (integer arithmetic: every machine makes the same).
   static const std::vector<float> signs = [] {
-    uint64_t state = 0x4A41475541524845ull;  // "JAGUARHE"
+    SplitMix64 rng(0x4A41475541524845ull);  // "JAGUARHE"
     std::vector<float> out(kDims);
-    for (float& s : out) {
-      uint64_t z = (state += 0x9E3779B97F4A7C15ull);
-      z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-      z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-      s = ((z ^ (z >> 31)) >> 63) ? -1.0f : 1.0f;
-    }
+    for (float& s : out) s = (rng.next() >> 63) ? -1.0f : 1.0f;
     return out;
   }();
   return signs;
@@ -326,13 +322,7 @@ uint64_t Vocabulary::signatureOf(const float* residual) {
   float u[kSignatureBits];
   for (int k = 0; k < kSignatureBits; ++k)
     u[k] = s[size_t(k)] * residual[k] + s[size_t(k + kSignatureBits)] * residual[k + kSignatureBits];
-  for (int h = 1; h < kSignatureBits; h *= 2)
-    for (int i = 0; i < kSignatureBits; i += 2 * h)
-      for (int j = i; j < i + h; ++j) {
-        const float x = u[j], y = u[j + h];
-        u[j] = x + y;
-        u[j + h] = x - y;
-      }
+  walshHadamard(u, kSignatureBits);
   uint64_t bits = 0;
   for (int b = 0; b < kSignatureBits; ++b)
     if (u[b] > 0) bits |= uint64_t(1) << b;
