@@ -504,7 +504,8 @@ Recognition Recognizer::attempt(const Features& f, cv::Size frame, const Recogni
   VerifyTimes spent;
   if (!rows.empty()) {
     VerifyOptions v = options.verify;
-    if (!votes_signed_) v.min_vote_score = 0;  // the floor is for scores of signatures' votes
+    // The floor is for the scores of votes checked by signatures (not the Fisher shortlist's).
+    if (r.mode != RecognitionMode::Voting || !votesBySignatures(options.shortlist)) v.min_vote_score = 0;
     verifyCandidates(f, bytes, rows, 0, 1, v, r, spent, verified);
     const bool enough = v.enough_inliers > 0 && r.match && r.match->inliers >= v.enough_inliers;
     if (!enough && rows.size() > 1) verifyCandidates(f, bytes, rows, 1, rows.size(), v, r, spent, verified);

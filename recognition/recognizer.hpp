@@ -288,13 +288,16 @@ class Recognizer {
                   Recognition& r);
   /// The shortlist of the frame's features (recognizer_shortlist.cpp): the candidates' rows,
   /// with r.candidates, r.mode and the encode and search times set.
-  /// Whether the database holds the references' Hamming signatures (the votes then check them).
-  bool hasSignatures() const;
+  /// Whether `options`' checked votes are checked by the database's Hamming signatures (voting,
+  /// one word a feature, an index that has them); only their scores are held to
+  /// VerifyOptions::min_vote_score.
+  bool votesBySignatures(const ShortlistOptions& options) const;
   std::vector<size_t> shortlist(const Features& features, FrameBytes& bytes, const ShortlistOptions& options,
                                 Recognition& r);
   /// Verifies r.candidates[first, last) (recognizer_verify.cpp): their matches, inliers and
   /// corners, and r.match where one is better than the answer so far; a candidate among
-  /// `verified` (the same features and options before) takes its result from there.
+  /// `verified` (the same features and options before) takes its result from there, one scoring
+  /// below options.min_vote_score is skipped (attempt sets it 0 where the floor does not apply).
   void verifyCandidates(const Features& features, FrameBytes& bytes, const std::vector<size_t>& rows,
                         size_t first, size_t last, const VerifyOptions& options, Recognition& r,
                         VerifyTimes& spent, const std::vector<Recognition::Candidate>* verified);
@@ -326,7 +329,6 @@ class Recognizer {
   // once per posting); made on first use of voting, dropped by setDatabase.
   std::vector<const uint8_t*> descriptor_rows_;
   std::vector<const uint64_t*> signature_rows_;  // as descriptor_rows_, for the signatures
-  bool votes_signed_ = false;  // whether the last shortlist's votes were checked by signatures
 };
 
 }  // namespace jaguar

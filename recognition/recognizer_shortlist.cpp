@@ -11,11 +11,10 @@ const cv::Mat& Recognizer::FrameBytes::get() {
   return bytes;
 }
 
-bool Recognizer::hasSignatures() const {
-  for (size_t row = 0; row < database_->size(); ++row)
-    if (!database_->keypoints(row).empty())
-      return database_->signatures(row).size() == database_->keypoints(row).size();
-  return false;
+bool Recognizer::votesBySignatures(const ShortlistOptions& options) const {
+  return options.mode == RecognitionMode::Voting && database_->vocabulary() && database_->invertedFile() &&
+         options.checked_votes && options.votes.signatures && options.word_alternatives == 1 &&
+         database_->hasSignatures();
 }
 
 std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
@@ -31,15 +30,13 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
         options.checked_votes ? std::min(options.word_alternatives, vocabulary->branching()) : 1;
     // The references' signatures where the index has them, and the frame's in their words:
     // 8 bytes a feature compared instead of 128.
-    const bool hamming =
-        options.checked_votes && options.votes.signatures && alternatives == 1 && hasSignatures();
+    const bool hamming = votesBySignatures(options);
     std::vector<uint64_t> signatures;
     const std::vector<uint32_t> words =
         device_vocabulary_
             ? device_vocabulary_->quantize(f.descriptors, alternatives, hamming ? &signatures : nullptr)
             : vocabulary->quantize(f.descriptors, alternatives);
     if (hamming && !device_vocabulary_) signatures = vocabulary->signatures(bytes.get(), words);
-    votes_signed_ = hamming;
     r.times.push_back({"encode", msSince(t)});
     t = Clock::now();
     std::vector<VoteHit> hits;
@@ -81,7 +78,6 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
       r.candidates.push_back(c);
     }
   } else {
-    votes_signed_ = false;
     const std::vector<float> fv = encoder_->encode(f.descriptors);
     r.times.push_back({"encode", msSince(t)});
     t = Clock::now();

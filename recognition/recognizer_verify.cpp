@@ -67,7 +67,7 @@ void Recognizer::verifyCandidates(const Features& f, FrameBytes& bytes, const st
   };
   std::vector<size_t> todo;
   for (size_t c = first; c < last; ++c) {
-    if (r.mode == RecognitionMode::Voting && r.candidates[c].score < options.min_vote_score) continue;
+    if (r.candidates[c].score < options.min_vote_score) continue;
     if (const Recognition::Candidate* known = verifiedBefore(rows[c])) {
       Recognition::Candidate& cand = r.candidates[c];
       cand.matches = known->matches;

@@ -50,6 +50,13 @@ class ReferenceDatabase {
   /// Reference i's Hamming signatures, one per keypoint (Vocabulary::signatures); empty where
   /// the database has none (the checked votes then compare descriptors).
   virtual std::span<const uint64_t> signatures(size_t) const { return {}; }
+  /// Whether every reference has its signatures (a database has them for all or none: the
+  /// first reference with keypoints tells).
+  bool hasSignatures() const {
+    for (size_t row = 0; row < size(); ++row)
+      if (!keypoints(row).empty()) return signatures(row).size() == keypoints(row).size();
+    return false;
+  }
   virtual const InvertedFile* invertedFile() const { return nullptr; }
 };
 

@@ -27,13 +27,6 @@ struct VotesPush {
   uint32_t posting_first, posting_end;  // the bound piece of postings
 };
 
-// Whether every searchable reference of the database has its signatures.
-bool hasSignatures(const ReferenceDatabase& database) {
-  for (size_t r = 0; r < database.size(); ++r)
-    if (!database.keypoints(r).empty()) return database.signatures(r).size() == database.keypoints(r).size();
-  return false;
-}
-
 // Bytes of one reference feature on the device.
 uint64_t featureBytes(bool signatures) { return signatures ? sizeof(uint64_t) : kRowBytes; }
 
@@ -58,7 +51,7 @@ bool VulkanCheckedVotes::fits(const DeviceInfo& device, const ReferenceDatabase&
   const InvertedFile* inverted = database.invertedFile();
   if (!inverted || database.size() == 0 || database.size() >= (uint64_t(1) << 32)) return false;
   const uint64_t limit = device.max_storage_buffer_range;
-  const uint64_t per = featureBytes(signatures && hasSignatures(database));
+  const uint64_t per = featureBytes(signatures && database.hasSignatures());
   uint64_t features = 0;
   for (size_t r = 0; r < database.size(); ++r) {
     const uint64_t n = database.keypoints(r).size();
@@ -89,7 +82,7 @@ VulkanCheckedVotes::VulkanCheckedVotes(Context& context, const ReferenceDatabase
         context.device().name + ", or one reference's (or word's) one storage-buffer binding");
   const uint64_t device_limit = context.device().max_storage_buffer_range;
   const uint64_t limit = max_binding_bytes ? std::min(max_binding_bytes, device_limit) : device_limit;
-  copy_ = copyOf(context, database, limit, signatures && hasSignatures(database));
+  copy_ = copyOf(context, database, limit, signatures && database.hasSignatures());
   kernel_ = context.kernel(
       {"checked_votes",
        shaders::search_checked_votes,
