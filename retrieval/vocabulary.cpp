@@ -297,24 +297,6 @@ std::span<const float> Vocabulary::signatureSigns() {
   return signs;
 }
 
-std::span<const float> Vocabulary::signatureProjection() {
-  // Row b: the Walsh-Hadamard row b of 64 (Sylvester order) over both halves, times the signs,
-  // divided by sqrt(128).
-  static const std::vector<float> rows = [] {
-    const std::span<const float> s = signatureSigns();
-    std::vector<float> m(size_t(kSignatureBits) * kDims);
-    const float norm = 1.0f / std::sqrt(float(kDims));
-    for (int b = 0; b < kSignatureBits; ++b)
-      for (int k = 0; k < kSignatureBits; ++k) {
-        const float h = (std::popcount(uint32_t(b & k)) & 1) ? -1.0f : 1.0f;
-        m[size_t(b) * kDims + size_t(k)] = h * s[size_t(k)] * norm;
-        m[size_t(b) * kDims + size_t(k + kSignatureBits)] = h * s[size_t(k + kSignatureBits)] * norm;
-      }
-    return m;
-  }();
-  return rows;
-}
-
 uint64_t Vocabulary::signatureOf(const float* residual) {
   // The signs' halves folded (64 sums), then the Walsh-Hadamard transform in place: 64 + 6 x 64
   // additions instead of 64 x 128 products. The kernel does the same additions in the same order.

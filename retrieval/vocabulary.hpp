@@ -73,12 +73,10 @@ class Vocabulary {
   /// these 8 bytes instead of the 128-byte descriptors. `words`: one per descriptor row (as
   /// quantize gives them); throws std::invalid_argument otherwise or for a word out of range.
   std::vector<uint64_t> signatures(const cv::Mat& descriptors, std::span<const uint32_t> words) const;
-  /// The signature of a residual (128 floats): bit b set where row b of signatureProjection()
-  /// has a positive dot product with it, computed as a randomised Walsh-Hadamard transform.
+  /// The signature of a residual (128 floats): bit b is the sign of its dot product with row b
+  /// of a fixed orthonormal projection, the Walsh-Hadamard row b of 64 (Sylvester order) over
+  /// both halves of the residual times signatureSigns(); computed as the transform itself.
   static uint64_t signatureOf(const float* residual);
-  /// The projection: kSignatureBits orthonormal rows of 128: the Walsh-Hadamard rows of 64
-  /// (Sylvester order) over both halves of the residual, times signatureSigns(), over sqrt(128).
-  static std::span<const float> signatureProjection();
   /// 128 fixed random signs (+1 or -1), the same on every machine (splitmix64), so that the
   /// signatures a build stored and a frame's agree.
   static std::span<const float> signatureSigns();

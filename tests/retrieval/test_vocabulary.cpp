@@ -219,9 +219,17 @@ TEST(InvertedFile, CheckedVotesNeedNearDescriptors) {
 }
 
 TEST(Vocabulary, SignaturesTellNearFromFarWithinAWord) {
-  // The projection: orthonormal rows, the same every time.
-  const std::span<const float> p = Vocabulary::signatureProjection();
-  ASSERT_EQ(p.size(), size_t(kSignatureBits) * 128);
+  // The projection signatureOf stands for, written out: the Walsh-Hadamard row b of 64 over
+  // both halves of the residual, times the signs, over sqrt(128). Its rows are orthonormal.
+  const std::span<const float> signs = Vocabulary::signatureSigns();
+  ASSERT_EQ(signs.size(), 128u);
+  std::vector<float> p(size_t(kSignatureBits) * 128);
+  for (int b = 0; b < kSignatureBits; ++b)
+    for (int k = 0; k < kSignatureBits; ++k) {
+      const float h = (std::popcount(uint32_t(b & k)) & 1) ? -1.0f : 1.0f;
+      p[size_t(b) * 128 + size_t(k)] = h * signs[size_t(k)] / std::sqrt(128.0f);
+      p[size_t(b) * 128 + size_t(k) + 64] = h * signs[size_t(k) + 64] / std::sqrt(128.0f);
+    }
   for (int a = 0; a < kSignatureBits; a += 7)
     for (int b = a; b < kSignatureBits; b += 5) {
       double dot = 0;
