@@ -34,14 +34,7 @@ double runProgram(const std::string& program, const std::vector<std::string>& ar
   const auto t0 = std::chrono::steady_clock::now();
   const pid_t pid = ::fork();
   if (pid < 0) throw std::runtime_error("cannot start " + program + " (fork failed)");
-  if (pid == 0) {
-    std::vector<char*> argv = {const_cast<char*>(program.c_str())};
-    for (const std::string& s : args) argv.push_back(const_cast<char*>(s.c_str()));
-    argv.push_back(nullptr);
-    ::execvp(program.c_str(), argv.data());
-    std::fprintf(stderr, "cannot run %s\n", program.c_str());
-    std::_Exit(127);
-  }
+  if (pid == 0) execProgram(program, args);
   int status = 0;
   ::waitpid(pid, &status, 0);
   if (!WIFEXITED(status) || WEXITSTATUS(status) != 0)

@@ -4,10 +4,12 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -206,6 +208,15 @@ void addIndexAndQueries(CLI::App& cmd, std::string& index, std::vector<std::stri
       ->capture_default_str();
 }
 
+void execProgram(const std::string& program, const std::vector<std::string>& args) {
+  std::vector<char*> argv = {const_cast<char*>(program.c_str())};
+  for (const std::string& s : args) argv.push_back(const_cast<char*>(s.c_str()));
+  argv.push_back(nullptr);
+  ::execvp(program.c_str(), argv.data());
+  std::fprintf(stderr, "error: cannot run %s: %s\n", program.c_str(), std::strerror(errno));
+  std::_Exit(127);
+}
+
 ServerProcess::ServerProcess(const std::string& program, const std::vector<std::string>& args,
                              double timeout_s, bool clean_driver_cache_env) {
   char name[] = "/tmp/jaguar-bench-server-XXXXXX";
@@ -224,11 +235,7 @@ ServerProcess::ServerProcess(const std::string& program, const std::vector<std::
       ::unsetenv("MESA_SHADER_CACHE_DIR");
       ::unsetenv("MESA_SHADER_CACHE_DISABLE");
     }
-    std::vector<char*> argv = {const_cast<char*>(program.c_str())};
-    for (const std::string& s : args) argv.push_back(const_cast<char*>(s.c_str()));
-    argv.push_back(nullptr);
-    ::execv(program.c_str(), argv.data());
-    std::_Exit(127);
+    execProgram(program, args);
   }
   ::close(fd);
   try {

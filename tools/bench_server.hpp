@@ -69,6 +69,10 @@ class ServerProcess {
   double started_ = 0;  // steady clock, seconds
 };
 
+/// In a forked child: runs `program` (a path, or a name looked up in the PATH) with `args`;
+/// where it cannot, says so on standard error and exits 127.
+[[noreturn]] void execProgram(const std::string& program, const std::vector<std::string>& args);
+
 /// A comma-separated list of numbers (std::invalid_argument naming `what` otherwise).
 std::vector<int> intList(const std::string& s, const char* what);
 std::vector<std::string> stringList(const std::string& s);
