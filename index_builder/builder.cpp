@@ -383,8 +383,7 @@ void quantizeEntries(const Vocabulary& vocabulary, std::span<ReferenceEntry> ent
         [&](int64_t i0, int64_t i1) {
           for (int64_t i = i0; i < i1; ++i) {
             ReferenceEntry& entry = entries[b + size_t(i)];
-            entry.words = vocabulary.quantize(entry.descriptors);
-            entry.signatures = vocabulary.signatures(entry.descriptors, entry.words);
+            entry.words = vocabulary.quantize(entry.descriptors, 1, &entry.signatures);
           }
         },
         1);

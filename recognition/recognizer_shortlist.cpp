@@ -35,8 +35,7 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
     const std::vector<uint32_t> words =
         device_vocabulary_
             ? device_vocabulary_->quantize(f.descriptors, alternatives, hamming ? &signatures : nullptr)
-            : vocabulary->quantize(f.descriptors, alternatives);
-    if (hamming && !device_vocabulary_) signatures = vocabulary->signatures(bytes.get(), words);
+            : vocabulary->quantize(f.descriptors, alternatives, hamming ? &signatures : nullptr);
     r.times.push_back({"encode", msSince(t)});
     t = Clock::now();
     std::vector<VoteHit> hits;

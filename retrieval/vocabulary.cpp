@@ -239,7 +239,8 @@ Vocabulary Vocabulary::train(const cv::Mat& descriptors, const VocabularyOptions
   return v;
 }
 
-void Vocabulary::quantize(const cv::Mat& descriptors, uint32_t* words, int alternatives) const {
+void Vocabulary::quantize(const cv::Mat& descriptors, uint32_t* words, int alternatives,
+                          uint64_t* signatures) const {
   requireDescriptors(descriptors, "Vocabulary::quantize");
   if (words_ == 0) throw std::logic_error("Vocabulary::quantize: an empty vocabulary");
   if (alternatives < 1 || alternatives > branching_)
@@ -273,6 +274,11 @@ void Vocabulary::quantize(const cv::Mat& descriptors, uint32_t* words, int alter
             std::partial_sort(leaves.begin(), leaves.begin() + std::min(m, leaves.size()), leaves.end());
             for (size_t a = 0; a < m; ++a)
               words[size_t(r) * m + a] = leaves[std::min(a, leaves.size() - 1)].second;
+            if (signatures) {  // the residual to the centre of the word written first
+              const uint8_t* centre = &centres_[size_t(word_slot_[words[size_t(r) * m]]) * kDims];
+              for (int i = 0; i < kDims; ++i) v[i] -= step_ * float(centre[i]);
+              signatures[r] = signatureOf(v);
+            }
             break;
           }
         }
@@ -335,9 +341,11 @@ std::vector<uint64_t> Vocabulary::signatures(const cv::Mat& descriptors,
   return out;
 }
 
-std::vector<uint32_t> Vocabulary::quantize(const cv::Mat& descriptors, int alternatives) const {
+std::vector<uint32_t> Vocabulary::quantize(const cv::Mat& descriptors, int alternatives,
+                                           std::vector<uint64_t>* signatures) const {
   std::vector<uint32_t> w(size_t(std::max(descriptors.rows, 0)) * size_t(std::max(alternatives, 1)));
-  if (!w.empty()) quantize(descriptors, w.data(), alternatives);
+  if (signatures) signatures->assign(size_t(std::max(descriptors.rows, 0)), 0);
+  if (!w.empty()) quantize(descriptors, w.data(), alternatives, signatures ? signatures->data() : nullptr);
   return w;
 }
 

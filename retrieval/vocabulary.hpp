@@ -63,9 +63,12 @@ class Vocabulary {
   /// alternatives entries: row i's nearest word at i * alternatives, then the next nearest
   /// leaves under the same node, nearest first, the nearest repeated where there are fewer).
   /// Uses every core for many rows. Throws std::invalid_argument unless 1 <= alternatives <=
-  /// branching.
-  void quantize(const cv::Mat& descriptors, uint32_t* words, int alternatives = 1) const;
-  std::vector<uint32_t> quantize(const cv::Mat& descriptors, int alternatives = 1) const;
+  /// branching. With `signatures` (descriptors.rows entries), each row's signature in its
+  /// nearest word too, as signatures() gives it, from the same descent.
+  void quantize(const cv::Mat& descriptors, uint32_t* words, int alternatives = 1,
+                uint64_t* signatures = nullptr) const;
+  std::vector<uint32_t> quantize(const cv::Mat& descriptors, int alternatives = 1,
+                                 std::vector<uint64_t>* signatures = nullptr) const;
 
   /// Hamming embedding (Jegou, Douze & Schmid 2008): where in its word a descriptor lies, in
   /// kSignatureBits bits: signatureOf its RootSIFT minus its word's centre. Descriptors of one

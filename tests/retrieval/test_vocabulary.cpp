@@ -256,6 +256,9 @@ TEST(Vocabulary, SignaturesTellNearFromFarWithinAWord) {
   const std::vector<uint32_t> words = v.quantize(d);
   const std::vector<uint64_t> sig = v.signatures(d, words);
   ASSERT_EQ(sig.size(), size_t(d.rows));
+  std::vector<uint64_t> from_descent;
+  EXPECT_EQ(v.quantize(d, 1, &from_descent), words);
+  EXPECT_EQ(from_descent, sig);  // the descent's own, as signatures() of its words
   EXPECT_EQ(v.signatures(d, words), sig);
   // A descriptor nudged a little keeps most bits; another of its word (another draw of the
   // noise around the prototype) differs in about half.
