@@ -13,6 +13,9 @@ if ! ./build/index_builder/jaguar-index verify "$demo/demo.jgi" >/dev/null 2>&1;
   ./build/tools/jaguar-demo-data --out "$demo"
   ./build/index_builder/jaguar-index build --images "$demo/covers" --out "$demo/demo.jgi"
 fi
+# Readable but older (no signatures for the votes), or with references added online: brought up
+# to date in place (a no-op otherwise).
+./build/index_builder/jaguar-index compact "$demo/demo.jgi" >/dev/null
 # The bearer token for adding, changing and removing references (POST, PATCH, DELETE /v1/images).
 token="$demo/admin-token"
 if [ ! -s "$token" ]; then
