@@ -22,40 +22,48 @@ struct DescendPush {
   uint32_t branching;
   uint32_t alternatives;
   uint32_t piece_slots;  // child slots per piece of the centres
-  float scale;           // a centre's component: unpackUnorm4x8's byte / 255 times this
+  float step;            // Vocabulary::step(): a centre's component is its byte times this
   uint32_t with_signatures;
 };
 
 // Child slots per piece of the centres: as many as one binding holds, whole.
 uint64_t pieceSlots(uint64_t limit) { return limit / kCentreBytes; }
 
+// Bytes one texel binding of 16-byte texels may take on `device`.
+uint64_t texelBindingBytes(const DeviceInfo& device) {
+  return std::min(device.max_storage_buffer_range, device.max_texel_buffer_elements * 16);
+}
+
 }  // namespace
 
 bool VulkanVocabulary::fits(const DeviceInfo& device, const Vocabulary& vocabulary) {
   const uint64_t slots = vocabulary.centres().size() / kCentreBytes;
   return vocabulary.words() > 0 && vocabulary.branching() <= kMaxBranching && slots < (uint64_t(1) << 32) &&
-         slots <= kMaxPieces * pieceSlots(device.max_storage_buffer_range);
+         slots <= device.max_texel_buffer_elements &&  // the norms and children, a texel per slot
+         slots <= kMaxPieces * pieceSlots(texelBindingBytes(device));
 }
 
 VulkanVocabulary::VulkanVocabulary(Context& context, const Vocabulary& vocabulary, uint64_t max_binding_bytes)
     : context_(context),
       branching_(vocabulary.branching()),
       source_(vocabulary.centres().data()),
-      scale_(vocabulary.step() * 255.0f),
+      step_(vocabulary.step()),
       sequence_(context) {
   if (!fits(context.device(), vocabulary))
     throw DeviceLimitError(
         "VulkanVocabulary: a vocabulary of " + std::to_string(vocabulary.centres().size_bytes()) +
         " bytes of centres and branching " + std::to_string(branching_) + " does not fit " +
-        std::to_string(kMaxPieces) + " storage-buffer bindings on " + context.device().name);
-  const uint64_t device_limit = context.device().max_storage_buffer_range;
+        std::to_string(kMaxPieces) + " texel-buffer bindings on " + context.device().name);
+  const uint64_t device_limit = texelBindingBytes(context.device());
   const uint64_t limit = max_binding_bytes ? std::min(max_binding_bytes, device_limit) : device_limit;
   if (vocabulary.centres().size() / kCentreBytes > kMaxPieces * pieceSlots(limit))
     throw DeviceLimitError("VulkanVocabulary: the centres do not fit " + std::to_string(kMaxPieces) +
                            " bindings of " + std::to_string(limit) + " bytes");
-  std::vector<Access> bindings(5 + kMaxPieces - 1 + 2, Access::Read);
-  bindings[4] = Access::ReadWrite;
-  bindings[9] = Access::ReadWrite;  // the signatures
+  // The descriptors and the centres' pieces as 16-byte texels, the norms and children as 4-byte
+  // ones, the signs and the outputs storage buffers (shaders/search/vocabulary_descend.comp).
+  const Access T4 = Access::Texels4, T = Access::Texels;
+  const std::vector<Access> bindings{
+      T4, T4, T, T, Access::ReadWrite, T4, T4, T4, Access::Read, Access::ReadWrite};
   kernel_ = context.kernel({"vocabulary_descend",
                             shaders::search_vocabulary_descend,
                             bindings,
@@ -109,9 +117,9 @@ std::vector<uint32_t> VulkanVocabulary::quantize(const cv::Mat& descriptors, int
   const uint32_t rows = uint32_t(floats.rows);
   if (signatures) signatures->clear();
   if (rows == 0) return {};
-  if (uint64_t(rows) * kRowBytes > context_.device().max_storage_buffer_range)
+  if (uint64_t(rows) * kRowBytes > texelBindingBytes(context_.device()))
     throw DeviceLimitError("VulkanVocabulary::quantize: " + std::to_string(rows) +
-                           " descriptors exceed one storage-buffer binding on " + context_.device().name);
+                           " descriptors exceed one texel-buffer binding on " + context_.device().name);
   const uint64_t in_bytes = uint64_t(rows) * kRowBytes,
                  out_bytes = uint64_t(rows) * uint64_t(alternatives) * 4;
   ensureCapacity(context_, descriptors_, in_bytes, "vocabulary queries");
@@ -131,7 +139,7 @@ std::vector<uint32_t> VulkanVocabulary::quantize(const cv::Mat& descriptors, int
                       BufferRange(signatures_, 0, signature_bytes)},
                      kernel_->gridFor(rows),
                      DescendPush{rows, uint32_t(branching_), uint32_t(alternatives),
-                                 uint32_t(tree_->piece_slots), scale_, signatures ? 1u : 0u});
+                                 uint32_t(tree_->piece_slots), step_, signatures ? 1u : 0u});
   sequence_.timestamp("words");
   sequence_.eval();
   times_ = sequence_.stageTimes();

@@ -21,15 +21,16 @@ class VulkanVocabulary {
  public:
   /// Largest branching the kernel takes (its per-invocation arrays).
   static constexpr int kMaxBranching = 16;
-  /// Storage-buffer bindings the centres may take (pieces of whole centres).
+  /// Texel-buffer bindings the centres may take (pieces of whole centres).
   static constexpr uint64_t kMaxPieces = 4;
-  /// Whether `vocabulary` can go on the device: a branching of at most kMaxBranching and its
-  /// centres within kMaxPieces storage-buffer bindings. Where not, Vocabulary::quantize is the
-  /// path.
+  /// Whether `vocabulary` can go on the device: a branching of at most kMaxBranching, its
+  /// centres within kMaxPieces bindings and its slots within maxTexelBufferElements. Where not,
+  /// Vocabulary::quantize is the path.
   static bool fits(const DeviceInfo& device, const Vocabulary& vocabulary);
   /// Copies the tree to the device, once per context and vocabulary: instances for the same
   /// pair share the copy (a server's recognizers). The centres go in pieces of at most
-  /// `max_binding_bytes` (0: the device's maxStorageBufferRange; tests set it small). Throws
+  /// `max_binding_bytes` (0: the most a binding of 16-byte texels takes on the device, within
+  /// maxStorageBufferRange; tests set it small). Throws
   /// DeviceLimitError where they do not fit.
   VulkanVocabulary(Context& context, const Vocabulary& vocabulary, uint64_t max_binding_bytes = 0);
   /// Pieces the centres take on the device.
@@ -50,7 +51,7 @@ class VulkanVocabulary {
   Context& context_;
   int branching_ = 0;
   const uint8_t* source_ = nullptr;
-  float scale_ = 0;  // Vocabulary::step() x 255
+  float step_ = 0;  // Vocabulary::step()
   std::shared_ptr<const Kernel> kernel_;
   Sequence sequence_;
   struct Tree;  // the device copy: centres, norms, children

@@ -129,7 +129,10 @@ add_test(NAME tools.bench_latency COMMAND jaguar-bench latency --index ${CMAKE_B
 add_test(NAME tools.bench_scaling COMMAND jaguar-bench scaling --index ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi
   ${CMAKE_BINARY_DIR}/demo-data-test/queries.csv --max 2 --requests 2 --backend cpu
   --plot ${CMAKE_BINARY_DIR}/demo-data-test/scaling.png)
-set_tests_properties(tools.bench_latency tools.bench_scaling PROPERTIES FIXTURES_REQUIRED demo_index
+# The device's words of a frame against the CPU's (the program fails below 99% alike).
+add_test(NAME tools.bench_words COMMAND ${JAGUAR_EXPECT_SUCCESS} "same signatures" $<TARGET_FILE:jaguar-bench> words
+  --index ${CMAKE_BINARY_DIR}/demo-data-test/demo.jgi ${CMAKE_BINARY_DIR}/demo-data-test/query.jpg --repeats 2)
+set_tests_properties(tools.bench_latency tools.bench_scaling tools.bench_words PROPERTIES FIXTURES_REQUIRED demo_index
   ENVIRONMENT "${JAGUAR_TEST_ENV}")
 # jaguar-bench scale on the demo covers: an index of them alone, then with 5 generated covers
 # (jaguar-synth), each built by jaguar-index and served by jaguar-server; the demo queries must

@@ -389,6 +389,8 @@ int main(int argc, char** argv) {
   CLI::App* sift = addSiftCommand(app, sift_args);
   bench::EncodeArgs encode_args;
   CLI::App* encode = bench::addEncodeCommand(app, encode_args);
+  bench::WordsArgs words_args;
+  CLI::App* words = bench::addWordsCommand(app, words_args);
   bench::GmmArgs gmm_args;
   CLI::App* gmm = bench::addGmmCommand(app, gmm_args);
   bench::SearchArgs search_args;
@@ -409,6 +411,7 @@ int main(int argc, char** argv) {
     if (*match) return runMatch(match_args);
     if (*sift) return runSift(sift_args);
     if (*encode) return bench::runEncode(encode_args);
+    if (*words) return bench::runWords(words_args);
     if (*gmm) return bench::runGmm(gmm_args);
     if (*search) return bench::runSearch(search_args);
     if (*load) return bench::runLoad(load_args);

@@ -1,5 +1,5 @@
-// jaguar-bench encode and jaguar-bench gmm: Fisher-vector encoding (Vulkan vs Eigen vs
-// VLFeat) and GMM training time (ours vs VLFeat's vl_gmm).
+// jaguar-bench encode, words and gmm: Fisher-vector encoding (Vulkan vs Eigen vs VLFeat), an
+// index's vocabulary words (Vulkan vs CPU) and GMM training time (ours vs VLFeat's vl_gmm).
 #include "tools/bench_encode.hpp"
 
 #include <chrono>
@@ -13,10 +13,12 @@
 #include <stdexcept>
 #include <thread>
 
+#include "index_builder/index_file.hpp"
 #include "index_builder/training.hpp"
 #include "pipeline/encoding.hpp"
 #include "pipeline/features.hpp"
 #include "pipeline/matcher.hpp"
+#include "retrieval/vulkan_vocabulary.hpp"
 #include "runtime/context.hpp"
 #include "tools/common/tool_common.hpp"
 #include "tools/synth/synthetic_image.hpp"
@@ -39,8 +41,10 @@ double relativeError(const Eigen::Ref<const RowMatrixF>& got, const Eigen::Ref<c
   return double((got - want).norm()) / std::max<double>(want.norm(), 1e-30);
 }
 
-// SIFT descriptors (OpenCV) of the given images, or of generated 400x533 covers.
-std::vector<cv::Mat> descriptorSets(const std::vector<std::string>& paths, int generated) {
+// SIFT descriptors (OpenCV) of the given images, or of generated 400x533 covers; images of more
+// than `max_pixels` (0: no limit) downscaled to that many first.
+std::vector<cv::Mat> descriptorSets(const std::vector<std::string>& paths, int generated,
+                                    int max_pixels = 0) {
   OpenCvSift sift;
   std::vector<cv::Mat> sets;
   if (paths.empty()) {
@@ -55,8 +59,12 @@ std::vector<cv::Mat> descriptorSets(const std::vector<std::string>& paths, int g
     }
   } else {
     for (const std::string& p : paths) {
-      const cv::Mat img = cv::imread(p, cv::IMREAD_GRAYSCALE);
+      cv::Mat img = cv::imread(p, cv::IMREAD_GRAYSCALE);
       if (img.empty()) throw std::runtime_error("cannot decode " + p);
+      if (max_pixels > 0 && img.total() > size_t(max_pixels)) {
+        const double f = std::sqrt(double(max_pixels) / double(img.total()));
+        cv::resize(img, img, cv::Size(), f, f, cv::INTER_AREA);
+      }
       sets.push_back(sift.extract(img).descriptors);
     }
   }
@@ -230,6 +238,103 @@ int runEncode(const EncodeArgs& a) {
                    impls[0].name.c_str(), worst_error[k]);
       return 1;
     }
+  return 0;
+}
+
+// --- words ----------------------------------------------------------------------------------
+
+CLI::App* addWordsCommand(CLI::App& app, WordsArgs& a) {
+  CLI::App* cmd = app.add_subcommand(
+      "words", "an index's vocabulary words and signatures of one frame's descriptors: Vulkan vs CPU");
+  cmd->footer(
+      "Descriptors are OpenCV SIFT of the IMAGES, each downscaled to 400x533's pixels. Host wall clock per "
+      "quantize() call (with the Hamming signatures, as the recognizer asks; upload, kernel, readback on "
+      "Vulkan; every core on the CPU), median over images x repeats, the two taking turns, and the "
+      "kernel's device time. 'same words' and 'same signatures': the share of descriptors the two give "
+      "alike (sums in another order may take a near tie the other way). Fails when fewer than 99% of the "
+      "words agree.");
+  cmd->add_option("--index", a.index, "index file with a vocabulary")->required()->check(CLI::ExistingFile);
+  cmd->add_option("images", a.images, "images to take descriptors from (any format OpenCV reads)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--repeats", a.repeats, "timed calls per image and implementation")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1000));
+  cmd->add_option("--json", a.json, "also write the rows as JSON: [{impl, ms_median, device_ms_median}]");
+  return cmd;
+}
+
+int runWords(const WordsArgs& a) {
+  const IndexFile index = IndexFile::open(a.index, false);
+  const Vocabulary* vocabulary = index.vocabulary();
+  if (!vocabulary) throw std::runtime_error(a.index + " has no vocabulary (jaguar-index build makes one)");
+  const std::vector<cv::Mat> sets = descriptorSets(a.images, 0, 400 * 533);
+  Context context;
+  if (!VulkanVocabulary::fits(context.device(), *vocabulary))
+    throw std::runtime_error("the vocabulary does not fit " + context.device().name);
+  VulkanVocabulary device(context, *vocabulary);
+  double descriptors = 0;
+  for (const cv::Mat& d : sets) descriptors += d.rows;
+  std::printf(
+      "words: %zu images, %.0f descriptors each on average; vocabulary of %u words, branching %d, depth "
+      "%d\ndevice: %s\n",
+      sets.size(), descriptors / double(sets.size()), vocabulary->words(), vocabulary->branching(),
+      vocabulary->depth(), tools::describe(context.device()).c_str());
+  std::vector<double> cpu_ms, vulkan_ms, device_ms;
+  size_t rows = 0, same_words = 0, same_signatures = 0;
+  {  // a warm-up call each: the first touches the centres' pages and the device's buffers
+    std::vector<uint64_t> unused;
+    vocabulary->quantize(sets.front(), 1, &unused);
+    device.quantize(sets.front(), 1, &unused);
+  }
+  for (const cv::Mat& d : sets) {
+    for (int r = 0; r < a.repeats; ++r) {
+      std::vector<uint64_t> cpu_sig, gpu_sig;
+      auto t = Clock::now();
+      const std::vector<uint32_t> cpu = vocabulary->quantize(d, 1, &cpu_sig);
+      cpu_ms.push_back(msSince(t));
+      t = Clock::now();
+      const std::vector<uint32_t> gpu = device.quantize(d, 1, &gpu_sig);
+      vulkan_ms.push_back(msSince(t));
+      double k = 0;
+      for (const StageTime& s : device.lastTimes()) k += s.ms;
+      device_ms.push_back(k);
+      if (r == 0)
+        for (size_t i = 0; i < cpu.size(); ++i) {
+          ++rows;
+          same_words += cpu[i] == gpu[i];
+          same_signatures += cpu[i] == gpu[i] && cpu_sig[i] == gpu_sig[i];
+        }
+    }
+  }
+  const double base = tools::median(cpu_ms);
+  std::vector<std::vector<std::string>> table = {
+      {"impl", "ms median", "device ms median", "vs cpu", "same words", "same signatures"}};
+  const auto share = [&](size_t n) {
+    return tools::fixed(100.0 * double(n) / double(std::max<size_t>(rows, 1)), 2) + "%";
+  };
+  table.push_back({"cpu", tools::fixed(base, 3), "-", "1.00", "-", "-"});
+  table.push_back(
+      {"vulkan", tools::fixed(tools::median(vulkan_ms), 3), tools::fixed(tools::median(device_ms), 3),
+       tools::fixed(tools::median(vulkan_ms) / base, 2), share(same_words), share(same_signatures)});
+  std::printf("\n");
+  tools::printTable(table);
+  if (!a.json.empty()) {
+    nlohmann::json j = nlohmann::json::array();
+    j.push_back({{"impl", "cpu"}, {"ms_median", base}});
+    j.push_back({{"impl", "vulkan"},
+                 {"ms_median", tools::median(vulkan_ms)},
+                 {"device_ms_median", tools::median(device_ms)},
+                 {"same_words", double(same_words) / double(std::max<size_t>(rows, 1))},
+                 {"same_signatures", double(same_signatures) / double(std::max<size_t>(rows, 1))}});
+    tools::writeJson(a.json, j);
+    std::printf("rows written to %s\n", a.json.c_str());
+  }
+  if (double(same_words) < 0.99 * double(rows)) {
+    std::fprintf(stderr, "jaguar-bench: the Vulkan words agree with the CPU's on %s of the descriptors\n",
+                 share(same_words).c_str());
+    return 1;
+  }
   return 0;
 }
 

@@ -1,4 +1,5 @@
-// Subcommands of jaguar-bench for the compact representation (tools/bench_encode.cpp).
+// Subcommands of jaguar-bench for the compact representation and the vocabulary words
+// (tools/bench_encode.cpp).
 #pragma once
 
 #include <CLI/CLI.hpp>
@@ -31,5 +32,14 @@ struct GmmArgs {
 };
 CLI::App* addGmmCommand(CLI::App& app, GmmArgs& args);
 int runGmm(const GmmArgs& args);
+
+struct WordsArgs {
+  std::string index;
+  std::vector<std::string> images;
+  int repeats = 10;
+  std::string json;
+};
+CLI::App* addWordsCommand(CLI::App& app, WordsArgs& args);
+int runWords(const WordsArgs& args);
 
 }  // namespace jaguar::bench
