@@ -51,6 +51,11 @@ inline void addVerificationOptions(CLI::App& app, RecognizeOptions& options) {
          "verification: a candidate short of confirming itself needs its inliers in at least this many "
          "cells of a 4x4 grid over the reference (0: off)")
       ->capture_default_str();
+  app.add_option("--vote-matches", options.verify.vote_matches,
+                 "verification: the first candidate is accepted on its checked votes as matches when RANSAC "
+                 "finds enough inliers among them, without 2-NN matching (on/off)")
+      ->type_name("{on,off}")
+      ->default_str(options.verify.vote_matches ? "on" : "off");
   app.add_option("--min-vote-score", options.verify.min_vote_score,
                  "verification: a candidate whose votes (checked by the index's signatures) score below this "
                  "is not matched, sparing frames without a match most of their matching (0: every candidate)")

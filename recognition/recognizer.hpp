@@ -102,6 +102,11 @@ struct VerifyOptions {
   /// accepted candidate's score on the tuning half of the real photos (docs/accuracy.md,
   /// "Signatures"). 0: every candidate is matched.
   float min_vote_score = 0.15f;
+  /// Voting: the first candidate is verified first by its checked votes as matches (each
+  /// frame feature that voted for it and the reference feature of its word nearest in
+  /// signature or descriptor), RANSAC alone, and accepted with enough_inliers: most frames
+  /// then need no 2-NN matching. Short of that, verification goes on as without it.
+  bool vote_matches = true;
   void check() const;
 };
 
@@ -173,6 +178,9 @@ struct Recognition {
     int matches = 0;      ///< ratio-test matches
     int inliers = 0;      ///< RANSAC inliers (0 when there were too few matches to try)
     bool guided = false;  ///< inliers come from guided matching (VerifyOptions::guided_min_inliers)
+    /// Accepted on its checked votes (VerifyOptions::vote_matches), without 2-NN matching; its
+    /// inliers then come from the pairs near the votes' homography (guided is set too).
+    bool by_votes = false;
     /// The reference's corners in the frame by this candidate's homography (when inliers > 0),
     /// as in Match.
     std::array<cv::Point2f, 4> corners{};
@@ -298,6 +306,11 @@ class Recognizer {
   /// corners, and r.match where one is better than the answer so far; a candidate among
   /// `verified` (the same features and options before) takes its result from there, one scoring
   /// below options.min_vote_score is skipped (attempt sets it 0 where the floor does not apply).
+  /// VerifyOptions::vote_matches: whether the first candidate (rows[0]) has enough inliers among
+  /// the frame's checked votes for it (frame_votes_) to be the answer; if so, r.match and its
+  /// candidate are set.
+  bool acceptedByVotes(const Features& features, FrameBytes& bytes, const std::vector<size_t>& rows,
+                       const VerifyOptions& options, Recognition& r, VerifyTimes& spent);
   void verifyCandidates(const Features& features, FrameBytes& bytes, const std::vector<size_t>& rows,
                         size_t first, size_t last, const VerifyOptions& options, Recognition& r,
                         VerifyTimes& spent, const std::vector<Recognition::Candidate>* verified);
@@ -320,6 +333,7 @@ class Recognizer {
   std::unique_ptr<VulkanVocabulary> device_vocabulary_;
   std::unique_ptr<VulkanCheckedVotes> device_votes_;
   double votes_device_ms_ = 0;  // the last shortlist's device votes
+  std::vector<CheckedVote> frame_votes_;  // the last shortlist's checked votes (empty: none)
   void copyToDevice();
   LshIndex lsh_;
   // When LSH finds fewer than k candidates (small or sparse indexes); made on first use, since

@@ -41,6 +41,7 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
     std::vector<VoteHit> hits;
     spatial_->clearTimes();  // the re-ranking may not run
     votes_device_ms_ = 0;
+    frame_votes_.clear();
     if (options.checked_votes) {
       std::vector<CheckedVote> votes;
       if (device_votes_ && alternatives == 1 && device_votes_->bySignatures() == hamming) {
@@ -65,6 +66,7 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
       hits = inverted->rankVotes(
           votes, options.k, options.votes, f.keypoints,
           [&](uint32_t row) { return database_->keypoints(row).data(); }, spatial_.get());
+      frame_votes_ = std::move(votes);
     } else {
       hits = inverted->search(words, options.k);
     }
@@ -77,6 +79,7 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
       r.candidates.push_back(c);
     }
   } else {
+    frame_votes_.clear();
     const std::vector<float> fv = encoder_->encode(f.descriptors);
     r.times.push_back({"encode", msSince(t)});
     t = Clock::now();

@@ -1,7 +1,8 @@
 // Recognizer's verification step: a shortlist's candidates by 2-NN matching with the ratio
 // test and RANSAC, then the checks of pipeline/verification.hpp; the best verified one is the
-// answer.
+// answer. Before that, the first candidate may be accepted on its checked votes alone.
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <opencv2/calib3d.hpp>
 
@@ -46,7 +47,80 @@ cv::Mat fitHomography(std::span<const Keypoint> reference, std::span<const Keypo
   return H;
 }
 
+// The reference's corners through H, in frame pixels.
+std::array<cv::Point2f, 4> projectedCorners(const ReferenceInfo& info, const cv::Mat& H) {
+  const auto corners = pixelCorners(cv::Size(info.width, info.height));
+  std::vector<cv::Point2f> projected;
+  cv::perspectiveTransform(std::vector<cv::Point2f>(corners.begin(), corners.end()), projected, H);
+  return {projected[0], projected[1], projected[2], projected[3]};
+}
+
+// The answer that candidate `cand` (of database row `row`) gives.
+Recognition::Match matchOf(size_t row, const ReferenceInfo& info, const Recognition::Candidate& cand,
+                           const cv::Mat& H) {
+  Recognition::Match m;
+  m.row = row;
+  m.id = info.id;
+  m.name = info.name;
+  m.width = info.width;
+  m.height = info.height;
+  m.metadata = info.metadata;
+  m.inliers = cand.inliers;
+  m.homography = cv::Matx33d(H);
+  m.corners = cand.corners;
+  return m;
+}
+
 }  // namespace
+
+bool Recognizer::acceptedByVotes(const Features& f, FrameBytes& bytes, const std::vector<size_t>& rows,
+                                 const VerifyOptions& options, Recognition& r, VerifyTimes& spent) {
+  if (!options.vote_matches || options.enough_inliers <= 0 || r.mode != RecognitionMode::Voting ||
+      rows.empty() || frame_votes_.empty() || r.candidates[0].score < options.min_vote_score)
+    return false;
+  // Inliers that accept a candidate without second-guessing it (not borderline).
+  const int enough = std::max(options.min_inliers, options.enough_inliers);
+  auto t = Clock::now();
+  std::vector<cv::DMatch> matches;  // the frame features that voted for the first candidate
+  for (const CheckedVote& v : frame_votes_)
+    if (v.row == rows[0]) matches.emplace_back(int(v.query), int(v.feature), 1.0f / v.value);
+  spent.match_ms += msSince(t);
+  if (int(matches.size()) < enough) return false;
+  t = Clock::now();
+  const auto ref_keypoints = database_->keypoints(rows[0]);
+  const ReferenceInfo& info = database_->reference(rows[0]);
+  std::vector<uchar> mask;
+  int inliers = 0;
+  const cv::Mat H =
+      fitHomography(ref_keypoints, f.keypoints, matches, options.ransac_px, enough, mask, inliers);
+  const auto plausible = [&](const cv::Mat& h) {
+    return !options.plausible_views || plausibleView(cv::Matx33d(h), info.width, info.height);
+  };
+  bool accepted = !H.empty() && inliers >= enough && plausible(H);
+  if (accepted) {
+    // A vote pairs a frame feature with its word's reference feature of the nearest signature,
+    // which need not be the one at that point: the corners from these pairs lie several pixels
+    // off. The pairs near the homography's projections whose descriptors agree give them.
+    const std::vector<cv::DMatch> near =
+        guidedMatches(f.keypoints, bytes.get(), ref_keypoints, database_->descriptors(rows[0]),
+                      cv::Matx33d(H), options.guided);
+    int near_inliers = 0;
+    const cv::Mat G =
+        fitHomography(ref_keypoints, f.keypoints, near, options.ransac_px, enough, mask, near_inliers);
+    accepted = !G.empty() && near_inliers >= enough && plausible(G);
+    if (accepted) {
+      Recognition::Candidate& cand = r.candidates[0];
+      cand.matches = int(near.size());
+      cand.inliers = near_inliers;
+      cand.guided = true;
+      cand.by_votes = true;
+      cand.corners = projectedCorners(info, G);
+      r.match = matchOf(rows[0], info, cand, G);
+    }
+  }
+  spent.ransac_ms += msSince(t);
+  return accepted;
+}
 
 void Recognizer::verifyCandidates(const Features& f, FrameBytes& bytes, const std::vector<size_t>& rows,
                                   size_t first, size_t last, const VerifyOptions& options, Recognition& r,
@@ -132,22 +206,9 @@ void Recognizer::verifyCandidates(const Features& f, FrameBytes& bytes, const st
       cand.inliers = 0;  // packed in a few cells (a shared word, shape or photo): not verified
       continue;
     }
-    const auto corners = pixelCorners(cv::Size(info.width, info.height));
-    std::vector<cv::Point2f> projected;
-    cv::perspectiveTransform(std::vector<cv::Point2f>(corners.begin(), corners.end()), projected, H);
-    for (int i = 0; i < 4; ++i) cand.corners[size_t(i)] = projected[size_t(i)];
+    cand.corners = projectedCorners(info, H);
     if (cand.inliers < options.min_inliers || (r.match && cand.inliers <= r.match->inliers)) continue;
-    Recognition::Match m;
-    m.row = rows[c];
-    m.id = info.id;
-    m.name = info.name;
-    m.width = info.width;
-    m.height = info.height;
-    m.metadata = info.metadata;
-    m.inliers = cand.inliers;
-    m.homography = cv::Matx33d(H);
-    m.corners = cand.corners;
-    r.match = m;
+    r.match = matchOf(rows[c], info, cand, H);
   }
   spent.ransac_ms += msSince(t);
 }

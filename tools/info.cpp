@@ -75,8 +75,11 @@ void printStages(const DeviceInfo& d) {
   std::printf("    spatial re-ranking        device (RANSAC hypotheses in parallel)\n");
   std::printf("    Fisher vector (paper)     device (%u descriptors x %u components per invocation)\n",
               encode.rows_per_invocation, encode.components_per_invocation);
-  std::printf("    2-NN matching             device (%s kernel, %u queries per invocation)\n",
-              match.byte_kernel ? "byte" : "float", match.queries_per_invocation);
+  std::printf("    first candidate by votes  host (RANSAC of its checked votes, then the pairs near them)\n");
+  std::printf(
+      "    2-NN matching             device, where the votes do not accept the first candidate (%s "
+      "kernel, %u queries per invocation)\n",
+      match.byte_kernel ? "byte" : "float", match.queries_per_invocation);
   std::printf("    verification RANSAC       host\n");
 }
 

@@ -59,9 +59,12 @@ class RecognizerTest : public test::VulkanTest {
     return synth::makeWarpedPair(cover(seed), warp, d);
   }
 
-  // Recognises views of every cover; returns the fewest inliers of a correct answer.
-  static int expectEveryCoverRecognised(Recognizer& recognizer, const RecognizeOptions& options = {}) {
+  // Recognises views of every cover; returns the fewest inliers of a correct answer (and into
+  // `by_votes` how many were accepted on their votes).
+  static int expectEveryCoverRecognised(Recognizer& recognizer, const RecognizeOptions& options = {},
+                                        int* by_votes = nullptr) {
     int fewest = 1 << 30;
+    if (by_votes) *by_votes = 0;
     for (int i = 0; i < kCovers; ++i) {
       const synth::WarpedPair pair = photo(kFirstSeed + uint64_t(i), 900 + uint64_t(i));
       const Recognition r = recognizer.recognize(pair.query, options);
@@ -75,6 +78,7 @@ class RecognizerTest : public test::VulkanTest {
       expectCornersNear(*r.match, pair.H, "cover " + std::to_string(i));
       fewest = std::min(fewest, r.match->inliers);
       EXPECT_EQ(r.times.back().label, "total");
+      if (by_votes && r.candidates.at(0).by_votes) ++*by_votes;
     }
     return fewest;
   }
@@ -86,9 +90,17 @@ class RecognizerTest : public test::VulkanTest {
 TEST_F(RecognizerTest, CpuRecognisesWarpedViewsWithCornersWithinThreePixels) {
   Recognizer recognizer(*index, nullptr);
   EXPECT_EQ(recognizer.backend(), "cpu");
-  const int fewest = expectEveryCoverRecognised(recognizer);  // exact search (a small index)
+  int by_votes = 0;
+  const int fewest = expectEveryCoverRecognised(recognizer, {}, &by_votes);  // exact search (a small index)
   EXPECT_GE(fewest, 2 * RecognizeOptions{}.verify.min_inliers) << "the threshold leaves little margin";
   std::printf("fewest inliers of a correct answer: %d\n", fewest);
+  // VerifyOptions::vote_matches: these clear views are accepted on their votes, the corners as
+  // near; without it, the 2-NN matching answers them all alike.
+  EXPECT_EQ(by_votes, kCovers);
+  RecognizeOptions matched;
+  matched.verify.vote_matches = false;
+  expectEveryCoverRecognised(recognizer, matched, &by_votes);
+  EXPECT_EQ(by_votes, 0);
   RecognizeOptions lsh;
   lsh.shortlist.exact_search_below = 0;
   expectEveryCoverRecognised(recognizer, lsh);
@@ -164,10 +176,13 @@ TEST_F(RecognizerTest, VulkanRecognisesThemToo) {
   EXPECT_EQ(recognizer.backend(), "vulkan");
   expectEveryCoverRecognised(recognizer);
   // The device's share of each device stage, within that stage's host time: SIFT and matching,
-  // the Fisher vector in paper mode, or in voting the words and the spatial re-ranking.
+  // the Fisher vector in paper mode, or in voting the words and the spatial re-ranking. (With
+  // VerifyOptions::vote_matches, a frame accepted on its votes runs no device matching: below.)
+  RecognizeOptions matched;
+  matched.verify.vote_matches = false;
   RecognizeOptions paper;
   paper.shortlist.mode = RecognitionMode::Paper;
-  for (const RecognizeOptions& o : {RecognizeOptions{}, paper}) {
+  for (const RecognizeOptions& o : {matched, paper}) {
     const Recognition r = recognizer.recognize(photo(kFirstSeed, 5).query, o);
     std::vector<std::string> labels;
     for (const StageTime& d : r.device_times) labels.push_back(d.label);
@@ -183,6 +198,11 @@ TEST_F(RecognizerTest, VulkanRecognisesThemToo) {
     }
   }
   EXPECT_TRUE(Recognizer(*index, nullptr).recognize(photo(kFirstSeed, 5).query).device_times.empty());
+  const Recognition by_votes = recognizer.recognize(photo(kFirstSeed, 5).query);
+  ASSERT_TRUE(by_votes.match);
+  EXPECT_TRUE(by_votes.candidates.at(0).guided);  // accepted on its votes, its pairs found near them
+  for (const StageTime& d : by_votes.device_times)
+    if (d.label == "match") EXPECT_EQ(d.ms, 0.0) << "no 2-NN matching on the device";
 }
 
 // After warmUp no frame size makes a kernel: frames of many sizes and shapes (odd ones
@@ -515,6 +535,8 @@ TEST(GuidedMatching, RecognisesAReferenceWhoseHalvesRepeat) {
   RecognizeOptions guided = RecognizeOptions{}.withoutRetries();
   ASSERT_GT(guided.verify.guided_min_inliers, 0);  // on by default
   guided.verify.min_inliers = 100;
+  // The votes pair the copies by their signatures, not by a ratio test: the 2-NN path alone here.
+  guided.verify.vote_matches = false;
   RecognizeOptions plain = guided;
   plain.verify.guided_min_inliers = 0;
   for (uint64_t seed = 1; seed <= 4; ++seed) {
