@@ -78,45 +78,58 @@ bool Recognizer::acceptedByVotes(const Features& f, FrameBytes& bytes, const std
   if (!options.vote_matches || options.enough_inliers <= 0 || r.mode != RecognitionMode::Voting ||
       rows.empty() || frame_votes_.empty() || r.candidates[0].score < options.min_vote_score)
     return false;
-  // Inliers that accept a candidate without second-guessing it (not borderline).
+  // Inliers that accept a candidate without second-guessing it (not borderline), and the
+  // fewest among the votes' pairs worth a homography to seek them near (as 2-NN's guided
+  // matching starts from).
   const int enough = std::max(options.min_inliers, options.enough_inliers);
+  const int start = options.guided_min_inliers > 0 ? std::min(options.guided_min_inliers, enough) : enough;
   auto t = Clock::now();
   std::vector<cv::DMatch> matches;  // the frame features that voted for the first candidate
   for (const CheckedVote& v : frame_votes_)
     if (v.row == rows[0]) matches.emplace_back(int(v.query), int(v.feature), 1.0f / v.value);
   spent.match_ms += msSince(t);
-  if (int(matches.size()) < enough) return false;
+  if (int(matches.size()) < start) return false;
   t = Clock::now();
   const auto ref_keypoints = database_->keypoints(rows[0]);
   const ReferenceInfo& info = database_->reference(rows[0]);
-  std::vector<uchar> mask;
-  int inliers = 0;
-  const cv::Mat H =
-      fitHomography(ref_keypoints, f.keypoints, matches, options.ransac_px, enough, mask, inliers);
   const auto plausible = [&](const cv::Mat& h) {
     return !options.plausible_views || plausibleView(cv::Matx33d(h), info.width, info.height);
   };
-  bool accepted = !H.empty() && inliers >= enough && plausible(H);
-  if (accepted) {
-    // A vote pairs a frame feature with its word's reference feature of the nearest signature,
-    // which need not be the one at that point: the corners from these pairs lie several pixels
-    // off. The pairs near the homography's projections whose descriptors agree give them.
+  std::vector<uchar> mask;
+  int inliers = 0;
+  cv::Mat H = fitHomography(ref_keypoints, f.keypoints, matches, options.ransac_px, start, mask, inliers);
+  if (H.empty() || inliers < start || !plausible(H)) {
+    spent.ransac_ms += msSince(t);
+    return false;
+  }
+  // A word holds few of a reference's features, so a view's true pairs are mostly among other
+  // words: the votes give a homography, and the pairs near its projections whose descriptors
+  // agree (guided matching, twice) confirm it and give the corners (a vote's pair need not be
+  // the same point, and corners from the votes' pairs alone lie several pixels off).
+  int near_inliers = 0, near_matches = 0;
+  for (int round = 0; round < 2; ++round) {
     const std::vector<cv::DMatch> near =
         guidedMatches(f.keypoints, bytes.get(), ref_keypoints, database_->descriptors(rows[0]),
                       cv::Matx33d(H), options.guided);
-    int near_inliers = 0;
-    const cv::Mat G =
-        fitHomography(ref_keypoints, f.keypoints, near, options.ransac_px, enough, mask, near_inliers);
-    accepted = !G.empty() && near_inliers >= enough && plausible(G);
-    if (accepted) {
-      Recognition::Candidate& cand = r.candidates[0];
-      cand.matches = int(near.size());
-      cand.inliers = near_inliers;
-      cand.guided = true;
-      cand.by_votes = true;
-      cand.corners = projectedCorners(info, G);
-      r.match = matchOf(rows[0], info, cand, G);
-    }
+    if (near.size() < 4 || int(near.size()) <= near_inliers) break;  // no better homography
+    int n = 0;
+    const cv::Mat G = fitHomography(ref_keypoints, f.keypoints, near, options.ransac_px,
+                                    std::max(enough, near_inliers + 1), mask, n);
+    if (G.empty() || n <= near_inliers || !plausible(G)) break;
+    H = G;
+    near_inliers = n;
+    near_matches = int(near.size());
+    if (n >= enough && round == 0 && inliers >= enough) break;  // the votes alone had enough
+  }
+  const bool accepted = near_inliers >= enough;
+  if (accepted) {
+    Recognition::Candidate& cand = r.candidates[0];
+    cand.matches = near_matches;
+    cand.inliers = near_inliers;
+    cand.guided = true;
+    cand.by_votes = true;
+    cand.corners = projectedCorners(info, H);
+    r.match = matchOf(rows[0], info, cand, H);
   }
   spent.ransac_ms += msSince(t);
   return accepted;

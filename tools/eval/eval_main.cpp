@@ -174,10 +174,11 @@ int main(int argc, char** argv) {
   app.add_option("--gallery-rows", gallery_rows, "failures shown in the gallery")
       ->capture_default_str()
       ->check(CLI::Range(1, 200));
-  app.add_option(
-      "--per-query", per_query_path,
-      "write one CSV line per query and resolution: the answer at the largest K, its inliers, the "
-      "truth's rank in the shortlist and its inliers, the first try's most inliers and the retries taken");
+  app.add_option("--per-query", per_query_path,
+                 "write one CSV line per query and resolution: the answer at the largest K, its inliers, the "
+                 "truth's rank in the shortlist and its inliers, the first try's most inliers, the retries "
+                 "taken and whether "
+                 "the answer was accepted on its votes (1) or by 2-NN matching (0)");
   CLI11_PARSE(app, argc, argv);
 
   return tools::runMain("jaguar-eval", [&] {
@@ -255,7 +256,7 @@ int main(int argc, char** argv) {
     if (!per_query_path.empty()) {
       per_query.open(per_query_path);
       per_query << "mode,resolution,query,truth,answer,answer_inliers,truth_rank,truth_inliers,first_best_"
-                   "inliers,tries\n";
+                   "inliers,tries,by_votes\n";
     }
     const auto rowName = [&](RecognitionMode m, const tools::Resolution& r) {
       return modes.size() > 1 ? std::string(modeName(m)) + " " + r.name() : r.name();
@@ -298,7 +299,7 @@ int main(int argc, char** argv) {
           out.truth = q.reference;
           out.true_corners = true_corners;
           for (const Recognition::Candidate& c : rec.candidates)
-            out.candidates.push_back({c.id, c.inliers, c.corners});
+            out.candidates.push_back({c.id, c.inliers, c.corners, c.by_votes});
           // The retries' shortlists, taken per K by eval::answered; a retry is not needed when
           // the tries before it answer at the smallest K already (then they answer at every K).
           if (rec.mode == RecognitionMode::Voting)
@@ -347,7 +348,7 @@ int main(int argc, char** argv) {
             per_query << modeName(mode) << "," << r.name() << "," << tools::csvField(queries[i].path) << ","
                       << (q.truth.empty() ? "none" : q.truth) << "," << (a ? a->id : "") << ","
                       << (a ? a->inliers : 0) << "," << rank << "," << truth_inliers << "," << first_best
-                      << "," << q.retries.size() << "\n";
+                      << "," << q.retries.size() << "," << (a && a->by_votes ? 1 : 0) << "\n";
           }
           if (!per_query) throw std::runtime_error("cannot write " + per_query_path);
         }

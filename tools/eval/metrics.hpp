@@ -15,6 +15,7 @@ struct CandidateResult {
   std::string id;
   int inliers = 0;
   std::array<cv::Point2f, 4> corners{};  ///< meaningful when inliers > 0
+  bool by_votes = false;                 ///< accepted on its votes, without 2-NN matching
 };
 
 struct QueryResult {
