@@ -222,15 +222,25 @@ std::vector<CheckedVote> VulkanCheckedVotes::collect(const cv::Mat& descriptors,
   if (count > capacity) throw std::logic_error("VulkanCheckedVotes: more votes than postings");
   const std::vector<uint32_t> raw = download<uint32_t>(context_, votes_, size_t(count) * 4, kVotesHead);
   // (row, feature, query, d2) in the order the invocations finished: by query, then row, as
-  // the CPU gives them, with the CPU's worth of each.
+  // the CPU gives them, with the CPU's worth of each. A counting sort by query (a frame's
+  // features are few), then each feature's few votes by row, rather than one sort of all of
+  // them (about 10k a frame at 11,649 references).
+  std::vector<uint32_t> start(size_t(n) + 1, 0);
+  for (uint32_t v = 0; v < count; ++v) {
+    const uint32_t query = raw[size_t(v) * 4 + 2];
+    if (query >= n) throw std::logic_error("VulkanCheckedVotes: a vote of a feature the frame does not have");
+    ++start[query + 1];
+  }
+  for (uint32_t q = 0; q < n; ++q) start[q + 1] += start[q];
+  std::vector<uint32_t> next(start.begin(), start.end() - 1);
   std::vector<CheckedVote> votes(count);
   for (uint32_t v = 0; v < count; ++v) {
     const uint32_t* e = &raw[size_t(v) * 4];
-    votes[v] = {e[0], e[1], e[2], inverted_->voteValue(words[e[2]], int(e[3]), options, hamming)};
+    votes[next[e[2]]++] = {e[0], e[1], e[2], inverted_->voteValue(words[e[2]], int(e[3]), options, hamming)};
   }
-  std::sort(votes.begin(), votes.end(), [](const CheckedVote& a, const CheckedVote& b) {
-    return a.query != b.query ? a.query < b.query : a.row < b.row;
-  });
+  for (uint32_t q = 0; q < n; ++q)
+    std::sort(votes.begin() + start[q], votes.begin() + start[q + 1],
+              [](const CheckedVote& a, const CheckedVote& b) { return a.row < b.row; });
   // One vote per frame feature and row, as on the CPU, even were a word's postings of a row
   // not together (the inverted file keeps them so): the best, the first feature among equals.
   size_t kept = 0;

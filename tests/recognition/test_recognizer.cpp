@@ -201,8 +201,11 @@ TEST_F(RecognizerTest, VulkanRecognisesThemToo) {
   const Recognition by_votes = recognizer.recognize(photo(kFirstSeed, 5).query);
   ASSERT_TRUE(by_votes.match);
   EXPECT_TRUE(by_votes.candidates.at(0).guided);  // accepted on its votes, its pairs found near them
-  for (const StageTime& d : by_votes.device_times)
-    if (d.label == "match") EXPECT_EQ(d.ms, 0.0) << "no 2-NN matching on the device";
+  for (const StageTime& d : by_votes.device_times) {
+    if (d.label == "match") {
+      EXPECT_EQ(d.ms, 0.0) << "no 2-NN matching on the device";
+    }
+  }
 }
 
 // After warmUp no frame size makes a kernel: frames of many sizes and shapes (odd ones
