@@ -52,8 +52,9 @@ inline void addVerificationOptions(CLI::App& app, RecognizeOptions& options) {
          "cells of a 4x4 grid over the reference (0: off)")
       ->capture_default_str();
   app.add_option("--vote-matches", options.verify.vote_matches,
-                 "verification: the first candidate is accepted on its checked votes as matches when RANSAC "
-                 "finds enough inliers among them, without 2-NN matching (on/off)")
+                 "verification: the first candidate is tried first on its checked votes (a homography from "
+                 "them, confirmed by guided matching near it) and accepted with enough inliers, without 2-NN "
+                 "matching (on/off)")
       ->type_name("{on,off}")
       ->default_str(options.verify.vote_matches ? "on" : "off");
   app.add_option("--min-vote-score", options.verify.min_vote_score,

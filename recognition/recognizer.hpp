@@ -102,10 +102,12 @@ struct VerifyOptions {
   /// accepted candidate's score on the tuning half of the real photos (docs/accuracy.md,
   /// "Signatures"). 0: every candidate is matched.
   float min_vote_score = 0.15f;
-  /// Voting: the first candidate is verified first by its checked votes as matches (each
-  /// frame feature that voted for it and the reference feature of its word nearest in
-  /// signature or descriptor), RANSAC alone, and accepted with enough_inliers: most frames
-  /// then need no 2-NN matching. Short of that, verification goes on as without it.
+  /// Voting: the first candidate is tried first on its checked votes (each frame feature that
+  /// voted for it paired with the reference feature of its word nearest in signature or
+  /// descriptor): RANSAC over these pairs gives a homography where guided_min_inliers of them
+  /// agree, guided matching near it confirms it, and it is accepted with enough_inliers (or
+  /// min_inliers if higher). Most frames then need no 2-NN matching; short of that,
+  /// verification goes on as without it.
   bool vote_matches = true;
   void check() const;
 };
@@ -306,9 +308,9 @@ class Recognizer {
   /// corners, and r.match where one is better than the answer so far; a candidate among
   /// `verified` (the same features and options before) takes its result from there, one scoring
   /// below options.min_vote_score is skipped (attempt sets it 0 where the floor does not apply).
-  /// VerifyOptions::vote_matches: whether the first candidate (rows[0]) has enough inliers among
-  /// the frame's checked votes for it (frame_votes_) to be the answer; if so, r.match and its
-  /// candidate are set.
+  /// VerifyOptions::vote_matches: whether the first candidate (rows[0]) is the answer by its
+  /// checked votes (frame_votes_) and the guided pairs near their homography; if so, r.match and
+  /// its candidate are set.
   bool acceptedByVotes(const Features& features, FrameBytes& bytes, const std::vector<size_t>& rows,
                        const VerifyOptions& options, Recognition& r, VerifyTimes& spent);
   void verifyCandidates(const Features& features, FrameBytes& bytes, const std::vector<size_t>& rows,
