@@ -256,10 +256,24 @@ bool RecognitionServer::servingYet(http::Response& res) {
 
 void RecognitionServer::recognize(const http::Request& req, http::Response& res) {
   RecognizeOptions o = options_.recognize;
+  // A whole decimal integer, or an error naming the parameter ("k=abc", "k=5x", "k=" are refused).
+  const auto integer = [&](const char* name) {
+    const std::string v = req.param(name);
+    size_t used = 0;
+    int n = 0;
+    try {
+      n = std::stoi(v, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (v.empty() || used != v.size())
+      throw std::invalid_argument(std::string(name) + "=" + v + " is not an integer");
+    return n;
+  };
   try {
     if (req.hasParam("mode")) o.shortlist.mode = parseMode(req.param("mode"));
-    if (req.hasParam("k")) o.shortlist.k = std::stoi(req.param("k"));
-    if (req.hasParam("min_inliers")) o.verify.min_inliers = std::stoi(req.param("min_inliers"));
+    if (req.hasParam("k")) o.shortlist.k = integer("k");
+    if (req.hasParam("min_inliers")) o.verify.min_inliers = integer("min_inliers");
     if (req.hasParam("objects")) o.objects = parseObjects(req.param("objects"));
     o.check();
   } catch (const std::exception& e) {

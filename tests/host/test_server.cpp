@@ -310,6 +310,14 @@ TEST_F(ServerTest, BadInputsGetTheirStatusAndTheServerGoesOn) {
   res = c.Post("/v1/recognize?k=0", jpeg, "image/jpeg");
   ASSERT_TRUE(res);
   EXPECT_EQ(res->status, 400);
+  for (const std::string bad : {"k=abc", "k=5x", "k=", "min_inliers=1e3"}) {  // named, not "stoi"
+    res = c.Post("/v1/recognize?" + bad, jpeg, "image/jpeg");
+    ASSERT_TRUE(res);
+    EXPECT_EQ(res->status, 400) << bad;
+    EXPECT_NE(json::parse(res->body)["error"]["message"].get<std::string>().find(bad + " is not an integer"),
+              std::string::npos)
+        << res->body;
+  }
   // The body is sniffed, whatever its Content-Type says: curl --data-binary @photo.jpg sends
   // application/x-www-form-urlencoded.
   res = c.Post("/v1/recognize", std::string(20000, 'x'), "application/x-www-form-urlencoded");
