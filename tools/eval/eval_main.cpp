@@ -177,8 +177,8 @@ int main(int argc, char** argv) {
   app.add_option("--per-query", per_query_path,
                  "write one CSV line per query and resolution: the answer at the largest K, its inliers, the "
                  "truth's rank in the shortlist and its inliers, the first try's most inliers, the retries "
-                 "taken and whether "
-                 "the answer was accepted on its votes (1) or by 2-NN matching (0)");
+                 "taken and whether the answer was accepted on its votes (1; 0: by 2-NN matching, by the "
+                 "paper's shortlist, or no answer)");
   CLI11_PARSE(app, argc, argv);
 
   return tools::runMain("jaguar-eval", [&] {
