@@ -248,12 +248,41 @@ std::vector<NearestTwo> VulkanMatcher::nearestTwo(const cv::Mat& query, const cv
   return nearestTwoBatch(query, {train}).front();
 }
 
+namespace {
+
+// `d` (N x 128, CV_8U or CV_32F) as bytes into `bytes` where every value is one, as SIFT's
+// are: byte rows as they are (the index's descriptors: no float copy to make and check), float
+// rows where they survive the conversion. False where some value does not.
+bool descriptorBytes(const cv::Mat& d, const char* what, cv::Mat& bytes) {
+  if (d.empty()) {
+    bytes = cv::Mat(0, kDescriptorLength, CV_8U);
+    return true;
+  }
+  requireDescriptors(d, what);
+  if (d.type() == CV_8UC1) {
+    bytes = d.isContinuous() ? d : d.clone();
+    return true;
+  }
+  if (!cv::checkRange(d))
+    throw std::invalid_argument(std::string(what) + " descriptors contain NaN or infinite values");
+  return asBytes(d, bytes);
+}
+
+}  // namespace
+
 std::vector<std::vector<NearestTwo>> VulkanMatcher::nearestTwoBatch(const cv::Mat& query,
                                                                     const std::vector<cv::Mat>& trains) {
-  cv::Mat q = descriptorsAsFloat(query, "query");
-  std::vector<cv::Mat> sets;
-  for (const cv::Mat& t : trains) sets.push_back(descriptorsAsFloat(t, "train"));
-  const uint64_t n_queries = static_cast<uint64_t>(q.rows), n_sets = sets.size();
+  // Bytes when every value allows: a quarter of the uploads and of the kernel's loads.
+  const uint64_t n_sets = trains.size();
+  cv::Mat q;
+  std::vector<cv::Mat> sets(n_sets);
+  bool bytes = static_cast<bool>(knn_bytes_) && descriptorBytes(query, "query", q);
+  for (uint64_t s = 0; bytes && s < n_sets; ++s) bytes = descriptorBytes(trains[s], "train", sets[s]);
+  if (!bytes) {
+    q = descriptorsAsFloat(query, "query");
+    for (uint64_t s = 0; s < n_sets; ++s) sets[s] = descriptorsAsFloat(trains[s], "train");
+  }
+  const uint64_t n_queries = static_cast<uint64_t>(q.rows);
   std::vector<std::vector<NearestTwo>> out(n_sets, std::vector<NearestTwo>(n_queries));
   times_.clear();
 
@@ -270,18 +299,6 @@ std::vector<std::vector<NearestTwo>> VulkanMatcher::nearestTwoBatch(const cv::Ma
                                 std::to_string(dev.max_compute_workgroup_count[1]) +
                                 " train sets in one batch");
 
-  // Bytes when every value allows: a quarter of the uploads and of the kernel's loads.
-  bool bytes = static_cast<bool>(knn_bytes_);
-  if (bytes) {
-    cv::Mat q8;
-    std::vector<cv::Mat> sets8(n_sets);
-    bytes = asBytes(q, q8);
-    for (uint64_t s = 0; bytes && s < n_sets; ++s) bytes = asBytes(sets[s], sets8[s]);
-    if (bytes) {
-      q = q8;
-      sets = sets8;
-    }
-  }
   const Kernel& knn = bytes ? *knn_bytes_ : *knn_float_;
   const uint64_t row_bytes = bytes ? kByteRowBytes : kFloatRowBytes;
 
