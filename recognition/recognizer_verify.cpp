@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <opencv2/calib3d.hpp>
 
 #include "pipeline/image_geometry.hpp"
@@ -45,6 +46,33 @@ cv::Mat fitHomography(std::span<const Keypoint> reference, std::span<const Keypo
                          ransacIterations(useful, matches.size(), kConfidence, 2000), kConfidence);
   inliers = H.empty() ? 0 : cv::countNonZero(mask);
   return H;
+}
+
+// Guided matching (recognition/verification.hpp) near H's projections, twice at most: a
+// round's refit replaces H, `inliers` and `pairs` (its inliers, and the guided pairs it was fitted
+// to) where it is plausible and has more inliers than `inliers`; RANSAC seeks at least `useful`
+// of them. A round reaching `stop_at` inliers ends it. Returns whether H was replaced.
+template <typename Plausible>
+bool guidedRefit(std::span<const Keypoint> frame, const cv::Mat& frame_descriptors,
+                 std::span<const Keypoint> reference, const cv::Mat& reference_descriptors,
+                 const VerifyOptions& options, const Plausible& plausible, int useful, int stop_at,
+                 cv::Mat& H, int& inliers, int& pairs) {
+  bool refitted = false;
+  for (int round = 0; round < 2 && inliers < stop_at; ++round) {
+    const std::vector<cv::DMatch> near = guidedMatches(frame, frame_descriptors, reference,
+                                                       reference_descriptors, cv::Matx33d(H), options.guided);
+    if (near.size() < 4 || int(near.size()) <= inliers) break;  // no homography with more inliers
+    std::vector<uchar> mask;
+    int n = 0;
+    const cv::Mat G =
+        fitHomography(reference, frame, near, options.ransac_px, std::max(useful, inliers + 1), mask, n);
+    if (G.empty() || n <= inliers || !plausible(G)) break;
+    H = G;
+    inliers = n;
+    pairs = int(near.size());
+    refitted = true;
+  }
+  return refitted;
 }
 
 // The reference's corners through H, in frame pixels.
@@ -106,21 +134,11 @@ bool Recognizer::acceptedByVotes(const Features& f, FrameBytes& bytes, const std
   // words: the votes give a homography, and the pairs near its projections whose descriptors
   // agree (guided matching, twice) confirm it and give the corners (a vote's pair need not be
   // the same point, and corners from the votes' pairs alone lie several pixels off).
+  // Where the votes alone had enough inliers, one round that keeps enough ends it.
   int near_inliers = 0, near_matches = 0;
-  for (int round = 0; round < 2; ++round) {
-    const std::vector<cv::DMatch> near =
-        guidedMatches(f.keypoints, bytes.get(), ref_keypoints, database_->descriptors(rows[0]),
-                      cv::Matx33d(H), options.guided);
-    if (near.size() < 4 || int(near.size()) <= near_inliers) break;  // no better homography
-    int n = 0;
-    const cv::Mat G = fitHomography(ref_keypoints, f.keypoints, near, options.ransac_px,
-                                    std::max(enough, near_inliers + 1), mask, n);
-    if (G.empty() || n <= near_inliers || !plausible(G)) break;
-    H = G;
-    near_inliers = n;
-    near_matches = int(near.size());
-    if (n >= enough && round == 0 && inliers >= enough) break;  // the votes alone had enough
-  }
+  guidedRefit(f.keypoints, bytes.get(), ref_keypoints, database_->descriptors(rows[0]), options, plausible,
+              enough, inliers >= enough ? enough : std::numeric_limits<int>::max(), H, near_inliers,
+              near_matches);
   const bool accepted = near_inliers >= enough;
   if (accepted) {
     Recognition::Candidate& cand = r.candidates[0];
@@ -193,19 +211,10 @@ void Recognizer::verifyCandidates(const Features& f, FrameBytes& bytes, const st
     }
     const bool borderline = cand.inliers < borderline_below;
     if (guided && borderline && cand.inliers >= options.guided_min_inliers) {
-      for (int round = 0; round < 2; ++round) {
-        const std::vector<cv::DMatch> next =
-            guidedMatches(f.keypoints, bytes.get(), ref_keypoints, trains[k], cv::Matx33d(H), options.guided);
-        if (int(next.size()) <= cand.inliers) break;
-        std::vector<uchar> next_mask;
-        int inliers = 0;
-        const cv::Mat G = fitHomography(ref_keypoints, f.keypoints, next, options.ransac_px, cand.inliers + 1,
-                                        next_mask, inliers);
-        if (G.empty() || inliers <= cand.inliers || !plausible(G)) break;
-        H = G;
-        cand.inliers = inliers;
+      int pairs = 0;  // the ratio-test matches stay the candidate's `matches`
+      if (guidedRefit(f.keypoints, bytes.get(), ref_keypoints, trains[k], options, plausible, 0,
+                      std::numeric_limits<int>::max(), H, cand.inliers, pairs))
         cand.guided = true;
-      }
     }
     // The spread of the ratio-test matches the final homography keeps (`mask` is RANSAC's over
     // them until guided matching replaces the homography): guided pairs were found by the
