@@ -498,7 +498,8 @@ Recognition Recognizer::attempt(const Features& f, cv::Size frame, const Recogni
   r.features = int(f.size());
   r.times.push_back({"sift", sift_ms});
   FrameBytes bytes(f);
-  const std::vector<size_t> rows = shortlist(f, bytes, options.shortlist, r);
+  std::vector<CheckedVote> votes;
+  const std::vector<size_t> rows = shortlist(f, bytes, options.shortlist, r, votes);
   // The first candidate by its checked votes as matches (RANSAC, accepted with enough
   // inliers); else template matching and RANSAC: the first candidate alone, then (unless it
   // has enough inliers) the frame's descriptors against every other candidate's in one batch.
@@ -507,7 +508,7 @@ Recognition Recognizer::attempt(const Features& f, cv::Size frame, const Recogni
     VerifyOptions v = options.verify;
     // The floor is for the scores of votes checked by signatures (not the Fisher shortlist's).
     if (r.mode != RecognitionMode::Voting || !votesBySignatures(options.shortlist)) v.min_vote_score = 0;
-    bool enough = acceptedByVotes(f, bytes, rows, v, r, spent);
+    bool enough = acceptedByVotes(f, bytes, rows, votes, v, r, spent);
     if (!enough) verifyCandidates(f, bytes, rows, 0, 1, v, r, spent, verified);
     enough = enough || (v.enough_inliers > 0 && r.match && r.match->inliers >= v.enough_inliers);
     if (!enough && rows.size() > 1) verifyCandidates(f, bytes, rows, 1, rows.size(), v, r, spent, verified);

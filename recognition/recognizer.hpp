@@ -297,22 +297,24 @@ class Recognizer {
   void findOthers(const cv::Mat& image, const Features& features, const RecognizeOptions& options,
                   Recognition& r);
   /// The shortlist of the frame's features (recognizer_shortlist.cpp): the candidates' rows,
-  /// with r.candidates, r.mode and the encode and search times set.
+  /// with r.candidates, r.mode and the encode and search times set, and into `votes` the
+  /// checked votes it ranked (empty where it took none: the paper's shortlist, plain tf-idf).
   /// Whether `options`' checked votes are checked by the database's Hamming signatures (voting,
   /// one word a feature, an index that has them); only their scores are held to
   /// VerifyOptions::min_vote_score.
   bool votesBySignatures(const ShortlistOptions& options) const;
   std::vector<size_t> shortlist(const Features& features, FrameBytes& bytes, const ShortlistOptions& options,
-                                Recognition& r);
+                                Recognition& r, std::vector<CheckedVote>& votes);
   /// Verifies r.candidates[first, last) (recognizer_verify.cpp): their matches, inliers and
   /// corners, and r.match where one is better than the answer so far; a candidate among
   /// `verified` (the same features and options before) takes its result from there, one scoring
   /// below options.min_vote_score is skipped (attempt sets it 0 where the floor does not apply).
   /// VerifyOptions::vote_matches: whether the first candidate (rows[0]) is the answer by its
-  /// checked votes (frame_votes_) and the guided pairs near their homography; if so, r.match and
-  /// its candidate are set.
+  /// checked votes (among the shortlist's `votes`) and the guided pairs near their homography;
+  /// if so, r.match and its candidate are set.
   bool acceptedByVotes(const Features& features, FrameBytes& bytes, const std::vector<size_t>& rows,
-                       const VerifyOptions& options, Recognition& r, VerifyTimes& spent);
+                       const std::vector<CheckedVote>& votes, const VerifyOptions& options, Recognition& r,
+                       VerifyTimes& spent);
   void verifyCandidates(const Features& features, FrameBytes& bytes, const std::vector<size_t>& rows,
                         size_t first, size_t last, const VerifyOptions& options, Recognition& r,
                         VerifyTimes& spent, const std::vector<Recognition::Candidate>* verified);
@@ -335,7 +337,6 @@ class Recognizer {
   std::unique_ptr<VulkanVocabulary> device_vocabulary_;
   std::unique_ptr<VulkanCheckedVotes> device_votes_;
   double votes_device_ms_ = 0;  // the last shortlist's device votes
-  std::vector<CheckedVote> frame_votes_;  // the last shortlist's checked votes (empty: none)
   void copyToDevice();
   LshIndex lsh_;
   // When LSH finds fewer than k candidates (small or sparse indexes); made on first use, since

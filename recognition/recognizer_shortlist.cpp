@@ -18,12 +18,14 @@ bool Recognizer::votesBySignatures(const ShortlistOptions& options) const {
 }
 
 std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
-                                          const ShortlistOptions& options, Recognition& r) {
+                                          const ShortlistOptions& options, Recognition& r,
+                                          std::vector<CheckedVote>& votes) {
   const Vocabulary* vocabulary = database_->vocabulary();
   const InvertedFile* inverted = database_->invertedFile();
   r.mode = options.mode == RecognitionMode::Voting && vocabulary && inverted ? RecognitionMode::Voting
                                                                              : RecognitionMode::Paper;
   std::vector<size_t> rows;
+  votes.clear();
   auto t = Clock::now();
   if (r.mode == RecognitionMode::Voting) {
     const int alternatives =
@@ -41,9 +43,7 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
     std::vector<VoteHit> hits;
     spatial_->clearTimes();  // the re-ranking may not run
     votes_device_ms_ = 0;
-    frame_votes_.clear();
     if (options.checked_votes) {
-      std::vector<CheckedVote> votes;
       if (device_votes_ && alternatives == 1 && device_votes_->bySignatures() == hamming) {
         votes = device_votes_->collect(bytes.get(), words, options.votes, signatures);
         votes_device_ms_ = deviceMs(device_votes_->lastTimes());
@@ -66,7 +66,6 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
       hits = inverted->rankVotes(
           votes, options.k, options.votes, f.keypoints,
           [&](uint32_t row) { return database_->keypoints(row).data(); }, spatial_.get());
-      frame_votes_ = std::move(votes);
     } else {
       hits = inverted->search(words, options.k);
     }
@@ -79,7 +78,6 @@ std::vector<size_t> Recognizer::shortlist(const Features& f, FrameBytes& bytes,
       r.candidates.push_back(c);
     }
   } else {
-    frame_votes_.clear();
     const std::vector<float> fv = encoder_->encode(f.descriptors);
     r.times.push_back({"encode", msSince(t)});
     t = Clock::now();

@@ -102,9 +102,10 @@ Recognition::Match matchOf(size_t row, const ReferenceInfo& info, const Recognit
 }  // namespace
 
 bool Recognizer::acceptedByVotes(const Features& f, FrameBytes& bytes, const std::vector<size_t>& rows,
-                                 const VerifyOptions& options, Recognition& r, VerifyTimes& spent) {
+                                 const std::vector<CheckedVote>& votes, const VerifyOptions& options,
+                                 Recognition& r, VerifyTimes& spent) {
   if (!options.vote_matches || options.enough_inliers <= 0 || r.mode != RecognitionMode::Voting ||
-      rows.empty() || frame_votes_.empty() || r.candidates[0].score < options.min_vote_score)
+      rows.empty() || votes.empty() || r.candidates[0].score < options.min_vote_score)
     return false;
   // Inliers that accept a candidate without second-guessing it (not borderline), and the
   // fewest among the votes' pairs worth a homography to seek them near (as 2-NN's guided
@@ -113,7 +114,7 @@ bool Recognizer::acceptedByVotes(const Features& f, FrameBytes& bytes, const std
   const int start = options.guided_min_inliers > 0 ? std::min(options.guided_min_inliers, enough) : enough;
   auto t = Clock::now();
   std::vector<cv::DMatch> matches;  // the frame features that voted for the first candidate
-  for (const CheckedVote& v : frame_votes_)
+  for (const CheckedVote& v : votes)
     if (v.row == rows[0]) matches.emplace_back(int(v.query), int(v.feature), 1.0f / v.value);
   spent.match_ms += msSince(t);
   if (int(matches.size()) < start) return false;
