@@ -254,18 +254,11 @@ namespace {
 // are: byte rows as they are (the index's descriptors: no float copy to make and check), float
 // rows where they survive the conversion. False where some value does not.
 bool descriptorBytes(const cv::Mat& d, const char* what, cv::Mat& bytes) {
-  if (d.empty()) {
-    bytes = cv::Mat(0, kDescriptorLength, CV_8U);
+  if (d.empty() || d.type() == CV_8UC1) {
+    bytes = descriptorsAsBytes(d, what);
     return true;
   }
-  requireDescriptors(d, what);
-  if (d.type() == CV_8UC1) {
-    bytes = d.isContinuous() ? d : d.clone();
-    return true;
-  }
-  if (!cv::checkRange(d))
-    throw std::invalid_argument(std::string(what) + " descriptors contain NaN or infinite values");
-  return asBytes(d, bytes);
+  return asBytes(descriptorsAsFloat(d, what), bytes);
 }
 
 }  // namespace
