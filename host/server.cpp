@@ -23,6 +23,14 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// `text` as a whole decimal number into `out`: a minus sign only where T has one; no plus sign,
+// space or trailing characters.
+template <typename T>
+bool wholeNumber(const std::string& text, T& out) {
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), out);
+  return ec == std::errc() && end == text.data() + text.size();
+}
+
 // Connections the kernel holds for the accept loop.
 constexpr int kListenBacklog = 1024;
 
@@ -256,18 +264,11 @@ bool RecognitionServer::servingYet(http::Response& res) {
 
 void RecognitionServer::recognize(const http::Request& req, http::Response& res) {
   RecognizeOptions o = options_.recognize;
-  // A whole decimal integer, or an error naming the parameter ("k=abc", "k=5x", "k=" are refused).
+  // Parameter `name` as a whole decimal integer ("k=abc", "k=5x", "k=" are refused by name).
   const auto integer = [&](const char* name) {
     const std::string v = req.param(name);
-    size_t used = 0;
     int n = 0;
-    try {
-      n = std::stoi(v, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (v.empty() || used != v.size())
-      throw std::invalid_argument(std::string(name) + "=" + v + " is not an integer");
+    if (!wholeNumber(v, n)) throw std::invalid_argument(std::string(name) + "=" + v + " is not an integer");
     return n;
   };
   try {
@@ -361,8 +362,7 @@ void RecognitionServer::routes() {
     for (const auto& [name, value] : req.params) {
       if (name != "offset" && name != "limit") continue;
       size_t v = 0;
-      const auto [end, ec] = std::from_chars(value.data(), value.data() + value.size(), v);
-      if (ec != std::errc() || end != value.data() + value.size() || (name == "limit" && v == 0))
+      if (!wholeNumber(value, v) || (name == "limit" && v == 0))
         return error(res, 400, "bad_option",
                      name + " must be a " + (name == "limit" ? "positive" : "non-negative") +
                          " integer, not \"" + value + "\"");
