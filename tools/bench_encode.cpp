@@ -307,32 +307,32 @@ int runWords(const WordsArgs& a) {
         }
     }
   }
-  const double base = tools::median(cpu_ms);
+  const double base = tools::median(cpu_ms), vulkan = tools::median(vulkan_ms),
+               device_median = tools::median(device_ms);
+  const double words_alike = double(same_words) / double(std::max<size_t>(rows, 1)),
+               signatures_alike = double(same_signatures) / double(std::max<size_t>(rows, 1));
+  const auto percent = [](double share) { return tools::fixed(100.0 * share, 2) + "%"; };
   std::vector<std::vector<std::string>> table = {
-      {"impl", "ms median", "device ms median", "vs cpu", "same words", "same signatures"}};
-  const auto share = [&](size_t n) {
-    return tools::fixed(100.0 * double(n) / double(std::max<size_t>(rows, 1)), 2) + "%";
-  };
-  table.push_back({"cpu", tools::fixed(base, 3), "-", "1.00", "-", "-"});
-  table.push_back(
-      {"vulkan", tools::fixed(tools::median(vulkan_ms), 3), tools::fixed(tools::median(device_ms), 3),
-       tools::fixed(tools::median(vulkan_ms) / base, 2), share(same_words), share(same_signatures)});
+      {"impl", "ms median", "device ms median", "vs cpu", "same words", "same signatures"},
+      {"cpu", tools::fixed(base, 3), "-", "1.00", "-", "-"},
+      {"vulkan", tools::fixed(vulkan, 3), tools::fixed(device_median, 3), tools::fixed(vulkan / base, 2),
+       percent(words_alike), percent(signatures_alike)}};
   std::printf("\n");
   tools::printTable(table);
   if (!a.json.empty()) {
     nlohmann::json j = nlohmann::json::array();
     j.push_back({{"impl", "cpu"}, {"ms_median", base}});
     j.push_back({{"impl", "vulkan"},
-                 {"ms_median", tools::median(vulkan_ms)},
-                 {"device_ms_median", tools::median(device_ms)},
-                 {"same_words", double(same_words) / double(std::max<size_t>(rows, 1))},
-                 {"same_signatures", double(same_signatures) / double(std::max<size_t>(rows, 1))}});
+                 {"ms_median", vulkan},
+                 {"device_ms_median", device_median},
+                 {"same_words", words_alike},
+                 {"same_signatures", signatures_alike}});
     tools::writeJson(a.json, j);
     std::printf("rows written to %s\n", a.json.c_str());
   }
-  if (double(same_words) < 0.99 * double(rows)) {
+  if (rows > 0 && words_alike < 0.99) {
     std::fprintf(stderr, "jaguar-bench: the Vulkan words agree with the CPU's on %s of the descriptors\n",
-                 share(same_words).c_str());
+                 percent(words_alike).c_str());
     return 1;
   }
   return 0;
