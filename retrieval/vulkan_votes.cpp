@@ -223,8 +223,8 @@ std::vector<CheckedVote> VulkanCheckedVotes::collect(const cv::Mat& descriptors,
   const std::vector<uint32_t> raw = download<uint32_t>(context_, votes_, size_t(count) * 4, kVotesHead);
   // (row, feature, query, d2) in the order the invocations finished: by query, then row, as
   // the CPU gives them, with the CPU's worth of each. A counting sort by query (a frame's
-  // features are few), then each feature's few votes by row, rather than one sort of all of
-  // them (about 10k a frame at 11,649 references).
+  // features are few, its votes many: they grow with the index), then each feature's few votes
+  // by row.
   std::vector<uint32_t> start(size_t(n) + 1, 0);
   for (uint32_t v = 0; v < count; ++v) {
     const uint32_t query = raw[size_t(v) * 4 + 2];
