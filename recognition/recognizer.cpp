@@ -12,6 +12,7 @@
 #include <thread>
 
 #include "pipeline/vulkan_sift.hpp"
+#include "recognition/frame_decode.hpp"
 
 namespace jaguar {
 namespace {
@@ -208,18 +209,12 @@ void Recognizer::warmUp(const RecognizeOptions& options, int part, int parts,
 }
 
 Recognition Recognizer::recognize(std::span<const uint8_t> encoded, const RecognizeOptions& options) {
+  options.check();
   const auto t0 = Clock::now();
   if (encoded.empty()) throw std::invalid_argument("empty image");
-  const cv::Mat bytes(1, int(encoded.size()), CV_8U, const_cast<uint8_t*>(encoded.data()));
-  cv::Mat image;
-  try {
-    image = cv::imdecode(bytes, cv::IMREAD_COLOR);
-  } catch (const cv::Exception&) {  // its text names OpenCV's sources, not the client's problem
-    throw std::invalid_argument("the image does not decode (a damaged JPEG or PNG)");
-  }
-  if (image.empty())
-    throw std::invalid_argument("the image does not decode (not a JPEG or PNG, or truncated)");
-  return run(image, options, msSince(t0));
+  const DecodedFrame d = decodeFrame(encoded, options.max_frame_pixels);
+  if (d.reduction == 1) return run(d.image, options, msSince(t0));
+  return downscaled(d.image, d.frame, options, msSince(t0));
 }
 
 Recognition Recognizer::recognize(const cv::Mat& image, const RecognizeOptions& options) {
@@ -276,7 +271,7 @@ cv::Matx33d fromResized(double sx, double sy) {
 
 // An answer found on a copy of the frame (resized, cropped) in the frame's pixels: `back`, an
 // affine map from the copy's pixels to the frame's, applied to corners and homographies.
-void mapToFrame(Recognition& r, const cv::Matx33d& back, const cv::Mat& frame) {
+void mapToFrame(Recognition& r, const cv::Matx33d& back, cv::Size frame) {
   const auto map = [&](std::array<cv::Point2f, 4>& corners) {
     for (cv::Point2f& p : corners)
       p = {float(back(0, 0) * p.x + back(0, 1) * p.y + back(0, 2)),
@@ -291,40 +286,32 @@ void mapToFrame(Recognition& r, const cv::Matx33d& back, const cv::Mat& frame) {
     m.homography = back * m.homography;
   }
   for (Recognition::Candidate& c : r.candidates) map(c.corners);
-  r.frame_width = frame.cols;
-  r.frame_height = frame.rows;
+  r.frame_width = frame.width;
+  r.frame_height = frame.height;
 }
 
 // An answer found on a resized copy of the frame in the frame's pixels, the scale relative to
 // the frame.
-void toFramePixels(Recognition& r, double sx, double sy, const cv::Mat& frame) {
+void toFramePixels(Recognition& r, double sx, double sy, cv::Size frame) {
   mapToFrame(r, fromResized(sx, sy), frame);
   r.scale *= sx;
+}
+
+std::string sizeText(cv::Size s) { return std::to_string(s.width) + "x" + std::to_string(s.height); }
+
+void checkFrameSides(cv::Size frame) {
+  if (std::min(frame.width, frame.height) < kMinFrameSide)
+    throw std::invalid_argument("the frame is " + sizeText(frame) + "; recognition needs at least " +
+                                std::to_string(kMinFrameSide) + " pixels a side");
 }
 
 }  // namespace
 
 Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& options, double decode_ms) {
   options.check();
-  const std::string size = std::to_string(image.cols) + "x" + std::to_string(image.rows);
-  if (std::min(image.cols, image.rows) < kMinFrameSide)
-    throw std::invalid_argument("the frame is " + size + "; recognition needs at least " +
-                                std::to_string(kMinFrameSide) + " pixels a side");
-  if (int64_t(image.cols) * image.rows > options.max_frame_pixels) {
-    // Downscaled to the largest size within the limit, then recognised as a frame of its own.
-    const auto t = Clock::now();
-    const double s = std::sqrt(double(options.max_frame_pixels) / (double(image.cols) * image.rows));
-    const int w = std::max(1, int(image.cols * s)), h = std::max(1, int(image.rows * s));
-    if (std::min(w, h) < kMinFrameSide)
-      throw std::invalid_argument(
-          "the frame is " + size + ": downscaled to " + std::to_string(options.max_frame_pixels) +
-          " pixels it would be narrower than " + std::to_string(kMinFrameSide) + " pixels");
-    cv::Mat smaller;
-    cv::resize(image, smaller, cv::Size(w, h), 0, 0, cv::INTER_AREA);
-    Recognition r = run(smaller, options, decode_ms + msSince(t));
-    toFramePixels(r, double(w) / image.cols, double(h) / image.rows, image);
-    return r;
-  }
+  checkFrameSides(image.size());
+  if (int64_t(image.cols) * image.rows > options.max_frame_pixels)
+    return downscaled(image, image.size(), options, decode_ms);
   // The first try's features serve the Fisher retry too: extracted once.
   const auto t = Clock::now();
   const Features features = extractor_->extract(image);
@@ -350,6 +337,27 @@ Recognition Recognizer::run(const cv::Mat& image, const RecognizeOptions& option
     r.times = std::move(next.times);
     r.device_times = std::move(next.device_times);
   }
+  return r;
+}
+
+Recognition Recognizer::downscaled(const cv::Mat& image, cv::Size frame, const RecognizeOptions& options,
+                                   double decode_ms) {
+  // The largest size within the limit, recognised as a frame of its own.
+  checkFrameSides(frame);
+  const auto t = Clock::now();
+  const double s = std::sqrt(double(options.max_frame_pixels) / (double(frame.width) * frame.height));
+  const int w = std::max(1, int(frame.width * s)), h = std::max(1, int(frame.height * s));
+  if (std::min(w, h) < kMinFrameSide)
+    throw std::invalid_argument(
+        "the frame is " + sizeText(frame) + ": downscaled to " + std::to_string(options.max_frame_pixels) +
+        " pixels it would be narrower than " + std::to_string(kMinFrameSide) + " pixels");
+  cv::Mat smaller;
+  if (w == image.cols && h == image.rows)
+    smaller = image;
+  else
+    cv::resize(image, smaller, cv::Size(w, h), 0, 0, cv::INTER_AREA);
+  Recognition r = run(smaller, options, decode_ms + msSince(t));
+  toFramePixels(r, double(w) / frame.width, double(h) / frame.height, frame);
   return r;
 }
 
@@ -425,7 +433,7 @@ Recognition Recognizer::tiled(const cv::Mat& masked, const RecognizeOptions& opt
       const Features features = extractor_->extract(crop);
       Recognition tried = attempt(features, crop.size(), once, prepare_ms, msSince(t_sift), true);
       const cv::Matx33d from_tile(1, 0, tile.x, 0, 1, tile.y, 0, 0, 1);
-      mapToFrame(tried, from_tile * fromResized(zoom, zoom), masked);
+      mapToFrame(tried, from_tile * fromResized(zoom, zoom), masked.size());
       addTimes(r.times, tried.times);
       addTimes(r.device_times, tried.device_times);
       if (tried.match) return tried;
@@ -482,7 +490,7 @@ Recognition Recognizer::scaledRetry(const cv::Mat& image, const RecognizeOptions
   const auto t_sift = Clock::now();
   const Features features = extractor_->extract(smaller);
   Recognition second = attempt(features, smaller.size(), options, prepare_ms, msSince(t_sift), true);
-  toFramePixels(second, double(w) / image.cols, double(h) / image.rows, image);
+  toFramePixels(second, double(w) / image.cols, double(h) / image.rows, image.size());
   second.equalised = step.equalise;
   return second;
 }

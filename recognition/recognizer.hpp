@@ -284,6 +284,11 @@ class Recognizer {
 
   /// The frame, downscaled first where it is over max_frame_pixels; then the tries.
   Recognition run(const cv::Mat& image, const RecognizeOptions& options, double decode_ms);
+  /// A frame of `frame` pixels over max_frame_pixels, from `image` (the frame, or its reduced
+  /// decode): downscaled to the largest size within the cap and run, the answer in the frame's
+  /// pixels.
+  Recognition downscaled(const cv::Mat& image, cv::Size frame, const RecognizeOptions& options,
+                         double decode_ms);
   /// One try on extracted features: shortlist, then verification; the answer with its stage
   /// times (decode_ms and sift_ms are the caller's; `extracted`: whether the extractor's last
   /// times are these features'). `verified`: candidates these features were verified against

@@ -255,6 +255,32 @@ TEST_F(RecognizerTest, AfterTheWarmUpNoFrameSizeMakesAKernel) {
   EXPECT_EQ(context().pipelinesCreated(), warm);
 }
 
+// A phone's large JPEG goes through the reduced decode (recognition/frame_decode.hpp): its
+// answer is in the frame's own pixels, as a decoded frame's is, on both backends.
+TEST_F(RecognizerTest, ALargeJpegIsAnsweredInItsOwnPixels) {
+  RecognizeOptions o;
+  o.max_frame_pixels = 640 * 480;
+  for (const bool device : {false, true}) {
+    Recognizer recognizer(*index, device ? &context() : nullptr, ExtractorPolicy::AllowOther);
+    for (const cv::Size size : {cv::Size(1280, 960), cv::Size(1080, 1920), cv::Size(1281, 961)}) {
+      const synth::WarpedPair pair = photo(kFirstSeed + 3, 70);
+      cv::Matx33d to_frame;
+      const cv::Mat frame = test::fitIntoFrame(pair.query, size, to_frame);
+      std::vector<uint8_t> jpeg;
+      ASSERT_TRUE(cv::imencode(".jpg", frame, jpeg, {cv::IMWRITE_JPEG_QUALITY, 95}));
+      const std::string what =
+          std::to_string(size.width) + "x" + std::to_string(size.height) + (device ? " vulkan" : " cpu");
+      const Recognition r = recognizer.recognize(jpeg, o);
+      ASSERT_TRUE(r.match) << what;
+      EXPECT_EQ(r.match->id, "cover3") << what;
+      EXPECT_EQ(r.frame_width, size.width) << what;
+      EXPECT_EQ(r.frame_height, size.height) << what;
+      EXPECT_NEAR(r.scale, std::sqrt(double(o.max_frame_pixels) / size.area()), 0.01) << what;
+      expectCornersNear(*r.match, to_frame * pair.H, what, r.scale);
+    }
+  }
+}
+
 // Several covers in one frame: objects = 0 finds every one, each with its own corners, none
 // twice; objects = 1 is the one-object answer; objects = 2 stops at two. Both backends.
 TEST_F(RecognizerTest, EveryObjectInTheFrameIsFound) {
