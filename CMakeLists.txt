@@ -30,8 +30,6 @@ include(cmake/OpenCVModules.cmake)
 jaguar_find_opencv(core imgproc imgcodecs features2d calib3d)
 # FreeType: titles in TrueType fonts on jaguar-synth's covers.
 find_package(Freetype REQUIRED)
-# libjpeg: a client frame's JPEG header, read to choose its reduced decode.
-find_package(JPEG REQUIRED)
 find_package(Eigen3 3.3 CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(Threads REQUIRED)

@@ -15,7 +15,8 @@ if(NOT DEFINED PROJECT_NAME)
   include("${CMAKE_CURRENT_SOURCE_DIR}/../cmake/OpenCVModules.cmake")
   jaguar_find_opencv(core imgcodecs)
   set(root "${CMAKE_CURRENT_SOURCE_DIR}/..")
-  add_executable(jaguar-fuzz-request request_fuzzer.cpp "${root}/host/http.cpp" "${root}/host/image_check.cpp")
+  add_executable(jaguar-fuzz-request request_fuzzer.cpp "${root}/host/http.cpp" "${root}/host/image_check.cpp"
+                                     "${root}/recognition/frame_decode.cpp")
   target_include_directories(jaguar-fuzz-request PRIVATE "${root}")
   target_include_directories(jaguar-fuzz-request SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
   target_compile_options(jaguar-fuzz-request PRIVATE -g -O1 -fsanitize=fuzzer,address,undefined

@@ -1,29 +1,32 @@
 // Fuzz target: bytes from the network as the server takes them. A request is parsed with the
 // server's limits (host/http.hpp: framing, headers, chunked bodies), its query and
 // multipart form decoded, and its body sniffed and, when its header allows, decoded as an
-// image (host/image_check.hpp, then OpenCV as the recognizer does). libFuzzer drives it in
-// the clang build (scripts/fuzz.sh); replay_main.cpp replays the corpus in the normal build.
+// image (host/image_check.hpp, then recognition/frame_decode.hpp as the recognizer does).
+// libFuzzer drives it in the clang build (scripts/fuzz.sh); replay_main.cpp replays the corpus
+// in the normal build.
 #include <cstddef>
 #include <cstdint>
-#include <opencv2/imgcodecs.hpp>
 #include <span>
+#include <stdexcept>
 #include <string_view>
 
 #include "host/http.hpp"
 #include "host/image_check.hpp"
+#include "recognition/frame_decode.hpp"
 
 namespace {
 
-// Decoding is OpenCV's; it is fed what the server would feed it, at a size that keeps a run
-// fast (the server's own limit is --max-pixels).
+// Decoding is the recognizer's (OpenCV's, reduced for a large JPEG); it is fed what the server
+// would feed it, at a size that keeps a run fast (the server's own limit is --max-pixels), and
+// a cap under it, so that the reduced decodes run too.
 constexpr int64_t kMaxPixels = 512 * 512;
+constexpr int64_t kFramePixels = 64 * 64;
 
 void image(std::span<const uint8_t> body) {
   if (jaguar::checkImageBody(body, kMaxPixels)) return;
-  const cv::Mat bytes(1, int(body.size()), CV_8U, const_cast<uint8_t*>(body.data()));
   try {
-    (void)cv::imdecode(bytes, cv::IMREAD_COLOR);
-  } catch (const cv::Exception&) {  // the recognizer's answer to this is a 400
+    (void)jaguar::decodeFrame(body, kFramePixels);
+  } catch (const std::invalid_argument&) {  // the recognizer's answer to this is a 400
   }
 }
 

@@ -6,6 +6,7 @@
 #include "host/metrics.hpp"
 #include "host/server_replies.hpp"
 #include "host/web_assets.hpp"
+#include "recognition/frame_decode.hpp"
 
 #include <unistd.h>
 

@@ -1,6 +1,8 @@
-// A client's frame from its JPEG or PNG bytes, decoded as SIFT uses it: grey, and a JPEG far over
-// the frame size cap decoded at a fraction of its size by libjpeg's scaled inverse DCT, which
-// costs a fraction of a full decode (docs/performance.md, "Decoding large frames").
+// A client's frame from its bytes: what the header says before any decoding (format, size,
+// whether the file is whole: the server's checks, host/image_check.hpp), and the decode as SIFT
+// uses it: grey, and a JPEG far over the frame size cap decoded at a fraction of its size by
+// libjpeg's scaled inverse DCT, which costs a fraction of a full decode (docs/performance.md,
+// "Decoding large frames").
 #pragma once
 
 #include <cstdint>
@@ -9,6 +11,18 @@
 
 namespace jaguar {
 
+/// Width and height from a JPEG (SOF marker), PNG (IHDR) or WebP (VP8, VP8L or VP8X chunk)
+/// header, without decoding; false when the bytes are none of them or the header is cut short.
+bool imageDimensions(std::span<const uint8_t> bytes, int64_t& width, int64_t& height);
+
+/// Whether a JPEG ends with its end-of-image marker, a PNG with its IEND chunk (within a little
+/// trailing padding) and a WebP holds the length its RIFF header says: decoders fill a
+/// truncated image with grey rather than fail.
+bool looksComplete(std::span<const uint8_t> bytes);
+
+/// Whether the bytes start as a JPEG does (its start-of-image marker).
+bool isJpeg(std::span<const uint8_t> bytes);
+
 struct DecodedFrame {
   /// 8-bit grey: the frame, or the frame reduced `reduction` times in each direction.
   cv::Mat image;
@@ -16,10 +30,6 @@ struct DecodedFrame {
   cv::Size frame;
   int reduction = 1;  ///< 1, 2, 4 or 8
 };
-
-/// A JPEG's width and height from its header (libjpeg), before any EXIF orientation; 0 x 0 when
-/// the bytes are not a JPEG or its header does not read.
-cv::Size jpegSize(std::span<const uint8_t> bytes);
 
 /// Decodes `bytes` to grey. A JPEG whose width and height are multiples of a reduction r (8, 4
 /// or 2, the largest that fits) and whose reduced size still has at least `max_pixels` pixels

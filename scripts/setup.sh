@@ -17,8 +17,6 @@ PACKAGES=(
   # libopencv-dev, which pulls every module (docs/performance.md, "Install size")
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev libopencv-features2d-dev
   libopencv-calib3d-dev libeigen3-dev libflann-dev
-  # a frame's JPEG header, which chooses its reduced decode (OpenCV decodes)
-  libjpeg-dev
   # jaguar-synth: TrueType titles on generated covers (FreeType) and the fonts
   libfreetype-dev fonts-dejavu-core fonts-dejavu-extra
   # command-line parsing for every program (--help, typed options, clear errors)

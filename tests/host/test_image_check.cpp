@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "host/image_check.hpp"
+#include "recognition/frame_decode.hpp"
 
 namespace jaguar {
 namespace {

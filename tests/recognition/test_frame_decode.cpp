@@ -44,17 +44,6 @@ double meanAbsoluteDifference(const cv::Mat& a, const cv::Mat& b) {
   return cv::mean(d)[0];
 }
 
-TEST(FrameDecode, ReadsAJpegsSizeFromItsHeaderAndNothingElse) {
-  const std::vector<uint8_t> jpeg = encode(texture({1280, 960}));
-  EXPECT_EQ(jpegSize(jpeg), cv::Size(1280, 960));
-  EXPECT_EQ(jpegSize(encode(texture({1280, 960}), ".png")), cv::Size());
-  EXPECT_EQ(jpegSize({}), cv::Size());
-  // Cut inside its header, or the header's start and then noise: no size, and no exit.
-  EXPECT_EQ(jpegSize(std::span(jpeg).first(40)), cv::Size());
-  std::vector<uint8_t> noise = {0xFF, 0xD8, 0xFF, 0xC0, 0x00, 0x03, 0x42, 0x17, 0x99};
-  EXPECT_EQ(jpegSize(noise), cv::Size());
-}
-
 // A large JPEG is decoded reduced by the largest of 8, 4, 2 that its sides divide and that keeps
 // the cap's pixels, and its reduced decode is what a full decode downscaled looks like.
 TEST(FrameDecode, ALargeJpegIsDecodedReducedToNoLessThanTheCap) {
