@@ -27,18 +27,25 @@ struct VotesPush {
   uint32_t posting_first, posting_end;  // the bound piece of postings
 };
 
-// Bytes of one reference feature on the device.
+// Bytes of one feature's signature or descriptor (the frame's, as the kernel reads them).
 uint64_t featureBytes(bool signatures) { return signatures ? sizeof(uint64_t) : kRowBytes; }
+
+// Bytes of one posting on the device: (row, feature), and with signatures the feature's
+// signature after it, so that a frame feature's checks read one stretch of memory in order
+// instead of a signature at a random place per posting.
+uint64_t postingBytes(bool signatures) {
+  return sizeof(InvertedFile::Posting) + (signatures ? sizeof(uint64_t) : 0);
+}
 
 }  // namespace
 
 struct VulkanCheckedVotes::Copy {
   struct Piece {
-    Buffer features;  // the signatures or descriptors of rows [row_first, row_end)
+    Buffer features;  // the descriptors of rows [row_first, row_end); with signatures, unread
     uint32_t row_first = 0, row_end = 0, feature_base = 0;
   };
   struct PostingPiece {
-    Buffer postings;  // postings [first, end): whole words
+    Buffer postings;  // postings [first, end): whole words (with signatures, each followed by its)
     uint32_t first = 0, end = 0;
   };
   bool signatures = false;
@@ -51,7 +58,9 @@ bool VulkanCheckedVotes::fits(const DeviceInfo& device, const ReferenceDatabase&
   const InvertedFile* inverted = database.invertedFile();
   if (!inverted || database.size() == 0 || database.size() >= (uint64_t(1) << 32)) return false;
   const uint64_t limit = device.max_storage_buffer_range;
-  const uint64_t per = featureBytes(signatures && database.hasSignatures());
+  const bool by_signatures = signatures && database.hasSignatures();
+  // A reference's descriptors in one piece of references; its signatures ride in its postings.
+  const uint64_t per = by_signatures ? 0 : kRowBytes, per_posting = postingBytes(by_signatures);
   uint64_t features = 0;
   for (size_t r = 0; r < database.size(); ++r) {
     const uint64_t n = database.keypoints(r).size();
@@ -62,9 +71,9 @@ bool VulkanCheckedVotes::fits(const DeviceInfo& device, const ReferenceDatabase&
   if (features == 0 || features >= (uint64_t(1) << 32) || postings.size() >= (uint64_t(1) << 32))
     return false;
   for (uint32_t w = 0; w < inverted->words(); ++w)  // a word's postings within one binding
-    if ((inverted->offset(w + 1) - inverted->offset(w)) * sizeof(InvertedFile::Posting) > limit) return false;
+    if ((inverted->offset(w + 1) - inverted->offset(w)) * per_posting > limit) return false;
   // Half the device's memory at most: the frames' buffers and the other stages need the rest.
-  const uint64_t total = postings.size_bytes() + features * per + (database.size() + 1) * 4;
+  const uint64_t total = postings.size() * per_posting + features * per + (database.size() + 1) * 4;
   return device.device_local_bytes == 0 || total <= device.device_local_bytes / 2;
 }
 
@@ -112,11 +121,16 @@ std::shared_ptr<const VulkanCheckedVotes::Copy> VulkanCheckedVotes::copyOf(Conte
         copy->row_start = Buffer(context, row_start.size() * 4, MemoryUsage::Device, "vote row starts");
         upload<uint32_t>(context, copy->row_start, row_start);
         // Postings in pieces of whole words (a frame feature's range lies in one).
-        constexpr uint64_t kPosting = sizeof(InvertedFile::Posting);
+        const uint64_t per_posting = postingBytes(signatures);
+        std::vector<uint32_t> words;  // a piece's postings as the device takes them, with signatures
+        std::vector<const uint64_t*> signature_rows;
+        if (signatures)
+          for (size_t r = 0; r < database.size(); ++r)
+            signature_rows.push_back(database.signatures(r).data());
         for (uint32_t w = 0; w < inverted.words();) {
           const uint64_t first = inverted.offset(w);
           uint32_t e = w;
-          while (e < inverted.words() && (inverted.offset(e + 1) - first) * kPosting <= limit) ++e;
+          while (e < inverted.words() && (inverted.offset(e + 1) - first) * per_posting <= limit) ++e;
           if (e == w) ++e;  // a word above a test's limit (fits() holds it to the device's)
           const uint64_t end = inverted.offset(e);
           w = e;
@@ -124,17 +138,38 @@ std::shared_ptr<const VulkanCheckedVotes::Copy> VulkanCheckedVotes::copyOf(Conte
           Copy::PostingPiece piece;
           piece.first = uint32_t(first);
           piece.end = uint32_t(end);
-          piece.postings = Buffer(context, (end - first) * kPosting, MemoryUsage::Device, "vote postings");
-          upload(context, piece.postings, postings.data() + first, (end - first) * kPosting);
+          piece.postings = Buffer(context, (end - first) * per_posting, MemoryUsage::Device, "vote postings");
+          if (signatures) {
+            words.resize(size_t(end - first) * 4);
+            for (uint64_t p = first; p < end; ++p) {
+              const InvertedFile::Posting& post = postings[p];
+              const uint64_t g = signature_rows[post.row][post.feature];
+              uint32_t* out = &words[size_t(p - first) * 4];
+              out[0] = post.row;
+              out[1] = post.feature;
+              out[2] = uint32_t(g);
+              out[3] = uint32_t(g >> 32);
+            }
+            upload<uint32_t>(context, piece.postings, words);
+          } else {
+            upload(context, piece.postings, postings.data() + first, (end - first) * per_posting);
+          }
           copy->posting_pieces.push_back(std::move(piece));
         }
         if (copy->posting_pieces.empty()) {  // no postings: one empty piece, so that dispatches bind one
           Copy::PostingPiece piece;
-          piece.postings = Buffer(context, 8, MemoryUsage::Device, "vote postings");
+          piece.postings = Buffer(context, 16, MemoryUsage::Device, "vote postings");
           copy->posting_pieces.push_back(std::move(piece));
         }
-        // Features in pieces of whole references, each within one binding.
-        const uint64_t per = featureBytes(signatures);
+        if (signatures) {  // the signatures ride in the postings: one piece of every row, unread
+          Copy::Piece piece;
+          piece.row_end = uint32_t(database.size());
+          piece.features = Buffer(context, 16, MemoryUsage::Device, "vote features (unread)");
+          copy->pieces.push_back(std::move(piece));
+          return copy;
+        }
+        // Descriptors in pieces of whole references, each within one binding.
+        const uint64_t per = kRowBytes;
         for (uint32_t first = 0; first < database.size();) {
           uint32_t end = first;
           while (end < database.size() && uint64_t(row_start[end + 1] - row_start[first]) * per <= limit)
@@ -145,15 +180,9 @@ std::shared_ptr<const VulkanCheckedVotes::Copy> VulkanCheckedVotes::copyOf(Conte
           piece.row_end = uint32_t(end);
           piece.feature_base = row_start[first];
           const uint64_t bytes = std::max<uint64_t>(uint64_t(row_start[end] - row_start[first]) * per, 16);
-          piece.features = Buffer(context, bytes, MemoryUsage::Device,
-                                  signatures ? "vote signatures" : "vote descriptors");
+          piece.features = Buffer(context, bytes, MemoryUsage::Device, "vote descriptors");
           for (uint32_t r = first; r < end; ++r) {
             const uint64_t at = uint64_t(row_start[r] - row_start[first]) * per;
-            if (signatures) {
-              const auto g = database.signatures(r);
-              if (!g.empty()) upload(context, piece.features, g.data(), g.size_bytes(), at);
-              continue;
-            }
             const cv::Mat d = database.descriptors(r);
             if (d.rows == 0) continue;
             if (d.type() != CV_8U || d.cols != int(kRowBytes) || !d.isContinuous())

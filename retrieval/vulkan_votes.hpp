@@ -1,7 +1,7 @@
-// InvertedFile::checkedVotes on the device: the inverted file's postings and every reference
-// feature's signature (or, for an index without them, descriptor) in device buffers, and
-// shaders/search/checked_votes.comp, one invocation per frame feature checking the postings of
-// its word. The distances are integers, so the votes are the CPU's exactly; the host reads back
+// InvertedFile::checkedVotes on the device: the inverted file's postings, each with its
+// reference feature's signature (or, for an index without them, the descriptors beside), in
+// device buffers, and shaders/search/checked_votes.comp, one invocation per frame feature
+// checking the postings of its word. The distances are integers, so the votes are the CPU's exactly; the host reads back
 // only the votes (a few thousand) and ranks them.
 #pragma once
 
@@ -39,7 +39,8 @@ class VulkanCheckedVotes {
   bool bySignatures() const;
   /// Pieces the postings take on the device.
   size_t postingPieces() const;
-  /// Pieces the references' signatures or descriptors take on the device.
+  /// Pieces the references' descriptors take on the device (1 by signatures: they ride in the
+  /// postings).
   size_t pieces() const;
 
   /// As InvertedFile::checkedVotes with one word per frame feature (`descriptors`: N x 128,

@@ -7,11 +7,16 @@
 // the list after the count (an atomic counter); the host orders them and weighs them by the
 // word's idf.
 //
-// Any number of references fits the device's bindings: the reference descriptors (or
-// signatures) come in pieces of whole references, the postings in pieces of whole words, one
-// dispatch per pair. A feature whose word's postings another piece holds returns at once. A
-// word's postings are in row order, so a piece of references is one stretch of them: found by
-// bisection, walked alone (a piece costs its own postings, not all).
+// With SIGNATURES each posting carries its feature's signature (row, feature, low, high
+// words): a feature's checks read its word's postings in order, where a signature fetched by
+// row and feature was a read at a random place of the whole index per posting.
+//
+// Any number of references fits the device's bindings: the postings come in pieces of whole
+// words and the reference descriptors in pieces of whole references (with SIGNATURES one
+// piece of every row, unread), one dispatch per pair. A feature whose word's postings another
+// piece holds returns at once. A word's postings are in row order, so a piece of references
+// is one stretch of them: found by bisection, walked alone (a piece costs its own postings,
+// not all).
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
@@ -22,9 +27,11 @@ const uint kWords = SIGNATURES ? 2u : 32u;
 
 layout(std430, binding = 0) readonly buffer Frame { uint frame[]; };       // features x kWords
 layout(std430, binding = 1) readonly buffer Ranges { uvec2 ranges[]; };    // per feature: [x, y)
-layout(std430, binding = 2) readonly buffer Postings { uvec2 postings[]; };  // a piece's (row, feature)
+// A piece's postings: (row, feature), with SIGNATURES followed by the signature's two words.
+const uint kPostingWords = SIGNATURES ? 4u : 2u;
+layout(std430, binding = 2) readonly buffer Postings { uint postings[]; };
 layout(std430, binding = 3) readonly buffer RowStart { uint row_start[]; };  // a row's first feature
-layout(std430, binding = 4) readonly buffer Refs { uint refs[]; };  // a piece's features x kWords
+layout(std430, binding = 4) readonly buffer Refs { uint refs[]; };  // a piece's descriptors (not with SIGNATURES)
 layout(std430, binding = 5) buffer Votes {
   uint count;
   uint pad0, pad1, pad2;
@@ -55,26 +62,27 @@ void main() {
   uint first = range.x - posting_first, last = end;  // the first posting of a row >= row_first
   while (first < last) {
     const uint mid = (first + last) / 2u;
-    if (postings[mid].x < row_first)
+    if (postings[mid * kPostingWords] < row_first)
       first = mid + 1u;
     else
       last = mid;
   }
   uint row = 0xFFFFFFFFu, best = max_d2, nearest = 0u;
   for (uint p = first; p < end; ++p) {
-    const uvec2 post = postings[p];
+    const uint at = p * kPostingWords;
+    const uvec2 post = uvec2(postings[at], postings[at + 1u]);
     if (post.x >= row_end) break;  // the next piece's
     if (post.x != row) {
       if (best < max_d2) emit(row, nearest, i, best);
       row = post.x;
       best = max_d2;
     }
-    const uint base = (row_start[post.x] + post.y - feature_base) * kWords;
     uint d2 = 0u;
     if (SIGNATURES) {
-      const int h = bitCount(q[0] ^ refs[base]) + bitCount(q[1] ^ refs[base + 1u]);
+      const int h = bitCount(q[0] ^ postings[at + 2u]) + bitCount(q[1] ^ postings[at + 3u]);
       d2 = uint(h * h);
     } else {
+      const uint base = (row_start[post.x] + post.y - feature_base) * kWords;
       [[unroll]] for (uint k = 0; k < kWords; ++k) {
         const ivec4 a = ivec4((uvec4(q[k]) >> uvec4(0u, 8u, 16u, 24u)) & 0xFFu);
         const ivec4 b = ivec4((uvec4(refs[base + k]) >> uvec4(0u, 8u, 16u, 24u)) & 0xFFu);

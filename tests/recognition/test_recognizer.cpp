@@ -118,13 +118,16 @@ TEST_F(RecognizerTest, DeviceVotesAreTheCpuVotes) {
     EXPECT_EQ(device.bySignatures(), by_signatures);
     EXPECT_EQ(device.pieces(), 1u);
     EXPECT_EQ(device.postingPieces(), 1u);
-    // The features in pieces of about two references, the postings in pieces of whole words:
-    // one dispatch per pair.
-    const uint64_t per = by_signatures ? 8 : 128;
+    // The descriptors in pieces of about two references, the postings in pieces of whole words:
+    // one dispatch per pair. By signatures, those of about two references' postings (16 bytes a
+    // posting with its signature) and one piece of every row.
+    const uint64_t per = by_signatures ? 16 : 128;
     VulkanCheckedVotes pieces(context(), *index, index->keypoints(0).size() * per * 2, by_signatures);
-    EXPECT_GE(pieces.pieces(), 3u);
     if (by_signatures) {
-      EXPECT_GE(pieces.postingPieces(), 2u);  // 8 bytes a posting, as a signature
+      EXPECT_EQ(pieces.pieces(), 1u);
+      EXPECT_GE(pieces.postingPieces(), 3u);
+    } else {
+      EXPECT_GE(pieces.pieces(), 3u);
     }
     OpenCvSift sift(index->model().features.sift);
     CheckedVoteOptions options;
