@@ -67,9 +67,9 @@ void printStages(const DeviceInfo& d) {
       "    signatures                device, with the words (each feature's 64 bits in its word), where "
       "the index has them\n");
   std::printf(
-      "    checked votes             device where the postings and the references' signatures (8 bytes a "
-      "feature; indexes without: descriptors, 128) fit half its memory (%s here), one word a feature; "
-      "else host\n",
+      "    checked votes             device where the postings, each with its feature's signature (16 bytes "
+      "a feature; indexes without: 8 and the descriptors, 128), fit half its memory (%s here), one word a "
+      "feature; else host\n",
       mib(d.device_local_bytes / 2).c_str());
   std::printf("    vote geometry, ranking    host\n");
   std::printf("    spatial re-ranking        device (RANSAC hypotheses in parallel)\n");
