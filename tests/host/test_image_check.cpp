@@ -29,7 +29,10 @@ TEST(ImageCheckTest, SizesAreReadFromTheHeaderAndBounded) {
   EXPECT_EQ(h, 480);
   EXPECT_FALSE(checkImageBody(pngHeader(640, 480), 640 * 480));
   EXPECT_EQ(checkImageBody(pngHeader(641, 480), 640 * 480).kind, "too_many_pixels");
-  EXPECT_EQ(checkImageBody(pngHeader(0, 480), 640 * 480).kind, "too_many_pixels");
+  const ImageProblem empty = checkImageBody(pngHeader(0, 480), 640 * 480);
+  EXPECT_EQ(empty.status, 400);
+  EXPECT_EQ(empty.kind, "bad_image");
+  EXPECT_NE(empty.message.find("0x480: no pixels"), std::string::npos) << empty.message;
   // Found by the fuzz target: 2^32 - 1 squared overflowed the product (undefined behaviour).
   const ImageProblem huge = checkImageBody(pngHeader(0xFFFFFFFFu, 0xFFFFFFFFu), 4096ll * 4096);
   EXPECT_EQ(huge.status, 422);
