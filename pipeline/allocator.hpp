@@ -9,8 +9,9 @@
 
 namespace jaguar {
 
-/// glibc mallopt: allocations up to 32 MiB (glibc's largest threshold) come from the heap, and up to 1 GiB
-/// of free heap top is kept. Call once, first thing in main. Returns false where the settings are not
+/// glibc mallopt: allocations up to 32 MiB (glibc's largest threshold) come from the heap, up to 1 GiB
+/// of free heap top is kept, and threads share one arena per core (two at least). Call once, first
+/// thing in main, before any thread starts. Returns false where the settings are not
 /// available (another C library) or were refused.
 bool keepFreedMemory();
 
