@@ -13,8 +13,8 @@ bool keepFreedMemory() {
 #if defined(__GLIBC__)
   // Setting either also turns off glibc's adaptive threshold. Arenas: glibc gives threads
   // arenas of their own, up to 8 per core; in a CPU-backend server that left SIFT's pyramid
-  // (OpenCV's blurs and differences) on fresh pages on every request, its page faults a
-  // multiple of SIFT's own time (docs/performance.md, "Real references, host and device").
+  // (OpenCV's blurs and differences) on fresh pages on every request, each paying its page
+  // faults again (docs/performance.md, "Real references, host and device").
   // One arena for all made lavapipe's threads wait on its lock; one per core (two at least)
   // does neither.
   const int arenas = std::max(2, int(std::thread::hardware_concurrency()));
